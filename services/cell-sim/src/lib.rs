@@ -1,0 +1,18 @@
+//! # rfa-cell-sim: the simulated robot and grooved-finger gripper
+//!
+//! The robot places the gripper at the planned pose plus a seeded random
+//! positioning error; then each finger moves along its approach vector
+//! under position control until the part stops it. Where the part ends up
+//! is decided by the contact mechanics of [`mechanics`], stepped
+//! quasi-statically: the simulator never reads a planned part pose.
+//!
+//! ## Layout
+//! - [`mechanics`]: planar (x, y, rot z) quasi-static contact stepping with a
+//!   convex QP per step (clarabel), contact detection with parry.
+//! - [`robot`]: the robot's error model and the execution of a grasp command.
+//! - [`service`]: the Zenoh adapter (`robot/<robot>/execute`, state and
+//!   contact publications).
+
+pub mod mechanics;
+pub mod robot;
+pub mod service;

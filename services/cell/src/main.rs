@@ -1,0 +1,278 @@
+//! `rfa`: run the virtual RFA cell. See `rfa --help` and the README.
+
+use anyhow::{bail, Context};
+use clap::{Parser, Subcommand};
+use rfa_cell::start::{join_all, spawn_service};
+use rfa_monitor::RerunMode;
+use rfa_shared::bus::{Bus, BusConfig, Mode, ShutdownTrigger};
+use rfa_shared::config::ConfigDir;
+use rfa_shared::ids::{JobId, ServiceName};
+use rfa_shared::keys;
+use rfa_shared::msg::{GraspMode, RunRequest, RunSummary};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Default endpoint of `rfa up` / `rfa run`: outside clients join here.
+const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+#[derive(Parser)]
+#[command(name = "rfa", version, about = "The virtual robotic fixtureless assembly cell")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(clap::Args, Clone)]
+struct CommonArgs {
+    /// The cell-config directory.
+    #[arg(long, default_value = "cell-config", global = true)]
+    config: PathBuf,
+    /// Rerun output: off | save FILE.rrd | spawn | connect [URL].
+    #[arg(long, num_args = 1..=2, value_names = ["MODE", "ARG"], global = true)]
+    rerun: Vec<String>,
+}
+
+#[derive(clap::Args, Clone)]
+struct RunArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Endpoint this process listens on.
+    #[arg(long)]
+    listen: Option<String>,
+    /// Job id from cell-config/jobs/ (default: cell.default_job).
+    #[arg(long)]
+    job: Option<String>,
+    #[arg(long)]
+    trials: Option<u64>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print exactly one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run every service in one process, then the default job; print a summary.
+    Run(RunArgs),
+    /// Run every service in one process until Ctrl-C.
+    Up {
+        #[command(flatten)]
+        common: CommonArgs,
+        #[arg(long, default_value = DEFAULT_LISTEN)]
+        listen: String,
+    },
+    /// Run one service as its own process.
+    Serve {
+        /// geometry | grasp-solver | cell-sim | sequencer | monitor
+        service: String,
+        #[command(flatten)]
+        common: CommonArgs,
+        #[arg(long)]
+        connect: Vec<String>,
+        #[arg(long)]
+        listen: Vec<String>,
+    },
+    /// A Zenoh router for multi-process and multi-host setups.
+    Router {
+        #[arg(long, default_value = DEFAULT_LISTEN)]
+        listen: Vec<String>,
+    },
+    /// Echo server for the bus benchmark (tests/benches/bus.rs).
+    #[command(hide = true)]
+    BenchEcho {
+        #[arg(long)]
+        listen: String,
+    },
+    /// Ask a running cell's sequencer to run a job; print its summary.
+    Job {
+        #[command(flatten)]
+        common: CommonArgs,
+        #[arg(long, required = true)]
+        connect: Vec<String>,
+        #[arg(long)]
+        job: Option<String>,
+        #[arg(long)]
+        trials: Option<u64>,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn rerun_mode(args: &[String]) -> anyhow::Result<RerunMode> {
+    match args {
+        [] => Ok(RerunMode::Off),
+        [m] => RerunMode::parse(m, None).map_err(anyhow::Error::msg),
+        [m, a, ..] => RerunMode::parse(m, Some(a)).map_err(anyhow::Error::msg),
+    }
+}
+
+fn load_config(path: &PathBuf) -> anyhow::Result<ConfigDir> {
+    ConfigDir::load(path).with_context(|| format!("loading the cell configuration from {} (set --config DIR)", path.display()))
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("RFA_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("tokio runtime");
+    let result = runtime.block_on(async move {
+        match cli.command {
+            None => run(cli.run).await,
+            Some(Command::Run(args)) => run(args).await,
+            Some(Command::Up { common, listen }) => up(common, listen).await,
+            Some(Command::Serve { service, common, connect, listen }) => serve(service, common, connect, listen).await,
+            Some(Command::Router { listen }) => router(listen).await,
+            Some(Command::BenchEcho { listen }) => rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS),
+            Some(Command::Job { common, connect, job, trials, seed, json }) => {
+                job_client(common, connect, job, trials, seed, json).await
+            }
+        }
+    });
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn ctrl_c(trigger: ShutdownTrigger) -> std::sync::Arc<ShutdownTrigger> {
+    let trigger = std::sync::Arc::new(trigger);
+    let t = trigger.clone();
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            tracing::info!("Ctrl-C: shutting down");
+            t.trigger();
+        }
+    });
+    trigger
+}
+
+async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> {
+    let config = load_config(&common.config)?;
+    let rerun = rerun_mode(&common.rerun)?;
+    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen.clone()], connect: vec![] }).await?;
+    let (trigger, shutdown) = ShutdownTrigger::new();
+    let _trigger = ctrl_c(trigger);
+    let handles: Vec<_> = ServiceName::ALL
+        .into_iter()
+        .map(|s| (s, spawn_service(s, bus.clone(), &config, &rerun, shutdown.clone())))
+        .collect();
+    eprintln!("cell {} up on {listen}; Ctrl-C to stop", config.cell.cell.id);
+    let r = join_all(handles).await;
+    bus.close().await;
+    r.map_err(anyhow::Error::msg)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let config = load_config(&args.common.config)?;
+    let rerun = rerun_mode(&args.common.rerun)?;
+    let job = match &args.job {
+        Some(j) => JobId::new(j.clone())?,
+        None => config.cell.cell.default_job.clone(),
+    };
+    // Refuse a bad job file before anything starts.
+    config.job(&job)?;
+    let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_string());
+    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![] }).await?;
+    let (trigger, shutdown) = ShutdownTrigger::new();
+    let trigger = ctrl_c(trigger);
+    let handles: Vec<_> = ServiceName::ALL
+        .into_iter()
+        .map(|s| (s, spawn_service(s, bus.clone(), &config, &rerun, shutdown.clone())))
+        .collect();
+    let request = RunRequest { job: Some(job), trials: args.trials, seed: args.seed };
+    let timeout = Duration::from_secs(24 * 3600);
+    bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
+    let mut sd = shutdown.clone();
+    let outcome = tokio::select! {
+        r = bus.request::<_, RunSummary>(&keys::sequencer_run(bus.cell()), &request, timeout) => Some(r),
+        _ = sd.wait() => None,
+    };
+    trigger.trigger();
+    let joined = join_all(handles).await;
+    bus.close().await;
+    let Some(outcome) = outcome else {
+        eprintln!("interrupted");
+        return Ok(ExitCode::from(130));
+    };
+    joined.map_err(anyhow::Error::msg)?;
+    let summary = outcome?;
+    Ok(report(&summary, args.json))
+}
+
+fn report(summary: &RunSummary, json: bool) -> ExitCode {
+    if json {
+        println!("{}", serde_json::to_string(summary).expect("summary serializes"));
+    } else {
+        print_human(summary);
+    }
+    let all_good = summary.successes == summary.trials;
+    if summary.mode == GraspMode::InsideOut && !all_good {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn print_human(s: &RunSummary) {
+    println!("job {} — part {} — {:?} grasp, perimeter {:.1} mm ({} mechanics)", s.job, s.part, s.mode, s.grasp_perimeter_mm, s.mechanics);
+    println!("{} of {} trials held within {} mm", s.successes, s.trials, s.tolerance_mm);
+    println!();
+    println!("std dev      X (mm)   Y (mm)  Rot Z (mrad)   Z (mm)  Rot X (mrad)  Rot Y (mrad)");
+    for (name, m, r) in [("before", s.before_std_mm, s.before_std_mrad), ("after", s.after_std_mm, s.after_std_mrad)] {
+        println!("{name:<9} {:>8.4} {:>8.4} {:>13.4} {:>8.4} {:>13.4} {:>13.4}", m.x, m.y, r.rz, m.z, r.rx, r.ry);
+    }
+    println!();
+    println!("final error: max {:.4} mm, mean {:.4} mm (largest outline-vertex displacement)", s.max_final_error_mm, s.mean_final_error_mm);
+    println!("time: {:.2} s compute, {:.2} s simulated finger motion", s.compute_time_s, s.simulated_motion_s);
+}
+
+async fn serve(service: String, common: CommonArgs, connect: Vec<String>, listen: Vec<String>) -> anyhow::Result<ExitCode> {
+    let Some(name) = ServiceName::parse(&service) else {
+        bail!("unknown service {service:?}: use one of geometry, grasp-solver, cell-sim, sequencer, monitor");
+    };
+    let config = load_config(&common.config)?;
+    let rerun = rerun_mode(&common.rerun)?;
+    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen, connect }).await?;
+    let (trigger, shutdown) = ShutdownTrigger::new();
+    let _trigger = ctrl_c(trigger);
+    let handle = spawn_service(name, bus.clone(), &config, &rerun, shutdown);
+    let r = join_all(vec![(name, handle)]).await;
+    bus.close().await;
+    r.map_err(anyhow::Error::msg)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn router(listen: Vec<String>) -> anyhow::Result<ExitCode> {
+    // The router is cell-agnostic; the cell id only scopes our key helpers.
+    let bus = Bus::open(rfa_shared::CellId::new("router")?, &BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![] }).await?;
+    eprintln!("zenoh router listening on {}", listen.join(", "));
+    tokio::signal::ctrl_c().await.ok();
+    bus.close().await;
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn job_client(common: CommonArgs, connect: Vec<String>, job: Option<String>, trials: Option<u64>, seed: Option<u64>, json: bool) -> anyhow::Result<ExitCode> {
+    let config = load_config(&common.config)?;
+    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
+    let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
+    bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
+    let request = RunRequest { job: job.map(JobId::new).transpose()?, trials, seed };
+    let summary: RunSummary = bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await?;
+    bus.close().await;
+    Ok(report(&summary, json))
+}

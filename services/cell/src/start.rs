@@ -1,0 +1,67 @@
+//! Starting services on a bus.
+
+use rfa_monitor::RerunMode;
+use rfa_shared::bus::{Bus, BusError, Shutdown};
+use rfa_shared::config::ConfigDir;
+use rfa_shared::ids::ServiceName;
+use std::time::Duration;
+use tokio::task::JoinHandle;
+
+/// Instance id of this process's services: distinct per process, so two
+/// copies of a service on one router have distinct liveliness tokens.
+pub fn instance_id() -> String {
+    format!("pid{}", std::process::id())
+}
+
+/// Starts one service as a task on `bus`.
+pub fn spawn_service(
+    name: ServiceName,
+    bus: Bus,
+    config: &ConfigDir,
+    rerun: &RerunMode,
+    shutdown: Shutdown,
+) -> JoinHandle<Result<(), BusError>> {
+    let instance = instance_id();
+    let config = config.clone();
+    let rerun = rerun.clone();
+    tokio::spawn(async move {
+        match name {
+            ServiceName::Geometry => {
+                let (store, report) = rfa_geometry::PartStore::open(config.parts_dir());
+                for (path, err) in &report.failed {
+                    tracing::error!("{}: part not loaded: {err}", path.display());
+                }
+                rfa_geometry::service::run(bus, store, instance, shutdown).await
+            }
+            ServiceName::GraspSolver => {
+                let timeout = Duration::from_secs_f64(config.cell.cell.request_timeout_s);
+                rfa_grasp_solver::service::run(bus, instance, timeout, shutdown).await
+            }
+            ServiceName::CellSim => rfa_cell_sim::service::run(bus, config.cell.clone(), instance, shutdown).await,
+            ServiceName::Sequencer => rfa_sequencer::service::run(bus, config, instance, shutdown).await,
+            ServiceName::Monitor => rfa_monitor::service::run(bus, rerun, instance, shutdown).await,
+        }
+    })
+}
+
+/// Waits for every service task; reports the first error.
+pub async fn join_all(handles: Vec<(ServiceName, JoinHandle<Result<(), BusError>>)>) -> Result<(), String> {
+    let mut first = Ok(());
+    for (name, h) in handles {
+        match h.await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                tracing::error!("{name} stopped with an error: {e}");
+                if first.is_ok() {
+                    first = Err(format!("{name}: {e}"));
+                }
+            }
+            Err(e) => {
+                if first.is_ok() {
+                    first = Err(format!("{name} task: {e}"));
+                }
+            }
+        }
+    }
+    first
+}

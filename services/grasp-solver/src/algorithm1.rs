@@ -1,0 +1,294 @@
+//! Algorithm 1 of the seed paper, by brute force, for three fingers.
+//!
+//! 1. Each graspable loop's centre curve ([`crate::offset`]) is sampled so
+//!    that, on every edge, samples are equally spaced at most `h` apart;
+//!    the curve's vertices are samples (Algorithm 1: "discretize each edge").
+//! 2. The distances between all samples are tabulated (N² entries).
+//! 3. A triple is a solution when every move of one of its points to an
+//!    adjacent sample strictly shortens (inside-out; outside-in: lengthens)
+//!    at least one of the two sides touching it (the "maximal lengths"
+//!    reading), or, with [`SolutionCriterion::Perimeter`], strictly shortens
+//!    (lengthens) the perimeter.
+//! 4. Moves that leave the lengths constant are not strict, so such triples
+//!    are rejected; so are collinear triples (the part could rotate about the
+//!    line, Section 2.2.2) and triples whose fingers would collide.
+//! 5. Solutions are ranked by perimeter; those at or above
+//!    `min_perimeter_fraction` of the best are reported.
+//!
+//! Performance: O(N²) memory and O(N³) time in the number of samples N.
+
+use crate::offset::{centre_curve, OffsetError};
+use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
+use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, SolutionCriterion, SolveRequest};
+use rfa_shared::part::{LoopKind, PartModel};
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SolveError {
+    #[error("this solver handles 3 fingers; the request asks for {0} (set fingers = 3)")]
+    FingerCount(usize),
+    #[error("spacing_mm = {0} must be positive and at least 0.01 mm")]
+    Spacing(f64),
+    #[error("finger_radius_mm = {0} must be >= 0")]
+    Radius(f64),
+    #[error("part {part} has no graspable {what}; mark one graspable = true in its descriptor")]
+    NothingToGrasp { part: String, what: &'static str },
+    #[error("{samples} samples at spacing {spacing_mm} mm exceed the brute-force limit of {limit}; raise spacing_mm")]
+    TooManySamples { samples: usize, spacing_mm: f64, limit: usize },
+    #[error(transparent)]
+    Offset(#[from] OffsetError),
+    #[error("no {mode} grasp found for part {part}: no triple satisfies Algorithm 1 (try another criterion or loop)")]
+    NoSolution { part: String, mode: String },
+}
+
+/// Largest N of the distance table (32 MB).
+pub const MAX_SAMPLES: usize = 2000;
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SolveStats {
+    pub samples: usize,
+    pub solutions_found: usize,
+    pub compute_time_s: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    p: Point2<f64>,
+    loop_index: usize,
+    prev: usize,
+    next: usize,
+}
+
+/// Samples every centre curve of the grasped loops.
+fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, SolveError> {
+    let want = match req.mode {
+        GraspMode::InsideOut => LoopKind::Hole,
+        GraspMode::OutsideIn => LoopKind::Outer,
+    };
+    let mut samples = Vec::new();
+    for (li, lp) in part.loops.iter().enumerate() {
+        if lp.kind != want || !lp.graspable {
+            continue;
+        }
+        let curve = centre_curve(lp, li, req.finger_radius_mm, req.spacing_mm)?;
+        let first = samples.len();
+        let m = curve.len();
+        for k in 0..m {
+            let a = curve[k].point;
+            let b = curve[(k + 1) % m].point;
+            let pieces = (((b - a).norm() / req.spacing_mm).ceil() as usize).max(1);
+            for j in 0..pieces {
+                let t = j as f64 / pieces as f64;
+                samples.push(Sample { p: a + (b - a) * t, loop_index: li, prev: 0, next: 0 });
+            }
+        }
+        let count = samples.len() - first;
+        for k in 0..count {
+            samples[first + k].prev = first + (k + count - 1) % count;
+            samples[first + k].next = first + (k + 1) % count;
+        }
+        if samples.len() > MAX_SAMPLES {
+            return Err(SolveError::TooManySamples { samples: samples.len(), spacing_mm: req.spacing_mm, limit: MAX_SAMPLES });
+        }
+    }
+    if samples.is_empty() {
+        let what = match req.mode {
+            GraspMode::InsideOut => "hole",
+            GraspMode::OutsideIn => "outline",
+        };
+        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what });
+    }
+    Ok(samples)
+}
+
+/// Solves for ranked grasps of `part`.
+///
+/// Returns the grasps, best first (rank 1), with statistics.
+/// Errors: bad options, loops too tight for the finger, nothing graspable,
+/// no solution.
+pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
+    let started = Instant::now();
+    if req.fingers != 3 {
+        return Err(SolveError::FingerCount(req.fingers));
+    }
+    if !(req.spacing_mm >= 0.01) {
+        return Err(SolveError::Spacing(req.spacing_mm));
+    }
+    if !(req.finger_radius_mm >= 0.0) {
+        return Err(SolveError::Radius(req.finger_radius_mm));
+    }
+    let s = discretize(part, req)?;
+    let n = s.len();
+    let mut dist = vec![0.0f64; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            dist[i * n + j] = (s[i].p - s[j].p).norm();
+        }
+    }
+    let d = |i: usize, j: usize| dist[i * n + j];
+    // Lengths compare with a tolerance far below any spacing, so that float
+    // noise on symmetric features does not count as a strict change.
+    let eps = 1e-9 * (1.0 + req.spacing_mm);
+    let sign = match req.mode {
+        GraspMode::InsideOut => 1.0,
+        GraspMode::OutsideIn => -1.0,
+    };
+    // A move from p to p2 "improves" (strictly, in the mode's sense) length to q.
+    let shortens = |p: usize, p2: usize, q: usize| sign * (d(p, q) - d(p2, q)) > eps;
+    let point_ok = |p: usize, q: usize, r: usize| -> bool {
+        [s[p].prev, s[p].next].into_iter().all(|p2| match req.criterion {
+            SolutionCriterion::MaximalLengths => shortens(p, p2, q) || shortens(p, p2, r),
+            SolutionCriterion::Perimeter => sign * ((d(p, q) + d(p, r)) - (d(p2, q) + d(p2, r))) > eps,
+        })
+    };
+    let min_sep = 2.0 * req.finger_radius_mm;
+    let min_height = part.thickness_mm.max(1.0);
+    let mut found: Vec<(f64, [usize; 3])> = Vec::new();
+    for i in 0..n {
+        for j in (i + 1)..n {
+            if d(i, j) <= min_sep {
+                continue;
+            }
+            for k in (j + 1)..n {
+                if d(i, k) <= min_sep || d(j, k) <= min_sep {
+                    continue;
+                }
+                if !(point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j)) {
+                    continue;
+                }
+                let (a, b, c) = (s[i].p, s[j].p, s[k].p);
+                let area2 = ((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs();
+                let longest = d(i, j).max(d(i, k)).max(d(j, k));
+                if area2 / longest < min_height {
+                    continue;
+                }
+                found.push((d(i, j) + d(j, k) + d(i, k), [i, j, k]));
+            }
+        }
+    }
+    let solutions_found = found.len();
+    if found.is_empty() {
+        return Err(SolveError::NoSolution { part: part.id.to_string(), mode: format!("{:?}", req.mode) });
+    }
+    found.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let best = found[0].0;
+    let grasps = found
+        .into_iter()
+        .take_while(|(p, _)| *p >= req.min_perimeter_fraction * best - 1e-9)
+        .take(req.max_results)
+        .enumerate()
+        .map(|(rank, (perimeter, idx))| make_grasp(part, req, rank + 1, perimeter, idx.map(|i| (s[i].p, s[i].loop_index))))
+        .collect();
+    let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64() };
+    Ok((grasps, stats))
+}
+
+/// Contact points of a finger of radius r centred at `c`: the closest points
+/// of the loop's edges that lie at distance r (two in a wedge corner).
+fn contacts_of(part: &PartModel, loop_index: usize, c: Point2<f64>, r: f64) -> Vec<Point2<f64>> {
+    let mut out: Vec<Point2<f64>> = Vec::new();
+    for (a, b) in part.loops[loop_index].edges() {
+        let ab = b - a;
+        let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+        let q = a + ab * t;
+        if ((q - c).norm() - r).abs() < 1e-6 && out.iter().all(|o| (o - q).norm() > 1e-6) {
+            out.push(q);
+        }
+    }
+    out
+}
+
+fn make_grasp(part: &PartModel, req: &SolveRequest, rank: usize, perimeter: f64, pts: [(Point2<f64>, usize); 3]) -> Grasp {
+    let centroid = Point2::from((pts[0].0.coords + pts[1].0.coords + pts[2].0.coords) / 3.0);
+    let sign = match req.mode {
+        GraspMode::InsideOut => 1.0,
+        GraspMode::OutsideIn => -1.0,
+    };
+    let fingers = (0..3)
+        .map(|i| {
+            let (c, li) = pts[i];
+            // Approach: the direction that lengthens both of this finger's
+            // sides the most (inside-out), or shortens them (outside-in).
+            let mut a = Vector2::zeros();
+            for j in 0..3 {
+                if j != i {
+                    a += (c - pts[j].0).normalize();
+                }
+            }
+            let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
+            FingerPlan { centre_mm: c, contacts_mm: contacts_of(part, li, c, req.finger_radius_mm), approach, loop_index: li }
+        })
+        .collect();
+    let x = pts[0].0 - centroid;
+    let gripper_in_part = Isometry3::from_parts(
+        Translation3::new(centroid.x, centroid.y, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), x.y.atan2(x.x)),
+    );
+    Grasp { rank, mode: req.mode, fingers, perimeter_mm: perimeter, finger_radius_mm: req.finger_radius_mm, gripper_in_part }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rfa_shared::ids::PartId;
+    use rfa_shared::part::PartLoop;
+
+    fn plate_with_hole(hole: Vec<[f64; 2]>) -> PartModel {
+        let mut p = PartModel {
+            id: PartId::new("t").unwrap(),
+            version: 1,
+            name: "t".into(),
+            thickness_mm: 1.5,
+            material: "steel".into(),
+            loops: vec![
+                PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]].iter().map(|v| Point2::new(v[0], v[1])).collect() },
+                PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: hole.iter().map(|v| Point2::new(v[0], v[1])).collect() },
+            ],
+            source: "test".into(),
+        };
+        p.validate().unwrap();
+        p
+    }
+
+    #[test]
+    fn triangle_hole_grasp_sits_in_the_offset_corners() {
+        let part = plate_with_hole(vec![[20.0, 20.0], [80.0, 20.0], [40.0, 80.0]]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 2.0;
+        req.spacing_mm = 1.0;
+        let (grasps, stats) = solve(&part, &req).unwrap();
+        assert!(stats.samples > 100);
+        let best = &grasps[0];
+        // Every finger of the best grasp wedges in a corner: two contacts each.
+        for f in &best.fingers {
+            assert_eq!(f.contacts_mm.len(), 2, "{f:?}");
+        }
+        // The centre triangle is the hole's triangle shrunk by the incircle offset.
+        assert!(best.perimeter_mm > 150.0 && best.perimeter_mm < 60.0 + 72.1 + 63.3, "{}", best.perimeter_mm);
+    }
+
+    #[test]
+    fn point_contacts_on_a_square_pick_three_corners() {
+        let part = plate_with_hole(vec![[10.0, 10.0], [50.0, 10.0], [50.0, 50.0], [10.0, 50.0]]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 0.0;
+        req.spacing_mm = 2.0;
+        req.criterion = SolutionCriterion::Perimeter;
+        let (grasps, _) = solve(&part, &req).unwrap();
+        let best = grasps[0].perimeter_mm;
+        assert!((best - (80.0 + 40.0 * 2f64.sqrt())).abs() < 1e-9, "{best}");
+        // Four congruent corner triples tie for first.
+        assert!(grasps.iter().filter(|g| (g.perimeter_mm - best).abs() < 1e-9).count() == 4);
+    }
+
+    #[test]
+    fn bad_requests_are_refused() {
+        let part = plate_with_hole(vec![[10.0, 10.0], [50.0, 10.0], [50.0, 50.0]]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.fingers = 4;
+        assert_eq!(solve(&part, &req).unwrap_err(), SolveError::FingerCount(4));
+        req.fingers = 3;
+        req.spacing_mm = 0.0;
+        assert!(matches!(solve(&part, &req).unwrap_err(), SolveError::Spacing(_)));
+    }
+}

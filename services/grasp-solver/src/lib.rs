@@ -1,0 +1,22 @@
+//! # rfa-grasp-solver: where the fingers go
+//!
+//! The reference solver is the seed paper's Algorithm 1 by brute force: the
+//! curve of finger centres (each graspable loop offset by the finger radius
+//! into the free space) is sampled at a constant spacing, all distances
+//! between samples are tabulated, and every tuple of three samples is
+//! tested with the acceptance criterion of step 3.
+//!
+//! ## Layout
+//! - [`offset`]: the curve of finger centres of a polygon loop.
+//! - [`algorithm1`]: sampling, the distance table and the brute-force search.
+//! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
+//!   the geometry service and caches them per version.
+//!
+//! ## Entry point
+//! [`solve`]`(part, request) -> Result<Vec<Grasp>, SolveError>`.
+
+pub mod algorithm1;
+pub mod offset;
+pub mod service;
+
+pub use algorithm1::{solve, SolveError, SolveStats};

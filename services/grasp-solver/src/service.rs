@@ -1,0 +1,63 @@
+//! Zenoh adapter of the grasp solver: `grasp/solve`.
+//!
+//! The part is fetched from the geometry service on every request (a small
+//! message) so that a re-imported part is never solved at a stale version;
+//! solutions are cached per (part, version, request).
+
+use crate::algorithm1::solve;
+use rfa_shared::bus::{Bus, BusError, Shutdown};
+use rfa_shared::ids::ServiceName;
+use rfa_shared::keys;
+use rfa_shared::msg::{ErrorReply, SolveReply, SolveRequest};
+use rfa_shared::part::PartModel;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+pub async fn run(bus: Bus, instance: String, request_timeout: Duration, mut shutdown: Shutdown) -> Result<(), BusError> {
+    let cache: Arc<Mutex<HashMap<String, SolveReply>>> = Arc::default();
+    let b = bus.clone();
+    let task = bus
+        .serve(&keys::grasp_solve(bus.cell()), move |_key, req: SolveRequest| {
+            let bus = b.clone();
+            let cache = cache.clone();
+            async move {
+                let part: PartModel = bus
+                    .request(&keys::geometry_part(bus.cell(), &req.part), &serde_json::json!({}), request_timeout)
+                    .await
+                    .map_err(|e| match e {
+                        BusError::Remote { reply, .. } => reply,
+                        other => ErrorReply { kind: "unavailable".into(), message: format!("geometry service: {other}") },
+                    })?;
+                let cache_key = format!("{}@{}:{}", part.id, part.version, serde_json::to_string(&req).unwrap_or_default());
+                if let Some(hit) = cache.lock().unwrap().get(&cache_key) {
+                    return Ok(hit.clone());
+                }
+                let solved = tokio::task::spawn_blocking(move || {
+                    let r = solve(&part, &req);
+                    (part, r)
+                })
+                .await
+                .map_err(|e| ErrorReply::failed(format!("solver task failed: {e}")))?;
+                let (part, result) = solved;
+                let (grasps, stats) = result.map_err(|e| ErrorReply::failed(e.to_string()))?;
+                tracing::info!(part = %part.id, samples = stats.samples, solutions = stats.solutions_found, t_s = stats.compute_time_s, "solved");
+                let reply = SolveReply {
+                    part: part.id.clone(),
+                    part_version: part.version,
+                    grasps,
+                    samples: stats.samples,
+                    solutions_found: stats.solutions_found,
+                    compute_time_s: stats.compute_time_s,
+                };
+                cache.lock().unwrap().insert(cache_key, reply.clone());
+                Ok(reply)
+            }
+        }, shutdown.clone())
+        .await?;
+    let _alive = bus.declare_alive(ServiceName::GraspSolver, &instance).await?;
+    tracing::info!("grasp solver up");
+    shutdown.wait().await;
+    task.abort();
+    Ok(())
+}

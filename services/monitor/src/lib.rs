@@ -1,0 +1,15 @@
+//! # rfa-monitor: the cell's traffic, live in the Rerun viewer
+//!
+//! The only crate of the project that links `rerun`.
+//!
+//! ## Layout
+//! - [`recorder`]: maps cell messages to Rerun entities (the entity tree of
+//!   `docs/monitoring.md`); decodes every payload itself and logs a warning
+//!   entry, never a panic, for one it cannot read.
+//! - [`service`]: the Zenoh adapter: subscribes to `rfa/v1/<cell>/**`,
+//!   fetches part geometry from the geometry service once per part version.
+
+pub mod recorder;
+pub mod service;
+
+pub use recorder::{Recorder, RerunMode};

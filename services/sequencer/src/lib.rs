@@ -1,0 +1,17 @@
+//! # rfa-sequencer: runs the cell's jobs
+//!
+//! A job is a series of grasp trials: check that the services it needs are
+//! alive, fetch the part, solve its grasps, then for every trial have the
+//! robot grasp the part and measure where the part ended up in the gripper
+//! against the grasp's nominal pose.
+//!
+//! ## Layout
+//! - [`job`]: the sequence as domain logic over a [`job::CellPort`] (the
+//!   cell's services as async calls), testable without a network.
+//! - [`report`]: trial errors and the run summary.
+//! - [`service`]: the Zenoh adapter: [`job::CellPort`] over the bus, and the
+//!   `sequencer/run` queryable.
+
+pub mod job;
+pub mod report;
+pub mod service;

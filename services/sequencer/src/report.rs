@@ -1,0 +1,65 @@
+//! Trial errors and the summary of a run.
+
+use nalgebra::{Isometry3, Point3};
+use rfa_shared::msg::{RunSummary, StdMm, StdMrad, TrialResult};
+use rfa_shared::part::PartModel;
+use rfa_shared::pose::PoseError6;
+use rfa_shared::stats::{mean, sample_std};
+
+/// Largest displacement (mm) of any outline vertex between the nominal and
+/// the actual part pose: the error a joint at the part's edge would see.
+pub fn max_vertex_error_mm(part: &PartModel, nominal: &Isometry3<f64>, actual: &Isometry3<f64>) -> f64 {
+    part.loops
+        .iter()
+        .flat_map(|l| l.vertices_mm.iter())
+        .map(|v| {
+            let p = Point3::new(v.x, v.y, 0.0);
+            (nominal * p - actual * p).norm()
+        })
+        .fold(0.0, f64::max)
+}
+
+fn spread(values: &[PoseError6]) -> (StdMm, StdMrad) {
+    let col = |f: fn(&PoseError6) -> f64| sample_std(&values.iter().map(f).collect::<Vec<_>>());
+    (
+        StdMm { x: col(|e| e.x_mm), y: col(|e| e.y_mm), z: col(|e| e.z_mm) },
+        StdMrad { rx: col(|e| e.rx_rad) * 1e3, ry: col(|e| e.ry_rad) * 1e3, rz: col(|e| e.rz_rad) * 1e3 },
+    )
+}
+
+/// Context of a summary that is not in the trial results.
+pub struct RunContext {
+    pub tolerance_mm: f64,
+    pub grasp_perimeter_mm: f64,
+    pub compute_time_s: f64,
+    pub simulated_motion_s: f64,
+}
+
+/// Summarises a run. "After" spreads are over the held trials only (as the
+/// seed's Table 4); `successes` counts held trials within tolerance.
+pub fn summarize(results: &[TrialResult], ctx: &RunContext, job: rfa_shared::JobId, part: rfa_shared::PartId, mode: rfa_shared::msg::GraspMode) -> RunSummary {
+    let before: Vec<_> = results.iter().map(|r| r.before).collect();
+    let after: Vec<_> = results.iter().filter(|r| r.held).map(|r| r.after).collect();
+    let (before_std_mm, before_std_mrad) = spread(&before);
+    let (after_std_mm, after_std_mrad) = spread(&after);
+    let finals: Vec<f64> = results.iter().filter(|r| r.held).map(|r| r.final_error_mm).collect();
+    RunSummary {
+        job,
+        part,
+        mode,
+        trials: results.len() as u64,
+        successes: results.iter().filter(|r| r.within_tolerance).count() as u64,
+        tolerance_mm: ctx.tolerance_mm,
+        before_std_mm,
+        after_std_mm,
+        before_std_mrad,
+        after_std_mrad,
+        // Over held trials; failed grasps show as trials - successes.
+        max_final_error_mm: finals.iter().copied().fold(0.0, f64::max),
+        mean_final_error_mm: mean(&finals),
+        mechanics: "planar".into(),
+        grasp_perimeter_mm: ctx.grasp_perimeter_mm,
+        compute_time_s: ctx.compute_time_s,
+        simulated_motion_s: ctx.simulated_motion_s,
+    }
+}

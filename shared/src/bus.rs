@@ -1,0 +1,416 @@
+//! The bus: a small, typed layer over Zenoh.
+//!
+//! Entry points:
+//! - [`BusConfig`] + [`Bus::open`]: a session (peer, client or router mode,
+//!   multicast scouting always off, explicit endpoints);
+//! - [`Bus::put`] / [`Bus::subscribe`]: typed JSON publish / subscribe;
+//! - [`Bus::serve`] / [`Bus::request`]: typed request / reply with timeout;
+//!   a malformed request gets an [`ErrorReply`] and the service keeps serving;
+//! - [`Bus::declare_alive`] / [`Bus::wait_for`]: liveliness tokens, and waiting
+//!   for the services a job needs with an error naming the missing ones.
+//!
+//! Results and state are published with `CongestionControl::Block`: zenoh's
+//! default drops messages under load, and a dropped trial result is a lost
+//! measurement.
+
+use crate::ids::{CellId, ServiceName};
+use crate::keys;
+use crate::msg::{decode, ErrorReply};
+use serde::{de::DeserializeOwned, Serialize};
+use std::collections::BTreeSet;
+use std::future::Future;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+pub use zenoh;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    #[default]
+    Peer,
+    Client,
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// How to open a session. Endpoints are zenoh locators such as
+/// `tcp/127.0.0.1:7447`.
+#[derive(Debug, Clone, Default)]
+pub struct BusConfig {
+    pub mode: Mode,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("invalid endpoint {endpoint:?}: {message} (expected e.g. tcp/127.0.0.1:7447)")]
+    Endpoint { endpoint: String, message: String },
+    #[error("no reply on {key} within {timeout_s:.1} s (is the service that serves it running?)")]
+    Timeout { key: String, timeout_s: f64 },
+    #[error("{key} answered with an error ({}): {}", .reply.kind, .reply.message)]
+    Remote { key: String, reply: ErrorReply },
+    #[error("reply on {key} could not be read: {message}")]
+    BadReply { key: String, message: String },
+    #[error("services not alive after {timeout_s:.1} s: {} (start them, or raise cell.service_timeout_s in cell.toml)", .missing.join(", "))]
+    MissingServices { missing: Vec<String>, timeout_s: f64 },
+    #[error("cannot encode message: {0}")]
+    Encode(String),
+}
+
+fn zerr(e: impl std::fmt::Display) -> BusError {
+    BusError::Zenoh(e.to_string())
+}
+
+/// A shutdown signal shared by every task of a process.
+#[derive(Clone)]
+pub struct Shutdown(watch::Receiver<bool>);
+
+/// The sending half of [`Shutdown`].
+pub struct ShutdownTrigger(watch::Sender<bool>);
+
+impl ShutdownTrigger {
+    pub fn new() -> (ShutdownTrigger, Shutdown) {
+        let (tx, rx) = watch::channel(false);
+        (ShutdownTrigger(tx), Shutdown(rx))
+    }
+    pub fn trigger(&self) {
+        let _ = self.0.send(true);
+    }
+}
+
+impl Shutdown {
+    /// Resolves once shutdown was triggered (or its trigger dropped).
+    pub async fn wait(&mut self) {
+        while !*self.0.borrow() {
+            if self.0.changed().await.is_err() {
+                return;
+            }
+        }
+    }
+    pub fn is_triggered(&self) -> bool {
+        *self.0.borrow()
+    }
+}
+
+/// A zenoh session bound to one cell.
+#[derive(Clone)]
+pub struct Bus {
+    session: Session,
+    cell: CellId,
+}
+
+/// A received publication: its key and the decoded payload, or why it could
+/// not be decoded (the subscriber keeps running either way).
+pub struct Received<T> {
+    pub key: String,
+    pub value: Result<T, ErrorReply>,
+}
+
+/// A typed subscription.
+pub struct Subscription<T> {
+    inner: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    _t: std::marker::PhantomData<T>,
+}
+
+impl<T: DeserializeOwned> Subscription<T> {
+    /// Next publication; `None` when the session closed.
+    pub async fn recv(&self) -> Option<Received<T>> {
+        let sample = self.inner.recv_async().await.ok()?;
+        let key = sample.key_expr().as_str().to_string();
+        let value = decode(&sample.payload().to_bytes());
+        Some(Received { key, value })
+    }
+}
+
+/// The raw form of a subscription: key and bytes, for bridges (the monitor).
+pub struct RawSubscription {
+    inner: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+}
+
+impl RawSubscription {
+    pub async fn recv(&self) -> Option<(String, Vec<u8>)> {
+        let sample = self.inner.recv_async().await.ok()?;
+        Some((sample.key_expr().as_str().to_string(), sample.payload().to_bytes().into_owned()))
+    }
+}
+
+impl Bus {
+    /// Opens a session.
+    ///
+    /// Behavior: multicast and gossip-autoconnect scouting are left to the
+    /// explicit endpoints: multicast is off, so nothing outside the given
+    /// endpoints is contacted. A peer or router without `listen` endpoints
+    /// listens on `tcp/127.0.0.1:0` (loopback, any free port), never on all
+    /// interfaces.
+    pub async fn open(cell: CellId, cfg: &BusConfig) -> Result<Bus, BusError> {
+        let mut c = zenoh::Config::default();
+        let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(zerr);
+        set(&mut c, "mode", format!("\"{}\"", cfg.mode.as_str()))?;
+        set(&mut c, "scouting/multicast/enabled", "false".into())?;
+        for ep in cfg.listen.iter().chain(cfg.connect.iter()) {
+            check_endpoint(ep)?;
+        }
+        let listen = if cfg.listen.is_empty() && cfg.mode != Mode::Client {
+            vec!["tcp/127.0.0.1:0".to_string()]
+        } else {
+            cfg.listen.clone()
+        };
+        set(&mut c, "listen/endpoints", serde_json::to_string(&listen).unwrap())?;
+        set(&mut c, "connect/endpoints", serde_json::to_string(&cfg.connect).unwrap())?;
+        if !cfg.connect.is_empty() {
+            // Keep retrying the router instead of failing at start: services
+            // of a compose deployment come up in any order.
+            set(&mut c, "connect/timeout_ms", "-1".into())?;
+            set(&mut c, "connect/exit_on_failure", "false".into())?;
+        }
+        let session = zenoh::open(c).await.map_err(zerr)?;
+        Ok(Bus { session, cell })
+    }
+
+    pub fn cell(&self) -> &CellId {
+        &self.cell
+    }
+
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    pub async fn close(self) {
+        let _ = self.session.close().await;
+    }
+
+    /// Publishes `value` as JSON, blocking rather than dropping under load.
+    pub async fn put<T: Serialize>(&self, key: &str, value: &T) -> Result<(), BusError> {
+        let bytes = serde_json::to_vec(value).map_err(|e| BusError::Encode(e.to_string()))?;
+        self.session
+            .put(key, bytes)
+            .encoding(Encoding::APPLICATION_JSON)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(zerr)
+    }
+
+    pub async fn subscribe<T: DeserializeOwned>(&self, key: &str) -> Result<Subscription<T>, BusError> {
+        let inner = self.session.declare_subscriber(key.to_string()).await.map_err(zerr)?;
+        Ok(Subscription { inner, _t: std::marker::PhantomData })
+    }
+
+    pub async fn subscribe_raw(&self, key: &str) -> Result<RawSubscription, BusError> {
+        let inner = self.session.declare_subscriber(key.to_string()).await.map_err(zerr)?;
+        Ok(RawSubscription { inner })
+    }
+
+    /// Sends `request` to the queryable on `key` and decodes its reply.
+    ///
+    /// Returns: the reply, [`BusError::Remote`] when the service answered
+    /// with an error, [`BusError::Timeout`] when nobody answered in time.
+    pub async fn request<Req: Serialize, Rep: DeserializeOwned>(
+        &self,
+        key: &str,
+        request: &Req,
+        timeout: Duration,
+    ) -> Result<Rep, BusError> {
+        let bytes = serde_json::to_vec(request).map_err(|e| BusError::Encode(e.to_string()))?;
+        self.request_bytes(key, bytes, timeout).await
+    }
+
+    /// [`Bus::request`] with a raw payload (tests send malformed ones).
+    pub async fn request_bytes<Rep: DeserializeOwned>(
+        &self,
+        key: &str,
+        payload: Vec<u8>,
+        timeout: Duration,
+    ) -> Result<Rep, BusError> {
+        let replies = self
+            .session
+            .get(key.to_string())
+            .payload(payload)
+            .encoding(Encoding::APPLICATION_JSON)
+            .timeout(timeout)
+            .await
+            .map_err(zerr)?;
+        let Ok(reply) = replies.recv_async().await else {
+            return Err(BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() });
+        };
+        match reply.result() {
+            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes())
+                .map_err(|e| BusError::BadReply { key: key.to_string(), message: e.to_string() }),
+            Err(err) => {
+                let bytes = err.payload().to_bytes();
+                let reply = serde_json::from_slice::<ErrorReply>(&bytes).unwrap_or_else(|_| {
+                    ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned())
+                });
+                Err(BusError::Remote { key: key.to_string(), reply })
+            }
+        }
+    }
+
+    /// Serves `key` until `shutdown`: each query's JSON payload is decoded as
+    /// `Req` (an empty payload reads as `{}`), handed to `handler`, and its
+    /// result sent back as JSON or as an [`ErrorReply`].
+    ///
+    /// Behavior: queries are handled concurrently, each in its own task, so
+    /// a slow request does not hold up the next. A malformed payload never
+    /// reaches the handler; the caller gets a `bad-request` reply naming the
+    /// problem. The handler receives the query's key (for `.../part/<id>`).
+    pub async fn serve<Req, Rep, F, Fut>(
+        &self,
+        key: &str,
+        handler: F,
+        mut shutdown: Shutdown,
+    ) -> Result<tokio::task::JoinHandle<()>, BusError>
+    where
+        Req: DeserializeOwned + Send + 'static,
+        Rep: Serialize + Send + 'static,
+        F: Fn(String, Req) -> Fut + Send + Sync + 'static,
+        Fut: Future<Output = Result<Rep, ErrorReply>> + Send + 'static,
+    {
+        let queryable = self.session.declare_queryable(key.to_string()).await.map_err(zerr)?;
+        let handler = Arc::new(handler);
+        let served = key.to_string();
+        Ok(tokio::spawn(async move {
+            loop {
+                let query = tokio::select! {
+                    _ = shutdown.wait() => break,
+                    q = queryable.recv_async() => match q { Ok(q) => q, Err(_) => break },
+                };
+                let handler = handler.clone();
+                let served = served.clone();
+                tokio::spawn(async move {
+                    let qkey = query.key_expr().as_str().to_string();
+                    let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                    let bytes = if bytes.iter().all(|b| b.is_ascii_whitespace()) { b"{}".to_vec() } else { bytes };
+                    let result = if qkey.contains('*') || qkey.contains('$') {
+                        Err(ErrorReply::bad_request(format!(
+                            "query key {qkey:?} has wildcards; ask for one concrete key of {served}"
+                        )))
+                    } else {
+                        match decode::<Req>(&bytes) {
+                            Ok(req) => handler(qkey.clone(), req).await,
+                            Err(e) => Err(e),
+                        }
+                    };
+                    let sent = match result {
+                        Ok(rep) => match serde_json::to_vec(&rep) {
+                            Ok(b) => query.reply(qkey.clone(), b).encoding(Encoding::APPLICATION_JSON).await,
+                            Err(e) => {
+                                let b = serde_json::to_vec(&ErrorReply::failed(format!("cannot encode reply: {e}"))).unwrap();
+                                query.reply_err(b).encoding(Encoding::APPLICATION_JSON).await
+                            }
+                        },
+                        Err(err) => {
+                            tracing::warn!(key = %qkey, kind = %err.kind, "request refused: {}", err.message);
+                            let b = serde_json::to_vec(&err).unwrap();
+                            query.reply_err(b).encoding(Encoding::APPLICATION_JSON).await
+                        }
+                    };
+                    if let Err(e) = sent {
+                        tracing::warn!(key = %qkey, "could not send reply: {e}");
+                    }
+                });
+            }
+        }))
+    }
+
+    /// Declares this service instance alive; the token lives as long as the
+    /// returned value.
+    pub async fn declare_alive(
+        &self,
+        service: ServiceName,
+        instance: &str,
+    ) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+        self.session.liveliness().declare_token(keys::alive(&self.cell, service, instance)).await.map_err(zerr)
+    }
+
+    /// The services alive right now.
+    pub async fn alive_services(&self) -> Result<BTreeSet<ServiceName>, BusError> {
+        let replies = self
+            .session
+            .liveliness()
+            .get(keys::alive_all(&self.cell))
+            .timeout(Duration::from_secs(2))
+            .await
+            .map_err(zerr)?;
+        let mut alive = BTreeSet::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                if let Some((s, _)) = keys::parse_alive(sample.key_expr().as_str()) {
+                    alive.insert(s);
+                }
+            }
+        }
+        Ok(alive)
+    }
+
+    /// Waits until every service of `needed` has a liveliness token.
+    ///
+    /// Behavior: subscribes to the cell's liveliness keys with history, so a
+    /// token declared before the call counts; returns as soon as all are
+    /// seen. Errors: [`BusError::MissingServices`] naming those still
+    /// missing after `timeout`.
+    pub async fn wait_for(&self, needed: &[ServiceName], timeout: Duration) -> Result<(), BusError> {
+        let sub = self
+            .session
+            .liveliness()
+            .declare_subscriber(keys::alive_all(&self.cell))
+            .history(true)
+            .await
+            .map_err(zerr)?;
+        let mut seen: BTreeSet<ServiceName> = BTreeSet::new();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if needed.iter().all(|s| seen.contains(s)) {
+                return Ok(());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            match tokio::time::timeout(left, sub.recv_async()).await {
+                Ok(Ok(sample)) => {
+                    if let Some((s, _)) = keys::parse_alive(sample.key_expr().as_str()) {
+                        match sample.kind() {
+                            SampleKind::Put => {
+                                seen.insert(s);
+                            }
+                            SampleKind::Delete => {
+                                seen.remove(&s);
+                            }
+                        }
+                    }
+                }
+                Ok(Err(_)) | Err(_) => {
+                    let missing = needed.iter().filter(|s| !seen.contains(s)).map(|s| s.to_string()).collect();
+                    return Err(BusError::MissingServices { missing, timeout_s: timeout.as_secs_f64() });
+                }
+            }
+        }
+    }
+}
+
+/// Checks the shape `<proto>/<host>:<port>` of a locator, so that a typo in
+/// `--connect` is reported as such and not as a zenoh internal error.
+pub fn check_endpoint(ep: &str) -> Result<(), BusError> {
+    let bad = |m: &str| BusError::Endpoint { endpoint: ep.to_string(), message: m.to_string() };
+    let (proto, addr) = ep.split_once('/').ok_or_else(|| bad("missing protocol prefix"))?;
+    if proto != "tcp" {
+        return Err(bad("only tcp endpoints are built into this binary"));
+    }
+    let (_, port) = addr.rsplit_once(':').ok_or_else(|| bad("missing :port"))?;
+    port.parse::<u16>().map_err(|_| bad("port is not a number"))?;
+    Ok(())
+}

@@ -1,0 +1,322 @@
+//! `cell-config/`: the files a user edits to change the cell.
+//!
+//! - `cell.toml`: cell id, robots and their error models, the gripper, the
+//!   simulator and the timeouts ([`CellConfig`]).
+//! - `jobs/<id>.toml`: what a job does ([`JobConfig`]).
+//! - `parts/<id>.toml`: part descriptors, read by the geometry service.
+//!
+//! Every error names the file, the line where the TOML parser has one, and
+//! the setting to change.
+
+use crate::ids::{CellId, JobId, PartId, RobotId};
+use crate::msg::{GraspMode, SolutionCriterion};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })
+}
+
+/// Parses TOML, keeping the parser's line and column in the message.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let message = match e.span() {
+            Some(span) => {
+                let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+                format!("line {line}: {}", e.message())
+            }
+            None => e.message().to_string(),
+        };
+        ConfigError::Parse { path: path.to_path_buf(), message }
+    })
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellSection {
+    pub id: CellId,
+    #[serde(default)]
+    pub name: String,
+    /// Job run by `rfa run` without `--job`.
+    pub default_job: JobId,
+    /// How long the sequencer waits for the services it needs (s).
+    #[serde(default = "default_service_timeout")]
+    pub service_timeout_s: f64,
+    /// Timeout of every request on the bus (s).
+    #[serde(default = "default_request_timeout")]
+    pub request_timeout_s: f64,
+}
+
+fn default_service_timeout() -> f64 {
+    10.0
+}
+fn default_request_timeout() -> f64 {
+    60.0
+}
+
+/// Standard deviations of the robot's positioning error, per axis.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseErrorStd {
+    #[serde(default = "default_xy_std")]
+    pub x_mm: f64,
+    #[serde(default = "default_xy_std")]
+    pub y_mm: f64,
+    #[serde(default = "default_rz_std")]
+    pub rz_mrad: f64,
+}
+
+fn default_xy_std() -> f64 {
+    0.45
+}
+fn default_rz_std() -> f64 {
+    1.0
+}
+
+impl Default for PoseErrorStd {
+    fn default() -> Self {
+        PoseErrorStd { x_mm: default_xy_std(), y_mm: default_xy_std(), rz_mrad: default_rz_std() }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    pub id: RobotId,
+    /// Base position in the world (mm) and rotation about z (rad).
+    #[serde(default)]
+    pub base_xyz_mm: [f64; 3],
+    #[serde(default)]
+    pub base_rz_rad: f64,
+    /// Positioning error injected every time the robot places the gripper.
+    #[serde(default)]
+    pub pose_error: PoseErrorStd,
+    /// Tool speed for the simulated motion time (mm/s).
+    #[serde(default = "default_speed")]
+    pub speed_mm_s: f64,
+}
+
+fn default_speed() -> f64 {
+    500.0
+}
+
+/// The grooved-finger gripper and its controller.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// Finger radius at the sheet mid-plane (groove root radius) (mm).
+    pub finger_radius_mm: f64,
+    /// How far before its planned place each finger starts (mm): must exceed
+    /// the largest expected positioning error.
+    pub start_clearance_mm: f64,
+    /// Stiffness of each finger's position controller (N/mm).
+    pub finger_stiffness_n_per_mm: f64,
+    /// A finger locks when its force reaches this (N).
+    pub lock_force_n: f64,
+    /// Finger speed along its approach vector (mm/s).
+    pub finger_speed_mm_s: f64,
+    /// Finger stroke limit beyond its start (mm).
+    pub travel_limit_mm: f64,
+}
+
+/// The quasi-static contact simulator.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Largest part displacement per step (mm): the trust region.
+    pub trust_region_mm: f64,
+    /// Contacts closer than this are put in each step's program (mm).
+    pub contact_margin_mm: f64,
+    /// Step budget of one grasp.
+    pub max_steps: u64,
+    /// Publish state and contacts every this many steps (0 = never).
+    #[serde(default = "default_publish_every")]
+    pub publish_every_steps: u64,
+}
+
+fn default_publish_every() -> u64 {
+    50
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellConfig {
+    pub cell: CellSection,
+    pub robots: Vec<RobotConfig>,
+    pub gripper: GripperConfig,
+    pub sim: SimConfig,
+}
+
+/// A planar station pose: where a part lies before it is grasped.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct StationPose {
+    #[serde(default)]
+    pub x_mm: f64,
+    #[serde(default)]
+    pub y_mm: f64,
+    #[serde(default)]
+    pub z_mm: f64,
+    #[serde(default)]
+    pub rz_rad: f64,
+}
+
+/// Which grasp of the solver's ranking to use.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSolver {
+    #[serde(default = "default_spacing")]
+    pub spacing_mm: f64,
+    #[serde(default)]
+    pub criterion: SolutionCriterion,
+    #[serde(default = "default_fraction")]
+    pub min_perimeter_fraction: f64,
+    /// 1 = the best ranked grasp.
+    #[serde(default = "default_rank")]
+    pub rank: usize,
+}
+
+fn default_spacing() -> f64 {
+    1.0
+}
+fn default_fraction() -> f64 {
+    0.8
+}
+fn default_rank() -> usize {
+    1
+}
+
+impl Default for JobSolver {
+    fn default() -> Self {
+        JobSolver { spacing_mm: default_spacing(), criterion: SolutionCriterion::default(), min_perimeter_fraction: default_fraction(), rank: 1 }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobConfig {
+    pub id: JobId,
+    #[serde(default)]
+    pub description: String,
+    pub part: PartId,
+    pub robot: RobotId,
+    #[serde(default = "default_trials")]
+    pub trials: u64,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub mode: GraspMode,
+    #[serde(default = "default_tolerance")]
+    pub tolerance_mm: f64,
+    #[serde(default)]
+    pub station: StationPose,
+    #[serde(default)]
+    pub solver: JobSolver,
+}
+
+fn default_trials() -> u64 {
+    25
+}
+fn default_tolerance() -> f64 {
+    0.1
+}
+
+/// A loaded `cell-config/` directory.
+#[derive(Debug, Clone)]
+pub struct ConfigDir {
+    pub root: PathBuf,
+    pub cell: CellConfig,
+}
+
+impl ConfigDir {
+    /// Loads and checks `<root>/cell.toml`.
+    pub fn load(root: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let root = root.as_ref().to_path_buf();
+        let path = root.join("cell.toml");
+        let cell: CellConfig = parse_toml(&path, &read(&path)?)?;
+        let invalid = |message: String| ConfigError::Invalid { path: path.clone(), message };
+        if cell.robots.is_empty() {
+            return Err(invalid("no [[robots]]: add at least one robot".into()));
+        }
+        for (i, r) in cell.robots.iter().enumerate() {
+            if cell.robots[..i].iter().any(|o| o.id == r.id) {
+                return Err(invalid(format!("robot id {:?} appears twice in [[robots]]", r.id.as_str())));
+            }
+            let e = r.pose_error;
+            if [e.x_mm, e.y_mm, e.rz_mrad].iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+                return Err(invalid(format!("robots.pose_error of {:?} must be finite and >= 0", r.id.as_str())));
+            }
+        }
+        let g = &cell.gripper;
+        for (name, v) in [
+            ("gripper.finger_radius_mm", g.finger_radius_mm),
+            ("gripper.start_clearance_mm", g.start_clearance_mm),
+            ("gripper.finger_stiffness_n_per_mm", g.finger_stiffness_n_per_mm),
+            ("gripper.lock_force_n", g.lock_force_n),
+            ("gripper.finger_speed_mm_s", g.finger_speed_mm_s),
+            ("gripper.travel_limit_mm", g.travel_limit_mm),
+            ("sim.trust_region_mm", cell.sim.trust_region_mm),
+            ("sim.contact_margin_mm", cell.sim.contact_margin_mm),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(format!("{name} = {v} must be a positive number")));
+            }
+        }
+        if g.travel_limit_mm <= g.start_clearance_mm {
+            return Err(invalid(format!(
+                "gripper.travel_limit_mm ({}) must exceed gripper.start_clearance_mm ({})",
+                g.travel_limit_mm, g.start_clearance_mm
+            )));
+        }
+        Ok(ConfigDir { root, cell })
+    }
+
+    pub fn parts_dir(&self) -> PathBuf {
+        self.root.join("parts")
+    }
+
+    pub fn jobs_dir(&self) -> PathBuf {
+        self.root.join("jobs")
+    }
+
+    pub fn robot(&self, id: &RobotId) -> Option<&RobotConfig> {
+        self.cell.robots.iter().find(|r| &r.id == id)
+    }
+
+    /// Loads `jobs/<id>.toml` and checks that its robot exists. (Whether its
+    /// part exists is the geometry service's answer, checked by the
+    /// sequencer when the job starts.)
+    pub fn job(&self, id: &JobId) -> Result<JobConfig, ConfigError> {
+        let path = self.jobs_dir().join(format!("{id}.toml"));
+        let job: JobConfig = parse_toml(&path, &read(&path)?)?;
+        let invalid = |message: String| ConfigError::Invalid { path: path.clone(), message };
+        if &job.id != id {
+            return Err(invalid(format!("id = {:?} differs from the file name {:?}", job.id.as_str(), id.as_str())));
+        }
+        if self.robot(&job.robot).is_none() {
+            let known: Vec<_> = self.cell.robots.iter().map(|r| r.id.as_str()).collect();
+            return Err(invalid(format!(
+                "robot = {:?} is not a robot of cell.toml (known: {})",
+                job.robot.as_str(),
+                known.join(", ")
+            )));
+        }
+        if !(job.tolerance_mm > 0.0) {
+            return Err(invalid(format!("tolerance_mm = {} must be positive", job.tolerance_mm)));
+        }
+        if !(job.solver.spacing_mm > 0.0) {
+            return Err(invalid(format!("solver.spacing_mm = {} must be positive", job.solver.spacing_mm)));
+        }
+        Ok(job)
+    }
+}

@@ -1,0 +1,128 @@
+//! Every Zenoh key expression of the cell, built in one place.
+//!
+//! Layout: `rfa/v1/<cell>/<area>/...`.
+//! - `rfa` first, so one router can carry other traffic without clashes and a
+//!   monitor can take everything of ours with `rfa/**`.
+//! - `v1` second: a breaking change of a payload bumps it, and old and new
+//!   cells can share a router while they are migrated.
+//! - `<cell>` third: several cells on one router stay apart, and a monitor of
+//!   one cell subscribes to `rfa/v1/<cell>/**` only.
+//! - Then the area (`geometry`, `grasp`, `robot`, `gripper`, `sequencer`,
+//!   `results`, `alive`), so that access control and recording rules can be
+//!   written per area.
+//! - Per-entity ids (part, robot, job, trial) are single chunks at the end,
+//!   so `*` selects one level (`robot/*/state`: all robots' states).
+//!
+//! Ids are typed ([`crate::ids`]) and checked to be single key chunks, so no
+//! function here can build a key with a stray `/` or wildcard.
+
+use crate::ids::{CellId, JobId, PartId, RobotId, ServiceName};
+
+/// Protocol root; bump `v1` on any breaking payload change.
+pub const ROOT: &str = "rfa/v1";
+
+/// `rfa/v1/<cell>/**`: everything of one cell (the monitor's subscription).
+pub fn cell_all(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/**")
+}
+
+/// Queryable: list of parts and versions.
+pub fn geometry_parts(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/geometry/parts")
+}
+
+/// Queryable: one part's projected model.
+pub fn geometry_part(cell: &CellId, part: &PartId) -> String {
+    format!("{ROOT}/{cell}/geometry/part/{part}")
+}
+
+/// What the geometry service declares: one queryable answers for every part,
+/// so that a new part file needs no new declaration.
+pub fn geometry_part_any(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/geometry/part/*")
+}
+
+/// Publication: a part was (re-)imported or failed to import.
+pub fn geometry_events(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/geometry/events")
+}
+
+/// Queryable: solve grasps for a part.
+pub fn grasp_solve(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/grasp/solve")
+}
+
+/// Queryable: execute a grasp with one robot.
+pub fn robot_execute(cell: &CellId, robot: &RobotId) -> String {
+    format!("{ROOT}/{cell}/robot/{robot}/execute")
+}
+
+/// Publication: robot, gripper and finger poses.
+pub fn robot_state(cell: &CellId, robot: &RobotId) -> String {
+    format!("{ROOT}/{cell}/robot/{robot}/state")
+}
+
+/// Publication: live contacts of one gripper.
+pub fn gripper_contacts(cell: &CellId, robot: &RobotId) -> String {
+    format!("{ROOT}/{cell}/gripper/{robot}/contacts")
+}
+
+/// Publication: the sequencer's state transitions.
+pub fn sequencer_status(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/sequencer/status")
+}
+
+/// Queryable: run a job (request: [`crate::msg::RunRequest`], reply: the
+/// [`crate::msg::RunSummary`]). Lets a separate process start a job on a
+/// sequencer served with `rfa serve sequencer`.
+pub fn sequencer_run(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/sequencer/run")
+}
+
+/// Publication: one trial's result. Trial is a chunk of its own so a client
+/// can take one job with `results/<job>/*`.
+pub fn result(cell: &CellId, job: &JobId, trial: u64) -> String {
+    format!("{ROOT}/{cell}/results/{job}/{trial}")
+}
+
+/// Liveliness token of one service instance. The instance chunk lets two
+/// copies of a service (say two cell-sims) be told apart.
+pub fn alive(cell: &CellId, service: ServiceName, instance: &str) -> String {
+    format!("{ROOT}/{cell}/alive/{service}/{instance}")
+}
+
+/// Every liveliness token of a cell.
+pub fn alive_all(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/alive/**")
+}
+
+/// Decodes a liveliness key back into the service it announces.
+pub fn parse_alive(key: &str) -> Option<(ServiceName, String)> {
+    let mut it = key.split('/');
+    let (r, v, _cell, area, service, instance) = (it.next()?, it.next()?, it.next()?, it.next()?, it.next()?, it.next()?);
+    if r != "rfa" || v != "v1" || area != "alive" || it.next().is_some() {
+        return None;
+    }
+    Some((ServiceName::parse(service)?, instance.to_string()))
+}
+
+/// The trailing chunk of a key (the part id of `geometry/part/<part>`).
+pub fn last_chunk(key: &str) -> &str {
+    key.rsplit('/').next().unwrap_or("")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_have_the_documented_shape() {
+        let c = CellId::new("demo").unwrap();
+        let r = RobotId::new("robot-a").unwrap();
+        assert_eq!(robot_execute(&c, &r), "rfa/v1/demo/robot/robot-a/execute");
+        assert_eq!(result(&c, &JobId::new("j").unwrap(), 7), "rfa/v1/demo/results/j/7");
+        let k = alive(&c, ServiceName::GraspSolver, "1234");
+        assert_eq!(parse_alive(&k), Some((ServiceName::GraspSolver, "1234".into())));
+        assert_eq!(parse_alive("rfa/v1/demo/alive/nope/1"), None);
+    }
+}

@@ -1,0 +1,35 @@
+//! # rfa-shared: the common floor of the virtual RFA cell
+//!
+//! Every service of the cell meets the others only through the types and the
+//! bus of this crate: services never depend on each other's crates.
+//!
+//! ## Layout
+//! - [`ids`]: typed identifiers (cells, parts, robots, jobs, services).
+//! - [`pose`]: poses as nalgebra `Isometry3<f64>` in millimetres and radians,
+//!   with their JSON wire form.
+//! - [`part`]: sheet-metal part models (2-D loops in mm) and their validation.
+//! - [`msg`]: every message that crosses the bus (serde, JSON).
+//! - [`config`]: `cell-config/` (cell.toml, parts/, jobs/) loading with errors
+//!   that name the file and the setting to change.
+//! - [`keys`]: every Zenoh key expression, built in one place.
+//! - [`bus`]: the small layer over Zenoh: sessions, typed JSON publish /
+//!   subscribe, request / reply with timeout, liveliness.
+//!
+//! The domain modules (`ids`, `pose`, `part`, `msg`, `config`) never touch
+//! Zenoh; only [`bus`] does.
+//!
+//! ## Units
+//! Lengths are millimetres, angles radians, forces newtons, times seconds,
+//! everywhere. Field names carry the unit (`_mm`, `_rad`, `_n`, `_s`) where a
+//! bare number could be misread.
+
+pub mod bus;
+pub mod config;
+pub mod ids;
+pub mod keys;
+pub mod msg;
+pub mod part;
+pub mod pose;
+pub mod stats;
+
+pub use ids::{CellId, JobId, PartId, RobotId, ServiceName};

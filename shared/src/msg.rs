@@ -1,0 +1,362 @@
+//! Every message that crosses the bus. JSON (serde), `application/json`.
+//! Units are in the field names: `_mm`, `_rad`, `_n` (newtons), `_s`.
+//! Poses use the wire form of [`crate::pose`]. `docs/protocol.md` documents
+//! each message with the key it travels on.
+
+use crate::ids::{JobId, PartId, RobotId, ServiceName};
+use crate::part::PartModel;
+use crate::pose::{self, PoseError6};
+use nalgebra::{Isometry3, Point2, Point3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Error reply of any queryable: what was wrong with the request.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ErrorReply {
+    /// Machine-readable kind: `bad-request`, `not-found`, `failed`, `unavailable`.
+    pub kind: String,
+    /// Human-readable explanation, naming the field or setting at fault.
+    pub message: String,
+}
+
+impl ErrorReply {
+    pub fn bad_request(message: impl Into<String>) -> Self {
+        Self { kind: "bad-request".into(), message: message.into() }
+    }
+    pub fn not_found(message: impl Into<String>) -> Self {
+        Self { kind: "not-found".into(), message: message.into() }
+    }
+    pub fn failed(message: impl Into<String>) -> Self {
+        Self { kind: "failed".into(), message: message.into() }
+    }
+}
+
+// ---------------------------------------------------------------- geometry
+
+/// Request payload of `geometry/parts` (may be empty).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ListPartsRequest {}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PartSummary {
+    pub id: PartId,
+    pub version: u64,
+    pub name: String,
+    pub size_mm: [f64; 2],
+    pub thickness_mm: f64,
+}
+
+/// Reply of `geometry/parts`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PartList {
+    pub parts: Vec<PartSummary>,
+}
+
+/// Reply of `geometry/part/<part>`: the projected part.
+pub type PartReply = PartModel;
+
+// ------------------------------------------------------------------- grasp
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GraspMode {
+    /// Fingers inside holes, moving apart (lengths maximal).
+    #[default]
+    InsideOut,
+    /// Fingers outside the outline, moving together (lengths minimal).
+    OutsideIn,
+}
+
+/// Acceptance criterion of Algorithm 1 step 3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolutionCriterion {
+    /// Every move of one point to an adjacent sample strictly shortens at
+    /// least one of the two sides touching it (inside-out).
+    #[default]
+    MaximalLengths,
+    /// Every such move strictly shortens the perimeter.
+    Perimeter,
+}
+
+/// Request of `grasp/solve`. Every field but `part` has a default.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolveRequest {
+    pub part: PartId,
+    #[serde(default)]
+    pub mode: GraspMode,
+    #[serde(default = "default_fingers")]
+    pub fingers: usize,
+    /// Finger radius at the sheet (mm); 0 is the paper's point contact.
+    #[serde(default = "default_finger_radius")]
+    pub finger_radius_mm: f64,
+    /// Discretization spacing h of Algorithm 1 (mm).
+    #[serde(default = "default_spacing")]
+    pub spacing_mm: f64,
+    /// Report solutions whose perimeter is at least this fraction of the best.
+    #[serde(default = "default_fraction")]
+    pub min_perimeter_fraction: f64,
+    #[serde(default)]
+    pub criterion: SolutionCriterion,
+    #[serde(default = "default_max_results")]
+    pub max_results: usize,
+}
+
+fn default_fingers() -> usize {
+    3
+}
+fn default_finger_radius() -> f64 {
+    3.0
+}
+fn default_spacing() -> f64 {
+    1.0
+}
+fn default_fraction() -> f64 {
+    0.8
+}
+fn default_max_results() -> usize {
+    20
+}
+
+impl SolveRequest {
+    pub fn new(part: PartId) -> Self {
+        SolveRequest {
+            part,
+            mode: GraspMode::InsideOut,
+            fingers: default_fingers(),
+            finger_radius_mm: default_finger_radius(),
+            spacing_mm: default_spacing(),
+            min_perimeter_fraction: default_fraction(),
+            criterion: SolutionCriterion::MaximalLengths,
+            max_results: default_max_results(),
+        }
+    }
+}
+
+/// One finger of a planned grasp, in the part frame (2-D, mm).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FingerPlan {
+    /// Planned finger centre at the end of the grasp.
+    pub centre_mm: Point2<f64>,
+    /// Planned contact points on the part's edges (one, or two in a corner).
+    pub contacts_mm: Vec<Point2<f64>>,
+    /// Unit approach direction: the finger moves along it while grasping.
+    pub approach: Vector2<f64>,
+    /// Index of the part loop the finger sits in.
+    pub loop_index: usize,
+}
+
+/// A ranked grasp.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Grasp {
+    /// 1 = best.
+    pub rank: usize,
+    pub mode: GraspMode,
+    pub fingers: Vec<FingerPlan>,
+    /// Perimeter of the polygon of finger centres (mm).
+    pub perimeter_mm: f64,
+    pub finger_radius_mm: f64,
+    /// Pose of the gripper frame in the part frame when the grasp is
+    /// complete: origin at the centroid of the finger centres, x towards
+    /// finger 0, z along the part normal.
+    #[serde(with = "pose::wire")]
+    pub gripper_in_part: Isometry3<f64>,
+}
+
+/// Reply of `grasp/solve`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SolveReply {
+    pub part: PartId,
+    pub part_version: u64,
+    pub grasps: Vec<Grasp>,
+    /// Number of samples N on the grasped loops.
+    pub samples: usize,
+    /// Tuples that passed steps 3-4 before the perimeter cut.
+    pub solutions_found: usize,
+    pub compute_time_s: f64,
+}
+
+// ------------------------------------------------------------------- robot
+
+/// Request of `robot/<robot>/execute`: move the gripper to the planned pose
+/// (the robot adds its own positioning error), then close the fingers.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExecuteRequest {
+    pub job: JobId,
+    pub trial: u64,
+    /// Seeds the robot's error model for this grasp (reproducible runs).
+    pub seed: u64,
+    pub part: PartModel,
+    /// Where the part lies (world frame) before the grasp.
+    #[serde(with = "pose::wire")]
+    pub part_pose_world: Isometry3<f64>,
+    pub grasp: Grasp,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ContactReport {
+    pub finger: usize,
+    /// Contact point in the gripper frame (mm).
+    pub point_mm: Point3<f64>,
+    /// Unit normal on the part, pointing from the part's edge to the finger.
+    pub normal: Vector3<f64>,
+    /// Normal force the finger applies (N).
+    pub force_n: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "status", rename_all = "kebab-case")]
+pub enum GraspStatus {
+    Held,
+    Failed { reason: String },
+}
+
+/// Reply of `robot/<robot>/execute`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ExecuteOutcome {
+    pub robot: RobotId,
+    pub trial: u64,
+    pub status: GraspStatus,
+    /// Where the robot really put the gripper (world).
+    #[serde(with = "pose::wire")]
+    pub gripper_pose_world: Isometry3<f64>,
+    /// Part pose in the gripper frame before the fingers moved.
+    #[serde(with = "pose::wire")]
+    pub part_in_gripper_before: Isometry3<f64>,
+    /// Part pose in the gripper frame at the end of the grasp, as the
+    /// contact mechanics left it.
+    #[serde(with = "pose::wire")]
+    pub part_in_gripper_final: Isometry3<f64>,
+    pub contacts: Vec<ContactReport>,
+    /// Finger travel along its approach vector when it locked (mm).
+    pub finger_travel_mm: Vec<f64>,
+    pub steps: u64,
+    /// Simulated duration of the finger motion (s).
+    pub simulated_time_s: f64,
+    pub compute_time_s: f64,
+}
+
+/// Published on `robot/<robot>/state`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RobotState {
+    pub robot: RobotId,
+    pub trial: u64,
+    pub simulated_time_s: f64,
+    #[serde(with = "pose::wire")]
+    pub tool_pose_world: Isometry3<f64>,
+    /// Finger centres in the gripper frame (mm).
+    pub finger_centres_mm: Vec<Point3<f64>>,
+    pub finger_radius_mm: f64,
+    pub fingers_locked: Vec<bool>,
+    /// Part pose in the gripper frame, if a part is between the fingers.
+    pub part: Option<PartId>,
+    #[serde(with = "pose::wire")]
+    pub part_in_gripper: Isometry3<f64>,
+}
+
+/// Published on `gripper/<robot>/contacts`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ContactsMsg {
+    pub robot: RobotId,
+    pub trial: u64,
+    pub simulated_time_s: f64,
+    pub contacts: Vec<ContactReport>,
+}
+
+// --------------------------------------------------------------- sequencer
+
+/// Published on `sequencer/status` at every state transition.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StatusMsg {
+    pub job: JobId,
+    pub state: String,
+    pub trial: Option<u64>,
+    pub detail: String,
+    /// Wall-clock time, seconds since the Unix epoch.
+    pub time_s: f64,
+}
+
+/// Published on `results/<job>/<trial>`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrialResult {
+    pub job: JobId,
+    pub trial: u64,
+    pub robot: RobotId,
+    pub part: PartId,
+    pub mode: GraspMode,
+    pub held: bool,
+    pub reason: Option<String>,
+    /// Part pose error in the gripper before the grasp (the injected error).
+    pub before: PoseError6,
+    /// Part pose error at the end of the grasp.
+    pub after: PoseError6,
+    /// Largest displacement of any outline vertex from its nominal place (mm).
+    pub final_error_mm: f64,
+    pub within_tolerance: bool,
+    #[serde(with = "pose::wire")]
+    pub part_in_gripper_final: Isometry3<f64>,
+    pub contacts: Vec<ContactReport>,
+}
+
+/// Per-axis spreads of a run.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct StdMm {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct StdMrad {
+    pub rx: f64,
+    pub ry: f64,
+    pub rz: f64,
+}
+
+/// Summary of a run: the JSON object `rfa run --json` prints.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub job: JobId,
+    pub part: PartId,
+    pub mode: GraspMode,
+    pub trials: u64,
+    pub successes: u64,
+    pub tolerance_mm: f64,
+    pub before_std_mm: StdMm,
+    pub after_std_mm: StdMm,
+    pub before_std_mrad: StdMrad,
+    pub after_std_mrad: StdMrad,
+    pub max_final_error_mm: f64,
+    pub mean_final_error_mm: f64,
+    /// Degrees of freedom the simulator models: "planar" (x, y, rz) for now;
+    /// z, rx, ry spreads are then reported as 0.
+    pub mechanics: String,
+    pub grasp_perimeter_mm: f64,
+    pub compute_time_s: f64,
+    pub simulated_motion_s: f64,
+}
+
+/// Request of `sequencer/run`: run a job from `cell-config/jobs/`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunRequest {
+    pub job: Option<JobId>,
+    pub trials: Option<u64>,
+    pub seed: Option<u64>,
+}
+
+/// A liveliness token, decoded from its key.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct AliveService {
+    pub service: ServiceName,
+    pub instance: String,
+}
+
+/// Decodes JSON, naming the message type on failure.
+pub fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ErrorReply> {
+    serde_json::from_slice(bytes).map_err(|e| {
+        let what = std::any::type_name::<T>().rsplit("::").next().unwrap_or("message");
+        ErrorReply::bad_request(format!("malformed {what} payload: {e}"))
+    })
+}

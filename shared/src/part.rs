@@ -1,0 +1,289 @@
+//! Sheet-metal part models as the cell exchanges them: the part projected to
+//! its 2-D plane, as closed polygon loops in millimetres, in the part frame.
+//!
+//! Conventions (checked by [`PartModel::validate`]):
+//! - exactly one outer loop, counter-clockwise; holes clockwise, so the
+//!   material is always on the left of a loop's direction of travel and the
+//!   free space on its right;
+//! - loops are simple (no self-intersection), holes lie strictly inside the
+//!   outline and do not touch or overlap each other.
+
+use crate::ids::PartId;
+use nalgebra::{Point2, Vector2};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LoopKind {
+    Outer,
+    Hole,
+}
+
+/// One closed loop of the projected part. The last vertex connects back to
+/// the first (it is not repeated).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartLoop {
+    pub kind: LoopKind,
+    /// Whether fingers may be placed on this loop's edges.
+    pub graspable: bool,
+    /// Vertices in the part frame, mm.
+    pub vertices_mm: Vec<Point2<f64>>,
+}
+
+impl PartLoop {
+    /// Edges as (start, end) pairs, the closing edge included.
+    pub fn edges(&self) -> impl Iterator<Item = (Point2<f64>, Point2<f64>)> + '_ {
+        let n = self.vertices_mm.len();
+        (0..n).map(move |i| (self.vertices_mm[i], self.vertices_mm[(i + 1) % n]))
+    }
+
+    /// Signed area (mm²): positive for counter-clockwise loops.
+    pub fn signed_area_mm2(&self) -> f64 {
+        self.edges().map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>() / 2.0
+    }
+
+    pub fn perimeter_mm(&self) -> f64 {
+        self.edges().map(|(a, b)| (b - a).norm()).sum()
+    }
+}
+
+/// A part as served by the geometry service.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartModel {
+    pub id: PartId,
+    /// Increases every time the part's source changes and is re-imported.
+    pub version: u64,
+    pub name: String,
+    pub thickness_mm: f64,
+    pub material: String,
+    /// Outer loop first, then holes.
+    pub loops: Vec<PartLoop>,
+    /// Where the model came from (descriptor path), for error messages.
+    pub source: String,
+}
+
+/// What is wrong with a part model, and where.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PartError {
+    #[error("part has {0} outer loops; exactly one loop must have kind = \"outer\"")]
+    OuterLoopCount(usize),
+    #[error("loop {loop_index} has {count} vertices; a loop needs at least 3")]
+    TooFewVertices { loop_index: usize, count: usize },
+    #[error("loop {loop_index} vertex {vertex} is not finite: ({x}, {y}) mm")]
+    NotFinite { loop_index: usize, vertex: usize, x: f64, y: f64 },
+    #[error("loop {loop_index} has zero area; check its vertices_mm")]
+    Degenerate { loop_index: usize },
+    #[error("loop {loop_index} has a repeated vertex at ({x:.3}, {y:.3}) mm (vertex {vertex})")]
+    RepeatedVertex { loop_index: usize, vertex: usize, x: f64, y: f64 },
+    #[error("loop {loop_index} intersects itself near ({x:.3}, {y:.3}) mm (edges {edge_a} and {edge_b})")]
+    SelfIntersection { loop_index: usize, edge_a: usize, edge_b: usize, x: f64, y: f64 },
+    #[error("hole loop {loop_index} is not inside the outer loop: its vertex ({x:.3}, {y:.3}) mm lies outside")]
+    HoleOutside { loop_index: usize, x: f64, y: f64 },
+    #[error("loops {a} and {b} intersect or touch near ({x:.3}, {y:.3}) mm")]
+    LoopsIntersect { a: usize, b: usize, x: f64, y: f64 },
+    #[error("hole loop {inner} lies inside hole loop {outer} (an island); islands are not supported")]
+    Island { inner: usize, outer: usize },
+    #[error("thickness_mm = {0} must be positive and finite")]
+    Thickness(f64),
+}
+
+fn cross(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+/// Intersection point of two closed segments, if any (collinear overlaps
+/// report an endpoint of the overlap).
+pub fn segment_intersection(
+    p1: Point2<f64>,
+    p2: Point2<f64>,
+    q1: Point2<f64>,
+    q2: Point2<f64>,
+) -> Option<Point2<f64>> {
+    let r = p2 - p1;
+    let s = q2 - q1;
+    let denom = cross(r, s);
+    let qp = q1 - p1;
+    let scale = r.norm().max(s.norm()).max(1.0);
+    if denom.abs() < 1e-12 * scale * scale {
+        if cross(qp, r).abs() > 1e-9 * scale * scale {
+            return None;
+        }
+        // Collinear: overlap when projections intersect.
+        let rr = r.dot(&r).max(1e-300);
+        let t0 = qp.dot(&r) / rr;
+        let t1 = t0 + s.dot(&r) / rr;
+        let (lo, hi) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
+        if hi < 0.0 || lo > 1.0 {
+            return None;
+        }
+        return Some(p1 + r * lo.max(0.0));
+    }
+    let t = cross(qp, s) / denom;
+    let u = cross(qp, r) / denom;
+    if (-1e-12..=1.0 + 1e-12).contains(&t) && (-1e-12..=1.0 + 1e-12).contains(&u) {
+        Some(p1 + r * t)
+    } else {
+        None
+    }
+}
+
+/// Even-odd point-in-polygon test.
+pub fn point_in_loop(p: &Point2<f64>, lp: &PartLoop) -> bool {
+    let mut inside = false;
+    for (a, b) in lp.edges() {
+        if (a.y > p.y) != (b.y > p.y) {
+            let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+            if p.x < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+impl PartModel {
+    /// The outer loop (after validation there is exactly one).
+    pub fn outer(&self) -> Option<&PartLoop> {
+        self.loops.iter().find(|l| l.kind == LoopKind::Outer)
+    }
+
+    /// Checks the conventions of this module and normalises orientation
+    /// (outer counter-clockwise, holes clockwise) in place.
+    ///
+    /// Performance: O(E²) in the number of edges (E up to a few thousand).
+    pub fn validate(&mut self) -> Result<(), PartError> {
+        if !(self.thickness_mm > 0.0 && self.thickness_mm.is_finite()) {
+            return Err(PartError::Thickness(self.thickness_mm));
+        }
+        let outers = self.loops.iter().filter(|l| l.kind == LoopKind::Outer).count();
+        if outers != 1 {
+            return Err(PartError::OuterLoopCount(outers));
+        }
+        // Outer first.
+        self.loops.sort_by_key(|l| if l.kind == LoopKind::Outer { 0 } else { 1 });
+        for (li, lp) in self.loops.iter_mut().enumerate() {
+            if lp.vertices_mm.len() < 3 {
+                return Err(PartError::TooFewVertices { loop_index: li, count: lp.vertices_mm.len() });
+            }
+            for (vi, v) in lp.vertices_mm.iter().enumerate() {
+                if !v.x.is_finite() || !v.y.is_finite() {
+                    return Err(PartError::NotFinite { loop_index: li, vertex: vi, x: v.x, y: v.y });
+                }
+            }
+            let n = lp.vertices_mm.len();
+            for vi in 0..n {
+                let a = lp.vertices_mm[vi];
+                let b = lp.vertices_mm[(vi + 1) % n];
+                if (b - a).norm() < 1e-9 {
+                    return Err(PartError::RepeatedVertex { loop_index: li, vertex: (vi + 1) % n, x: b.x, y: b.y });
+                }
+            }
+            let area = lp.signed_area_mm2();
+            if area.abs() < 1e-9 {
+                return Err(PartError::Degenerate { loop_index: li });
+            }
+            let want_ccw = lp.kind == LoopKind::Outer;
+            if (area > 0.0) != want_ccw {
+                lp.vertices_mm.reverse();
+            }
+            // Self-intersection: non-adjacent edges must not meet.
+            let edges: Vec<_> = lp.edges().collect();
+            for i in 0..n {
+                for j in (i + 1)..n {
+                    if j == i + 1 || (i == 0 && j == n - 1) {
+                        continue;
+                    }
+                    if let Some(p) = segment_intersection(edges[i].0, edges[i].1, edges[j].0, edges[j].1) {
+                        return Err(PartError::SelfIntersection { loop_index: li, edge_a: i, edge_b: j, x: p.x, y: p.y });
+                    }
+                }
+            }
+        }
+        // Loops must not touch each other; holes inside the outline, no islands.
+        for a in 0..self.loops.len() {
+            for b in (a + 1)..self.loops.len() {
+                for (p1, p2) in self.loops[a].edges() {
+                    for (q1, q2) in self.loops[b].edges() {
+                        if let Some(p) = segment_intersection(p1, p2, q1, q2) {
+                            return Err(PartError::LoopsIntersect { a, b, x: p.x, y: p.y });
+                        }
+                    }
+                }
+            }
+        }
+        let outer = self.loops[0].clone();
+        for (li, lp) in self.loops.iter().enumerate().skip(1) {
+            let v = lp.vertices_mm[0];
+            if !point_in_loop(&v, &outer) {
+                return Err(PartError::HoleOutside { loop_index: li, x: v.x, y: v.y });
+            }
+            for (oi, other) in self.loops.iter().enumerate().skip(1) {
+                if oi != li && point_in_loop(&v, other) {
+                    return Err(PartError::Island { inner: li, outer: oi });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Axis-aligned size of the outline (mm).
+    pub fn size_mm(&self) -> (f64, f64) {
+        let Some(outer) = self.outer() else { return (0.0, 0.0) };
+        let (mut lo, mut hi) = (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN));
+        for v in &outer.vertices_mm {
+            lo = Point2::new(lo.x.min(v.x), lo.y.min(v.y));
+            hi = Point2::new(hi.x.max(v.x), hi.y.max(v.y));
+        }
+        (hi.x - lo.x, hi.y - lo.y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(kind: LoopKind, x0: f64, y0: f64, s: f64) -> PartLoop {
+        PartLoop {
+            kind,
+            graspable: true,
+            vertices_mm: vec![Point2::new(x0, y0), Point2::new(x0 + s, y0), Point2::new(x0 + s, y0 + s), Point2::new(x0, y0 + s)],
+        }
+    }
+
+    fn model(loops: Vec<PartLoop>) -> PartModel {
+        PartModel {
+            id: PartId::new("t").unwrap(),
+            version: 1,
+            name: "t".into(),
+            thickness_mm: 1.0,
+            material: "steel".into(),
+            loops,
+            source: "test".into(),
+        }
+    }
+
+    #[test]
+    fn orientation_is_normalised() {
+        let mut m = model(vec![square(LoopKind::Hole, 10.0, 10.0, 5.0), square(LoopKind::Outer, 0.0, 0.0, 50.0)]);
+        m.validate().unwrap();
+        assert_eq!(m.loops[0].kind, LoopKind::Outer);
+        assert!(m.loops[0].signed_area_mm2() > 0.0);
+        assert!(m.loops[1].signed_area_mm2() < 0.0);
+    }
+
+    #[test]
+    fn bad_models_are_refused_with_location() {
+        let mut m = model(vec![square(LoopKind::Outer, 0.0, 0.0, 50.0), square(LoopKind::Hole, 45.0, 10.0, 10.0)]);
+        let e = m.validate().unwrap_err();
+        assert!(matches!(e, PartError::LoopsIntersect { .. }), "{e}");
+        let mut m = model(vec![square(LoopKind::Outer, 0.0, 0.0, 50.0), square(LoopKind::Hole, 60.0, 10.0, 5.0)]);
+        assert!(matches!(m.validate().unwrap_err(), PartError::HoleOutside { .. }));
+        let mut bow = square(LoopKind::Outer, 0.0, 0.0, 10.0);
+        bow.vertices_mm.swap(1, 2);
+        let mut m = model(vec![bow]);
+        let e = m.validate().unwrap_err();
+        assert!(e.to_string().contains("intersects itself"), "{e}");
+        let mut m = model(vec![square(LoopKind::Outer, 0.0, 0.0, 50.0), square(LoopKind::Hole, 10.0, 10.0, 20.0), square(LoopKind::Hole, 15.0, 15.0, 5.0)]);
+        assert!(matches!(m.validate().unwrap_err(), PartError::Island { .. }));
+    }
+}

@@ -1,0 +1,29 @@
+//! Small statistics helpers used by the sequencer and the campaign reports.
+
+/// Sample standard deviation (n − 1 in the denominator); 0 for fewer than 2 values.
+pub fn sample_std(values: &[f64]) -> f64 {
+    let n = values.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0);
+    var.sqrt()
+}
+
+pub fn mean(values: &[f64]) -> f64 {
+    if values.is_empty() {
+        0.0
+    } else {
+        values.iter().sum::<f64>() / values.len() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn std_of_known_values() {
+        assert!((super::sample_std(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]) - 2.138089935).abs() < 1e-6);
+        assert_eq!(super::sample_std(&[1.0]), 0.0);
+    }
+}

@@ -1,0 +1,185 @@
+//! End-to-end tests of the cell: the compose topology as separate OS
+//! processes, the one-process `rfa run`, and the bus contract's error paths.
+//! Everything runs on 127.0.0.1 with free ports; randomness is seeded.
+
+use rfa_shared::bus::{Bus, BusConfig, BusError, Mode, ShutdownTrigger};
+use rfa_shared::config::ConfigDir;
+use rfa_shared::ids::{PartId, ServiceName};
+use rfa_shared::keys;
+use rfa_shared::msg::{PartList, RunRequest, SolveReply, SolveRequest};
+use rfa_shared::part::PartModel;
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+fn rfa() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rfa"))
+}
+
+fn config_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cell-config")
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// Kills its children when the test ends, pass or fail.
+struct Procs(Vec<(String, Child)>);
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn check_summary(v: &Value, trials: u64) {
+    assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
+    assert_eq!(v["successes"].as_u64(), Some(trials), "every inside-out grasp within tolerance: {v}");
+    for axis in ["x", "y"] {
+        let s = v["before_std_mm"][axis].as_f64().unwrap();
+        assert!((0.3..=0.6).contains(&s), "injected error std {axis} = {s} mm not in [0.3, 0.6]");
+    }
+    let max = v["max_final_error_mm"].as_f64().unwrap();
+    assert!(max < 0.1, "max final error {max} mm");
+    assert!(max > 0.0, "a final error of exactly 0 would mean no error was measured");
+    for k in ["after_std_mm", "before_std_mrad", "after_std_mrad"] {
+        assert!(v[k].is_object(), "{k} missing: {v}");
+    }
+}
+
+#[test]
+fn compose_topology_as_separate_processes_holds_every_grasp() {
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cfg = config_dir();
+    let mut procs = Procs(Vec::new());
+    let router = rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap();
+    procs.0.push(("router".into(), router));
+    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer", "monitor"] {
+        let c = rfa()
+            .args(["serve", s, "--connect", &ep, "--config"])
+            .arg(&cfg)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        procs.0.push((s.into(), c));
+    }
+    let out = rfa()
+        .args(["job", "--connect", &ep, "--trials", "25", "--seed", "11", "--json", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    for (name, c) in &mut procs.0 {
+        assert!(c.try_wait().unwrap().is_none(), "{name} exited during the job");
+    }
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success(), "rfa job failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("not one JSON object ({e}): {stdout}"));
+    check_summary(&v, 25);
+}
+
+#[test]
+fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
+    let dir = std::env::temp_dir().join(format!("rfa-e2e-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rrd = dir.join("run.rrd");
+    let out = rfa()
+        .args(["run", "--json", "--trials", "25", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--rerun", "save"])
+        .arg(&rrd)
+        .arg("--config")
+        .arg(config_dir())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success(), "rfa run failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(stdout.trim().lines().count(), 1, "stdout must hold exactly one JSON object: {stdout}");
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap();
+    check_summary(&v, 25);
+    let size = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
+    assert!(size > 1000, "recording {} is {size} bytes", rrd.display());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_job_with_an_unknown_robot_is_refused_naming_it() {
+    let dir = std::env::temp_dir().join(format!("rfa-badjob-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("jobs")).unwrap();
+    std::fs::copy(config_dir().join("cell.toml"), dir.join("cell.toml")).unwrap();
+    std::fs::write(dir.join("jobs/plate-inside-out.toml"), "id = \"plate-inside-out\"\npart = \"plate\"\nrobot = \"robot-z\"\n").unwrap();
+    let out = rfa().args(["run", "--listen", "tcp/127.0.0.1:0", "--config"]).arg(&dir).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("robot-z") && stderr.contains("plate-inside-out.toml"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+async fn in_process_cell(services: &[ServiceName], tweak: impl FnOnce(&mut ConfigDir)) -> (Bus, ShutdownTrigger, Vec<tokio::task::JoinHandle<Result<(), BusError>>>) {
+    let mut config = ConfigDir::load(config_dir()).unwrap();
+    tweak(&mut config);
+    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![format!("tcp/127.0.0.1:{}", free_port())], connect: vec![] })
+        .await
+        .unwrap();
+    let (trigger, shutdown) = ShutdownTrigger::new();
+    let handles = services
+        .iter()
+        .map(|s| rfa_cell::start::spawn_service(*s, bus.clone(), &config, &rfa_monitor::RerunMode::Off, shutdown.clone()))
+        .collect();
+    bus.wait_for(services, Duration::from_secs(10)).await.unwrap();
+    (bus, trigger, handles)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
+    let (bus, trigger, handles) = in_process_cell(&[ServiceName::Geometry, ServiceName::GraspSolver], |_| {}).await;
+    let cell = bus.cell().clone();
+    let t = Duration::from_secs(30);
+    for garbage in [&b"{not json"[..], b"[1,2,3]", b"{\"part\": \"plate\", \"fingers\": \"three\"}", b"{\"part\": \"no/such\"}"] {
+        let e = bus.request_bytes::<SolveReply>(&keys::grasp_solve(&cell), garbage.to_vec(), t).await.unwrap_err();
+        match e {
+            BusError::Remote { reply, .. } => {
+                assert_eq!(reply.kind, "bad-request", "{reply:?}");
+                assert!(reply.message.contains("SolveRequest"), "{}", reply.message);
+            }
+            other => panic!("expected an error reply, got {other}"),
+        }
+    }
+    // An unknown part is named in the answer.
+    let e = bus.request::<_, SolveReply>(&keys::grasp_solve(&cell), &SolveRequest::new(PartId::new("nope").unwrap()), t).await.unwrap_err();
+    assert!(e.to_string().contains("nope") && e.to_string().contains("plate"), "{e}");
+    // A wildcard query is refused, not answered for every part.
+    let e = bus.request::<_, PartModel>(&format!("rfa/v1/{cell}/geometry/part/*"), &serde_json::json!({}), t).await.unwrap_err();
+    assert!(e.to_string().contains("wildcards"), "{e}");
+    // Still serving.
+    let parts: PartList = bus.request(&keys::geometry_parts(&cell), &serde_json::json!({}), t).await.unwrap();
+    assert!(parts.parts.iter().any(|p| p.id.as_str() == "plate"));
+    let solved: SolveReply = bus.request(&keys::grasp_solve(&cell), &SolveRequest::new(PartId::new("plate").unwrap()), t).await.unwrap();
+    assert!(!solved.grasps.is_empty());
+    assert_eq!(solved.grasps[0].rank, 1);
+    trigger.trigger();
+    for h in handles {
+        h.await.unwrap().unwrap();
+    }
+    bus.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_sequencer_names_the_services_it_is_missing() {
+    let (bus, trigger, handles) = in_process_cell(&[ServiceName::Sequencer, ServiceName::Geometry], |c| c.cell.cell.service_timeout_s = 1.0).await;
+    let e = bus
+        .request::<_, Value>(&keys::sequencer_run(bus.cell()), &RunRequest { job: None, trials: Some(1), seed: None }, Duration::from_secs(30))
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("grasp-solver") && e.contains("cell-sim") && !e.contains("geometry,"), "{e}");
+    trigger.trigger();
+    for h in handles {
+        h.await.unwrap().unwrap();
+    }
+    bus.close().await;
+}
