@@ -279,7 +279,7 @@ mod tests {
         let mut m = model(vec![square(LoopKind::Outer, 0.0, 0.0, 50.0), square(LoopKind::Hole, 60.0, 10.0, 5.0)]);
         assert!(matches!(m.validate().unwrap_err(), PartError::HoleOutside { .. }));
         let mut bow = square(LoopKind::Outer, 0.0, 0.0, 10.0);
-        bow.vertices_mm.swap(1, 2);
+        bow.vertices_mm = vec![Point2::new(0.0, 0.0), Point2::new(10.0, 0.0), Point2::new(0.0, 10.0), Point2::new(12.0, 12.0)];
         let mut m = model(vec![bow]);
         let e = m.validate().unwrap_err();
         assert!(e.to_string().contains("intersects itself"), "{e}");

@@ -17,7 +17,11 @@
 //! contact c and `J_c` its linearisation. The multipliers of the contact
 //! rows are the contact forces (N). Contacts are re-detected every step.
 //!
-//! A finger locks when its force reaches the lock force. The grasp is done
+//! Each finger's servo force saturates at the lock force (a force-limited
+//! position servo, like the pneumatic jaw of the seed's gripper): while the
+//! part can still slide the fingers keep pushing with at most that force, and
+//! a finger locks when it has stalled at that force for a few steps, i.e.
+//! when the part no longer lets it advance. The grasp is done
 //! when every finger is locked; the part is then probed with small forces
 //! along ±x, ±y, ±θ with the fingers locked: it is held when none of the
 //! probes can move it.
@@ -26,6 +30,14 @@ use nalgebra::{Isometry2, Point2, Vector2};
 use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::Segment;
 use rfa_shared::part::PartModel;
+
+/// A finger has stalled when it pushes with at least this fraction of the
+/// lock force ...
+pub const STALL_FORCE_FRACTION: f64 = 0.98;
+/// ... and advances less than this fraction of a step ...
+pub const STALL_SPEED_FRACTION: f64 = 0.01;
+/// ... for this many consecutive steps.
+pub const STALL_STEPS: u32 = 10;
 
 /// Parameters of one grasp simulation (mm, N, s).
 #[derive(Debug, Clone)]
@@ -271,6 +283,9 @@ pub fn run_grasp(
             }
         }
     }
+    let mut stalled = vec![0u32; nf];
+    let k = p.finger_stiffness_n_per_mm;
+    let max_lag = p.lock_force_n / k;
     let mut step = 0u64;
     while locked.iter().any(|l| !l) {
         if step >= p.max_steps {
@@ -279,7 +294,8 @@ pub fn run_grasp(
         step += 1;
         for i in 0..nf {
             if !locked[i] {
-                cmd[i] += delta;
+                // The servo force saturates at the lock force.
+                cmd[i] = (cmd[i] + delta).min(s[i] + max_lag);
             }
         }
         contacts.clear();
@@ -288,6 +304,7 @@ pub fn run_grasp(
         }
         let free: Vec<usize> = (0..nf).filter(|&i| !locked[i]).collect();
         let lag: Vec<f64> = (0..nf).map(|i| cmd[i] - s[i]).collect();
+        let s_before = s.clone();
         if contacts.is_empty() {
             for &i in &free {
                 s[i] = cmd[i];
@@ -315,7 +332,10 @@ pub fn run_grasp(
             if s[i] > p.travel_limit_mm {
                 return finish(pose, &s, contacts, step, Err(Failure::TravelLimit { finger: i, travel_mm: s[i] }));
             }
-            if p.finger_stiffness_n_per_mm * (cmd[i] - s[i]) >= p.lock_force_n {
+            let at_force = k * (cmd[i] - s[i]) >= STALL_FORCE_FRACTION * p.lock_force_n;
+            let still = (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta;
+            stalled[i] = if at_force && still { stalled[i] + 1 } else { 0 };
+            if stalled[i] >= STALL_STEPS {
                 locked[i] = true;
                 cmd[i] = s[i];
             }
@@ -369,4 +389,112 @@ fn probe_held(pose: &Isometry2<f64>, fingers: &[FingerSetup], contacts: &[Contac
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rfa_shared::ids::PartId;
+    use rfa_shared::part::{LoopKind, PartLoop};
+
+    /// A plate with a triangular hole, and three fingers of radius 3 planned
+    /// in the hole's corners (centres on the corner bisectors, touching both
+    /// edges), approaching along the bisectors.
+    fn setup() -> (PartModel, Vec<(Point2<f64>, Vector2<f64>)>) {
+        let tri = [Point2::new(20.0, 20.0), Point2::new(80.0, 20.0), Point2::new(40.0, 70.0)];
+        let mut part = PartModel {
+            id: PartId::new("t").unwrap(),
+            version: 1,
+            name: "t".into(),
+            thickness_mm: 1.5,
+            material: "steel".into(),
+            loops: vec![
+                PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 100.0), Point2::new(0.0, 100.0)] },
+                PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: tri.to_vec() },
+            ],
+            source: "test".into(),
+        };
+        part.validate().unwrap();
+        let r = 3.0;
+        let fingers = (0..3)
+            .map(|i| {
+                let v = tri[i];
+                let u1 = (tri[(i + 1) % 3] - v).normalize();
+                let u2 = (tri[(i + 2) % 3] - v).normalize();
+                let bis = (u1 + u2).normalize();
+                let half = u1.angle(&u2) / 2.0;
+                let centre = v + bis * (r / half.sin());
+                (centre, -bis)
+            })
+            .collect();
+        (part, fingers)
+    }
+
+    fn params() -> MechanicsParams {
+        MechanicsParams {
+            finger_radius_mm: 3.0,
+            finger_stiffness_n_per_mm: 200.0,
+            lock_force_n: 20.0,
+            finger_speed_mm_s: 10.0,
+            travel_limit_mm: 8.0,
+            trust_region_mm: 0.005,
+            contact_margin_mm: 0.05,
+            max_steps: 20000,
+            part_damping_n_per_mm: 0.2,
+            rotation_scale_mm: 50.0,
+        }
+    }
+
+    fn fingers_from(plan: &[(Point2<f64>, Vector2<f64>)], clearance: f64) -> Vec<FingerSetup> {
+        plan.iter().map(|(c, a)| FingerSetup { start_mm: c - a * clearance, approach: *a }).collect()
+    }
+
+    #[test]
+    fn the_part_ends_at_its_nominal_pose_whatever_the_initial_error() {
+        let (part, plan) = setup();
+        let fingers = fingers_from(&plan, 3.0);
+        // The gripper frame is the part frame here: nominal pose = identity.
+        for (dx, dy, rz) in [(0.0, 0.0, 0.0), (0.6, -0.3, 0.0), (-0.5, 0.5, 0.003), (0.2, 0.7, -0.004), (-0.8, -0.2, 0.002)] {
+            let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(dx, dy), rz), &params(), &mut |_| {}, 0);
+            assert_eq!(run.result, Ok(()), "error ({dx}, {dy}, {rz})");
+            let t = run.part_in_gripper_final.translation.vector;
+            let a = run.part_in_gripper_final.rotation.angle();
+            assert!(t.norm() < 1e-3 && (a * 50.0).abs() < 1e-3, "error ({dx}, {dy}, {rz}) ended at {t:?}, {a} rad");
+            // Each finger wedges in its corner: two contacts per finger.
+            for i in 0..3 {
+                assert_eq!(run.contacts.iter().filter(|c| c.finger == i).count(), 2, "{:?}", run.contacts);
+            }
+        }
+    }
+
+    #[test]
+    fn without_the_part_the_fingers_run_to_their_travel_limit() {
+        let (part, plan) = setup();
+        let fingers = fingers_from(&plan, 3.0);
+        // Part 30 mm away: nothing stops the fingers.
+        let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(0.0, 30.0), 0.0), &params(), &mut |_| {}, 0);
+        assert!(matches!(run.result, Err(Failure::StartsInCollision { .. }) | Err(Failure::TravelLimit { .. })), "{:?}", run.result);
+        let far = run_grasp(&part, &fingers_from(&plan, 3.0), Isometry2::new(Vector2::new(500.0, 0.0), 0.0), &params(), &mut |_| {}, 0);
+        assert!(matches!(far.result, Err(Failure::TravelLimit { .. })), "{:?}", far.result);
+    }
+
+    #[test]
+    fn a_finger_starting_inside_the_material_is_reported() {
+        let (part, plan) = setup();
+        let fingers = fingers_from(&plan, 0.5);
+        let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(0.0, 2.0), 0.0), &params(), &mut |_| {}, 0);
+        assert!(matches!(run.result, Err(Failure::StartsInCollision { .. })), "{:?}", run.result);
+        assert!(run.result.unwrap_err().to_string().contains("start_clearance_mm"));
+    }
+
+    #[test]
+    fn one_finger_pushes_the_free_part_away_and_two_wedged_fingers_hold_it() {
+        let (part, plan) = setup();
+        let run = run_grasp(&part, &fingers_from(&plan[..1], 3.0), Isometry2::identity(), &params(), &mut |_| {}, 0);
+        assert!(matches!(run.result, Err(Failure::TravelLimit { .. })), "{:?}", run.result);
+        // Two fingers wedged in two corners give four contacts: planar form closure.
+        let run = run_grasp(&part, &fingers_from(&plan[..2], 3.0), Isometry2::new(Vector2::new(0.3, -0.2), 0.001), &params(), &mut |_| {}, 0);
+        assert_eq!(run.result, Ok(()));
+        assert_eq!(run.contacts.len(), 4);
+    }
 }

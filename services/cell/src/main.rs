@@ -198,8 +198,9 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let timeout = Duration::from_secs(24 * 3600);
     bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
     let mut sd = shutdown.clone();
+    let run_key = keys::sequencer_run(bus.cell());
     let outcome = tokio::select! {
-        r = bus.request::<_, RunSummary>(&keys::sequencer_run(bus.cell()), &request, timeout) => Some(r),
+        r = bus.request::<_, RunSummary>(&run_key, &request, timeout) => Some(r),
         _ = sd.wait() => None,
     };
     trigger.trigger();

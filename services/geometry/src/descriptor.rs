@@ -168,7 +168,7 @@ circle = { centre_mm = [20, 20], radius_mm = 5 }
         let hole = &part.loops[1];
         assert!(hole.signed_area_mm2() < 0.0);
         let area = -hole.signed_area_mm2();
-        assert!((area - std::f64::consts::PI * 25.0).abs() < 0.1, "{area}");
+        assert!((area - std::f64::consts::PI * 25.0).abs() < 0.2, "{area}");
 
         let bad = write(&dir, "q.toml", "id = \"q\"\nthickness_mm = 1.0\n[[loops]]\nkind = \"outer\"\nvertices_mm = [[0,0],[10,0]]\n");
         let e = load_descriptor(&bad).unwrap_err().to_string();

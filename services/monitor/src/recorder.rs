@@ -61,7 +61,7 @@ fn f(v: f64) -> f32 {
 
 impl Recorder {
     pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, String> {
-        let builder = rerun::RecordingStreamBuilder::new(format!("rfa-{cell}"));
+        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(format!("cell {cell}"));
         let rec = match mode {
             RerunMode::Off => None,
             RerunMode::Save(path) => Some(builder.save(path).map_err(|e| format!("cannot save to {}: {e}", path.display()))?),
