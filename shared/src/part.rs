@@ -83,6 +83,8 @@ pub enum PartError {
     LoopsIntersect { a: usize, b: usize, x: f64, y: f64 },
     #[error("hole loop {inner} lies inside hole loop {outer} (an island); islands are not supported")]
     Island { inner: usize, outer: usize },
+    #[error("{0}")]
+    Id(String),
     #[error("thickness_mm = {0} must be positive and finite")]
     Thickness(f64),
 }
@@ -142,6 +144,21 @@ pub fn point_in_loop(p: &Point2<f64>, lp: &PartLoop) -> bool {
 }
 
 impl PartModel {
+    /// A validated part from loops (version 1), for tests and examples.
+    pub fn from_loops(id: &str, thickness_mm: f64, loops: Vec<PartLoop>) -> Result<PartModel, PartError> {
+        let mut part = PartModel {
+            id: PartId::new(id).map_err(|e| PartError::Id(e.to_string()))?,
+            version: 1,
+            name: id.to_string(),
+            thickness_mm,
+            material: String::new(),
+            loops,
+            source: "inline".into(),
+        };
+        part.validate()?;
+        Ok(part)
+    }
+
     /// The outer loop (after validation there is exactly one).
     pub fn outer(&self) -> Option<&PartLoop> {
         self.loops.iter().find(|l| l.kind == LoopKind::Outer)

@@ -394,7 +394,6 @@ fn probe_held(pose: &Isometry2<f64>, fingers: &[FingerSetup], contacts: &[Contac
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rfa_shared::ids::PartId;
     use rfa_shared::part::{LoopKind, PartLoop};
 
     /// A plate with a triangular hole, and three fingers of radius 3 planned
@@ -402,19 +401,15 @@ mod tests {
     /// edges), approaching along the bisectors.
     fn setup() -> (PartModel, Vec<(Point2<f64>, Vector2<f64>)>) {
         let tri = [Point2::new(20.0, 20.0), Point2::new(80.0, 20.0), Point2::new(40.0, 70.0)];
-        let mut part = PartModel {
-            id: PartId::new("t").unwrap(),
-            version: 1,
-            name: "t".into(),
-            thickness_mm: 1.5,
-            material: "steel".into(),
-            loops: vec![
+        let part = PartModel::from_loops(
+            "t",
+            1.5,
+            vec![
                 PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 100.0), Point2::new(0.0, 100.0)] },
                 PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: tri.to_vec() },
             ],
-            source: "test".into(),
-        };
-        part.validate().unwrap();
+        )
+        .unwrap();
         let r = 3.0;
         let fingers = (0..3)
             .map(|i| {

@@ -42,16 +42,31 @@ struct RunArgs {
     /// Endpoint this process listens on.
     #[arg(long)]
     listen: Option<String>,
+    #[command(flatten)]
+    job: JobArgs,
+}
+
+/// Which job to run and how to report it.
+#[derive(clap::Args, Clone)]
+struct JobArgs {
     /// Job id from cell-config/jobs/ (default: cell.default_job).
     #[arg(long)]
     job: Option<String>,
+    /// Number of trials (default: the job file's `trials`).
     #[arg(long)]
     trials: Option<u64>,
+    /// Seed of every random draw (default: the job file's `seed`).
     #[arg(long)]
     seed: Option<u64>,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+impl JobArgs {
+    fn request(&self) -> anyhow::Result<RunRequest> {
+        Ok(RunRequest { job: self.job.clone().map(JobId::new).transpose()?, trials: self.trials, seed: self.seed })
+    }
 }
 
 #[derive(Subcommand)]
@@ -93,14 +108,8 @@ enum Command {
         common: CommonArgs,
         #[arg(long, required = true)]
         connect: Vec<String>,
-        #[arg(long)]
-        job: Option<String>,
-        #[arg(long)]
-        trials: Option<u64>,
-        #[arg(long)]
-        seed: Option<u64>,
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        job: JobArgs,
     },
 }
 
@@ -134,9 +143,7 @@ fn main() -> ExitCode {
             Some(Command::Serve { service, common, connect, listen }) => serve(service, common, connect, listen).await,
             Some(Command::Router { listen }) => router(listen).await,
             Some(Command::BenchEcho { listen }) => rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS),
-            Some(Command::Job { common, connect, job, trials, seed, json }) => {
-                job_client(common, connect, job, trials, seed, json).await
-            }
+            Some(Command::Job { common, connect, job }) => job_client(common, connect, job).await,
         }
     });
     match result {
@@ -180,12 +187,11 @@ async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> {
 async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let config = load_config(&args.common.config)?;
     let rerun = rerun_mode(&args.common.rerun)?;
-    let job = match &args.job {
-        Some(j) => JobId::new(j.clone())?,
-        None => config.cell.cell.default_job.clone(),
-    };
+    let mut request = args.job.request()?;
+    let job = request.job.clone().unwrap_or_else(|| config.cell.cell.default_job.clone());
     // Refuse a bad job file before anything starts.
     config.job(&job)?;
+    request.job = Some(job);
     let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_string());
     let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![] }).await?;
     let (trigger, shutdown) = ShutdownTrigger::new();
@@ -194,7 +200,6 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         .into_iter()
         .map(|s| (s, spawn_service(s, bus.clone(), &config, &rerun, shutdown.clone())))
         .collect();
-    let request = RunRequest { job: Some(job), trials: args.trials, seed: args.seed };
     let timeout = Duration::from_secs(24 * 3600);
     bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
     let mut sd = shutdown.clone();
@@ -212,7 +217,7 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     };
     joined.map_err(anyhow::Error::msg)?;
     let summary = outcome?;
-    Ok(report(&summary, args.json))
+    Ok(report(&summary, args.job.json))
 }
 
 fn report(summary: &RunSummary, json: bool) -> ExitCode {
@@ -267,13 +272,13 @@ async fn router(listen: Vec<String>) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-async fn job_client(common: CommonArgs, connect: Vec<String>, job: Option<String>, trials: Option<u64>, seed: Option<u64>, json: bool) -> anyhow::Result<ExitCode> {
+async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
     let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
     let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
     bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
-    let request = RunRequest { job: job.map(JobId::new).transpose()?, trials, seed };
+    let request = job.request()?;
     let summary: RunSummary = bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await?;
     bus.close().await;
-    Ok(report(&summary, json))
+    Ok(report(&summary, job.json))
 }

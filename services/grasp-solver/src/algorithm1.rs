@@ -230,24 +230,18 @@ fn make_grasp(part: &PartModel, req: &SolveRequest, rank: usize, perimeter: f64,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rfa_shared::ids::PartId;
     use rfa_shared::part::PartLoop;
 
     fn plate_with_hole(hole: Vec<[f64; 2]>) -> PartModel {
-        let mut p = PartModel {
-            id: PartId::new("t").unwrap(),
-            version: 1,
-            name: "t".into(),
-            thickness_mm: 1.5,
-            material: "steel".into(),
-            loops: vec![
+        PartModel::from_loops(
+            "t",
+            1.5,
+            vec![
                 PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]].iter().map(|v| Point2::new(v[0], v[1])).collect() },
                 PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: hole.iter().map(|v| Point2::new(v[0], v[1])).collect() },
             ],
-            source: "test".into(),
-        };
-        p.validate().unwrap();
-        p
+        )
+        .unwrap()
     }
 
     #[test]
