@@ -170,7 +170,7 @@ fn ctrl_c(trigger: ShutdownTrigger) -> std::sync::Arc<ShutdownTrigger> {
 async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
-    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen.clone()], connect: vec![] }).await?;
+    let bus = open_listening(&config, listen.clone()).await?;
     let (trigger, shutdown) = ShutdownTrigger::new();
     let _trigger = ctrl_c(trigger);
     let handles: Vec<_> = ServiceName::ALL
@@ -193,7 +193,7 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     config.job(&job)?;
     request.job = Some(job);
     let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_string());
-    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![] }).await?;
+    let bus = open_listening(&config, listen).await?;
     let (trigger, shutdown) = ShutdownTrigger::new();
     let trigger = ctrl_c(trigger);
     let handles: Vec<_> = ServiceName::ALL
@@ -218,6 +218,13 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     joined.map_err(anyhow::Error::msg)?;
     let summary = outcome?;
     Ok(report(&summary, args.job.json))
+}
+
+/// Opens the one-process cell's session, explaining a busy port.
+async fn open_listening(config: &ConfigDir, listen: String) -> anyhow::Result<Bus> {
+    Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen.clone()], connect: vec![] })
+        .await
+        .with_context(|| format!("cannot listen on {listen} (is another cell running there? choose another with --listen tcp/127.0.0.1:PORT)"))
 }
 
 fn report(summary: &RunSummary, json: bool) -> ExitCode {
