@@ -5,14 +5,15 @@
 # zenoh crate's version).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-RFA=${RFA:-target/release/rfa}
-VENV=target/py-zenoh
+TARGET=${CARGO_TARGET_DIR:-target}
+RFA=${RFA:-$TARGET/release/rfa}
+VENV=$TARGET/py-zenoh
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install -q eclipse-zenoh==1.10.2
 fi
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
-"$RFA" up --listen "tcp/127.0.0.1:$PORT" --config cell-config 2>target/py-client-cell.log &
+"$RFA" up --listen "tcp/127.0.0.1:$PORT" --config cell-config 2>$TARGET/py-client-cell.log &
 CELL=$!
 trap 'kill -INT $CELL 2>/dev/null; wait $CELL 2>/dev/null || true' EXIT
 "$VENV/bin/python" tests/python/protocol_client.py "tcp/127.0.0.1:$PORT" rfa-lab
