@@ -99,8 +99,15 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
     assert_eq!(stdout.trim().lines().count(), 1, "stdout must hold exactly one JSON object: {stdout}");
     let v: Value = serde_json::from_str(stdout.trim()).unwrap();
     check_summary(&v, 25);
-    let size = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
-    assert!(size > 1000, "recording {} is {size} bytes", rrd.display());
+    // Every trial's contacts and final pose are in the recording, on the
+    // trial timeline.
+    let all: std::collections::BTreeSet<i64> = (0..25).collect();
+    let contacts = rfa_monitor::readback::trials_with(&rrd, "Points3D:positions").unwrap();
+    assert_eq!(contacts.get("/trials/robot-a/final_contacts"), Some(&all), "{contacts:?}");
+    let poses = rfa_monitor::readback::trials_with(&rrd, "Transform3D:translation").unwrap();
+    assert_eq!(poses.get("/trials/robot-a/final_part_pose"), Some(&all));
+    // Live grasp data too: the gripper and the part in it.
+    assert!(poses.contains_key("/cell/robot-a/gripper") && poses.contains_key("/cell/robot-a/gripper/part"), "{poses:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -52,6 +52,12 @@ pub fn grasp_solve(cell: &CellId) -> String {
     format!("{ROOT}/{cell}/grasp/solve")
 }
 
+/// Publication: the ranked grasps of the latest solve of a part, for
+/// monitoring (a query's reply is seen only by the asker).
+pub fn grasp_plans(cell: &CellId, part: &PartId) -> String {
+    format!("{ROOT}/{cell}/grasp/plans/{part}")
+}
+
 /// Queryable: execute a grasp with one robot.
 pub fn robot_execute(cell: &CellId, robot: &RobotId) -> String {
     format!("{ROOT}/{cell}/robot/{robot}/execute")

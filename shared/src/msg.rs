@@ -163,12 +163,24 @@ pub struct Grasp {
     pub gripper_in_part: Isometry3<f64>,
 }
 
-/// Reply of `grasp/solve`.
+/// A candidate that satisfied Algorithm 1's step 3 but was discarded.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RejectedGrasp {
+    pub centres_mm: Vec<Point2<f64>>,
+    pub perimeter_mm: f64,
+    /// `collinear` or `fingers-collide`.
+    pub reason: String,
+}
+
+/// Reply of `grasp/solve`, also published on `grasp/plans/<part>`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SolveReply {
     pub part: PartId,
     pub part_version: u64,
     pub grasps: Vec<Grasp>,
+    /// The largest-perimeter rejected candidates (at most 10), with reasons.
+    #[serde(default)]
+    pub rejected: Vec<RejectedGrasp>,
     /// Number of samples N on the grasped loops.
     pub samples: usize,
     /// Tuples that passed steps 3-4 before the perimeter cut.
@@ -273,6 +285,9 @@ pub struct StatusMsg {
     pub state: String,
     pub trial: Option<u64>,
     pub detail: String,
+    /// The rank of the grasp the job uses, once chosen.
+    #[serde(default)]
+    pub grasp_rank: Option<usize>,
     /// Wall-clock time, seconds since the Unix epoch.
     pub time_s: f64,
 }

@@ -19,7 +19,7 @@
 
 use crate::offset::{centre_curve, OffsetError};
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
-use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, SolutionCriterion, SolveRequest};
+use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, RejectedGrasp, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
 
@@ -44,12 +44,17 @@ pub enum SolveError {
 /// Largest N of the distance table (32 MB).
 pub const MAX_SAMPLES: usize = 2000;
 
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct SolveStats {
     pub samples: usize,
     pub solutions_found: usize,
     pub compute_time_s: f64,
+    /// Largest-perimeter candidates discarded by step 4, with reasons.
+    pub rejected: Vec<RejectedGrasp>,
 }
+
+/// How many rejected candidates are kept for display.
+pub const REJECTED_KEPT: usize = 10;
 
 #[derive(Debug, Clone, Copy)]
 struct Sample {
@@ -144,28 +149,42 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     let min_sep = 2.0 * req.finger_radius_mm;
     let min_height = part.thickness_mm.max(1.0);
     let mut found: Vec<(f64, [usize; 3])> = Vec::new();
+    let mut rejected: Vec<(f64, [usize; 3], &'static str)> = Vec::new();
+    let reject = |rejected: &mut Vec<(f64, [usize; 3], &'static str)>, item| {
+        rejected.push(item);
+        if rejected.len() > 4 * REJECTED_KEPT {
+            rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
+            rejected.truncate(REJECTED_KEPT);
+        }
+    };
     for i in 0..n {
         for j in (i + 1)..n {
-            if d(i, j) <= min_sep {
-                continue;
-            }
             for k in (j + 1)..n {
-                if d(i, k) <= min_sep || d(j, k) <= min_sep {
+                if !(point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j)) {
                     continue;
                 }
-                if !(point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j)) {
+                let perimeter = d(i, j) + d(j, k) + d(i, k);
+                if d(i, j) <= min_sep || d(i, k) <= min_sep || d(j, k) <= min_sep {
+                    reject(&mut rejected, (perimeter, [i, j, k], "fingers-collide"));
                     continue;
                 }
                 let (a, b, c) = (s[i].p, s[j].p, s[k].p);
                 let area2 = ((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs();
                 let longest = d(i, j).max(d(i, k)).max(d(j, k));
                 if area2 / longest < min_height {
+                    reject(&mut rejected, (perimeter, [i, j, k], "collinear"));
                     continue;
                 }
-                found.push((d(i, j) + d(j, k) + d(i, k), [i, j, k]));
+                found.push((perimeter, [i, j, k]));
             }
         }
     }
+    rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
+    rejected.truncate(REJECTED_KEPT);
+    let rejected: Vec<RejectedGrasp> = rejected
+        .into_iter()
+        .map(|(perimeter_mm, idx, reason)| RejectedGrasp { centres_mm: idx.iter().map(|&i| s[i].p).collect(), perimeter_mm, reason: reason.into() })
+        .collect();
     let solutions_found = found.len();
     if found.is_empty() {
         return Err(SolveError::NoSolution { part: part.id.to_string(), mode: format!("{:?}", req.mode) });
@@ -179,7 +198,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
         .enumerate()
         .map(|(rank, (perimeter, idx))| make_grasp(part, req, rank + 1, perimeter, idx.map(|i| (s[i].p, s[i].loop_index))))
         .collect();
-    let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64() };
+    let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
     Ok((grasps, stats))
 }
 

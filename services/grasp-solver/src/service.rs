@@ -46,11 +46,15 @@ pub async fn run(bus: Bus, instance: String, request_timeout: Duration, mut shut
                     part: part.id.clone(),
                     part_version: part.version,
                     grasps,
+                    rejected: stats.rejected,
                     samples: stats.samples,
                     solutions_found: stats.solutions_found,
                     compute_time_s: stats.compute_time_s,
                 };
                 cache.lock().unwrap().insert(cache_key, reply.clone());
+                if let Err(e) = bus.put(&keys::grasp_plans(bus.cell(), &reply.part), &reply).await {
+                    tracing::warn!("grasp plans not published: {e}");
+                }
                 Ok(reply)
             }
         }, shutdown.clone())

@@ -6,9 +6,11 @@
 //! - [`recorder`]: maps cell messages to Rerun entities (the entity tree of
 //!   `docs/monitoring.md`); decodes every payload itself and logs a warning
 //!   entry, never a panic, for one it cannot read.
+//! - [`readback`]: which trials a saved recording holds (for tests).
 //! - [`service`]: the Zenoh adapter: subscribes to `rfa/v1/<cell>/**`,
 //!   fetches part geometry from the geometry service once per part version.
 
+pub mod readback;
 pub mod recorder;
 pub mod service;
 

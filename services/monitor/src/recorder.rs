@@ -6,17 +6,18 @@
 //!   finger radius), green when locked;
 //! - `cell/<robot>/gripper/part`: Transform3D, the part pose in the gripper;
 //! - `cell/<robot>/gripper/part/edges`: LineStrips3D, the part's loops;
+//! - `cell/<robot>/gripper/part/sheet`: Mesh3D, the sheet;
 //! - `cell/<robot>/gripper/contacts/points` and `.../normals`: Points3D and
 //!   Arrows3D (length ∝ force);
-//! - `errors/<axis>`: Scalars per trial (after-grasp error, mm or mrad);
-//! - `errors/final_mm`, `errors/before_mm`: Scalars per trial;
-//! - `log/sequencer`, `log/errors`: TextLog.
+//! - `plans/<part>/candidates`, `plans/<part>/chosen`, `plans/<part>/rejected`:
+//!   LineStrips3D of the solver's grasp triangles in the part frame;
+//! - `errors/...`: Scalars per trial; `log/...`: TextLog.
 //!
 //! Timelines: `trial` (sequence) and `sim_time` (seconds of simulated motion).
 
-use rfa_shared::msg::{ContactsMsg, RobotState, StatusMsg, TrialResult};
+use rfa_shared::msg::{ContactsMsg, RobotState, SolveReply, StatusMsg, TrialResult};
 use rfa_shared::part::PartModel;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 /// Where the recording goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,15 +25,17 @@ pub enum RerunMode {
     Off,
     /// Write an `.rrd` file (closed with its footer when the recorder drops).
     Save(std::path::PathBuf),
-    /// Start a local viewer (`rerun` on the PATH).
+    /// Start a local native viewer (`rerun` on the PATH).
     Spawn,
     /// Stream to a running viewer (default `rerun+http://127.0.0.1:9876/proxy`).
     Connect(Option<String>),
+    /// Start `rerun --serve-web` (on the PATH) on 127.0.0.1 and stream to it;
+    /// the browser URL is printed. Argument: the web viewer port (9090).
+    Serve(Option<u16>),
 }
 
 impl RerunMode {
-    /// Parses `off`, `save FILE`, `spawn`, `connect [URL]` as given on the
-    /// command line (mode, then optional argument).
+    /// Parses `off`, `save FILE`, `spawn`, `connect [URL]`, `serve [PORT]`.
     pub fn parse(mode: &str, arg: Option<&str>) -> Result<RerunMode, String> {
         match (mode, arg) {
             ("off", _) => Ok(RerunMode::Off),
@@ -40,18 +43,26 @@ impl RerunMode {
             ("save", None) => Err("--rerun save needs a file: --rerun save out.rrd".into()),
             ("spawn", _) => Ok(RerunMode::Spawn),
             ("connect", url) => Ok(RerunMode::Connect(url.map(str::to_string))),
-            ("serve", _) => Err("--rerun serve is not built into this binary yet; use --rerun connect with `rerun --serve-web`".into()),
-            (other, _) => Err(format!("unknown --rerun mode {other:?}: use off, save FILE, spawn or connect [URL]")),
+            ("serve", None) => Ok(RerunMode::Serve(None)),
+            ("serve", Some(p)) => p.parse().map(|p| RerunMode::Serve(Some(p))).map_err(|_| format!("--rerun serve PORT: {p:?} is not a port")),
+            (other, _) => Err(format!("unknown --rerun mode {other:?}: use off, save FILE, spawn, connect [URL] or serve [PORT]")),
         }
     }
 }
+
+/// The viewer's memory limit for spawned viewers: oldest data is dropped
+/// beyond it, so a long shift cannot exhaust the machine.
+pub const VIEWER_MEMORY_LIMIT: &str = "25%";
 
 pub struct Recorder {
     rec: Option<rerun::RecordingStream>,
     /// (robot, part) pairs whose outline is drawn; cleared for a part when
     /// the geometry service announces a new version.
     parts_logged: HashSet<(String, String)>,
-    /// Messages that could not be decoded (kept for tests and the log).
+    /// Latest plans per part, to highlight the chosen rank.
+    plans: HashMap<String, SolveReply>,
+    web_server: Option<std::process::Child>,
+    /// Messages that could not be decoded.
     pub rejected: u64,
 }
 
@@ -59,19 +70,62 @@ fn f(v: f64) -> f32 {
     v as f32
 }
 
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).unwrap_or(9876)
+}
+
+/// The layout sent on start: the cell in 3-D, grasp plans, error plots, log.
+pub fn blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
+    Blueprint::new(Horizontal::new([
+        Vertical::new([
+            Spatial3DView::new("Cell").with_origin("cell").into(),
+            Spatial3DView::new("Grasp plans (part frame)").with_origin("plans").into(),
+        ])
+        .into(),
+        Vertical::new([
+            TimeSeriesView::new("After-grasp error per trial").with_origin("errors/after").into(),
+            TimeSeriesView::new("Before / final error (mm)").with_contents(["errors/before_mm", "errors/final_mm"]).into(),
+            TextLogView::new("Sequencer and errors").with_origin("log").into(),
+        ])
+        .into(),
+    ]))
+}
+
 impl Recorder {
     pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, String> {
-        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(format!("cell {cell}"));
+        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(format!("cell {cell}")).with_blueprint(blueprint());
+        let mut web_server = None;
         let rec = match mode {
             RerunMode::Off => None,
             RerunMode::Save(path) => Some(builder.save(path).map_err(|e| format!("cannot save to {}: {e}", path.display()))?),
-            RerunMode::Spawn => Some(builder.spawn().map_err(|e| format!("cannot spawn the Rerun viewer (is `rerun` on the PATH? see README): {e}"))?),
+            RerunMode::Spawn => {
+                let opts = rerun::SpawnOptions { memory_limit: VIEWER_MEMORY_LIMIT.into(), ..Default::default() };
+                Some(builder.spawn_opts(&opts).map_err(|e| format!("cannot spawn the Rerun viewer (is `rerun` on the PATH? see README): {e}"))?)
+            }
             RerunMode::Connect(None) => Some(builder.connect_grpc().map_err(|e| e.to_string())?),
             RerunMode::Connect(Some(url)) => Some(builder.connect_grpc_opts(url.clone()).map_err(|e| e.to_string())?),
+            RerunMode::Serve(web_port) => {
+                let grpc = free_port();
+                let web = web_port.unwrap_or(9090);
+                let child = std::process::Command::new("rerun")
+                    .args(["--serve-web", "--bind", "127.0.0.1", "--port", &grpc.to_string(), "--web-viewer-port", &web.to_string()])
+                    .args(["--server-memory-limit", "1GiB"])
+                    .stdin(std::process::Stdio::null())
+                    .spawn()
+                    .map_err(|e| format!("cannot start `rerun --serve-web` (install the viewer: pip install rerun-sdk==0.36.3): {e}"))?;
+                let url = format!("rerun+http://127.0.0.1:{grpc}/proxy");
+                // The server needs a moment to bind; the SDK retries the
+                // connection on its own, so no sleep here.
+                eprintln!("Rerun web viewer: http://127.0.0.1:{web}/?url={}", url.replace('+', "%2B"));
+                web_server = Some(child);
+                Some(builder.connect_grpc_opts(url).map_err(|e| e.to_string())?)
+            }
         };
-        let r = Recorder { rec, parts_logged: HashSet::new(), rejected: 0 };
+        let r = Recorder { rec, parts_logged: HashSet::new(), plans: HashMap::new(), web_server, rejected: 0 };
         if let Some(rec) = &r.rec {
             let _ = rec.log_static("cell", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
+            let _ = rec.log_static("plans", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
         }
         Ok(r)
     }
@@ -81,14 +135,19 @@ impl Recorder {
     }
 
     /// Flushes and closes the recording (an `.rrd` gets its footer here).
+    /// A served web viewer keeps running until this process ends.
     pub fn close(&mut self) {
         if let Some(rec) = self.rec.take() {
             let _ = rec.flush_blocking();
             drop(rec);
         }
+        if let Some(mut child) = self.web_server.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
     }
 
-    /// Whether the part outline for (robot, part, version) still needs logging.
+    /// Whether the part outline for (robot, part) still needs logging.
     pub fn needs_part(&self, robot: &str, part: &str) -> bool {
         self.rec.is_some() && !self.parts_logged.contains(&(robot.to_string(), part.to_string()))
     }
@@ -105,19 +164,21 @@ impl Recorder {
                 s
             })
             .collect();
-        let _ = rec.log_static(
-            format!("cell/{robot}/gripper/part/edges"),
-            &rerun::LineStrips3D::new(strips).with_radii([0.3f32]),
-        );
+        let base = format!("cell/{robot}/gripper/part");
+        let _ = rec.log_static(format!("{base}/edges"), &rerun::LineStrips3D::new(strips).with_radii([0.3f32]));
+        if let Some(mesh) = sheet_mesh(part) {
+            let _ = rec.log_static(format!("{base}/sheet"), &mesh);
+        }
     }
 
-    /// Dispatches one bus message by its key. Returns the part id a state
-    /// message names (so the adapter can fetch its outline).
+    /// Dispatches one bus message by its key. Returns the (robot, part) a
+    /// state message names, so the adapter can fetch the part's outline.
     pub fn handle(&mut self, key: &str, payload: &[u8]) -> Option<(String, String)> {
-        let Some(rec) = self.rec.clone() else { return None };
+        let rec = self.rec.clone()?;
         let chunks: Vec<&str> = key.split('/').collect();
         // rfa / v1 / <cell> / <area> / ...
         let area = chunks.get(3).copied().unwrap_or("");
+        let sub = chunks.get(4).copied();
         let bad = |this: &mut Self, what: &str, e: String| {
             this.rejected += 1;
             let _ = rec.log("log/errors", &rerun::TextLog::new(format!("unreadable {what} on {key}: {e}")).with_level(rerun::TextLogLevel::WARN));
@@ -138,7 +199,14 @@ impl Recorder {
                 Ok(r) => self.log_result(&rec, &r),
                 Err(e) => bad(self, "trial result", e.to_string()),
             },
-            ("sequencer", _) if chunks.get(4) == Some(&"status") => match serde_json::from_slice::<StatusMsg>(payload) {
+            ("grasp", _) if sub == Some("plans") => match serde_json::from_slice::<SolveReply>(payload) {
+                Ok(p) => {
+                    self.log_plans(&rec, &p, None);
+                    self.plans.insert(p.part.to_string(), p);
+                }
+                Err(e) => bad(self, "grasp plans", e.to_string()),
+            },
+            ("sequencer", _) if sub == Some("status") => match serde_json::from_slice::<StatusMsg>(payload) {
                 Ok(s) => {
                     let level = if s.state == "failed" { rerun::TextLogLevel::ERROR } else { rerun::TextLogLevel::INFO };
                     if let Some(t) = s.trial {
@@ -148,10 +216,16 @@ impl Recorder {
                     if s.state == "failed" {
                         let _ = rec.log("log/errors", &rerun::TextLog::new(format!("job {}: {}", s.job, s.detail)).with_level(rerun::TextLogLevel::ERROR));
                     }
+                    if let Some(rank) = s.grasp_rank {
+                        let plans: Vec<SolveReply> = self.plans.values().cloned().collect();
+                        for p in plans {
+                            self.log_plans(&rec, &p, Some(rank));
+                        }
+                    }
                 }
                 Err(e) => bad(self, "status", e.to_string()),
             },
-            ("geometry", _) if chunks.get(4) == Some(&"events") => {
+            ("geometry", _) if sub == Some("events") => {
                 let text = String::from_utf8_lossy(payload).into_owned();
                 // A re-imported part is drawn again at its next state message.
                 if let Ok(v) = serde_json::from_slice::<serde_json::Value>(payload) {
@@ -164,6 +238,44 @@ impl Recorder {
             _ => {}
         }
         None
+    }
+
+    fn log_plans(&self, rec: &rerun::RecordingStream, p: &SolveReply, chosen: Option<usize>) {
+        let tri = |c: &[nalgebra::Point2<f64>]| -> Vec<[f32; 3]> {
+            let mut s: Vec<[f32; 3]> = c.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
+            if let Some(first) = s.first().copied() {
+                s.push(first);
+            }
+            s
+        };
+        let n = p.grasps.len().max(1) as f32;
+        let strips: Vec<Vec<[f32; 3]>> = p.grasps.iter().map(|g| tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>())).collect();
+        // Best rank blue, fading to grey.
+        let colors: Vec<rerun::Color> = p
+            .grasps
+            .iter()
+            .map(|g| {
+                let t = (g.rank as f32 - 1.0) / n;
+                rerun::Color::from_rgb((60.0 + 140.0 * t) as u8, (120.0 + 80.0 * t) as u8, (230.0 - 30.0 * t) as u8)
+            })
+            .collect();
+        let labels: Vec<String> = p.grasps.iter().map(|g| format!("#{} {:.1} mm", g.rank, g.perimeter_mm)).collect();
+        let base = format!("plans/{}", p.part);
+        let _ = rec.log(format!("{base}/candidates"), &rerun::LineStrips3D::new(strips).with_colors(colors).with_labels(labels).with_radii([0.25f32]));
+        let contacts: Vec<[f32; 3]> = p.grasps.iter().flat_map(|g| g.fingers.iter().flat_map(|fp| fp.contacts_mm.iter().map(|c| [f(c.x), f(c.y), 0.0]))).collect();
+        let _ = rec.log(format!("{base}/contacts"), &rerun::Points3D::new(contacts).with_radii([0.5f32]));
+        if let Some(g) = chosen.and_then(|r| p.grasps.iter().find(|g| g.rank == r)) {
+            let s = tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>());
+            let _ = rec.log(
+                format!("{base}/chosen"),
+                &rerun::LineStrips3D::new([s]).with_colors([rerun::Color::from_rgb(255, 80, 40)]).with_radii([0.6f32]).with_labels([format!("chosen #{}", g.rank)]),
+            );
+        }
+        if !p.rejected.is_empty() {
+            let strips: Vec<Vec<[f32; 3]>> = p.rejected.iter().map(|r| tri(&r.centres_mm)).collect();
+            let labels: Vec<String> = p.rejected.iter().map(|r| format!("rejected: {} ({:.1} mm)", r.reason, r.perimeter_mm)).collect();
+            let _ = rec.log(format!("{base}/rejected"), &rerun::LineStrips3D::new(strips).with_colors([rerun::Color::from_rgb(200, 60, 60)]).with_labels(labels).with_radii([0.15f32]));
+        }
     }
 
     fn log_state(&self, rec: &rerun::RecordingStream, s: &RobotState) {
@@ -221,6 +333,29 @@ impl Recorder {
     }
 }
 
+/// The sheet as a flat triangle mesh (outline with holes), at z = 0.
+pub fn sheet_mesh(part: &PartModel) -> Option<rerun::Mesh3D> {
+    let mut coords: Vec<f64> = Vec::new();
+    let mut holes: Vec<usize> = Vec::new();
+    for (i, l) in part.loops.iter().enumerate() {
+        if i > 0 {
+            holes.push(coords.len() / 2);
+        }
+        for v in &l.vertices_mm {
+            coords.push(v.x);
+            coords.push(v.y);
+        }
+    }
+    let tris = earcutr::earcut(&coords, &holes, 2).ok()?;
+    let positions: Vec<[f32; 3]> = coords.chunks(2).map(|c| [f(c[0]), f(c[1]), 0.0]).collect();
+    let triangles: Vec<[u32; 3]> = tris.chunks(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
+    Some(
+        rerun::Mesh3D::new(positions)
+            .with_triangle_indices(triangles)
+            .with_albedo_factor(rerun::Rgba32::from_unmultiplied_rgba(170, 180, 195, 200)),
+    )
+}
+
 fn transform(p: &nalgebra::Isometry3<f64>) -> rerun::Transform3D {
     let t = p.translation.vector;
     let q = p.rotation.quaternion();
@@ -233,5 +368,32 @@ fn transform(p: &nalgebra::Isometry3<f64>) -> rerun::Transform3D {
 impl Drop for Recorder {
     fn drop(&mut self) {
         self.close();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn modes_parse_with_clear_errors() {
+        assert_eq!(RerunMode::parse("save", Some("a.rrd")), Ok(RerunMode::Save("a.rrd".into())));
+        assert!(RerunMode::parse("save", None).unwrap_err().contains("needs a file"));
+        assert_eq!(RerunMode::parse("serve", Some("9091")), Ok(RerunMode::Serve(Some(9091))));
+        assert!(RerunMode::parse("bogus", None).unwrap_err().contains("unknown"));
+    }
+
+    #[test]
+    fn malformed_messages_are_counted_not_fatal() {
+        let dir = std::env::temp_dir().join(format!("rfa-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut r = Recorder::new(&RerunMode::Save(dir.join("t.rrd")), "t").unwrap();
+        r.handle("rfa/v1/t/robot/robot-a/state", b"{garbage");
+        r.handle("rfa/v1/t/results/j/0", b"[]");
+        r.handle("rfa/v1/t/unknown/x", b"whatever");
+        assert_eq!(r.rejected, 2);
+        r.close();
+        assert!(std::fs::metadata(dir.join("t.rrd")).unwrap().len() > 0);
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -19,7 +19,10 @@ pub trait CellPort: Sync {
     fn part(&self, job: &JobConfig) -> impl Future<Output = Result<PartModel, String>> + Send;
     fn solve(&self, req: &SolveRequest) -> impl Future<Output = Result<SolveReply, String>> + Send;
     fn execute(&self, job: &JobConfig, req: &ExecuteRequest) -> impl Future<Output = Result<ExecuteOutcome, String>> + Send;
-    fn status(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str) -> impl Future<Output = ()> + Send;
+    fn status(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str) -> impl Future<Output = ()> + Send {
+        self.status_with_grasp(job, state, trial, detail, None)
+    }
+    fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) -> impl Future<Output = ()> + Send;
     fn result(&self, result: &TrialResult) -> impl Future<Output = ()> + Send;
 }
 
@@ -79,6 +82,7 @@ pub async fn run_job<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig,
         port.status(job, "failed", None, &e).await;
         return Err(e);
     };
+    port.status_with_grasp(job, "grasp-chosen", None, &format!("rank {} of {}, perimeter {:.1} mm", grasp.rank, solved.grasps.len(), grasp.perimeter_mm), Some(grasp.rank)).await;
     let nominal = grasp.gripper_in_part.inverse();
     let station = planar(job.station.x_mm, job.station.y_mm, job.station.rz_rad)
         * nalgebra::Translation3::new(0.0, 0.0, job.station.z_mm);

@@ -36,12 +36,13 @@ impl CellPort for BusPort {
             .await
             .map_err(|e| e.to_string())
     }
-    async fn status(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str) {
+    async fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
         let msg = StatusMsg {
             job: job.id.clone(),
             state: state.to_string(),
             trial,
             detail: detail.to_string(),
+            grasp_rank,
             time_s: SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0),
         };
         tracing::info!(job = %job.id, state, trial, "{detail}");

@@ -1,0 +1,38 @@
+//! Reading a recording back: which trials of the `trial` timeline carry
+//! data for an entity. Used by the tests to check that a saved run holds
+//! every trial's contacts and final pose.
+
+use rerun::external::arrow::array::Array as _;
+use rerun::external::re_log_encoding::rrd::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// For each entity path (e.g. `/trials/robot-a/final_contacts`), the
+/// `trial` values at which a non-empty `component` (e.g.
+/// `Points3D:positions`) was logged.
+///
+/// Errors: the file cannot be read or is not a valid recording.
+pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTreeSet<i64>>, String> {
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out: BTreeMap<String, BTreeSet<i64>> = BTreeMap::new();
+    for msg in decoder {
+        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
+        let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
+        let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
+        let Some(trial) = chunk.timelines().iter().find(|(name, _)| name.as_str() == "trial").map(|(_, t)| t) else { continue };
+        for (id, column) in chunk.components().iter() {
+            if id.as_str() != component {
+                continue;
+            }
+            let list = &column.list_array;
+            for (row, t) in trial.times_raw().iter().enumerate() {
+                if list.is_valid(row) && list.value_length(row) > 0 {
+                    out.entry(chunk.entity_path().to_string()).or_default().insert(*t);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
