@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 TARGET=${CARGO_TARGET_DIR:-target}
 RFA=${RFA:-$TARGET/release/rfa}
-VENV=$TARGET/py-zenoh
+VENV=$TARGET/py-tools
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install -q eclipse-zenoh==1.10.2

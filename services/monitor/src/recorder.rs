@@ -240,6 +240,8 @@ impl Recorder {
         None
     }
 
+    /// Plans are static: they belong to a part version, not to a trial, so
+    /// they show on every timeline; a new solve replaces them.
     fn log_plans(&self, rec: &rerun::RecordingStream, p: &SolveReply, chosen: Option<usize>) {
         let tri = |c: &[nalgebra::Point2<f64>]| -> Vec<[f32; 3]> {
             let mut s: Vec<[f32; 3]> = c.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
@@ -261,9 +263,9 @@ impl Recorder {
             .collect();
         let labels: Vec<String> = p.grasps.iter().map(|g| format!("#{} {:.1} mm", g.rank, g.perimeter_mm)).collect();
         let base = format!("plans/{}", p.part);
-        let _ = rec.log(format!("{base}/candidates"), &rerun::LineStrips3D::new(strips).with_colors(colors).with_labels(labels).with_radii([0.25f32]));
+        let _ = rec.log_static(format!("{base}/candidates"), &rerun::LineStrips3D::new(strips).with_colors(colors).with_labels(labels).with_radii([0.25f32]));
         let contacts: Vec<[f32; 3]> = p.grasps.iter().flat_map(|g| g.fingers.iter().flat_map(|fp| fp.contacts_mm.iter().map(|c| [f(c.x), f(c.y), 0.0]))).collect();
-        let _ = rec.log(format!("{base}/contacts"), &rerun::Points3D::new(contacts).with_radii([0.5f32]));
+        let _ = rec.log_static(format!("{base}/contacts"), &rerun::Points3D::new(contacts).with_radii([0.5f32]));
         if let Some(g) = chosen.and_then(|r| p.grasps.iter().find(|g| g.rank == r)) {
             let s = tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>());
             let _ = rec.log(
@@ -274,7 +276,7 @@ impl Recorder {
         if !p.rejected.is_empty() {
             let strips: Vec<Vec<[f32; 3]>> = p.rejected.iter().map(|r| tri(&r.centres_mm)).collect();
             let labels: Vec<String> = p.rejected.iter().map(|r| format!("rejected: {} ({:.1} mm)", r.reason, r.perimeter_mm)).collect();
-            let _ = rec.log(format!("{base}/rejected"), &rerun::LineStrips3D::new(strips).with_colors([rerun::Color::from_rgb(200, 60, 60)]).with_labels(labels).with_radii([0.15f32]));
+            let _ = rec.log_static(format!("{base}/rejected"), &rerun::LineStrips3D::new(strips).with_colors([rerun::Color::from_rgb(200, 60, 60)]).with_labels(labels).with_radii([0.15f32]));
         }
     }
 

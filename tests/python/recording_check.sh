@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Checks a recording saved by `rfa run` with the Rerun CLI of the SDK's
+# version: `rerun rrd verify` passes, and `rerun rrd print` shows the
+# entity tree of docs/monitoring.md with every archetype kind.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+TARGET=${CARGO_TARGET_DIR:-target}
+RFA=${RFA:-$TARGET/release/rfa}
+VENV=$TARGET/py-tools
+[ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+[ -x "$VENV/bin/rerun" ] || "$VENV/bin/pip" install -q rerun-sdk==0.36.3
+export RERUN_ANALYTICS=0
+"$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
+RRD=$TARGET/recording-check.rrd
+rm -f "$RRD"
+"$RFA" run --trials 3 --listen tcp/127.0.0.1:0 --rerun save "$RRD" --config cell-config >/dev/null 2>"$TARGET/recording-check.log"
+"$VENV/bin/rerun" rrd verify "$RRD"
+PRINTED=$("$VENV/bin/rerun" rrd print "$RRD" 2>&1)
+fail=0
+for want in \
+  "/cell/robot-a/gripper - .*Transform3D:translation" \
+  "/cell/robot-a/gripper/part - .*Transform3D:quaternion" \
+  "/cell/robot-a/gripper/fingers - .*Points3D:positions" \
+  "/cell/robot-a/gripper/part/edges - .*LineStrips3D:strips" \
+  "/cell/robot-a/gripper/part/sheet - .*Mesh3D:vertex_positions" \
+  "/cell/robot-a/gripper/contacts/points - .*Points3D:positions" \
+  "/cell/robot-a/gripper/contacts/normals - .*Arrows3D:vectors" \
+  "/plans/plate/candidates - .*LineStrips3D:labels" \
+  "/plans/plate/chosen - .*LineStrips3D:strips" \
+  "/trials/robot-a/final_part_pose - .*Transform3D:translation" \
+  "/trials/robot-a/final_contacts - .*Points3D:positions" \
+  "/errors/after/x_mm - .*Scalars:scalars" \
+  "/errors/final_mm - .*Scalars:scalars" \
+  "/log/sequencer - .*TextLog:text" \
+  "/viewport - .*ViewportBlueprint"; do
+  if ! grep -Eq -- "$want" <<<"$PRINTED"; then
+    echo "recording lacks: $want" >&2
+    fail=1
+  fi
+done
+[ $fail -eq 0 ] && echo "recording check: ok"
+exit $fail
