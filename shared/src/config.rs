@@ -127,6 +127,14 @@ pub struct GripperConfig {
     pub finger_speed_mm_s: f64,
     /// Finger stroke limit beyond its start (mm).
     pub travel_limit_mm: f64,
+    /// Height of the V groove along the finger axis (mm); the sheet must be
+    /// thinner than this.
+    #[serde(default = "default_groove_height")]
+    pub groove_height_mm: f64,
+}
+
+fn default_groove_height() -> f64 {
+    4.0
 }
 
 /// The quasi-static contact simulator.

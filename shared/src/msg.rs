@@ -255,11 +255,15 @@ pub struct RobotState {
     pub robot: RobotId,
     pub trial: u64,
     pub simulated_time_s: f64,
+    /// The robot's base in the world.
+    #[serde(with = "pose::wire")]
+    pub base_pose_world: Isometry3<f64>,
     #[serde(with = "pose::wire")]
     pub tool_pose_world: Isometry3<f64>,
     /// Finger centres in the gripper frame (mm).
     pub finger_centres_mm: Vec<Point3<f64>>,
     pub finger_radius_mm: f64,
+    pub groove_height_mm: f64,
     pub fingers_locked: Vec<bool>,
     /// Part pose in the gripper frame, if a part is between the fingers.
     pub part: Option<PartId>,
@@ -312,6 +316,12 @@ pub struct TrialResult {
     #[serde(with = "pose::wire")]
     pub part_in_gripper_final: Isometry3<f64>,
     pub contacts: Vec<ContactReport>,
+    /// Simulated duration of the grasp motion (s).
+    #[serde(default)]
+    pub simulated_time_s: f64,
+    /// Compute time of the grasp simulation (s).
+    #[serde(default)]
+    pub compute_time_s: f64,
 }
 
 /// Per-axis spreads of a run.

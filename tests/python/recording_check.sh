@@ -32,6 +32,8 @@ for want in \
   "/errors/after/x_mm - .*Scalars:scalars" \
   "/errors/final_mm - .*Scalars:scalars" \
   "/log/sequencer - .*TextLog:text" \
+  "/cell/robot-a/gripper/finger_0/body - .*Cylinders3D:radii" \
+  "/errors/spread/after_x_mm - .*Scalars:scalars" \
   "/viewport - .*ViewportBlueprint"; do
   if ! grep -Eq -- "$want" <<<"$PRINTED"; then
     echo "recording lacks: $want" >&2

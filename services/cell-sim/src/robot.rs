@@ -17,6 +17,7 @@ pub struct SimRobot {
     pub robot: RobotConfig,
     pub mechanics: MechanicsParams,
     pub start_clearance_mm: f64,
+    pub groove_height_mm: f64,
     pub publish_every_steps: u64,
 }
 
@@ -39,12 +40,19 @@ impl SimRobot {
                 rotation_scale_mm: 50.0,
             },
             start_clearance_mm: g.start_clearance_mm,
+            groove_height_mm: g.groove_height_mm,
             publish_every_steps: cell.sim.publish_every_steps,
         })
     }
 
     /// Samples the robot's positioning error for one placement: a planar
     /// pose (mm, rad) drawn from independent normals, seeded.
+    /// The robot's base pose in the world (mm, rad).
+    pub fn base_pose_world(&self) -> nalgebra::Isometry3<f64> {
+        let b = self.robot.base_xyz_mm;
+        nalgebra::Isometry3::new(Vector3::new(b[0], b[1], b[2]), Vector3::new(0.0, 0.0, self.robot.base_rz_rad))
+    }
+
     pub fn sample_error(&self, seed: u64) -> nalgebra::Isometry3<f64> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let e = self.robot.pose_error;

@@ -49,14 +49,18 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         let robot_id = r.robot.id.clone();
                         let part_id = req.part.id.clone();
                         let radius = req.grasp.finger_radius_mm;
+                        let base = r.base_pose_world();
+                        let groove = r.groove_height_mm;
                         r.execute(&req, &mut |snap, gripper_world| {
                             let state = RobotState {
                                 robot: robot_id.clone(),
                                 trial: req.trial,
                                 simulated_time_s: snap.time_s,
+                                base_pose_world: base,
                                 tool_pose_world: *gripper_world,
                                 finger_centres_mm: snap.finger_centres_mm.iter().map(lift).collect(),
                                 finger_radius_mm: radius,
+                                groove_height_mm: groove,
                                 fingers_locked: snap.locked.clone(),
                                 part: Some(part_id.clone()),
                                 part_in_gripper: from_planar(&snap.part_in_gripper),

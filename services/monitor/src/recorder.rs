@@ -62,6 +62,8 @@ pub struct Recorder {
     /// Latest plans per part, to highlight the chosen rank.
     plans: HashMap<String, SolveReply>,
     web_server: Option<std::process::Child>,
+    /// Running spreads per (job, robot): O(1) memory however long the run.
+    spreads: HashMap<(String, String), Spreads>,
     /// Messages that could not be decoded.
     pub rejected: u64,
 }
@@ -86,6 +88,7 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
         Vertical::new([
             TimeSeriesView::new("After-grasp error per trial").with_origin("errors/after").into(),
             TimeSeriesView::new("Before / final error (mm)").with_contents(["errors/before_mm", "errors/final_mm"]).into(),
+            TimeSeriesView::new("Spread over the run").with_origin("errors/spread").into(),
             TextLogView::new("Sequencer and errors").with_origin("log").into(),
         ])
         .into(),
@@ -122,7 +125,7 @@ impl Recorder {
                 Some(builder.connect_grpc_opts(url).map_err(|e| e.to_string())?)
             }
         };
-        let r = Recorder { rec, parts_logged: HashSet::new(), plans: HashMap::new(), web_server, rejected: 0 };
+        let r = Recorder { rec, parts_logged: HashSet::new(), plans: HashMap::new(), web_server, spreads: HashMap::new(), rejected: 0 };
         if let Some(rec) = &r.rec {
             let _ = rec.log_static("cell", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
             let _ = rec.log_static("plans", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
@@ -196,7 +199,12 @@ impl Recorder {
                 Err(e) => bad(self, "contacts", e.to_string()),
             },
             ("results", _) => match serde_json::from_slice::<TrialResult>(payload) {
-                Ok(r) => self.log_result(&rec, &r),
+                Ok(r) => {
+                    self.log_result(&rec, &r);
+                    let s = self.spreads.entry((r.job.to_string(), r.robot.to_string())).or_default();
+                    s.add(&r);
+                    s.log(&rec);
+                }
                 Err(e) => bad(self, "trial result", e.to_string()),
             },
             ("grasp", _) if sub == Some("plans") => match serde_json::from_slice::<SolveReply>(payload) {
@@ -284,7 +292,24 @@ impl Recorder {
         rec.set_time_sequence("trial", s.trial as i64);
         rec.set_duration_secs("sim_time", s.simulated_time_s);
         let robot = s.robot.as_str();
-        let _ = rec.log(format!("cell/{robot}/gripper"), &transform(&s.tool_pose_world));
+        // Transform tree: base in the world, tool in the base, fingers and
+        // part in the tool frame.
+        let _ = rec.log(format!("cell/{robot}"), &transform(&s.base_pose_world));
+        let _ = rec.log(format!("cell/{robot}/gripper"), &transform(&(s.base_pose_world.inverse() * s.tool_pose_world)));
+        for (i, (c, locked)) in s.finger_centres_mm.iter().zip(&s.fingers_locked).enumerate() {
+            let color = if *locked { rerun::Color::from_rgb(40, 200, 80) } else { rerun::Color::from_rgb(230, 160, 30) };
+            let path = format!("cell/{robot}/gripper/finger_{i}");
+            let _ = rec.log(path.clone(), &rerun::Transform3D::from_translation([f(c.x), f(c.y), f(c.z)]));
+            // The groove (at the sheet) and the finger body above it.
+            let g = f(s.groove_height_mm);
+            let r = f(s.finger_radius_mm);
+            let _ = rec.log(
+                format!("{path}/body"),
+                &rerun::Cylinders3D::from_lengths_and_radii([g, 15.0], [r, r + 1.5])
+                    .with_centers([[0.0, 0.0, 0.0], [0.0, 0.0, g / 2.0 + 7.5]])
+                    .with_colors([color, rerun::Color::from_rgb(120, 120, 130)]),
+            );
+        }
         let colors: Vec<rerun::Color> = s
             .fingers_locked
             .iter()
@@ -326,11 +351,43 @@ impl Recorder {
         let b = r.before;
         let _ = rec.log("errors/before_mm", &rerun::Scalars::new([(b.x_mm.powi(2) + b.y_mm.powi(2)).sqrt()]));
         let _ = rec.log("errors/final_mm", &rerun::Scalars::new([r.final_error_mm]));
+        let _ = rec.log("cycle/simulated_motion_s", &rerun::Scalars::new([r.simulated_time_s]));
+        let _ = rec.log("cycle/compute_s", &rerun::Scalars::new([r.compute_time_s]));
         let pts: Vec<[f32; 3]> = r.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
         let _ = rec.log(format!("trials/{}/final_contacts", r.robot), &rerun::Points3D::new(pts).with_radii([0.4f32]));
         let _ = rec.log(format!("trials/{}/final_part_pose", r.robot), &transform(&r.part_in_gripper_final));
         if !r.held {
             let _ = rec.log("log/errors", &rerun::TextLog::new(format!("trial {}: {}", r.trial, r.reason.clone().unwrap_or_default())).with_level(rerun::TextLogLevel::ERROR));
+        }
+    }
+}
+
+/// Running standard deviations of the per-trial errors (Welford).
+#[derive(Default)]
+struct Spreads {
+    n: u64,
+    stats: [(f64, f64); 5],
+}
+
+impl Spreads {
+    const NAMES: [&'static str; 5] = ["before_x_mm", "before_y_mm", "after_x_mm", "after_y_mm", "after_rz_mrad"];
+
+    fn add(&mut self, r: &TrialResult) {
+        self.n += 1;
+        let values = [r.before.x_mm, r.before.y_mm, r.after.x_mm, r.after.y_mm, r.after.rz_rad * 1e3];
+        for (s, v) in self.stats.iter_mut().zip(values) {
+            let delta = v - s.0;
+            s.0 += delta / self.n as f64;
+            s.1 += delta * (v - s.0);
+        }
+    }
+
+    fn log(&self, rec: &rerun::RecordingStream) {
+        if self.n < 2 {
+            return;
+        }
+        for (name, s) in Self::NAMES.iter().zip(self.stats) {
+            let _ = rec.log(format!("errors/spread/{name}"), &rerun::Scalars::new([(s.1 / (self.n - 1) as f64).sqrt()]));
         }
     }
 }

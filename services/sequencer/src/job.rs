@@ -128,6 +128,8 @@ pub async fn run_job<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig,
             within_tolerance: held && final_error_mm <= job.tolerance_mm,
             part_in_gripper_final: out.part_in_gripper_final,
             contacts: out.contacts.clone(),
+            simulated_time_s: out.simulated_time_s,
+            compute_time_s: out.compute_time_s,
         };
         port.result(&result).await;
         results.push(result);
