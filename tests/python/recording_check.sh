@@ -40,5 +40,15 @@ for want in \
     fail=1
   fi
 done
+# Ctrl-C closes the recording properly: `rfa up` recording a job, then SIGINT.
+RRD2=$TARGET/recording-ctrl-c.rrd
+rm -f "$RRD2"
+PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+"$RFA" up --listen "tcp/127.0.0.1:$PORT" --rerun save "$RRD2" --config cell-config 2>"$TARGET/recording-up.log" &
+UP=$!
+"$RFA" job --connect "tcp/127.0.0.1:$PORT" --trials 2 --json --config cell-config >/dev/null 2>>"$TARGET/recording-up.log"
+kill -INT $UP
+wait $UP
+"$VENV/bin/rerun" rrd verify "$RRD2" || { echo "recording closed by Ctrl-C fails verification" >&2; fail=1; }
 [ $fail -eq 0 ] && echo "recording check: ok"
 exit $fail
