@@ -104,6 +104,14 @@ pub struct RobotConfig {
     /// Tool speed for the simulated motion time (mm/s).
     #[serde(default = "default_speed")]
     pub speed_mm_s: f64,
+    /// Repeatability of a taught move (standard deviation per axis, mm): the
+    /// error of presenting a part at the joining pose.
+    #[serde(default = "default_repeatability")]
+    pub repeatability_mm: f64,
+}
+
+fn default_repeatability() -> f64 {
+    0.01
 }
 
 fn default_speed() -> f64 {
@@ -131,6 +139,10 @@ pub struct GripperConfig {
     /// thinner than this.
     #[serde(default = "default_groove_height")]
     pub groove_height_mm: f64,
+    /// Error source: standard deviation of each finger's placement across
+    /// its approach line (mm), drawn per grasp. 0 switches it off.
+    #[serde(default)]
+    pub finger_position_std_mm: f64,
 }
 
 fn default_groove_height() -> f64 {

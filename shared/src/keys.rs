@@ -63,6 +63,16 @@ pub fn robot_execute(cell: &CellId, robot: &RobotId) -> String {
     format!("{ROOT}/{cell}/robot/{robot}/execute")
 }
 
+/// Queryable: move the tool to a taught pose (presenting a held part).
+pub fn robot_move(cell: &CellId, robot: &RobotId) -> String {
+    format!("{ROOT}/{cell}/robot/{robot}/move")
+}
+
+/// Queryable: open the gripper.
+pub fn robot_release(cell: &CellId, robot: &RobotId) -> String {
+    format!("{ROOT}/{cell}/robot/{robot}/release")
+}
+
 /// Publication: robot, gripper and finger poses.
 pub fn robot_state(cell: &CellId, robot: &RobotId) -> String {
     format!("{ROOT}/{cell}/robot/{robot}/state")

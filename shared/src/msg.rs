@@ -243,6 +243,11 @@ pub struct ExecuteOutcome {
     pub contacts: Vec<ContactReport>,
     /// Finger travel along its approach vector when it locked (mm).
     pub finger_travel_mm: Vec<f64>,
+    /// Finger centres at lock, in the gripper frame, as the gripper's own
+    /// encoders read them (mm): with the planned centres they locate the
+    /// part in the gripper (deterministic positioning as a measurement).
+    #[serde(default)]
+    pub finger_centres_mm: Vec<Point2<f64>>,
     pub steps: u64,
     /// Simulated duration of the finger motion (s).
     pub simulated_time_s: f64,
@@ -278,6 +283,55 @@ pub struct ContactsMsg {
     pub trial: u64,
     pub simulated_time_s: f64,
     pub contacts: Vec<ContactReport>,
+}
+
+/// Request of `robot/<robot>/move`: move the tool (and the part it holds)
+/// to a taught pose; the robot adds its repeatability error.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoveRequest {
+    pub trial: u64,
+    pub seed: u64,
+    #[serde(with = "pose::wire")]
+    pub tool_target_world: Isometry3<f64>,
+}
+
+/// Reply of `robot/<robot>/move`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MoveOutcome {
+    pub robot: RobotId,
+    #[serde(with = "pose::wire")]
+    pub tool_pose_world: Isometry3<f64>,
+    /// The held part's pose in the world as the cell's metrology measures
+    /// it; null when the gripper is empty.
+    pub part: Option<PartId>,
+    #[serde(default, with = "opt_pose")]
+    pub part_pose_world: Option<Isometry3<f64>>,
+    /// Simulated duration of the move (s).
+    pub simulated_time_s: f64,
+}
+
+/// Request of `robot/<robot>/release`: open the fingers.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReleaseRequest {}
+
+/// Reply of `robot/<robot>/release`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReleaseOutcome {
+    pub robot: RobotId,
+    pub released: Option<PartId>,
+}
+
+mod opt_pose {
+    use super::*;
+    use serde::{Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(p: &Option<Isometry3<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        p.as_ref().map(pose::PoseWire::from).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Isometry3<f64>>, D::Error> {
+        Ok(Option::<pose::PoseWire>::deserialize(d)?.map(Into::into))
+    }
 }
 
 // --------------------------------------------------------------- sequencer

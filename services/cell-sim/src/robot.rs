@@ -18,7 +18,26 @@ pub struct SimRobot {
     pub mechanics: MechanicsParams,
     pub start_clearance_mm: f64,
     pub groove_height_mm: f64,
+    pub finger_position_std_mm: f64,
     pub publish_every_steps: u64,
+}
+
+/// Distinct random streams drawn from one request seed.
+const FINGER_STREAM: u64 = 0x66_69_6e_67_65_72;
+const MOVE_STREAM: u64 = 0x6d_6f_76_65;
+
+fn rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+fn normal(rng: &mut rand_chacha::ChaCha8Rng, std: f64) -> f64 {
+    if std > 0.0 {
+        Normal::new(0.0, std).unwrap().sample(rng)
+    } else {
+        0.0
+    }
 }
 
 impl SimRobot {
@@ -41,6 +60,7 @@ impl SimRobot {
             },
             start_clearance_mm: g.start_clearance_mm,
             groove_height_mm: g.groove_height_mm,
+            finger_position_std_mm: g.finger_position_std_mm,
             publish_every_steps: cell.sim.publish_every_steps,
         })
     }
@@ -56,9 +76,21 @@ impl SimRobot {
     pub fn sample_error(&self, seed: u64) -> nalgebra::Isometry3<f64> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let e = self.robot.pose_error;
-        let mut draw = |std: f64| if std > 0.0 { Normal::new(0.0, std).unwrap().sample(&mut rng) } else { 0.0 };
-        let (x, y, rz) = (draw(e.x_mm), draw(e.y_mm), draw(e.rz_mrad * 1e-3));
+        let (x, y, rz) = (normal(&mut rng, e.x_mm), normal(&mut rng, e.y_mm), normal(&mut rng, e.rz_mrad * 1e-3));
         planar(x, y, rz)
+    }
+
+    /// Moves the tool to a taught pose with the robot's repeatability error.
+    ///
+    /// Returns the tool pose reached and the simulated time, from the
+    /// straight-line distance at the robot's speed.
+    pub fn move_tool(&self, from: &nalgebra::Isometry3<f64>, target: &nalgebra::Isometry3<f64>, seed: u64) -> (nalgebra::Isometry3<f64>, f64) {
+        let mut r = rng(seed, MOVE_STREAM);
+        let s = self.robot.repeatability_mm;
+        let error = nalgebra::Translation3::new(normal(&mut r, s), normal(&mut r, s), normal(&mut r, s));
+        let reached = error * target;
+        let distance = (target.translation.vector - from.translation.vector).norm();
+        (reached, distance / self.robot.speed_mm_s.max(1e-9))
     }
 
     /// Executes a grasp command.
@@ -74,13 +106,16 @@ impl SimRobot {
         let gripper_world = target * self.sample_error(req.seed);
         let before = gripper_world.inverse() * req.part_pose_world;
         let part_to_planned_gripper = to_planar(&grasp.gripper_in_part.inverse());
+        // Each finger sits slightly off its planned line (an error source).
+        let mut finger_rng = rng(req.seed, FINGER_STREAM);
         let fingers: Vec<FingerSetup> = grasp
             .fingers
             .iter()
             .map(|f| {
                 let c = part_to_planned_gripper.transform_point(&f.centre_mm);
                 let a = part_to_planned_gripper.rotation * f.approach;
-                FingerSetup { start_mm: c - a * self.start_clearance_mm, approach: a }
+                let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
+                FingerSetup { start_mm: c - a * self.start_clearance_mm + across, approach: a }
             })
             .collect();
         let mut mech = self.mechanics.clone();
@@ -105,6 +140,7 @@ impl SimRobot {
             part_in_gripper_before: before,
             part_in_gripper_final: from_planar(&run.part_in_gripper_final),
             contacts: run.contacts.iter().map(contact_report).collect(),
+            finger_centres_mm: fingers.iter().zip(&run.finger_travel_mm).map(|(f, s)| f.start_mm + f.approach * *s).collect(),
             finger_travel_mm: run.finger_travel_mm,
             steps: run.steps,
             simulated_time_s: run.time_s,
@@ -127,7 +163,3 @@ pub fn lift(p: &Point2<f64>) -> Point3<f64> {
     Point3::new(p.x, p.y, 0.0)
 }
 
-#[allow(dead_code)]
-fn _unit(v: Vector2<f64>) -> Vector2<f64> {
-    v.normalize()
-}

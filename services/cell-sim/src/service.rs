@@ -3,17 +3,27 @@
 //! publications of each grasp.
 //!
 //! Grasps of one robot run one at a time (a robot has one gripper); the
-//! robots of the cell run concurrently.
+//! robots of the cell run concurrently. Each robot remembers the part it
+//! holds after a successful grasp, so that `robot/<robot>/move` carries the
+//! part along and `robot/<robot>/release` lets it go.
 
 use crate::robot::{contact_report, lift, SimRobot};
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::CellConfig;
 use rfa_shared::ids::ServiceName;
 use rfa_shared::keys;
-use rfa_shared::msg::{ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, RobotState};
+use rfa_shared::ids::PartId;
+use rfa_shared::msg::{ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, GraspStatus, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RobotState};
 use rfa_shared::pose::from_planar;
 use std::sync::Arc;
 use tokio::sync::Mutex;
+
+/// What one simulated robot is doing: where its tool is, what it holds.
+struct RobotWorld {
+    tool_pose_world: nalgebra::Isometry3<f64>,
+    /// The held part and its true pose in the gripper.
+    held: Option<(PartId, nalgebra::Isometry3<f64>)>,
+}
 
 enum Live {
     State(RobotState),
@@ -24,7 +34,9 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
     let mut tasks = Vec::new();
     for rc in &cell.robots {
         let robot = Arc::new(SimRobot::from_config(&cell, &rc.id).expect("robot from its own config"));
-        let busy = Arc::new(Mutex::new(()));
+        let robot_for_moves = robot.clone();
+        let world = Arc::new(Mutex::new(RobotWorld { tool_pose_world: robot.base_pose_world(), held: None }));
+        let busy = world.clone();
         let b = bus.clone();
         let key = keys::robot_execute(bus.cell(), &rc.id);
         let task = bus
@@ -39,10 +51,17 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                     if req.grasp.fingers.len() < 2 {
                         return Err(ErrorReply::bad_request("grasp has fewer than 2 fingers"));
                     }
-                    let _one_at_a_time = busy.lock().await;
+                    let mut world = busy.lock().await;
+                    if let Some((held, _)) = &world.held {
+                        return Err(ErrorReply::bad_request(format!(
+                            "robot {} already holds part {held}; release it (robot/{}/release) before grasping",
+                            robot.robot.id, robot.robot.id
+                        )));
+                    }
                     // The mechanics run on a blocking thread; live messages
                     // flow back through a bounded channel and are published
                     // here, in order.
+                    let part_of_request = req.part.id.clone();
                     let (tx, mut rx) = tokio::sync::mpsc::channel::<Live>(64);
                     let r = robot.clone();
                     let worker = tokio::task::spawn_blocking(move || -> ExecuteOutcome {
@@ -84,12 +103,47 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         };
                     }
                     let outcome = worker.await.map_err(|e| ErrorReply::failed(format!("simulation task failed: {e}")))?;
+                    world.tool_pose_world = outcome.gripper_pose_world;
+                    if outcome.status == GraspStatus::Held {
+                        world.held = Some((part_of_request.clone(), outcome.part_in_gripper_final));
+                    }
                     tracing::info!(robot = %outcome.robot, trial = outcome.trial, steps = outcome.steps, status = ?outcome.status, "grasp executed");
                     Ok(outcome)
                 }
             }, shutdown.clone())
             .await?;
         tasks.push(task);
+
+        let (r, w) = (robot_for_moves.clone(), world.clone());
+        tasks.push(
+            bus.serve(&keys::robot_move(bus.cell(), &rc.id), move |_key, req: MoveRequest| {
+                let (robot, world) = (r.clone(), w.clone());
+                async move {
+                    let mut world = world.lock().await;
+                    let (reached, time) = robot.move_tool(&world.tool_pose_world, &req.tool_target_world, req.seed);
+                    world.tool_pose_world = reached;
+                    Ok(MoveOutcome {
+                        robot: robot.robot.id.clone(),
+                        tool_pose_world: reached,
+                        part: world.held.as_ref().map(|(p, _)| p.clone()),
+                        part_pose_world: world.held.as_ref().map(|(_, in_gripper)| reached * in_gripper),
+                        simulated_time_s: time,
+                    })
+                }
+            }, shutdown.clone())
+            .await?,
+        );
+        let (r, w) = (robot_for_moves.clone(), world.clone());
+        tasks.push(
+            bus.serve(&keys::robot_release(bus.cell(), &rc.id), move |_key, _req: ReleaseRequest| {
+                let (robot, world) = (r.clone(), w.clone());
+                async move {
+                    let released = world.lock().await.held.take().map(|(p, _)| p);
+                    Ok(ReleaseOutcome { robot: robot.robot.id.clone(), released })
+                }
+            }, shutdown.clone())
+            .await?,
+        );
     }
     let _alive = bus.declare_alive(ServiceName::CellSim, &instance).await?;
     tracing::info!(robots = cell.robots.len(), "cell simulator up");

@@ -7,7 +7,8 @@
 use crate::report::{max_vertex_error_mm, summarize, RunContext};
 use rfa_shared::config::{ConfigDir, JobConfig};
 use rfa_shared::ids::ServiceName;
-use rfa_shared::msg::{ExecuteOutcome, ExecuteRequest, GraspStatus, RunSummary, SolveReply, SolveRequest, TrialResult};
+use rfa_shared::ids::RobotId;
+use rfa_shared::msg::{ExecuteOutcome, ExecuteRequest, GraspStatus, MoveOutcome, MoveRequest, RunSummary, SolveReply, SolveRequest, TrialResult};
 use rfa_shared::part::PartModel;
 use rfa_shared::pose::{PoseError6, planar};
 use std::future::Future;
@@ -18,7 +19,9 @@ pub trait CellPort: Sync {
     fn wait_for(&self, services: &[ServiceName]) -> impl Future<Output = Result<(), String>> + Send;
     fn part(&self, job: &JobConfig) -> impl Future<Output = Result<PartModel, String>> + Send;
     fn solve(&self, req: &SolveRequest) -> impl Future<Output = Result<SolveReply, String>> + Send;
-    fn execute(&self, job: &JobConfig, req: &ExecuteRequest) -> impl Future<Output = Result<ExecuteOutcome, String>> + Send;
+    fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> impl Future<Output = Result<ExecuteOutcome, String>> + Send;
+    fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> impl Future<Output = Result<MoveOutcome, String>> + Send;
+    fn release(&self, robot: &RobotId) -> impl Future<Output = Result<(), String>> + Send;
     fn status(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str) -> impl Future<Output = ()> + Send {
         self.status_with_grasp(job, state, trial, detail, None)
     }
@@ -100,7 +103,7 @@ pub async fn run_job<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig,
             part_pose_world: station,
             grasp: grasp.clone(),
         };
-        let out = match port.execute(job, &req).await {
+        let out = match port.execute(&job.robot, &req).await {
             Ok(o) => o,
             Err(e) => {
                 port.status(job, "failed", Some(trial), &e).await;
@@ -131,6 +134,14 @@ pub async fn run_job<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig,
             simulated_time_s: out.simulated_time_s,
             compute_time_s: out.compute_time_s,
         };
+        // Ungrasp: the next trial starts from a fresh placement.
+        if held {
+            port.status(job, "releasing", Some(trial), "").await;
+            if let Err(e) = port.release(&job.robot).await {
+                port.status(job, "failed", Some(trial), &e).await;
+                return Err(e);
+            }
+        }
         port.result(&result).await;
         results.push(result);
     }

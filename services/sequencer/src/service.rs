@@ -6,7 +6,8 @@ use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::{ConfigDir, JobConfig};
 use rfa_shared::ids::ServiceName;
 use rfa_shared::keys;
-use rfa_shared::msg::{ErrorReply, ExecuteOutcome, ExecuteRequest, RunRequest, RunSummary, SolveReply, SolveRequest, StatusMsg, TrialResult};
+use rfa_shared::ids::RobotId;
+use rfa_shared::msg::{ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RunRequest, RunSummary, SolveReply, SolveRequest, StatusMsg, TrialResult};
 use rfa_shared::part::PartModel;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -30,10 +31,17 @@ impl CellPort for BusPort {
     async fn solve(&self, req: &SolveRequest) -> Result<SolveReply, String> {
         self.bus.request(&keys::grasp_solve(self.bus.cell()), req, self.request_timeout).await.map_err(|e| e.to_string())
     }
-    async fn execute(&self, job: &JobConfig, req: &ExecuteRequest) -> Result<ExecuteOutcome, String> {
+    async fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> Result<ExecuteOutcome, String> {
+        self.bus.request(&keys::robot_execute(self.bus.cell(), robot), req, self.request_timeout).await.map_err(|e| e.to_string())
+    }
+    async fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> Result<MoveOutcome, String> {
+        self.bus.request(&keys::robot_move(self.bus.cell(), robot), req, self.request_timeout).await.map_err(|e| e.to_string())
+    }
+    async fn release(&self, robot: &RobotId) -> Result<(), String> {
         self.bus
-            .request(&keys::robot_execute(self.bus.cell(), &job.robot), req, self.request_timeout)
+            .request::<_, ReleaseOutcome>(&keys::robot_release(self.bus.cell(), robot), &ReleaseRequest::default(), self.request_timeout)
             .await
+            .map(|_| ())
             .map_err(|e| e.to_string())
     }
     async fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
