@@ -71,6 +71,8 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
     let out = rfa()
         .args(["job", "--connect", &ep, "--trials", "25", "--json", "--config"])
         .arg(&cfg)
+        .arg("--journal")
+        .arg(std::env::temp_dir().join(format!("rfa-compose-{}.jsonl", std::process::id())))
         .output()
         .unwrap();
     for (name, c) in &mut procs.0 {
@@ -92,6 +94,8 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
         .arg(&rrd)
         .arg("--config")
         .arg(config_dir())
+        .arg("--journal")
+        .arg(dir.join("journal.jsonl"))
         .output()
         .unwrap();
     let stdout = String::from_utf8(out.stdout).unwrap();
@@ -178,7 +182,7 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
 async fn the_sequencer_names_the_services_it_is_missing() {
     let (bus, trigger, handles) = in_process_cell(&[ServiceName::Sequencer, ServiceName::Geometry], |c| c.cell.cell.service_timeout_s = 1.0).await;
     let e = bus
-        .request::<_, Value>(&keys::sequencer_run(bus.cell()), &RunRequest { job: None, trials: Some(1), seed: None }, Duration::from_secs(30))
+        .request::<_, Value>(&keys::sequencer_run(bus.cell()), &RunRequest { job: None, trials: Some(1), seed: None, resume: false, journal: None }, Duration::from_secs(30))
         .await
         .unwrap_err()
         .to_string();

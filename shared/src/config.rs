@@ -55,6 +55,19 @@ pub struct CellSection {
     /// Timeout of every request on the bus (s).
     #[serde(default = "default_request_timeout")]
     pub request_timeout_s: f64,
+    /// A job paused for a lost service waits this long for it (s).
+    #[serde(default = "default_pause_timeout")]
+    pub pause_timeout_s: f64,
+    /// Where results journals go (relative paths: to the cell-config parent).
+    #[serde(default = "default_journal_dir")]
+    pub journal_dir: PathBuf,
+}
+
+fn default_pause_timeout() -> f64 {
+    600.0
+}
+fn default_journal_dir() -> PathBuf {
+    PathBuf::from("out/journal")
 }
 
 fn default_service_timeout() -> f64 {
@@ -124,8 +137,9 @@ fn default_speed() -> f64 {
 pub struct GripperConfig {
     /// Finger radius at the sheet mid-plane (groove root radius) (mm).
     pub finger_radius_mm: f64,
-    /// How far before its planned place each finger starts (mm): must exceed
-    /// the largest expected positioning error.
+    /// Free gap between each finger and the planned part's edges at the
+    /// start of a grasp (mm): must exceed the largest expected positioning
+    /// error. Fingers back off along their approach lines until they have it.
     pub start_clearance_mm: f64,
     /// Stiffness of each finger's position controller (N/mm).
     pub finger_stiffness_n_per_mm: f64,
@@ -222,10 +236,83 @@ impl Default for JobSolver {
     }
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum JobKind {
+    /// Repeated grasps of one part by one robot (the seed's experiment).
+    #[default]
+    GraspTrials,
+    /// Two robots grasp two parts, mate them, join, verify.
+    Assembly,
+}
+
+/// A join (spot weld, rivet) in part A's frame.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JoinPoint {
+    #[serde(default = "default_join_kind")]
+    pub kind: String,
+    pub at_mm: [f64; 2],
+}
+
+fn default_join_kind() -> String {
+    "spot-weld".into()
+}
+
+/// The second robot and part of an assembly job, and how they mate.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AssemblyConfig {
+    /// Robot B and the part it brings (part B).
+    pub robot: RobotId,
+    pub part: PartId,
+    #[serde(default)]
+    pub station: StationPose,
+    /// Placement error of part B at its station.
+    #[serde(default)]
+    pub placement_error: Option<PoseErrorStd>,
+    #[serde(default)]
+    pub solver: JobSolver,
+    /// Part B's pose in part A's frame when mated.
+    pub b_in_a: StationPose,
+    /// Where part A is presented for joining (world).
+    pub joining_pose: StationPose,
+    #[serde(default)]
+    pub joins: Vec<JoinPoint>,
+    /// Correct robot B's (and A's) target with the part poses estimated from
+    /// the grasps. Off: assume every part sits at its nominal grasp pose.
+    #[serde(default = "yes")]
+    pub compensate: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RetryPolicy {
+    /// Re-grasps allowed per trial before the trial is rejected.
+    #[serde(default = "default_regrasps")]
+    pub max_regrasps: u32,
+}
+
+fn default_regrasps() -> u32 {
+    2
+}
+
+impl Default for RetryPolicy {
+    fn default() -> Self {
+        RetryPolicy { max_regrasps: default_regrasps() }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JobConfig {
     pub id: JobId,
+    #[serde(default)]
+    pub kind: JobKind,
     #[serde(default)]
     pub description: String,
     pub part: PartId,
@@ -242,6 +329,14 @@ pub struct JobConfig {
     pub station: StationPose,
     #[serde(default)]
     pub solver: JobSolver,
+    /// Placement error of the part at its station (part A for assemblies).
+    #[serde(default)]
+    pub placement_error: Option<PoseErrorStd>,
+    /// Required when kind = "assembly".
+    #[serde(default)]
+    pub assembly: Option<AssemblyConfig>,
+    #[serde(default)]
+    pub retry: RetryPolicy,
 }
 
 fn default_trials() -> u64 {
@@ -301,6 +396,17 @@ impl ConfigDir {
         Ok(ConfigDir { root, cell })
     }
 
+    /// The journal directory: `cell.journal_dir`, relative to the parent of
+    /// the cell-config directory (the project root for `cell-config/`).
+    pub fn journal_dir(&self) -> PathBuf {
+        let d = &self.cell.cell.journal_dir;
+        if d.is_absolute() {
+            d.clone()
+        } else {
+            self.root.parent().unwrap_or(Path::new(".")).join(d)
+        }
+    }
+
     pub fn parts_dir(&self) -> PathBuf {
         self.root.join("parts")
     }
@@ -333,6 +439,20 @@ impl ConfigDir {
         }
         if !(job.tolerance_mm > 0.0) {
             return Err(invalid(format!("tolerance_mm = {} must be positive", job.tolerance_mm)));
+        }
+        match (job.kind, &job.assembly) {
+            (JobKind::Assembly, None) => return Err(invalid("kind = \"assembly\" needs an [assembly] section (robot, part, b_in_a, joining_pose)".into())),
+            (JobKind::GraspTrials, Some(_)) => return Err(invalid("an [assembly] section needs kind = \"assembly\"".into())),
+            (JobKind::Assembly, Some(a)) => {
+                if self.robot(&a.robot).is_none() {
+                    let known: Vec<_> = self.cell.robots.iter().map(|r| r.id.as_str()).collect();
+                    return Err(invalid(format!("assembly.robot = {:?} is not a robot of cell.toml (known: {})", a.robot.as_str(), known.join(", "))));
+                }
+                if a.robot == job.robot {
+                    return Err(invalid(format!("robot and assembly.robot are both {:?}: an assembly needs two robots", a.robot.as_str())));
+                }
+            }
+            _ => {}
         }
         if !(job.solver.spacing_mm > 0.0) {
             return Err(invalid(format!("solver.spacing_mm = {} must be positive", job.solver.spacing_mm)));

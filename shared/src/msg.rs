@@ -204,6 +204,10 @@ pub struct ExecuteRequest {
     #[serde(with = "pose::wire")]
     pub part_pose_world: Isometry3<f64>,
     pub grasp: Grasp,
+    /// The station's placement error: where the part really lies is
+    /// `part_pose_world` composed with an error drawn from this (seeded).
+    #[serde(default)]
+    pub placement_error: Option<crate::config::PoseErrorStd>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -414,6 +418,58 @@ pub struct RunSummary {
     pub grasp_perimeter_mm: f64,
     pub compute_time_s: f64,
     pub simulated_motion_s: f64,
+    pub cycle_time_s: CycleTime,
+    /// Present for assembly jobs.
+    #[serde(flatten, skip_serializing_if = "Option::is_none", default)]
+    pub assembly: Option<AssemblyStats>,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct CycleTime {
+    /// Wall-clock compute of the run (s).
+    pub compute: f64,
+    /// Simulated motion: finger strokes and robot moves (s).
+    pub simulated_motion: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct MeanMax {
+    pub mean: f64,
+    pub max: f64,
+}
+
+/// The assembly part of a run summary.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AssemblyStats {
+    /// Relative pose error of the mated parts (largest displacement of any of
+    /// part B's outline vertices from its place in part A's frame), over
+    /// accepted trials, with compensation as configured.
+    pub assembly_error_mm: MeanMax,
+    /// The same measurements with the grasp estimates replaced by the nominal
+    /// grasp poses: what the error would have been without compensation.
+    pub uncompensated_error_mm: MeanMax,
+    pub compensate: bool,
+    /// Re-grasps over the run.
+    pub retries: u64,
+    /// Trials rejected after the retry limit.
+    pub rejected: u64,
+    pub joins_per_assembly: usize,
+}
+
+/// Published on `results/<job>/<trial>` for assembly jobs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AssemblyTrialResult {
+    pub job: JobId,
+    pub trial: u64,
+    pub accepted: bool,
+    pub reason: Option<String>,
+    pub retries: u32,
+    pub assembly_error_mm: f64,
+    pub uncompensated_error_mm: f64,
+    /// Every grasp of the trial, re-grasps included.
+    pub grasps: Vec<TrialResult>,
+    pub compute_time_s: f64,
+    pub simulated_motion_s: f64,
 }
 
 /// Request of `sequencer/run`: run a job from `cell-config/jobs/`.
@@ -423,6 +479,13 @@ pub struct RunRequest {
     pub job: Option<JobId>,
     pub trials: Option<u64>,
     pub seed: Option<u64>,
+    /// Continue the job's journal instead of starting a new one.
+    #[serde(default)]
+    pub resume: bool,
+    /// Journal file on the sequencer's host (default:
+    /// `<cell.journal_dir>/<job>.jsonl`).
+    #[serde(default)]
+    pub journal: Option<std::path::PathBuf>,
 }
 
 /// A liveliness token, decoded from its key.

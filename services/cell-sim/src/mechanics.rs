@@ -132,6 +132,22 @@ impl PartEdges {
         PartEdges { segments }
     }
 
+    /// Distance from the part (part frame) of a disc of radius `r` centred at `c`.
+    pub fn gap_mm(&self, c: &Point2<f64>, r: f64) -> f64 {
+        self.segments.iter().map(|s| s.distance_to_local_point(c, true)).fold(f64::INFINITY, f64::min) - r
+    }
+
+    /// How far back along `-approach` from its planned centre `c` (part
+    /// frame) a finger must start to clear the part by `clearance` (mm), in
+    /// steps of 0.05 mm; at least `clearance`.
+    pub fn back_off_mm(&self, c: &Point2<f64>, approach: &Vector2<f64>, r: f64, clearance: f64) -> f64 {
+        let mut s = clearance;
+        while s < 100.0 && self.gap_mm(&(c - approach * s), r) < clearance {
+            s += 0.05;
+        }
+        s
+    }
+
     /// Contacts of a finger (centre `c` in the gripper frame) with the part
     /// at pose `pose`, for every edge closer than `margin` (gap ≤ margin).
     fn detect(&self, pose: &Isometry2<f64>, finger: usize, c: Point2<f64>, r: f64, margin: f64, out: &mut Vec<Contact>) {

@@ -25,6 +25,7 @@ pub struct SimRobot {
 /// Distinct random streams drawn from one request seed.
 const FINGER_STREAM: u64 = 0x66_69_6e_67_65_72;
 const MOVE_STREAM: u64 = 0x6d_6f_76_65;
+const PLACEMENT_STREAM: u64 = 0x70_6c_61_63_65;
 
 fn rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
     let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -104,18 +105,31 @@ impl SimRobot {
         let grasp = &req.grasp;
         let target = req.part_pose_world * grasp.gripper_in_part;
         let gripper_world = target * self.sample_error(req.seed);
-        let before = gripper_world.inverse() * req.part_pose_world;
+        // Where the part really lies: the station pose with its placement error.
+        let part_world = match &req.placement_error {
+            Some(e) => {
+                let mut r = rng(req.seed, PLACEMENT_STREAM);
+                req.part_pose_world * planar(normal(&mut r, e.x_mm), normal(&mut r, e.y_mm), normal(&mut r, e.rz_mrad * 1e-3))
+            }
+            None => req.part_pose_world,
+        };
+        let before = gripper_world.inverse() * part_world;
         let part_to_planned_gripper = to_planar(&grasp.gripper_in_part.inverse());
-        // Each finger sits slightly off its planned line (an error source).
+        // Each finger starts back along its approach line until it clears the
+        // planned part's edges by the start clearance (the gripper knows the
+        // plan, not where the part really is), and sits slightly off its
+        // planned line (an error source).
         let mut finger_rng = rng(req.seed, FINGER_STREAM);
+        let planned_edges = crate::mechanics::PartEdges::new(&req.part);
         let fingers: Vec<FingerSetup> = grasp
             .fingers
             .iter()
             .map(|f| {
+                let back = planned_edges.back_off_mm(&f.centre_mm, &f.approach, grasp.finger_radius_mm, self.start_clearance_mm);
                 let c = part_to_planned_gripper.transform_point(&f.centre_mm);
                 let a = part_to_planned_gripper.rotation * f.approach;
                 let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
-                FingerSetup { start_mm: c - a * self.start_clearance_mm + across, approach: a }
+                FingerSetup { start_mm: c - a * back + across, approach: a }
             })
             .collect();
         let mut mech = self.mechanics.clone();

@@ -61,11 +61,17 @@ struct JobArgs {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Continue the job's results journal (after a kill) instead of starting anew.
+    #[arg(long)]
+    resume: bool,
+    /// The results journal (default: cell.journal_dir/<job>.jsonl).
+    #[arg(long)]
+    journal: Option<PathBuf>,
 }
 
 impl JobArgs {
     fn request(&self) -> anyhow::Result<RunRequest> {
-        Ok(RunRequest { job: self.job.clone().map(JobId::new).transpose()?, trials: self.trials, seed: self.seed })
+        Ok(RunRequest { job: self.job.clone().map(JobId::new).transpose()?, trials: self.trials, seed: self.seed, resume: self.resume, journal: self.journal.clone() })
     }
 }
 
@@ -171,17 +177,50 @@ async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
     let bus = open_listening(&config, listen.clone()).await?;
-    let (trigger, shutdown) = ShutdownTrigger::new();
-    let _trigger = ctrl_c(trigger);
-    let handles: Vec<_> = ServiceName::ALL
-        .into_iter()
-        .map(|s| (s, spawn_service(s, bus.clone(), &config, &rerun, shutdown.clone())))
-        .collect();
+    let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
+    let seq_trigger = ctrl_c(seq_trigger);
+    let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
     eprintln!("cell {} up on {listen}; Ctrl-C to stop", config.cell.cell.id);
-    let r = join_all(handles).await;
+    let mut wait = cell.sequencer_stopping.clone();
+    wait.wait().await;
+    let r = cell.stop(&seq_trigger).await;
     bus.close().await;
     r.map_err(anyhow::Error::msg)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// Every service of the cell in this process. The sequencer stops first
+/// (it finishes its step and releases its parts, which needs the other
+/// services), then the rest.
+struct CellServices {
+    sequencer: Vec<(ServiceName, tokio::task::JoinHandle<Result<(), rfa_shared::bus::BusError>>)>,
+    others: Vec<(ServiceName, tokio::task::JoinHandle<Result<(), rfa_shared::bus::BusError>>)>,
+    others_trigger: ShutdownTrigger,
+    sequencer_stopping: rfa_shared::bus::Shutdown,
+}
+
+impl CellServices {
+    fn start(bus: &Bus, config: &ConfigDir, rerun: &RerunMode, sequencer_shutdown: rfa_shared::bus::Shutdown) -> CellServices {
+        let (others_trigger, others_shutdown) = ShutdownTrigger::new();
+        let mut sequencer = Vec::new();
+        let mut others = Vec::new();
+        for s in ServiceName::ALL {
+            if s == ServiceName::Sequencer {
+                sequencer.push((s, spawn_service(s, bus.clone(), config, rerun, sequencer_shutdown.clone())));
+            } else {
+                others.push((s, spawn_service(s, bus.clone(), config, rerun, others_shutdown.clone())));
+            }
+        }
+        CellServices { sequencer, others, others_trigger, sequencer_stopping: sequencer_shutdown }
+    }
+
+    async fn stop(self, sequencer_trigger: &ShutdownTrigger) -> Result<(), String> {
+        sequencer_trigger.trigger();
+        let a = join_all(self.sequencer).await;
+        self.others_trigger.trigger();
+        let b = join_all(self.others).await;
+        a.and(b)
+    }
 }
 
 async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
@@ -194,30 +233,36 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     request.job = Some(job);
     let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_string());
     let bus = open_listening(&config, listen).await?;
-    let (trigger, shutdown) = ShutdownTrigger::new();
-    let trigger = ctrl_c(trigger);
-    let handles: Vec<_> = ServiceName::ALL
-        .into_iter()
-        .map(|s| (s, spawn_service(s, bus.clone(), &config, &rerun, shutdown.clone())))
-        .collect();
+    let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
+    // Ctrl-C asks the sequencer to finish its step and release the parts;
+    // its reply then ends the run.
+    let seq_trigger = ctrl_c(seq_trigger);
+    let interrupted = cell_interrupted(&seq_shutdown);
+    let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
     let timeout = Duration::from_secs(24 * 3600);
     bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
-    let mut sd = shutdown.clone();
-    let run_key = keys::sequencer_run(bus.cell());
-    let outcome = tokio::select! {
-        r = bus.request::<_, RunSummary>(&run_key, &request, timeout) => Some(r),
-        _ = sd.wait() => None,
-    };
-    trigger.trigger();
-    let joined = join_all(handles).await;
+    let outcome = bus.request::<_, RunSummary>(&keys::sequencer_run(bus.cell()), &request, timeout).await;
+    let was_interrupted = interrupted.load(std::sync::atomic::Ordering::SeqCst);
+    let joined = cell.stop(&seq_trigger).await;
     bus.close().await;
-    let Some(outcome) = outcome else {
-        eprintln!("interrupted");
+    if was_interrupted {
+        eprintln!("interrupted: {}", outcome.err().map(|e| e.to_string()).unwrap_or_default());
         return Ok(ExitCode::from(130));
-    };
+    }
     joined.map_err(anyhow::Error::msg)?;
     let summary = outcome?;
     Ok(report(&summary, args.job.json))
+}
+
+/// Set once `shutdown` fires (Ctrl-C), to tell an interrupted run apart.
+fn cell_interrupted(shutdown: &rfa_shared::bus::Shutdown) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (f, mut s) = (flag.clone(), shutdown.clone());
+    tokio::spawn(async move {
+        s.wait().await;
+        f.store(true, std::sync::atomic::Ordering::SeqCst);
+    });
+    flag
 }
 
 /// Opens the one-process cell's session, explaining a busy port.
@@ -251,7 +296,19 @@ fn print_human(s: &RunSummary) {
     }
     println!();
     println!("final error: max {:.4} mm, mean {:.4} mm (largest outline-vertex displacement)", s.max_final_error_mm, s.mean_final_error_mm);
-    println!("time: {:.2} s compute, {:.2} s simulated finger motion", s.compute_time_s, s.simulated_motion_s);
+    println!("time: {:.2} s compute, {:.2} s simulated motion", s.compute_time_s, s.simulated_motion_s);
+    if let Some(a) = &s.assembly {
+        println!();
+        println!(
+            "assembly error: mean {:.4} mm, max {:.4} mm ({}); without compensation: mean {:.4} mm, max {:.4} mm",
+            a.assembly_error_mm.mean,
+            a.assembly_error_mm.max,
+            if a.compensate { "compensated with the grasp estimates" } else { "compensation off" },
+            a.uncompensated_error_mm.mean,
+            a.uncompensated_error_mm.max
+        );
+        println!("{} re-grasps, {} trials rejected, {} joins per assembly", a.retries, a.rejected, a.joins_per_assembly);
+    }
 }
 
 async fn serve(service: String, common: CommonArgs, connect: Vec<String>, listen: Vec<String>) -> anyhow::Result<ExitCode> {

@@ -15,7 +15,7 @@
 //!
 //! Timelines: `trial` (sequence) and `sim_time` (seconds of simulated motion).
 
-use rfa_shared::msg::{ContactsMsg, RobotState, SolveReply, StatusMsg, TrialResult};
+use rfa_shared::msg::{AssemblyTrialResult, ContactsMsg, RobotState, SolveReply, StatusMsg, TrialResult};
 use rfa_shared::part::PartModel;
 use std::collections::{HashMap, HashSet};
 
@@ -89,6 +89,7 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
             TimeSeriesView::new("After-grasp error per trial").with_origin("errors/after").into(),
             TimeSeriesView::new("Before / final error (mm)").with_contents(["errors/before_mm", "errors/final_mm"]).into(),
             TimeSeriesView::new("Spread over the run").with_origin("errors/spread").into(),
+            TimeSeriesView::new("Assembly error (mm)").with_contents(["errors/assembly_mm", "errors/assembly_uncompensated_mm"]).into(),
             TextLogView::new("Sequencer and errors").with_origin("log").into(),
         ])
         .into(),
@@ -198,15 +199,34 @@ impl Recorder {
                 Ok(c) => self.log_contacts(&rec, &c),
                 Err(e) => bad(self, "contacts", e.to_string()),
             },
-            ("results", _) => match serde_json::from_slice::<TrialResult>(payload) {
-                Ok(r) => {
+            ("results", _) => {
+                let grasps = match serde_json::from_slice::<TrialResult>(payload) {
+                    Ok(r) => vec![r],
+                    Err(e) => match serde_json::from_slice::<AssemblyTrialResult>(payload) {
+                        Ok(a) => {
+                            rec.set_time_sequence("trial", a.trial as i64);
+                            if a.accepted {
+                                let _ = rec.log("errors/assembly_mm", &rerun::Scalars::new([a.assembly_error_mm]));
+                                let _ = rec.log("errors/assembly_uncompensated_mm", &rerun::Scalars::new([a.uncompensated_error_mm]));
+                            } else {
+                                let _ = rec.log("log/errors", &rerun::TextLog::new(format!("assembly {} rejected: {}", a.trial, a.reason.clone().unwrap_or_default())).with_level(rerun::TextLogLevel::ERROR));
+                            }
+                            let _ = rec.log("cycle/assembly_simulated_motion_s", &rerun::Scalars::new([a.simulated_motion_s]));
+                            a.grasps
+                        }
+                        Err(_) => {
+                            bad(self, "trial result", e.to_string());
+                            Vec::new()
+                        }
+                    },
+                };
+                for r in grasps {
                     self.log_result(&rec, &r);
                     let s = self.spreads.entry((r.job.to_string(), r.robot.to_string())).or_default();
                     s.add(&r);
                     s.log(&rec);
                 }
-                Err(e) => bad(self, "trial result", e.to_string()),
-            },
+            }
             ("grasp", _) if sub == Some("plans") => match serde_json::from_slice::<SolveReply>(payload) {
                 Ok(p) => {
                     self.log_plans(&rec, &p, None);

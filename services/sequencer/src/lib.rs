@@ -8,10 +8,12 @@
 //! ## Layout
 //! - [`job`]: the sequence as domain logic over a [`job::CellPort`] (the
 //!   cell's services as async calls), testable without a network.
+//! - [`journal`]: the results journal (JSON lines, synced per trial) and resume.
 //! - [`report`]: trial errors and the run summary.
 //! - [`service`]: the Zenoh adapter: [`job::CellPort`] over the bus, and the
 //!   `sequencer/run` queryable.
 
 pub mod job;
+pub mod journal;
 pub mod report;
 pub mod service;

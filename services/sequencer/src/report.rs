@@ -61,5 +61,7 @@ pub fn summarize(results: &[TrialResult], ctx: &RunContext, job: rfa_shared::Job
         grasp_perimeter_mm: ctx.grasp_perimeter_mm,
         compute_time_s: ctx.compute_time_s,
         simulated_motion_s: ctx.simulated_motion_s,
+        cycle_time_s: rfa_shared::msg::CycleTime { compute: ctx.compute_time_s, simulated_motion: ctx.simulated_motion_s },
+        assembly: None,
     }
 }

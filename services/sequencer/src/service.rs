@@ -1,14 +1,24 @@
 //! Zenoh adapter of the sequencer: [`CellPort`] over the bus, and the
 //! `sequencer/run` queryable that runs a job on request.
+//!
+//! A request to a service whose liveliness token is gone pauses the job:
+//! status `paused` names the service, and the step is retried when the
+//! service is back (up to `cell.pause_timeout_s`).
 
 use crate::job::{run_job, CellPort, RunOptions};
+use crate::journal::Line;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::{ConfigDir, JobConfig};
-use rfa_shared::ids::ServiceName;
+use rfa_shared::ids::{JobId, PartId, RobotId, ServiceName};
 use rfa_shared::keys;
-use rfa_shared::ids::RobotId;
-use rfa_shared::msg::{ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RunRequest, RunSummary, SolveReply, SolveRequest, StatusMsg, TrialResult};
+use rfa_shared::msg::{
+    ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RunRequest, RunSummary, SolveReply,
+    SolveRequest, StatusMsg,
+};
 use rfa_shared::part::PartModel;
+use serde::{de::DeserializeOwned, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// The cell's services, reached over the bus.
@@ -16,50 +26,78 @@ pub struct BusPort {
     pub bus: Bus,
     pub service_timeout: Duration,
     pub request_timeout: Duration,
+    pub pause_timeout: Duration,
+    /// The job being run, for `paused` statuses.
+    pub job: Mutex<Option<JobId>>,
 }
 
-impl CellPort for BusPort {
-    async fn wait_for(&self, services: &[ServiceName]) -> Result<(), String> {
-        self.bus.wait_for(services, self.service_timeout).await.map_err(|e| e.to_string())
-    }
-    async fn part(&self, job: &JobConfig) -> Result<PartModel, String> {
-        self.bus
-            .request(&keys::geometry_part(self.bus.cell(), &job.part), &serde_json::json!({}), self.request_timeout)
-            .await
-            .map_err(|e| format!("job {}: part {:?}: {e}", job.id, job.part.as_str()))
-    }
-    async fn solve(&self, req: &SolveRequest) -> Result<SolveReply, String> {
-        self.bus.request(&keys::grasp_solve(self.bus.cell()), req, self.request_timeout).await.map_err(|e| e.to_string())
-    }
-    async fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> Result<ExecuteOutcome, String> {
-        self.bus.request(&keys::robot_execute(self.bus.cell(), robot), req, self.request_timeout).await.map_err(|e| e.to_string())
-    }
-    async fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> Result<MoveOutcome, String> {
-        self.bus.request(&keys::robot_move(self.bus.cell(), robot), req, self.request_timeout).await.map_err(|e| e.to_string())
-    }
-    async fn release(&self, robot: &RobotId) -> Result<(), String> {
-        self.bus
-            .request::<_, ReleaseOutcome>(&keys::robot_release(self.bus.cell(), robot), &ReleaseRequest::default(), self.request_timeout)
-            .await
-            .map(|_| ())
-            .map_err(|e| e.to_string())
-    }
-    async fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
+impl BusPort {
+    async fn publish_status(&self, job: &JobId, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
         let msg = StatusMsg {
-            job: job.id.clone(),
+            job: job.clone(),
             state: state.to_string(),
             trial,
             detail: detail.to_string(),
             grasp_rank,
             time_s: SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0),
         };
-        tracing::info!(job = %job.id, state, trial, "{detail}");
+        tracing::info!(job = %job, state, trial, "{detail}");
         if let Err(e) = self.bus.put(&keys::sequencer_status(self.bus.cell()), &msg).await {
             tracing::warn!("status not published: {e}");
         }
     }
-    async fn result(&self, result: &TrialResult) {
-        if let Err(e) = self.bus.put(&keys::result(self.bus.cell(), &result.job, result.trial), result).await {
+
+    /// A request that pauses, rather than fails, while `service` is gone.
+    async fn call<Req: Serialize + Sync, Rep: DeserializeOwned>(&self, service: ServiceName, key: &str, req: &Req) -> Result<Rep, String> {
+        loop {
+            match self.bus.request::<Req, Rep>(key, req, self.request_timeout).await {
+                Err(BusError::Timeout { .. }) if !self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) => {
+                    let job = self.job.lock().unwrap().clone();
+                    if let Some(job) = &job {
+                        self.publish_status(job, "paused", None, &format!("waiting for {service}: its liveliness token is gone"), None).await;
+                    }
+                    self.bus.wait_for(&[service], self.pause_timeout).await.map_err(|e| e.to_string())?;
+                    if let Some(job) = &job {
+                        self.publish_status(job, "resumed", None, &format!("{service} is back"), None).await;
+                    }
+                }
+                other => return other.map_err(|e| e.to_string()),
+            }
+        }
+    }
+}
+
+impl CellPort for BusPort {
+    async fn wait_for(&self, services: &[ServiceName]) -> Result<(), String> {
+        self.bus.wait_for(services, self.service_timeout).await.map_err(|e| e.to_string())
+    }
+    async fn part(&self, part: &PartId) -> Result<PartModel, String> {
+        self.call(ServiceName::Geometry, &keys::geometry_part(self.bus.cell(), part), &serde_json::json!({}))
+            .await
+            .map_err(|e| format!("part {:?}: {e}", part.as_str()))
+    }
+    async fn solve(&self, req: &SolveRequest) -> Result<SolveReply, String> {
+        self.call(ServiceName::GraspSolver, &keys::grasp_solve(self.bus.cell()), req).await
+    }
+    async fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> Result<ExecuteOutcome, String> {
+        self.call(ServiceName::CellSim, &keys::robot_execute(self.bus.cell(), robot), req).await
+    }
+    async fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> Result<MoveOutcome, String> {
+        self.call(ServiceName::CellSim, &keys::robot_move(self.bus.cell(), robot), req).await
+    }
+    async fn release(&self, robot: &RobotId) -> Result<(), String> {
+        self.call::<_, ReleaseOutcome>(ServiceName::CellSim, &keys::robot_release(self.bus.cell(), robot), &ReleaseRequest::default()).await.map(|_| ())
+    }
+    async fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
+        self.publish_status(&job.id, state, trial, detail, grasp_rank).await;
+    }
+    async fn result(&self, line: &Line) {
+        let sent = match line {
+            Line::Grasp(r) => self.bus.put(&keys::result(self.bus.cell(), &r.job, r.trial), r).await,
+            Line::Assembly(r) => self.bus.put(&keys::result(self.bus.cell(), &r.job, r.trial), r).await,
+            Line::Header(_) => Ok(()),
+        };
+        if let Err(e) = sent {
             tracing::warn!("result not published: {e}");
         }
     }
@@ -71,31 +109,48 @@ pub fn load_job(config: &ConfigDir, req: &RunRequest) -> Result<JobConfig, Error
     config.job(&id).map_err(|e| ErrorReply::bad_request(e.to_string()))
 }
 
-/// Serves `sequencer/run` until `shutdown`. Runs one job at a time.
+/// Where a job's journal lives.
+pub fn journal_path(config: &ConfigDir, job: &JobId) -> std::path::PathBuf {
+    config.journal_dir().join(format!("{job}.jsonl"))
+}
+
+/// Serves `sequencer/run` until `shutdown`. Runs one job at a time. On
+/// shutdown, a running job finishes its current step, releases its parts
+/// and stops; the service exits once it has.
 pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Shutdown) -> Result<(), BusError> {
-    let lock = std::sync::Arc::new(tokio::sync::Mutex::new(()));
+    let lock = Arc::new(tokio::sync::Mutex::new(()));
+    let stop = Arc::new(AtomicBool::new(false));
     let b = bus.clone();
+    let (l, s) = (lock.clone(), stop.clone());
     let task = bus
         .serve(&keys::sequencer_run(bus.cell()), move |_key, req: RunRequest| {
             let bus = b.clone();
             let config = config.clone();
-            let lock = lock.clone();
+            let (lock, stop) = (l.clone(), s.clone());
             async move {
                 let job = load_job(&config, &req)?;
                 let _one_job = lock.lock().await;
+                if stop.load(Ordering::SeqCst) {
+                    return Err(ErrorReply { kind: "unavailable".into(), message: "the sequencer is shutting down".into() });
+                }
                 let port = BusPort {
                     bus,
                     service_timeout: Duration::from_secs_f64(config.cell.cell.service_timeout_s),
                     request_timeout: Duration::from_secs_f64(config.cell.cell.request_timeout_s),
+                    pause_timeout: Duration::from_secs_f64(config.cell.cell.pause_timeout_s),
+                    job: Mutex::new(Some(job.id.clone())),
                 };
-                let opts = RunOptions { trials: req.trials, seed: req.seed };
-                run_job(&port, &config, &job, &opts).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
+                let opts = RunOptions { trials: req.trials, seed: req.seed, resume: req.resume, journal: Some(req.journal.clone().unwrap_or_else(|| journal_path(&config, &job.id))) };
+                run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
             }
         }, shutdown.clone())
         .await?;
     let _alive = bus.declare_alive(ServiceName::Sequencer, &instance).await?;
     tracing::info!("sequencer up");
     shutdown.wait().await;
+    // Finish the current step of a running job, then leave.
+    stop.store(true, Ordering::SeqCst);
+    let _done = lock.lock().await;
     task.abort();
     Ok(())
 }
