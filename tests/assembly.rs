@@ -1,0 +1,275 @@
+//! Two-robot assembly jobs end to end: concurrency, compensation, pausing
+//! on a lost service, resuming a killed run, refusals, re-grasps.
+//! Loopback only, free ports, seeded.
+
+use rfa_shared::bus::{Bus, BusConfig, Mode};
+use rfa_shared::msg::StatusMsg;
+use rfa_shared::CellId;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn rfa() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rfa"))
+}
+
+fn config_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cell-config")
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+struct Procs(Vec<Child>);
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rfa-asm-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A copy of cell-config/ with text replacements applied to cell.toml.
+fn config_copy(name: &str, cell_edits: &[(&str, &str)]) -> PathBuf {
+    let dir = temp_dir(name).join("cell-config");
+    for sub in ["parts", "jobs"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+        for e in std::fs::read_dir(config_dir().join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            std::fs::copy(&p, dir.join(sub).join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    let mut cell = std::fs::read_to_string(config_dir().join("cell.toml")).unwrap();
+    for (from, to) in cell_edits {
+        assert!(cell.contains(from), "cell.toml has no {from:?}");
+        cell = cell.replace(from, to);
+    }
+    std::fs::write(dir.join("cell.toml"), cell).unwrap();
+    dir
+}
+
+fn journal_trials(path: &Path) -> Vec<u64> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| v.get("assembly").and_then(|a| a["trial"].as_u64()))
+        .collect()
+}
+
+fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + timeout;
+    while !f() {
+        assert!(Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let dir = temp_dir("fifty");
+    let _procs = Procs(vec![rfa().args(["up", "--listen", &ep, "--config"]).arg(config_dir()).stderr(Stdio::null()).spawn().unwrap()]);
+    let bus = Bus::open(CellId::new("rfa-lab").unwrap(), &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()] }).await.unwrap();
+    bus.wait_for(&[rfa_shared::ServiceName::Sequencer, rfa_shared::ServiceName::CellSim], Duration::from_secs(20)).await.unwrap();
+    let states = bus.subscribe_raw("rfa/v1/rfa-lab/robot/*/state").await.unwrap();
+    let statuses = bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status").await.unwrap();
+    let collector = tokio::spawn(async move {
+        let mut order = Vec::new();
+        while let Some((key, payload)) = states.recv().await {
+            let v: Value = serde_json::from_slice(&payload).unwrap();
+            order.push((key, v["trial"].as_u64().unwrap()));
+        }
+        order
+    });
+    let status_collector = tokio::spawn(async move {
+        let mut seen = Vec::new();
+        while let Some(s) = statuses.recv().await {
+            seen.push(s.value.unwrap());
+        }
+        seen
+    });
+    let out = tokio::task::spawn_blocking(move || {
+        rfa()
+            .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "50", "--json", "--config"])
+            .arg(config_dir())
+            .arg("--journal")
+            .arg(dir.join("j.jsonl"))
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success(), "{}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["trials"], 50);
+    assert_eq!(v["successes"], 50, "{v}");
+    let comp = v["assembly_error_mm"]["max"].as_f64().unwrap();
+    let comp_mean = v["assembly_error_mm"]["mean"].as_f64().unwrap();
+    let uncomp_mean = v["uncompensated_error_mm"]["mean"].as_f64().unwrap();
+    assert!(comp < 0.1, "assembly error {comp} mm");
+    assert!(comp_mean < 0.6 * uncomp_mean, "compensation must clearly help: {comp_mean} vs {uncomp_mean} mm");
+    for k in ["retries", "rejected", "cycle_time_s"] {
+        assert!(!v[k].is_null(), "{k} missing: {v}");
+    }
+    // Concurrency: within one trial the two robots' live states interleave.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    bus.close().await;
+    let order = collector.await.unwrap();
+    let trial0: Vec<&String> = order.iter().filter(|(_, t)| *t == 0).map(|(k, _)| k).collect();
+    let switches = trial0.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(switches >= 3, "robot-a and robot-b states of trial 0 do not interleave: {trial0:?}");
+    // The timeline shows both grasps started before the estimate of trial 0.
+    let seen = status_collector.await.unwrap();
+    let t0: Vec<(&str, &str)> = seen.iter().filter(|s| s.trial == Some(0)).map(|s| (s.state.as_str(), s.detail.as_str())).collect();
+    let est = t0.iter().position(|(s, _)| *s == "estimating").expect("estimating state");
+    assert!(t0[..est].iter().any(|(s, d)| *s == "grasping" && d.contains("robot-a")));
+    assert!(t0[..est].iter().any(|(s, d)| *s == "grasping" && d.contains("robot-b")));
+    for state in ["presenting", "verifying", "joining", "releasing"] {
+        assert!(t0.iter().any(|(s, _)| *s == state), "no {state} in {t0:?}");
+    }
+}
+
+#[test]
+fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
+    let dir = temp_dir("resume");
+    let journal = dir.join("j.jsonl");
+    let mut first = rfa()
+        .args(["run", "--job", "bracket-on-plate", "--trials", "12", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .arg(config_dir())
+        .arg("--journal")
+        .arg(&journal)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_until("4 journaled trials", Duration::from_secs(60), || journal_trials(&journal).len() >= 4);
+    first.kill().unwrap(); // SIGKILL
+    first.wait().unwrap();
+    let before = journal_trials(&journal).len();
+    assert!(before < 12, "the run finished before it could be killed");
+    let out = rfa()
+        .args(["run", "--job", "bracket-on-plate", "--resume", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .arg(config_dir())
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    assert_eq!(v["trials"], 12, "{v}");
+    let mut trials = journal_trials(&journal);
+    assert_eq!(trials.len(), 12, "journal holds {trials:?}");
+    trials.sort();
+    trials.dedup();
+    assert_eq!(trials, (0..12).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_killed_robot_service_pauses_the_job_until_it_returns() {
+    let cfg = config_copy("pause", &[("request_timeout_s = 120", "request_timeout_s = 5")]);
+    let journal = cfg.parent().unwrap().join("j.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let serve = |s: &str| rfa().args(["serve", s, "--connect", &ep, "--config"]).arg(&cfg).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    for s in ["geometry", "grasp-solver", "sequencer"] {
+        procs.0.push(serve(s));
+    }
+    let mut sim = serve("cell-sim");
+    let status_log = cfg.parent().unwrap().join("job.err");
+    let job = rfa()
+        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "10", "--json", "--config"])
+        .arg(&cfg)
+        .arg("--journal")
+        .arg(&journal)
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&status_log).unwrap())
+        .spawn()
+        .unwrap();
+    // Watch the status channel from a client of our own.
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let statuses = std::sync::Arc::new(std::sync::Mutex::new(Vec::<StatusMsg>::new()));
+    let s2 = statuses.clone();
+    let ep2 = ep.clone();
+    rt.spawn(async move {
+        let bus = Bus::open(CellId::new("rfa-lab").unwrap(), &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2] }).await.unwrap();
+        let sub = bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status").await.unwrap();
+        while let Some(m) = sub.recv().await {
+            if let Ok(m) = m.value {
+                s2.lock().unwrap().push(m);
+            }
+        }
+    });
+    wait_until("3 journaled trials", Duration::from_secs(60), || journal_trials(&journal).len() >= 3);
+    sim.kill().unwrap();
+    sim.wait().unwrap();
+    wait_until("a paused status naming cell-sim", Duration::from_secs(30), || {
+        statuses.lock().unwrap().iter().any(|s| s.state == "paused" && s.detail.contains("cell-sim"))
+    });
+    let paused_at = journal_trials(&journal).len();
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(journal_trials(&journal).len(), paused_at, "trials went on while cell-sim was gone");
+    procs.0.push(serve("cell-sim"));
+    let out = job.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
+    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    assert_eq!(v["trials"], 10, "{v}");
+    assert!(statuses.lock().unwrap().iter().any(|s| s.state == "resumed"));
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..10).collect::<Vec<_>>());
+}
+
+#[test]
+fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
+    let cfg = config_copy("unknown", &[]);
+    let job = std::fs::read_to_string(cfg.join("jobs/bracket-on-plate.toml")).unwrap();
+    std::fs::write(cfg.join("jobs/bad-part.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-part\"").replace("part = \"bracket\"", "part = \"gusset\"")).unwrap();
+    std::fs::write(cfg.join("jobs/bad-robot.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-robot\"").replace("robot = \"robot-b\"", "robot = \"robot-q\"")).unwrap();
+    let run = |job: &str| rfa().args(["run", "--job", job, "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"]).arg(&cfg).output().unwrap();
+    let out = run("bad-part");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("gusset") && err.contains("known: bracket, plate"), "{err}");
+    let out = run("bad-robot");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("robot-q") && err.contains("bad-robot.toml"), "{err}");
+}
+
+#[test]
+fn a_failed_grasp_triggers_a_regrasp() {
+    // Too little start clearance for the placement error: some fingers start
+    // inside the part, the grasp fails, the sequencer grasps again.
+    let cfg = config_copy("regrasp", &[("start_clearance_mm = 2.0", "start_clearance_mm = 0.3")]);
+    let journal = cfg.parent().unwrap().join("j.jsonl");
+    let out = rfa()
+        .args(["run", "--job", "bracket-on-plate", "--trials", "10", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .arg(&cfg)
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    assert!(v["retries"].as_u64().unwrap() > 0, "{v}");
+    // In the journal, a failed grasp of a part is followed by another grasp
+    // of the same part in the same trial.
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let regrasped = text.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|v| v.get("assembly").cloned()).any(|a| {
+        let g = a["grasps"].as_array().unwrap();
+        g.iter().enumerate().any(|(i, x)| x["held"] == false && g[i + 1..].iter().any(|y| y["part"] == x["part"] && y["held"] == true))
+    });
+    assert!(regrasped, "no re-grasp after a failed grasp in {}", journal.display());
+}
