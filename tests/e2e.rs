@@ -122,7 +122,7 @@ fn a_job_with_an_unknown_robot_is_refused_naming_it() {
     std::fs::create_dir_all(dir.join("jobs")).unwrap();
     std::fs::copy(config_dir().join("cell.toml"), dir.join("cell.toml")).unwrap();
     std::fs::write(dir.join("jobs/plate-inside-out.toml"), "id = \"plate-inside-out\"\npart = \"plate\"\nrobot = \"robot-z\"\n").unwrap();
-    let out = rfa().args(["run", "--listen", "tcp/127.0.0.1:0", "--config"]).arg(&dir).output().unwrap();
+    let out = rfa().args(["run", "--job", "plate-inside-out", "--listen", "tcp/127.0.0.1:0", "--config"]).arg(&dir).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(stderr.contains("robot-z") && stderr.contains("plate-inside-out.toml"), "{stderr}");

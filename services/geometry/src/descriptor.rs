@@ -90,7 +90,7 @@ pub enum DescriptorError {
 /// Errors name the file, the loop and the coordinates (mm) at fault.
 pub fn load_descriptor(path: &Path) -> Result<PartModel, DescriptorError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+        .map_err(|cause| ConfigError::Io { path: path.to_path_buf(), cause })?;
     let d: Descriptor = parse_toml(path, &text)?;
     let invalid = |message: String| DescriptorError::Invalid { path: path.to_path_buf(), message };
     let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
