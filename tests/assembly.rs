@@ -192,7 +192,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let mut sim = serve("cell-sim");
     let status_log = cfg.parent().unwrap().join("job.err");
     let job = rfa()
-        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "10", "--json", "--config"])
+        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "150", "--json", "--config"])
         .arg(&cfg)
         .arg("--journal")
         .arg(&journal)
@@ -221,29 +221,30 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
         statuses.lock().unwrap().iter().any(|s| s.state == "paused" && s.detail.contains("cell-sim"))
     });
     let paused_at = journal_trials(&journal).len();
+    assert!(paused_at < 150, "the job ended before cell-sim was killed");
     std::thread::sleep(Duration::from_millis(500));
     assert_eq!(journal_trials(&journal).len(), paused_at, "trials went on while cell-sim was gone");
     procs.0.push(serve("cell-sim"));
     let out = job.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
     let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
-    assert_eq!(v["trials"], 10, "{v}");
+    assert_eq!(v["trials"], 150, "{v}");
     assert!(statuses.lock().unwrap().iter().any(|s| s.state == "resumed"));
     let mut trials = journal_trials(&journal);
     trials.sort();
-    assert_eq!(trials, (0..10).collect::<Vec<_>>());
+    assert_eq!(trials, (0..150).collect::<Vec<_>>());
 }
 
 #[test]
 fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
     let cfg = config_copy("unknown", &[]);
     let job = std::fs::read_to_string(cfg.join("jobs/bracket-on-plate.toml")).unwrap();
-    std::fs::write(cfg.join("jobs/bad-part.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-part\"").replace("part = \"bracket\"", "part = \"gusset\"")).unwrap();
+    std::fs::write(cfg.join("jobs/bad-part.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-part\"").replace("part = \"bracket\"", "part = \"widget\"")).unwrap();
     std::fs::write(cfg.join("jobs/bad-robot.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-robot\"").replace("robot = \"robot-b\"", "robot = \"robot-q\"")).unwrap();
     let run = |job: &str| rfa().args(["run", "--job", job, "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"]).arg(&cfg).output().unwrap();
     let out = run("bad-part");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("gusset") && err.contains("known: bracket, plate"), "{err}");
+    assert!(!out.status.success() && err.contains("widget") && err.contains("known: bracket, gusset, panel, plate"), "{err}");
     let out = run("bad-robot");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("robot-q") && err.contains("bad-robot.toml"), "{err}");
@@ -272,4 +273,27 @@ fn a_failed_grasp_triggers_a_regrasp() {
         g.iter().enumerate().any(|(i, x)| x["held"] == false && g[i + 1..].iter().any(|y| y["part"] == x["part"] && y["held"] == true))
     });
     assert!(regrasped, "no re-grasp after a failed grasp in {}", journal.display());
+}
+
+#[test]
+fn swapping_the_jobs_parts_is_a_change_to_toml_files_only() {
+    let cfg = config_copy("swap", &[]);
+    let job = std::fs::read_to_string(cfg.join("jobs/bracket-on-plate.toml")).unwrap();
+    let swapped = job
+        .replace("id = \"bracket-on-plate\"", "id = \"gusset-on-panel\"")
+        .replace("part = \"plate\"", "part = \"panel\"")
+        .replace("part = \"bracket\"", "part = \"gusset\"")
+        .replace("b_in_a = { x_mm = 10.0, y_mm = 5.0, z_mm = 1.75, rz_rad = 0.0 }", "b_in_a = { x_mm = 10.0, y_mm = 10.0, z_mm = 1.35, rz_rad = 0.0 }")
+        .replace("at_mm = [20.0, 30.0]", "at_mm = [60.0, 18.0]")
+        .replace("at_mm = [115.0, 12.0]", "at_mm = [18.0, 60.0]");
+    assert!(swapped.contains("panel") && swapped.contains("gusset") && swapped.contains("[60.0, 18.0]"));
+    std::fs::write(cfg.join("jobs/gusset-on-panel.toml"), swapped).unwrap();
+    let out = rfa()
+        .args(["run", "--job", "gusset-on-panel", "--trials", "5", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    assert_eq!((v["job"].as_str(), v["part"].as_str(), v["successes"].as_u64()), (Some("gusset-on-panel"), Some("panel"), Some(5)), "{v}");
 }

@@ -288,7 +288,11 @@ fn report(summary: &RunSummary, json: bool) -> ExitCode {
 
 fn print_human(s: &RunSummary) {
     println!("job {} — part {} — {:?} grasp, perimeter {:.1} mm ({} mechanics)", s.job, s.part, s.mode, s.grasp_perimeter_mm, s.mechanics);
-    println!("{} of {} trials held within {} mm", s.successes, s.trials, s.tolerance_mm);
+    if s.assembly.is_some() {
+        println!("{} of {} assemblies within {} mm", s.successes, s.trials, s.tolerance_mm);
+    } else {
+        println!("{} of {} trials held within {} mm", s.successes, s.trials, s.tolerance_mm);
+    }
     println!();
     println!("std dev      X (mm)   Y (mm)  Rot Z (mrad)   Z (mm)  Rot X (mrad)  Rot Y (mrad)");
     for (name, m, r) in [("before", s.before_std_mm, s.before_std_mrad), ("after", s.after_std_mm, s.after_std_mrad)] {
