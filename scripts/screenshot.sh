@@ -17,9 +17,11 @@ PW=$TARGET/screenshot
 export RERUN_ANALYTICS=0
 port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
 GRPC=$(port); WEB=$(port)
-"$VENV/bin/rerun" --serve-web --bind 127.0.0.1 --port "$GRPC" --web-viewer-port "$WEB" --server-memory-limit 1GiB >"$TARGET/viewer.log" 2>&1 &
+# In its own process group: the `rerun` entry point starts the real server as
+# a child, and the whole group must go when the script ends.
+setsid "$VENV/bin/rerun" --serve-web --bind 127.0.0.1 --port "$GRPC" --web-viewer-port "$WEB" --server-memory-limit 1GiB >"$TARGET/viewer.log" 2>&1 &
 VIEWER=$!
-trap 'kill $VIEWER 2>/dev/null || true' EXIT
+trap 'kill -- -$VIEWER 2>/dev/null || true' EXIT
 URL_GRPC="rerun+http://127.0.0.1:$GRPC/proxy"
 for _ in $(seq 1 100); do (exec 3<>/dev/tcp/127.0.0.1/$WEB) 2>/dev/null && break; sleep 0.1; done
 "$RFA" run --trials 3 --listen tcp/127.0.0.1:0 --rerun connect "$URL_GRPC" --config cell-config >/dev/null 2>"$TARGET/screenshot-run.log"

@@ -112,7 +112,11 @@ impl Recorder {
             RerunMode::Serve(web_port) => {
                 let grpc = free_port();
                 let web = web_port.unwrap_or(9090);
+                use std::os::unix::process::CommandExt as _;
+                // Its own process group: `rerun` may be a wrapper that starts
+                // the real server as a child, and both must stop with us.
                 let child = std::process::Command::new("rerun")
+                    .process_group(0)
                     .args(["--serve-web", "--bind", "127.0.0.1", "--port", &grpc.to_string(), "--web-viewer-port", &web.to_string()])
                     .args(["--server-memory-limit", "1GiB"])
                     .stdin(std::process::Stdio::null())
@@ -146,6 +150,7 @@ impl Recorder {
             drop(rec);
         }
         if let Some(mut child) = self.web_server.take() {
+            let _ = std::process::Command::new("kill").args(["-KILL", "--", &format!("-{}", child.id())]).status();
             let _ = child.kill();
             let _ = child.wait();
         }
