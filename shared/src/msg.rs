@@ -146,6 +146,30 @@ pub struct FingerPlan {
     pub loop_index: usize,
 }
 
+/// Whether a grasp immobilises the part (see the solver's `certify`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct Closure {
+    /// First-order form closure of the contact wrenches.
+    pub first_order: bool,
+    /// Rank of the contact wrench matrix (3 = every planar motion resisted).
+    pub rank: usize,
+    pub contacts: usize,
+    /// Why it is not closed.
+    pub reason: Option<String>,
+}
+
+/// How good a grasp is.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct GraspQuality {
+    /// Margin of the closure LP (0 = not closed).
+    pub lp_margin: f64,
+    /// Worst displacement of the part's outline per mm of one finger's
+    /// position error (mm/mm).
+    pub sensitivity_mm_per_mm: f64,
+    /// σ_min / σ_max of the contact wrench matrix.
+    pub min_singular_ratio: f64,
+}
+
 /// A ranked grasp.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Grasp {
@@ -156,6 +180,10 @@ pub struct Grasp {
     /// Perimeter of the polygon of finger centres (mm).
     pub perimeter_mm: f64,
     pub finger_radius_mm: f64,
+    #[serde(default)]
+    pub closure: Closure,
+    #[serde(default)]
+    pub quality: GraspQuality,
     /// Pose of the gripper frame in the part frame when the grasp is
     /// complete: origin at the centroid of the finger centres, x towards
     /// finger 0, z along the part normal.
@@ -168,7 +196,7 @@ pub struct Grasp {
 pub struct RejectedGrasp {
     pub centres_mm: Vec<Point2<f64>>,
     pub perimeter_mm: f64,
-    /// `collinear` or `fingers-collide`.
+    /// `collinear`, `fingers-collide` or `not-closed: ...`.
     pub reason: String,
 }
 

@@ -39,6 +39,8 @@ pub enum SolveError {
     Offset(#[from] OffsetError),
     #[error("no {mode} grasp found for part {part}: no triple satisfies Algorithm 1 (try another criterion or loop)")]
     NoSolution { part: String, mode: String },
+    #[error("part {part}: none of the {candidates} best Algorithm 1 candidates holds the part (form closure fails); mark other loops graspable or use another criterion")]
+    NoneClosed { part: String, candidates: usize },
 }
 
 /// Largest N of the distance table (32 MB).
@@ -55,6 +57,8 @@ pub struct SolveStats {
 
 /// How many rejected candidates are kept for display.
 pub const REJECTED_KEPT: usize = 10;
+/// How many candidates (best perimeter first) are certified at most.
+pub const MAX_CERTIFIED: usize = 5000;
 
 #[derive(Debug, Clone, Copy)]
 struct Sample {
@@ -190,14 +194,44 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
         return Err(SolveError::NoSolution { part: part.id.to_string(), mode: format!("{:?}", req.mode) });
     }
     found.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-    let best = found[0].0;
-    let grasps = found
-        .into_iter()
-        .take_while(|(p, _)| *p >= req.min_perimeter_fraction * best - 1e-9)
-        .take(req.max_results)
-        .enumerate()
-        .map(|(rank, (perimeter, idx))| make_grasp(part, req, rank + 1, perimeter, idx.map(|i| (s[i].p, s[i].loop_index))))
-        .collect();
+    // Step 6 (ours): certify each candidate, best perimeter first; keep the
+    // closed ones whose perimeter is within the fraction of the best closed.
+    let mut grasps: Vec<Grasp> = Vec::new();
+    let mut not_closed: Vec<RejectedGrasp> = Vec::new();
+    let mut best_closed: Option<f64> = None;
+    for (tried, (perimeter, idx)) in found.iter().enumerate() {
+        if grasps.len() >= req.max_results || tried >= MAX_CERTIFIED {
+            break;
+        }
+        if let Some(best) = best_closed {
+            if *perimeter < req.min_perimeter_fraction * best - 1e-9 {
+                break;
+            }
+        }
+        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, idx.map(|i| (s[i].p, s[i].loop_index)));
+        let (closure, quality) = crate::certify::certify(part, &g.fingers, req.finger_radius_mm);
+        if !closure.first_order {
+            if not_closed.len() < REJECTED_KEPT {
+                not_closed.push(RejectedGrasp {
+                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
+                    perimeter_mm: *perimeter,
+                    reason: format!("not-closed: {}", closure.reason.clone().unwrap_or_default()),
+                });
+            }
+            continue;
+        }
+        best_closed.get_or_insert(*perimeter);
+        g.closure = closure;
+        g.quality = quality;
+        grasps.push(g);
+    }
+    let mut rejected = rejected;
+    rejected.extend(not_closed);
+    rejected.sort_by(|a, b| b.perimeter_mm.total_cmp(&a.perimeter_mm));
+    rejected.truncate(REJECTED_KEPT);
+    if grasps.is_empty() {
+        return Err(SolveError::NoneClosed { part: part.id.to_string(), candidates: found.len().min(MAX_CERTIFIED) });
+    }
     let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
     Ok((grasps, stats))
 }
@@ -243,7 +277,16 @@ fn make_grasp(part: &PartModel, req: &SolveRequest, rank: usize, perimeter: f64,
         Translation3::new(centroid.x, centroid.y, 0.0),
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), x.y.atan2(x.x)),
     );
-    Grasp { rank, mode: req.mode, fingers, perimeter_mm: perimeter, finger_radius_mm: req.finger_radius_mm, gripper_in_part }
+    Grasp {
+        rank,
+        mode: req.mode,
+        fingers,
+        perimeter_mm: perimeter,
+        finger_radius_mm: req.finger_radius_mm,
+        closure: Default::default(),
+        quality: Default::default(),
+        gripper_in_part,
+    }
 }
 
 #[cfg(test)]
@@ -292,6 +335,60 @@ mod tests {
         assert!((best - (80.0 + 40.0 * 2f64.sqrt())).abs() < 1e-9, "{best}");
         // Four congruent corner triples tie for first.
         assert!(grasps.iter().filter(|g| (g.perimeter_mm - best).abs() < 1e-9).count() == 4);
+    }
+
+    #[test]
+    fn returned_grasps_are_certified_and_a_circular_hole_is_discarded() {
+        let part = plate_with_hole(vec![[20.0, 20.0], [80.0, 20.0], [40.0, 80.0]]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 2.0;
+        let (grasps, _) = solve(&part, &req).unwrap();
+        for g in &grasps {
+            assert!(g.closure.first_order && g.quality.lp_margin > 0.0, "{:?}", g.closure);
+            assert!(g.quality.sensitivity_mm_per_mm.is_finite() && g.quality.sensitivity_mm_per_mm > 0.0);
+        }
+        // A circle: every inscribed triangle can turn about the centre.
+        let circle: Vec<[f64; 2]> = (0..720).map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 720.0;
+            [50.0 + 30.0 * a.cos(), 50.0 + 30.0 * a.sin()]
+        }).collect();
+        let part = plate_with_hole(circle);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 0.0;
+        req.spacing_mm = 2.0;
+        match solve(&part, &req) {
+            Err(SolveError::NoneClosed { .. }) => {}
+            Ok((g, _)) => panic!("a circular hole gave {} certified grasps, first {:?} {:?}", g.len(), g[0].closure, g[0].quality),
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    #[test]
+    fn small_rigid_motions_of_a_certified_grasp_make_a_finger_penetrate() {
+        use rand::{Rng, SeedableRng};
+        let part = plate_with_hole(vec![[20.0, 20.0], [80.0, 25.0], [70.0, 75.0], [30.0, 70.0]]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 3.0;
+        let (grasps, _) = solve(&part, &req).unwrap();
+        let hole = &part.loops[1];
+        let gap = |c: Point2<f64>| -> f64 {
+            hole.edges().map(|(a, b)| {
+                let ab = b - a;
+                let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+                (a + ab * t - c).norm()
+            }).fold(f64::INFINITY, f64::min) - req.finger_radius_mm
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for g in grasps.iter().take(5) {
+            let o = g.fingers.iter().map(|f| f.centre_mm.coords).sum::<nalgebra::Vector2<f64>>() / 3.0;
+            for _ in 0..300 {
+                // Move the part by a small rigid motion = move the fingers by its inverse.
+                let (dx, dy, th) = (rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05), rng.gen_range(-0.001..0.001));
+                let m = nalgebra::Isometry2::new(nalgebra::Vector2::new(dx, dy), th);
+                let worst = g.fingers.iter().map(|f| gap(Point2::from(o) + (m.inverse() * Point2::from(f.centre_mm.coords - o)).coords)).fold(f64::INFINITY, f64::min);
+                assert!(worst < 0.0, "motion ({dx}, {dy}, {th}) keeps every finger free: min gap {worst}");
+            }
+        }
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! ## Layout
 //! - [`offset`]: the curve of finger centres of a polygon loop.
 //! - [`algorithm1`]: sampling, the distance table and the brute-force search.
+//! - [`certify`]: first-order form closure (LP) and quality of a grasp.
 //! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
 //!   the geometry service and caches them per version.
 //!
@@ -16,6 +17,7 @@
 //! [`solve`]`(part, request) -> Result<Vec<Grasp>, SolveError>`.
 
 pub mod algorithm1;
+pub mod certify;
 pub mod offset;
 pub mod service;
 
