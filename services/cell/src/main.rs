@@ -102,6 +102,31 @@ enum Command {
         #[arg(long, default_value = DEFAULT_LISTEN)]
         listen: Vec<String>,
     },
+    /// Solve grasps for a part, offline (no cell needed).
+    Solve {
+        /// A part id of cell-config/parts/, or a descriptor file.
+        part: String,
+        #[command(flatten)]
+        common: CommonArgs,
+        /// inside-out | outside-in
+        #[arg(long, default_value = "inside-out")]
+        mode: String,
+        /// Only the brute-force Algorithm 1 exists in this version.
+        #[arg(long, default_value = "brute")]
+        algorithm: String,
+        #[arg(long, default_value_t = 1.0)]
+        spacing: f64,
+        /// Default: gripper.finger_radius_mm of cell.toml.
+        #[arg(long)]
+        finger_radius: Option<f64>,
+        #[arg(long, default_value_t = 3)]
+        fingers: usize,
+        /// maximal-lengths | perimeter
+        #[arg(long, default_value = "maximal-lengths")]
+        criterion: String,
+        #[arg(long)]
+        json: bool,
+    },
     /// Echo server for the bus benchmark (tests/benches/bus.rs).
     #[command(hide = true)]
     BenchEcho {
@@ -148,6 +173,9 @@ fn main() -> ExitCode {
             Some(Command::Up { common, listen }) => up(common, listen).await,
             Some(Command::Serve { service, common, connect, listen }) => serve(service, common, connect, listen).await,
             Some(Command::Router { listen }) => router(listen).await,
+            Some(Command::Solve { part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json }) => {
+                solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json)
+            }
             Some(Command::BenchEcho { listen }) => rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS),
             Some(Command::Job { common, connect, job }) => job_client(common, connect, job).await,
         }
@@ -349,4 +377,78 @@ async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> a
     let summary: RunSummary = bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await?;
     bus.close().await;
     Ok(report(&summary, job.json))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_offline(
+    part: String,
+    common: CommonArgs,
+    mode: String,
+    algorithm: String,
+    spacing: f64,
+    finger_radius: Option<f64>,
+    fingers: usize,
+    criterion: String,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    use rfa_shared::msg::{GraspMode, SolutionCriterion, SolveRequest};
+    if algorithm != "brute" {
+        bail!("--algorithm {algorithm:?}: only \"brute\" (Algorithm 1) is built in this version");
+    }
+    let path = if part.ends_with(".toml") { PathBuf::from(&part) } else { common.config.join("parts").join(format!("{part}.toml")) };
+    let model = rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?;
+    let radius = match finger_radius {
+        Some(r) => r,
+        None => load_config(&common.config).map(|c| c.cell.gripper.finger_radius_mm).unwrap_or(3.0),
+    };
+    let mut req = SolveRequest::new(model.id.clone());
+    req.mode = match mode.as_str() {
+        "inside-out" => GraspMode::InsideOut,
+        "outside-in" => GraspMode::OutsideIn,
+        other => bail!("--mode {other:?}: use inside-out or outside-in"),
+    };
+    req.criterion = match criterion.as_str() {
+        "maximal-lengths" => SolutionCriterion::MaximalLengths,
+        "perimeter" => SolutionCriterion::Perimeter,
+        other => bail!("--criterion {other:?}: use maximal-lengths or perimeter"),
+    };
+    req.spacing_mm = spacing;
+    req.finger_radius_mm = radius;
+    req.fingers = fingers;
+    let started = std::time::Instant::now();
+    let (grasps, stats) = rfa_grasp_solver::solve(&model, &req)?;
+    let solve_ms = started.elapsed().as_secs_f64() * 1e3;
+    if json {
+        let out = serde_json::json!({
+            "algorithm": "brute",
+            "part": model.id,
+            "spacing_mm": spacing,
+            "finger_radius_mm": radius,
+            "samples": stats.samples,
+            "solutions_found": stats.solutions_found,
+            "max_perimeter_mm": grasps.first().map(|g| g.perimeter_mm),
+            "solve_ms": solve_ms,
+            "grasps": grasps.iter().map(|g| serde_json::json!({
+                "rank": g.rank,
+                "perimeter_mm": g.perimeter_mm,
+                "centres_mm": g.fingers.iter().map(|f| [f.centre_mm.x, f.centre_mm.y]).collect::<Vec<_>>(),
+                "contacts_mm": g.fingers.iter().flat_map(|f| f.contacts_mm.iter().map(|c| [c.x, c.y])).collect::<Vec<_>>(),
+                "closure": g.closure,
+                "quality": g.quality,
+            })).collect::<Vec<_>>(),
+            "rejected": stats.rejected,
+        });
+        println!("{out}");
+    } else {
+        println!("part {} — {} samples at {spacing} mm, {} Algorithm 1 solutions, {:.1} ms", model.id, stats.samples, stats.solutions_found, solve_ms);
+        println!("rank  perimeter (mm)  LP margin  sensitivity (mm/mm)  finger centres (mm)");
+        for g in &grasps {
+            let c: Vec<String> = g.fingers.iter().map(|f| format!("({:.2}, {:.2})", f.centre_mm.x, f.centre_mm.y)).collect();
+            println!("{:>4}  {:>14.3}  {:>9.4}  {:>19.3}  {}", g.rank, g.perimeter_mm, g.quality.lp_margin, g.quality.sensitivity_mm_per_mm, c.join(" "));
+        }
+        for r in &stats.rejected {
+            println!("rejected {:.3} mm: {}", r.perimeter_mm, r.reason);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
