@@ -78,6 +78,17 @@ pub enum SolutionCriterion {
     Perimeter,
 }
 
+/// Which solver answers a `grasp/solve` request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    /// The seed's Algorithm 1 by brute force on samples.
+    #[default]
+    Brute,
+    /// Corner triples on the exact centre curve (inside-out, perimeter).
+    Exact,
+}
+
 /// Request of `grasp/solve`. Every field but `part` has a default.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -100,6 +111,8 @@ pub struct SolveRequest {
     pub criterion: SolutionCriterion,
     #[serde(default = "default_max_results")]
     pub max_results: usize,
+    #[serde(default)]
+    pub algorithm: Algorithm,
 }
 
 fn default_fingers() -> usize {
@@ -129,6 +142,7 @@ impl SolveRequest {
             min_perimeter_fraction: default_fraction(),
             criterion: SolutionCriterion::MaximalLengths,
             max_results: default_max_results(),
+            algorithm: Algorithm::Brute,
         }
     }
 }

@@ -111,7 +111,7 @@ enum Command {
         /// inside-out | outside-in
         #[arg(long, default_value = "inside-out")]
         mode: String,
-        /// Only the brute-force Algorithm 1 exists in this version.
+        /// brute (Algorithm 1) | exact (corner triples; inside-out, --criterion perimeter)
         #[arg(long, default_value = "brute")]
         algorithm: String,
         #[arg(long, default_value_t = 1.0)]
@@ -392,9 +392,11 @@ fn solve_offline(
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     use rfa_shared::msg::{GraspMode, SolutionCriterion, SolveRequest};
-    if algorithm != "brute" {
-        bail!("--algorithm {algorithm:?}: only \"brute\" (Algorithm 1) is built in this version");
-    }
+    let algorithm_kind = match algorithm.as_str() {
+        "brute" => rfa_shared::msg::Algorithm::Brute,
+        "exact" => rfa_shared::msg::Algorithm::Exact,
+        other => bail!("--algorithm {other:?}: use brute (Algorithm 1) or exact"),
+    };
     let path = if part.ends_with(".toml") { PathBuf::from(&part) } else { common.config.join("parts").join(format!("{part}.toml")) };
     let model = rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?;
     let radius = match finger_radius {
@@ -415,12 +417,13 @@ fn solve_offline(
     req.spacing_mm = spacing;
     req.finger_radius_mm = radius;
     req.fingers = fingers;
+    req.algorithm = algorithm_kind;
     let started = std::time::Instant::now();
-    let (grasps, stats) = rfa_grasp_solver::solve(&model, &req)?;
+    let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;
     if json {
         let out = serde_json::json!({
-            "algorithm": "brute",
+            "algorithm": algorithm,
             "part": model.id,
             "spacing_mm": spacing,
             "finger_radius_mm": radius,

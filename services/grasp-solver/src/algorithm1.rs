@@ -39,6 +39,8 @@ pub enum SolveError {
     Offset(#[from] OffsetError),
     #[error("no {mode} grasp found for part {part}: no triple satisfies Algorithm 1 (try another criterion or loop)")]
     NoSolution { part: String, mode: String },
+    #[error("{0}")]
+    Unsupported(String),
     #[error("part {part}: none of the {candidates} best Algorithm 1 candidates holds the part (form closure fails); mark other loops graspable or use another criterion")]
     NoneClosed { part: String, candidates: usize },
 }
@@ -183,11 +185,27 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
             }
         }
     }
+    let points: Vec<(Point2<f64>, usize)> = s.iter().map(|x| (x.p, x.loop_index)).collect();
+    finish(part, req, started, n, found, rejected, &points)
+}
+
+/// Steps 5-6 shared by the solvers: rank the candidates (triples of indices
+/// into `points`) by perimeter, certify them best first, keep the closed
+/// ones within the perimeter fraction.
+pub(crate) fn finish(
+    part: &PartModel,
+    req: &SolveRequest,
+    started: Instant,
+    n: usize,
+    mut found: Vec<(f64, [usize; 3])>,
+    mut rejected: Vec<(f64, [usize; 3], &'static str)>,
+    points: &[(Point2<f64>, usize)],
+) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
     let rejected: Vec<RejectedGrasp> = rejected
         .into_iter()
-        .map(|(perimeter_mm, idx, reason)| RejectedGrasp { centres_mm: idx.iter().map(|&i| s[i].p).collect(), perimeter_mm, reason: reason.into() })
+        .map(|(perimeter_mm, idx, reason)| RejectedGrasp { centres_mm: idx.iter().map(|&i| points[i].0).collect(), perimeter_mm, reason: reason.into() })
         .collect();
     let solutions_found = found.len();
     if found.is_empty() {
@@ -208,7 +226,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
                 break;
             }
         }
-        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, idx.map(|i| (s[i].p, s[i].loop_index)));
+        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, idx.map(|i| points[i]));
         let (closure, quality) = crate::certify::certify(part, &g.fingers, req.finger_radius_mm);
         if !closure.first_order {
             if not_closed.len() < REJECTED_KEPT {

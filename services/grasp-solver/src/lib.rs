@@ -9,6 +9,7 @@
 //! ## Layout
 //! - [`offset`]: the curve of finger centres of a polygon loop.
 //! - [`algorithm1`]: sampling, the distance table and the brute-force search.
+//! - [`exact`]: the exact corner solver (inside-out, perimeter criterion).
 //! - [`certify`]: first-order form closure (LP) and quality of a grasp.
 //! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
 //!   the geometry service and caches them per version.
@@ -18,7 +19,17 @@
 
 pub mod algorithm1;
 pub mod certify;
+pub mod exact;
 pub mod offset;
 pub mod service;
 
 pub use algorithm1::{solve, SolveError, SolveStats};
+pub use exact::solve_exact;
+
+/// Solves with the algorithm the request names.
+pub fn solve_with(part: &rfa_shared::part::PartModel, req: &rfa_shared::msg::SolveRequest) -> Result<(Vec<rfa_shared::msg::Grasp>, SolveStats), SolveError> {
+    match req.algorithm {
+        rfa_shared::msg::Algorithm::Brute => solve(part, req),
+        rfa_shared::msg::Algorithm::Exact => solve_exact(part, req),
+    }
+}

@@ -4,7 +4,7 @@
 //! message) so that a re-imported part is never solved at a stale version;
 //! solutions are cached per (part, version, request).
 
-use crate::algorithm1::solve;
+use crate::solve_with;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::ids::ServiceName;
 use rfa_shared::keys;
@@ -34,7 +34,7 @@ pub async fn run(bus: Bus, instance: String, request_timeout: Duration, mut shut
                     return Ok(hit.clone());
                 }
                 let solved = tokio::task::spawn_blocking(move || {
-                    let r = solve(&part, &req);
+                    let r = solve_with(&part, &req);
                     (part, r)
                 })
                 .await
