@@ -64,10 +64,28 @@ struct Descriptor {
     thickness_mm: f64,
     #[serde(default)]
     material: String,
-    /// Only "mm" for inline loops (other units arrive with file imports).
+    /// Units of inline loops (mm only) and of a DXF without `$INSUNITS`.
     #[serde(default = "mm")]
     units: String,
+    #[serde(default)]
     loops: Vec<LoopDesc>,
+    /// A DXF flat pattern, relative to the descriptor's directory.
+    #[serde(default)]
+    source: Option<String>,
+    /// DXF layers that hold geometry (default: all).
+    #[serde(default)]
+    layers: Vec<String>,
+    #[serde(default)]
+    ignore_layers: Vec<String>,
+    #[serde(default = "default_chain_tolerance")]
+    chain_tolerance_mm: f64,
+    /// Whether DXF circles (usually rivet and locating holes) may be grasped.
+    #[serde(default)]
+    round_holes_graspable: bool,
+}
+
+fn default_chain_tolerance() -> f64 {
+    0.001
 }
 
 fn mm() -> String {
@@ -97,10 +115,39 @@ pub fn load_descriptor(path: &Path) -> Result<PartModel, DescriptorError> {
     if d.id.as_str() != stem {
         return Err(invalid(format!("id = {:?} must equal the file name {:?}", d.id.as_str(), stem)));
     }
-    if d.units != "mm" {
+    let mut loops = Vec::new();
+    if let Some(src) = &d.source {
+        if !d.loops.is_empty() {
+            return Err(invalid("give either source (a DXF file) or [[loops]], not both".into()));
+        }
+        let file = path.parent().unwrap_or(Path::new(".")).join(src);
+        if !src.to_ascii_lowercase().ends_with(".dxf") {
+            return Err(invalid(format!("source = {src:?}: only DXF flat patterns are imported in this version")));
+        }
+        let opts = crate::dxf_import::DxfOptions {
+            fallback_units: d.units.clone(),
+            layers: d.layers.clone(),
+            ignore_layers: d.ignore_layers.clone(),
+            chain_tolerance_mm: d.chain_tolerance_mm,
+        };
+        let (raw, report) = crate::dxf_import::import_dxf(&file, &opts).map_err(|m| invalid(m))?;
+        for w in &report.warnings {
+            tracing::warn!("{w}");
+        }
+        if report.skipped_annotation > 0 {
+            tracing::info!("{}: skipped {} annotation entities", file.display(), report.skipped_annotation);
+        }
+        // The loop enclosing the largest area is the outline.
+        let area = |v: &Vec<Point2<f64>>| v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>().abs() / 2.0;
+        let outer = (0..raw.len()).max_by(|&a, &b| area(&raw[a]).total_cmp(&area(&raw[b]))).ok_or_else(|| invalid(format!("{}: no closed loop found", file.display())))?;
+        for (i, v) in raw.into_iter().enumerate() {
+            let kind = if i == outer { LoopKind::Outer } else { LoopKind::Hole };
+            let graspable = kind == LoopKind::Hole && (d.round_holes_graspable || !report.circles[i]);
+            loops.push(PartLoop { kind, graspable, vertices_mm: v });
+        }
+    } else if d.units != "mm" {
         return Err(invalid(format!("units = {:?}: inline loops are in mm; set units = \"mm\"", d.units)));
     }
-    let mut loops = Vec::new();
     for (i, l) in d.loops.into_iter().enumerate() {
         let vertices_mm = match (l.vertices_mm, l.circle) {
             (Some(v), None) => v.into_iter().map(|[x, y]| Point2::new(x, y)).collect(),
