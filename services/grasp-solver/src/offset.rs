@@ -32,7 +32,8 @@ fn right_normal(d: Vector2<f64>) -> Vector2<f64> {
 
 /// Offsets `lp` by `r` (mm) into its free space.
 pub fn centre_curve(lp: &PartLoop, loop_index: usize, r: f64, arc_step_mm: f64) -> Result<Vec<CentreVertex>, OffsetError> {
-    let v = &lp.vertices_mm;
+    let sharpened = sharpen(&lp.vertices_mm, loop_index, r)?;
+    let v = &sharpened;
     let n = v.len();
     if r <= 0.0 {
         return Ok(v.iter().map(|p| CentreVertex { point: *p, wedge: true }).collect());
@@ -105,6 +106,63 @@ pub fn centre_curve(lp: &PartLoop, loop_index: usize, r: f64, arc_step_mm: f64) 
     Ok(out)
 }
 
+/// The wedge point of vertex `i` (turning away from the free space), if it is one.
+fn wedge_point(v: &[Point2<f64>], i: usize, r: f64) -> Option<Point2<f64>> {
+    let n = v.len();
+    let (prev, cur, next) = (v[(i + n - 1) % n], v[i], v[(i + 1) % n]);
+    let (d0, d1) = (cur - prev, next - cur);
+    let sin_turn = (d0.x * d1.y - d0.y * d1.x) / (d0.norm() * d1.norm());
+    if sin_turn >= -1e-9 {
+        return None;
+    }
+    let (n0, n1) = (right_normal(d0), right_normal(d1));
+    Some(cur + (n0 + n1) * (r / (1.0 + n0.dot(&n1))))
+}
+
+/// Removes the edges a finger of radius `r` cannot reach: an edge between
+/// two wedge corners whose offset would reverse (a corner fillet smaller
+/// than the finger, say) is replaced by the meeting point of its neighbours'
+/// lines. The finger then touches those neighbours, as it does on the part.
+fn sharpen(vertices: &[Point2<f64>], loop_index: usize, r: f64) -> Result<Vec<Point2<f64>>, OffsetError> {
+    let mut v = vertices.to_vec();
+    if r <= 0.0 {
+        return Ok(v);
+    }
+    'again: loop {
+        let n = v.len();
+        if n < 3 {
+            let c = vertices[0];
+            return Err(OffsetError::TooTight { loop_index, radius_mm: r, x: c.x, y: c.y });
+        }
+        for i in 0..n {
+            let j = (i + 1) % n;
+            let (Some(a), Some(b)) = (wedge_point(&v, i, r), wedge_point(&v, j, r)) else { continue };
+            if (b - a).dot(&(v[j] - v[i])) > 0.0 {
+                continue;
+            }
+            // Lines of the edges before i and after j.
+            let (p0, p1) = (v[(i + n - 1) % n], v[i]);
+            let (q0, q1) = (v[j], v[(j + 1) % n]);
+            let (d, e) = (p1 - p0, q1 - q0);
+            let den = d.x * e.y - d.y * e.x;
+            if den.abs() < 1e-12 {
+                return Err(OffsetError::TooTight { loop_index, radius_mm: r, x: v[i].x, y: v[i].y });
+            }
+            let t = ((q0 - p0).x * e.y - (q0 - p0).y * e.x) / den;
+            let x = p0 + d * t;
+            if j == 0 {
+                v[0] = x;
+                v.remove(i);
+            } else {
+                v[i] = x;
+                v.remove(j);
+            }
+            continue 'again;
+        }
+        return Ok(v);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,6 +180,23 @@ mod tests {
         assert!(c.iter().all(|v| v.wedge));
         assert!(c.iter().any(|v| (v.point - Point2::new(2.0, 2.0)).norm() < 1e-12));
         assert!(c.iter().any(|v| (v.point - Point2::new(8.0, 8.0)).norm() < 1e-12));
+    }
+
+    #[test]
+    fn fillets_smaller_than_the_finger_become_sharp_corners() {
+        // A 20 mm square hole with 1 mm corner fillets (8 segments each), clockwise.
+        let mut v = Vec::new();
+        for (cx, cy, start) in [(19.0, 1.0, -90.0f64), (19.0, 19.0, 0.0), (1.0, 19.0, 90.0), (1.0, 1.0, 180.0)] {
+            for k in 0..=8 {
+                let a = (start + 90.0 * k as f64 / 8.0).to_radians();
+                v.push(Point2::new(cx + a.cos(), cy + a.sin()));
+            }
+        }
+        v.reverse();
+        let hole = PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: v };
+        let c = centre_curve(&hole, 1, 3.0, 0.5).unwrap();
+        assert_eq!(c.len(), 4, "{c:?}");
+        assert!(c.iter().any(|p| (p.point - Point2::new(3.0, 3.0)).norm() < 1e-9));
     }
 
     #[test]
