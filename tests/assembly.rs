@@ -244,7 +244,7 @@ fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
     let run = |job: &str| rfa().args(["run", "--job", job, "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"]).arg(&cfg).output().unwrap();
     let out = run("bad-part");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("widget") && err.contains("known: bracket, gusset, panel, plate"), "{err}");
+    assert!(!out.status.success() && err.contains("widget") && err.contains("known: bracket, cover, gusset, panel, plate"), "{err}");
     let out = run("bad-robot");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("robot-q") && err.contains("bad-robot.toml"), "{err}");

@@ -76,6 +76,19 @@ impl JobArgs {
 }
 
 #[derive(Subcommand)]
+enum PartsAction {
+    /// Import a descriptor (.toml) or a DXF file; exit 0 with a summary, or 1 with the error.
+    Check {
+        file: PathBuf,
+        /// Units of a DXF without $INSUNITS.
+        #[arg(long, default_value = "mm")]
+        units: String,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum Command {
     /// Run every service in one process, then the default job; print a summary.
     Run(RunArgs),
@@ -127,6 +140,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Check part descriptors or DXF files: import, validate, summarise.
+    Parts {
+        #[command(subcommand)]
+        action: PartsAction,
+    },
     /// Echo server for the bus benchmark (tests/benches/bus.rs).
     #[command(hide = true)]
     BenchEcho {
@@ -176,6 +194,7 @@ fn main() -> ExitCode {
             Some(Command::Solve { part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json }) => {
                 solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json)
             }
+            Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
             Some(Command::BenchEcho { listen }) => rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS),
             Some(Command::Job { common, connect, job }) => job_client(common, connect, job).await,
         }
@@ -451,6 +470,57 @@ fn solve_offline(
         }
         for r in &stats.rejected {
             println!("rejected {:.3} mm: {}", r.perimeter_mm, r.reason);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn parts_check(file: PathBuf, units: String, json: bool) -> anyhow::Result<ExitCode> {
+    use rfa_shared::part::{LoopKind, PartLoop, PartModel};
+    let loaded = if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("dxf")) {
+        let opts = rfa_geometry::dxf_import::DxfOptions { fallback_units: units, ..Default::default() };
+        rfa_geometry::dxf_import::import_dxf(&file, &opts).map_err(anyhow::Error::msg).and_then(|(raw, report)| {
+            let area = |v: &Vec<nalgebra::Point2<f64>>| v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>().abs() / 2.0;
+            let outer = (0..raw.len()).max_by(|&a, &b| area(&raw[a]).total_cmp(&area(&raw[b]))).ok_or_else(|| anyhow::anyhow!("{}: no closed loop", file.display()))?;
+            let loops = raw.into_iter().enumerate().map(|(i, v)| PartLoop {
+                kind: if i == outer { LoopKind::Outer } else { LoopKind::Hole },
+                graspable: i != outer && !report.circles[i],
+                vertices_mm: v,
+            }).collect();
+            let stem = file.file_stem().and_then(|s| s.to_str()).unwrap_or("part").replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-");
+            PartModel::from_loops(&stem, 1.0, loops).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
+        })
+    } else {
+        rfa_geometry::load_descriptor(&file).map_err(anyhow::Error::from)
+    };
+    let part = match loaded {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    let (w, h) = part.size_mm();
+    let loops: Vec<serde_json::Value> = part.loops.iter().map(|l| {
+        let n = l.vertices_mm.len() as f64;
+        let c = l.vertices_mm.iter().map(|v| v.coords).sum::<nalgebra::Vector2<f64>>() / n;
+        let (mut lo, mut hi) = (nalgebra::Vector2::repeat(f64::MAX), nalgebra::Vector2::repeat(f64::MIN));
+        for v in &l.vertices_mm {
+            lo = lo.inf(&v.coords);
+            hi = hi.sup(&v.coords);
+        }
+        serde_json::json!({"kind": l.kind, "graspable": l.graspable, "vertices": l.vertices_mm.len(),
+            "centre_mm": [c.x, c.y], "size_mm": [hi.x - lo.x, hi.y - lo.y], "area_mm2": l.signed_area_mm2().abs()})
+    }).collect();
+    if json {
+        println!("{}", serde_json::json!({"part": part.id, "size_mm": [w, h], "thickness_mm": part.thickness_mm, "loops": loops}));
+    } else {
+        println!("part {}: {:.3} x {:.3} mm, {} mm thick, {} loops", part.id, w, h, part.thickness_mm, part.loops.len());
+        for (i, l) in loops.iter().enumerate() {
+            println!("  loop {i}: {} {}, centre ({:.3}, {:.3}) mm, size {:.3} x {:.3} mm, area {:.2} mm2, {} vertices",
+                l["kind"].as_str().unwrap_or(""), if l["graspable"] == true { "graspable" } else { "kept free" },
+                l["centre_mm"][0].as_f64().unwrap_or(0.0), l["centre_mm"][1].as_f64().unwrap_or(0.0),
+                l["size_mm"][0].as_f64().unwrap_or(0.0), l["size_mm"][1].as_f64().unwrap_or(0.0), l["area_mm2"].as_f64().unwrap_or(0.0), l["vertices"]);
         }
     }
     Ok(ExitCode::SUCCESS)
