@@ -9,33 +9,12 @@ use rfa_shared::keys;
 use rfa_shared::msg::{PartList, RunRequest, SolveReply, SolveRequest};
 use rfa_shared::part::PartModel;
 use serde_json::Value;
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
-fn rfa() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_rfa"))
-}
-
-fn config_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cell-config")
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-/// Kills its children when the test ends, pass or fail.
-struct Procs(Vec<(String, Child)>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for (_, c) in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
+#[path = "support/mod.rs"]
+mod support;
+use support::{config_dir, free_port, rfa, Procs};
 
 fn check_summary(v: &Value, trials: u64) {
     assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
@@ -58,7 +37,7 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
     let cfg = config_dir();
     let mut procs = Procs(Vec::new());
     let router = rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap();
-    procs.0.push(("router".into(), router));
+    procs.0.push(router);
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer", "monitor"] {
         let c = rfa()
             .args(["serve", s, "--connect", &ep, "--config"])
@@ -66,7 +45,7 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
             .stdout(Stdio::null())
             .spawn()
             .unwrap();
-        procs.0.push((s.into(), c));
+        procs.0.push(c);
     }
     let out = rfa()
         .args(["job", "--connect", &ep, "--trials", "25", "--json", "--config"])
@@ -75,8 +54,8 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
         .arg(std::env::temp_dir().join(format!("rfa-compose-{}.jsonl", std::process::id())))
         .output()
         .unwrap();
-    for (name, c) in &mut procs.0 {
-        assert!(c.try_wait().unwrap().is_none(), "{name} exited during the job");
+    for c in &mut procs.0 {
+        assert!(c.try_wait().unwrap().is_none(), "a service process (pid {}) exited during the job", c.id());
     }
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert!(out.status.success(), "rfa job failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));

@@ -1,0 +1,33 @@
+//! Helpers shared by the end-to-end test files: the `rfa` binary, the
+//! shipped configuration, free loopback ports, and child processes that are
+//! killed when a test ends, pass or fail.
+
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Child, Command};
+
+pub fn rfa() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rfa"))
+}
+
+pub fn config_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cell-config")
+}
+
+/// A free port on 127.0.0.1 (bound, then released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// Child processes, killed on drop.
+pub struct Procs(pub Vec<Child>);
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
