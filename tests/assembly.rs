@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, rfa, Procs};
+use support::{config_dir, free_port, json_stdout, rfa, Procs};
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("rfa-asm-{name}-{}", std::process::id()));
@@ -150,7 +150,7 @@ fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    let v = json_stdout(&out);
     assert_eq!(v["trials"], 12, "{v}");
     let mut trials = journal_trials(&journal);
     assert_eq!(trials.len(), 12, "journal holds {trials:?}");
@@ -208,7 +208,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     procs.0.push(serve("cell-sim"));
     let out = job.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
-    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    let v = json_stdout(&out);
     assert_eq!(v["trials"], 150, "{v}");
     assert!(statuses.lock().unwrap().iter().any(|s| s.state == "resumed"));
     let mut trials = journal_trials(&journal);
@@ -244,7 +244,7 @@ fn a_failed_grasp_triggers_a_regrasp() {
         .arg(&journal)
         .output()
         .unwrap();
-    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    let v = json_stdout(&out);
     assert!(v["retries"].as_u64().unwrap() > 0, "{v}");
     // In the journal, a failed grasp of a part is followed by another grasp
     // of the same part in the same trial.
@@ -275,6 +275,6 @@ fn swapping_the_jobs_parts_is_a_change_to_toml_files_only() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
+    let v = json_stdout(&out);
     assert_eq!((v["job"].as_str(), v["part"].as_str(), v["successes"].as_u64()), (Some("gusset-on-panel"), Some("panel"), Some(5)), "{v}");
 }

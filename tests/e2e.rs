@@ -14,7 +14,7 @@ use std::time::Duration;
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, rfa, Procs};
+use support::{config_dir, free_port, json_stdout, rfa, Procs};
 
 fn check_summary(v: &Value, trials: u64) {
     assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
@@ -185,7 +185,7 @@ fn a_part_from_a_dxf_flat_pattern_is_solved_and_simulated_end_to_end() {
         .arg(&journal)
         .output()
         .unwrap();
-    let v: Value = serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    let v = json_stdout(&out);
     assert_eq!((v["part"].as_str(), v["trials"].as_u64()), (Some("cover"), Some(10)), "{v}");
     // The cover's cut-out has two grasped corners on one straight edge: the
     // part can slide along it, and the simulation shows that some starts do

@@ -5,7 +5,7 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::{Child, Command, Output};
 
 pub fn rfa() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rfa"))
@@ -30,4 +30,11 @@ impl Drop for Procs {
             let _ = c.wait();
         }
     }
+}
+
+/// The one JSON object a `--json` run prints on stdout; panics with stderr
+/// when there is none.
+pub fn json_stdout(out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("not one JSON object ({e}): {stdout}\n{}", String::from_utf8_lossy(&out.stderr)))
 }

@@ -284,12 +284,12 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     // Ctrl-C asks the sequencer to finish its step and release the parts;
     // its reply then ends the run.
     let seq_trigger = ctrl_c(seq_trigger);
-    let interrupted = cell_interrupted(&seq_shutdown);
+    let interrupted = seq_shutdown.clone();
     let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
     let timeout = Duration::from_secs(24 * 3600);
     bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
     let outcome = bus.request::<_, RunSummary>(&keys::sequencer_run(bus.cell()), &request, timeout).await;
-    let was_interrupted = interrupted.load(std::sync::atomic::Ordering::SeqCst);
+    let was_interrupted = interrupted.is_triggered();
     let joined = cell.stop(&seq_trigger).await;
     bus.close().await;
     if was_interrupted {
@@ -299,17 +299,6 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     joined.map_err(anyhow::Error::msg)?;
     let summary = outcome?;
     Ok(report(&summary, args.job.json))
-}
-
-/// Set once `shutdown` fires (Ctrl-C), to tell an interrupted run apart.
-fn cell_interrupted(shutdown: &rfa_shared::bus::Shutdown) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
-    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let (f, mut s) = (flag.clone(), shutdown.clone());
-    tokio::spawn(async move {
-        s.wait().await;
-        f.store(true, std::sync::atomic::Ordering::SeqCst);
-    });
-    flag
 }
 
 /// Opens the one-process cell's session, explaining a busy port.
@@ -476,17 +465,11 @@ fn solve_offline(
 }
 
 fn parts_check(file: PathBuf, units: String, json: bool) -> anyhow::Result<ExitCode> {
-    use rfa_shared::part::{LoopKind, PartLoop, PartModel};
+    use rfa_shared::part::PartModel;
     let loaded = if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("dxf")) {
         let opts = rfa_geometry::dxf_import::DxfOptions { fallback_units: units, ..Default::default() };
         rfa_geometry::dxf_import::import_dxf(&file, &opts).map_err(anyhow::Error::msg).and_then(|(raw, report)| {
-            let area = |v: &Vec<nalgebra::Point2<f64>>| v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>().abs() / 2.0;
-            let outer = (0..raw.len()).max_by(|&a, &b| area(&raw[a]).total_cmp(&area(&raw[b]))).ok_or_else(|| anyhow::anyhow!("{}: no closed loop", file.display()))?;
-            let loops = raw.into_iter().enumerate().map(|(i, v)| PartLoop {
-                kind: if i == outer { LoopKind::Outer } else { LoopKind::Hole },
-                graspable: i != outer && !report.circles[i],
-                vertices_mm: v,
-            }).collect();
+            let loops = rfa_geometry::dxf_import::classify_loops(raw, &report, false).ok_or_else(|| anyhow::anyhow!("{}: no closed loop", file.display()))?;
             let stem = file.file_stem().and_then(|s| s.to_str()).unwrap_or("part").replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-");
             PartModel::from_loops(&stem, 1.0, loops).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
         })

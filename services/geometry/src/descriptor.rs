@@ -137,14 +137,8 @@ pub fn load_descriptor(path: &Path) -> Result<PartModel, DescriptorError> {
         if report.skipped_annotation > 0 {
             tracing::info!("{}: skipped {} annotation entities", file.display(), report.skipped_annotation);
         }
-        // The loop enclosing the largest area is the outline.
-        let area = |v: &Vec<Point2<f64>>| v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>().abs() / 2.0;
-        let outer = (0..raw.len()).max_by(|&a, &b| area(&raw[a]).total_cmp(&area(&raw[b]))).ok_or_else(|| invalid(format!("{}: no closed loop found", file.display())))?;
-        for (i, v) in raw.into_iter().enumerate() {
-            let kind = if i == outer { LoopKind::Outer } else { LoopKind::Hole };
-            let graspable = kind == LoopKind::Hole && (d.round_holes_graspable || !report.circles[i]);
-            loops.push(PartLoop { kind, graspable, vertices_mm: v });
-        }
+        loops = crate::dxf_import::classify_loops(raw, &report, d.round_holes_graspable)
+            .ok_or_else(|| invalid(format!("{}: no closed loop found", file.display())))?;
     } else if d.units != "mm" {
         return Err(invalid(format!("units = {:?}: inline loops are in mm; set units = \"mm\"", d.units)));
     }

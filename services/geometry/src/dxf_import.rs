@@ -187,6 +187,29 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<Vec<Point2<f64>
     Ok((loops, report))
 }
 
+/// Turns imported loops into part loops: the loop enclosing the largest
+/// area is the outline, the others holes; holes are graspable unless they
+/// came from a CIRCLE and `round_holes_graspable` is off. `None` when there
+/// is no loop.
+pub fn classify_loops(raw: Vec<Vec<Point2<f64>>>, report: &DxfReport, round_holes_graspable: bool) -> Option<Vec<rfa_shared::part::PartLoop>> {
+    use rfa_shared::part::{LoopKind, PartLoop};
+    let loops: Vec<PartLoop> = raw.into_iter().map(|v| PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: v }).collect();
+    let outer = (0..loops.len()).max_by(|&a, &b| loops[a].signed_area_mm2().abs().total_cmp(&loops[b].signed_area_mm2().abs()))?;
+    Some(
+        loops
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut l)| {
+                if i == outer {
+                    l.kind = LoopKind::Outer;
+                }
+                l.graspable = l.kind == LoopKind::Hole && (round_holes_graspable || !report.circles[i]);
+                l
+            })
+            .collect(),
+    )
+}
+
 /// Chains open pieces into closed loops (see the module doc).
 fn chain(mut pieces: Vec<Vec<Point2<f64>>>, tol: f64, where_: &str) -> Result<Vec<Vec<Point2<f64>>>, String> {
     let mut loops = Vec::new();

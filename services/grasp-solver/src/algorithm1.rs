@@ -258,11 +258,8 @@ pub(crate) fn finish(
 /// of the loop's edges that lie at distance r (two in a wedge corner).
 fn contacts_of(part: &PartModel, loop_index: usize, c: Point2<f64>, r: f64) -> Vec<Point2<f64>> {
     let mut out: Vec<Point2<f64>> = Vec::new();
-    for (a, b) in part.loops[loop_index].edges() {
-        let ab = b - a;
-        let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-        let q = a + ab * t;
-        if ((q - c).norm() - r).abs() < 1e-6 && out.iter().all(|o| (o - q).norm() > 1e-6) {
+    for (q, _) in crate::certify::contacts_at(part, loop_index, c, r) {
+        if out.iter().all(|o| (o - q).norm() > 1e-6) {
             out.push(q);
         }
     }

@@ -48,22 +48,32 @@ fn cross2(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
 pub fn contact_forces(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let mut out: Vec<(Point2<f64>, Vector2<f64>)> = Vec::new();
     for f in fingers {
-        let Some(lp) = part.loops.get(f.loop_index) else { continue };
-        for (a, b) in lp.edges() {
-            let ab = b - a;
-            let t = ((f.centre_mm - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-            let q = a + ab * t;
-            let d = (q - f.centre_mm).norm();
-            if (d - radius_mm).abs() > 1e-6 {
-                continue;
+        for (q, force) in contacts_at(part, f.loop_index, f.centre_mm, radius_mm) {
+            if !out.iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
+                out.push((q, force));
             }
-            // Material is on the left of a loop's direction.
-            let force = if radius_mm > 1e-9 { (q - f.centre_mm) / d } else { Vector2::new(-ab.y, ab.x).normalize() };
-            if out.iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
-                continue;
-            }
-            out.push((q, force));
         }
+    }
+    out
+}
+
+/// The contacts of one finger centred at `c` with the edges of loop
+/// `loop_index`: each edge at distance `radius_mm` gives its closest point
+/// and the unit force there (see [`contact_forces`]).
+pub fn contacts_at(part: &PartModel, loop_index: usize, c: Point2<f64>, radius_mm: f64) -> Vec<(Point2<f64>, Vector2<f64>)> {
+    let Some(lp) = part.loops.get(loop_index) else { return Vec::new() };
+    let mut out = Vec::new();
+    for (a, b) in lp.edges() {
+        let ab = b - a;
+        let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+        let q = a + ab * t;
+        let d = (q - c).norm();
+        if (d - radius_mm).abs() > 1e-6 {
+            continue;
+        }
+        // Material is on the left of a loop's direction.
+        let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-ab.y, ab.x).normalize() };
+        out.push((q, force));
     }
     out
 }

@@ -93,10 +93,6 @@ fn station_pose(s: &StationPose) -> Isometry3<f64> {
     planar(s.x_mm, s.y_mm, s.rz_rad) * nalgebra::Translation3::new(0.0, 0.0, s.z_mm)
 }
 
-fn fail_with<T>(e: String) -> Result<T, String> {
-    Err(e)
-}
-
 /// What one side of a job (a robot and its part) needs to grasp.
 struct Side<'a> {
     robot: &'a RobotId,
@@ -231,7 +227,7 @@ async fn run_grasp_trials<P: CellPort>(port: &P, config: &ConfigDir, job: &JobCo
             continue;
         }
         if stop.load(Ordering::SeqCst) {
-            return fail_with(format!("stopped before trial {trial}; continue with --resume"));
+            return Err(format!("stopped before trial {trial}; continue with --resume"));
         }
         let out = grasp(port, job, trial, 0, seed, &side).await?;
         simulated += out.simulated_time_s;
@@ -292,7 +288,7 @@ async fn run_assembly<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig
             continue;
         }
         if stop.load(Ordering::SeqCst) {
-            return fail_with(format!("stopped before trial {trial}; continue with --resume"));
+            return Err(format!("stopped before trial {trial}; continue with --resume"));
         }
         let t0 = Instant::now();
         let r = assembly_trial(port, job, asm, trial, seed, &a, &b, &joining, &b_in_a).await?;

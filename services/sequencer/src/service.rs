@@ -18,7 +18,7 @@ use rfa_shared::msg::{
 use rfa_shared::part::PartModel;
 use serde::{de::DeserializeOwned, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// The cell's services, reached over the bus.
@@ -28,7 +28,7 @@ pub struct BusPort {
     pub request_timeout: Duration,
     pub pause_timeout: Duration,
     /// The job being run, for `paused` statuses.
-    pub job: Mutex<Option<JobId>>,
+    pub job: Option<JobId>,
 }
 
 impl BusPort {
@@ -52,12 +52,11 @@ impl BusPort {
         loop {
             match self.bus.request::<Req, Rep>(key, req, self.request_timeout).await {
                 Err(BusError::Timeout { .. }) if !self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) => {
-                    let job = self.job.lock().unwrap().clone();
-                    if let Some(job) = &job {
+                    if let Some(job) = &self.job {
                         self.publish_status(job, "paused", None, &format!("waiting for {service}: its liveliness token is gone"), None).await;
                     }
                     self.bus.wait_for(&[service], self.pause_timeout).await.map_err(|e| e.to_string())?;
-                    if let Some(job) = &job {
+                    if let Some(job) = &self.job {
                         self.publish_status(job, "resumed", None, &format!("{service} is back"), None).await;
                     }
                 }
@@ -138,7 +137,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                     service_timeout: Duration::from_secs_f64(config.cell.cell.service_timeout_s),
                     request_timeout: Duration::from_secs_f64(config.cell.cell.request_timeout_s),
                     pause_timeout: Duration::from_secs_f64(config.cell.cell.pause_timeout_s),
-                    job: Mutex::new(Some(job.id.clone())),
+                    job: Some(job.id.clone()),
                 };
                 let opts = RunOptions { trials: req.trials, seed: req.seed, resume: req.resume, journal: Some(req.journal.clone().unwrap_or_else(|| journal_path(&config, &job.id))) };
                 run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
