@@ -62,9 +62,21 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let dir = temp_dir("fifty");
-    let _procs = Procs(vec![rfa().args(["up", "--listen", &ep, "--config"]).arg(config_dir()).stderr(Stdio::null()).spawn().unwrap()]);
-    let bus = Bus::open(CellId::new("rfa-lab").unwrap(), &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()] }).await.unwrap();
-    bus.wait_for(&[rfa_shared::ServiceName::Sequencer, rfa_shared::ServiceName::CellSim], Duration::from_secs(20)).await.unwrap();
+    let _procs = Procs(vec![rfa()
+        .args(["up", "--listen", &ep, "--config"])
+        .arg(config_dir())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()]);
+    let bus = Bus::open(
+        CellId::new("rfa-lab").unwrap(),
+        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()] },
+    )
+    .await
+    .unwrap();
+    bus.wait_for(&[rfa_shared::ServiceName::Sequencer, rfa_shared::ServiceName::CellSim], Duration::from_secs(20))
+        .await
+        .unwrap();
     let states = bus.subscribe_raw("rfa/v1/rfa-lab/robot/*/state").await.unwrap();
     let statuses = bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status").await.unwrap();
     let collector = tokio::spawn(async move {
@@ -115,7 +127,8 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
     assert!(switches >= 3, "robot-a and robot-b states of trial 0 do not interleave: {trial0:?}");
     // The timeline shows both grasps started before the estimate of trial 0.
     let seen = status_collector.await.unwrap();
-    let t0: Vec<(&str, &str)> = seen.iter().filter(|s| s.trial == Some(0)).map(|s| (s.state.as_str(), s.detail.as_str())).collect();
+    let t0: Vec<(&str, &str)> =
+        seen.iter().filter(|s| s.trial == Some(0)).map(|s| (s.state.as_str(), s.detail.as_str())).collect();
     let est = t0.iter().position(|(s, _)| *s == "estimating").expect("estimating state");
     assert!(t0[..est].iter().any(|(s, d)| *s == "grasping" && d.contains("robot-a")));
     assert!(t0[..est].iter().any(|(s, d)| *s == "grasping" && d.contains("robot-b")));
@@ -129,7 +142,16 @@ fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
     let dir = temp_dir("resume");
     let journal = dir.join("j.jsonl");
     let mut first = rfa()
-        .args(["run", "--job", "bracket-on-plate", "--trials", "12", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .args([
+            "run",
+            "--job",
+            "bracket-on-plate",
+            "--trials",
+            "12",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--config",
+        ])
         .arg(config_dir())
         .arg("--journal")
         .arg(&journal)
@@ -143,7 +165,16 @@ fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
     let before = journal_trials(&journal).len();
     assert!(before < 12, "the run finished before it could be killed");
     let out = rfa()
-        .args(["run", "--job", "bracket-on-plate", "--resume", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .args([
+            "run",
+            "--job",
+            "bracket-on-plate",
+            "--resume",
+            "--json",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--config",
+        ])
         .arg(config_dir())
         .arg("--journal")
         .arg(&journal)
@@ -165,7 +196,15 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let journal = cfg.parent().unwrap().join("j.jsonl");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let serve = |s: &str| rfa().args(["serve", s, "--connect", &ep, "--config"]).arg(&cfg).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let serve = |s: &str| {
+        rfa()
+            .args(["serve", s, "--connect", &ep, "--config"])
+            .arg(&cfg)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
     let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
     for s in ["geometry", "grasp-solver", "sequencer"] {
         procs.0.push(serve(s));
@@ -187,7 +226,12 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let s2 = statuses.clone();
     let ep2 = ep.clone();
     rt.spawn(async move {
-        let bus = Bus::open(CellId::new("rfa-lab").unwrap(), &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2] }).await.unwrap();
+        let bus = Bus::open(
+            CellId::new("rfa-lab").unwrap(),
+            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2] },
+        )
+        .await
+        .unwrap();
         let sub = bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status").await.unwrap();
         while let Some(m) = sub.recv().await {
             if let Ok(m) = m.value {
@@ -220,12 +264,31 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
 fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
     let cfg = config_copy("unknown", &[]);
     let job = std::fs::read_to_string(cfg.join("jobs/bracket-on-plate.toml")).unwrap();
-    std::fs::write(cfg.join("jobs/bad-part.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-part\"").replace("part = \"bracket\"", "part = \"widget\"")).unwrap();
-    std::fs::write(cfg.join("jobs/bad-robot.toml"), job.replace("id = \"bracket-on-plate\"", "id = \"bad-robot\"").replace("robot = \"robot-b\"", "robot = \"robot-q\"")).unwrap();
-    let run = |job: &str| rfa().args(["run", "--job", job, "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"]).arg(&cfg).output().unwrap();
+    std::fs::write(
+        cfg.join("jobs/bad-part.toml"),
+        job.replace("id = \"bracket-on-plate\"", "id = \"bad-part\"")
+            .replace("part = \"bracket\"", "part = \"widget\""),
+    )
+    .unwrap();
+    std::fs::write(
+        cfg.join("jobs/bad-robot.toml"),
+        job.replace("id = \"bracket-on-plate\"", "id = \"bad-robot\"")
+            .replace("robot = \"robot-b\"", "robot = \"robot-q\""),
+    )
+    .unwrap();
+    let run = |job: &str| {
+        rfa()
+            .args(["run", "--job", job, "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap()
+    };
     let out = run("bad-part");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("widget") && err.contains("known: bracket, cover, gusset, panel, plate"), "{err}");
+    assert!(
+        !out.status.success() && err.contains("widget") && err.contains("known: bracket, cover, gusset, panel, plate"),
+        "{err}"
+    );
     let out = run("bad-robot");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("robot-q") && err.contains("bad-robot.toml"), "{err}");
@@ -238,7 +301,17 @@ fn a_failed_grasp_triggers_a_regrasp() {
     let cfg = config_copy("regrasp", &[("start_clearance_mm = 2.0", "start_clearance_mm = 0.3")]);
     let journal = cfg.parent().unwrap().join("j.jsonl");
     let out = rfa()
-        .args(["run", "--job", "bracket-on-plate", "--trials", "10", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .args([
+            "run",
+            "--job",
+            "bracket-on-plate",
+            "--trials",
+            "10",
+            "--json",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--config",
+        ])
         .arg(&cfg)
         .arg("--journal")
         .arg(&journal)
@@ -249,10 +322,16 @@ fn a_failed_grasp_triggers_a_regrasp() {
     // In the journal, a failed grasp of a part is followed by another grasp
     // of the same part in the same trial.
     let text = std::fs::read_to_string(&journal).unwrap();
-    let regrasped = text.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|v| v.get("assembly").cloned()).any(|a| {
-        let g = a["grasps"].as_array().unwrap();
-        g.iter().enumerate().any(|(i, x)| x["held"] == false && g[i + 1..].iter().any(|y| y["part"] == x["part"] && y["held"] == true))
-    });
+    let regrasped = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| v.get("assembly").cloned())
+        .any(|a| {
+            let g = a["grasps"].as_array().unwrap();
+            g.iter().enumerate().any(|(i, x)| {
+                x["held"] == false && g[i + 1..].iter().any(|y| y["part"] == x["part"] && y["held"] == true)
+            })
+        });
     assert!(regrasped, "no re-grasp after a failed grasp in {}", journal.display());
 }
 
@@ -264,17 +343,34 @@ fn swapping_the_jobs_parts_is_a_change_to_toml_files_only() {
         .replace("id = \"bracket-on-plate\"", "id = \"gusset-on-panel\"")
         .replace("part = \"plate\"", "part = \"panel\"")
         .replace("part = \"bracket\"", "part = \"gusset\"")
-        .replace("b_in_a = { x_mm = 10.0, y_mm = 5.0, z_mm = 1.75, rz_rad = 0.0 }", "b_in_a = { x_mm = 10.0, y_mm = 10.0, z_mm = 1.35, rz_rad = 0.0 }")
+        .replace(
+            "b_in_a = { x_mm = 10.0, y_mm = 5.0, z_mm = 1.75, rz_rad = 0.0 }",
+            "b_in_a = { x_mm = 10.0, y_mm = 10.0, z_mm = 1.35, rz_rad = 0.0 }",
+        )
         .replace("at_mm = [20.0, 30.0]", "at_mm = [60.0, 18.0]")
         .replace("at_mm = [115.0, 12.0]", "at_mm = [18.0, 60.0]");
     assert!(swapped.contains("panel") && swapped.contains("gusset") && swapped.contains("[60.0, 18.0]"));
     std::fs::write(cfg.join("jobs/gusset-on-panel.toml"), swapped).unwrap();
     let out = rfa()
-        .args(["run", "--job", "gusset-on-panel", "--trials", "5", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .args([
+            "run",
+            "--job",
+            "gusset-on-panel",
+            "--trials",
+            "5",
+            "--json",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--config",
+        ])
         .arg(&cfg)
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v = json_stdout(&out);
-    assert_eq!((v["job"].as_str(), v["part"].as_str(), v["successes"].as_u64()), (Some("gusset-on-panel"), Some("panel"), Some(5)), "{v}");
+    assert_eq!(
+        (v["job"].as_str(), v["part"].as_str(), v["successes"].as_u64()),
+        (Some("gusset-on-panel"), Some("panel"), Some(5)),
+        "{v}"
+    );
 }

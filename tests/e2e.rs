@@ -39,12 +39,7 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
     let router = rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap();
     procs.0.push(router);
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer", "monitor"] {
-        let c = rfa()
-            .args(["serve", s, "--connect", &ep, "--config"])
-            .arg(&cfg)
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap();
+        let c = rfa().args(["serve", s, "--connect", &ep, "--config"]).arg(&cfg).stdout(Stdio::null()).spawn().unwrap();
         procs.0.push(c);
     }
     let out = rfa()
@@ -59,7 +54,8 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
     }
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert!(out.status.success(), "rfa job failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("not one JSON object ({e}): {stdout}"));
+    let v: Value =
+        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("not one JSON object ({e}): {stdout}"));
     check_summary(&v, 25);
 }
 
@@ -69,7 +65,16 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
     std::fs::create_dir_all(&dir).unwrap();
     let rrd = dir.join("run.rrd");
     let out = rfa()
-        .args(["run", "--json", "--trials", "25", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--rerun", "save"])
+        .args([
+            "run",
+            "--json",
+            "--trials",
+            "25",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--rerun",
+            "save",
+        ])
         .arg(&rrd)
         .arg("--config")
         .arg(config_dir())
@@ -90,7 +95,10 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
     let poses = rfa_monitor::readback::trials_with(&rrd, "Transform3D:translation").unwrap();
     assert_eq!(poses.get("/trials/robot-a/final_part_pose"), Some(&all));
     // Live grasp data too: the gripper and the part in it.
-    assert!(poses.contains_key("/cell/robot-a/gripper") && poses.contains_key("/cell/robot-a/gripper/part"), "{poses:?}");
+    assert!(
+        poses.contains_key("/cell/robot-a/gripper") && poses.contains_key("/cell/robot-a/gripper/part"),
+        "{poses:?}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -100,24 +108,40 @@ fn a_job_with_an_unknown_robot_is_refused_naming_it() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("jobs")).unwrap();
     std::fs::copy(config_dir().join("cell.toml"), dir.join("cell.toml")).unwrap();
-    std::fs::write(dir.join("jobs/plate-inside-out.toml"), "id = \"plate-inside-out\"\npart = \"plate\"\nrobot = \"robot-z\"\n").unwrap();
-    let out = rfa().args(["run", "--job", "plate-inside-out", "--listen", "tcp/127.0.0.1:0", "--config"]).arg(&dir).output().unwrap();
+    std::fs::write(
+        dir.join("jobs/plate-inside-out.toml"),
+        "id = \"plate-inside-out\"\npart = \"plate\"\nrobot = \"robot-z\"\n",
+    )
+    .unwrap();
+    let out = rfa()
+        .args(["run", "--job", "plate-inside-out", "--listen", "tcp/127.0.0.1:0", "--config"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(stderr.contains("robot-z") && stderr.contains("plate-inside-out.toml"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
-async fn in_process_cell(services: &[ServiceName], tweak: impl FnOnce(&mut ConfigDir)) -> (Bus, ShutdownTrigger, Vec<tokio::task::JoinHandle<Result<(), BusError>>>) {
+async fn in_process_cell(
+    services: &[ServiceName],
+    tweak: impl FnOnce(&mut ConfigDir),
+) -> (Bus, ShutdownTrigger, Vec<tokio::task::JoinHandle<Result<(), BusError>>>) {
     let mut config = ConfigDir::load(config_dir()).unwrap();
     tweak(&mut config);
-    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![format!("tcp/127.0.0.1:{}", free_port())], connect: vec![] })
-        .await
-        .unwrap();
+    let bus = Bus::open(
+        config.cell.cell.id.clone(),
+        &BusConfig { mode: Mode::Peer, listen: vec![format!("tcp/127.0.0.1:{}", free_port())], connect: vec![] },
+    )
+    .await
+    .unwrap();
     let (trigger, shutdown) = ShutdownTrigger::new();
     let handles = services
         .iter()
-        .map(|s| rfa_cell::start::spawn_service(*s, bus.clone(), &config, &rfa_monitor::RerunMode::Off, shutdown.clone()))
+        .map(|s| {
+            rfa_cell::start::spawn_service(*s, bus.clone(), &config, &rfa_monitor::RerunMode::Off, shutdown.clone())
+        })
         .collect();
     bus.wait_for(services, Duration::from_secs(10)).await.unwrap();
     (bus, trigger, handles)
@@ -128,7 +152,9 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
     let (bus, trigger, handles) = in_process_cell(&[ServiceName::Geometry, ServiceName::GraspSolver], |_| {}).await;
     let cell = bus.cell().clone();
     let t = Duration::from_secs(30);
-    for garbage in [&b"{not json"[..], b"[1,2,3]", b"{\"part\": \"plate\", \"fingers\": \"three\"}", b"{\"part\": \"no/such\"}"] {
+    for garbage in
+        [&b"{not json"[..], b"[1,2,3]", b"{\"part\": \"plate\", \"fingers\": \"three\"}", b"{\"part\": \"no/such\"}"]
+    {
         let e = bus.request_bytes::<SolveReply>(&keys::grasp_solve(&cell), garbage.to_vec(), t).await.unwrap_err();
         match e {
             BusError::Remote { reply, .. } => {
@@ -139,15 +165,22 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
         }
     }
     // An unknown part is named in the answer.
-    let e = bus.request::<_, SolveReply>(&keys::grasp_solve(&cell), &SolveRequest::new(PartId::new("nope").unwrap()), t).await.unwrap_err();
+    let e = bus
+        .request::<_, SolveReply>(&keys::grasp_solve(&cell), &SolveRequest::new(PartId::new("nope").unwrap()), t)
+        .await
+        .unwrap_err();
     assert!(e.to_string().contains("nope") && e.to_string().contains("plate"), "{e}");
     // A wildcard query is refused, not answered for every part.
-    let e = bus.request::<_, PartModel>(&format!("rfa/v1/{cell}/geometry/part/*"), &serde_json::json!({}), t).await.unwrap_err();
+    let e = bus
+        .request::<_, PartModel>(&format!("rfa/v1/{cell}/geometry/part/*"), &serde_json::json!({}), t)
+        .await
+        .unwrap_err();
     assert!(e.to_string().contains("wildcards"), "{e}");
     // Still serving.
     let parts: PartList = bus.request(&keys::geometry_parts(&cell), &serde_json::json!({}), t).await.unwrap();
     assert!(parts.parts.iter().any(|p| p.id.as_str() == "plate"));
-    let solved: SolveReply = bus.request(&keys::grasp_solve(&cell), &SolveRequest::new(PartId::new("plate").unwrap()), t).await.unwrap();
+    let solved: SolveReply =
+        bus.request(&keys::grasp_solve(&cell), &SolveRequest::new(PartId::new("plate").unwrap()), t).await.unwrap();
     assert!(!solved.grasps.is_empty());
     assert_eq!(solved.grasps[0].rank, 1);
     trigger.trigger();
@@ -159,9 +192,15 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn the_sequencer_names_the_services_it_is_missing() {
-    let (bus, trigger, handles) = in_process_cell(&[ServiceName::Sequencer, ServiceName::Geometry], |c| c.cell.cell.service_timeout_s = 1.0).await;
+    let (bus, trigger, handles) =
+        in_process_cell(&[ServiceName::Sequencer, ServiceName::Geometry], |c| c.cell.cell.service_timeout_s = 1.0)
+            .await;
     let e = bus
-        .request::<_, Value>(&keys::sequencer_run(bus.cell()), &RunRequest { job: None, trials: Some(1), seed: None, resume: false, journal: None }, Duration::from_secs(30))
+        .request::<_, Value>(
+            &keys::sequencer_run(bus.cell()),
+            &RunRequest { job: None, trials: Some(1), seed: None, resume: false, journal: None },
+            Duration::from_secs(30),
+        )
         .await
         .unwrap_err()
         .to_string();
@@ -179,7 +218,17 @@ fn a_part_from_a_dxf_flat_pattern_is_solved_and_simulated_end_to_end() {
     std::fs::create_dir_all(&dir).unwrap();
     let journal = dir.join("j.jsonl");
     let out = rfa()
-        .args(["run", "--job", "cover-inside-out", "--trials", "10", "--json", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
+        .args([
+            "run",
+            "--job",
+            "cover-inside-out",
+            "--trials",
+            "10",
+            "--json",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--config",
+        ])
         .arg(config_dir())
         .arg("--journal")
         .arg(&journal)

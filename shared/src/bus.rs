@@ -254,9 +254,8 @@ impl Bus {
                 .map_err(|e| BusError::BadReply { key: key.to_string(), message: e.to_string() }),
             Err(err) => {
                 let bytes = err.payload().to_bytes();
-                let reply = serde_json::from_slice::<ErrorReply>(&bytes).unwrap_or_else(|_| {
-                    ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned())
-                });
+                let reply = serde_json::from_slice::<ErrorReply>(&bytes)
+                    .unwrap_or_else(|_| ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned()));
                 Err(BusError::Remote { key: key.to_string(), reply })
             }
         }
@@ -311,7 +310,8 @@ impl Bus {
                         Ok(rep) => match serde_json::to_vec(&rep) {
                             Ok(b) => query.reply(qkey.clone(), b).encoding(Encoding::APPLICATION_JSON).await,
                             Err(e) => {
-                                let b = serde_json::to_vec(&ErrorReply::failed(format!("cannot encode reply: {e}"))).unwrap();
+                                let b = serde_json::to_vec(&ErrorReply::failed(format!("cannot encode reply: {e}")))
+                                    .unwrap();
                                 query.reply_err(b).encoding(Encoding::APPLICATION_JSON).await
                             }
                         },

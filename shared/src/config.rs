@@ -234,7 +234,12 @@ fn default_rank() -> usize {
 
 impl Default for JobSolver {
     fn default() -> Self {
-        JobSolver { spacing_mm: default_spacing(), criterion: SolutionCriterion::default(), min_perimeter_fraction: default_fraction(), rank: 1 }
+        JobSolver {
+            spacing_mm: default_spacing(),
+            criterion: SolutionCriterion::default(),
+            min_perimeter_fraction: default_fraction(),
+            rank: 1,
+        }
     }
 }
 
@@ -443,15 +448,28 @@ impl ConfigDir {
             return Err(invalid(format!("tolerance_mm = {} must be positive", job.tolerance_mm)));
         }
         match (job.kind, &job.assembly) {
-            (JobKind::Assembly, None) => return Err(invalid("kind = \"assembly\" needs an [assembly] section (robot, part, b_in_a, joining_pose)".into())),
-            (JobKind::GraspTrials, Some(_)) => return Err(invalid("an [assembly] section needs kind = \"assembly\"".into())),
+            (JobKind::Assembly, None) => {
+                return Err(invalid(
+                    "kind = \"assembly\" needs an [assembly] section (robot, part, b_in_a, joining_pose)".into(),
+                ))
+            }
+            (JobKind::GraspTrials, Some(_)) => {
+                return Err(invalid("an [assembly] section needs kind = \"assembly\"".into()))
+            }
             (JobKind::Assembly, Some(a)) => {
                 if self.robot(&a.robot).is_none() {
                     let known: Vec<_> = self.cell.robots.iter().map(|r| r.id.as_str()).collect();
-                    return Err(invalid(format!("assembly.robot = {:?} is not a robot of cell.toml (known: {})", a.robot.as_str(), known.join(", "))));
+                    return Err(invalid(format!(
+                        "assembly.robot = {:?} is not a robot of cell.toml (known: {})",
+                        a.robot.as_str(),
+                        known.join(", ")
+                    )));
                 }
                 if a.robot == job.robot {
-                    return Err(invalid(format!("robot and assembly.robot are both {:?}: an assembly needs two robots", a.robot.as_str())));
+                    return Err(invalid(format!(
+                        "robot and assembly.robot are both {:?}: an assembly needs two robots",
+                        a.robot.as_str()
+                    )));
                 }
             }
             _ => {}

@@ -14,10 +14,7 @@ pub struct InvalidId {
 }
 
 fn check_chunk(what: &'static str, value: &str) -> Result<(), InvalidId> {
-    let ok = !value.is_empty()
-        && value
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.');
+    let ok = !value.is_empty() && value.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.');
     if ok {
         Ok(())
     } else {

@@ -115,7 +115,8 @@ pub fn alive_all(cell: &CellId) -> String {
 /// Decodes a liveliness key back into the service it announces.
 pub fn parse_alive(key: &str) -> Option<(ServiceName, String)> {
     let mut it = key.split('/');
-    let (r, v, _cell, area, service, instance) = (it.next()?, it.next()?, it.next()?, it.next()?, it.next()?, it.next()?);
+    let (r, v, _cell, area, service, instance) =
+        (it.next()?, it.next()?, it.next()?, it.next()?, it.next()?, it.next()?);
     if r != "rfa" || v != "v1" || area != "alive" || it.next().is_some() {
         return None;
     }

@@ -95,12 +95,7 @@ fn cross(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
 
 /// Intersection point of two closed segments, if any (collinear overlaps
 /// report an endpoint of the overlap).
-pub fn segment_intersection(
-    p1: Point2<f64>,
-    p2: Point2<f64>,
-    q1: Point2<f64>,
-    q2: Point2<f64>,
-) -> Option<Point2<f64>> {
+pub fn segment_intersection(p1: Point2<f64>, p2: Point2<f64>, q1: Point2<f64>, q2: Point2<f64>) -> Option<Point2<f64>> {
     let r = p2 - p1;
     let s = q2 - q1;
     let denom = cross(r, s);
@@ -211,7 +206,13 @@ impl PartModel {
                         continue;
                     }
                     if let Some(p) = segment_intersection(edges[i].0, edges[i].1, edges[j].0, edges[j].1) {
-                        return Err(PartError::SelfIntersection { loop_index: li, edge_a: i, edge_b: j, x: p.x, y: p.y });
+                        return Err(PartError::SelfIntersection {
+                            loop_index: li,
+                            edge_a: i,
+                            edge_b: j,
+                            x: p.x,
+                            y: p.y,
+                        });
                     }
                 }
             }
@@ -263,7 +264,12 @@ mod tests {
         PartLoop {
             kind,
             graspable: true,
-            vertices_mm: vec![Point2::new(x0, y0), Point2::new(x0 + s, y0), Point2::new(x0 + s, y0 + s), Point2::new(x0, y0 + s)],
+            vertices_mm: vec![
+                Point2::new(x0, y0),
+                Point2::new(x0 + s, y0),
+                Point2::new(x0 + s, y0 + s),
+                Point2::new(x0, y0 + s),
+            ],
         }
     }
 
@@ -296,11 +302,16 @@ mod tests {
         let mut m = model(vec![square(LoopKind::Outer, 0.0, 0.0, 50.0), square(LoopKind::Hole, 60.0, 10.0, 5.0)]);
         assert!(matches!(m.validate().unwrap_err(), PartError::HoleOutside { .. }));
         let mut bow = square(LoopKind::Outer, 0.0, 0.0, 10.0);
-        bow.vertices_mm = vec![Point2::new(0.0, 0.0), Point2::new(10.0, 0.0), Point2::new(0.0, 10.0), Point2::new(12.0, 12.0)];
+        bow.vertices_mm =
+            vec![Point2::new(0.0, 0.0), Point2::new(10.0, 0.0), Point2::new(0.0, 10.0), Point2::new(12.0, 12.0)];
         let mut m = model(vec![bow]);
         let e = m.validate().unwrap_err();
         assert!(e.to_string().contains("intersects itself"), "{e}");
-        let mut m = model(vec![square(LoopKind::Outer, 0.0, 0.0, 50.0), square(LoopKind::Hole, 10.0, 10.0, 20.0), square(LoopKind::Hole, 15.0, 15.0, 5.0)]);
+        let mut m = model(vec![
+            square(LoopKind::Outer, 0.0, 0.0, 50.0),
+            square(LoopKind::Hole, 10.0, 10.0, 20.0),
+            square(LoopKind::Hole, 15.0, 15.0, 5.0),
+        ]);
         assert!(matches!(m.validate().unwrap_err(), PartError::Island { .. }));
     }
 }

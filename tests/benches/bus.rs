@@ -30,9 +30,12 @@ fn main() {
     assert_eq!(line.trim(), "ready");
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     rt.block_on(async {
-        let bus = Bus::open(CellId::new("bench").unwrap(), &BusConfig { mode: Mode::Peer, listen: vec!["tcp/127.0.0.1:0".into()], connect: vec![ep] })
-            .await
-            .unwrap();
+        let bus = Bus::open(
+            CellId::new("bench").unwrap(),
+            &BusConfig { mode: Mode::Peer, listen: vec!["tcp/127.0.0.1:0".into()], connect: vec![ep] },
+        )
+        .await
+        .unwrap();
         let req = Echo { data: "x".repeat(64) };
         let payload = serde_json::to_vec(&req).unwrap();
         let t = Duration::from_secs(5);
@@ -68,10 +71,20 @@ fn main() {
         }
         typed.sort_by(f64::total_cmp);
         bare.sort_by(f64::total_cmp);
-        println!("bus round trip, {}-byte JSON payload, two processes over loopback, {} samples each", payload.len(), typed.len());
+        println!(
+            "bus round trip, {}-byte JSON payload, two processes over loopback, {} samples each",
+            payload.len(),
+            typed.len()
+        );
         println!("{:<28} {:>10} {:>10} {:>10}", "", "p50 (us)", "p90 (us)", "p99 (us)");
         for (name, v) in [("bare zenoh get", &bare), ("typed Bus::request", &typed)] {
-            println!("{:<28} {:>10.1} {:>10.1} {:>10.1}", name, percentile(v, 0.5), percentile(v, 0.9), percentile(v, 0.99));
+            println!(
+                "{:<28} {:>10.1} {:>10.1} {:>10.1}",
+                name,
+                percentile(v, 0.5),
+                percentile(v, 0.9),
+                percentile(v, 0.99)
+            );
         }
         println!("ratio typed / bare (p50): {:.3}", percentile(&typed, 0.5) / percentile(&bare, 0.5));
         bus.close().await;

@@ -124,11 +124,8 @@ pub struct PartEdges {
 
 impl PartEdges {
     pub fn new(part: &PartModel) -> Self {
-        let segments = part
-            .loops
-            .iter()
-            .flat_map(|l| l.edges().map(|(a, b)| Segment::new(a, b)).collect::<Vec<_>>())
-            .collect();
+        let segments =
+            part.loops.iter().flat_map(|l| l.edges().map(|(a, b)| Segment::new(a, b)).collect::<Vec<_>>()).collect();
         PartEdges { segments }
     }
 
@@ -150,7 +147,15 @@ impl PartEdges {
 
     /// Contacts of a finger (centre `c` in the gripper frame) with the part
     /// at pose `pose`, for every edge closer than `margin` (gap ≤ margin).
-    fn detect(&self, pose: &Isometry2<f64>, finger: usize, c: Point2<f64>, r: f64, margin: f64, out: &mut Vec<Contact>) {
+    fn detect(
+        &self,
+        pose: &Isometry2<f64>,
+        finger: usize,
+        c: Point2<f64>,
+        r: f64,
+        margin: f64,
+        out: &mut Vec<Contact>,
+    ) {
         let local = pose.inverse_transform_point(&c);
         let first = out.len();
         for seg in &self.segments {
@@ -384,7 +389,12 @@ pub fn run_grasp(
 }
 
 /// Pushes the part with small forces along ±x, ±y, ±θ, fingers locked.
-fn probe_held(pose: &Isometry2<f64>, fingers: &[FingerSetup], contacts: &[Contact], p: &MechanicsParams) -> Result<(), Failure> {
+fn probe_held(
+    pose: &Isometry2<f64>,
+    fingers: &[FingerSetup],
+    contacts: &[Contact],
+    p: &MechanicsParams,
+) -> Result<(), Failure> {
     let probes: [(&'static str, [f64; 3]); 6] = [
         ("+x", [1.0, 0.0, 0.0]),
         ("-x", [-1.0, 0.0, 0.0]),
@@ -421,7 +431,16 @@ mod tests {
             "t",
             1.5,
             vec![
-                PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 100.0), Point2::new(0.0, 100.0)] },
+                PartLoop {
+                    kind: LoopKind::Outer,
+                    graspable: false,
+                    vertices_mm: vec![
+                        Point2::new(0.0, 0.0),
+                        Point2::new(100.0, 0.0),
+                        Point2::new(100.0, 100.0),
+                        Point2::new(0.0, 100.0),
+                    ],
+                },
                 PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: tri.to_vec() },
             ],
         )
@@ -465,7 +484,9 @@ mod tests {
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 3.0);
         // The gripper frame is the part frame here: nominal pose = identity.
-        for (dx, dy, rz) in [(0.0, 0.0, 0.0), (0.6, -0.3, 0.0), (-0.5, 0.5, 0.003), (0.2, 0.7, -0.004), (-0.8, -0.2, 0.002)] {
+        for (dx, dy, rz) in
+            [(0.0, 0.0, 0.0), (0.6, -0.3, 0.0), (-0.5, 0.5, 0.003), (0.2, 0.7, -0.004), (-0.8, -0.2, 0.002)]
+        {
             let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(dx, dy), rz), &params(), &mut |_| {}, 0);
             assert_eq!(run.result, Ok(()), "error ({dx}, {dy}, {rz})");
             let t = run.part_in_gripper_final.translation.vector;
@@ -484,8 +505,19 @@ mod tests {
         let fingers = fingers_from(&plan, 3.0);
         // Part 30 mm away: nothing stops the fingers.
         let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(0.0, 30.0), 0.0), &params(), &mut |_| {}, 0);
-        assert!(matches!(run.result, Err(Failure::StartsInCollision { .. }) | Err(Failure::TravelLimit { .. })), "{:?}", run.result);
-        let far = run_grasp(&part, &fingers_from(&plan, 3.0), Isometry2::new(Vector2::new(500.0, 0.0), 0.0), &params(), &mut |_| {}, 0);
+        assert!(
+            matches!(run.result, Err(Failure::StartsInCollision { .. }) | Err(Failure::TravelLimit { .. })),
+            "{:?}",
+            run.result
+        );
+        let far = run_grasp(
+            &part,
+            &fingers_from(&plan, 3.0),
+            Isometry2::new(Vector2::new(500.0, 0.0), 0.0),
+            &params(),
+            &mut |_| {},
+            0,
+        );
         assert!(matches!(far.result, Err(Failure::TravelLimit { .. })), "{:?}", far.result);
     }
 
@@ -504,7 +536,14 @@ mod tests {
         let run = run_grasp(&part, &fingers_from(&plan[..1], 3.0), Isometry2::identity(), &params(), &mut |_| {}, 0);
         assert!(matches!(run.result, Err(Failure::TravelLimit { .. })), "{:?}", run.result);
         // Two fingers wedged in two corners give four contacts: planar form closure.
-        let run = run_grasp(&part, &fingers_from(&plan[..2], 3.0), Isometry2::new(Vector2::new(0.3, -0.2), 0.001), &params(), &mut |_| {}, 0);
+        let run = run_grasp(
+            &part,
+            &fingers_from(&plan[..2], 3.0),
+            Isometry2::new(Vector2::new(0.3, -0.2), 0.001),
+            &params(),
+            &mut |_| {},
+            0,
+        );
         assert_eq!(run.result, Ok(()));
         assert_eq!(run.contacts.len(), 4);
     }

@@ -85,7 +85,12 @@ impl SimRobot {
     ///
     /// Returns the tool pose reached and the simulated time, from the
     /// straight-line distance at the robot's speed.
-    pub fn move_tool(&self, from: &nalgebra::Isometry3<f64>, target: &nalgebra::Isometry3<f64>, seed: u64) -> (nalgebra::Isometry3<f64>, f64) {
+    pub fn move_tool(
+        &self,
+        from: &nalgebra::Isometry3<f64>,
+        target: &nalgebra::Isometry3<f64>,
+        seed: u64,
+    ) -> (nalgebra::Isometry3<f64>, f64) {
         let mut r = rng(seed, MOVE_STREAM);
         let s = self.robot.repeatability_mm;
         let error = nalgebra::Translation3::new(normal(&mut r, s), normal(&mut r, s), normal(&mut r, s));
@@ -100,7 +105,11 @@ impl SimRobot {
     /// composed with the sampled error; fingers start `start_clearance_mm`
     /// before their planned centres (gripper frame) and move along their
     /// approach vectors. The part's final pose is the mechanics' result.
-    pub fn execute(&self, req: &ExecuteRequest, observer: &mut dyn FnMut(&Snapshot, &nalgebra::Isometry3<f64>)) -> ExecuteOutcome {
+    pub fn execute(
+        &self,
+        req: &ExecuteRequest,
+        observer: &mut dyn FnMut(&Snapshot, &nalgebra::Isometry3<f64>),
+    ) -> ExecuteOutcome {
         let started = Instant::now();
         let grasp = &req.grasp;
         let target = req.part_pose_world * grasp.gripper_in_part;
@@ -109,7 +118,8 @@ impl SimRobot {
         let part_world = match &req.placement_error {
             Some(e) => {
                 let mut r = rng(req.seed, PLACEMENT_STREAM);
-                req.part_pose_world * planar(normal(&mut r, e.x_mm), normal(&mut r, e.y_mm), normal(&mut r, e.rz_mrad * 1e-3))
+                req.part_pose_world
+                    * planar(normal(&mut r, e.x_mm), normal(&mut r, e.y_mm), normal(&mut r, e.rz_mrad * 1e-3))
             }
             None => req.part_pose_world,
         };
@@ -125,7 +135,12 @@ impl SimRobot {
             .fingers
             .iter()
             .map(|f| {
-                let back = planned_edges.back_off_mm(&f.centre_mm, &f.approach, grasp.finger_radius_mm, self.start_clearance_mm);
+                let back = planned_edges.back_off_mm(
+                    &f.centre_mm,
+                    &f.approach,
+                    grasp.finger_radius_mm,
+                    self.start_clearance_mm,
+                );
                 let c = part_to_planned_gripper.transform_point(&f.centre_mm);
                 let a = part_to_planned_gripper.rotation * f.approach;
                 let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
@@ -154,7 +169,11 @@ impl SimRobot {
             part_in_gripper_before: before,
             part_in_gripper_final: from_planar(&run.part_in_gripper_final),
             contacts: run.contacts.iter().map(contact_report).collect(),
-            finger_centres_mm: fingers.iter().zip(&run.finger_travel_mm).map(|(f, s)| f.start_mm + f.approach * *s).collect(),
+            finger_centres_mm: fingers
+                .iter()
+                .zip(&run.finger_travel_mm)
+                .map(|(f, s)| f.start_mm + f.approach * *s)
+                .collect(),
             finger_travel_mm: run.finger_travel_mm,
             steps: run.steps,
             simulated_time_s: run.time_s,
@@ -176,4 +195,3 @@ pub fn contact_report(c: &crate::mechanics::Contact) -> ContactReport {
 pub fn lift(p: &Point2<f64>) -> Point3<f64> {
     Point3::new(p.x, p.y, 0.0)
 }
-

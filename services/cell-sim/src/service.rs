@@ -10,10 +10,13 @@
 use crate::robot::{contact_report, lift, SimRobot};
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::CellConfig;
+use rfa_shared::ids::PartId;
 use rfa_shared::ids::ServiceName;
 use rfa_shared::keys;
-use rfa_shared::ids::PartId;
-use rfa_shared::msg::{ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, GraspStatus, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RobotState};
+use rfa_shared::msg::{
+    ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, GraspStatus, MoveOutcome, MoveRequest, ReleaseOutcome,
+    ReleaseRequest, RobotState,
+};
 use rfa_shared::pose::from_planar;
 use std::sync::Arc;
 use tokio::sync::Mutex;
@@ -116,32 +119,40 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
 
         let (r, w) = (robot_for_moves.clone(), world.clone());
         tasks.push(
-            bus.serve(&keys::robot_move(bus.cell(), &rc.id), move |_key, req: MoveRequest| {
-                let (robot, world) = (r.clone(), w.clone());
-                async move {
-                    let mut world = world.lock().await;
-                    let (reached, time) = robot.move_tool(&world.tool_pose_world, &req.tool_target_world, req.seed);
-                    world.tool_pose_world = reached;
-                    Ok(MoveOutcome {
-                        robot: robot.robot.id.clone(),
-                        tool_pose_world: reached,
-                        part: world.held.as_ref().map(|(p, _)| p.clone()),
-                        part_pose_world: world.held.as_ref().map(|(_, in_gripper)| reached * in_gripper),
-                        simulated_time_s: time,
-                    })
-                }
-            }, shutdown.clone())
+            bus.serve(
+                &keys::robot_move(bus.cell(), &rc.id),
+                move |_key, req: MoveRequest| {
+                    let (robot, world) = (r.clone(), w.clone());
+                    async move {
+                        let mut world = world.lock().await;
+                        let (reached, time) = robot.move_tool(&world.tool_pose_world, &req.tool_target_world, req.seed);
+                        world.tool_pose_world = reached;
+                        Ok(MoveOutcome {
+                            robot: robot.robot.id.clone(),
+                            tool_pose_world: reached,
+                            part: world.held.as_ref().map(|(p, _)| p.clone()),
+                            part_pose_world: world.held.as_ref().map(|(_, in_gripper)| reached * in_gripper),
+                            simulated_time_s: time,
+                        })
+                    }
+                },
+                shutdown.clone(),
+            )
             .await?,
         );
         let (r, w) = (robot_for_moves.clone(), world.clone());
         tasks.push(
-            bus.serve(&keys::robot_release(bus.cell(), &rc.id), move |_key, _req: ReleaseRequest| {
-                let (robot, world) = (r.clone(), w.clone());
-                async move {
-                    let released = world.lock().await.held.take().map(|(p, _)| p);
-                    Ok(ReleaseOutcome { robot: robot.robot.id.clone(), released })
-                }
-            }, shutdown.clone())
+            bus.serve(
+                &keys::robot_release(bus.cell(), &rc.id),
+                move |_key, _req: ReleaseRequest| {
+                    let (robot, world) = (r.clone(), w.clone());
+                    async move {
+                        let released = world.lock().await.held.take().map(|(p, _)| p);
+                        Ok(ReleaseOutcome { robot: robot.robot.id.clone(), released })
+                    }
+                },
+                shutdown.clone(),
+            )
             .await?,
         );
     }

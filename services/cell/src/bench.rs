@@ -17,7 +17,8 @@ pub struct Echo {
 
 /// Serves both echo keys until stdin closes.
 pub async fn echo_server(listen: String) -> anyhow::Result<()> {
-    let bus = Bus::open(CellId::new("bench")?, &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![] }).await?;
+    let bus = Bus::open(CellId::new("bench")?, &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![] })
+        .await?;
     let (trigger, shutdown) = ShutdownTrigger::new();
     let typed = bus.serve(TYPED_KEY, |_k, req: Echo| async move { Ok(req) }, shutdown.clone()).await?;
     let bare = bus.session().declare_queryable(BARE_KEY).await.map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -71,7 +71,13 @@ struct JobArgs {
 
 impl JobArgs {
     fn request(&self) -> anyhow::Result<RunRequest> {
-        Ok(RunRequest { job: self.job.clone().map(JobId::new).transpose()?, trials: self.trials, seed: self.seed, resume: self.resume, journal: self.journal.clone() })
+        Ok(RunRequest {
+            job: self.job.clone().map(JobId::new).transpose()?,
+            trials: self.trials,
+            seed: self.seed,
+            resume: self.resume,
+            journal: self.journal.clone(),
+        })
     }
 }
 
@@ -171,7 +177,8 @@ fn rerun_mode(args: &[String]) -> anyhow::Result<RerunMode> {
 }
 
 fn load_config(path: &PathBuf) -> anyhow::Result<ConfigDir> {
-    ConfigDir::load(path).with_context(|| format!("loading the cell configuration from {} (set --config DIR)", path.display()))
+    ConfigDir::load(path)
+        .with_context(|| format!("loading the cell configuration from {} (set --config DIR)", path.display()))
 }
 
 fn main() -> ExitCode {
@@ -191,11 +198,21 @@ fn main() -> ExitCode {
             Some(Command::Up { common, listen }) => up(common, listen).await,
             Some(Command::Serve { service, common, connect, listen }) => serve(service, common, connect, listen).await,
             Some(Command::Router { listen }) => router(listen).await,
-            Some(Command::Solve { part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json }) => {
-                solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json)
-            }
+            Some(Command::Solve {
+                part,
+                common,
+                mode,
+                algorithm,
+                spacing,
+                finger_radius,
+                fingers,
+                criterion,
+                json,
+            }) => solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json),
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
-            Some(Command::BenchEcho { listen }) => rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS),
+            Some(Command::BenchEcho { listen }) => {
+                rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS)
+            }
             Some(Command::Job { common, connect, job }) => job_client(common, connect, job).await,
         }
     });
@@ -247,7 +264,12 @@ struct CellServices {
 }
 
 impl CellServices {
-    fn start(bus: &Bus, config: &ConfigDir, rerun: &RerunMode, sequencer_shutdown: rfa_shared::bus::Shutdown) -> CellServices {
+    fn start(
+        bus: &Bus,
+        config: &ConfigDir,
+        rerun: &RerunMode,
+        sequencer_shutdown: rfa_shared::bus::Shutdown,
+    ) -> CellServices {
         let (others_trigger, others_shutdown) = ShutdownTrigger::new();
         let mut sequencer = Vec::new();
         let mut others = Vec::new();
@@ -323,7 +345,10 @@ fn report(summary: &RunSummary, json: bool) -> ExitCode {
 }
 
 fn print_human(s: &RunSummary) {
-    println!("job {} — part {} — {:?} grasp, perimeter {:.1} mm ({} mechanics)", s.job, s.part, s.mode, s.grasp_perimeter_mm, s.mechanics);
+    println!(
+        "job {} — part {} — {:?} grasp, perimeter {:.1} mm ({} mechanics)",
+        s.job, s.part, s.mode, s.grasp_perimeter_mm, s.mechanics
+    );
     if s.assembly.is_some() {
         println!("{} of {} assemblies within {} mm", s.successes, s.trials, s.tolerance_mm);
     } else {
@@ -335,7 +360,10 @@ fn print_human(s: &RunSummary) {
         println!("{name:<9} {:>8.4} {:>8.4} {:>13.4} {:>8.4} {:>13.4} {:>13.4}", m.x, m.y, r.rz, m.z, r.rx, r.ry);
     }
     println!();
-    println!("final error: max {:.4} mm, mean {:.4} mm (largest outline-vertex displacement)", s.max_final_error_mm, s.mean_final_error_mm);
+    println!(
+        "final error: max {:.4} mm, mean {:.4} mm (largest outline-vertex displacement)",
+        s.max_final_error_mm, s.mean_final_error_mm
+    );
     println!("time: {:.2} s compute, {:.2} s simulated motion", s.compute_time_s, s.simulated_motion_s);
     if let Some(a) = &s.assembly {
         println!();
@@ -347,11 +375,19 @@ fn print_human(s: &RunSummary) {
             a.uncompensated_error_mm.mean,
             a.uncompensated_error_mm.max
         );
-        println!("{} re-grasps, {} trials rejected, {} joins per assembly", a.retries, a.rejected, a.joins_per_assembly);
+        println!(
+            "{} re-grasps, {} trials rejected, {} joins per assembly",
+            a.retries, a.rejected, a.joins_per_assembly
+        );
     }
 }
 
-async fn serve(service: String, common: CommonArgs, connect: Vec<String>, listen: Vec<String>) -> anyhow::Result<ExitCode> {
+async fn serve(
+    service: String,
+    common: CommonArgs,
+    connect: Vec<String>,
+    listen: Vec<String>,
+) -> anyhow::Result<ExitCode> {
     let Some(name) = ServiceName::parse(&service) else {
         bail!("unknown service {service:?}: use one of geometry, grasp-solver, cell-sim, sequencer, monitor");
     };
@@ -369,7 +405,11 @@ async fn serve(service: String, common: CommonArgs, connect: Vec<String>, listen
 
 async fn router(listen: Vec<String>) -> anyhow::Result<ExitCode> {
     // The router is cell-agnostic; the cell id only scopes our key helpers.
-    let bus = Bus::open(rfa_shared::CellId::new("router")?, &BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![] }).await?;
+    let bus = Bus::open(
+        rfa_shared::CellId::new("router")?,
+        &BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![] },
+    )
+    .await?;
     eprintln!("zenoh router listening on {}", listen.join(", "));
     tokio::signal::ctrl_c().await.ok();
     bus.close().await;
@@ -378,11 +418,13 @@ async fn router(listen: Vec<String>) -> anyhow::Result<ExitCode> {
 
 async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
-    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
+    let bus =
+        Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
     let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
     bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
     let request = job.request()?;
-    let summary: RunSummary = bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await?;
+    let summary: RunSummary =
+        bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await?;
     bus.close().await;
     Ok(report(&summary, job.json))
 }
@@ -405,8 +447,13 @@ fn solve_offline(
         "exact" => rfa_shared::msg::Algorithm::Exact,
         other => bail!("--algorithm {other:?}: use brute (Algorithm 1) or exact"),
     };
-    let path = if part.ends_with(".toml") { PathBuf::from(&part) } else { common.config.join("parts").join(format!("{part}.toml")) };
-    let model = rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?;
+    let path = if part.ends_with(".toml") {
+        PathBuf::from(&part)
+    } else {
+        common.config.join("parts").join(format!("{part}.toml"))
+    };
+    let model =
+        rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?;
     let radius = match finger_radius {
         Some(r) => r,
         None => load_config(&common.config).map(|c| c.cell.gripper.finger_radius_mm).unwrap_or(3.0),
@@ -451,11 +498,22 @@ fn solve_offline(
         });
         println!("{out}");
     } else {
-        println!("part {} — {} samples at {spacing} mm, {} Algorithm 1 solutions, {:.1} ms", model.id, stats.samples, stats.solutions_found, solve_ms);
+        println!(
+            "part {} — {} samples at {spacing} mm, {} Algorithm 1 solutions, {:.1} ms",
+            model.id, stats.samples, stats.solutions_found, solve_ms
+        );
         println!("rank  perimeter (mm)  LP margin  sensitivity (mm/mm)  finger centres (mm)");
         for g in &grasps {
-            let c: Vec<String> = g.fingers.iter().map(|f| format!("({:.2}, {:.2})", f.centre_mm.x, f.centre_mm.y)).collect();
-            println!("{:>4}  {:>14.3}  {:>9.4}  {:>19.3}  {}", g.rank, g.perimeter_mm, g.quality.lp_margin, g.quality.sensitivity_mm_per_mm, c.join(" "));
+            let c: Vec<String> =
+                g.fingers.iter().map(|f| format!("({:.2}, {:.2})", f.centre_mm.x, f.centre_mm.y)).collect();
+            println!(
+                "{:>4}  {:>14.3}  {:>9.4}  {:>19.3}  {}",
+                g.rank,
+                g.perimeter_mm,
+                g.quality.lp_margin,
+                g.quality.sensitivity_mm_per_mm,
+                c.join(" ")
+            );
         }
         for r in &stats.rejected {
             println!("rejected {:.3} mm: {}", r.perimeter_mm, r.reason);
@@ -469,8 +527,13 @@ fn parts_check(file: PathBuf, units: String, json: bool) -> anyhow::Result<ExitC
     let loaded = if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("dxf")) {
         let opts = rfa_geometry::dxf_import::DxfOptions { fallback_units: units, ..Default::default() };
         rfa_geometry::dxf_import::import_dxf(&file, &opts).map_err(anyhow::Error::msg).and_then(|(raw, report)| {
-            let loops = rfa_geometry::dxf_import::classify_loops(raw, &report, false).ok_or_else(|| anyhow::anyhow!("{}: no closed loop", file.display()))?;
-            let stem = file.file_stem().and_then(|s| s.to_str()).unwrap_or("part").replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-");
+            let loops = rfa_geometry::dxf_import::classify_loops(raw, &report, false)
+                .ok_or_else(|| anyhow::anyhow!("{}: no closed loop", file.display()))?;
+            let stem = file
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("part")
+                .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-");
             PartModel::from_loops(&stem, 1.0, loops).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
         })
     } else {
@@ -484,26 +547,47 @@ fn parts_check(file: PathBuf, units: String, json: bool) -> anyhow::Result<ExitC
         }
     };
     let (w, h) = part.size_mm();
-    let loops: Vec<serde_json::Value> = part.loops.iter().map(|l| {
-        let n = l.vertices_mm.len() as f64;
-        let c = l.vertices_mm.iter().map(|v| v.coords).sum::<nalgebra::Vector2<f64>>() / n;
-        let (mut lo, mut hi) = (nalgebra::Vector2::repeat(f64::MAX), nalgebra::Vector2::repeat(f64::MIN));
-        for v in &l.vertices_mm {
-            lo = lo.inf(&v.coords);
-            hi = hi.sup(&v.coords);
-        }
-        serde_json::json!({"kind": l.kind, "graspable": l.graspable, "vertices": l.vertices_mm.len(),
+    let loops: Vec<serde_json::Value> = part
+        .loops
+        .iter()
+        .map(|l| {
+            let n = l.vertices_mm.len() as f64;
+            let c = l.vertices_mm.iter().map(|v| v.coords).sum::<nalgebra::Vector2<f64>>() / n;
+            let (mut lo, mut hi) = (nalgebra::Vector2::repeat(f64::MAX), nalgebra::Vector2::repeat(f64::MIN));
+            for v in &l.vertices_mm {
+                lo = lo.inf(&v.coords);
+                hi = hi.sup(&v.coords);
+            }
+            serde_json::json!({"kind": l.kind, "graspable": l.graspable, "vertices": l.vertices_mm.len(),
             "centre_mm": [c.x, c.y], "size_mm": [hi.x - lo.x, hi.y - lo.y], "area_mm2": l.signed_area_mm2().abs()})
-    }).collect();
+        })
+        .collect();
     if json {
-        println!("{}", serde_json::json!({"part": part.id, "size_mm": [w, h], "thickness_mm": part.thickness_mm, "loops": loops}));
+        println!(
+            "{}",
+            serde_json::json!({"part": part.id, "size_mm": [w, h], "thickness_mm": part.thickness_mm, "loops": loops})
+        );
     } else {
-        println!("part {}: {:.3} x {:.3} mm, {} mm thick, {} loops", part.id, w, h, part.thickness_mm, part.loops.len());
+        println!(
+            "part {}: {:.3} x {:.3} mm, {} mm thick, {} loops",
+            part.id,
+            w,
+            h,
+            part.thickness_mm,
+            part.loops.len()
+        );
         for (i, l) in loops.iter().enumerate() {
-            println!("  loop {i}: {} {}, centre ({:.3}, {:.3}) mm, size {:.3} x {:.3} mm, area {:.2} mm2, {} vertices",
-                l["kind"].as_str().unwrap_or(""), if l["graspable"] == true { "graspable" } else { "kept free" },
-                l["centre_mm"][0].as_f64().unwrap_or(0.0), l["centre_mm"][1].as_f64().unwrap_or(0.0),
-                l["size_mm"][0].as_f64().unwrap_or(0.0), l["size_mm"][1].as_f64().unwrap_or(0.0), l["area_mm2"].as_f64().unwrap_or(0.0), l["vertices"]);
+            println!(
+                "  loop {i}: {} {}, centre ({:.3}, {:.3}) mm, size {:.3} x {:.3} mm, area {:.2} mm2, {} vertices",
+                l["kind"].as_str().unwrap_or(""),
+                if l["graspable"] == true { "graspable" } else { "kept free" },
+                l["centre_mm"][0].as_f64().unwrap_or(0.0),
+                l["centre_mm"][1].as_f64().unwrap_or(0.0),
+                l["size_mm"][0].as_f64().unwrap_or(0.0),
+                l["size_mm"][1].as_f64().unwrap_or(0.0),
+                l["area_mm2"].as_f64().unwrap_or(0.0),
+                l["vertices"]
+            );
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -107,8 +107,7 @@ pub enum DescriptorError {
 /// Returns the part at version 1 (the store assigns versions).
 /// Errors name the file, the loop and the coordinates (mm) at fault.
 pub fn load_descriptor(path: &Path) -> Result<PartModel, DescriptorError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|cause| ConfigError::Io { path: path.to_path_buf(), cause })?;
+    let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Io { path: path.to_path_buf(), cause })?;
     let d: Descriptor = parse_toml(path, &text)?;
     let invalid = |message: String| DescriptorError::Invalid { path: path.to_path_buf(), message };
     let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
@@ -194,7 +193,10 @@ mod tests {
     fn loads_polygon_and_circle_loops() {
         let dir = std::env::temp_dir().join(format!("rfa-geom-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = write(&dir, "p.toml", r#"
+        let p = write(
+            &dir,
+            "p.toml",
+            r#"
 id = "p"
 thickness_mm = 1.0
 [[loops]]
@@ -203,7 +205,8 @@ vertices_mm = [[0,0],[100,0],[100,50],[0,50]]
 [[loops]]
 kind = "hole"
 circle = { centre_mm = [20, 20], radius_mm = 5 }
-"#);
+"#,
+        );
         let part = load_descriptor(&p).unwrap();
         assert_eq!(part.loops.len(), 2);
         let hole = &part.loops[1];
@@ -211,7 +214,11 @@ circle = { centre_mm = [20, 20], radius_mm = 5 }
         let area = -hole.signed_area_mm2();
         assert!((area - std::f64::consts::PI * 25.0).abs() < 0.2, "{area}");
 
-        let bad = write(&dir, "q.toml", "id = \"q\"\nthickness_mm = 1.0\n[[loops]]\nkind = \"outer\"\nvertices_mm = [[0,0],[10,0]]\n");
+        let bad = write(
+            &dir,
+            "q.toml",
+            "id = \"q\"\nthickness_mm = 1.0\n[[loops]]\nkind = \"outer\"\nvertices_mm = [[0,0],[10,0]]\n",
+        );
         let e = load_descriptor(&bad).unwrap_err().to_string();
         assert!(e.contains("q.toml") && e.contains("at least 3"), "{e}");
 

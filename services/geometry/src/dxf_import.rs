@@ -59,10 +59,12 @@ fn units_scale(name: &str) -> Option<f64> {
 fn arc_points(cx: f64, cy: f64, r: f64, a0: f64, sweep: f64) -> Vec<Point2<f64>> {
     let half = (1.0 - (crate::descriptor::CIRCLE_CHORD_ERROR_MM / r).min(1.0)).acos().max(1e-3);
     let n = ((sweep.abs() / (2.0 * half)).ceil() as usize).max(1);
-    (0..=n).map(|k| {
-        let a = a0 + sweep * k as f64 / n as f64;
-        Point2::new(cx + r * a.cos(), cy + r * a.sin())
-    }).collect()
+    (0..=n)
+        .map(|k| {
+            let a = a0 + sweep * k as f64 / n as f64;
+            Point2::new(cx + r * a.cos(), cy + r * a.sin())
+        })
+        .collect()
 }
 
 /// Points of a bulged segment from `p` to `q` (bulge = tan(sweep / 4)).
@@ -98,11 +100,18 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<Vec<Point2<f64>
         Units::Inches => 25.4,
         Units::Feet => 304.8,
         Units::Unitless => {
-            let s = units_scale(&opts.fallback_units).ok_or_else(|| format!("{where_}: units = {:?} is not one of mm, cm, m, inch, foot", opts.fallback_units))?;
-            report.warnings.push(format!("{where_}: $INSUNITS missing or unitless; using units = {:?} from the descriptor", opts.fallback_units));
+            let s = units_scale(&opts.fallback_units).ok_or_else(|| {
+                format!("{where_}: units = {:?} is not one of mm, cm, m, inch, foot", opts.fallback_units)
+            })?;
+            report.warnings.push(format!(
+                "{where_}: $INSUNITS missing or unitless; using units = {:?} from the descriptor",
+                opts.fallback_units
+            ));
             s
         }
-        other => return Err(format!("{where_}: $INSUNITS = {other:?} is not supported; save the drawing in mm or inch")),
+        other => {
+            return Err(format!("{where_}: $INSUNITS = {other:?} is not supported; save the drawing in mm or inch"))
+        }
     };
     let mut pieces: Vec<Vec<Point2<f64>>> = Vec::new();
     let mut closed: Vec<(Vec<Point2<f64>>, bool)> = Vec::new();
@@ -126,7 +135,10 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<Vec<Point2<f64>
                 if l.p1.z.abs() > 1e-9 || l.p2.z.abs() > 1e-9 {
                     return Err(format!("{where_}: {id} has z ≠ 0 ({}, {}); flatten the drawing", l.p1.z, l.p2.z));
                 }
-                pieces.push(vec![Point2::new(s * l.p1.x * scale, l.p1.y * scale), Point2::new(s * l.p2.x * scale, l.p2.y * scale)]);
+                pieces.push(vec![
+                    Point2::new(s * l.p1.x * scale, l.p1.y * scale),
+                    Point2::new(s * l.p2.x * scale, l.p2.y * scale),
+                ]);
             }
             T::Arc(a) => {
                 let s = flip(a.normal.z)?;
@@ -158,7 +170,8 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<Vec<Point2<f64>
                     let skip = if pts.is_empty() { 0 } else { 1 };
                     pts.extend(seg.into_iter().skip(skip));
                 }
-                let pts: Vec<Point2<f64>> = pts.into_iter().map(|p| Point2::new(s * p.x * scale, p.y * scale)).collect();
+                let pts: Vec<Point2<f64>> =
+                    pts.into_iter().map(|p| Point2::new(s * p.x * scale, p.y * scale)).collect();
                 if is_closed {
                     let mut pts = pts;
                     pts.pop();
@@ -170,7 +183,21 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<Vec<Point2<f64>
             other => {
                 let name = format!("{other:?}");
                 let name = name.split(['(', ' ', '{']).next().unwrap_or("?").to_string();
-                if name.contains("Text") || name.contains("Dimension") || ["Leader", "Tolerance", "Attribute", "AttributeDefinition", "Hatch", "Point", "ModelPoint", "Image", "Wipeout"].contains(&name.as_str()) {
+                if name.contains("Text")
+                    || name.contains("Dimension")
+                    || [
+                        "Leader",
+                        "Tolerance",
+                        "Attribute",
+                        "AttributeDefinition",
+                        "Hatch",
+                        "Point",
+                        "ModelPoint",
+                        "Image",
+                        "Wipeout",
+                    ]
+                    .contains(&name.as_str())
+                {
                     report.skipped_annotation += 1;
                 } else {
                     return Err(format!("{where_}: {id} is a {name}, which this importer does not read yet (supported: LINE, ARC, CIRCLE, LWPOLYLINE); explode or convert it"));
@@ -191,10 +218,16 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<Vec<Point2<f64>
 /// area is the outline, the others holes; holes are graspable unless they
 /// came from a CIRCLE and `round_holes_graspable` is off. `None` when there
 /// is no loop.
-pub fn classify_loops(raw: Vec<Vec<Point2<f64>>>, report: &DxfReport, round_holes_graspable: bool) -> Option<Vec<rfa_shared::part::PartLoop>> {
+pub fn classify_loops(
+    raw: Vec<Vec<Point2<f64>>>,
+    report: &DxfReport,
+    round_holes_graspable: bool,
+) -> Option<Vec<rfa_shared::part::PartLoop>> {
     use rfa_shared::part::{LoopKind, PartLoop};
-    let loops: Vec<PartLoop> = raw.into_iter().map(|v| PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: v }).collect();
-    let outer = (0..loops.len()).max_by(|&a, &b| loops[a].signed_area_mm2().abs().total_cmp(&loops[b].signed_area_mm2().abs()))?;
+    let loops: Vec<PartLoop> =
+        raw.into_iter().map(|v| PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: v }).collect();
+    let outer = (0..loops.len())
+        .max_by(|&a, &b| loops[a].signed_area_mm2().abs().total_cmp(&loops[b].signed_area_mm2().abs()))?;
     Some(
         loops
             .into_iter()
@@ -237,7 +270,13 @@ fn chain(mut pieces: Vec<Vec<Point2<f64>>>, tol: f64, where_: &str) -> Result<Ve
                 .collect();
             match matches.as_slice() {
                 [] => {
-                    let nearest = pieces.iter().flat_map(|p| [p[0], *p.last().unwrap()]).chain([start]).map(|q| (q - end).norm()).filter(|d| *d > tol).fold(f64::INFINITY, f64::min);
+                    let nearest = pieces
+                        .iter()
+                        .flat_map(|p| [p[0], *p.last().unwrap()])
+                        .chain([start])
+                        .map(|q| (q - end).norm())
+                        .filter(|d| *d > tol)
+                        .fold(f64::INFINITY, f64::min);
                     return Err(format!(
                         "{where_}: open contour: the end at ({:.4}, {:.4}) mm meets no other end (nearest {:.4} mm away); close the drawing or raise chain_tolerance_mm",
                         end.x, end.y, nearest
@@ -284,8 +323,17 @@ mod tests {
     #[test]
     fn loose_lines_chain_in_any_order_and_inches_scale() {
         // A 4 x 2 inch rectangle drawn as shuffled, reversed lines, and a hole.
-        let p = save("rect", vec![line(4.0, 0.0, 4.0, 2.0), line(0.0, 0.0, 4.0, 0.0), line(0.0, 2.0, 0.0, 0.0), line(0.0, 2.0, 4.0, 2.0),
-            Entity::new(EntityType::Circle(Circle::new(Point::new(1.0, 1.0, 0.0), 0.25)))], dxf::enums::Units::Inches);
+        let p = save(
+            "rect",
+            vec![
+                line(4.0, 0.0, 4.0, 2.0),
+                line(0.0, 0.0, 4.0, 0.0),
+                line(0.0, 2.0, 0.0, 0.0),
+                line(0.0, 2.0, 4.0, 2.0),
+                Entity::new(EntityType::Circle(Circle::new(Point::new(1.0, 1.0, 0.0), 0.25))),
+            ],
+            dxf::enums::Units::Inches,
+        );
         let (loops, report) = import_dxf(&p, &DxfOptions::default()).unwrap();
         assert_eq!(loops.len(), 2);
         assert_eq!(report.circles, vec![false, true]);
@@ -295,7 +343,11 @@ mod tests {
 
     #[test]
     fn an_open_contour_is_an_error_with_coordinates() {
-        let p = save("open", vec![line(0.0, 0.0, 10.0, 0.0), line(10.0, 0.0, 10.0, 10.0), line(10.0, 10.0, 0.0, 10.5)], dxf::enums::Units::Millimeters);
+        let p = save(
+            "open",
+            vec![line(0.0, 0.0, 10.0, 0.0), line(10.0, 0.0, 10.0, 10.0), line(10.0, 10.0, 0.0, 10.5)],
+            dxf::enums::Units::Millimeters,
+        );
         let e = import_dxf(&p, &DxfOptions::default()).unwrap_err();
         assert!(e.contains("open contour") && e.contains("mm"), "{e}");
     }
@@ -333,7 +385,16 @@ fn write_sample_cover_dxf() {
     let b = (std::f64::consts::FRAC_PI_2 / 4.0).tan();
     let mut lw = LwPolyline::default();
     lw.flags = 1;
-    for (x, y, bulge) in [(5.0, 0.0, 0.0), (175.0, 0.0, b), (180.0, 5.0, 0.0), (180.0, 115.0, b), (175.0, 120.0, 0.0), (5.0, 120.0, b), (0.0, 115.0, 0.0), (0.0, 5.0, b)] {
+    for (x, y, bulge) in [
+        (5.0, 0.0, 0.0),
+        (175.0, 0.0, b),
+        (180.0, 5.0, 0.0),
+        (180.0, 115.0, b),
+        (175.0, 120.0, 0.0),
+        (5.0, 120.0, b),
+        (0.0, 115.0, 0.0),
+        (0.0, 5.0, b),
+    ] {
         lw.vertices.push(LwPolylineVertex { x, y, bulge, ..Default::default() });
     }
     let mut outline = Entity::new(EntityType::LwPolyline(lw));
@@ -358,7 +419,10 @@ fn write_sample_cover_dxf() {
     for i in 0..n {
         let (_, leave, _) = tangents[i];
         let (arrive, _, _) = tangents[(i + 1) % n];
-        let mut l = Entity::new(EntityType::Line(Line::new(Point::new(leave.x, leave.y, 0.0), Point::new(arrive.x, arrive.y, 0.0))));
+        let mut l = Entity::new(EntityType::Line(Line::new(
+            Point::new(leave.x, leave.y, 0.0),
+            Point::new(arrive.x, arrive.y, 0.0),
+        )));
         l.common.layer = "CUTOUT".into();
         d.add_entity(l);
         let (t_in, t_out, c) = tangents[i];

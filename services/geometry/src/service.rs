@@ -29,25 +29,37 @@ pub async fn run(bus: Bus, store: PartStore, instance: String, mut shutdown: Shu
 
     let s = store.clone();
     let list = bus
-        .serve(&keys::geometry_parts(&cell), move |_key, _req: ListPartsRequest| {
-            let parts = s.read().unwrap().list();
-            async move { Ok(PartList { parts }) }
-        }, shutdown.clone())
+        .serve(
+            &keys::geometry_parts(&cell),
+            move |_key, _req: ListPartsRequest| {
+                let parts = s.read().unwrap().list();
+                async move { Ok(PartList { parts }) }
+            },
+            shutdown.clone(),
+        )
         .await?;
 
     let s = store.clone();
     let part = bus
-        .serve(&keys::geometry_part_any(&cell), move |key: String, _req: ListPartsRequest| {
-            let id = keys::last_chunk(&key).to_string();
-            let found: Result<PartModel, ErrorReply> = match PartId::new(id.clone()) {
-                Ok(pid) => s.read().unwrap().get(&pid).cloned().ok_or_else(|| {
-                    let known: Vec<String> = s.read().unwrap().list().into_iter().map(|p| p.id.to_string()).collect();
-                    ErrorReply::not_found(format!("no part {id:?} in cell-config/parts/ (known: {})", known.join(", ")))
-                }),
-                Err(e) => Err(ErrorReply::bad_request(e.to_string())),
-            };
-            async move { found }
-        }, shutdown.clone())
+        .serve(
+            &keys::geometry_part_any(&cell),
+            move |key: String, _req: ListPartsRequest| {
+                let id = keys::last_chunk(&key).to_string();
+                let found: Result<PartModel, ErrorReply> = match PartId::new(id.clone()) {
+                    Ok(pid) => s.read().unwrap().get(&pid).cloned().ok_or_else(|| {
+                        let known: Vec<String> =
+                            s.read().unwrap().list().into_iter().map(|p| p.id.to_string()).collect();
+                        ErrorReply::not_found(format!(
+                            "no part {id:?} in cell-config/parts/ (known: {})",
+                            known.join(", ")
+                        ))
+                    }),
+                    Err(e) => Err(ErrorReply::bad_request(e.to_string())),
+                };
+                async move { found }
+            },
+            shutdown.clone(),
+        )
         .await?;
 
     let _alive = bus.declare_alive(ServiceName::Geometry, &instance).await?;

@@ -54,11 +54,7 @@ impl PartStore {
         paths.sort();
         for path in paths {
             let modified = std::fs::metadata(&path).and_then(|m| m.modified()).ok();
-            let known = self
-                .parts
-                .values()
-                .find(|e| Path::new(&e.part.source) == path)
-                .map(|e| e.modified);
+            let known = self.parts.values().find(|e| Path::new(&e.part.source) == path).map(|e| e.modified);
             if known == Some(modified) || self.failed_mtimes.get(&path) == Some(&modified) {
                 continue;
             }

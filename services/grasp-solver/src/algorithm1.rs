@@ -99,7 +99,11 @@ fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, Solve
             samples[first + k].next = first + (k + 1) % count;
         }
         if samples.len() > MAX_SAMPLES {
-            return Err(SolveError::TooManySamples { samples: samples.len(), spacing_mm: req.spacing_mm, limit: MAX_SAMPLES });
+            return Err(SolveError::TooManySamples {
+                samples: samples.len(),
+                spacing_mm: req.spacing_mm,
+                limit: MAX_SAMPLES,
+            });
         }
     }
     if samples.is_empty() {
@@ -205,7 +209,11 @@ pub(crate) fn finish(
     rejected.truncate(REJECTED_KEPT);
     let rejected: Vec<RejectedGrasp> = rejected
         .into_iter()
-        .map(|(perimeter_mm, idx, reason)| RejectedGrasp { centres_mm: idx.iter().map(|&i| points[i].0).collect(), perimeter_mm, reason: reason.into() })
+        .map(|(perimeter_mm, idx, reason)| RejectedGrasp {
+            centres_mm: idx.iter().map(|&i| points[i].0).collect(),
+            perimeter_mm,
+            reason: reason.into(),
+        })
         .collect();
     let solutions_found = found.len();
     if found.is_empty() {
@@ -266,7 +274,13 @@ fn contacts_of(part: &PartModel, loop_index: usize, c: Point2<f64>, r: f64) -> V
     out
 }
 
-fn make_grasp(part: &PartModel, req: &SolveRequest, rank: usize, perimeter: f64, pts: [(Point2<f64>, usize); 3]) -> Grasp {
+fn make_grasp(
+    part: &PartModel,
+    req: &SolveRequest,
+    rank: usize,
+    perimeter: f64,
+    pts: [(Point2<f64>, usize); 3],
+) -> Grasp {
     let centroid = Point2::from((pts[0].0.coords + pts[1].0.coords + pts[2].0.coords) / 3.0);
     let sign = match req.mode {
         GraspMode::InsideOut => 1.0,
@@ -284,7 +298,12 @@ fn make_grasp(part: &PartModel, req: &SolveRequest, rank: usize, perimeter: f64,
                 }
             }
             let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
-            FingerPlan { centre_mm: c, contacts_mm: contacts_of(part, li, c, req.finger_radius_mm), approach, loop_index: li }
+            FingerPlan {
+                centre_mm: c,
+                contacts_mm: contacts_of(part, li, c, req.finger_radius_mm),
+                approach,
+                loop_index: li,
+            }
         })
         .collect();
     let x = pts[0].0 - centroid;
@@ -314,8 +333,19 @@ mod tests {
             "t",
             1.5,
             vec![
-                PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]].iter().map(|v| Point2::new(v[0], v[1])).collect() },
-                PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: hole.iter().map(|v| Point2::new(v[0], v[1])).collect() },
+                PartLoop {
+                    kind: LoopKind::Outer,
+                    graspable: false,
+                    vertices_mm: [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]]
+                        .iter()
+                        .map(|v| Point2::new(v[0], v[1]))
+                        .collect(),
+                },
+                PartLoop {
+                    kind: LoopKind::Hole,
+                    graspable: true,
+                    vertices_mm: hole.iter().map(|v| Point2::new(v[0], v[1])).collect(),
+                },
             ],
         )
         .unwrap()
@@ -363,17 +393,21 @@ mod tests {
             assert!(g.quality.sensitivity_mm_per_mm.is_finite() && g.quality.sensitivity_mm_per_mm > 0.0);
         }
         // A circle: every inscribed triangle can turn about the centre.
-        let circle: Vec<[f64; 2]> = (0..720).map(|k| {
-            let a = k as f64 * std::f64::consts::TAU / 720.0;
-            [50.0 + 30.0 * a.cos(), 50.0 + 30.0 * a.sin()]
-        }).collect();
+        let circle: Vec<[f64; 2]> = (0..720)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 720.0;
+                [50.0 + 30.0 * a.cos(), 50.0 + 30.0 * a.sin()]
+            })
+            .collect();
         let part = plate_with_hole(circle);
         let mut req = SolveRequest::new(part.id.clone());
         req.finger_radius_mm = 0.0;
         req.spacing_mm = 2.0;
         match solve(&part, &req) {
             Err(SolveError::NoneClosed { .. }) => {}
-            Ok((g, _)) => panic!("a circular hole gave {} certified grasps, first {:?} {:?}", g.len(), g[0].closure, g[0].quality),
+            Ok((g, _)) => {
+                panic!("a circular hole gave {} certified grasps, first {:?} {:?}", g.len(), g[0].closure, g[0].quality)
+            }
             Err(e) => panic!("{e}"),
         }
     }
@@ -387,20 +421,28 @@ mod tests {
         let (grasps, _) = solve(&part, &req).unwrap();
         let hole = &part.loops[1];
         let gap = |c: Point2<f64>| -> f64 {
-            hole.edges().map(|(a, b)| {
-                let ab = b - a;
-                let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-                (a + ab * t - c).norm()
-            }).fold(f64::INFINITY, f64::min) - req.finger_radius_mm
+            hole.edges()
+                .map(|(a, b)| {
+                    let ab = b - a;
+                    let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+                    (a + ab * t - c).norm()
+                })
+                .fold(f64::INFINITY, f64::min)
+                - req.finger_radius_mm
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for g in grasps.iter().take(5) {
             let o = g.fingers.iter().map(|f| f.centre_mm.coords).sum::<nalgebra::Vector2<f64>>() / 3.0;
             for _ in 0..300 {
                 // Move the part by a small rigid motion = move the fingers by its inverse.
-                let (dx, dy, th) = (rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05), rng.gen_range(-0.001..0.001));
+                let (dx, dy, th) =
+                    (rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05), rng.gen_range(-0.001..0.001));
                 let m = nalgebra::Isometry2::new(nalgebra::Vector2::new(dx, dy), th);
-                let worst = g.fingers.iter().map(|f| gap(Point2::from(o) + (m.inverse() * Point2::from(f.centre_mm.coords - o)).coords)).fold(f64::INFINITY, f64::min);
+                let worst = g
+                    .fingers
+                    .iter()
+                    .map(|f| gap(Point2::from(o) + (m.inverse() * Point2::from(f.centre_mm.coords - o)).coords))
+                    .fold(f64::INFINITY, f64::min);
                 assert!(worst < 0.0, "motion ({dx}, {dy}, {th}) keeps every finger free: min gap {worst}");
             }
         }

@@ -60,7 +60,12 @@ pub fn contact_forces(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) 
 /// The contacts of one finger centred at `c` with the edges of loop
 /// `loop_index`: each edge at distance `radius_mm` gives its closest point
 /// and the unit force there (see [`contact_forces`]).
-pub fn contacts_at(part: &PartModel, loop_index: usize, c: Point2<f64>, radius_mm: f64) -> Vec<(Point2<f64>, Vector2<f64>)> {
+pub fn contacts_at(
+    part: &PartModel,
+    loop_index: usize,
+    c: Point2<f64>,
+    radius_mm: f64,
+) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let Some(lp) = part.loops.get(loop_index) else { return Vec::new() };
     let mut out = Vec::new();
     for (a, b) in lp.edges() {
@@ -79,8 +84,15 @@ pub fn contacts_at(part: &PartModel, loop_index: usize, c: Point2<f64>, radius_m
 }
 
 /// The unit wrenches of the contacts, about `o`.
-pub fn wrenches(contacts: &[(Point2<f64>, Vector2<f64>)], o: Vector2<f64>, characteristic_length_mm: f64) -> Vec<Vector3<f64>> {
-    contacts.iter().map(|(c, force)| Vector3::new(force.x, force.y, cross2(c.coords - o, *force) / characteristic_length_mm)).collect()
+pub fn wrenches(
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    o: Vector2<f64>,
+    characteristic_length_mm: f64,
+) -> Vec<Vector3<f64>> {
+    contacts
+        .iter()
+        .map(|(c, force)| Vector3::new(force.x, force.y, cross2(c.coords - o, *force) / characteristic_length_mm))
+        .collect()
 }
 
 /// The LP margin `s*` of the module doc (clarabel); 0 when infeasible.
@@ -163,7 +175,9 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
     let reason = if first_order {
         None
     } else if rank == 3 && margin > MIN_MARGIN {
-        Some(format!("not closed: the part is held only by nearly flat corners (conditioning {ratio:.4} < {MIN_SINGULAR_RATIO})"))
+        Some(format!(
+            "not closed: the part is held only by nearly flat corners (conditioning {ratio:.4} < {MIN_SINGULAR_RATIO})"
+        ))
     } else if rank < 3 {
         Some(format!("not closed: the {} contact forces leave {} free motion(s) of the part", w.len(), 3 - rank))
     } else {
@@ -176,7 +190,14 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
 }
 
 /// Worst outline displacement per unit finger error (see the module doc).
-fn sensitivity(part: &PartModel, fingers: &[FingerPlan], contacts: &[(Point2<f64>, Vector2<f64>)], gram: &Matrix3<f64>, o: Vector2<f64>, length: f64) -> f64 {
+fn sensitivity(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    gram: &Matrix3<f64>,
+    o: Vector2<f64>,
+    length: f64,
+) -> f64 {
     let Some(inv) = gram.try_inverse() else { return f64::INFINITY };
     let outline: Vec<Point2<f64>> = part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default();
     let mut worst: f64 = 0.0;
@@ -187,7 +208,8 @@ fn sensitivity(part: &PartModel, fingers: &[FingerPlan], contacts: &[(Point2<f64
             // gaps best is the least-squares solution.
             let mut rhs = Vector3::zeros();
             for (c, force) in contacts {
-                let own = (c - f.centre_mm).norm() <= fingers.iter().map(|g| (c - g.centre_mm).norm()).fold(f64::INFINITY, f64::min) + 1e-9;
+                let own = (c - f.centre_mm).norm()
+                    <= fingers.iter().map(|g| (c - g.centre_mm).norm()).fold(f64::INFINITY, f64::min) + 1e-9;
                 let gap = if own { force.dot(&dir) } else { 0.0 };
                 rhs += Vector3::new(force.x, force.y, cross2(c.coords - o, *force) / length) * gap;
             }

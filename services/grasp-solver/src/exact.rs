@@ -63,7 +63,11 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             corners.push(Corner { p, loop_index: li, e_prev: (prev - p).normalize(), e_next: (next - p).normalize() });
         }
         if corners.len() > MAX_SAMPLES {
-            return Err(SolveError::TooManySamples { samples: corners.len(), spacing_mm: req.spacing_mm, limit: MAX_SAMPLES });
+            return Err(SolveError::TooManySamples {
+                samples: corners.len(),
+                spacing_mm: req.spacing_mm,
+                limit: MAX_SAMPLES,
+            });
         }
     }
     if corners.is_empty() {
@@ -117,7 +121,16 @@ mod tests {
             "t",
             1.5,
             vec![
-                PartLoop { kind: LoopKind::Outer, graspable: false, vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(200.0, 0.0), Point2::new(200.0, 150.0), Point2::new(0.0, 150.0)] },
+                PartLoop {
+                    kind: LoopKind::Outer,
+                    graspable: false,
+                    vertices_mm: vec![
+                        Point2::new(0.0, 0.0),
+                        Point2::new(200.0, 0.0),
+                        Point2::new(200.0, 150.0),
+                        Point2::new(0.0, 150.0),
+                    ],
+                },
                 PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: hole },
             ],
         )
@@ -148,13 +161,24 @@ mod tests {
             let exact = solve_exact(&part, &req);
             match (brute, exact) {
                 (Ok((b, _)), Ok((e, _))) => {
-                    assert!((b[0].perimeter_mm - e[0].perimeter_mm).abs() <= req.spacing_mm, "{} vs {}", b[0].perimeter_mm, e[0].perimeter_mm);
+                    assert!(
+                        (b[0].perimeter_mm - e[0].perimeter_mm).abs() <= req.spacing_mm,
+                        "{} vs {}",
+                        b[0].perimeter_mm,
+                        e[0].perimeter_mm
+                    );
                     // Every brute-force solution has an exact one at the same place.
                     for g in &b {
                         let hit = e.iter().any(|x| {
-                            g.fingers.iter().all(|f| x.fingers.iter().any(|y| (y.centre_mm - f.centre_mm).norm() <= req.spacing_mm))
+                            g.fingers
+                                .iter()
+                                .all(|f| x.fingers.iter().any(|y| (y.centre_mm - f.centre_mm).norm() <= req.spacing_mm))
                         });
-                        assert!(hit, "brute solution {:?} has no exact counterpart", g.fingers.iter().map(|f| f.centre_mm).collect::<Vec<_>>());
+                        assert!(
+                            hit,
+                            "brute solution {:?} has no exact counterpart",
+                            g.fingers.iter().map(|f| f.centre_mm).collect::<Vec<_>>()
+                        );
                     }
                     compared += 1;
                 }
@@ -167,7 +191,12 @@ mod tests {
 
     #[test]
     fn the_corners_of_a_rectangular_hole() {
-        let part = plate(vec![Point2::new(60.0, 40.0), Point2::new(140.0, 40.0), Point2::new(140.0, 100.0), Point2::new(60.0, 100.0)]);
+        let part = plate(vec![
+            Point2::new(60.0, 40.0),
+            Point2::new(140.0, 40.0),
+            Point2::new(140.0, 100.0),
+            Point2::new(60.0, 100.0),
+        ]);
         let mut req = SolveRequest::new(part.id.clone());
         req.criterion = SolutionCriterion::Perimeter;
         req.finger_radius_mm = 3.0;

@@ -27,7 +27,10 @@ pub use algorithm1::{solve, SolveError, SolveStats};
 pub use exact::solve_exact;
 
 /// Solves with the algorithm the request names.
-pub fn solve_with(part: &rfa_shared::part::PartModel, req: &rfa_shared::msg::SolveRequest) -> Result<(Vec<rfa_shared::msg::Grasp>, SolveStats), SolveError> {
+pub fn solve_with(
+    part: &rfa_shared::part::PartModel,
+    req: &rfa_shared::msg::SolveRequest,
+) -> Result<(Vec<rfa_shared::msg::Grasp>, SolveStats), SolveError> {
     match req.algorithm {
         rfa_shared::msg::Algorithm::Brute => solve(part, req),
         rfa_shared::msg::Algorithm::Exact => solve_exact(part, req),

@@ -31,7 +31,12 @@ fn right_normal(d: Vector2<f64>) -> Vector2<f64> {
 }
 
 /// Offsets `lp` by `r` (mm) into its free space.
-pub fn centre_curve(lp: &PartLoop, loop_index: usize, r: f64, arc_step_mm: f64) -> Result<Vec<CentreVertex>, OffsetError> {
+pub fn centre_curve(
+    lp: &PartLoop,
+    loop_index: usize,
+    r: f64,
+    arc_step_mm: f64,
+) -> Result<Vec<CentreVertex>, OffsetError> {
     let sharpened = sharpen(&lp.vertices_mm, loop_index, r)?;
     let v = &sharpened;
     let n = v.len();
@@ -170,7 +175,11 @@ mod tests {
 
     fn hole_square(s: f64) -> PartLoop {
         // Clockwise: a hole.
-        PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(0.0, s), Point2::new(s, s), Point2::new(s, 0.0)] }
+        PartLoop {
+            kind: LoopKind::Hole,
+            graspable: true,
+            vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(0.0, s), Point2::new(s, s), Point2::new(s, 0.0)],
+        }
     }
 
     #[test]
@@ -208,7 +217,16 @@ mod tests {
     #[test]
     fn outline_corners_become_arcs() {
         // Counter-clockwise outer loop: free space outside, corners roll.
-        let outer = PartLoop { kind: LoopKind::Outer, graspable: true, vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(10.0, 0.0), Point2::new(10.0, 10.0), Point2::new(0.0, 10.0)] };
+        let outer = PartLoop {
+            kind: LoopKind::Outer,
+            graspable: true,
+            vertices_mm: vec![
+                Point2::new(0.0, 0.0),
+                Point2::new(10.0, 0.0),
+                Point2::new(10.0, 10.0),
+                Point2::new(0.0, 10.0),
+            ],
+        };
         let c = centre_curve(&outer, 0, 1.0, 0.1).unwrap();
         assert!(c.len() > 8);
         for v in &c {

@@ -14,7 +14,12 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-pub async fn run(bus: Bus, instance: String, request_timeout: Duration, mut shutdown: Shutdown) -> Result<(), BusError> {
+pub async fn run(
+    bus: Bus,
+    instance: String,
+    request_timeout: Duration,
+    mut shutdown: Shutdown,
+) -> Result<(), BusError> {
     let cache: Arc<Mutex<HashMap<String, SolveReply>>> = Arc::default();
     let b = bus.clone();
     let task = bus

@@ -15,13 +15,16 @@ use std::path::Path;
 /// Errors: the file cannot be read or is not a valid recording.
 pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTreeSet<i64>>, String> {
     let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
+    let decoder =
+        DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out: BTreeMap<String, BTreeSet<i64>> = BTreeMap::new();
     for msg in decoder {
         let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
         let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
         let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
-        let Some(trial) = chunk.timelines().iter().find(|(name, _)| name.as_str() == "trial").map(|(_, t)| t) else { continue };
+        let Some(trial) = chunk.timelines().iter().find(|(name, _)| name.as_str() == "trial").map(|(_, t)| t) else {
+            continue;
+        };
         for (id, column) in chunk.components().iter() {
             if id.as_str() != component {
                 continue;

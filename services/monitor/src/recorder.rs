@@ -44,8 +44,13 @@ impl RerunMode {
             ("spawn", _) => Ok(RerunMode::Spawn),
             ("connect", url) => Ok(RerunMode::Connect(url.map(str::to_string))),
             ("serve", None) => Ok(RerunMode::Serve(None)),
-            ("serve", Some(p)) => p.parse().map(|p| RerunMode::Serve(Some(p))).map_err(|_| format!("--rerun serve PORT: {p:?} is not a port")),
-            (other, _) => Err(format!("unknown --rerun mode {other:?}: use off, save FILE, spawn, connect [URL] or serve [PORT]")),
+            ("serve", Some(p)) => p
+                .parse()
+                .map(|p| RerunMode::Serve(Some(p)))
+                .map_err(|_| format!("--rerun serve PORT: {p:?} is not a port")),
+            (other, _) => {
+                Err(format!("unknown --rerun mode {other:?}: use off, save FILE, spawn, connect [URL] or serve [PORT]"))
+            }
         }
     }
 }
@@ -87,9 +92,13 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
         .into(),
         Vertical::new([
             TimeSeriesView::new("After-grasp error per trial").with_origin("errors/after").into(),
-            TimeSeriesView::new("Before / final error (mm)").with_contents(["errors/before_mm", "errors/final_mm"]).into(),
+            TimeSeriesView::new("Before / final error (mm)")
+                .with_contents(["errors/before_mm", "errors/final_mm"])
+                .into(),
             TimeSeriesView::new("Spread over the run").with_origin("errors/spread").into(),
-            TimeSeriesView::new("Assembly error (mm)").with_contents(["errors/assembly_mm", "errors/assembly_uncompensated_mm"]).into(),
+            TimeSeriesView::new("Assembly error (mm)")
+                .with_contents(["errors/assembly_mm", "errors/assembly_uncompensated_mm"])
+                .into(),
             TextLogView::new("Sequencer and errors").with_origin("log").into(),
         ])
         .into(),
@@ -98,14 +107,22 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
 
 impl Recorder {
     pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, String> {
-        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(format!("cell {cell}")).with_blueprint(blueprint());
+        let builder = rerun::RecordingStreamBuilder::new("rfa")
+            .recording_name(format!("cell {cell}"))
+            .with_blueprint(blueprint());
         let mut web_server = None;
         let rec = match mode {
             RerunMode::Off => None,
-            RerunMode::Save(path) => Some(builder.save(path).map_err(|e| format!("cannot save to {}: {e}", path.display()))?),
+            RerunMode::Save(path) => {
+                Some(builder.save(path).map_err(|e| format!("cannot save to {}: {e}", path.display()))?)
+            }
             RerunMode::Spawn => {
                 let opts = rerun::SpawnOptions { memory_limit: VIEWER_MEMORY_LIMIT.into(), ..Default::default() };
-                Some(builder.spawn_opts(&opts).map_err(|e| format!("cannot spawn the Rerun viewer (is `rerun` on the PATH? see README): {e}"))?)
+                Some(
+                    builder.spawn_opts(&opts).map_err(|e| {
+                        format!("cannot spawn the Rerun viewer (is `rerun` on the PATH? see README): {e}")
+                    })?,
+                )
             }
             RerunMode::Connect(None) => Some(builder.connect_grpc().map_err(|e| e.to_string())?),
             RerunMode::Connect(Some(url)) => Some(builder.connect_grpc_opts(url.clone()).map_err(|e| e.to_string())?),
@@ -117,11 +134,23 @@ impl Recorder {
                 // the real server as a child, and both must stop with us.
                 let child = std::process::Command::new("rerun")
                     .process_group(0)
-                    .args(["--serve-web", "--bind", "127.0.0.1", "--port", &grpc.to_string(), "--web-viewer-port", &web.to_string()])
+                    .args([
+                        "--serve-web",
+                        "--bind",
+                        "127.0.0.1",
+                        "--port",
+                        &grpc.to_string(),
+                        "--web-viewer-port",
+                        &web.to_string(),
+                    ])
                     .args(["--server-memory-limit", "1GiB"])
                     .stdin(std::process::Stdio::null())
                     .spawn()
-                    .map_err(|e| format!("cannot start `rerun --serve-web` (install the viewer: pip install rerun-sdk==0.36.3): {e}"))?;
+                    .map_err(|e| {
+                        format!(
+                            "cannot start `rerun --serve-web` (install the viewer: pip install rerun-sdk==0.36.3): {e}"
+                        )
+                    })?;
                 let url = format!("rerun+http://127.0.0.1:{grpc}/proxy");
                 // The server needs a moment to bind; the SDK retries the
                 // connection on its own, so no sleep here.
@@ -130,7 +159,14 @@ impl Recorder {
                 Some(builder.connect_grpc_opts(url).map_err(|e| e.to_string())?)
             }
         };
-        let r = Recorder { rec, parts_logged: HashSet::new(), plans: HashMap::new(), web_server, spreads: HashMap::new(), rejected: 0 };
+        let r = Recorder {
+            rec,
+            parts_logged: HashSet::new(),
+            plans: HashMap::new(),
+            web_server,
+            spreads: HashMap::new(),
+            rejected: 0,
+        };
         if let Some(rec) = &r.rec {
             let _ = rec.log_static("cell", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
             let _ = rec.log_static("plans", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
@@ -190,7 +226,10 @@ impl Recorder {
         let sub = chunks.get(4).copied();
         let bad = |this: &mut Self, what: &str, e: String| {
             this.rejected += 1;
-            let _ = rec.log("log/errors", &rerun::TextLog::new(format!("unreadable {what} on {key}: {e}")).with_level(rerun::TextLogLevel::WARN));
+            let _ = rec.log(
+                "log/errors",
+                &rerun::TextLog::new(format!("unreadable {what} on {key}: {e}")).with_level(rerun::TextLogLevel::WARN),
+            );
         };
         match (area, chunks.get(5).copied()) {
             ("robot", Some("state")) => match serde_json::from_slice::<RobotState>(payload) {
@@ -212,11 +251,23 @@ impl Recorder {
                             rec.set_time_sequence("trial", a.trial as i64);
                             if a.accepted {
                                 let _ = rec.log("errors/assembly_mm", &rerun::Scalars::new([a.assembly_error_mm]));
-                                let _ = rec.log("errors/assembly_uncompensated_mm", &rerun::Scalars::new([a.uncompensated_error_mm]));
+                                let _ = rec.log(
+                                    "errors/assembly_uncompensated_mm",
+                                    &rerun::Scalars::new([a.uncompensated_error_mm]),
+                                );
                             } else {
-                                let _ = rec.log("log/errors", &rerun::TextLog::new(format!("assembly {} rejected: {}", a.trial, a.reason.clone().unwrap_or_default())).with_level(rerun::TextLogLevel::ERROR));
+                                let _ = rec.log(
+                                    "log/errors",
+                                    &rerun::TextLog::new(format!(
+                                        "assembly {} rejected: {}",
+                                        a.trial,
+                                        a.reason.clone().unwrap_or_default()
+                                    ))
+                                    .with_level(rerun::TextLogLevel::ERROR),
+                                );
                             }
-                            let _ = rec.log("cycle/assembly_simulated_motion_s", &rerun::Scalars::new([a.simulated_motion_s]));
+                            let _ = rec
+                                .log("cycle/assembly_simulated_motion_s", &rerun::Scalars::new([a.simulated_motion_s]));
                             a.grasps
                         }
                         Err(_) => {
@@ -241,13 +292,21 @@ impl Recorder {
             },
             ("sequencer", _) if sub == Some("status") => match serde_json::from_slice::<StatusMsg>(payload) {
                 Ok(s) => {
-                    let level = if s.state == "failed" { rerun::TextLogLevel::ERROR } else { rerun::TextLogLevel::INFO };
+                    let level =
+                        if s.state == "failed" { rerun::TextLogLevel::ERROR } else { rerun::TextLogLevel::INFO };
                     if let Some(t) = s.trial {
                         rec.set_time_sequence("trial", t as i64);
                     }
-                    let _ = rec.log("log/sequencer", &rerun::TextLog::new(format!("[{}] {} {}", s.job, s.state, s.detail)).with_level(level));
+                    let _ = rec.log(
+                        "log/sequencer",
+                        &rerun::TextLog::new(format!("[{}] {} {}", s.job, s.state, s.detail)).with_level(level),
+                    );
                     if s.state == "failed" {
-                        let _ = rec.log("log/errors", &rerun::TextLog::new(format!("job {}: {}", s.job, s.detail)).with_level(rerun::TextLogLevel::ERROR));
+                        let _ = rec.log(
+                            "log/errors",
+                            &rerun::TextLog::new(format!("job {}: {}", s.job, s.detail))
+                                .with_level(rerun::TextLogLevel::ERROR),
+                        );
                     }
                     if let Some(rank) = s.grasp_rank {
                         let plans: Vec<SolveReply> = self.plans.values().cloned().collect();
@@ -284,7 +343,8 @@ impl Recorder {
             s
         };
         let n = p.grasps.len().max(1) as f32;
-        let strips: Vec<Vec<[f32; 3]>> = p.grasps.iter().map(|g| tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>())).collect();
+        let strips: Vec<Vec<[f32; 3]>> =
+            p.grasps.iter().map(|g| tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>())).collect();
         // Best rank blue, fading to grey.
         let colors: Vec<rerun::Color> = p
             .grasps
@@ -296,20 +356,37 @@ impl Recorder {
             .collect();
         let labels: Vec<String> = p.grasps.iter().map(|g| format!("#{} {:.1} mm", g.rank, g.perimeter_mm)).collect();
         let base = format!("plans/{}", p.part);
-        let _ = rec.log_static(format!("{base}/candidates"), &rerun::LineStrips3D::new(strips).with_colors(colors).with_labels(labels).with_radii([0.25f32]));
-        let contacts: Vec<[f32; 3]> = p.grasps.iter().flat_map(|g| g.fingers.iter().flat_map(|fp| fp.contacts_mm.iter().map(|c| [f(c.x), f(c.y), 0.0]))).collect();
+        let _ = rec.log_static(
+            format!("{base}/candidates"),
+            &rerun::LineStrips3D::new(strips).with_colors(colors).with_labels(labels).with_radii([0.25f32]),
+        );
+        let contacts: Vec<[f32; 3]> = p
+            .grasps
+            .iter()
+            .flat_map(|g| g.fingers.iter().flat_map(|fp| fp.contacts_mm.iter().map(|c| [f(c.x), f(c.y), 0.0])))
+            .collect();
         let _ = rec.log_static(format!("{base}/contacts"), &rerun::Points3D::new(contacts).with_radii([0.5f32]));
         if let Some(g) = chosen.and_then(|r| p.grasps.iter().find(|g| g.rank == r)) {
             let s = tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>());
             let _ = rec.log(
                 format!("{base}/chosen"),
-                &rerun::LineStrips3D::new([s]).with_colors([rerun::Color::from_rgb(255, 80, 40)]).with_radii([0.6f32]).with_labels([format!("chosen #{}", g.rank)]),
+                &rerun::LineStrips3D::new([s])
+                    .with_colors([rerun::Color::from_rgb(255, 80, 40)])
+                    .with_radii([0.6f32])
+                    .with_labels([format!("chosen #{}", g.rank)]),
             );
         }
         if !p.rejected.is_empty() {
             let strips: Vec<Vec<[f32; 3]>> = p.rejected.iter().map(|r| tri(&r.centres_mm)).collect();
-            let labels: Vec<String> = p.rejected.iter().map(|r| format!("rejected: {} ({:.1} mm)", r.reason, r.perimeter_mm)).collect();
-            let _ = rec.log_static(format!("{base}/rejected"), &rerun::LineStrips3D::new(strips).with_colors([rerun::Color::from_rgb(200, 60, 60)]).with_labels(labels).with_radii([0.15f32]));
+            let labels: Vec<String> =
+                p.rejected.iter().map(|r| format!("rejected: {} ({:.1} mm)", r.reason, r.perimeter_mm)).collect();
+            let _ = rec.log_static(
+                format!("{base}/rejected"),
+                &rerun::LineStrips3D::new(strips)
+                    .with_colors([rerun::Color::from_rgb(200, 60, 60)])
+                    .with_labels(labels)
+                    .with_radii([0.15f32]),
+            );
         }
     }
 
@@ -320,9 +397,11 @@ impl Recorder {
         // Transform tree: base in the world, tool in the base, fingers and
         // part in the tool frame.
         let _ = rec.log(format!("cell/{robot}"), &transform(&s.base_pose_world));
-        let _ = rec.log(format!("cell/{robot}/gripper"), &transform(&(s.base_pose_world.inverse() * s.tool_pose_world)));
+        let _ =
+            rec.log(format!("cell/{robot}/gripper"), &transform(&(s.base_pose_world.inverse() * s.tool_pose_world)));
         for (i, (c, locked)) in s.finger_centres_mm.iter().zip(&s.fingers_locked).enumerate() {
-            let color = if *locked { rerun::Color::from_rgb(40, 200, 80) } else { rerun::Color::from_rgb(230, 160, 30) };
+            let color =
+                if *locked { rerun::Color::from_rgb(40, 200, 80) } else { rerun::Color::from_rgb(230, 160, 30) };
             let path = format!("cell/{robot}/gripper/finger_{i}");
             let _ = rec.log(path.clone(), &rerun::Transform3D::from_translation([f(c.x), f(c.y), f(c.z)]));
             // The groove (at the sheet) and the finger body above it.
@@ -353,11 +432,22 @@ impl Recorder {
         rec.set_time_sequence("trial", c.trial as i64);
         rec.set_duration_secs("sim_time", c.simulated_time_s);
         let robot = c.robot.as_str();
-        let pts: Vec<[f32; 3]> = c.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
+        let pts: Vec<[f32; 3]> =
+            c.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
         // 1 mm of arrow per newton, so forces read off the grid.
-        let vecs: Vec<[f32; 3]> = c.contacts.iter().map(|k| [f(k.normal.x * k.force_n), f(k.normal.y * k.force_n), f(k.normal.z * k.force_n)]).collect();
-        let _ = rec.log(format!("cell/{robot}/gripper/contacts/points"), &rerun::Points3D::new(pts.clone()).with_radii([0.4f32]));
-        let _ = rec.log(format!("cell/{robot}/gripper/contacts/normals"), &rerun::Arrows3D::from_vectors(vecs).with_origins(pts));
+        let vecs: Vec<[f32; 3]> = c
+            .contacts
+            .iter()
+            .map(|k| [f(k.normal.x * k.force_n), f(k.normal.y * k.force_n), f(k.normal.z * k.force_n)])
+            .collect();
+        let _ = rec.log(
+            format!("cell/{robot}/gripper/contacts/points"),
+            &rerun::Points3D::new(pts.clone()).with_radii([0.4f32]),
+        );
+        let _ = rec.log(
+            format!("cell/{robot}/gripper/contacts/normals"),
+            &rerun::Arrows3D::from_vectors(vecs).with_origins(pts),
+        );
     }
 
     fn log_result(&self, rec: &rerun::RecordingStream, r: &TrialResult) {
@@ -378,11 +468,16 @@ impl Recorder {
         let _ = rec.log("errors/final_mm", &rerun::Scalars::new([r.final_error_mm]));
         let _ = rec.log("cycle/simulated_motion_s", &rerun::Scalars::new([r.simulated_time_s]));
         let _ = rec.log("cycle/compute_s", &rerun::Scalars::new([r.compute_time_s]));
-        let pts: Vec<[f32; 3]> = r.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
+        let pts: Vec<[f32; 3]> =
+            r.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
         let _ = rec.log(format!("trials/{}/final_contacts", r.robot), &rerun::Points3D::new(pts).with_radii([0.4f32]));
         let _ = rec.log(format!("trials/{}/final_part_pose", r.robot), &transform(&r.part_in_gripper_final));
         if !r.held {
-            let _ = rec.log("log/errors", &rerun::TextLog::new(format!("trial {}: {}", r.trial, r.reason.clone().unwrap_or_default())).with_level(rerun::TextLogLevel::ERROR));
+            let _ = rec.log(
+                "log/errors",
+                &rerun::TextLog::new(format!("trial {}: {}", r.trial, r.reason.clone().unwrap_or_default()))
+                    .with_level(rerun::TextLogLevel::ERROR),
+            );
         }
     }
 }
@@ -412,7 +507,8 @@ impl Spreads {
             return;
         }
         for (name, s) in Self::NAMES.iter().zip(self.stats) {
-            let _ = rec.log(format!("errors/spread/{name}"), &rerun::Scalars::new([(s.1 / (self.n - 1) as f64).sqrt()]));
+            let _ =
+                rec.log(format!("errors/spread/{name}"), &rerun::Scalars::new([(s.1 / (self.n - 1) as f64).sqrt()]));
         }
     }
 }

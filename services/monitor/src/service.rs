@@ -33,7 +33,14 @@ pub async fn run(bus: Bus, mode: RerunMode, instance: String, mut shutdown: Shut
         if let Some((robot, part)) = recorder.handle(&key, &payload) {
             if let Ok(pid) = PartId::new(part) {
                 if recorder.needs_part(&robot, pid.as_str()) && !draining {
-                    match bus.request::<_, PartModel>(&keys::geometry_part(bus.cell(), &pid), &serde_json::json!({}), Duration::from_secs(5)).await {
+                    match bus
+                        .request::<_, PartModel>(
+                            &keys::geometry_part(bus.cell(), &pid),
+                            &serde_json::json!({}),
+                            Duration::from_secs(5),
+                        )
+                        .await
+                    {
                         Ok(model) => recorder.log_part(&robot, &model),
                         Err(e) => tracing::warn!("monitor: cannot fetch part {pid}: {e}"),
                     }

@@ -20,8 +20,8 @@ use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
 use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd, StationPose};
 use rfa_shared::ids::{PartId, RobotId, ServiceName};
 use rfa_shared::msg::{
-    AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, MeanMax, MoveOutcome, MoveRequest, RunSummary,
-    SolveReply, SolveRequest, TrialResult,
+    AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, MeanMax, MoveOutcome,
+    MoveRequest, RunSummary, SolveReply, SolveRequest, TrialResult,
 };
 use rfa_shared::part::PartModel;
 use rfa_shared::pose::{from_planar, planar, PoseError6};
@@ -35,13 +35,31 @@ pub trait CellPort: Sync {
     fn wait_for(&self, services: &[ServiceName]) -> impl Future<Output = Result<(), String>> + Send;
     fn part(&self, part: &PartId) -> impl Future<Output = Result<PartModel, String>> + Send;
     fn solve(&self, req: &SolveRequest) -> impl Future<Output = Result<SolveReply, String>> + Send;
-    fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> impl Future<Output = Result<ExecuteOutcome, String>> + Send;
-    fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> impl Future<Output = Result<MoveOutcome, String>> + Send;
+    fn execute(
+        &self,
+        robot: &RobotId,
+        req: &ExecuteRequest,
+    ) -> impl Future<Output = Result<ExecuteOutcome, String>> + Send;
+    fn move_tool(&self, robot: &RobotId, req: &MoveRequest)
+        -> impl Future<Output = Result<MoveOutcome, String>> + Send;
     fn release(&self, robot: &RobotId) -> impl Future<Output = Result<(), String>> + Send;
-    fn status(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str) -> impl Future<Output = ()> + Send {
+    fn status(
+        &self,
+        job: &JobConfig,
+        state: &str,
+        trial: Option<u64>,
+        detail: &str,
+    ) -> impl Future<Output = ()> + Send {
         self.status_with_grasp(job, state, trial, detail, None)
     }
-    fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) -> impl Future<Output = ()> + Send;
+    fn status_with_grasp(
+        &self,
+        job: &JobConfig,
+        state: &str,
+        trial: Option<u64>,
+        detail: &str,
+        grasp_rank: Option<usize>,
+    ) -> impl Future<Output = ()> + Send;
     fn result(&self, result: &Line) -> impl Future<Output = ()> + Send;
 }
 
@@ -70,7 +88,10 @@ pub fn trial_seed(seed: u64, trial: u64) -> u64 {
 /// frame (least-squares rigid fit, 2-D Kabsch). With the fingers wedged in
 /// the part's corners this is the part's pose: deterministic positioning
 /// turned into a measurement.
-pub fn estimate_part_in_gripper(planned_in_part: &[Point2<f64>], measured_in_gripper: &[Point2<f64>]) -> Option<Isometry3<f64>> {
+pub fn estimate_part_in_gripper(
+    planned_in_part: &[Point2<f64>],
+    measured_in_gripper: &[Point2<f64>],
+) -> Option<Isometry3<f64>> {
     let n = planned_in_part.len();
     if n < 2 || measured_in_gripper.len() != n {
         return None;
@@ -111,7 +132,13 @@ impl Side<'_> {
     }
 }
 
-async fn fetch_and_solve<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig, part: &PartId, solver: &JobSolver) -> Result<(PartModel, Grasp), String> {
+async fn fetch_and_solve<P: CellPort>(
+    port: &P,
+    config: &ConfigDir,
+    job: &JobConfig,
+    part: &PartId,
+    solver: &JobSolver,
+) -> Result<(PartModel, Grasp), String> {
     port.status(job, "fetching-part", None, part.as_str()).await;
     let model = port.part(part).await?;
     port.status(job, "solving", None, &format!("{} v{}", model.id, model.version)).await;
@@ -124,9 +151,28 @@ async fn fetch_and_solve<P: CellPort>(port: &P, config: &ConfigDir, job: &JobCon
     sreq.max_results = solver.rank.max(sreq.max_results);
     let solved = port.solve(&sreq).await?;
     let Some(grasp) = solved.grasps.iter().find(|g| g.rank == solver.rank).cloned() else {
-        return Err(format!("job {}: solver returned {} grasps for {}, none of rank {} (lower solver.rank)", job.id, solved.grasps.len(), model.id, solver.rank));
+        return Err(format!(
+            "job {}: solver returned {} grasps for {}, none of rank {} (lower solver.rank)",
+            job.id,
+            solved.grasps.len(),
+            model.id,
+            solver.rank
+        ));
     };
-    port.status_with_grasp(job, "grasp-chosen", None, &format!("{}: rank {} of {}, perimeter {:.1} mm", model.id, grasp.rank, solved.grasps.len(), grasp.perimeter_mm), Some(grasp.rank)).await;
+    port.status_with_grasp(
+        job,
+        "grasp-chosen",
+        None,
+        &format!(
+            "{}: rank {} of {}, perimeter {:.1} mm",
+            model.id,
+            grasp.rank,
+            solved.grasps.len(),
+            grasp.perimeter_mm
+        ),
+        Some(grasp.rank),
+    )
+    .await;
     Ok((model, grasp))
 }
 
@@ -134,7 +180,13 @@ async fn fetch_and_solve<P: CellPort>(port: &P, config: &ConfigDir, job: &JobCon
 ///
 /// Errors: a service missing, a part unknown, no grasp, a request failing,
 /// or the job stopped; each message says which.
-pub async fn run_job<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig, opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, String> {
+pub async fn run_job<P: CellPort>(
+    port: &P,
+    config: &ConfigDir,
+    job: &JobConfig,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+) -> Result<RunSummary, String> {
     let started = Instant::now();
     port.status(job, "checking-services", None, "waiting for geometry, grasp-solver, cell-sim").await;
     if let Err(e) = port.wait_for(&[ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim]).await {
@@ -146,7 +198,10 @@ pub async fn run_job<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig,
         JobKind::Assembly => run_assembly(port, config, job, opts, stop, started).await,
     };
     match &result {
-        Ok(s) => port.status(job, "done", None, &format!("{}/{} within {} mm", s.successes, s.trials, job.tolerance_mm)).await,
+        Ok(s) => {
+            port.status(job, "done", None, &format!("{}/{} within {} mm", s.successes, s.trials, job.tolerance_mm))
+                .await
+        }
         Err(e) if e.starts_with("stopped") => port.status(job, "stopped", None, e).await,
         Err(e) => port.status(job, "failed", None, e).await,
     }
@@ -201,8 +256,21 @@ fn grasp_result(job: &JobConfig, trial: u64, side: &Side<'_>, out: &ExecuteOutco
     }
 }
 
-async fn grasp<P: CellPort>(port: &P, job: &JobConfig, trial: u64, attempt: u32, seed: u64, side: &Side<'_>) -> Result<ExecuteOutcome, String> {
-    port.status(job, if attempt == 0 { "grasping" } else { "regrasping" }, Some(trial), &format!("robot {} takes {}", side.robot, side.part.id)).await;
+async fn grasp<P: CellPort>(
+    port: &P,
+    job: &JobConfig,
+    trial: u64,
+    attempt: u32,
+    seed: u64,
+    side: &Side<'_>,
+) -> Result<ExecuteOutcome, String> {
+    port.status(
+        job,
+        if attempt == 0 { "grasping" } else { "regrasping" },
+        Some(trial),
+        &format!("robot {} takes {}", side.robot, side.part.id),
+    )
+    .await;
     let req = ExecuteRequest {
         job: job.id.clone(),
         trial,
@@ -216,11 +284,25 @@ async fn grasp<P: CellPort>(port: &P, job: &JobConfig, trial: u64, attempt: u32,
     port.execute(side.robot, &req).await
 }
 
-async fn run_grasp_trials<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig, opts: &RunOptions, stop: &AtomicBool, started: Instant) -> Result<RunSummary, String> {
+async fn run_grasp_trials<P: CellPort>(
+    port: &P,
+    config: &ConfigDir,
+    job: &JobConfig,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    started: Instant,
+) -> Result<RunSummary, String> {
     let (part, chosen) = fetch_and_solve(port, config, job, &job.part, &job.solver).await?;
-    let side = Side { robot: &job.robot, part, grasp: chosen, station: station_pose(&job.station), placement_error: job.placement_error };
+    let side = Side {
+        robot: &job.robot,
+        part,
+        grasp: chosen,
+        station: station_pose(&job.station),
+        placement_error: job.placement_error,
+    };
     let (mut journal, seed, trials, done) = open_journal(job, opts)?;
-    let mut results: Vec<TrialResult> = done.into_iter().filter_map(|l| if let Line::Grasp(r) = l { Some(r) } else { None }).collect();
+    let mut results: Vec<TrialResult> =
+        done.into_iter().filter_map(|l| if let Line::Grasp(r) = l { Some(r) } else { None }).collect();
     let mut simulated: f64 = results.iter().map(|r| r.simulated_time_s).sum();
     for trial in 0..trials {
         if results.iter().any(|r| r.trial == trial) {
@@ -242,7 +324,12 @@ async fn run_grasp_trials<P: CellPort>(port: &P, config: &ConfigDir, job: &JobCo
         results.push(result);
     }
     results.sort_by_key(|r| r.trial);
-    let ctx = RunContext { tolerance_mm: job.tolerance_mm, grasp_perimeter_mm: side.grasp.perimeter_mm, compute_time_s: started.elapsed().as_secs_f64(), simulated_motion_s: simulated };
+    let ctx = RunContext {
+        tolerance_mm: job.tolerance_mm,
+        grasp_perimeter_mm: side.grasp.perimeter_mm,
+        compute_time_s: started.elapsed().as_secs_f64(),
+        simulated_motion_s: simulated,
+    };
     Ok(summarize(&results, &ctx, job.id.clone(), side.part.id.clone(), job.mode))
 }
 
@@ -272,17 +359,37 @@ fn check_joins(job: &JobConfig, asm: &AssemblyConfig, a: &PartModel, b: &PartMod
     Ok(())
 }
 
-async fn run_assembly<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig, opts: &RunOptions, stop: &AtomicBool, started: Instant) -> Result<RunSummary, String> {
+async fn run_assembly<P: CellPort>(
+    port: &P,
+    config: &ConfigDir,
+    job: &JobConfig,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    started: Instant,
+) -> Result<RunSummary, String> {
     let asm = job.assembly.as_ref().ok_or("assembly job without [assembly]")?;
     let (part_a, grasp_a) = fetch_and_solve(port, config, job, &job.part, &job.solver).await?;
     let (part_b, grasp_b) = fetch_and_solve(port, config, job, &asm.part, &asm.solver).await?;
     check_joins(job, asm, &part_a, &part_b)?;
-    let a = Side { robot: &job.robot, part: part_a, grasp: grasp_a, station: station_pose(&job.station), placement_error: job.placement_error };
-    let b = Side { robot: &asm.robot, part: part_b, grasp: grasp_b, station: station_pose(&asm.station), placement_error: asm.placement_error };
+    let a = Side {
+        robot: &job.robot,
+        part: part_a,
+        grasp: grasp_a,
+        station: station_pose(&job.station),
+        placement_error: job.placement_error,
+    };
+    let b = Side {
+        robot: &asm.robot,
+        part: part_b,
+        grasp: grasp_b,
+        station: station_pose(&asm.station),
+        placement_error: asm.placement_error,
+    };
     let joining = station_pose(&asm.joining_pose);
     let b_in_a = station_pose(&asm.b_in_a);
     let (mut journal, seed, trials, done) = open_journal(job, opts)?;
-    let mut records: Vec<AssemblyTrialResult> = done.into_iter().filter_map(|l| if let Line::Assembly(r) = l { Some(r) } else { None }).collect();
+    let mut records: Vec<AssemblyTrialResult> =
+        done.into_iter().filter_map(|l| if let Line::Assembly(r) = l { Some(r) } else { None }).collect();
     for trial in 0..trials {
         if records.iter().any(|r| r.trial == trial) {
             continue;
@@ -301,7 +408,12 @@ async fn run_assembly<P: CellPort>(port: &P, config: &ConfigDir, job: &JobConfig
     // assembly statistics.
     let grasps: Vec<TrialResult> = records.iter().flat_map(|r| r.grasps.iter().cloned()).collect();
     let simulated: f64 = records.iter().map(|r| r.simulated_motion_s).sum();
-    let ctx = RunContext { tolerance_mm: job.tolerance_mm, grasp_perimeter_mm: a.grasp.perimeter_mm, compute_time_s: started.elapsed().as_secs_f64(), simulated_motion_s: simulated };
+    let ctx = RunContext {
+        tolerance_mm: job.tolerance_mm,
+        grasp_perimeter_mm: a.grasp.perimeter_mm,
+        compute_time_s: started.elapsed().as_secs_f64(),
+        simulated_motion_s: simulated,
+    };
     let mut summary = summarize(&grasps, &ctx, job.id.clone(), a.part.id.clone(), job.mode);
     let accepted: Vec<&AssemblyTrialResult> = records.iter().filter(|r| r.accepted).collect();
     let mean_max = |f: fn(&AssemblyTrialResult) -> f64| {
@@ -362,7 +474,8 @@ async fn assembly_trial<P: CellPort>(
                 simulated += outs[k].simulated_time_s;
                 if retries >= job.retry.max_regrasps {
                     let _ = release_all(port, job, trial, &sides).await;
-                    let reason = format!("grasp of {} by {} failed {} times", sides[k].part.id, sides[k].robot, attempt[k] + 1);
+                    let reason =
+                        format!("grasp of {} by {} failed {} times", sides[k].part.id, sides[k].robot, attempt[k] + 1);
                     port.status(job, "rejected", Some(trial), &reason).await;
                     return Ok(reject(grasps, retries, simulated, reason));
                 }
@@ -376,16 +489,41 @@ async fn assembly_trial<P: CellPort>(
             if !asm.compensate {
                 return Ok(sides[k].nominal_in_gripper());
             }
-            estimate_part_in_gripper(&sides[k].planned_centres(), &outs[k].finger_centres_mm)
-                .ok_or_else(|| format!("robot {} reported no finger positions; cannot estimate its part", sides[k].robot))
+            estimate_part_in_gripper(&sides[k].planned_centres(), &outs[k].finger_centres_mm).ok_or_else(|| {
+                format!("robot {} reported no finger positions; cannot estimate its part", sides[k].robot)
+            })
         };
         let (est_a, est_b) = (estimate(0)?, estimate(1)?);
         // One robot at a time in the joining zone: A presents, then B.
         port.status(job, "presenting", Some(trial), &format!("robot {} enters the joining zone", a.robot)).await;
-        let move_a = port.move_tool(a.robot, &MoveRequest { trial, seed: trial_seed(seed ^ 0xA11, trial + 1000 * u64::from(retries)), tool_target_world: joining * est_a.inverse() }).await?;
+        let move_a = port
+            .move_tool(
+                a.robot,
+                &MoveRequest {
+                    trial,
+                    seed: trial_seed(seed ^ 0xA11, trial + 1000 * u64::from(retries)),
+                    tool_target_world: joining * est_a.inverse(),
+                },
+            )
+            .await?;
         let desired_b = joining * b_in_a;
-        port.status(job, "presenting", Some(trial), &format!("robot {} brings {} to {}", b.robot, b.part.id, a.part.id)).await;
-        let move_b = port.move_tool(b.robot, &MoveRequest { trial, seed: trial_seed(seed ^ 0xB11, trial + 1000 * u64::from(retries)), tool_target_world: desired_b * est_b.inverse() }).await?;
+        port.status(
+            job,
+            "presenting",
+            Some(trial),
+            &format!("robot {} brings {} to {}", b.robot, b.part.id, a.part.id),
+        )
+        .await;
+        let move_b = port
+            .move_tool(
+                b.robot,
+                &MoveRequest {
+                    trial,
+                    seed: trial_seed(seed ^ 0xB11, trial + 1000 * u64::from(retries)),
+                    tool_target_world: desired_b * est_b.inverse(),
+                },
+            )
+            .await?;
         simulated += move_a.simulated_time_s + move_b.simulated_time_s;
         let (Some(meas_a), Some(meas_b)) = (move_a.part_pose_world, move_b.part_pose_world) else {
             // A robot lost its part (its simulator restarted): grasp again.
@@ -408,10 +546,17 @@ async fn assembly_trial<P: CellPort>(
             let off_a = max_vertex_error_mm(&a.part, joining, &meas_a);
             let off_b = max_vertex_error_mm(&b.part, &desired_b, &meas_b);
             let k = if off_a >= off_b { 0 } else { 1 };
-            port.status(job, "over-tolerance", Some(trial), &format!("assembly error {error:.4} mm > {} mm; {} at fault", job.tolerance_mm, sides[k].part.id)).await;
+            port.status(
+                job,
+                "over-tolerance",
+                Some(trial),
+                &format!("assembly error {error:.4} mm > {} mm; {} at fault", job.tolerance_mm, sides[k].part.id),
+            )
+            .await;
             if retries >= job.retry.max_regrasps {
                 let _ = release_all(port, job, trial, &sides).await;
-                let reason = format!("assembly error {error:.4} mm over {} mm after {retries} re-grasps", job.tolerance_mm);
+                let reason =
+                    format!("assembly error {error:.4} mm over {} mm after {retries} re-grasps", job.tolerance_mm);
                 port.status(job, "rejected", Some(trial), &reason).await;
                 for (k, o) in outs.iter().enumerate() {
                     grasps.push(grasp_result(job, trial, sides[k], o));
@@ -424,7 +569,8 @@ async fn assembly_trial<P: CellPort>(
             outs[k].status = GraspStatus::Failed { reason: format!("assembly over tolerance ({error:.4} mm)") };
             continue;
         }
-        let joins: Vec<String> = asm.joins.iter().map(|j| format!("{} at ({:.1}, {:.1})", j.kind, j.at_mm[0], j.at_mm[1])).collect();
+        let joins: Vec<String> =
+            asm.joins.iter().map(|j| format!("{} at ({:.1}, {:.1})", j.kind, j.at_mm[0], j.at_mm[1])).collect();
         port.status(job, "joining", Some(trial), &joins.join(", ")).await;
         release_all(port, job, trial, &sides).await?;
         for (k, o) in outs.iter().enumerate() {

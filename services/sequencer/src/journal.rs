@@ -74,12 +74,18 @@ impl Journal {
                 good_len += line.len();
             }
             let Some(Line::Header(found)) = lines.first().cloned() else {
-                return Err(format!("{}: not a journal (no header line); remove it or run without --resume", path.display()));
+                return Err(format!(
+                    "{}: not a journal (no header line); remove it or run without --resume",
+                    path.display()
+                ));
             };
             if found.job != header.job {
                 return Err(format!("{}: journal of job {}, not {}", path.display(), found.job, header.job));
             }
-            let file = std::fs::OpenOptions::new().write(true).open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+            let file = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
             file.set_len(good_len as u64).map_err(|e| format!("cannot repair {}: {e}", path.display()))?;
             let mut file = file;
             use std::io::Seek;
@@ -89,9 +95,15 @@ impl Journal {
         }
         if path.exists() {
             let prev = path.with_extension("jsonl.prev");
-            std::fs::rename(path, &prev).map_err(|e| format!("cannot keep the old journal as {}: {e}", prev.display()))?;
+            std::fs::rename(path, &prev)
+                .map_err(|e| format!("cannot keep the old journal as {}: {e}", prev.display()))?;
         }
-        let file = std::fs::OpenOptions::new().create(true).write(true).truncate(true).open(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .write(true)
+            .truncate(true)
+            .open(path)
+            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
         let mut journal = Journal { file, path: path.to_path_buf() };
         journal.append(&Line::Header(header.clone()))?;
         Ok(Opened { journal, header, records: Vec::new() })
@@ -101,7 +113,10 @@ impl Journal {
     pub fn append(&mut self, line: &Line) -> Result<(), String> {
         let mut bytes = serde_json::to_vec(line).map_err(|e| e.to_string())?;
         bytes.push(b'\n');
-        self.file.write_all(&bytes).and_then(|_| self.file.sync_data()).map_err(|e| format!("journal {}: {e}", self.path.display()))
+        self.file
+            .write_all(&bytes)
+            .and_then(|_| self.file.sync_data())
+            .map_err(|e| format!("journal {}: {e}", self.path.display()))
     }
 }
 

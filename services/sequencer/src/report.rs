@@ -37,7 +37,13 @@ pub struct RunContext {
 
 /// Summarises a run. "After" spreads are over the held trials only (as the
 /// seed's Table 4); `successes` counts held trials within tolerance.
-pub fn summarize(results: &[TrialResult], ctx: &RunContext, job: rfa_shared::JobId, part: rfa_shared::PartId, mode: rfa_shared::msg::GraspMode) -> RunSummary {
+pub fn summarize(
+    results: &[TrialResult],
+    ctx: &RunContext,
+    job: rfa_shared::JobId,
+    part: rfa_shared::PartId,
+    mode: rfa_shared::msg::GraspMode,
+) -> RunSummary {
     let before: Vec<_> = results.iter().map(|r| r.before).collect();
     let after: Vec<_> = results.iter().filter(|r| r.held).map(|r| r.after).collect();
     let (before_std_mm, before_std_mrad) = spread(&before);
@@ -61,7 +67,10 @@ pub fn summarize(results: &[TrialResult], ctx: &RunContext, job: rfa_shared::Job
         grasp_perimeter_mm: ctx.grasp_perimeter_mm,
         compute_time_s: ctx.compute_time_s,
         simulated_motion_s: ctx.simulated_motion_s,
-        cycle_time_s: rfa_shared::msg::CycleTime { compute: ctx.compute_time_s, simulated_motion: ctx.simulated_motion_s },
+        cycle_time_s: rfa_shared::msg::CycleTime {
+            compute: ctx.compute_time_s,
+            simulated_motion: ctx.simulated_motion_s,
+        },
         assembly: None,
     }
 }

@@ -12,8 +12,8 @@ use rfa_shared::config::{ConfigDir, JobConfig};
 use rfa_shared::ids::{JobId, PartId, RobotId, ServiceName};
 use rfa_shared::keys;
 use rfa_shared::msg::{
-    ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RunRequest, RunSummary, SolveReply,
-    SolveRequest, StatusMsg,
+    ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RunRequest,
+    RunSummary, SolveReply, SolveRequest, StatusMsg,
 };
 use rfa_shared::part::PartModel;
 use serde::{de::DeserializeOwned, Serialize};
@@ -32,7 +32,14 @@ pub struct BusPort {
 }
 
 impl BusPort {
-    async fn publish_status(&self, job: &JobId, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
+    async fn publish_status(
+        &self,
+        job: &JobId,
+        state: &str,
+        trial: Option<u64>,
+        detail: &str,
+        grasp_rank: Option<usize>,
+    ) {
         let msg = StatusMsg {
             job: job.clone(),
             state: state.to_string(),
@@ -48,12 +55,26 @@ impl BusPort {
     }
 
     /// A request that pauses, rather than fails, while `service` is gone.
-    async fn call<Req: Serialize + Sync, Rep: DeserializeOwned>(&self, service: ServiceName, key: &str, req: &Req) -> Result<Rep, String> {
+    async fn call<Req: Serialize + Sync, Rep: DeserializeOwned>(
+        &self,
+        service: ServiceName,
+        key: &str,
+        req: &Req,
+    ) -> Result<Rep, String> {
         loop {
             match self.bus.request::<Req, Rep>(key, req, self.request_timeout).await {
-                Err(BusError::Timeout { .. }) if !self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) => {
+                Err(BusError::Timeout { .. })
+                    if !self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) =>
+                {
                     if let Some(job) = &self.job {
-                        self.publish_status(job, "paused", None, &format!("waiting for {service}: its liveliness token is gone"), None).await;
+                        self.publish_status(
+                            job,
+                            "paused",
+                            None,
+                            &format!("waiting for {service}: its liveliness token is gone"),
+                            None,
+                        )
+                        .await;
                     }
                     self.bus.wait_for(&[service], self.pause_timeout).await.map_err(|e| e.to_string())?;
                     if let Some(job) = &self.job {
@@ -85,9 +106,22 @@ impl CellPort for BusPort {
         self.call(ServiceName::CellSim, &keys::robot_move(self.bus.cell(), robot), req).await
     }
     async fn release(&self, robot: &RobotId) -> Result<(), String> {
-        self.call::<_, ReleaseOutcome>(ServiceName::CellSim, &keys::robot_release(self.bus.cell(), robot), &ReleaseRequest::default()).await.map(|_| ())
+        self.call::<_, ReleaseOutcome>(
+            ServiceName::CellSim,
+            &keys::robot_release(self.bus.cell(), robot),
+            &ReleaseRequest::default(),
+        )
+        .await
+        .map(|_| ())
     }
-    async fn status_with_grasp(&self, job: &JobConfig, state: &str, trial: Option<u64>, detail: &str, grasp_rank: Option<usize>) {
+    async fn status_with_grasp(
+        &self,
+        job: &JobConfig,
+        state: &str,
+        trial: Option<u64>,
+        detail: &str,
+        grasp_rank: Option<usize>,
+    ) {
         self.publish_status(&job.id, state, trial, detail, grasp_rank).await;
     }
     async fn result(&self, line: &Line) {
@@ -122,27 +156,39 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
     let b = bus.clone();
     let (l, s) = (lock.clone(), stop.clone());
     let task = bus
-        .serve(&keys::sequencer_run(bus.cell()), move |_key, req: RunRequest| {
-            let bus = b.clone();
-            let config = config.clone();
-            let (lock, stop) = (l.clone(), s.clone());
-            async move {
-                let job = load_job(&config, &req)?;
-                let _one_job = lock.lock().await;
-                if stop.load(Ordering::SeqCst) {
-                    return Err(ErrorReply { kind: "unavailable".into(), message: "the sequencer is shutting down".into() });
+        .serve(
+            &keys::sequencer_run(bus.cell()),
+            move |_key, req: RunRequest| {
+                let bus = b.clone();
+                let config = config.clone();
+                let (lock, stop) = (l.clone(), s.clone());
+                async move {
+                    let job = load_job(&config, &req)?;
+                    let _one_job = lock.lock().await;
+                    if stop.load(Ordering::SeqCst) {
+                        return Err(ErrorReply {
+                            kind: "unavailable".into(),
+                            message: "the sequencer is shutting down".into(),
+                        });
+                    }
+                    let port = BusPort {
+                        bus,
+                        service_timeout: Duration::from_secs_f64(config.cell.cell.service_timeout_s),
+                        request_timeout: Duration::from_secs_f64(config.cell.cell.request_timeout_s),
+                        pause_timeout: Duration::from_secs_f64(config.cell.cell.pause_timeout_s),
+                        job: Some(job.id.clone()),
+                    };
+                    let opts = RunOptions {
+                        trials: req.trials,
+                        seed: req.seed,
+                        resume: req.resume,
+                        journal: Some(req.journal.clone().unwrap_or_else(|| journal_path(&config, &job.id))),
+                    };
+                    run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
                 }
-                let port = BusPort {
-                    bus,
-                    service_timeout: Duration::from_secs_f64(config.cell.cell.service_timeout_s),
-                    request_timeout: Duration::from_secs_f64(config.cell.cell.request_timeout_s),
-                    pause_timeout: Duration::from_secs_f64(config.cell.cell.pause_timeout_s),
-                    job: Some(job.id.clone()),
-                };
-                let opts = RunOptions { trials: req.trials, seed: req.seed, resume: req.resume, journal: Some(req.journal.clone().unwrap_or_else(|| journal_path(&config, &job.id))) };
-                run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
-            }
-        }, shutdown.clone())
+            },
+            shutdown.clone(),
+        )
         .await?;
     let _alive = bus.declare_alive(ServiceName::Sequencer, &instance).await?;
     tracing::info!("sequencer up");
