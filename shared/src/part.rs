@@ -28,9 +28,128 @@ pub struct PartLoop {
     pub graspable: bool,
     /// Vertices in the part frame, mm.
     pub vertices_mm: Vec<Point2<f64>>,
+    /// Runs of edges that sample one exact circular arc (DXF arcs, circles
+    /// and bulges), kept so that areas, sizes and solvers that can use exact
+    /// arcs do not inherit the sampling error. Empty for straight loops.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub arcs: Vec<LoopArc>,
+    /// Parts projected from 3-D only (else empty): per vertex, the height
+    /// (mm) of the sheet's mid-surface above the projection plane, measured
+    /// along the projection direction; fingers are set to this height.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sheet_height_mm: Vec<f64>,
+    /// Parts projected from 3-D only: per vertex, the angle (rad) between
+    /// the sheet's normal there and the projection direction (0: the sheet
+    /// is perpendicular to the fingers).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sheet_angle_rad: Vec<f64>,
+}
+
+/// Edges `first_vertex .. first_vertex + edge_count` (modulo the vertex
+/// count) of a loop lie on this exact circle; the arc runs through those
+/// vertices in loop order. A full circle has `edge_count` = vertex count.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoopArc {
+    pub first_vertex: usize,
+    pub edge_count: usize,
+    pub centre_mm: Point2<f64>,
+    pub radius_mm: f64,
+}
+
+/// How a 3-D part was projected into its 2-D frame (Section 2.2.2 of the
+/// seed): a 2-D point (x, y) is `origin_mm + x * u_axis + y * v_axis` in the
+/// 3-D model frame, and the fingers are parallel to `direction`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Projection {
+    /// Unit vector, model frame: the viewing direction and the finger axes.
+    pub direction: [f64; 3],
+    pub origin_mm: [f64; 3],
+    pub u_axis: [f64; 3],
+    pub v_axis: [f64; 3],
+    /// True when the direction was chosen automatically.
+    pub automatic: bool,
 }
 
 impl PartLoop {
+    /// A loop with no exact arcs and no sheet heights.
+    pub fn new(kind: LoopKind, graspable: bool, vertices_mm: Vec<Point2<f64>>) -> PartLoop {
+        PartLoop {
+            kind,
+            graspable,
+            vertices_mm,
+            arcs: Vec::new(),
+            sheet_height_mm: Vec::new(),
+            sheet_angle_rad: Vec::new(),
+        }
+    }
+
+    /// Signed sweep (rad) of an arc: positive when the loop runs
+    /// counter-clockwise along it.
+    pub fn arc_sweep_rad(&self, arc: &LoopArc) -> f64 {
+        let n = self.vertices_mm.len();
+        (0..arc.edge_count)
+            .map(|k| {
+                let a = self.vertices_mm[(arc.first_vertex + k) % n] - arc.centre_mm;
+                let b = self.vertices_mm[(arc.first_vertex + k + 1) % n] - arc.centre_mm;
+                cross(a, b).atan2(a.dot(&b))
+            })
+            .sum()
+    }
+
+    /// Signed area (mm²) with arcs exact: the polygon's area corrected by the
+    /// circular segment between each arc and its samples.
+    pub fn exact_signed_area_mm2(&self) -> f64 {
+        let n = self.vertices_mm.len();
+        let mut area = self.signed_area_mm2();
+        for arc in &self.arcs {
+            let a = self.vertices_mm[arc.first_vertex % n];
+            let b = self.vertices_mm[(arc.first_vertex + arc.edge_count) % n];
+            let c = arc.centre_mm.coords;
+            // Green's theorem along the exact arc minus along its chords.
+            let exact = (cross(c, b - a) + arc.radius_mm * arc.radius_mm * self.arc_sweep_rad(arc)) / 2.0;
+            let sampled: f64 = (0..arc.edge_count)
+                .map(|k| {
+                    let p = self.vertices_mm[(arc.first_vertex + k) % n];
+                    let q = self.vertices_mm[(arc.first_vertex + k + 1) % n];
+                    cross(p.coords, q.coords) / 2.0
+                })
+                .sum();
+            area += exact - sampled;
+        }
+        area
+    }
+
+    /// Distance (mm) from `p` to the loop's boundary, arcs exact.
+    pub fn distance_to_boundary_mm(&self, p: &Point2<f64>) -> f64 {
+        let n = self.vertices_mm.len();
+        let mut on_arc = vec![false; n];
+        let mut best = f64::INFINITY;
+        for arc in &self.arcs {
+            for k in 0..arc.edge_count {
+                on_arc[(arc.first_vertex + k) % n] = true;
+            }
+            let a = self.vertices_mm[arc.first_vertex % n];
+            let b = self.vertices_mm[(arc.first_vertex + arc.edge_count) % n];
+            let sweep = self.arc_sweep_rad(arc);
+            let (u, w) = (a - arc.centre_mm, p - arc.centre_mm);
+            let mut phi = cross(u, w).atan2(u.dot(&w));
+            if sweep >= 0.0 && phi < 0.0 {
+                phi += std::f64::consts::TAU;
+            } else if sweep < 0.0 && phi > 0.0 {
+                phi -= std::f64::consts::TAU;
+            }
+            let within = arc.edge_count == n || phi.abs() <= sweep.abs();
+            let d = if within { (w.norm() - arc.radius_mm).abs() } else { (p - a).norm().min((p - b).norm()) };
+            best = best.min(d);
+        }
+        for (i, (a, b)) in self.edges().enumerate() {
+            if !on_arc[i] {
+                best = best.min(point_segment_distance(p, &a, &b));
+            }
+        }
+        best
+    }
+
     /// Edges as (start, end) pairs, the closing edge included.
     pub fn edges(&self) -> impl Iterator<Item = (Point2<f64>, Point2<f64>)> + '_ {
         let n = self.vertices_mm.len();
@@ -60,6 +179,9 @@ pub struct PartModel {
     pub loops: Vec<PartLoop>,
     /// Where the model came from (descriptor path), for error messages.
     pub source: String,
+    /// Set for parts projected from a 3-D model (mesh or folded pattern).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub projection: Option<Projection>,
 }
 
 /// What is wrong with a part model, and where.
@@ -85,12 +207,23 @@ pub enum PartError {
     Island { inner: usize, outer: usize },
     #[error("{0}")]
     Id(String),
+    #[error("loop {loop_index} arc {arc}: {message}")]
+    BadArc { loop_index: usize, arc: usize, message: String },
+    #[error("loop {loop_index}: {field} has {got} values for {vertices} vertices")]
+    SheetDataLength { loop_index: usize, field: &'static str, got: usize, vertices: usize },
     #[error("thickness_mm = {0} must be positive and finite")]
     Thickness(f64),
 }
 
 fn cross(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
+}
+
+/// Distance (mm) from `p` to the closed segment `a`-`b`.
+pub fn point_segment_distance(p: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
+    let ab = b - a;
+    let t = ((p - a).dot(&ab) / ab.norm_squared().max(1e-300)).clamp(0.0, 1.0);
+    (p - (a + ab * t)).norm()
 }
 
 /// Intersection point of two closed segments, if any (collinear overlaps
@@ -149,6 +282,7 @@ impl PartModel {
             material: String::new(),
             loops,
             source: "inline".into(),
+            projection: None,
         };
         part.validate()?;
         Ok(part)
@@ -195,8 +329,43 @@ impl PartModel {
                 return Err(PartError::Degenerate { loop_index: li });
             }
             let want_ccw = lp.kind == LoopKind::Outer;
+            for (field, got) in
+                [("sheet_height_mm", lp.sheet_height_mm.len()), ("sheet_angle_rad", lp.sheet_angle_rad.len())]
+            {
+                if got != 0 && got != n {
+                    return Err(PartError::SheetDataLength { loop_index: li, field, got, vertices: n });
+                }
+            }
+            for (ai, arc) in lp.arcs.iter().enumerate() {
+                let bad = |message: String| PartError::BadArc { loop_index: li, arc: ai, message };
+                if arc.first_vertex >= n || arc.edge_count == 0 || arc.edge_count > n {
+                    return Err(bad(format!(
+                        "first_vertex {} / edge_count {} out of range for {n} vertices",
+                        arc.first_vertex, arc.edge_count
+                    )));
+                }
+                if !(arc.radius_mm > 0.0 && arc.radius_mm.is_finite()) {
+                    return Err(bad(format!("radius_mm = {} must be positive", arc.radius_mm)));
+                }
+                for k in 0..=arc.edge_count {
+                    let v = lp.vertices_mm[(arc.first_vertex + k) % n];
+                    let off = ((v - arc.centre_mm).norm() - arc.radius_mm).abs();
+                    if off > 1e-6 * arc.radius_mm.max(1.0) {
+                        return Err(bad(format!(
+                            "vertex ({:.4}, {:.4}) mm is {off:.2e} mm off the circle of radius {} mm",
+                            v.x, v.y, arc.radius_mm
+                        )));
+                    }
+                }
+            }
             if (area > 0.0) != want_ccw {
                 lp.vertices_mm.reverse();
+                lp.sheet_height_mm.reverse();
+                lp.sheet_angle_rad.reverse();
+                // Vertex i moves to n - 1 - i, so a run of edges ends where it began.
+                for arc in &mut lp.arcs {
+                    arc.first_vertex = (2 * n - 1 - arc.first_vertex - arc.edge_count) % n;
+                }
             }
             // Self-intersection: non-adjacent edges must not meet.
             let edges: Vec<_> = lp.edges().collect();
@@ -261,16 +430,11 @@ mod tests {
     use super::*;
 
     fn square(kind: LoopKind, x0: f64, y0: f64, s: f64) -> PartLoop {
-        PartLoop {
+        PartLoop::new(
             kind,
-            graspable: true,
-            vertices_mm: vec![
-                Point2::new(x0, y0),
-                Point2::new(x0 + s, y0),
-                Point2::new(x0 + s, y0 + s),
-                Point2::new(x0, y0 + s),
-            ],
-        }
+            true,
+            vec![Point2::new(x0, y0), Point2::new(x0 + s, y0), Point2::new(x0 + s, y0 + s), Point2::new(x0, y0 + s)],
+        )
     }
 
     fn model(loops: Vec<PartLoop>) -> PartModel {
@@ -282,6 +446,7 @@ mod tests {
             material: "steel".into(),
             loops,
             source: "test".into(),
+            projection: None,
         }
     }
 

@@ -48,20 +48,15 @@ fn median_ms(mut f: impl FnMut(), runs: usize) -> f64 {
 
 fn main() {
     let mut loops = vec![
-        PartLoop {
-            kind: LoopKind::Outer,
-            graspable: false,
-            vertices_mm: vec![
-                Point2::new(0.0, 0.0),
-                Point2::new(200.0, 0.0),
-                Point2::new(200.0, 150.0),
-                Point2::new(0.0, 150.0),
-            ],
-        },
-        PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: rounded_rect(55.0, 40.0, 90.0, 65.0, 5.0) },
+        PartLoop::new(
+            LoopKind::Outer,
+            false,
+            vec![Point2::new(0.0, 0.0), Point2::new(200.0, 0.0), Point2::new(200.0, 150.0), Point2::new(0.0, 150.0)],
+        ),
+        PartLoop::new(LoopKind::Hole, true, rounded_rect(55.0, 40.0, 90.0, 65.0, 5.0)),
     ];
     for (x, y) in [(20.0, 20.0), (180.0, 20.0), (180.0, 130.0), (20.0, 130.0)] {
-        loops.push(PartLoop { kind: LoopKind::Hole, graspable: false, vertices_mm: circle(x, y, 4.0) });
+        loops.push(PartLoop::new(LoopKind::Hole, false, circle(x, y, 4.0)));
     }
     let part = PartModel::from_loops("bench-plate", 1.5, loops).unwrap();
     let mut req = SolveRequest::new(part.id.clone());

@@ -431,17 +431,17 @@ mod tests {
             "t",
             1.5,
             vec![
-                PartLoop {
-                    kind: LoopKind::Outer,
-                    graspable: false,
-                    vertices_mm: vec![
+                PartLoop::new(
+                    LoopKind::Outer,
+                    false,
+                    vec![
                         Point2::new(0.0, 0.0),
                         Point2::new(100.0, 0.0),
                         Point2::new(100.0, 100.0),
                         Point2::new(0.0, 100.0),
                     ],
-                },
-                PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: tri.to_vec() },
+                ),
+                PartLoop::new(LoopKind::Hole, true, tri.to_vec()),
             ],
         )
         .unwrap();

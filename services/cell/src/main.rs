@@ -523,72 +523,61 @@ fn solve_offline(
 }
 
 fn parts_check(file: PathBuf, units: String, json: bool) -> anyhow::Result<ExitCode> {
-    use rfa_shared::part::PartModel;
-    let loaded = if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("dxf")) {
-        let opts = rfa_geometry::dxf_import::DxfOptions { fallback_units: units, ..Default::default() };
-        rfa_geometry::dxf_import::import_dxf(&file, &opts).map_err(anyhow::Error::msg).and_then(|(raw, report)| {
-            let loops = rfa_geometry::dxf_import::classify_loops(raw, &report, false)
-                .ok_or_else(|| anyhow::anyhow!("{}: no closed loop", file.display()))?;
-            let stem = file
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or("part")
-                .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-");
-            PartModel::from_loops(&stem, 1.0, loops).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
-        })
-    } else {
-        rfa_geometry::load_descriptor(&file).map_err(anyhow::Error::from)
-    };
-    let part = match loaded {
+    let (part, warnings) = match rfa_geometry::inspect::load_any(&file, &units) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {e}");
             return Ok(ExitCode::FAILURE);
         }
     };
-    let (w, h) = part.size_mm();
-    let loops: Vec<serde_json::Value> = part
-        .loops
-        .iter()
-        .map(|l| {
-            let n = l.vertices_mm.len() as f64;
-            let c = l.vertices_mm.iter().map(|v| v.coords).sum::<nalgebra::Vector2<f64>>() / n;
-            let (mut lo, mut hi) = (nalgebra::Vector2::repeat(f64::MAX), nalgebra::Vector2::repeat(f64::MIN));
-            for v in &l.vertices_mm {
-                lo = lo.inf(&v.coords);
-                hi = hi.sup(&v.coords);
-            }
-            serde_json::json!({"kind": l.kind, "graspable": l.graspable, "vertices": l.vertices_mm.len(),
-            "centre_mm": [c.x, c.y], "size_mm": [hi.x - lo.x, hi.y - lo.y], "area_mm2": l.signed_area_mm2().abs()})
-        })
-        .collect();
+    let s = rfa_geometry::inspect::summarize(&part, warnings);
     if json {
-        println!(
-            "{}",
-            serde_json::json!({"part": part.id, "size_mm": [w, h], "thickness_mm": part.thickness_mm, "loops": loops})
-        );
-    } else {
-        println!(
-            "part {}: {:.3} x {:.3} mm, {} mm thick, {} loops",
-            part.id,
-            w,
-            h,
-            part.thickness_mm,
-            part.loops.len()
-        );
-        for (i, l) in loops.iter().enumerate() {
-            println!(
-                "  loop {i}: {} {}, centre ({:.3}, {:.3}) mm, size {:.3} x {:.3} mm, area {:.2} mm2, {} vertices",
-                l["kind"].as_str().unwrap_or(""),
-                if l["graspable"] == true { "graspable" } else { "kept free" },
-                l["centre_mm"][0].as_f64().unwrap_or(0.0),
-                l["centre_mm"][1].as_f64().unwrap_or(0.0),
-                l["size_mm"][0].as_f64().unwrap_or(0.0),
-                l["size_mm"][1].as_f64().unwrap_or(0.0),
-                l["area_mm2"].as_f64().unwrap_or(0.0),
-                l["vertices"]
-            );
-        }
+        println!("{}", serde_json::to_string(&s)?);
+        return Ok(ExitCode::SUCCESS);
     }
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
+    let b = s.outer.bbox;
+    println!(
+        "part {}: {:.3} x {:.3} mm, {} mm thick; outline [{:.3}, {:.3}]-[{:.3}, {:.3}] mm, area {:.3} mm2{}",
+        s.part,
+        s.size_mm[0],
+        s.size_mm[1],
+        s.thickness_mm,
+        b[0],
+        b[1],
+        b[2],
+        b[3],
+        s.outer.area,
+        if s.outer.graspable { ", graspable" } else { "" }
+    );
+    if let Some(p) = &s.projection {
+        println!(
+            "  projected from 3-D along ({:.4}, {:.4}, {:.4}) ({})",
+            p.direction[0],
+            p.direction[1],
+            p.direction[2],
+            if p.automatic { "chosen automatically" } else { "projection_direction" }
+        );
+    }
+    for (i, h) in s.holes.iter().enumerate() {
+        print!(
+            "  hole {i}: {} {}, centre ({:.3}, {:.3}) mm, size {:.3} x {:.3} mm, area {:.3} mm2, inscribed circle {:.3} mm",
+            h.kind,
+            if h.graspable { "graspable" } else { "kept free" },
+            h.centroid[0],
+            h.centroid[1],
+            h.size_mm[0],
+            h.size_mm[1],
+            h.area,
+            h.inscribed_diameter
+        );
+        if let (Some([lo, hi]), Some(a)) = (h.sheet_height_mm, h.sheet_angle_rad) {
+            print!(", sheet height {lo:.3}-{hi:.3} mm, sheet angle up to {a:.4} rad");
+        }
+        println!();
+    }
+    println!("  net area {:.3} mm2", s.net_area);
     Ok(ExitCode::SUCCESS)
 }

@@ -24,7 +24,7 @@
 use nalgebra::Point2;
 use rfa_shared::config::{parse_toml, ConfigError};
 use rfa_shared::ids::PartId;
-use rfa_shared::part::{LoopKind, PartError, PartLoop, PartModel};
+use rfa_shared::part::{LoopArc, LoopKind, PartError, PartLoop, PartModel};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -61,15 +61,18 @@ struct Descriptor {
     id: PartId,
     #[serde(default)]
     name: String,
-    thickness_mm: f64,
+    /// Required for flat patterns; measured from a mesh when absent.
+    #[serde(default)]
+    thickness_mm: Option<f64>,
     #[serde(default)]
     material: String,
-    /// Units of inline loops (mm only) and of a DXF without `$INSUNITS`.
+    /// Units of a DXF without `$INSUNITS` and of meshes (STL and OBJ carry
+    /// none); inline loops are always mm.
     #[serde(default = "mm")]
     units: String,
     #[serde(default)]
     loops: Vec<LoopDesc>,
-    /// A DXF flat pattern, relative to the descriptor's directory.
+    /// A DXF flat pattern or an STL/OBJ mesh, relative to the descriptor.
     #[serde(default)]
     source: Option<String>,
     /// DXF layers that hold geometry (default: all).
@@ -82,6 +85,14 @@ struct Descriptor {
     /// Whether DXF circles (usually rivet and locating holes) may be grasped.
     #[serde(default)]
     round_holes_graspable: bool,
+    /// Bends of a flat pattern (inline loops or DXF): the part is folded
+    /// and projected like a mesh.
+    #[serde(default)]
+    bends: Vec<crate::sheet3d::Bend>,
+    /// 3-D parts: the fingers' direction in the model frame, from the palm
+    /// into the sheet (default: chosen automatically).
+    #[serde(default)]
+    projection_direction: Option<[f64; 3]>,
 }
 
 fn default_chain_tolerance() -> f64 {
@@ -106,38 +117,89 @@ pub enum DescriptorError {
 ///
 /// Returns the part at version 1 (the store assigns versions).
 /// Errors name the file, the loop and the coordinates (mm) at fault.
+/// Import warnings (assumed units, merged duplicates) go to the log.
 pub fn load_descriptor(path: &Path) -> Result<PartModel, DescriptorError> {
-    let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Io { path: path.to_path_buf(), cause })?;
-    let d: Descriptor = parse_toml(path, &text)?;
-    let invalid = |message: String| DescriptorError::Invalid { path: path.to_path_buf(), message };
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-    if d.id.as_str() != stem {
-        return Err(invalid(format!("id = {:?} must equal the file name {:?}", d.id.as_str(), stem)));
+    let mut warnings = Vec::new();
+    let part = load_descriptor_with_warnings(path, &mut warnings)?;
+    for w in &warnings {
+        tracing::warn!("{w}");
     }
+    Ok(part)
+}
+
+/// [`load_descriptor`], handing the import warnings to the caller.
+pub fn load_descriptor_with_warnings(path: &Path, warnings: &mut Vec<String>) -> Result<PartModel, DescriptorError> {
+    let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Io { path: path.to_path_buf(), cause })?;
+    let part = parse_descriptor(path, &text, path.parent().unwrap_or(Path::new(".")), warnings)?;
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    if part.id.as_str() != stem {
+        return Err(DescriptorError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("id = {:?} must equal the file name {:?}", part.id.as_str(), stem),
+        });
+    }
+    Ok(part)
+}
+
+/// A descriptor's text into a part; `source` files are found relative to `dir`.
+pub fn parse_descriptor(
+    path: &Path,
+    text: &str,
+    dir: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<PartModel, DescriptorError> {
+    let d: Descriptor = parse_toml(path, text)?;
+    let invalid = |message: String| DescriptorError::Invalid { path: path.to_path_buf(), message };
     let mut loops = Vec::new();
+    let mut from_circle = Vec::new();
+    let mut sheet = None;
+    let mut thickness = d.thickness_mm;
+    let mesh_scale = || {
+        crate::dxf_import::units_scale(&d.units)
+            .ok_or_else(|| invalid(format!("units = {:?} is not one of mm, cm, m, inch, foot", d.units)))
+    };
     if let Some(src) = &d.source {
         if !d.loops.is_empty() {
-            return Err(invalid("give either source (a DXF file) or [[loops]], not both".into()));
+            return Err(invalid("give either source (a DXF or mesh file) or [[loops]], not both".into()));
         }
-        let file = path.parent().unwrap_or(Path::new(".")).join(src);
-        if !src.to_ascii_lowercase().ends_with(".dxf") {
-            return Err(invalid(format!("source = {src:?}: only DXF flat patterns are imported in this version")));
+        let file = dir.join(src);
+        let ext = file.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
+        match ext.as_str() {
+            "dxf" => {
+                let opts = crate::dxf_import::DxfOptions {
+                    fallback_units: d.units.clone(),
+                    layers: d.layers.clone(),
+                    ignore_layers: d.ignore_layers.clone(),
+                    chain_tolerance_mm: d.chain_tolerance_mm,
+                };
+                let (raw, report) = crate::dxf_import::import_dxf(&file, &opts).map_err(&invalid)?;
+                warnings.extend(report.warnings.iter().cloned());
+                if report.skipped_annotation + report.skipped_paper_space > 0 {
+                    tracing::info!(
+                        "{}: skipped {} annotation and {} paper-space entities",
+                        file.display(),
+                        report.skipped_annotation,
+                        report.skipped_paper_space
+                    );
+                }
+                from_circle = raw.iter().map(|l| l.from_circle).collect();
+                loops = crate::dxf_import::classify_loops(raw, d.round_holes_graspable)
+                    .map_err(|m| invalid(format!("{}: {m}", file.display())))?;
+            }
+            "stl" | "obj" => {
+                if !d.bends.is_empty() {
+                    return Err(invalid(
+                        "bends apply to flat patterns; a mesh is already bent: remove [[bends]]".into(),
+                    ));
+                }
+                let mesh = crate::sheet3d::load_mesh(&file, mesh_scale()?).map_err(&invalid)?;
+                let s = crate::sheet3d::analyse_mesh(&mesh, d.thickness_mm, &file.display().to_string())
+                    .map_err(&invalid)?;
+                thickness = Some(s.thickness_mm);
+                sheet = Some(s);
+            }
+            _ => return Err(invalid(format!("source = {src:?}: give a .dxf flat pattern or an .stl/.obj mesh"))),
         }
-        let opts = crate::dxf_import::DxfOptions {
-            fallback_units: d.units.clone(),
-            layers: d.layers.clone(),
-            ignore_layers: d.ignore_layers.clone(),
-            chain_tolerance_mm: d.chain_tolerance_mm,
-        };
-        let (raw, report) = crate::dxf_import::import_dxf(&file, &opts).map_err(|m| invalid(m))?;
-        for w in &report.warnings {
-            tracing::warn!("{w}");
-        }
-        if report.skipped_annotation > 0 {
-            tracing::info!("{}: skipped {} annotation entities", file.display(), report.skipped_annotation);
-        }
-        loops = crate::dxf_import::classify_loops(raw, &report, d.round_holes_graspable)
-            .ok_or_else(|| invalid(format!("{}: no closed loop found", file.display())))?;
     } else if d.units != "mm" {
         return Err(invalid(format!("units = {:?}: inline loops are in mm; set units = \"mm\"", d.units)));
     }
@@ -148,20 +210,76 @@ pub fn load_descriptor(path: &Path) -> Result<PartModel, DescriptorError> {
                 if !(c.radius_mm > 0.0) {
                     return Err(invalid(format!("loops[{i}].circle.radius_mm = {} must be positive", c.radius_mm)));
                 }
-                circle_polygon(Point2::new(c.centre_mm[0], c.centre_mm[1]), c.radius_mm)
+                let centre = Point2::new(c.centre_mm[0], c.centre_mm[1]);
+                let v = circle_polygon(centre, c.radius_mm);
+                let arc = LoopArc { first_vertex: 0, edge_count: v.len(), centre_mm: centre, radius_mm: c.radius_mm };
+                let mut lp = PartLoop::new(l.kind, l.graspable, v);
+                lp.arcs.push(arc);
+                loops.push(lp);
+                from_circle.push(true);
+                continue;
             }
             _ => return Err(invalid(format!("loops[{i}]: give exactly one of vertices_mm or circle"))),
         };
-        loops.push(PartLoop { kind: l.kind, graspable: l.graspable, vertices_mm });
+        loops.push(PartLoop::new(l.kind, l.graspable, vertices_mm));
+        from_circle.push(false);
+    }
+    let thickness_mm =
+        thickness.ok_or_else(|| invalid("thickness_mm is missing (mm; required unless source is a mesh)".into()))?;
+    if sheet.is_none() && !d.bends.is_empty() {
+        // Validate the flat pattern first so a bad outline is reported as such.
+        let mut flat = PartModel {
+            id: d.id.clone(),
+            version: 1,
+            name: d.name.clone(),
+            thickness_mm,
+            material: d.material.clone(),
+            loops: loops.clone(),
+            source: path.display().to_string(),
+            projection: None,
+        };
+        flat.validate().map_err(|source| DescriptorError::Geometry { path: path.to_path_buf(), source })?;
+        sheet = Some(
+            crate::sheet3d::fold(&flat.loops, &[], &d.bends, thickness_mm, &path.display().to_string())
+                .map_err(&invalid)?,
+        );
+    }
+    let mut projection = None;
+    if let Some(sheet) = sheet {
+        let (direction, automatic) = match d.projection_direction {
+            Some(v) => (nalgebra::Vector3::new(v[0], v[1], v[2]), false),
+            None => (crate::sheet3d::choose_direction(&sheet), true),
+        };
+        let (projected, proj) = crate::sheet3d::project(&sheet, direction, automatic).map_err(&invalid)?;
+        let raw: Vec<crate::dxf_import::ImportedLoop> = projected
+            .iter()
+            .zip(&sheet.edges)
+            .map(|(p, e)| crate::dxf_import::ImportedLoop {
+                vertices_mm: p.vertices_mm.clone(),
+                arcs: Vec::new(),
+                from_circle: e.from_circle,
+                origin: e.origin.clone(),
+            })
+            .collect();
+        let mut classified = crate::dxf_import::classify_loops(raw, true).map_err(&invalid)?;
+        for ((l, p), e) in classified.iter_mut().zip(projected).zip(&sheet.edges) {
+            l.sheet_height_mm = p.sheet_height_mm;
+            l.sheet_angle_rad = p.sheet_angle_rad;
+            // A folded pattern keeps its loops' graspable flags (round DXF holes already decided).
+            l.graspable = l.kind == LoopKind::Hole && e.graspable;
+        }
+        loops = classified;
+        projection = Some(proj);
     }
     let mut part = PartModel {
         id: d.id,
         version: 1,
         name: d.name,
-        thickness_mm: d.thickness_mm,
+        thickness_mm,
         material: d.material,
         loops,
         source: path.display().to_string(),
+        projection,
     };
     part.validate().map_err(|source| DescriptorError::Geometry { path: path.to_path_buf(), source })?;
     Ok(part)

@@ -13,7 +13,9 @@
 
 pub mod descriptor;
 pub mod dxf_import;
+pub mod inspect;
 pub mod service;
+pub mod sheet3d;
 pub mod store;
 
 pub use descriptor::{load_descriptor, DescriptorError};

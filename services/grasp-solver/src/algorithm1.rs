@@ -333,19 +333,15 @@ mod tests {
             "t",
             1.5,
             vec![
-                PartLoop {
-                    kind: LoopKind::Outer,
-                    graspable: false,
-                    vertices_mm: [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]]
+                PartLoop::new(
+                    LoopKind::Outer,
+                    false,
+                    [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]]
                         .iter()
                         .map(|v| Point2::new(v[0], v[1]))
                         .collect(),
-                },
-                PartLoop {
-                    kind: LoopKind::Hole,
-                    graspable: true,
-                    vertices_mm: hole.iter().map(|v| Point2::new(v[0], v[1])).collect(),
-                },
+                ),
+                PartLoop::new(LoopKind::Hole, true, hole.iter().map(|v| Point2::new(v[0], v[1])).collect()),
             ],
         )
         .unwrap()

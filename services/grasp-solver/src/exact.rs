@@ -121,17 +121,17 @@ mod tests {
             "t",
             1.5,
             vec![
-                PartLoop {
-                    kind: LoopKind::Outer,
-                    graspable: false,
-                    vertices_mm: vec![
+                PartLoop::new(
+                    LoopKind::Outer,
+                    false,
+                    vec![
                         Point2::new(0.0, 0.0),
                         Point2::new(200.0, 0.0),
                         Point2::new(200.0, 150.0),
                         Point2::new(0.0, 150.0),
                     ],
-                },
-                PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: hole },
+                ),
+                PartLoop::new(LoopKind::Hole, true, hole),
             ],
         )
         .unwrap()

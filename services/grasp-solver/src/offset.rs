@@ -175,11 +175,11 @@ mod tests {
 
     fn hole_square(s: f64) -> PartLoop {
         // Clockwise: a hole.
-        PartLoop {
-            kind: LoopKind::Hole,
-            graspable: true,
-            vertices_mm: vec![Point2::new(0.0, 0.0), Point2::new(0.0, s), Point2::new(s, s), Point2::new(s, 0.0)],
-        }
+        PartLoop::new(
+            LoopKind::Hole,
+            true,
+            vec![Point2::new(0.0, 0.0), Point2::new(0.0, s), Point2::new(s, s), Point2::new(s, 0.0)],
+        )
     }
 
     #[test]
@@ -202,7 +202,7 @@ mod tests {
             }
         }
         v.reverse();
-        let hole = PartLoop { kind: LoopKind::Hole, graspable: true, vertices_mm: v };
+        let hole = PartLoop::new(LoopKind::Hole, true, v);
         let c = centre_curve(&hole, 1, 3.0, 0.5).unwrap();
         assert_eq!(c.len(), 4, "{c:?}");
         assert!(c.iter().any(|p| (p.point - Point2::new(3.0, 3.0)).norm() < 1e-9));
@@ -217,16 +217,11 @@ mod tests {
     #[test]
     fn outline_corners_become_arcs() {
         // Counter-clockwise outer loop: free space outside, corners roll.
-        let outer = PartLoop {
-            kind: LoopKind::Outer,
-            graspable: true,
-            vertices_mm: vec![
-                Point2::new(0.0, 0.0),
-                Point2::new(10.0, 0.0),
-                Point2::new(10.0, 10.0),
-                Point2::new(0.0, 10.0),
-            ],
-        };
+        let outer = PartLoop::new(
+            LoopKind::Outer,
+            true,
+            vec![Point2::new(0.0, 0.0), Point2::new(10.0, 0.0), Point2::new(10.0, 10.0), Point2::new(0.0, 10.0)],
+        );
         let c = centre_curve(&outer, 0, 1.0, 0.1).unwrap();
         assert!(c.len() > 8);
         for v in &c {
