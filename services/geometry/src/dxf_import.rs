@@ -295,6 +295,8 @@ struct Reader<'a> {
     file: String,
     report: DxfReport,
     pieces: Vec<Piece>,
+    /// Entity kinds not read: count and the first one's description.
+    unsupported: std::collections::BTreeMap<String, (usize, String)>,
 }
 
 fn entity_kind(e: &dxf::entities::EntityType) -> String {
@@ -603,7 +605,7 @@ impl<'a> Reader<'a> {
                     if is_annotation(&name) || name == "Point" {
                         self.report.skipped_annotation += 1;
                     } else {
-                        return Err(format!("{what}: a {name} is not an outline entity this importer reads (LINE, ARC, CIRCLE, ELLIPSE, LWPOLYLINE, POLYLINE, SPLINE, INSERT); explode it or move it to a layer in ignore_layers"));
+                        self.unsupported.entry(name.to_uppercase()).or_insert((0, what.clone())).0 += 1;
                     }
                 }
             }
@@ -663,11 +665,20 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
         file: file.clone(),
         report,
         pieces: Vec::new(),
+        unsupported: Default::default(),
     };
     let top: Vec<&dxf::entities::Entity> = drawing.entities().collect();
     reader.entities(&top, &Affine::scale(scale), None, "", 0)?;
-    let Reader { mut pieces, report: r, .. } = reader;
+    let Reader { mut pieces, report: r, unsupported, .. } = reader;
     report = r;
+    if !unsupported.is_empty() {
+        let list: Vec<String> = unsupported.iter().map(|(k, (n, first))| format!("{n} {k} (first: {first})")).collect();
+        return Err(format!(
+            "{file}: {} entities this importer does not read: {}; the readable kinds are LINE, ARC, CIRCLE, ELLIPSE, LWPOLYLINE, POLYLINE, SPLINE and INSERT: explode or convert them, or move them to a layer in ignore_layers",
+            unsupported.values().map(|v| v.0).sum::<usize>(),
+            list.join(", ")
+        ));
+    }
     if unitless {
         let (lo, hi) = bbox(pieces.iter().flat_map(|p| p.pts.iter().copied()));
         report.warnings.push(format!(

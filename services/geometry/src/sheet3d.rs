@@ -44,6 +44,8 @@ pub struct SheetEdge {
     /// May fingers be placed on it (flat pattern: from the 2-D loop).
     pub graspable: bool,
     pub from_circle: bool,
+    /// The part's outline (else a hole); for a mesh, the longest edge.
+    pub is_outline: bool,
     /// For messages: where it came from.
     pub origin: String,
 }
@@ -338,8 +340,15 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
             normals: normals_here,
             graspable: true,
             from_circle: false,
+            is_outline: false,
             origin: format!("{file}: sheet edge {wi} through {}", fmt3(&v[start as usize])),
         });
+    }
+    let length = |e: &SheetEdge| {
+        (0..e.points_mm.len()).map(|i| (e.points_mm[(i + 1) % e.points_mm.len()] - e.points_mm[i]).norm()).sum::<f64>()
+    };
+    if let Some(outline) = (0..edges.len()).max_by(|&a, &b| length(&edges[a]).total_cmp(&length(&edges[b]))) {
+        edges[outline].is_outline = true;
     }
     Ok(Sheet { thickness_mm: t, edges })
 }
@@ -491,6 +500,7 @@ pub fn fold(
             normals,
             graspable: l.graspable,
             from_circle: from_circle.get(li).copied().unwrap_or(false),
+            is_outline: l.kind == LoopKind::Outer,
             origin: format!("{file}: loop {li}"),
         });
     }
@@ -501,7 +511,7 @@ pub fn fold(
 /// perpendicular, on average, to the sheet near the edges to grasp.
 ///
 /// Behavior: maximises Σ |n̄ᵢ · d| over the mean sheet normals n̄ᵢ of the
-/// graspable edges (all edges if none is graspable). For a fixed choice of
+/// graspable holes (else of every edge). For a fixed choice of
 /// signs sᵢ the maximum of Σ sᵢ n̄ᵢ · d is at d ∝ Σ sᵢ n̄ᵢ, so trying every
 /// sign pattern (up to 12 edges; greedy beyond) finds the exact optimum.
 /// The result points from the palm into the sheet, i.e. against the top
@@ -511,7 +521,7 @@ pub fn choose_direction(sheet: &Sheet) -> Vector3<f64> {
         let s: Vector3<f64> = e.normals.iter().sum();
         s.try_normalize(1e-12).unwrap_or(Vector3::z())
     };
-    let mut ns: Vec<Vector3<f64>> = sheet.edges.iter().filter(|e| e.graspable).map(mean).collect();
+    let mut ns: Vec<Vector3<f64>> = sheet.edges.iter().filter(|e| e.graspable && !e.is_outline).map(mean).collect();
     if ns.is_empty() {
         ns = sheet.edges.iter().map(mean).collect();
     }

@@ -15,7 +15,21 @@ use std::time::SystemTime;
 #[derive(Debug, Clone)]
 struct Entry {
     part: PartModel,
-    modified: Option<SystemTime>,
+    modified: Stamp,
+}
+
+/// Modification times of a descriptor and of the DXF or mesh it names: an
+/// edit to either re-imports the part.
+type Stamp = (Option<SystemTime>, Option<SystemTime>);
+
+fn stamp(descriptor: &Path) -> Stamp {
+    let mtime = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let source = std::fs::read_to_string(descriptor)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| t.get("source").and_then(|s| s.as_str()).map(str::to_string))
+        .map(|s| descriptor.parent().unwrap_or(Path::new(".")).join(s));
+    (mtime(descriptor), source.as_deref().and_then(mtime))
 }
 
 /// What a rescan changed.
@@ -29,7 +43,7 @@ pub struct ScanReport {
 pub struct PartStore {
     dir: PathBuf,
     parts: BTreeMap<PartId, Entry>,
-    failed_mtimes: BTreeMap<PathBuf, Option<SystemTime>>,
+    failed_mtimes: BTreeMap<PathBuf, Stamp>,
 }
 
 impl PartStore {
@@ -40,7 +54,7 @@ impl PartStore {
         (store, report)
     }
 
-    /// Re-imports descriptors whose modification time changed.
+    /// Re-imports parts whose descriptor or source file changed.
     pub fn rescan(&mut self) -> ScanReport {
         let mut report = ScanReport::default();
         let Ok(entries) = std::fs::read_dir(&self.dir) else {
@@ -53,7 +67,7 @@ impl PartStore {
             .collect();
         paths.sort();
         for path in paths {
-            let modified = std::fs::metadata(&path).and_then(|m| m.modified()).ok();
+            let modified = stamp(&path);
             let known = self.parts.values().find(|e| Path::new(&e.part.source) == path).map(|e| e.modified);
             if known == Some(modified) || self.failed_mtimes.get(&path) == Some(&modified) {
                 continue;
