@@ -119,6 +119,72 @@ impl PartLoop {
         area
     }
 
+    /// Algorithm 1 step 1: points every `spacing_mm` of arc length along the
+    /// loop, starting at vertex 0, following the exact arcs where the loop
+    /// has them (so samples lie on the true circle, not on its chords).
+    ///
+    /// Returns at least 3 points; the last sample is less than `spacing_mm`
+    /// before vertex 0, so the spacing is constant except for that one gap.
+    pub fn discretize(&self, spacing_mm: f64) -> Vec<Point2<f64>> {
+        let n = self.vertices_mm.len();
+        // Pieces: straight edges, or whole arcs (centre, radius, start angle, sweep).
+        enum Piece {
+            Line(Point2<f64>, Point2<f64>),
+            Arc(Point2<f64>, f64, f64, f64),
+        }
+        let mut arc_at = vec![None; n];
+        for a in &self.arcs {
+            arc_at[a.first_vertex % n] = Some(*a);
+        }
+        let mut pieces = Vec::new();
+        let mut i = 0;
+        // Start where no arc is in progress so that each arc is walked whole.
+        let covered_start = self.arcs.iter().any(|a| {
+            let end = a.first_vertex + a.edge_count;
+            a.edge_count == n || (a.first_vertex < n && end > n)
+        });
+        let offset = if covered_start { self.arcs.iter().map(|a| a.first_vertex).min().unwrap_or(0) } else { 0 };
+        while i < n {
+            let k = (i + offset) % n;
+            match arc_at[k] {
+                Some(a) => {
+                    let start = self.vertices_mm[k] - a.centre_mm;
+                    pieces.push(Piece::Arc(a.centre_mm, a.radius_mm, start.y.atan2(start.x), self.arc_sweep_rad(&a)));
+                    i += a.edge_count;
+                }
+                None => {
+                    pieces.push(Piece::Line(self.vertices_mm[k], self.vertices_mm[(k + 1) % n]));
+                    i += 1;
+                }
+            }
+        }
+        let len = |p: &Piece| match p {
+            Piece::Line(a, b) => (b - a).norm(),
+            Piece::Arc(_, r, _, s) => r * s.abs(),
+        };
+        let total: f64 = pieces.iter().map(len).sum();
+        let count = ((total / spacing_mm).floor() as usize).max(3);
+        let h = if (total / spacing_mm) < 3.0 { total / 3.0 } else { spacing_mm };
+        let mut out = Vec::with_capacity(count);
+        let (mut piece, mut before) = (0, 0.0);
+        for j in 0..count {
+            let s = j as f64 * h;
+            while piece + 1 < pieces.len() && s >= before + len(&pieces[piece]) {
+                before += len(&pieces[piece]);
+                piece += 1;
+            }
+            let t = ((s - before) / len(&pieces[piece]).max(1e-300)).clamp(0.0, 1.0);
+            out.push(match pieces[piece] {
+                Piece::Line(a, b) => a + (b - a) * t,
+                Piece::Arc(c, r, a0, sw) => {
+                    let a = a0 + sw * t;
+                    Point2::new(c.x + r * a.cos(), c.y + r * a.sin())
+                }
+            });
+        }
+        out
+    }
+
     /// Distance (mm) from `p` to the loop's boundary, arcs exact.
     pub fn distance_to_boundary_mm(&self, p: &Point2<f64>) -> f64 {
         let n = self.vertices_mm.len();
@@ -387,9 +453,35 @@ impl PartModel {
             }
         }
         // Loops must not touch each other; holes inside the outline, no islands.
+        // Boxes first: a perforated panel has thousands of loops.
+        let boxes: Vec<(Point2<f64>, Point2<f64>)> = self
+            .loops
+            .iter()
+            .map(|l| {
+                l.vertices_mm.iter().fold(
+                    (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN)),
+                    |(lo, hi), v| (Point2::new(lo.x.min(v.x), lo.y.min(v.y)), Point2::new(hi.x.max(v.x), hi.y.max(v.y))),
+                )
+            })
+            .collect();
+        let overlap = |a: usize, b: usize| {
+            let ((alo, ahi), (blo, bhi)) = (boxes[a], boxes[b]);
+            alo.x <= bhi.x + 1e-9 && blo.x <= ahi.x + 1e-9 && alo.y <= bhi.y + 1e-9 && blo.y <= ahi.y + 1e-9
+        };
         for a in 0..self.loops.len() {
             for b in (a + 1)..self.loops.len() {
+                if !overlap(a, b) {
+                    continue;
+                }
+                let (blo, bhi) = boxes[b];
                 for (p1, p2) in self.loops[a].edges() {
+                    if p1.x.max(p2.x) < blo.x - 1e-9
+                        || p1.x.min(p2.x) > bhi.x + 1e-9
+                        || p1.y.max(p2.y) < blo.y - 1e-9
+                        || p1.y.min(p2.y) > bhi.y + 1e-9
+                    {
+                        continue;
+                    }
                     for (q1, q2) in self.loops[b].edges() {
                         if let Some(p) = segment_intersection(p1, p2, q1, q2) {
                             return Err(PartError::LoopsIntersect { a, b, x: p.x, y: p.y });
@@ -405,7 +497,7 @@ impl PartModel {
                 return Err(PartError::HoleOutside { loop_index: li, x: v.x, y: v.y });
             }
             for (oi, other) in self.loops.iter().enumerate().skip(1) {
-                if oi != li && point_in_loop(&v, other) {
+                if oi != li && overlap(li, oi) && point_in_loop(&v, other) {
                     return Err(PartError::Island { inner: li, outer: oi });
                 }
             }
@@ -448,6 +540,30 @@ mod tests {
             source: "test".into(),
             projection: None,
         }
+    }
+
+    #[test]
+    fn discretize_keeps_a_constant_spacing_on_exact_arcs() {
+        // A circle of radius 10 sampled coarsely, with its exact arc.
+        let v: Vec<Point2<f64>> = (0..12)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 12.0;
+                Point2::new(10.0 * a.cos(), 10.0 * a.sin())
+            })
+            .collect();
+        let mut l = PartLoop::new(LoopKind::Hole, true, v);
+        l.arcs.push(LoopArc { first_vertex: 0, edge_count: 12, centre_mm: Point2::origin(), radius_mm: 10.0 });
+        let s = l.discretize(0.5);
+        assert_eq!(s.len(), (std::f64::consts::TAU * 10.0 / 0.5).floor() as usize);
+        for w in s.windows(2) {
+            assert!(((w[0].coords.norm()) - 10.0).abs() < 1e-9);
+            let arc = 2.0 * 10.0 * ((w[1] - w[0]).norm() / 20.0).asin();
+            assert!((arc - 0.5).abs() < 1e-9, "{arc}");
+        }
+        let sq = square(LoopKind::Outer, 0.0, 0.0, 10.0);
+        let s = sq.discretize(1.0);
+        assert_eq!(s.len(), 40);
+        assert!((s[15] - Point2::new(10.0, 5.0)).norm() < 1e-12);
     }
 
     #[test]
