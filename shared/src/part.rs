@@ -460,7 +460,9 @@ impl PartModel {
             .map(|l| {
                 l.vertices_mm.iter().fold(
                     (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN)),
-                    |(lo, hi), v| (Point2::new(lo.x.min(v.x), lo.y.min(v.y)), Point2::new(hi.x.max(v.x), hi.y.max(v.y))),
+                    |(lo, hi), v| {
+                        (Point2::new(lo.x.min(v.x), lo.y.min(v.y)), Point2::new(hi.x.max(v.x), hi.y.max(v.y)))
+                    },
                 )
             })
             .collect();

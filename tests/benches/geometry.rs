@@ -9,7 +9,9 @@
 
 use dxf::entities::*;
 use dxf::Point;
-use std::time::Instant;
+#[path = "timing.rs"]
+mod timing;
+use timing::median_ms;
 
 fn line(x1: f64, y1: f64, x2: f64, y2: f64) -> Entity {
     Entity::new(EntityType::Line(Line::new(Point::new(x1, y1, 0.0), Point::new(x2, y2, 0.0))))
@@ -74,24 +76,16 @@ fn panel(path: &std::path::Path) -> usize {
     n
 }
 
-fn median_ms(mut f: impl FnMut(), runs: usize) -> f64 {
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[runs / 2]
-}
-
 fn main() {
     let dir = std::env::temp_dir().join(format!("rfa-bench-geometry-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let dxf_path = dir.join("panel.dxf");
     let entities = panel(&dxf_path);
-    std::fs::write(dir.join("panel.toml"), "id = \"panel\"\nthickness_mm = 1.0\nsource = \"panel.dxf\"\nround_holes_graspable = true\n").unwrap();
+    std::fs::write(
+        dir.join("panel.toml"),
+        "id = \"panel\"\nthickness_mm = 1.0\nsource = \"panel.dxf\"\nround_holes_graspable = true\n",
+    )
+    .unwrap();
     let part = rfa_geometry::load_descriptor(&dir.join("panel.toml")).unwrap();
     let edges: usize = part.loops.iter().map(|l| l.vertices_mm.len()).sum();
     let runs = 7;

@@ -6,7 +6,9 @@
 use nalgebra::Point2;
 use rfa_shared::msg::{Algorithm, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartLoop, PartModel};
-use std::time::Instant;
+#[path = "timing.rs"]
+mod timing;
+use timing::median_ms;
 
 fn rounded_rect(x0: f64, y0: f64, w: f64, h: f64, r: f64) -> Vec<Point2<f64>> {
     let mut v = Vec::new();
@@ -32,18 +34,6 @@ fn circle(cx: f64, cy: f64, r: f64) -> Vec<Point2<f64>> {
             Point2::new(cx + r * a.cos(), cy + r * a.sin())
         })
         .collect()
-}
-
-fn median_ms(mut f: impl FnMut(), runs: usize) -> f64 {
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[runs / 2]
 }
 
 fn main() {
