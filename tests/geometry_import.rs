@@ -346,3 +346,23 @@ fn editing_a_dxf_source_reimports_the_part_and_a_broken_edit_keeps_the_last_good
     assert!(store.get(&rfa_shared::ids::PartId::new("plate").unwrap()).is_some(), "other parts stay served");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn grasp_layers_choose_which_dxf_loops_may_be_grasped() {
+    let dir = std::env::temp_dir().join(format!("rfa-geom-layers-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cover = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cell-config/parts/cover.dxf");
+    let text =
+        |extra: &str| format!("id = \"c\"\nthickness_mm = 1.2\nsource = {:?}\n{extra}", cover.display().to_string());
+    std::fs::write(dir.join("c.toml"), text("")).unwrap();
+    let (part, _) = load_any(&dir.join("c.toml"), "mm").unwrap();
+    let graspable: Vec<bool> = part.loops.iter().map(|l| l.graspable).collect();
+    // Outline (outside-in) and the cut-out; the four rivet circles kept free.
+    assert_eq!(graspable, vec![true, true, false, false, false, false]);
+    std::fs::write(dir.join("c.toml"), text("round_holes_graspable = true\ngrasp_layers = [\"CUTOUT\", \"HOLES\"]\n"))
+        .unwrap();
+    let (part, _) = load_any(&dir.join("c.toml"), "mm").unwrap();
+    let graspable: Vec<bool> = part.loops.iter().map(|l| l.graspable).collect();
+    assert_eq!(graspable, vec![false, true, true, true, true, true]);
+    std::fs::remove_dir_all(&dir).ok();
+}

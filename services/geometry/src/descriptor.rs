@@ -85,6 +85,10 @@ struct Descriptor {
     /// Whether DXF circles (usually rivet and locating holes) may be grasped.
     #[serde(default)]
     round_holes_graspable: bool,
+    /// DXF: when given, only loops drawn entirely on these layers may be
+    /// grasped (the outline included); the others are kept free.
+    #[serde(default)]
+    grasp_layers: Vec<String>,
     /// Bends of a flat pattern (inline loops or DXF): the part is folded
     /// and projected like a mesh.
     #[serde(default)]
@@ -183,8 +187,14 @@ pub fn parse_descriptor(
                     );
                 }
                 from_circle = raw.iter().map(|l| l.from_circle).collect();
+                let layers: Vec<Vec<String>> = raw.iter().map(|l| l.layers.clone()).collect();
                 loops = crate::dxf_import::classify_loops(raw, d.round_holes_graspable)
                     .map_err(|m| invalid(format!("{}: {m}", file.display())))?;
+                if !d.grasp_layers.is_empty() {
+                    for (l, on) in loops.iter_mut().zip(&layers) {
+                        l.graspable = on.iter().all(|x| d.grasp_layers.contains(x));
+                    }
+                }
             }
             "stl" | "obj" => {
                 if !d.bends.is_empty() {
@@ -259,6 +269,7 @@ pub fn parse_descriptor(
                 arcs: Vec::new(),
                 from_circle: e.from_circle,
                 origin: e.origin.clone(),
+                layers: Vec::new(),
             })
             .collect();
         let mut classified = crate::dxf_import::classify_loops(raw, true).map_err(&invalid)?;
@@ -266,7 +277,7 @@ pub fn parse_descriptor(
             l.sheet_height_mm = p.sheet_height_mm;
             l.sheet_angle_rad = p.sheet_angle_rad;
             // A folded pattern keeps its loops' graspable flags (round DXF holes already decided).
-            l.graspable = l.kind == LoopKind::Hole && e.graspable;
+            l.graspable = e.graspable;
         }
         loops = classified;
         projection = Some(proj);

@@ -87,6 +87,8 @@ pub struct ImportedLoop {
     pub from_circle: bool,
     /// The entities it came from, for messages ("LINE 1F on layer CUT", ...).
     pub origin: String,
+    /// The layers of those entities (blocks: the effective layer).
+    pub layers: Vec<String>,
 }
 
 /// mm per unit for a units name of the descriptor.
@@ -149,6 +151,8 @@ struct Piece {
     arc: Option<(Point2<f64>, f64)>,
     circle: bool,
     origin: std::rc::Rc<str>,
+    /// Set after the entity is read (blocks: the effective layer).
+    layer: Option<std::rc::Rc<str>>,
 }
 
 fn arc_samples(c: Point2<f64>, r: f64, a0: f64, sweep: f64, chord_error: f64) -> Vec<Point2<f64>> {
@@ -353,7 +357,7 @@ impl<'a> Reader<'a> {
                 if circle {
                     *pts.last_mut().unwrap() = pts[0];
                 }
-                self.pieces.push(Piece { pts, arc: Some((c2, r * s)), circle, origin: origin.clone() });
+                self.pieces.push(Piece { pts, arc: Some((c2, r * s)), circle, origin: origin.clone(), layer: None });
             }
             None => {
                 // An ellipse in the drawing: sampled finely in object space.
@@ -364,7 +368,7 @@ impl<'a> Reader<'a> {
                 if circle {
                     *pts.last_mut().unwrap() = pts[0];
                 }
-                self.pieces.push(Piece { pts, arc: None, circle: false, origin: origin.clone() });
+                self.pieces.push(Piece { pts, arc: None, circle: false, origin: origin.clone(), layer: None });
             }
         }
     }
@@ -382,6 +386,7 @@ impl<'a> Reader<'a> {
                     arc: None,
                     circle: false,
                     origin: origin.clone(),
+                    layer: None,
                 });
                 continue;
             }
@@ -429,6 +434,7 @@ impl<'a> Reader<'a> {
                 format!("{}: {} {:X} on layer {layer:?}{path}", self.file, kind.to_uppercase(), e.common.handle.0);
             let origin: std::rc::Rc<str> = what.as_str().into();
             let mut counted = true;
+            let first_new = self.pieces.len();
             match &e.specific {
                 T::Line(l) => {
                     if (l.p1.z - l.p2.z).abs() > 1e-9 {
@@ -439,7 +445,7 @@ impl<'a> Reader<'a> {
                     }
                     let (p, q) = (t.apply(Point2::new(l.p1.x, l.p1.y)), t.apply(Point2::new(l.p2.x, l.p2.y)));
                     if (q - p).norm() > 1e-12 {
-                        self.pieces.push(Piece { pts: vec![p, q], arc: None, circle: false, origin });
+                        self.pieces.push(Piece { pts: vec![p, q], arc: None, circle: false, origin, layer: None });
                     }
                 }
                 T::Arc(a) => {
@@ -481,7 +487,7 @@ impl<'a> Reader<'a> {
                     if full {
                         *pts.last_mut().unwrap() = pts[0];
                     }
-                    self.pieces.push(Piece { pts, arc: None, circle: false, origin });
+                    self.pieces.push(Piece { pts, arc: None, circle: false, origin, layer: None });
                 }
                 T::LwPolyline(lw) => {
                     let o = ocs(lw.extrusion_direction.z, lw.extrusion_direction.x, lw.extrusion_direction.y, &what)?;
@@ -563,7 +569,7 @@ impl<'a> Reader<'a> {
                     if sp.flags & 1 != 0 && (pts[0] - *pts.last().unwrap()).norm() > self.opts.chain_tolerance_mm {
                         pts.push(pts[0]);
                     }
-                    self.pieces.push(Piece { pts, arc: None, circle: false, origin });
+                    self.pieces.push(Piece { pts, arc: None, circle: false, origin, layer: None });
                 }
                 T::Insert(ins) => {
                     counted = false;
@@ -611,6 +617,10 @@ impl<'a> Reader<'a> {
             }
             if counted {
                 self.report.entities_read += 1;
+                let layer: std::rc::Rc<str> = layer.into();
+                for p in &mut self.pieces[first_new..] {
+                    p.layer = Some(layer.clone());
+                }
             }
         }
         Ok(())
@@ -802,6 +812,7 @@ fn remove_duplicates(pieces: &mut Vec<Piece>, tol: f64, report: &mut DxfReport) 
                         arc: None,
                         circle: false,
                         origin: pieces[first].origin.clone(),
+                        layer: pieces[first].layer.clone(),
                     });
                 }
                 report.warnings.push(format!(
@@ -859,6 +870,7 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
         let mut pts = pieces[seed].pts.clone();
         let mut arcs = Vec::new();
         let mut origins = vec![pieces[seed].origin.clone()];
+        let mut layers: Vec<String> = pieces[seed].layer.iter().map(|l| l.to_string()).collect();
         if let Some((c, r)) = pieces[seed].arc {
             arcs.push(LoopArc { first_vertex: 0, edge_count: pts.len() - 1, centre_mm: c, radius_mm: r });
         }
@@ -883,6 +895,7 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
                         arcs,
                         from_circle: origins.len() == 1 && pieces[seed].circle,
                         origin,
+                        layers: std::mem::take(&mut layers),
                     });
                     break;
                 }
@@ -921,6 +934,11 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
                     }
                     pts.extend(next.into_iter().skip(1));
                     origins.push(pieces[i].origin.clone());
+                    if let Some(l) = &pieces[i].layer {
+                        if !layers.iter().any(|x| x.as_str() == &**l) {
+                            layers.push(l.to_string());
+                        }
+                    }
                 }
                 _ => {
                     let names: Vec<String> = others.iter().map(|(i, _)| pieces[*i].origin.to_string()).collect();
@@ -940,8 +958,8 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
 
 /// Turns imported loops into part loops by containment: the one loop that
 /// no other contains is the outline, loops directly inside it are holes.
-/// Holes are graspable unless they came from a CIRCLE and
-/// `round_holes_graspable` is off.
+/// The outline is graspable (for outside-in grasps), and holes unless they
+/// came from a CIRCLE and `round_holes_graspable` is off.
 ///
 /// # Errors
 /// No loop; two or more outlines (with their boxes in mm); a loop inside a
@@ -1008,7 +1026,8 @@ pub fn classify_loops(
             if depth[i] == 0 {
                 l.kind = LoopKind::Outer;
             }
-            l.graspable = l.kind == LoopKind::Hole && (round_holes_graspable || !raw[i].from_circle);
+            // The outline is graspable (outside-in); holes unless round and kept free.
+            l.graspable = l.kind == LoopKind::Outer || round_holes_graspable || !raw[i].from_circle;
             l
         })
         .collect())
