@@ -298,7 +298,7 @@ fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
 fn a_failed_grasp_triggers_a_regrasp() {
     // Too little start clearance for the placement error: some fingers start
     // inside the part, the grasp fails, the sequencer grasps again.
-    let cfg = config_copy("regrasp", &[("start_clearance_mm = 2.0", "start_clearance_mm = 0.3")]);
+    let cfg = config_copy("regrasp", &[("start_clearance_mm = 2.0", "start_clearance_mm = 0.6")]);
     let journal = cfg.parent().unwrap().join("j.jsonl");
     let out = rfa()
         .args([

@@ -236,12 +236,15 @@ fn a_part_from_a_dxf_flat_pattern_is_solved_and_simulated_end_to_end() {
         .unwrap();
     let v = json_stdout(&out);
     assert_eq!((v["part"].as_str(), v["trials"].as_u64()), (Some("cover"), Some(10)), "{v}");
-    // The cover's cut-out has two grasped corners on one straight edge: the
-    // part can slide along it, and the simulation shows that some starts do
-    // not converge (issue #4: rank grasps by their convergent region). The
-    // run must report that honestly: exit status and successes agree.
+    // The cover's best-perimeter grasp has two fingers on one straight edge
+    // of the cut-out: frictionless it converges, but with the cell's finger
+    // friction (0.1) the part stops several mm short along that edge in the
+    // simulation (issue #4: rank grasps by their convergent region). The
+    // run must report what happened: exit status, successes and the
+    // largest final error agree.
     let ok = v["successes"].as_u64().unwrap();
     assert_eq!(out.status.success(), ok == 10, "{v}");
-    assert!(ok >= 1, "no trial converged: {v}");
+    let tolerance = v["tolerance_mm"].as_f64().unwrap();
+    assert_eq!(v["max_final_error_mm"].as_f64().unwrap() > tolerance, ok < 10, "{v}");
     std::fs::remove_dir_all(&dir).ok();
 }

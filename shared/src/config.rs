@@ -89,6 +89,13 @@ pub struct PoseErrorStd {
     pub y_mm: f64,
     #[serde(default = "default_rz_std")]
     pub rz_mrad: f64,
+    /// Out of the sheet's plane: along the finger axes (mm) and tilts (mrad).
+    #[serde(default)]
+    pub z_mm: f64,
+    #[serde(default)]
+    pub rx_mrad: f64,
+    #[serde(default)]
+    pub ry_mrad: f64,
 }
 
 fn default_xy_std() -> f64 {
@@ -100,7 +107,14 @@ fn default_rz_std() -> f64 {
 
 impl Default for PoseErrorStd {
     fn default() -> Self {
-        PoseErrorStd { x_mm: default_xy_std(), y_mm: default_xy_std(), rz_mrad: default_rz_std() }
+        PoseErrorStd {
+            x_mm: default_xy_std(),
+            y_mm: default_xy_std(),
+            rz_mrad: default_rz_std(),
+            z_mm: 0.0,
+            rx_mrad: 0.0,
+            ry_mrad: 0.0,
+        }
     }
 }
 
@@ -155,6 +169,13 @@ pub struct GripperConfig {
     /// thinner than this.
     #[serde(default = "default_groove_height")]
     pub groove_height_mm: f64,
+    /// Included angle of the V groove (rad).
+    #[serde(default = "default_groove_angle")]
+    pub groove_included_angle_rad: f64,
+    /// Error source: standard deviation of each finger's lock position
+    /// along its approach (mm), drawn per grasp. 0 switches it off.
+    #[serde(default)]
+    pub lock_repeatability_mm: f64,
     /// Error source: standard deviation of each finger's placement across
     /// its approach line (mm), drawn per grasp. 0 switches it off.
     #[serde(default)]
@@ -163,6 +184,10 @@ pub struct GripperConfig {
 
 fn default_groove_height() -> f64 {
     4.0
+}
+
+fn default_groove_angle() -> f64 {
+    std::f64::consts::FRAC_PI_2
 }
 
 /// The quasi-static contact simulator.
@@ -178,6 +203,45 @@ pub struct SimConfig {
     /// Publish state and contacts every this many steps (0 = never).
     #[serde(default = "default_publish_every")]
     pub publish_every_steps: u64,
+    /// Error source: Coulomb friction between fingers and part (0 = off).
+    #[serde(default)]
+    pub friction_coefficient: f64,
+    /// The support under the sheet: frictionless in its plane, this stiff
+    /// normal to it (N/mm). 0: no support; the part's weight acts.
+    #[serde(default = "default_support_stiffness")]
+    pub support_stiffness_n_per_mm: f64,
+    /// Gravity (mm/s²) and the sheet's density (kg/mm³), for the weight.
+    #[serde(default = "default_gravity")]
+    pub gravity_mm_s2: f64,
+    #[serde(default = "default_density")]
+    pub density_kg_mm3: f64,
+    /// Error source: the part's edges are off their drawing by an offset
+    /// drawn per part (standard deviation, mm; positive adds material) ...
+    #[serde(default)]
+    pub part_edge_offset_std_mm: f64,
+    /// ... and wavy: amplitude (mm) and wavelength (mm) of a sine along
+    /// every edge, phase drawn per part. 0 amplitude switches it off.
+    #[serde(default)]
+    pub edge_waviness_mm: f64,
+    #[serde(default = "default_wavelength")]
+    pub edge_waviness_wavelength_mm: f64,
+    /// Error source: noise of the pose measurement (the paper's six dial
+    /// gauges), standard deviation per axis (mm; mrad for rotations).
+    #[serde(default)]
+    pub gauge_noise_mm: f64,
+}
+
+fn default_support_stiffness() -> f64 {
+    0.5
+}
+fn default_gravity() -> f64 {
+    9810.0
+}
+fn default_density() -> f64 {
+    7.85e-6
+}
+fn default_wavelength() -> f64 {
+    20.0
 }
 
 fn default_publish_every() -> u64 {
@@ -375,7 +439,7 @@ impl ConfigDir {
                 return Err(invalid(format!("robot id {:?} appears twice in [[robots]]", r.id.as_str())));
             }
             let e = r.pose_error;
-            if [e.x_mm, e.y_mm, e.rz_mrad].iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            if [e.x_mm, e.y_mm, e.rz_mrad, e.z_mm, e.rx_mrad, e.ry_mrad].iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
                 return Err(invalid(format!("robots.pose_error of {:?} must be finite and >= 0", r.id.as_str())));
             }
         }

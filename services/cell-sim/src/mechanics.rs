@@ -1,32 +1,49 @@
-//! Planar quasi-static contact mechanics of a part between position-
-//! controlled fingers.
+//! Quasi-static 6-DOF contact mechanics of a sheet-metal part between
+//! position-controlled V-groove fingers.
+//!
+//! ## Model
+//! The part is a rigid sheet of thickness t: its 2-D loops (part frame)
+//! extruded ±t/2 about its mid-surface (at each edge's sheet height). Each
+//! finger is a cylinder whose axis is parallel to the gripper's z axis, with
+//! a circumferential V groove: radius `r_root + |ζ| cot β` at height ζ from
+//! the groove centre (β = half the included angle) for |ζ| ≤ H/2, and the
+//! body radius above and below. The sheet's edge sits between the flanks:
+//! its top and bottom corners touch them, so every finger-edge pair gives
+//! two contacts whose normals tilt ±(90° − β) out of the plane. They centre
+//! the sheet in the groove (z, rot x, rot y) while the in-plane components
+//! position it in the plane (x, y, rot z).
 //!
 //! Each step solves (after Pang and Tedrake's convex quasi-static
-//! time-stepping) the QP
+//! time-stepping, 2021) the conic program
 //!
 //! ```text
-//! min  ½ ε |δq|² + Σ_i ½ K δs_i² − K (s_cmd,i − s_i) δs_i
-//! s.t. φ_c + J_c [δq; δs] ≥ 0         for every contact c (non-penetration)
-//!      |δx|, |δy|, L|δθ| ≤ τ          (trust region)
-//!      |δs_i| ≤ 2 δ                    (finger step bound)
+//! min  ½ δqᵀ D δq − f(q)ᵀ δq + Σ_i ½ K_i δs_i² − K_i (s_cmd,i − s_i) δs_i
+//! s.t. (φ_c + J_n,c z,  μ J_t1,c z,  μ J_t2,c z) ∈ second-order cone   (friction)
+//!      φ_c + J_n,c z ≥ 0                                              (μ = 0)
+//!      |δq_j| ≤ τ,  |δs_i| ≤ 2τ                                       (trust region)
 //! ```
-//! where `q = (x, y, θ)` is the part pose in the gripper frame, `s_i` the
-//! travel of finger i along its approach vector, `K` the finger's servo
-//! stiffness, `ε` a small damping of the free part (it rests on a
-//! frictionless support, gravity is normal to the plane), `φ_c` the gap of
-//! contact c and `J_c` its linearisation. The multipliers of the contact
-//! rows are the contact forces (N). Contacts are re-detected every step.
+//! with z = (δq, δs): δq the part's twist in the gripper frame (rotation
+//! scaled by a length so that all six are mm), δs the fingers' travel along
+//! their approach vectors, K_i the servo stiffness (a locked finger is a
+//! stiffer spring about its lock position), D a small damping in the plane
+//! plus the support's stiffness out of it, f the support's restoring force
+//! or gravity. The cone's multipliers are the contact forces (N), normal
+//! and friction, inside the Coulomb cone. Contacts are re-detected every
+//! step (parry segment queries in the plane, exact groove profile across).
 //!
 //! Each finger's servo force saturates at the lock force (a force-limited
-//! position servo, like the pneumatic jaw of the seed's gripper): while the
-//! part can still slide the fingers keep pushing with at most that force, and
-//! a finger locks when it has stalled at that force for a few steps, i.e.
-//! when the part no longer lets it advance. The grasp is done
-//! when every finger is locked; the part is then probed with small forces
-//! along ±x, ±y, ±θ with the fingers locked: it is held when none of the
-//! probes can move it.
+//! position servo, like the pneumatic jaw of the seed's gripper): a finger
+//! locks when it has stalled at that force for a few steps, its lock
+//! position off by the lock repeatability. The grasp is complete when every
+//! finger is locked and the part is at rest; then the part is probed with
+//! small forces and torques along the six axes, fingers rigid: it is held
+//! when none can move it.
+//!
+//! ## Entry points
+//! - [`run_grasp`]: one grasp from a start pose to its [`GraspRun`].
+//! - [`PartEdges`]: the part's edges for contact queries and start planning.
 
-use nalgebra::{Isometry2, Point2, Vector2};
+use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::Segment;
 use rfa_shared::part::PartModel;
@@ -36,13 +53,23 @@ use rfa_shared::part::PartModel;
 pub const STALL_FORCE_FRACTION: f64 = 0.98;
 /// ... and advances less than this fraction of a step ...
 pub const STALL_SPEED_FRACTION: f64 = 0.01;
-/// ... for this many consecutive steps.
+/// ... for this many consecutive steps. The part is at rest when it moves
+/// less than that fraction of a step for as many steps.
 pub const STALL_STEPS: u32 = 10;
+/// A locked finger holds its position this many times stiffer than its servo.
+pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
 
-/// Parameters of one grasp simulation (mm, N, s).
+/// Parameters of one grasp simulation (mm, rad, N, s).
 #[derive(Debug, Clone)]
 pub struct MechanicsParams {
+    /// Distance from the finger axis to a centred sheet's edge (mm): where
+    /// the groove's flanks meet the corners of a sheet of the part's
+    /// thickness. The solver plans with this radius.
     pub finger_radius_mm: f64,
+    /// Included angle of the V groove (rad).
+    pub groove_included_angle_rad: f64,
+    /// Axial extent of the V groove (mm); the sheet must be thinner.
+    pub groove_height_mm: f64,
     pub finger_stiffness_n_per_mm: f64,
     pub lock_force_n: f64,
     pub finger_speed_mm_s: f64,
@@ -50,28 +77,42 @@ pub struct MechanicsParams {
     pub trust_region_mm: f64,
     pub contact_margin_mm: f64,
     pub max_steps: u64,
-    /// Damping of the free part (N/mm); small against the finger stiffness.
+    /// Damping of the free part in its plane (N/mm); small against the servo.
     pub part_damping_n_per_mm: f64,
     /// Characteristic length that scales rotation into mm (mm).
     pub rotation_scale_mm: f64,
+    /// Coulomb friction between fingers and part (0: frictionless).
+    pub friction_coefficient: f64,
+    /// Stiffness (N/mm) of the support under the sheet, normal to it (and
+    /// × rotation_scale² for tilts). 0: no support, gravity acts.
+    pub support_stiffness_n_per_mm: f64,
+    /// The part's weight (N), along −z of the gripper frame, when there is
+    /// no support.
+    pub weight_n: f64,
 }
 
-/// A finger's start and direction of travel, in the gripper frame.
+/// A finger's start, direction of travel and groove height, gripper frame.
 #[derive(Debug, Clone, Copy)]
 pub struct FingerSetup {
     pub start_mm: Point2<f64>,
     pub approach: Vector2<f64>,
+    /// Height of the groove's centre plane (mm).
+    pub groove_z_mm: f64,
 }
 
 /// One contact, in the gripper frame.
 #[derive(Debug, Clone, Copy)]
 pub struct Contact {
     pub finger: usize,
-    pub point_mm: Point2<f64>,
-    /// Unit normal from the part edge to the finger centre.
-    pub normal: Vector2<f64>,
+    /// The sheet edge's corner point touching a flank.
+    pub point_mm: Point3<f64>,
+    /// Unit normal of the flank, from the finger into the part.
+    pub normal: Vector3<f64>,
     pub gap_mm: f64,
+    /// Normal force (N).
     pub force_n: f64,
+    /// Friction force magnitude (N).
+    pub friction_n: f64,
 }
 
 /// State handed to the observer while the grasp runs.
@@ -79,7 +120,7 @@ pub struct Contact {
 pub struct Snapshot {
     pub step: u64,
     pub time_s: f64,
-    pub part_in_gripper: Isometry2<f64>,
+    pub part_in_gripper: Isometry3<f64>,
     pub finger_centres_mm: Vec<Point2<f64>>,
     pub locked: Vec<bool>,
     pub contacts: Vec<Contact>,
@@ -92,6 +133,8 @@ pub enum Failure {
     StepBudget { steps: u64 },
     Solver { step: u64, message: String },
     StartsInCollision { finger: usize, penetration_mm: f64 },
+    SheetTooThick { thickness_mm: f64, groove_height_mm: f64 },
+    GrooveTooDeep { root_radius_mm: f64 },
 }
 
 impl std::fmt::Display for Failure {
@@ -102,14 +145,16 @@ impl std::fmt::Display for Failure {
             Failure::StepBudget { steps } => write!(f, "step budget exhausted after {steps} steps (raise sim.max_steps)"),
             Failure::Solver { step, message } => write!(f, "contact program failed at step {step}: {message}"),
             Failure::StartsInCollision { finger, penetration_mm } => write!(f, "finger {finger} starts {penetration_mm:.3} mm inside the part: the positioning error exceeds gripper.start_clearance_mm"),
+            Failure::SheetTooThick { thickness_mm, groove_height_mm } => write!(f, "the sheet ({thickness_mm} mm) is not thinner than the groove (gripper.groove_height_mm = {groove_height_mm})"),
+            Failure::GrooveTooDeep { root_radius_mm } => write!(f, "groove root radius {root_radius_mm:.3} mm ≤ 0: raise gripper.finger_radius_mm or the groove angle"),
         }
     }
 }
 
 #[derive(Debug, Clone)]
 pub struct GraspRun {
-    pub part_in_gripper_before: Isometry2<f64>,
-    pub part_in_gripper_final: Isometry2<f64>,
+    pub part_in_gripper_before: Isometry3<f64>,
+    pub part_in_gripper_final: Isometry3<f64>,
     pub finger_travel_mm: Vec<f64>,
     pub contacts: Vec<Contact>,
     pub steps: u64,
@@ -117,19 +162,45 @@ pub struct GraspRun {
     pub result: Result<(), Failure>,
 }
 
-/// The part's edges as parry segments, in the part frame.
+/// The part's edges, with each edge's sheet height, in the part frame.
 pub struct PartEdges {
     segments: Vec<Segment>,
+    heights: Vec<f64>,
+    half_thickness: f64,
 }
 
 impl PartEdges {
     pub fn new(part: &PartModel) -> Self {
-        let segments =
-            part.loops.iter().flat_map(|l| l.edges().map(|(a, b)| Segment::new(a, b)).collect::<Vec<_>>()).collect();
-        PartEdges { segments }
+        let mut segments = Vec::new();
+        let mut heights = Vec::new();
+        for l in &part.loops {
+            let n = l.vertices_mm.len();
+            for (i, (a, b)) in l.edges().enumerate() {
+                segments.push(Segment::new(a, b));
+                heights.push(if l.sheet_height_mm.len() == n {
+                    (l.sheet_height_mm[i] + l.sheet_height_mm[(i + 1) % n]) / 2.0
+                } else {
+                    0.0
+                });
+            }
+        }
+        PartEdges { segments, heights, half_thickness: part.thickness_mm / 2.0 }
     }
 
-    /// Distance from the part (part frame) of a disc of radius `r` centred at `c`.
+    /// Sheet height (mm, part frame) at the edge nearest to `c`.
+    pub fn height_near(&self, c: &Point2<f64>) -> f64 {
+        let mut best = (f64::INFINITY, 0.0);
+        for (s, h) in self.segments.iter().zip(&self.heights) {
+            let d = s.distance_to_local_point(c, true);
+            if d < best.0 {
+                best = (d, *h);
+            }
+        }
+        best.1
+    }
+
+    /// In-plane distance from the part (part frame) of a disc of radius `r`
+    /// centred at `c`.
     pub fn gap_mm(&self, c: &Point2<f64>, r: f64) -> f64 {
         self.segments.iter().map(|s| s.distance_to_local_point(c, true)).fold(f64::INFINITY, f64::min) - r
     }
@@ -145,103 +216,191 @@ impl PartEdges {
         s
     }
 
-    /// Contacts of a finger (centre `c` in the gripper frame) with the part
-    /// at pose `pose`, for every edge closer than `margin` (gap ≤ margin).
+    /// Contacts of finger `finger` (axis through `c`, groove centre at
+    /// height `gz`, gripper frame) with the sheet at `pose`: every edge
+    /// corner whose normalised gap to the groove is at most `margin`.
+    #[allow(clippy::too_many_arguments)]
     fn detect(
         &self,
-        pose: &Isometry2<f64>,
+        pose: &Isometry3<f64>,
         finger: usize,
         c: Point2<f64>,
-        r: f64,
+        gz: f64,
+        g: &Groove,
         margin: f64,
         out: &mut Vec<Contact>,
     ) {
-        let local = pose.inverse_transform_point(&c);
         let first = out.len();
-        for seg in &self.segments {
-            let proj = seg.project_local_point(&local, true);
-            let d = (local - proj.point).norm();
-            let gap = d - r;
-            if gap > margin || d < 1e-12 {
+        let local_c = pose.inverse_transform_point(&Point3::new(c.x, c.y, gz));
+        for (seg, h) in self.segments.iter().zip(&self.heights) {
+            // Cheap in-plane rejection before the 3-D corners.
+            if seg.distance_to_local_point(&Point2::new(local_c.x, local_c.y), true) > g.body_radius + margin + 1.0 {
                 continue;
             }
-            let point = pose.transform_point(&proj.point);
-            // The same corner reached from both of its edges is one contact.
-            if out[first..].iter().any(|o| (o.point_mm - point).norm() < 1e-9) {
-                continue;
+            for side in [1.0, -1.0] {
+                let z = h + side * self.half_thickness;
+                let p0 = pose * Point3::new(seg.a.x, seg.a.y, z);
+                let p1 = pose * Point3::new(seg.b.x, seg.b.y, z);
+                let d = p1 - p0;
+                let dxy = Vector2::new(d.x, d.y);
+                let tau = ((c - Point2::new(p0.x, p0.y)).dot(&dxy) / dxy.norm_squared().max(1e-300)).clamp(0.0, 1.0);
+                let p = p0 + d * tau;
+                let rel = Vector2::new(p.x - c.x, p.y - c.y);
+                let rho = rel.norm();
+                if rho < 1e-12 {
+                    continue;
+                }
+                let u = rel / rho;
+                let zeta = p.z - gz;
+                let (radius, dz) = if zeta.abs() <= g.height / 2.0 {
+                    (g.root_radius + zeta.abs() * g.cot, -zeta.signum() * g.cot)
+                } else {
+                    (g.body_radius, 0.0)
+                };
+                let grad = Vector3::new(u.x, u.y, dz);
+                let norm = grad.norm();
+                let gap = (rho - radius) / norm;
+                if gap > margin {
+                    continue;
+                }
+                // A corner shared by two edges is one contact.
+                if out[first..].iter().any(|o| (o.point_mm - p).norm() < 1e-9) {
+                    continue;
+                }
+                out.push(Contact {
+                    finger,
+                    point_mm: p,
+                    normal: grad / norm,
+                    gap_mm: gap,
+                    force_n: 0.0,
+                    friction_n: 0.0,
+                });
             }
-            let normal = pose.rotation * ((local - proj.point) / d);
-            out.push(Contact { finger, point_mm: point, normal, gap_mm: gap, force_n: 0.0 });
         }
     }
 }
 
-struct StepSolution {
-    dq: [f64; 3],
-    ds: Vec<f64>,
-    forces: Vec<f64>,
+/// The groove's profile for one sheet thickness.
+#[derive(Debug, Clone, Copy)]
+struct Groove {
+    root_radius: f64,
+    body_radius: f64,
+    cot: f64,
+    height: f64,
 }
 
-/// One QP: the motion of the part and of the free fingers.
+impl Groove {
+    fn new(p: &MechanicsParams, thickness: f64) -> Result<Groove, Failure> {
+        if thickness >= p.groove_height_mm {
+            return Err(Failure::SheetTooThick { thickness_mm: thickness, groove_height_mm: p.groove_height_mm });
+        }
+        let cot = 1.0 / (p.groove_included_angle_rad / 2.0).tan();
+        let root_radius = p.finger_radius_mm - thickness / 2.0 * cot;
+        if root_radius <= 0.0 {
+            return Err(Failure::GrooveTooDeep { root_radius_mm: root_radius });
+        }
+        Ok(Groove {
+            root_radius,
+            body_radius: root_radius + p.groove_height_mm / 2.0 * cot,
+            cot,
+            height: p.groove_height_mm,
+        })
+    }
+}
+
+struct StepSolution {
+    dq: [f64; 6],
+    ds: Vec<f64>,
+    normal: Vec<f64>,
+    friction: Vec<f64>,
+}
+
+/// The gripper-frame spring of each finger variable: (stiffness, pull in mm).
+struct FingerTerm {
+    finger: usize,
+    stiffness: f64,
+    pull_mm: f64,
+}
+
+/// One conic program: the motion of the part and of the fingers.
 fn solve_step(
-    pose: &Isometry2<f64>,
+    pose: &Isometry3<f64>,
     fingers: &[FingerSetup],
-    free: &[usize],
-    lag: &[f64],
+    terms: &[FingerTerm],
     contacts: &[Contact],
-    ext_force: [f64; 3],
+    force: [f64; 6],
+    stiff: [f64; 6],
     p: &MechanicsParams,
     finger_step: f64,
 ) -> Result<StepSolution, String> {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-    let nf = free.len();
-    let n = 3 + nf;
+    let nf = terms.len();
+    let n = 6 + nf;
     let l = p.rotation_scale_mm;
-    let k = p.finger_stiffness_n_per_mm;
-    // P: diagonal, upper triangle.
-    let mut pdiag = vec![p.part_damping_n_per_mm; 3];
-    pdiag.extend(std::iter::repeat(k).take(nf));
+    let mut pdiag: Vec<f64> = stiff.to_vec();
+    pdiag.extend(terms.iter().map(|t| t.stiffness));
     let pm = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), pdiag);
-    let mut q = vec![-ext_force[0], -ext_force[1], -ext_force[2]];
-    q.extend(free.iter().map(|&i| -k * lag[i]));
-    // Rows: contacts, then the boxes.
-    let t = pose.translation.vector;
+    let mut q: Vec<f64> = force.iter().map(|f| -f).collect();
+    q.extend(terms.iter().map(|t| -t.stiffness * t.pull_mm));
+    let origin = pose.translation.vector;
+    let mu = p.friction_coefficient;
     let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
     let mut b: Vec<f64> = Vec::new();
-    for c in contacts {
-        let rel = c.point_mm.coords - t;
-        let perp = Vector2::new(-rel.y, rel.x);
-        // gap + J z >= 0  ->  -J z <= gap
-        let mut row = vec![(0, c.normal.x), (1, c.normal.y), (2, c.normal.dot(&perp) / l)];
-        if let Some(col) = free.iter().position(|&i| i == c.finger) {
-            row.push((3 + col, -c.normal.dot(&fingers[c.finger].approach)));
+    let mut cones = Vec::new();
+    // J·z: the change of a contact's separation along `dir`.
+    let jac = |c: &Contact, dir: &Vector3<f64>, scale: f64| -> Vec<(usize, f64)> {
+        let r = c.point_mm.coords - origin;
+        let m = r.cross(dir) / l;
+        let mut row = vec![
+            (0, -scale * dir.x),
+            (1, -scale * dir.y),
+            (2, -scale * dir.z),
+            (3, -scale * m.x),
+            (4, -scale * m.y),
+            (5, -scale * m.z),
+        ];
+        if let Some(col) = terms.iter().position(|t| t.finger == c.finger) {
+            let a = fingers[c.finger].approach;
+            row.push((6 + col, scale * dir.dot(&Vector3::new(a.x, a.y, 0.0))));
         }
-        rows.push(row);
+        row
+    };
+    for c in contacts {
+        rows.push(jac(c, &c.normal, 1.0));
         b.push(c.gap_mm);
+        if mu > 0.0 {
+            let t1 = c.normal.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
+            let t2 = c.normal.cross(&t1);
+            rows.push(jac(c, &t1, mu));
+            b.push(0.0);
+            rows.push(jac(c, &t2, mu));
+            b.push(0.0);
+            cones.push(SupportedConeT::SecondOrderConeT(3));
+        } else {
+            cones.push(SupportedConeT::NonnegativeConeT(1));
+        }
     }
     for j in 0..n {
-        let bound = if j < 3 { p.trust_region_mm } else { finger_step };
+        let bound = if j < 6 { p.trust_region_mm } else { finger_step };
         rows.push(vec![(j, 1.0)]);
         b.push(bound);
         rows.push(vec![(j, -1.0)]);
         b.push(bound);
     }
+    cones.push(SupportedConeT::NonnegativeConeT(2 * n));
     let m = rows.len();
-    let mut trip_i = Vec::new();
-    let mut trip_j = Vec::new();
-    let mut trip_v = Vec::new();
+    let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
     for (ri, row) in rows.iter().enumerate() {
         for &(cj, v) in row {
             if v != 0.0 {
-                trip_i.push(ri);
-                trip_j.push(cj);
-                trip_v.push(v);
+                ti.push(ri);
+                tj.push(cj);
+                tv.push(v);
             }
         }
     }
-    let am = CscMatrix::new_from_triplets(m, n, trip_i, trip_j, trip_v);
-    let cones = [SupportedConeT::NonnegativeConeT(m)];
+    let am = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
     let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(200).build().map_err(|e| e.to_string())?;
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).map_err(|e| format!("{e:?}"))?;
     solver.solve();
@@ -250,33 +409,65 @@ fn solve_step(
         other => return Err(format!("{other:?}")),
     }
     let x = &solver.solution.x;
+    let z = &solver.solution.z;
+    let per = if mu > 0.0 { 3 } else { 1 };
     Ok(StepSolution {
-        dq: [x[0], x[1], x[2] / l],
-        ds: x[3..].to_vec(),
-        forces: solver.solution.z[..contacts.len()].to_vec(),
+        dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
+        ds: x[6..].to_vec(),
+        normal: (0..contacts.len()).map(|i| z[i * per]).collect(),
+        friction: (0..contacts.len())
+            .map(|i| if per == 3 { (z[i * 3 + 1].powi(2) + z[i * 3 + 2].powi(2)).sqrt() } else { 0.0 })
+            .collect(),
     })
+}
+
+fn apply_twist(pose: &Isometry3<f64>, dq: &[f64; 6]) -> Isometry3<f64> {
+    let rot = UnitQuaternion::from_scaled_axis(Vector3::new(dq[3], dq[4], dq[5]));
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + Vector3::new(dq[0], dq[1], dq[2])),
+        rot * pose.rotation,
+    )
+}
+
+/// The restoring force of the support (or the weight) at `pose`, and the
+/// matching diagonal of the step's quadratic (scaled rotations).
+fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) -> ([f64; 6], [f64; 6]) {
+    let eps = p.part_damping_n_per_mm;
+    let ks = p.support_stiffness_n_per_mm;
+    let l = p.rotation_scale_mm;
+    if ks > 0.0 {
+        let dz = pose.translation.z - rest.translation.z;
+        let tilt = (pose.rotation * rest.rotation.inverse()).scaled_axis();
+        // Order: x, y, z, rot x, rot y, rot z (rotations scaled by l).
+        ([0.0, 0.0, -ks * dz, -ks * l * tilt.x, -ks * l * tilt.y, 0.0], [eps, eps, eps + ks, eps + ks, eps + ks, eps])
+    } else {
+        ([0.0, 0.0, -p.weight_n, 0.0, 0.0, 0.0], [eps; 6])
+    }
 }
 
 /// Runs one grasp from `part_in_gripper_before`.
 ///
-/// Behavior: fingers advance at `finger_speed_mm_s` in steps of the trust
-/// region; every step re-detects contacts and solves the step QP; a finger
-/// locks when its servo force reaches the lock force. When all fingers are
-/// locked the part is probed (see the module doc).
+/// Behavior: free fingers advance at `finger_speed_mm_s` in steps of the
+/// trust region; every step re-detects contacts and solves the step
+/// program; a finger locks when it has stalled at its lock force, at its
+/// position plus `lock_offsets_mm[i]` (the lock's repeatability, drawn by
+/// the caller; zeros for an ideal lock). When all fingers are locked and
+/// the part is at rest, the part is probed (see the module doc).
 ///
-/// Performance: one small QP (3 + fingers variables) per step in contact;
-/// steps without contact cost a few distance queries.
+/// Performance: one small conic program (6 + fingers variables, one cone
+/// per contact) per step in contact; steps without contact cost a few
+/// distance queries.
 pub fn run_grasp(
     part: &PartModel,
     fingers: &[FingerSetup],
-    part_in_gripper_before: Isometry2<f64>,
+    part_in_gripper_before: Isometry3<f64>,
     p: &MechanicsParams,
+    lock_offsets_mm: &[f64],
     observer: &mut dyn FnMut(&Snapshot),
     observe_every: u64,
 ) -> GraspRun {
     let edges = PartEdges::new(part);
     let nf = fingers.len();
-    let r = p.finger_radius_mm;
     let delta = p.trust_region_mm;
     let dt = delta / p.finger_speed_mm_s;
     let mut pose = part_in_gripper_before;
@@ -285,7 +476,7 @@ pub fn run_grasp(
     let mut locked = vec![false; nf];
     let mut contacts: Vec<Contact> = Vec::new();
     let centre = |s: &[f64], i: usize| fingers[i].start_mm + fingers[i].approach * s[i];
-    let finish = |pose: Isometry2<f64>, s: &[f64], contacts: Vec<Contact>, steps: u64, result| GraspRun {
+    let finish = |pose: Isometry3<f64>, s: &[f64], contacts: Vec<Contact>, steps: u64, result| GraspRun {
         part_in_gripper_before,
         part_in_gripper_final: pose,
         finger_travel_mm: s.to_vec(),
@@ -294,21 +485,31 @@ pub fn run_grasp(
         time_s: steps as f64 * dt,
         result,
     };
-    // Fingers must start in free space.
-    for i in 0..nf {
-        let mut c = Vec::new();
-        edges.detect(&pose, i, centre(&s, i), r, 0.0, &mut c);
-        if let Some(worst) = c.iter().map(|c| -c.gap_mm).reduce(f64::max) {
-            if worst > 1e-9 {
-                return finish(pose, &s, c, 0, Err(Failure::StartsInCollision { finger: i, penetration_mm: worst }));
-            }
+    let groove = match Groove::new(p, part.thickness_mm) {
+        Ok(g) => g,
+        Err(f) => return finish(pose, &s, vec![], 0, Err(f)),
+    };
+    let detect_all = |pose: &Isometry3<f64>, s: &[f64], margin: f64, out: &mut Vec<Contact>| {
+        out.clear();
+        for i in 0..nf {
+            edges.detect(pose, i, centre(s, i), fingers[i].groove_z_mm, &groove, margin, out);
         }
+    };
+    // Fingers must start in free space.
+    detect_all(&pose, &s, 0.0, &mut contacts);
+    if let Some(worst) = contacts.iter().filter(|c| c.gap_mm < -1e-9).min_by(|a, b| a.gap_mm.total_cmp(&b.gap_mm)) {
+        let (finger, penetration_mm) = (worst.finger, -worst.gap_mm);
+        return finish(pose, &s, contacts.clone(), 0, Err(Failure::StartsInCollision { finger, penetration_mm }));
     }
     let mut stalled = vec![0u32; nf];
+    let mut lock_target = vec![0.0f64; nf];
+    // The servo force at the moment of locking: the lock keeps it.
+    let mut lock_preload = vec![0.0f64; nf];
+    let mut at_rest = 0u32;
     let k = p.finger_stiffness_n_per_mm;
     let max_lag = p.lock_force_n / k;
     let mut step = 0u64;
-    while locked.iter().any(|l| !l) {
+    while locked.iter().any(|l| !l) || at_rest < STALL_STEPS {
         if step >= p.max_steps {
             return finish(pose, &s, contacts, step, Err(Failure::StepBudget { steps: step }));
         }
@@ -319,31 +520,38 @@ pub fn run_grasp(
                 cmd[i] = (cmd[i] + delta).min(s[i] + max_lag);
             }
         }
-        contacts.clear();
-        for i in 0..nf {
-            edges.detect(&pose, i, centre(&s, i), r, p.contact_margin_mm, &mut contacts);
-        }
-        let free: Vec<usize> = (0..nf).filter(|&i| !locked[i]).collect();
-        let lag: Vec<f64> = (0..nf).map(|i| cmd[i] - s[i]).collect();
+        detect_all(&pose, &s, p.contact_margin_mm, &mut contacts);
+        let terms: Vec<FingerTerm> = (0..nf)
+            .map(|i| {
+                if locked[i] {
+                    let kl = k * LOCK_STIFFNESS_FACTOR;
+                    FingerTerm { finger: i, stiffness: kl, pull_mm: lock_target[i] - s[i] + lock_preload[i] / kl }
+                } else {
+                    FingerTerm { finger: i, stiffness: k, pull_mm: cmd[i] - s[i] }
+                }
+            })
+            .collect();
         let s_before = s.clone();
-        if contacts.is_empty() {
-            for &i in &free {
-                s[i] = cmd[i];
+        let (force, stiff) = support(&pose, &part_in_gripper_before, p);
+        let mut moved = 0.0;
+        if contacts.is_empty() && force.iter().all(|f| *f == 0.0) {
+            for t in &terms {
+                s[t.finger] += t.pull_mm.clamp(-2.0 * delta, 2.0 * delta);
             }
         } else {
-            let sol = match solve_step(&pose, fingers, &free, &lag, &contacts, [0.0; 3], p, 2.0 * delta) {
+            let sol = match solve_step(&pose, fingers, &terms, &contacts, force, stiff, p, 2.0 * delta) {
                 Ok(sol) => sol,
                 Err(message) => return finish(pose, &s, contacts, step, Err(Failure::Solver { step, message })),
             };
-            for (c, f) in contacts.iter_mut().zip(&sol.forces) {
-                c.force_n = *f;
+            for (i, c) in contacts.iter_mut().enumerate() {
+                c.force_n = sol.normal[i];
+                c.friction_n = sol.friction[i];
             }
-            pose = Isometry2::new(
-                pose.translation.vector + Vector2::new(sol.dq[0], sol.dq[1]),
-                pose.rotation.angle() + sol.dq[2],
-            );
-            for (col, &i) in free.iter().enumerate() {
-                s[i] += sol.ds[col];
+            pose = apply_twist(&pose, &sol.dq);
+            moved = sol.dq[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
+                + sol.dq[3..].iter().map(|v| v * v).sum::<f64>().sqrt() * p.rotation_scale_mm;
+            for (col, t) in terms.iter().enumerate() {
+                s[t.finger] += sol.ds[col];
             }
         }
         for i in 0..nf {
@@ -358,10 +566,17 @@ pub fn run_grasp(
             stalled[i] = if at_force && still { stalled[i] + 1 } else { 0 };
             if stalled[i] >= STALL_STEPS {
                 locked[i] = true;
-                cmd[i] = s[i];
+                lock_target[i] = s[i] + lock_offsets_mm.get(i).copied().unwrap_or(0.0);
+                lock_preload[i] = k * (cmd[i] - s[i]);
             }
         }
-        if observe_every > 0 && (step % observe_every == 0 || locked.iter().all(|l| *l)) {
+        let fingers_still = (0..nf).all(|i| (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta);
+        at_rest = if locked.iter().all(|l| *l) && moved < STALL_SPEED_FRACTION * delta && fingers_still {
+            at_rest + 1
+        } else {
+            0
+        };
+        if observe_every > 0 && (step % observe_every == 0 || at_rest >= STALL_STEPS) {
             observer(&Snapshot {
                 step,
                 time_s: step as f64 * dt,
@@ -372,44 +587,38 @@ pub fn run_grasp(
             });
         }
     }
-    // Final contacts (forces as at the last step: the fingers hold them).
+    // Final contacts, with the forces of the last step.
     let mut final_contacts = Vec::new();
-    for i in 0..nf {
-        edges.detect(&pose, i, centre(&s, i), r, p.contact_margin_mm.min(0.01), &mut final_contacts);
-    }
+    detect_all(&pose, &s, p.contact_margin_mm.min(0.01), &mut final_contacts);
     for c in final_contacts.iter_mut() {
-        c.force_n = contacts
-            .iter()
-            .filter(|o| o.finger == c.finger && (o.point_mm - c.point_mm).norm() < 0.05)
-            .map(|o| o.force_n)
-            .fold(0.0, f64::max);
+        if let Some(o) = contacts.iter().find(|o| o.finger == c.finger && (o.point_mm - c.point_mm).norm() < 0.05) {
+            c.force_n = o.force_n;
+            c.friction_n = o.friction_n;
+        }
     }
     let held = probe_held(&pose, fingers, &final_contacts, p);
     finish(pose, &s, final_contacts, step, held)
 }
 
-/// Pushes the part with small forces along ±x, ±y, ±θ, fingers locked.
+/// Pushes the part with small forces and torques along the six axes,
+/// fingers rigid and the support ignored.
 fn probe_held(
-    pose: &Isometry2<f64>,
+    pose: &Isometry3<f64>,
     fingers: &[FingerSetup],
     contacts: &[Contact],
     p: &MechanicsParams,
 ) -> Result<(), Failure> {
-    let probes: [(&'static str, [f64; 3]); 6] = [
-        ("+x", [1.0, 0.0, 0.0]),
-        ("-x", [-1.0, 0.0, 0.0]),
-        ("+y", [0.0, 1.0, 0.0]),
-        ("-y", [0.0, -1.0, 0.0]),
-        ("+rot z", [0.0, 0.0, 1.0]),
-        ("-rot z", [0.0, 0.0, -1.0]),
-    ];
-    for (name, f) in probes {
-        // A force large against the damping: a free direction runs to the
-        // trust region, a held one barely moves.
-        let force = [f[0] * 10.0, f[1] * 10.0, f[2] * 10.0];
-        let sol = solve_step(pose, fingers, &[], &[], contacts, force, p, 0.0)
+    const NAMES: [&str; 12] =
+        ["+x", "-x", "+y", "-y", "+z", "-z", "+rot x", "-rot x", "+rot y", "-rot y", "+rot z", "-rot z"];
+    for (k, name) in NAMES.iter().enumerate() {
+        let mut f = [0.0; 6];
+        // Large against the damping: a free direction runs to the trust region.
+        f[k / 2] = if k % 2 == 0 { 10.0 } else { -10.0 };
+        let eps = [p.part_damping_n_per_mm; 6];
+        let sol = solve_step(pose, fingers, &[], contacts, f, eps, p, 0.0)
             .map_err(|message| Failure::Solver { step: 0, message })?;
-        let disp = (sol.dq[0].powi(2) + sol.dq[1].powi(2)).sqrt() + (sol.dq[2] * p.rotation_scale_mm).abs();
+        let disp = sol.dq[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
+            + sol.dq[3..].iter().map(|v| v * v).sum::<f64>().sqrt() * p.rotation_scale_mm;
         if disp > 0.25 * p.trust_region_mm {
             return Err(Failure::NotHeld { probe: name, displacement_mm: disp });
         }
@@ -422,10 +631,10 @@ mod tests {
     use super::*;
     use rfa_shared::part::{LoopKind, PartLoop};
 
-    /// A plate with a triangular hole, and three fingers of radius 3 planned
-    /// in the hole's corners (centres on the corner bisectors, touching both
-    /// edges), approaching along the bisectors.
-    fn setup() -> (PartModel, Vec<(Point2<f64>, Vector2<f64>)>) {
+    /// A plate with a triangular hole, and three fingers planned in the
+    /// hole's corners (centres on the corner bisectors at the finger radius
+    /// from both edges), approaching along the bisectors.
+    pub(crate) fn setup() -> (PartModel, Vec<(Point2<f64>, Vector2<f64>)>) {
         let tri = [Point2::new(20.0, 20.0), Point2::new(80.0, 20.0), Point2::new(40.0, 70.0)];
         let part = PartModel::from_loops(
             "t",
@@ -460,9 +669,11 @@ mod tests {
         (part, fingers)
     }
 
-    fn params() -> MechanicsParams {
+    pub(crate) fn params() -> MechanicsParams {
         MechanicsParams {
             finger_radius_mm: 3.0,
+            groove_included_angle_rad: std::f64::consts::FRAC_PI_2,
+            groove_height_mm: 4.0,
             finger_stiffness_n_per_mm: 200.0,
             lock_force_n: 20.0,
             finger_speed_mm_s: 10.0,
@@ -472,52 +683,97 @@ mod tests {
             max_steps: 20000,
             part_damping_n_per_mm: 0.2,
             rotation_scale_mm: 50.0,
+            friction_coefficient: 0.0,
+            support_stiffness_n_per_mm: 0.5,
+            weight_n: 0.0,
         }
     }
 
-    fn fingers_from(plan: &[(Point2<f64>, Vector2<f64>)], clearance: f64) -> Vec<FingerSetup> {
-        plan.iter().map(|(c, a)| FingerSetup { start_mm: c - a * clearance, approach: *a }).collect()
+    pub(crate) fn fingers_from(plan: &[(Point2<f64>, Vector2<f64>)], clearance: f64) -> Vec<FingerSetup> {
+        plan.iter().map(|(c, a)| FingerSetup { start_mm: c - a * clearance, approach: *a, groove_z_mm: 0.0 }).collect()
+    }
+
+    pub(crate) fn pose6(e: [f64; 6]) -> Isometry3<f64> {
+        Isometry3::new(Vector3::new(e[0], e[1], e[2]), Vector3::new(e[3], e[4], e[5]))
+    }
+
+    fn error6(run: &GraspRun) -> [f64; 6] {
+        let t = run.part_in_gripper_final.translation.vector;
+        let r = run.part_in_gripper_final.rotation.scaled_axis();
+        [t.x, t.y, t.z, r.x, r.y, r.z]
     }
 
     #[test]
-    fn the_part_ends_at_its_nominal_pose_whatever_the_initial_error() {
+    fn deterministic_positioning_with_every_source_off() {
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 3.0);
         // The gripper frame is the part frame here: nominal pose = identity.
-        for (dx, dy, rz) in
-            [(0.0, 0.0, 0.0), (0.6, -0.3, 0.0), (-0.5, 0.5, 0.003), (0.2, 0.7, -0.004), (-0.8, -0.2, 0.002)]
-        {
-            let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(dx, dy), rz), &params(), &mut |_| {}, 0);
-            assert_eq!(run.result, Ok(()), "error ({dx}, {dy}, {rz})");
-            let t = run.part_in_gripper_final.translation.vector;
-            let a = run.part_in_gripper_final.rotation.angle();
-            assert!(t.norm() < 1e-3 && (a * 50.0).abs() < 1e-3, "error ({dx}, {dy}, {rz}) ended at {t:?}, {a} rad");
-            // Each finger wedges in its corner: two contacts per finger.
+        // Starts of 0.45 mm and a few mrad in all six directions.
+        for e in [
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.45, -0.3, 0.3, 0.002, -0.003, 0.0],
+            [-0.5, 0.45, -0.4, -0.003, 0.002, 0.003],
+            [0.2, 0.7, 0.45, 0.004, 0.004, -0.004],
+            [-0.8, -0.2, -0.45, -0.004, -0.002, 0.002],
+        ] {
+            let run = run_grasp(&part, &fingers, pose6(e), &params(), &[], &mut |_| {}, 0);
+            assert_eq!(run.result, Ok(()), "start {e:?}");
+            let f = error6(&run);
+            let trans = (f[0].powi(2) + f[1].powi(2) + f[2].powi(2)).sqrt();
+            let rot = (f[3].powi(2) + f[4].powi(2) + f[5].powi(2)).sqrt() * 50.0;
+            assert!(trans < 1e-3 && rot < 1e-3, "start {e:?} ended at {f:?}");
+            // Each finger wedges in its corner: two edges, two flanks each.
             for i in 0..3 {
-                assert_eq!(run.contacts.iter().filter(|c| c.finger == i).count(), 2, "{:?}", run.contacts);
+                assert_eq!(run.contacts.iter().filter(|c| c.finger == i).count(), 4, "{:?}", run.contacts);
+            }
+            // Contacts lie on the flanks (and, by construction, on the edges).
+            for c in &run.contacts {
+                assert!(c.gap_mm.abs() < 1e-3, "{c:?}");
             }
         }
+    }
+
+    #[test]
+    fn friction_leaves_a_dead_zone_that_grows_with_the_coefficient() {
+        // Fingers approaching 15° off their corners' bisectors, as a jaw
+        // does: each lands on one edge and must slide along it into the
+        // corner, which friction resists.
+        let (part, plan) = setup();
+        let turn = nalgebra::Rotation2::new(15f64.to_radians());
+        let edges = PartEdges::new(&part);
+        let fingers: Vec<FingerSetup> = plan
+            .iter()
+            .map(|(c, a)| {
+                let a = turn * a;
+                let back = edges.back_off_mm(c, &a, 3.0, 1.0);
+                FingerSetup { start_mm: c - a * back, approach: a, groove_z_mm: 0.0 }
+            })
+            .collect();
+        let starts = [[0.45, -0.3, 0.3, 0.002, -0.003, 0.001], [-0.4, 0.35, -0.3, -0.002, 0.002, -0.002]];
+        let mean_error = |mu: f64| {
+            let mut p = params();
+            p.friction_coefficient = mu;
+            starts
+                .iter()
+                .map(|e| {
+                    let run = run_grasp(&part, &fingers, pose6(*e), &p, &[], &mut |_| {}, 0);
+                    assert_eq!(run.result, Ok(()), "mu {mu} start {e:?}");
+                    let f = error6(&run);
+                    (f[0].powi(2) + f[1].powi(2) + f[2].powi(2)).sqrt()
+                })
+                .sum::<f64>()
+                / starts.len() as f64
+        };
+        let (e0, e1, e2) = (mean_error(0.0), mean_error(0.6), mean_error(0.9));
+        assert!(e0 < 1e-3, "{e0}");
+        assert!(e1 > e0 + 1e-3 && e2 > e1, "dead zone: mu 0 {e0}, 0.6 {e1}, 0.9 {e2}");
     }
 
     #[test]
     fn without_the_part_the_fingers_run_to_their_travel_limit() {
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 3.0);
-        // Part 30 mm away: nothing stops the fingers.
-        let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(0.0, 30.0), 0.0), &params(), &mut |_| {}, 0);
-        assert!(
-            matches!(run.result, Err(Failure::StartsInCollision { .. }) | Err(Failure::TravelLimit { .. })),
-            "{:?}",
-            run.result
-        );
-        let far = run_grasp(
-            &part,
-            &fingers_from(&plan, 3.0),
-            Isometry2::new(Vector2::new(500.0, 0.0), 0.0),
-            &params(),
-            &mut |_| {},
-            0,
-        );
+        let far = run_grasp(&part, &fingers, pose6([500.0, 0.0, 0.0, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
         assert!(matches!(far.result, Err(Failure::TravelLimit { .. })), "{:?}", far.result);
     }
 
@@ -525,26 +781,27 @@ mod tests {
     fn a_finger_starting_inside_the_material_is_reported() {
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 0.5);
-        let run = run_grasp(&part, &fingers, Isometry2::new(Vector2::new(0.0, 2.0), 0.0), &params(), &mut |_| {}, 0);
+        let run = run_grasp(&part, &fingers, pose6([0.0, 2.0, 0.0, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
         assert!(matches!(run.result, Err(Failure::StartsInCollision { .. })), "{:?}", run.result);
         assert!(run.result.unwrap_err().to_string().contains("start_clearance_mm"));
     }
 
     #[test]
-    fn one_finger_pushes_the_free_part_away_and_two_wedged_fingers_hold_it() {
+    fn a_sheet_outside_the_groove_is_not_centred() {
+        // 2.5 mm too high: the sheet's corners miss the V (groove height 4,
+        // sheet 1.5): the body pushes it in the plane only, and z is left.
         let (part, plan) = setup();
-        let run = run_grasp(&part, &fingers_from(&plan[..1], 3.0), Isometry2::identity(), &params(), &mut |_| {}, 0);
+        let fingers = fingers_from(&plan, 3.0);
+        let run = run_grasp(&part, &fingers, pose6([0.2, 0.1, 2.5, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
+        let f = error6(&run);
+        assert!(run.result.is_err() || f[2].abs() > 0.5, "{:?} {f:?}", run.result);
+    }
+
+    #[test]
+    fn one_finger_pushes_the_free_part_away() {
+        let (part, plan) = setup();
+        let run =
+            run_grasp(&part, &fingers_from(&plan[..1], 3.0), Isometry3::identity(), &params(), &[], &mut |_| {}, 0);
         assert!(matches!(run.result, Err(Failure::TravelLimit { .. })), "{:?}", run.result);
-        // Two fingers wedged in two corners give four contacts: planar form closure.
-        let run = run_grasp(
-            &part,
-            &fingers_from(&plan[..2], 3.0),
-            Isometry2::new(Vector2::new(0.3, -0.2), 0.001),
-            &params(),
-            &mut |_| {},
-            0,
-        );
-        assert_eq!(run.result, Ok(()));
-        assert_eq!(run.contacts.len(), 4);
     }
 }

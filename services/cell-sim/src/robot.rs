@@ -8,7 +8,8 @@ use rand_distr::{Distribution, Normal};
 use rfa_shared::config::{CellConfig, RobotConfig};
 use rfa_shared::ids::RobotId;
 use rfa_shared::msg::{ContactReport, ExecuteOutcome, ExecuteRequest, GraspStatus};
-use rfa_shared::pose::{from_planar, planar, to_planar};
+use rfa_shared::part::PartModel;
+use rfa_shared::pose::{planar, to_planar};
 use std::time::Instant;
 
 /// Everything the simulator needs to know about one robot and its gripper.
@@ -19,13 +20,28 @@ pub struct SimRobot {
     pub start_clearance_mm: f64,
     pub groove_height_mm: f64,
     pub finger_position_std_mm: f64,
+    pub lock_repeatability_mm: f64,
+    pub part_errors: PartErrors,
     pub publish_every_steps: u64,
+    pub gravity_mm_s2: f64,
+    pub density_kg_mm3: f64,
+}
+
+/// How real parts differ from their drawing (standard deviation of the edge
+/// offset, waviness amplitude and wavelength, mm); zeros: as drawn.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PartErrors {
+    pub edge_offset_std_mm: f64,
+    pub waviness_mm: f64,
+    pub wavelength_mm: f64,
 }
 
 /// Distinct random streams drawn from one request seed.
 const FINGER_STREAM: u64 = 0x66_69_6e_67_65_72;
 const MOVE_STREAM: u64 = 0x6d_6f_76_65;
 const PLACEMENT_STREAM: u64 = 0x70_6c_61_63_65;
+const LOCK_STREAM: u64 = 0x6c_6f_63_6b;
+const PART_STREAM: u64 = 0x70_61_72_74;
 
 fn rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
     let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -49,6 +65,11 @@ impl SimRobot {
             robot: rc,
             mechanics: MechanicsParams {
                 finger_radius_mm: g.finger_radius_mm,
+                groove_included_angle_rad: g.groove_included_angle_rad,
+                groove_height_mm: g.groove_height_mm,
+                friction_coefficient: cell.sim.friction_coefficient,
+                support_stiffness_n_per_mm: cell.sim.support_stiffness_n_per_mm,
+                weight_n: 0.0,
                 finger_stiffness_n_per_mm: g.finger_stiffness_n_per_mm,
                 lock_force_n: g.lock_force_n,
                 finger_speed_mm_s: g.finger_speed_mm_s,
@@ -62,23 +83,34 @@ impl SimRobot {
             start_clearance_mm: g.start_clearance_mm,
             groove_height_mm: g.groove_height_mm,
             finger_position_std_mm: g.finger_position_std_mm,
+            lock_repeatability_mm: g.lock_repeatability_mm,
+            part_errors: PartErrors {
+                edge_offset_std_mm: cell.sim.part_edge_offset_std_mm,
+                waviness_mm: cell.sim.edge_waviness_mm,
+                wavelength_mm: cell.sim.edge_waviness_wavelength_mm,
+            },
             publish_every_steps: cell.sim.publish_every_steps,
+            gravity_mm_s2: cell.sim.gravity_mm_s2,
+            density_kg_mm3: cell.sim.density_kg_mm3,
         })
     }
 
-    /// Samples the robot's positioning error for one placement: a planar
-    /// pose (mm, rad) drawn from independent normals, seeded.
     /// The robot's base pose in the world (mm, rad).
     pub fn base_pose_world(&self) -> nalgebra::Isometry3<f64> {
         let b = self.robot.base_xyz_mm;
         nalgebra::Isometry3::new(Vector3::new(b[0], b[1], b[2]), Vector3::new(0.0, 0.0, self.robot.base_rz_rad))
     }
 
+    /// Samples the robot's positioning error for one placement: a pose
+    /// (mm, rad) drawn from independent normals per axis, seeded; the
+    /// in-plane draws come first, so a planar configuration keeps its draws.
     pub fn sample_error(&self, seed: u64) -> nalgebra::Isometry3<f64> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let e = self.robot.pose_error;
         let (x, y, rz) = (normal(&mut rng, e.x_mm), normal(&mut rng, e.y_mm), normal(&mut rng, e.rz_mrad * 1e-3));
-        planar(x, y, rz)
+        let (z, rx, ry) =
+            (normal(&mut rng, e.z_mm), normal(&mut rng, e.rx_mrad * 1e-3), normal(&mut rng, e.ry_mrad * 1e-3));
+        nalgebra::Isometry3::new(Vector3::new(x, y, z), Vector3::new(rx, ry, rz))
     }
 
     /// Moves the tool to a taught pose with the robot's repeatability error.
@@ -125,6 +157,8 @@ impl SimRobot {
         };
         let before = gripper_world.inverse() * part_world;
         let part_to_planned_gripper = to_planar(&grasp.gripper_in_part.inverse());
+        // The real part: its drawing with this part's tolerance and waviness.
+        let real_part = perturb_part(&req.part, &self.part_errors, &mut rng(req.seed, PART_STREAM));
         // Each finger starts back along its approach line until it clears the
         // planned part's edges by the start clearance (the gripper knows the
         // plan, not where the part really is), and sits slightly off its
@@ -144,16 +178,23 @@ impl SimRobot {
                 let c = part_to_planned_gripper.transform_point(&f.centre_mm);
                 let a = part_to_planned_gripper.rotation * f.approach;
                 let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
-                FingerSetup { start_mm: c - a * back + across, approach: a }
+                // The groove is set to the sheet's height at the planned contact.
+                let groove_z_mm = planned_edges.height_near(&f.centre_mm);
+                FingerSetup { start_mm: c - a * back + across, approach: a, groove_z_mm }
             })
             .collect();
         let mut mech = self.mechanics.clone();
         mech.finger_radius_mm = grasp.finger_radius_mm;
+        mech.weight_n = part_weight_n(&real_part, self.density_kg_mm3, self.gravity_mm_s2);
+        let mut lock_rng = rng(req.seed, LOCK_STREAM);
+        let lock_offsets: Vec<f64> =
+            fingers.iter().map(|_| normal(&mut lock_rng, self.lock_repeatability_mm)).collect();
         let run = run_grasp(
-            &req.part,
+            &real_part,
             &fingers,
-            to_planar(&before),
+            before,
             &mech,
+            &lock_offsets,
             &mut |snap| observer(snap, &gripper_world),
             self.publish_every_steps,
         );
@@ -167,7 +208,7 @@ impl SimRobot {
             status,
             gripper_pose_world: gripper_world,
             part_in_gripper_before: before,
-            part_in_gripper_final: from_planar(&run.part_in_gripper_final),
+            part_in_gripper_final: run.part_in_gripper_final,
             contacts: run.contacts.iter().map(contact_report).collect(),
             finger_centres_mm: fingers
                 .iter()
@@ -183,11 +224,70 @@ impl SimRobot {
 }
 
 pub fn contact_report(c: &crate::mechanics::Contact) -> ContactReport {
-    ContactReport {
-        finger: c.finger,
-        point_mm: Point3::new(c.point_mm.x, c.point_mm.y, 0.0),
-        normal: Vector3::new(c.normal.x, c.normal.y, 0.0),
-        force_n: c.force_n,
+    ContactReport { finger: c.finger, point_mm: c.point_mm, normal: c.normal, force_n: c.force_n }
+}
+
+/// The part's weight (N): net area × thickness × density × gravity.
+pub fn part_weight_n(part: &PartModel, density_kg_mm3: f64, gravity_mm_s2: f64) -> f64 {
+    let area: f64 = part.loops.iter().map(|l| l.exact_signed_area_mm2()).sum();
+    area.abs() * part.thickness_mm * density_kg_mm3 * gravity_mm_s2 * 1e-3
+}
+
+/// A real part made from its drawing: every edge moved into the free space
+/// by one offset drawn for this part plus a sine of the given amplitude
+/// along the edge (random phase per loop). Corners stay corners (mitred).
+/// Returns the drawing itself when both sources are off, or when the
+/// perturbed loops would not be a valid part.
+pub fn perturb_part(part: &PartModel, e: &PartErrors, rng: &mut rand_chacha::ChaCha8Rng) -> PartModel {
+    use rand::Rng;
+    let offset = normal(rng, e.edge_offset_std_mm);
+    if offset == 0.0 && e.waviness_mm <= 0.0 {
+        return part.clone();
+    }
+    let mut out = part.clone();
+    let step = if e.waviness_mm > 0.0 { (e.wavelength_mm / 16.0).max(0.05) } else { f64::INFINITY };
+    for l in &mut out.loops {
+        let phase: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+        let v = &l.vertices_mm;
+        let n = v.len();
+        // Subdivide edges (keeping the corners) so the waves are sampled.
+        let h = |i: usize| l.sheet_height_mm.get(i % n).copied().unwrap_or(0.0);
+        let mut pts: Vec<(Point2<f64>, f64)> = Vec::new();
+        for i in 0..n {
+            let (a, b) = (v[i], v[(i + 1) % n]);
+            let pieces = ((b - a).norm() / step).ceil().max(1.0) as usize;
+            for k in 0..pieces {
+                let t = k as f64 / pieces as f64;
+                pts.push((a + (b - a) * t, h(i) * (1.0 - t) + h(i + 1) * t));
+            }
+        }
+        let m = pts.len();
+        let mut s_along = 0.0;
+        let mut new = Vec::with_capacity(m);
+        for j in 0..m {
+            let (prev, here, next) = (pts[(j + m - 1) % m].0, pts[j].0, pts[(j + 1) % m].0);
+            if j > 0 {
+                s_along += (here - prev).norm();
+            }
+            // Free space is on the right of the direction of travel.
+            let right = |d: Vector2<f64>| Vector2::new(d.y, -d.x).normalize();
+            let (n1, n2) = (right(here - prev), right(next - here));
+            let bis = (n1 + n2).try_normalize(1e-12).unwrap_or(n1);
+            let miter = 1.0 / bis.dot(&n1).max(0.2);
+            let wave = e.waviness_mm * (std::f64::consts::TAU * s_along / e.wavelength_mm + phase).sin();
+            new.push(here + bis * (offset + wave) * miter);
+        }
+        l.vertices_mm = new;
+        // Exact arcs no longer match the moved samples; heights follow them.
+        l.arcs.clear();
+        if !l.sheet_height_mm.is_empty() {
+            l.sheet_height_mm = pts.iter().map(|p| p.1).collect();
+        }
+        l.sheet_angle_rad.clear();
+    }
+    match out.validate() {
+        Ok(()) => out,
+        Err(_) => part.clone(),
     }
 }
 

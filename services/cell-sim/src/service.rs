@@ -17,7 +17,6 @@ use rfa_shared::msg::{
     ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, GraspStatus, MoveOutcome, MoveRequest, ReleaseOutcome,
     ReleaseRequest, RobotState,
 };
-use rfa_shared::pose::from_planar;
 use std::sync::Arc;
 use tokio::sync::Mutex;
 
@@ -85,7 +84,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                                 groove_height_mm: groove,
                                 fingers_locked: snap.locked.clone(),
                                 part: Some(part_id.clone()),
-                                part_in_gripper: from_planar(&snap.part_in_gripper),
+                                part_in_gripper: snap.part_in_gripper,
                             };
                             let contacts = ContactsMsg {
                                 robot: robot_id.clone(),
