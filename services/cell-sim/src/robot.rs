@@ -9,7 +9,7 @@ use rfa_shared::config::{CellConfig, RobotConfig};
 use rfa_shared::ids::RobotId;
 use rfa_shared::msg::{ContactReport, ExecuteOutcome, ExecuteRequest, GraspStatus};
 use rfa_shared::part::PartModel;
-use rfa_shared::pose::{planar, to_planar};
+use rfa_shared::pose::to_planar;
 use std::time::Instant;
 
 /// Everything the simulator needs to know about one robot and its gripper.
@@ -25,6 +25,9 @@ pub struct SimRobot {
     pub publish_every_steps: u64,
     pub gravity_mm_s2: f64,
     pub density_kg_mm3: f64,
+    /// Draw the part's tolerance and waviness from this seed rather than
+    /// each request's: the same physical part grasped again and again.
+    pub part_instance_seed: Option<u64>,
 }
 
 /// How real parts differ from their drawing (standard deviation of the edge
@@ -92,6 +95,7 @@ impl SimRobot {
             publish_every_steps: cell.sim.publish_every_steps,
             gravity_mm_s2: cell.sim.gravity_mm_s2,
             density_kg_mm3: cell.sim.density_kg_mm3,
+            part_instance_seed: None,
         })
     }
 
@@ -147,18 +151,28 @@ impl SimRobot {
         let target = req.part_pose_world * grasp.gripper_in_part;
         let gripper_world = target * self.sample_error(req.seed);
         // Where the part really lies: the station pose with its placement error.
+        // The error is drawn in the part's frame about its centroid (where
+        // the seed's gauges measured), in-plane axes first.
         let part_world = match &req.placement_error {
             Some(e) => {
                 let mut r = rng(req.seed, PLACEMENT_STREAM);
+                let (x, y, rz) = (normal(&mut r, e.x_mm), normal(&mut r, e.y_mm), normal(&mut r, e.rz_mrad * 1e-3));
+                let (z, rx, ry) =
+                    (normal(&mut r, e.z_mm), normal(&mut r, e.rx_mrad * 1e-3), normal(&mut r, e.ry_mrad * 1e-3));
+                let c = part_centroid(&req.part);
+                let about = nalgebra::Translation3::new(c.x, c.y, 0.0);
                 req.part_pose_world
-                    * planar(normal(&mut r, e.x_mm), normal(&mut r, e.y_mm), normal(&mut r, e.rz_mrad * 1e-3))
+                    * about
+                    * nalgebra::Isometry3::new(Vector3::new(x, y, z), Vector3::new(rx, ry, rz))
+                    * about.inverse()
             }
             None => req.part_pose_world,
         };
         let before = gripper_world.inverse() * part_world;
         let part_to_planned_gripper = to_planar(&grasp.gripper_in_part.inverse());
         // The real part: its drawing with this part's tolerance and waviness.
-        let real_part = perturb_part(&req.part, &self.part_errors, &mut rng(req.seed, PART_STREAM));
+        let part_seed = self.part_instance_seed.unwrap_or(req.seed);
+        let real_part = perturb_part(&req.part, &self.part_errors, &mut rng(part_seed, PART_STREAM));
         // Each finger starts back along its approach line until it clears the
         // planned part's edges by the start clearance (the gripper knows the
         // plan, not where the part really is), and sits slightly off its
@@ -225,6 +239,21 @@ impl SimRobot {
 
 pub fn contact_report(c: &crate::mechanics::Contact) -> ContactReport {
     ContactReport { finger: c.finger, point_mm: c.point_mm, normal: c.normal, force_n: c.force_n }
+}
+
+/// Area centroid of the part's sheet (outline minus holes), part frame (mm).
+pub fn part_centroid(part: &PartModel) -> Point2<f64> {
+    let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
+    for l in &part.loops {
+        // Holes run clockwise: their areas and moments subtract by themselves.
+        for (p, q) in l.edges() {
+            let c = p.x * q.y - q.x * p.y;
+            a += c / 2.0;
+            cx += (p.x + q.x) * c / 6.0;
+            cy += (p.y + q.y) * c / 6.0;
+        }
+    }
+    Point2::new(cx / a, cy / a)
 }
 
 /// The part's weight (N): net area × thickness × density × gravity.

@@ -7,7 +7,9 @@
 //! ## Layout
 //! - [`start`]: start any set of services on one bus, stop them cleanly.
 //! - [`bench`]: the echo server of the bus benchmark.
+//! - [`campaign`]: the seed paper's experiment, in process on every core.
 //! - `main.rs`: the command line (thin).
 
 pub mod bench;
+pub mod campaign;
 pub mod start;

@@ -121,6 +121,29 @@ enum Command {
         #[arg(long, default_value = DEFAULT_LISTEN)]
         listen: Vec<String>,
     },
+    /// The seed paper's experiment (Tables 1-4) in the simulator, offline:
+    /// the cases of cell-config/campaign.toml, trials on every core.
+    Campaign {
+        #[command(flatten)]
+        common: CommonArgs,
+        /// Case numbers to run (repeatable); default: every case.
+        #[arg(long = "case")]
+        cases: Vec<u32>,
+        /// Every case (the default; for symmetry with --case).
+        #[arg(long, conflicts_with = "cases")]
+        all: bool,
+        /// Trials per case (default: campaign.toml's).
+        #[arg(long)]
+        trials: Option<u64>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Print one JSON object instead of the tables.
+        #[arg(long)]
+        json: bool,
+        /// Write trials.csv and summary.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Solve grasps for a part, offline (no cell needed).
     Solve {
         /// A part id of cell-config/parts/, or a descriptor file.
@@ -210,6 +233,9 @@ fn main() -> ExitCode {
                 json,
             }) => solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json),
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
+            Some(Command::Campaign { common, cases, all: _, trials, seed, json, out }) => {
+                campaign(common, cases, trials, seed, json, out)
+            }
             Some(Command::BenchEcho { listen }) => {
                 rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS)
             }
@@ -518,6 +544,58 @@ fn solve_offline(
         for r in &stats.rejected {
             println!("rejected {:.3} mm: {}", r.perimeter_mm, r.reason);
         }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn campaign(
+    common: CommonArgs,
+    cases: Vec<u32>,
+    trials: Option<u64>,
+    seed: Option<u64>,
+    json: bool,
+    out: Option<PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    use rfa_cell::campaign::{print_table, run_case, write_outputs, CampaignFile};
+    use std::io::Write;
+    let config = load_config(&common.config)?;
+    let file = CampaignFile::load(&common.config)?;
+    for c in &cases {
+        if !file.cases.iter().any(|k| k.case == *c) {
+            let known: Vec<u32> = file.cases.iter().map(|k| k.case).collect();
+            bail!("--case {c}: campaign.toml has cases {known:?}");
+        }
+    }
+    let trials = trials.unwrap_or(file.trials);
+    let seed = seed.unwrap_or(file.seed);
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let (mut results, mut rows) = (Vec::new(), Vec::new());
+    for case in file.cases.iter().filter(|k| cases.is_empty() || cases.contains(&k.case)) {
+        let bar = |done: u64| {
+            let width = 30;
+            let filled = (done * width / trials.max(1)) as usize;
+            eprint!(
+                "\rcase {} [{}{}] {done}/{trials}",
+                case.case,
+                "=".repeat(filled),
+                " ".repeat(width as usize - filled)
+            );
+            let _ = std::io::stderr().flush();
+        };
+        let (r, mut t) = run_case(&config, &file, case, trials, seed, threads, &bar)?;
+        eprintln!();
+        if !json {
+            print_table(&r, &mut std::io::stdout())?;
+        }
+        results.push(r);
+        rows.append(&mut t);
+    }
+    if let Some(dir) = &out {
+        write_outputs(dir, &results, &rows)?;
+        eprintln!("wrote {} and {}", dir.join("trials.csv").display(), dir.join("summary.json").display());
+    }
+    if json {
+        println!("{}", serde_json::json!({ "seed": seed, "cases": results }));
     }
     Ok(ExitCode::SUCCESS)
 }

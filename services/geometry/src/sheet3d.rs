@@ -483,8 +483,12 @@ pub fn fold(
         let mut pts2 = Vec::new();
         for (p, q) in l.edges() {
             let len = (q - p).norm();
-            let in_zone = |x: Point2<f64>| bs.iter().any(|b| ((x - b.b).dot(&b.m)).abs() < b.ba / 2.0 + len);
-            let pieces = if in_zone(p) || in_zone(q) {
+            // Only edges that reach into a bend zone are densified.
+            let crosses = bs.iter().any(|b| {
+                let (sp, sq) = ((p - b.b).dot(&b.m), (q - b.b).dot(&b.m));
+                sp.min(sq) < b.ba / 2.0 && sp.max(sq) > -b.ba / 2.0
+            });
+            let pieces = if crosses {
                 let step = bs.iter().map(|b| (b.ba / 16.0).max(0.05)).fold(0.5, f64::min);
                 (len / step).ceil().max(1.0) as usize
             } else {

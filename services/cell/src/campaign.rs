@@ -1,0 +1,437 @@
+//! `rfa campaign`: the seed paper's experiment (its Section 3 and Tables
+//! 1-4) re-run in the simulator.
+//!
+//! Each case names a shipped part, a grasp mode, the solver settings and the
+//! "Before" spread of the part's pose (the paper's Before row); each trial
+//! places the gripper with an error drawn from that spread, lets the
+//! mechanics close the fingers, measures the part (with the gauges' noise),
+//! releases it and displaces it again. The part is one physical part per
+//! case (its tolerance and waviness drawn once), as on the paper's bench.
+//!
+//! The cases live in `cell-config/campaign.toml` with the paper's numbers
+//! beside them; this module is domain logic (no bus): it calls the solver
+//! and the simulator in process and runs trials on every core.
+//!
+//! ## Entry points
+//! - [`CampaignFile::load`]: the cases.
+//! - [`run_case`]: one case's trials, in parallel; [`CaseResult`], [`TrialRow`].
+//! - [`print_table`]: the paper's table layout, simulation beside paper.
+
+use anyhow::{bail, Context};
+use nalgebra::Isometry3;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use rfa_shared::config::{parse_toml, ConfigDir, PoseErrorStd};
+use rfa_shared::ids::{JobId, PartId, RobotId};
+use rfa_shared::msg::{ExecuteRequest, GraspMode, GraspStatus, SolutionCriterion, SolveRequest};
+use rfa_shared::pose::PoseError6;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The paper's row for a case, in its own units: X, Y, Rot Z, Z, Rot X,
+/// Rot Y, all "mm" (rotations as displacements at `paper_rotation_lever_mm`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperRow {
+    pub before: [f64; 6],
+    pub after: [f64; 6],
+    pub successes: u64,
+    pub trials: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseConfig {
+    pub case: u32,
+    pub part: PartId,
+    pub mode: GraspMode,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub criterion: SolutionCriterion,
+    #[serde(default = "default_spacing")]
+    pub spacing_mm: f64,
+    /// Which of the solver's ranked grasps (1 = best).
+    #[serde(default = "one")]
+    pub rank: usize,
+    /// The part's pose spread before each grasp (std per axis).
+    pub before_std: PoseErrorStd,
+    /// Overrides gripper.start_clearance_mm (larger errors need more room).
+    #[serde(default)]
+    pub start_clearance_mm: Option<f64>,
+    pub paper: PaperRow,
+}
+
+fn default_spacing() -> f64 {
+    1.0
+}
+fn one() -> usize {
+    1
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignFile {
+    /// The paper lists rotations in mm: read them as the displacement at
+    /// this distance from the part's centre of mass (mm).
+    pub paper_rotation_lever_mm: f64,
+    #[serde(default = "default_trials")]
+    pub trials: u64,
+    #[serde(default)]
+    pub seed: u64,
+    /// Which robot's gripper and mechanics the bench uses.
+    pub robot: RobotId,
+    /// A trial succeeds when the grasp holds the part and every outline
+    /// vertex ends within this distance of its solution place (mm): the
+    /// paper's "locate and hold".
+    pub located_within_mm: f64,
+    pub cases: Vec<CaseConfig>,
+}
+
+fn default_trials() -> u64 {
+    25
+}
+
+impl CampaignFile {
+    pub fn load(config: &Path) -> anyhow::Result<CampaignFile> {
+        let path = config.join("campaign.toml");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let file: CampaignFile = parse_toml(&path, &text)?;
+        if file.cases.is_empty() {
+            bail!("{}: no [[cases]]", path.display());
+        }
+        Ok(file)
+    }
+}
+
+/// Standard deviations in the six directions (mm, mrad).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, Default)]
+pub struct Std6 {
+    pub x_mm: f64,
+    pub y_mm: f64,
+    pub z_mm: f64,
+    pub rx_mrad: f64,
+    pub ry_mrad: f64,
+    pub rz_mrad: f64,
+}
+
+impl Std6 {
+    fn of(errors: &[PoseError6]) -> Std6 {
+        let col = |f: fn(&PoseError6) -> f64| rfa_shared::stats::sample_std(&errors.iter().map(f).collect::<Vec<_>>());
+        Std6 {
+            x_mm: col(|e| e.x_mm),
+            y_mm: col(|e| e.y_mm),
+            z_mm: col(|e| e.z_mm),
+            rx_mrad: col(|e| e.rx_rad) * 1e3,
+            ry_mrad: col(|e| e.ry_rad) * 1e3,
+            rz_mrad: col(|e| e.rz_rad) * 1e3,
+        }
+    }
+
+    /// From the paper's row order (X, Y, Rot Z, Z, Rot X, Rot Y; mm).
+    pub fn from_paper(row: &[f64; 6], lever_mm: f64) -> Std6 {
+        let mrad = |mm: f64| mm / lever_mm * 1e3;
+        Std6 {
+            x_mm: row[0],
+            y_mm: row[1],
+            rz_mrad: mrad(row[2]),
+            z_mm: row[3],
+            rx_mrad: mrad(row[4]),
+            ry_mrad: mrad(row[5]),
+        }
+    }
+
+    fn row(&self) -> [f64; 6] {
+        [self.x_mm, self.y_mm, self.rz_mrad, self.z_mm, self.rx_mrad, self.ry_mrad]
+    }
+}
+
+/// One trial, as written to the CSV.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrialRow {
+    pub case: u32,
+    pub trial: u64,
+    pub seed: u64,
+    pub held: bool,
+    pub reason: Option<String>,
+    /// Measured (gauge noise included) pose error before and after.
+    pub before: PoseError6,
+    pub after: PoseError6,
+    /// Largest displacement of an outline vertex from its nominal place (true pose).
+    pub final_error_mm: f64,
+    pub steps: u64,
+    pub compute_s: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseResult {
+    pub case: u32,
+    pub mode: GraspMode,
+    pub part: PartId,
+    pub trials: u64,
+    /// Trials that located and held the part (see `located_within_mm`).
+    pub successes: u64,
+    pub before_std: Std6,
+    /// Over the successful trials.
+    pub after_std: Std6,
+    pub max_final_error_mm: f64,
+    pub grasp_perimeter_mm: f64,
+    pub paper_before_std: Std6,
+    pub paper_after_std: Std6,
+    pub paper_successes: u64,
+    pub paper_trials: u64,
+    /// Why trials failed, with counts.
+    pub failures: Vec<(String, u64)>,
+}
+
+/// The part's pose error (actual against nominal, both part-in-gripper)
+/// in the part's frame at its centroid: where the seed's gauges measured.
+fn error_at_centroid(nominal: &Isometry3<f64>, actual: &Isometry3<f64>, c: &nalgebra::Point2<f64>) -> PoseError6 {
+    let about = nalgebra::Translation3::new(c.x, c.y, 0.0);
+    let d = about.inverse() * (nominal.inverse() * actual) * about;
+    PoseError6::between(&Isometry3::identity(), &d)
+}
+
+/// Per-trial seed: SplitMix64 of (seed, case, trial).
+fn trial_seed(seed: u64, case: u32, trial: u64) -> u64 {
+    let mut z =
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((case as u64) << 32 | trial).wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Runs one case: solves the grasp, then `trials` grasps on `threads`
+/// threads; `progress(done)` is called as trials finish.
+///
+/// Behavior: the simulator never sees the planned outcome; the part's
+/// final pose is the mechanics' result. Gauge noise (`sim.gauge_noise_mm`;
+/// rotations: that noise over the rotation lever) is added to both
+/// measurements.
+pub fn run_case(
+    config: &ConfigDir,
+    file: &CampaignFile,
+    case: &CaseConfig,
+    trials: u64,
+    seed: u64,
+    threads: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> anyhow::Result<(CaseResult, Vec<TrialRow>)> {
+    let part_path = config.root.join("parts").join(format!("{}.toml", case.part));
+    let part = rfa_geometry::load_descriptor(&part_path)
+        .with_context(|| format!("case {}: loading part {} ({})", case.case, case.part, part_path.display()))?;
+    let cell = &config.cell;
+    let mut req = SolveRequest::new(part.id.clone());
+    req.mode = case.mode;
+    req.criterion = case.criterion;
+    req.spacing_mm = case.spacing_mm;
+    req.finger_radius_mm = cell.gripper.finger_radius_mm;
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
+        .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
+    let grasp = grasps
+        .get(case.rank.saturating_sub(1))
+        .with_context(|| {
+            format!("case {}: rank = {} but the solver returned {} grasps", case.case, case.rank, grasps.len())
+        })?
+        .clone();
+    let mut cell_for_case = cell.clone();
+    if let Some(c) = case.start_clearance_mm {
+        cell_for_case.gripper.start_clearance_mm = c;
+    }
+    let mut robot = rfa_cell_sim::robot::SimRobot::from_config(&cell_for_case, &file.robot)
+        .with_context(|| format!("campaign robot {:?} is not in cell.toml", file.robot.as_str()))?;
+    // The paper displaced the part, not the robot: the spread is drawn in
+    // the part's frame about its centroid, the robot places exactly.
+    robot.robot.pose_error = PoseErrorStd { x_mm: 0.0, y_mm: 0.0, rz_mrad: 0.0, z_mm: 0.0, rx_mrad: 0.0, ry_mrad: 0.0 };
+    robot.publish_every_steps = 0;
+    let centroid = rfa_cell_sim::robot::part_centroid(&part);
+    // One physical part per case.
+    robot.part_instance_seed = Some(trial_seed(seed, case.case, u64::MAX));
+    let nominal = grasp.gripper_in_part.inverse();
+    let gauge = cell.sim.gauge_noise_mm;
+    let lever = file.paper_rotation_lever_mm;
+    let job = JobId::new(&format!("campaign-case-{}", case.case)).expect("a valid id");
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let rows = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| loop {
+                let t = next.fetch_add(1, Ordering::SeqCst) as u64;
+                if t >= trials {
+                    break;
+                }
+                let trial_seed = trial_seed(seed, case.case, t);
+                let req = ExecuteRequest {
+                    job: job.clone(),
+                    trial: t,
+                    seed: trial_seed,
+                    part: part.clone(),
+                    part_pose_world: Isometry3::identity(),
+                    grasp: grasp.clone(),
+                    placement_error: Some(case.before_std),
+                };
+                let out = robot.execute(&req, &mut |_, _| {});
+                let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(trial_seed ^ 0x6761_7567_65);
+                let mut measure = |e: PoseError6| {
+                    if gauge <= 0.0 {
+                        return e;
+                    }
+                    let n = Normal::new(0.0, gauge).unwrap();
+                    let mut d = || n.sample(&mut noise);
+                    PoseError6 {
+                        x_mm: e.x_mm + d(),
+                        y_mm: e.y_mm + d(),
+                        z_mm: e.z_mm + d(),
+                        rx_rad: e.rx_rad + d() / lever,
+                        ry_rad: e.ry_rad + d() / lever,
+                        rz_rad: e.rz_rad + d() / lever,
+                    }
+                };
+                let before = measure(error_at_centroid(&nominal, &out.part_in_gripper_before, &centroid));
+                let after = measure(error_at_centroid(&nominal, &out.part_in_gripper_final, &centroid));
+                let final_error_mm =
+                    rfa_sequencer::report::max_vertex_error_mm(&part, &nominal, &out.part_in_gripper_final);
+                let (held, reason) = match &out.status {
+                    GraspStatus::Held if final_error_mm <= file.located_within_mm => (true, None),
+                    GraspStatus::Held => (
+                        false,
+                        Some(format!(
+                            "held, but not located: the part ended {final_error_mm:.3} mm from the solution (located_within_mm = {})",
+                            file.located_within_mm
+                        )),
+                    ),
+                    GraspStatus::Failed { reason } => (false, Some(reason.clone())),
+                };
+                let row = TrialRow {
+                    case: case.case,
+                    trial: t,
+                    seed: trial_seed,
+                    held,
+                    reason,
+                    before,
+                    after,
+                    final_error_mm,
+                    steps: out.steps,
+                    compute_s: out.compute_time_s,
+                };
+                rows.lock().unwrap().push(row);
+                progress(done.fetch_add(1, Ordering::SeqCst) as u64 + 1);
+            });
+        }
+    });
+    let mut rows = rows.into_inner().unwrap();
+    rows.sort_by_key(|r| r.trial);
+    let held: Vec<&TrialRow> = rows.iter().filter(|r| r.held).collect();
+    let mut failures: Vec<(String, u64)> = Vec::new();
+    for r in rows.iter().filter(|r| !r.held) {
+        // Group by the reason's kind: its text with the numbers blanked.
+        let mut kind = String::new();
+        for c in r.reason.clone().unwrap_or_default().chars() {
+            if c.is_ascii_digit() || (c == '.' && kind.ends_with('#')) || (c == '-' && kind.ends_with(' ')) {
+                if !kind.ends_with('#') {
+                    kind.push('#');
+                }
+            } else {
+                kind.push(c);
+            }
+        }
+        match failures.iter_mut().find(|(k, _)| *k == kind) {
+            Some(f) => f.1 += 1,
+            None => failures.push((kind, 1)),
+        }
+    }
+    let result = CaseResult {
+        case: case.case,
+        mode: case.mode,
+        part: part.id.clone(),
+        trials,
+        successes: held.len() as u64,
+        before_std: Std6::of(&rows.iter().map(|r| r.before).collect::<Vec<_>>()),
+        after_std: Std6::of(&held.iter().map(|r| r.after).collect::<Vec<_>>()),
+        max_final_error_mm: held.iter().map(|r| r.final_error_mm).fold(0.0, f64::max),
+        grasp_perimeter_mm: grasp.perimeter_mm,
+        paper_before_std: Std6::from_paper(&case.paper.before, lever),
+        paper_after_std: Std6::from_paper(&case.paper.after, lever),
+        paper_successes: case.paper.successes,
+        paper_trials: case.paper.trials,
+        failures,
+    };
+    Ok((result, rows))
+}
+
+/// The paper's table layout with the simulation beside the paper.
+pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "Case {} ({}, part {}): {}/{} held (paper: {}/{}); largest final error {:.4} mm",
+        r.case,
+        match r.mode {
+            GraspMode::InsideOut => "inside-out",
+            GraspMode::OutsideIn => "outside-in",
+        },
+        r.part,
+        r.successes,
+        r.trials,
+        r.paper_successes,
+        r.paper_trials,
+        r.max_final_error_mm
+    )?;
+    writeln!(out, "  Standard deviation   |  Planar                         |  Non-planar")?;
+    writeln!(out, "                       |  X mm     Y mm     Rot Z mrad    |  Z mm     Rot X mrad  Rot Y mrad")?;
+    for (label, s) in [
+        ("Before  simulation", r.before_std),
+        ("Before  paper", r.paper_before_std),
+        ("After   simulation", r.after_std),
+        ("After   paper", r.paper_after_std),
+    ] {
+        let v = s.row();
+        writeln!(
+            out,
+            "  {label:<20} |  {:<8.4} {:<8.4} {:<13.4} |  {:<8.4} {:<11.4} {:<8.4}",
+            v[0], v[1], v[2], v[3], v[4], v[5]
+        )?;
+    }
+    for (why, n) in &r.failures {
+        writeln!(out, "  failed {n}x: {why}")?;
+    }
+    writeln!(out)
+}
+
+/// Writes `trials.csv` and `summary.json` into `dir`.
+pub fn write_outputs(dir: &Path, results: &[CaseResult], rows: &[TrialRow]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut csv = String::from(
+        "case,trial,seed,held,before_x_mm,before_y_mm,before_z_mm,before_rx_mrad,before_ry_mrad,before_rz_mrad,after_x_mm,after_y_mm,after_z_mm,after_rx_mrad,after_ry_mrad,after_rz_mrad,final_error_mm,steps,compute_s,reason\n",
+    );
+    for r in rows {
+        let e = |p: &PoseError6| {
+            format!(
+                "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+                p.x_mm,
+                p.y_mm,
+                p.z_mm,
+                p.rx_rad * 1e3,
+                p.ry_rad * 1e3,
+                p.rz_rad * 1e3
+            )
+        };
+        csv += &format!(
+            "{},{},{},{},{},{},{:.6},{},{:.4},\"{}\"\n",
+            r.case,
+            r.trial,
+            r.seed,
+            r.held,
+            e(&r.before),
+            e(&r.after),
+            r.final_error_mm,
+            r.steps,
+            r.compute_s,
+            r.reason.clone().unwrap_or_default().replace('"', "'")
+        );
+    }
+    std::fs::write(dir.join("trials.csv"), csv)?;
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({ "cases": results }))?)?;
+    Ok(())
+}

@@ -1,0 +1,57 @@
+//! `rfa campaign`: the seed paper's experiment in the simulator. The
+//! numbers come out of the mechanics; these tests check what the issue
+//! promises of them and that the run is reproducible.
+
+mod support;
+
+use serde_json::Value;
+use support::{config_dir, json_stdout, rfa};
+
+fn campaign(args: &[&str]) -> Value {
+    let out = rfa().arg("campaign").args(args).arg("--json").arg("--config").arg(config_dir()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    json_stdout(&out)
+}
+
+fn std6(v: &Value) -> [f64; 6] {
+    ["x_mm", "y_mm", "z_mm", "rx_mrad", "ry_mrad", "rz_mrad"].map(|k| v[k].as_f64().unwrap())
+}
+
+#[test]
+fn inside_out_cases_end_under_a_tenth_of_a_millimetre_from_the_papers_initial_spread() {
+    let v = campaign(&["--case", "1", "--case", "2", "--trials", "12", "--seed", "5"]);
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 2);
+    for c in cases {
+        assert_eq!(c["mode"], "inside-out", "{c}");
+        assert_eq!(c["successes"], 12, "{c}");
+        let (before, after, paper) = (std6(&c["before_std"]), std6(&c["after_std"]), std6(&c["paper_before_std"]));
+        // The injected spread is the paper's: within the spread of a
+        // 12-sample standard deviation (about ±40% at 95%).
+        for k in 0..6 {
+            assert!(before[k] > 0.5 * paper[k] && before[k] < 1.6 * paper[k], "before {before:?} vs paper {paper:?}");
+        }
+        // After the grasp: under 0.1 mm in every direction (rotations as
+        // the displacement at the 50 mm lever the paper's gauges imply).
+        for k in 0..3 {
+            assert!(after[k] < 0.1, "after {after:?}");
+        }
+        for k in 3..6 {
+            assert!(after[k] * 0.05 < 0.1, "after {after:?}");
+        }
+        assert!(c["max_final_error_mm"].as_f64().unwrap() < 0.25, "{c}");
+    }
+}
+
+#[test]
+fn the_outside_in_case_reports_a_measured_success_count_and_the_run_is_reproducible() {
+    let a = campaign(&["--case", "4", "--trials", "6", "--seed", "9"]);
+    let b = campaign(&["--case", "4", "--trials", "6", "--seed", "9"]);
+    let c = &a["cases"][0];
+    assert_eq!(c["mode"], "outside-in");
+    let ok = c["successes"].as_u64().unwrap();
+    // Every trial that did not succeed says why.
+    let failed: u64 = c["failures"].as_array().unwrap().iter().map(|f| f[1].as_u64().unwrap()).sum();
+    assert_eq!(ok + failed, 6, "{c}");
+    assert_eq!(a, b, "same seed, same campaign");
+}
