@@ -286,7 +286,9 @@ fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
     let out = run("bad-part");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        !out.status.success() && err.contains("widget") && err.contains("known: bracket, cover, gusset, panel, plate"),
+        !out.status.success()
+            && err.contains("widget")
+            && err.contains("known: bent-bracket, bracket, cover, gusset, panel, plate"),
         "{err}"
     );
     let out = run("bad-robot");

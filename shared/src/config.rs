@@ -169,6 +169,12 @@ pub struct GripperConfig {
     /// thinner than this.
     #[serde(default = "default_groove_height")]
     pub groove_height_mm: f64,
+    /// How the fingers move: `parallel-jaw` (the seed's gripper: two fingers
+    /// on one jaw, one on the other, the jaws coupled to move symmetrically)
+    /// or `independent` (each finger its own force-limited servo along the
+    /// plan's approach).
+    #[serde(default)]
+    pub kinematics: GripperKinematics,
     /// Included angle of the V groove (rad).
     #[serde(default = "default_groove_angle")]
     pub groove_included_angle_rad: f64,
@@ -184,6 +190,14 @@ pub struct GripperConfig {
 
 fn default_groove_height() -> f64 {
     4.0
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GripperKinematics {
+    ParallelJaw,
+    #[default]
+    Independent,
 }
 
 fn default_groove_angle() -> f64 {

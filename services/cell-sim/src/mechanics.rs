@@ -98,6 +98,10 @@ pub struct FingerSetup {
     pub approach: Vector2<f64>,
     /// Height of the groove's centre plane (mm).
     pub groove_z_mm: f64,
+    /// The servo that moves it: fingers sharing one (a jaw, or two jaws
+    /// coupled to move symmetrically) travel together, each along its own
+    /// approach. Independent fingers have one each: 0, 1, 2, ...
+    pub actuator: usize,
 }
 
 /// One contact, in the gripper frame.
@@ -315,9 +319,9 @@ struct StepSolution {
     friction: Vec<f64>,
 }
 
-/// The gripper-frame spring of each finger variable: (stiffness, pull in mm).
+/// The spring of each actuator variable: (stiffness, pull in mm).
 struct FingerTerm {
-    finger: usize,
+    actuator: usize,
     stiffness: f64,
     pull_mm: f64,
 }
@@ -360,7 +364,7 @@ fn solve_step(
             (4, -scale * m.y),
             (5, -scale * m.z),
         ];
-        if let Some(col) = terms.iter().position(|t| t.finger == c.finger) {
+        if let Some(col) = terms.iter().position(|t| t.actuator == fingers[c.finger].actuator) {
             let a = fingers[c.finger].approach;
             row.push((6 + col, scale * dir.dot(&Vector3::new(a.x, a.y, 0.0))));
         }
@@ -468,18 +472,20 @@ pub fn run_grasp(
 ) -> GraspRun {
     let edges = PartEdges::new(part);
     let nf = fingers.len();
+    // Actuators: what the servos move (a finger, or a jaw).
+    let na = fingers.iter().map(|f| f.actuator + 1).max().unwrap_or(0);
     let delta = p.trust_region_mm;
     let dt = delta / p.finger_speed_mm_s;
     let mut pose = part_in_gripper_before;
-    let mut s = vec![0.0f64; nf];
-    let mut cmd = vec![0.0f64; nf];
-    let mut locked = vec![false; nf];
+    let mut s = vec![0.0f64; na];
+    let mut cmd = vec![0.0f64; na];
+    let mut locked = vec![false; na];
     let mut contacts: Vec<Contact> = Vec::new();
-    let centre = |s: &[f64], i: usize| fingers[i].start_mm + fingers[i].approach * s[i];
+    let centre = |s: &[f64], i: usize| fingers[i].start_mm + fingers[i].approach * s[fingers[i].actuator];
     let finish = |pose: Isometry3<f64>, s: &[f64], contacts: Vec<Contact>, steps: u64, result| GraspRun {
         part_in_gripper_before,
         part_in_gripper_final: pose,
-        finger_travel_mm: s.to_vec(),
+        finger_travel_mm: fingers.iter().map(|f| s[f.actuator]).collect(),
         contacts,
         steps,
         time_s: steps as f64 * dt,
@@ -501,10 +507,10 @@ pub fn run_grasp(
         let (finger, penetration_mm) = (worst.finger, -worst.gap_mm);
         return finish(pose, &s, contacts.clone(), 0, Err(Failure::StartsInCollision { finger, penetration_mm }));
     }
-    let mut stalled = vec![0u32; nf];
-    let mut lock_target = vec![0.0f64; nf];
+    let mut stalled = vec![0u32; na];
+    let mut lock_target = vec![0.0f64; na];
     // The servo force at the moment of locking: the lock keeps it.
-    let mut lock_preload = vec![0.0f64; nf];
+    let mut lock_preload = vec![0.0f64; na];
     let mut at_rest = 0u32;
     let k = p.finger_stiffness_n_per_mm;
     let max_lag = p.lock_force_n / k;
@@ -514,20 +520,20 @@ pub fn run_grasp(
             return finish(pose, &s, contacts, step, Err(Failure::StepBudget { steps: step }));
         }
         step += 1;
-        for i in 0..nf {
+        for i in 0..na {
             if !locked[i] {
                 // The servo force saturates at the lock force.
                 cmd[i] = (cmd[i] + delta).min(s[i] + max_lag);
             }
         }
         detect_all(&pose, &s, p.contact_margin_mm, &mut contacts);
-        let terms: Vec<FingerTerm> = (0..nf)
+        let terms: Vec<FingerTerm> = (0..na)
             .map(|i| {
                 if locked[i] {
                     let kl = k * LOCK_STIFFNESS_FACTOR;
-                    FingerTerm { finger: i, stiffness: kl, pull_mm: lock_target[i] - s[i] + lock_preload[i] / kl }
+                    FingerTerm { actuator: i, stiffness: kl, pull_mm: lock_target[i] - s[i] + lock_preload[i] / kl }
                 } else {
-                    FingerTerm { finger: i, stiffness: k, pull_mm: cmd[i] - s[i] }
+                    FingerTerm { actuator: i, stiffness: k, pull_mm: cmd[i] - s[i] }
                 }
             })
             .collect();
@@ -536,7 +542,7 @@ pub fn run_grasp(
         let mut moved = 0.0;
         if contacts.is_empty() && force.iter().all(|f| *f == 0.0) {
             for t in &terms {
-                s[t.finger] += t.pull_mm.clamp(-2.0 * delta, 2.0 * delta);
+                s[t.actuator] += t.pull_mm.clamp(-2.0 * delta, 2.0 * delta);
             }
         } else {
             let sol = match solve_step(&pose, fingers, &terms, &contacts, force, stiff, p, 2.0 * delta) {
@@ -551,15 +557,16 @@ pub fn run_grasp(
             moved = sol.dq[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
                 + sol.dq[3..].iter().map(|v| v * v).sum::<f64>().sqrt() * p.rotation_scale_mm;
             for (col, t) in terms.iter().enumerate() {
-                s[t.finger] += sol.ds[col];
+                s[t.actuator] += sol.ds[col];
             }
         }
-        for i in 0..nf {
+        for i in 0..na {
             if locked[i] {
                 continue;
             }
             if s[i] > p.travel_limit_mm {
-                return finish(pose, &s, contacts, step, Err(Failure::TravelLimit { finger: i, travel_mm: s[i] }));
+                let finger = fingers.iter().position(|f| f.actuator == i).unwrap_or(i);
+                return finish(pose, &s, contacts, step, Err(Failure::TravelLimit { finger, travel_mm: s[i] }));
             }
             let at_force = k * (cmd[i] - s[i]) >= STALL_FORCE_FRACTION * p.lock_force_n;
             let still = (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta;
@@ -570,7 +577,7 @@ pub fn run_grasp(
                 lock_preload[i] = k * (cmd[i] - s[i]);
             }
         }
-        let fingers_still = (0..nf).all(|i| (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta);
+        let fingers_still = (0..na).all(|i| (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta);
         at_rest = if locked.iter().all(|l| *l) && moved < STALL_SPEED_FRACTION * delta && fingers_still {
             at_rest + 1
         } else {
@@ -582,7 +589,7 @@ pub fn run_grasp(
                 time_s: step as f64 * dt,
                 part_in_gripper: pose,
                 finger_centres_mm: (0..nf).map(|i| centre(&s, i)).collect(),
-                locked: locked.clone(),
+                locked: fingers.iter().map(|f| locked[f.actuator]).collect(),
                 contacts: contacts.clone(),
             });
         }
@@ -690,7 +697,10 @@ mod tests {
     }
 
     pub(crate) fn fingers_from(plan: &[(Point2<f64>, Vector2<f64>)], clearance: f64) -> Vec<FingerSetup> {
-        plan.iter().map(|(c, a)| FingerSetup { start_mm: c - a * clearance, approach: *a, groove_z_mm: 0.0 }).collect()
+        plan.iter()
+            .enumerate()
+            .map(|(i, (c, a))| FingerSetup { start_mm: c - a * clearance, approach: *a, groove_z_mm: 0.0, actuator: i })
+            .collect()
     }
 
     pub(crate) fn pose6(e: [f64; 6]) -> Isometry3<f64> {
@@ -743,10 +753,11 @@ mod tests {
         let edges = PartEdges::new(&part);
         let fingers: Vec<FingerSetup> = plan
             .iter()
-            .map(|(c, a)| {
+            .enumerate()
+            .map(|(i, (c, a))| {
                 let a = turn * a;
                 let back = edges.back_off_mm(c, &a, 3.0, 1.0);
-                FingerSetup { start_mm: c - a * back, approach: a, groove_z_mm: 0.0 }
+                FingerSetup { start_mm: c - a * back, approach: a, groove_z_mm: 0.0, actuator: i }
             })
             .collect();
         let starts = [[0.45, -0.3, 0.3, 0.002, -0.003, 0.001], [-0.4, 0.35, -0.3, -0.002, 0.002, -0.002]];

@@ -5,7 +5,7 @@ use crate::mechanics::{run_grasp, FingerSetup, MechanicsParams, Snapshot};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
-use rfa_shared::config::{CellConfig, RobotConfig};
+use rfa_shared::config::{CellConfig, GripperKinematics, RobotConfig};
 use rfa_shared::ids::RobotId;
 use rfa_shared::msg::{ContactReport, ExecuteOutcome, ExecuteRequest, GraspStatus};
 use rfa_shared::part::PartModel;
@@ -28,6 +28,7 @@ pub struct SimRobot {
     /// Draw the part's tolerance and waviness from this seed rather than
     /// each request's: the same physical part grasped again and again.
     pub part_instance_seed: Option<u64>,
+    pub kinematics: GripperKinematics,
 }
 
 /// How real parts differ from their drawing (standard deviation of the edge
@@ -96,6 +97,7 @@ impl SimRobot {
             gravity_mm_s2: cell.sim.gravity_mm_s2,
             density_kg_mm3: cell.sim.density_kg_mm3,
             part_instance_seed: None,
+            kinematics: g.kinematics,
         })
     }
 
@@ -179,22 +181,45 @@ impl SimRobot {
         // planned line (an error source).
         let mut finger_rng = rng(req.seed, FINGER_STREAM);
         let planned_edges = crate::mechanics::PartEdges::new(&req.part);
+        // Approach directions: the plan's (independent fingers), or the
+        // jaws' (two fingers on one jaw, one on the other, the jaws moving
+        // symmetrically along one axis).
+        let jaw = match (self.kinematics, grasp.fingers.len()) {
+            (GripperKinematics::ParallelJaw, 3) => {
+                let c: Vec<Point2<f64>> = grasp.fingers.iter().map(|f| f.centre_mm).collect();
+                Some(jaw_layout(&c, grasp.mode))
+            }
+            _ => None,
+        };
+        let approach_part = |i: usize| match &jaw {
+            Some((dirs, _)) => dirs[i],
+            None => grasp.fingers[i].approach,
+        };
+        let backs: Vec<f64> = (0..grasp.fingers.len())
+            .map(|i| {
+                planned_edges.back_off_mm(
+                    &grasp.fingers[i].centre_mm,
+                    &approach_part(i),
+                    grasp.finger_radius_mm,
+                    self.start_clearance_mm,
+                )
+            })
+            .collect();
+        // Coupled jaws travel alike, so they start equally far back.
+        let common_back = backs.iter().cloned().fold(0.0, f64::max);
         let fingers: Vec<FingerSetup> = grasp
             .fingers
             .iter()
-            .map(|f| {
-                let back = planned_edges.back_off_mm(
-                    &f.centre_mm,
-                    &f.approach,
-                    grasp.finger_radius_mm,
-                    self.start_clearance_mm,
-                );
+            .enumerate()
+            .map(|(i, f)| {
+                let back = if jaw.is_some() { common_back } else { backs[i] };
                 let c = part_to_planned_gripper.transform_point(&f.centre_mm);
-                let a = part_to_planned_gripper.rotation * f.approach;
+                let a = part_to_planned_gripper.rotation * approach_part(i);
                 let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
                 // The groove is set to the sheet's height at the planned contact.
                 let groove_z_mm = planned_edges.height_near(&f.centre_mm);
-                FingerSetup { start_mm: c - a * back + across, approach: a, groove_z_mm }
+                let actuator = if jaw.is_some() { 0 } else { i };
+                FingerSetup { start_mm: c - a * back + across, approach: a, groove_z_mm, actuator }
             })
             .collect();
         let mut mech = self.mechanics.clone();
@@ -239,6 +264,30 @@ impl SimRobot {
 
 pub fn contact_report(c: &crate::mechanics::Contact) -> ContactReport {
     ContactReport { finger: c.finger, point_mm: c.point_mm, normal: c.normal, force_n: c.force_n }
+}
+
+/// The parallel jaw for three planned finger centres (part frame): the two
+/// closest fingers share one jaw, the third is on the other; the jaws move
+/// along the normal of the pair's line, apart for inside-out grasps and
+/// together for outside-in. Returns each finger's approach and the pair.
+pub fn jaw_layout(c: &[Point2<f64>], mode: rfa_shared::msg::GraspMode) -> (Vec<Vector2<f64>>, [usize; 2]) {
+    let sides = [(0usize, 1usize, 2usize), (1, 2, 0), (0, 2, 1)];
+    let (a1, a2, b) =
+        *sides.iter().min_by(|x, y| (c[x.0] - c[x.1]).norm().total_cmp(&(c[y.0] - c[y.1]).norm())).unwrap();
+    let e = (c[a2] - c[a1]).normalize();
+    let mut m = Vector2::new(-e.y, e.x);
+    if m.dot(&(c[b] - c[a1])) < 0.0 {
+        m = -m;
+    }
+    let opening = match mode {
+        rfa_shared::msg::GraspMode::InsideOut => 1.0,
+        rfa_shared::msg::GraspMode::OutsideIn => -1.0,
+    };
+    let mut dirs = vec![Vector2::zeros(); 3];
+    dirs[b] = m * opening;
+    dirs[a1] = -m * opening;
+    dirs[a2] = -m * opening;
+    (dirs, [a1, a2])
 }
 
 /// Area centroid of the part's sheet (outline minus holes), part frame (mm).

@@ -365,7 +365,7 @@ pub fn run_case(
 pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Result<()> {
     writeln!(
         out,
-        "Case {} ({}, part {}): {}/{} held (paper: {}/{}); largest final error {:.4} mm",
+        "Case {} ({}, part {}): {}/{} located and held (paper: {}/{}); largest final error {:.4} mm",
         r.case,
         match r.mode {
             GraspMode::InsideOut => "inside-out",

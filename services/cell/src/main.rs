@@ -143,6 +143,9 @@ enum Command {
         /// Write trials.csv and summary.json here.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Override gripper.kinematics: independent | parallel-jaw.
+        #[arg(long)]
+        kinematics: Option<String>,
     },
     /// Solve grasps for a part, offline (no cell needed).
     Solve {
@@ -233,8 +236,8 @@ fn main() -> ExitCode {
                 json,
             }) => solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json),
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
-            Some(Command::Campaign { common, cases, all: _, trials, seed, json, out }) => {
-                campaign(common, cases, trials, seed, json, out)
+            Some(Command::Campaign { common, cases, all: _, trials, seed, json, out, kinematics }) => {
+                campaign(common, cases, trials, seed, json, out, kinematics)
             }
             Some(Command::BenchEcho { listen }) => {
                 rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS)
@@ -555,10 +558,18 @@ fn campaign(
     seed: Option<u64>,
     json: bool,
     out: Option<PathBuf>,
+    kinematics: Option<String>,
 ) -> anyhow::Result<ExitCode> {
     use rfa_cell::campaign::{print_table, run_case, write_outputs, CampaignFile};
     use std::io::Write;
-    let config = load_config(&common.config)?;
+    let mut config = load_config(&common.config)?;
+    if let Some(k) = kinematics {
+        config.cell.gripper.kinematics = match k.as_str() {
+            "independent" => rfa_shared::config::GripperKinematics::Independent,
+            "parallel-jaw" => rfa_shared::config::GripperKinematics::ParallelJaw,
+            other => bail!("--kinematics {other:?}: use independent or parallel-jaw"),
+        };
+    }
     let file = CampaignFile::load(&common.config)?;
     for c in &cases {
         if !file.cases.iter().any(|k| k.case == *c) {
