@@ -19,9 +19,11 @@ use support::{config_dir, free_port, json_stdout, rfa, Procs};
 fn check_summary(v: &Value, trials: u64) {
     assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
     assert_eq!(v["successes"].as_u64(), Some(trials), "every inside-out grasp within tolerance: {v}");
+    // 0.45 mm per axis, plus the 1 mrad rotation's share at the part
+    // frame's origin; 25 draws spread about ±28% around that.
     for axis in ["x", "y"] {
         let s = v["before_std_mm"][axis].as_f64().unwrap();
-        assert!((0.3..=0.6).contains(&s), "injected error std {axis} = {s} mm not in [0.3, 0.6]");
+        assert!((0.3..=0.7).contains(&s), "injected error std {axis} = {s} mm not in [0.3, 0.7]");
     }
     let max = v["max_final_error_mm"].as_f64().unwrap();
     assert!(max < 0.1, "max final error {max} mm");

@@ -454,8 +454,7 @@ pub struct RunSummary {
     pub after_std_mrad: StdMrad,
     pub max_final_error_mm: f64,
     pub mean_final_error_mm: f64,
-    /// Degrees of freedom the simulator models: "planar" (x, y, rz) for now;
-    /// z, rx, ry spreads are then reported as 0.
+    /// Degrees of freedom the simulator models: "6-dof".
     pub mechanics: String,
     pub grasp_perimeter_mm: f64,
     pub compute_time_s: f64,
