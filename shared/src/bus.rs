@@ -47,6 +47,12 @@ impl Mode {
     }
 }
 
+/// A query answered by nobody faster than this found no queryable ...
+const NO_ROUTE_QUICK: Duration = Duration::from_millis(200);
+/// ... and is asked again, every `NO_ROUTE_RETRY`, for this long at most.
+const NO_ROUTE_GRACE: Duration = Duration::from_secs(5);
+const NO_ROUTE_RETRY: Duration = Duration::from_millis(50);
+
 /// How to open a session. Endpoints are zenoh locators such as
 /// `tcp/127.0.0.1:7447`.
 #[derive(Debug, Clone, Default)]
@@ -238,16 +244,28 @@ impl Bus {
         payload: Vec<u8>,
         timeout: Duration,
     ) -> Result<Rep, BusError> {
-        let replies = self
-            .session
-            .get(key.to_string())
-            .payload(payload)
-            .encoding(Encoding::APPLICATION_JSON)
-            .timeout(timeout)
-            .await
-            .map_err(zerr)?;
-        let Ok(reply) = replies.recv_async().await else {
-            return Err(BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() });
+        // A query that finds no queryable ends at once. Right after a peer
+        // joins, its declarations may still be on their way: such a quick
+        // "nobody answered" is retried for a short grace period.
+        let started = std::time::Instant::now();
+        let reply = loop {
+            let left = timeout.saturating_sub(started.elapsed());
+            let replies = self
+                .session
+                .get(key.to_string())
+                .payload(payload.clone())
+                .encoding(Encoding::APPLICATION_JSON)
+                .timeout(left)
+                .await
+                .map_err(zerr)?;
+            let asked = std::time::Instant::now();
+            match replies.recv_async().await {
+                Ok(reply) => break reply,
+                Err(_) if asked.elapsed() < NO_ROUTE_QUICK && started.elapsed() < NO_ROUTE_GRACE.min(timeout) => {
+                    tokio::time::sleep(NO_ROUTE_RETRY).await;
+                }
+                Err(_) => return Err(BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() }),
+            }
         };
         match reply.result() {
             Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes())

@@ -25,6 +25,7 @@
 
 pub mod bus;
 pub mod config;
+pub mod gripper;
 pub mod ids;
 pub mod keys;
 pub mod msg;

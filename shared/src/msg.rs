@@ -113,6 +113,12 @@ pub struct SolveRequest {
     pub max_results: usize,
     #[serde(default)]
     pub algorithm: Algorithm,
+    /// The gripper the grasp is for: `independent` fingers (Algorithm 1's
+    /// own assumption) or the seed's `parallel-jaw`, whose approach
+    /// directions are fixed by the jaws; grasps it cannot reach are
+    /// rejected with that reason.
+    #[serde(default)]
+    pub gripper: crate::config::GripperKinematics,
 }
 
 fn default_fingers() -> usize {
@@ -143,6 +149,7 @@ impl SolveRequest {
             criterion: SolutionCriterion::MaximalLengths,
             max_results: default_max_results(),
             algorithm: Algorithm::Brute,
+            gripper: crate::config::GripperKinematics::Independent,
         }
     }
 }

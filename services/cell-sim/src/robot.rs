@@ -187,7 +187,7 @@ impl SimRobot {
         let jaw = match (self.kinematics, grasp.fingers.len()) {
             (GripperKinematics::ParallelJaw, 3) => {
                 let c: Vec<Point2<f64>> = grasp.fingers.iter().map(|f| f.centre_mm).collect();
-                Some(jaw_layout(&c, grasp.mode))
+                rfa_shared::gripper::jaw_layout(&c, grasp.mode)
             }
             _ => None,
         };
@@ -264,30 +264,6 @@ impl SimRobot {
 
 pub fn contact_report(c: &crate::mechanics::Contact) -> ContactReport {
     ContactReport { finger: c.finger, point_mm: c.point_mm, normal: c.normal, force_n: c.force_n }
-}
-
-/// The parallel jaw for three planned finger centres (part frame): the two
-/// closest fingers share one jaw, the third is on the other; the jaws move
-/// along the normal of the pair's line, apart for inside-out grasps and
-/// together for outside-in. Returns each finger's approach and the pair.
-pub fn jaw_layout(c: &[Point2<f64>], mode: rfa_shared::msg::GraspMode) -> (Vec<Vector2<f64>>, [usize; 2]) {
-    let sides = [(0usize, 1usize, 2usize), (1, 2, 0), (0, 2, 1)];
-    let (a1, a2, b) =
-        *sides.iter().min_by(|x, y| (c[x.0] - c[x.1]).norm().total_cmp(&(c[y.0] - c[y.1]).norm())).unwrap();
-    let e = (c[a2] - c[a1]).normalize();
-    let mut m = Vector2::new(-e.y, e.x);
-    if m.dot(&(c[b] - c[a1])) < 0.0 {
-        m = -m;
-    }
-    let opening = match mode {
-        rfa_shared::msg::GraspMode::InsideOut => 1.0,
-        rfa_shared::msg::GraspMode::OutsideIn => -1.0,
-    };
-    let mut dirs = vec![Vector2::zeros(); 3];
-    dirs[b] = m * opening;
-    dirs[a1] = -m * opening;
-    dirs[a2] = -m * opening;
-    (dirs, [a1, a2])
 }
 
 /// Area centroid of the part's sheet (outline minus holes), part frame (mm).

@@ -227,6 +227,7 @@ pub fn run_case(
     req.criterion = case.criterion;
     req.spacing_mm = case.spacing_mm;
     req.finger_radius_mm = cell.gripper.finger_radius_mm;
+    req.gripper = cell.gripper.kinematics;
     let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
         .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
     let grasp = grasps

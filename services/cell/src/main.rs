@@ -164,6 +164,9 @@ enum Command {
         /// Default: gripper.finger_radius_mm of cell.toml.
         #[arg(long)]
         finger_radius: Option<f64>,
+        /// independent (default: Algorithm 1 has no gripper) | parallel-jaw
+        #[arg(long, default_value = "independent")]
+        gripper: String,
         #[arg(long, default_value_t = 3)]
         fingers: usize,
         /// maximal-lengths | perimeter
@@ -231,10 +234,13 @@ fn main() -> ExitCode {
                 algorithm,
                 spacing,
                 finger_radius,
+                gripper,
                 fingers,
                 criterion,
                 json,
-            }) => solve_offline(part, common, mode, algorithm, spacing, finger_radius, fingers, criterion, json),
+            }) => {
+                solve_offline(part, common, mode, algorithm, spacing, finger_radius, gripper, fingers, criterion, json)
+            }
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
             Some(Command::Campaign { common, cases, all: _, trials, seed, json, out, kinematics }) => {
                 campaign(common, cases, trials, seed, json, out, kinematics)
@@ -466,6 +472,7 @@ fn solve_offline(
     algorithm: String,
     spacing: f64,
     finger_radius: Option<f64>,
+    gripper: String,
     fingers: usize,
     criterion: String,
     json: bool,
@@ -502,6 +509,11 @@ fn solve_offline(
     req.finger_radius_mm = radius;
     req.fingers = fingers;
     req.algorithm = algorithm_kind;
+    req.gripper = match gripper.as_str() {
+        "independent" => rfa_shared::config::GripperKinematics::Independent,
+        "parallel-jaw" => rfa_shared::config::GripperKinematics::ParallelJaw,
+        other => bail!("--gripper {other:?}: use independent or parallel-jaw"),
+    };
     let started = std::time::Instant::now();
     let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;

@@ -235,6 +235,33 @@ pub(crate) fn finish(
             }
         }
         let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, idx.map(|i| points[i]));
+        if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
+            // The jaws fix the approach directions: each finger must still
+            // press into its contacts.
+            let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
+            let reach = match rfa_shared::gripper::jaw_layout(&centres, req.mode) {
+                None => Err(format!("unreachable: a parallel jaw carries 3 fingers, not {}", centres.len())),
+                Some((dirs, _)) => g
+                    .fingers
+                    .iter()
+                    .zip(&dirs)
+                    .try_for_each(|(f, a)| rfa_shared::gripper::pushes_into_contacts(f, a))
+                    .map(|()| dirs),
+            };
+            match reach {
+                Ok(dirs) => {
+                    for (f, a) in g.fingers.iter_mut().zip(dirs) {
+                        f.approach = a;
+                    }
+                }
+                Err(reason) => {
+                    if not_closed.len() < REJECTED_KEPT {
+                        not_closed.push(RejectedGrasp { centres_mm: centres, perimeter_mm: *perimeter, reason });
+                    }
+                    continue;
+                }
+            }
+        }
         let (closure, quality) = crate::certify::certify(part, &g.fingers, req.finger_radius_mm);
         if !closure.first_order {
             if not_closed.len() < REJECTED_KEPT {

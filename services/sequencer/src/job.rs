@@ -145,6 +145,7 @@ async fn fetch_and_solve<P: CellPort>(
     let mut sreq = SolveRequest::new(model.id.clone());
     sreq.mode = job.mode;
     sreq.finger_radius_mm = config.cell.gripper.finger_radius_mm;
+    sreq.gripper = config.cell.gripper.kinematics;
     sreq.spacing_mm = solver.spacing_mm;
     sreq.criterion = solver.criterion;
     sreq.min_perimeter_fraction = solver.min_perimeter_fraction;

@@ -1,0 +1,61 @@
+//! Gripper kinematics shared by the solver (which plans for it) and the
+//! simulator (which moves it): how each finger travels.
+//!
+//! ## Entry points
+//! - [`jaw_layout`]: the seed's parallel jaw for three planned fingers.
+//! - [`pushes_into_contacts`]: whether a finger moving along a direction
+//!   presses into every one of its planned contacts.
+
+use crate::msg::{FingerPlan, GraspMode};
+use nalgebra::{Point2, Vector2};
+
+/// A finger must press into each of its contacts by at least this cosine
+/// (at most about 70° off the contact's normal): a finger that nearly slides
+/// along an edge does not wedge into a corner against friction, and must
+/// start far back (its start clearance over this cosine) to clear the edge.
+pub const MIN_PUSH_COS: f64 = 0.35;
+
+/// The parallel jaw for three planned finger centres (part frame): the two
+/// closest fingers share one jaw, the third is on the other; both jaws move
+/// along the normal of the pair's line, apart for inside-out grasps and
+/// together for outside-in. Returns each finger's approach and the pair.
+///
+/// Returns `None` for other than three fingers.
+pub fn jaw_layout(c: &[Point2<f64>], mode: GraspMode) -> Option<(Vec<Vector2<f64>>, [usize; 2])> {
+    if c.len() != 3 {
+        return None;
+    }
+    let sides = [(0usize, 1usize, 2usize), (1, 2, 0), (0, 2, 1)];
+    let (a1, a2, b) = *sides.iter().min_by(|x, y| (c[x.0] - c[x.1]).norm().total_cmp(&(c[y.0] - c[y.1]).norm()))?;
+    let e = (c[a2] - c[a1]).try_normalize(1e-12)?;
+    let mut m = Vector2::new(-e.y, e.x);
+    if m.dot(&(c[b] - c[a1])) < 0.0 {
+        m = -m;
+    }
+    let opening = match mode {
+        GraspMode::InsideOut => 1.0,
+        GraspMode::OutsideIn => -1.0,
+    };
+    let mut dirs = vec![Vector2::zeros(); 3];
+    dirs[b] = m * opening;
+    dirs[a1] = -m * opening;
+    dirs[a2] = -m * opening;
+    Some((dirs, [a1, a2]))
+}
+
+/// Whether a finger moving along `approach` presses into each of its
+/// planned contacts (by at least [`MIN_PUSH_COS`]); the error names the
+/// contact it slides past.
+pub fn pushes_into_contacts(f: &FingerPlan, approach: &Vector2<f64>) -> Result<(), String> {
+    for q in &f.contacts_mm {
+        let to_contact = (q - f.centre_mm).try_normalize(1e-12).unwrap_or(Vector2::zeros());
+        let push = to_contact.dot(approach);
+        if push < MIN_PUSH_COS {
+            return Err(format!(
+                "unreachable: moving along ({:.3}, {:.3}) the finger at ({:.2}, {:.2}) mm does not press into its contact at ({:.2}, {:.2}) mm (cos {:.2} < {MIN_PUSH_COS})",
+                approach.x, approach.y, f.centre_mm.x, f.centre_mm.y, q.x, q.y, push
+            ));
+        }
+    }
+    Ok(())
+}
