@@ -298,6 +298,9 @@ pub struct JobSolver {
     /// 1 = the best ranked grasp.
     #[serde(default = "default_rank")]
     pub rank: usize,
+    /// Weights of the ranking score (default: perimeter alone).
+    #[serde(default)]
+    pub ranking: crate::msg::RankingWeights,
 }
 
 fn default_spacing() -> f64 {
@@ -317,6 +320,7 @@ impl Default for JobSolver {
             criterion: SolutionCriterion::default(),
             min_perimeter_fraction: default_fraction(),
             rank: 1,
+            ranking: Default::default(),
         }
     }
 }

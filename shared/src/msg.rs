@@ -119,6 +119,44 @@ pub struct SolveRequest {
     /// rejected with that reason.
     #[serde(default)]
     pub gripper: crate::config::GripperKinematics,
+    /// Included angle of the fingers' V grooves (rad), for the 3-D
+    /// certification of the grasp.
+    #[serde(default = "default_groove_angle")]
+    pub groove_included_angle_rad: f64,
+    /// How certified grasps are ranked.
+    #[serde(default)]
+    pub ranking: RankingWeights,
+}
+
+fn default_groove_angle() -> f64 {
+    std::f64::consts::FRAC_PI_2
+}
+
+/// Weights of the ranking score of certified grasps:
+/// `perimeter × perimeter / best perimeter + lp_margin × margin + epsilon ×
+/// Ferrari-Canny ε − sensitivity × sensitivity (mm/mm)`. The default ranks
+/// by perimeter alone, as Algorithm 1 does.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RankingWeights {
+    #[serde(default = "one_f")]
+    pub perimeter: f64,
+    #[serde(default)]
+    pub lp_margin: f64,
+    #[serde(default)]
+    pub epsilon: f64,
+    #[serde(default)]
+    pub sensitivity: f64,
+}
+
+fn one_f() -> f64 {
+    1.0
+}
+
+impl Default for RankingWeights {
+    fn default() -> Self {
+        RankingWeights { perimeter: 1.0, lp_margin: 0.0, epsilon: 0.0, sensitivity: 0.0 }
+    }
 }
 
 fn default_fingers() -> usize {
@@ -150,6 +188,8 @@ impl SolveRequest {
             max_results: default_max_results(),
             algorithm: Algorithm::Brute,
             gripper: crate::config::GripperKinematics::Independent,
+            groove_included_angle_rad: default_groove_angle(),
+            ranking: RankingWeights::default(),
         }
     }
 }
@@ -177,6 +217,13 @@ pub struct Closure {
     pub contacts: usize,
     /// Why it is not closed.
     pub reason: Option<String>,
+    /// First-order form closure of the 3-D wrenches of the V-groove
+    /// contacts (two flanks per planar contact): rank 6 and a strictly
+    /// positive balance. Every returned grasp has it.
+    #[serde(default)]
+    pub first_order_3d: bool,
+    #[serde(default)]
+    pub rank_3d: usize,
 }
 
 /// How good a grasp is.
@@ -189,6 +236,15 @@ pub struct GraspQuality {
     pub sensitivity_mm_per_mm: f64,
     /// σ_min / σ_max of the contact wrench matrix.
     pub min_singular_ratio: f64,
+    /// Ferrari-Canny ε: radius of the largest ball about the origin inside
+    /// the convex hull of the planar unit contact wrenches (torques over the
+    /// part's half size); 0 when not closed. Larger resists any
+    /// disturbance better.
+    #[serde(default)]
+    pub epsilon: f64,
+    /// The ranking score (see `RankingWeights`).
+    #[serde(default)]
+    pub score: f64,
 }
 
 /// A ranked grasp.

@@ -228,6 +228,7 @@ pub fn run_case(
     req.spacing_mm = case.spacing_mm;
     req.finger_radius_mm = cell.gripper.finger_radius_mm;
     req.gripper = cell.gripper.kinematics;
+    req.groove_included_angle_rad = cell.gripper.groove_included_angle_rad;
     let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
         .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
     let grasp = grasps

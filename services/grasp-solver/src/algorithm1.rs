@@ -273,10 +273,38 @@ pub(crate) fn finish(
             }
             continue;
         }
+        let (closed_3d, rank_3d) =
+            crate::certify::certify_vgroove(part, &g.fingers, req.finger_radius_mm, req.groove_included_angle_rad);
+        if !closed_3d {
+            if not_closed.len() < REJECTED_KEPT {
+                not_closed.push(RejectedGrasp {
+                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
+                    perimeter_mm: *perimeter,
+                    reason: format!("not-closed-3d: the V-groove contact wrenches have rank {rank_3d} of 6 or no strictly positive balance"),
+                });
+            }
+            continue;
+        }
         best_closed.get_or_insert(*perimeter);
         g.closure = closure;
+        g.closure.first_order_3d = closed_3d;
+        g.closure.rank_3d = rank_3d;
         g.quality = quality;
         grasps.push(g);
+    }
+    // Rank by the configured score (the default: perimeter alone).
+    if let Some(best) = best_closed {
+        let w = req.ranking;
+        for g in &mut grasps {
+            let q = &g.quality;
+            let sens = if q.sensitivity_mm_per_mm.is_finite() { q.sensitivity_mm_per_mm } else { 1e6 };
+            g.quality.score = w.perimeter * g.perimeter_mm / best + w.lp_margin * q.lp_margin + w.epsilon * q.epsilon
+                - w.sensitivity * sens;
+        }
+        grasps.sort_by(|a, b| b.quality.score.total_cmp(&a.quality.score));
+        for (i, g) in grasps.iter_mut().enumerate() {
+            g.rank = i + 1;
+        }
     }
     let mut rejected = rejected;
     rejected.extend(not_closed);
@@ -389,6 +417,42 @@ mod tests {
         }
         // The centre triangle is the hole's triangle shrunk by the incircle offset.
         assert!(best.perimeter_mm > 150.0 && best.perimeter_mm < 60.0 + 72.1 + 63.3, "{}", best.perimeter_mm);
+    }
+
+    #[test]
+    fn grasps_are_closed_in_3d_and_ranked_by_the_configured_weights() {
+        let part = plate_with_hole(vec![[20.0, 20.0], [80.0, 20.0], [40.0, 80.0]]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 2.0;
+        req.min_perimeter_fraction = 0.5;
+        let (grasps, _) = solve(&part, &req).unwrap();
+        for g in &grasps {
+            assert!(g.closure.first_order_3d && g.closure.rank_3d == 6, "{:?}", g.closure);
+            assert!(g.quality.epsilon > 0.0, "{:?}", g.quality);
+        }
+        // Ranked by the sensitivity alone: the least sensitive first.
+        req.ranking =
+            rfa_shared::msg::RankingWeights { perimeter: 0.0, lp_margin: 0.0, epsilon: 0.0, sensitivity: 1.0 };
+        let (by_sensitivity, _) = solve(&part, &req).unwrap();
+        for w in by_sensitivity.windows(2) {
+            assert!(w[0].quality.sensitivity_mm_per_mm <= w[1].quality.sensitivity_mm_per_mm + 1e-12);
+            assert!(w[0].rank + 1 == w[1].rank);
+        }
+        // A groove so shallow that the flanks are nearly vertical still holds
+        // the sheet across its plane; the 3-D rank stays 6.
+        req.groove_included_angle_rad = 3.0;
+        let (steep, _) = solve(&part, &req).unwrap();
+        assert!(steep[0].closure.rank_3d == 6);
+    }
+
+    #[test]
+    fn ferrari_canny_of_the_octahedron() {
+        use nalgebra::Vector3;
+        let w: Vec<Vector3<f64>> = [Vector3::x(), Vector3::y(), Vector3::z()].iter().flat_map(|e| [*e, -e]).collect();
+        let eps = crate::certify::ferrari_canny(&w);
+        assert!((eps - 1.0 / 3f64.sqrt()).abs() < 1e-12, "{eps}");
+        // The origin on the hull's boundary: no disturbance margin.
+        assert_eq!(crate::certify::ferrari_canny(&w[..5]), 0.0);
     }
 
     #[test]

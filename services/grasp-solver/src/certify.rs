@@ -20,9 +20,15 @@
 //!   contact gaps), the worst finger and direction;
 //! - `min_singular_ratio`: σ_min / σ_max of W (conditioning).
 //!
-//! Three V-groove fingers on smooth edges need a second-order (curvature)
-//! test; polygonal parts make fingers wedge in corners, where the first
-//! order suffices. The 3-D V-groove wrenches are issue #4's next step.
+//! - `epsilon`: the Ferrari-Canny ε of the planar unit wrenches.
+//!
+//! In 3-D ([`certify_vgroove`]) each planar contact is two contacts of the
+//! sheet's edge corners (z = ±t/2) on the groove's flanks, their normals
+//! tilted out of the plane by 90° − β (β half the included angle); the
+//! 6-D unit wrenches must have rank 6 and a strictly positive balance (the
+//! same LP in six rows). Three V-groove fingers on smooth edges would need
+//! a second-order (curvature) test; polygonal parts make fingers wedge in
+//! corners, where the first order suffices, and that test is not done.
 
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use rfa_shared::msg::{Closure, FingerPlan, GraspQuality};
@@ -97,12 +103,19 @@ pub fn wrenches(
 
 /// The LP margin `s*` of the module doc (clarabel); 0 when infeasible.
 fn closure_margin(w: &[Vector3<f64>]) -> f64 {
+    let rows: Vec<Vec<f64>> = w.iter().map(|v| v.iter().copied().collect()).collect();
+    closure_margin_n(&rows)
+}
+
+/// [`closure_margin`] for wrenches of any dimension.
+fn closure_margin_n(w: &[Vec<f64>]) -> f64 {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
     let m = w.len();
     if m == 0 {
         return 0.0;
     }
+    let dim = w[0].len();
     // Variables x = [c_1..c_m, s]; minimise -s.
     let n = m + 1;
     let pm = CscMatrix::<f64>::zeros((n, n));
@@ -110,8 +123,8 @@ fn closure_margin(w: &[Vector3<f64>]) -> f64 {
     q[m] = -1.0;
     let (mut ri, mut ci, mut v) = (Vec::new(), Vec::new(), Vec::new());
     let mut b = Vec::new();
-    // Equalities: W c = 0 (3 rows), 1ᵀc = 1.
-    for row in 0..3 {
+    // Equalities: W c = 0 (dim rows), 1ᵀc = 1.
+    for row in 0..dim {
         for (j, wj) in w.iter().enumerate() {
             ri.push(row);
             ci.push(j);
@@ -120,28 +133,28 @@ fn closure_margin(w: &[Vector3<f64>]) -> f64 {
         b.push(0.0);
     }
     for j in 0..m {
-        ri.push(3);
+        ri.push(dim);
         ci.push(j);
         v.push(1.0);
     }
     b.push(1.0);
     // Inequalities: s - c_i <= 0.
     for j in 0..m {
-        ri.push(4 + j);
+        ri.push(dim + 1 + j);
         ci.push(j);
         v.push(-1.0);
-        ri.push(4 + j);
+        ri.push(dim + 1 + j);
         ci.push(m);
         v.push(1.0);
         b.push(0.0);
     }
     // Bound s <= 1 keeps the LP bounded when W is degenerate.
-    ri.push(4 + m);
+    ri.push(dim + 1 + m);
     ci.push(m);
     v.push(1.0);
     b.push(1.0);
-    let a = CscMatrix::new_from_triplets(5 + m, n, ri, ci, v);
-    let cones = [SupportedConeT::ZeroConeT(4), SupportedConeT::NonnegativeConeT(m + 1)];
+    let a = CscMatrix::new_from_triplets(dim + 2 + m, n, ri, ci, v);
+    let cones = [SupportedConeT::ZeroConeT(dim + 1), SupportedConeT::NonnegativeConeT(m + 1)];
     let settings = DefaultSettingsBuilder::default().verbose(false).build().unwrap();
     let Ok(mut solver) = DefaultSolver::new(&pm, &q, &a, &b, &cones, settings) else { return 0.0 };
     solver.solve();
@@ -183,10 +196,92 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
     } else {
         Some(format!("not closed: no strictly positive balance of the {} contact forces", w.len()))
     };
+    let epsilon = if first_order { ferrari_canny(&w) } else { 0.0 };
     (
-        Closure { first_order, rank, contacts: w.len(), reason },
-        GraspQuality { lp_margin: margin, sensitivity_mm_per_mm: sensitivity, min_singular_ratio: ratio },
+        Closure { first_order, rank, contacts: w.len(), reason, first_order_3d: false, rank_3d: 0 },
+        GraspQuality {
+            lp_margin: margin,
+            sensitivity_mm_per_mm: sensitivity,
+            min_singular_ratio: ratio,
+            epsilon,
+            score: 0.0,
+        },
     )
+}
+
+/// Ferrari-Canny ε of unit wrenches: the distance from the origin to the
+/// nearest facet of their convex hull, 0 when the origin is not inside.
+///
+/// Performance: brute force over triples, O(m⁴) for m contacts (m ≤ 12 here).
+pub fn ferrari_canny(w: &[Vector3<f64>]) -> f64 {
+    let m = w.len();
+    let mut eps = f64::INFINITY;
+    let mut facets = 0;
+    for i in 0..m {
+        for j in i + 1..m {
+            for k in j + 1..m {
+                let n = (w[j] - w[i]).cross(&(w[k] - w[i]));
+                let len = n.norm();
+                if len < 1e-12 {
+                    continue;
+                }
+                let n = n / len;
+                let d = n.dot(&w[i]);
+                let side: Vec<f64> = w.iter().map(|x| n.dot(x) - d).collect();
+                let (above, below) = (side.iter().any(|s| *s > 1e-9), side.iter().any(|s| *s < -1e-9));
+                if above && below {
+                    continue;
+                }
+                facets += 1;
+                // Hull on the side n·x ≤ d after orienting; origin inside iff d > 0.
+                let d = if above { -d } else { d };
+                if d <= 1e-12 {
+                    return 0.0;
+                }
+                eps = eps.min(d);
+            }
+        }
+    }
+    if facets == 0 {
+        0.0
+    } else {
+        eps
+    }
+}
+
+/// 3-D first-order closure of V-groove fingers (see the module doc):
+/// `(closed, rank)`. `thickness_mm` is the sheet's, `included_angle_rad`
+/// the groove's.
+pub fn certify_vgroove(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    radius_mm: f64,
+    included_angle_rad: f64,
+) -> (bool, usize) {
+    let (w_mm, h_mm) = part.size_mm();
+    let length = (w_mm.max(h_mm) / 2.0).max(1.0);
+    let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
+    let beta = included_angle_rad / 2.0;
+    let half_t = part.thickness_mm / 2.0;
+    let mut w: Vec<Vec<f64>> = Vec::new();
+    for (p, f) in contact_forces(part, fingers, radius_mm) {
+        for side in [1.0, -1.0] {
+            // The top corner meets the upper flank, which pushes it down.
+            let n = nalgebra::Vector3::new(f.x * beta.sin(), f.y * beta.sin(), -side * beta.cos());
+            let r = nalgebra::Vector3::new(p.x - o.x, p.y - o.y, side * half_t);
+            let m = r.cross(&n) / length;
+            w.push(vec![n.x, n.y, n.z, m.x, m.y, m.z]);
+        }
+    }
+    if w.is_empty() {
+        return (false, 0);
+    }
+    let mat = nalgebra::DMatrix::from_fn(6, w.len(), |r, c| w[c][r]);
+    let sv = mat.singular_values();
+    let mx = sv.max();
+    let rank = sv.iter().filter(|s| **s > 1e-9 * mx.max(1e-300)).count();
+    let closed = rank == 6 && closure_margin_n(&w) > MIN_MARGIN;
+    (closed, rank)
 }
 
 /// Worst outline displacement per unit finger error (see the module doc).

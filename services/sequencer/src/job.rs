@@ -146,6 +146,8 @@ async fn fetch_and_solve<P: CellPort>(
     sreq.mode = job.mode;
     sreq.finger_radius_mm = config.cell.gripper.finger_radius_mm;
     sreq.gripper = config.cell.gripper.kinematics;
+    sreq.groove_included_angle_rad = config.cell.gripper.groove_included_angle_rad;
+    sreq.ranking = solver.ranking;
     sreq.spacing_mm = solver.spacing_mm;
     sreq.criterion = solver.criterion;
     sreq.min_perimeter_fraction = solver.min_perimeter_fraction;
