@@ -20,6 +20,7 @@ pub async fn run(
     request_timeout: Duration,
     mut shutdown: Shutdown,
 ) -> Result<(), BusError> {
+    const GEOMETRY_WAIT: Duration = Duration::from_secs(5);
     let cache: Arc<Mutex<HashMap<String, SolveReply>>> = Arc::default();
     let b = bus.clone();
     let task = bus
@@ -27,6 +28,11 @@ pub async fn run(
             let bus = b.clone();
             let cache = cache.clone();
             async move {
+                // Right after start-up this session may not have heard of the
+                // geometry service yet; its liveliness token, declared after its
+                // queryables, says it can answer. A dead service is reported
+                // after this short wait, not the full request timeout.
+                let _ = bus.wait_for(&[ServiceName::Geometry], GEOMETRY_WAIT.min(request_timeout)).await;
                 let part: PartModel = bus
                     .request(&keys::geometry_part(bus.cell(), &req.part), &serde_json::json!({}), request_timeout)
                     .await
