@@ -366,3 +366,48 @@ fn grasp_layers_choose_which_dxf_loops_may_be_grasped() {
     assert_eq!(graspable, vec![false, true, true, true, true, true]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_grasp_on_a_bent_flange_sets_each_finger_to_the_sheet_height() {
+    // The cut-out is in a flange bent down 45°; projected along the
+    // flange's normal, the flange is flat-on and the base foreshortened and
+    // tilted away from the palm.
+    let dir = std::env::temp_dir().join(format!("rfa-geom-flange-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    std::fs::write(
+        dir.join("flange.toml"),
+        format!(
+            r#"id = "flange"
+thickness_mm = 1.5
+projection_direction = [-{s}, 0, -{s}]
+[[loops]]
+kind = "outer"
+vertices_mm = [[0, 0], [150, 0], [150, 100], [0, 100]]
+[[loops]]
+kind = "hole"
+vertices_mm = [[110, 30], [140, 30], [135, 70], [115, 70]]
+[[bends]]
+line_mm = [[100, -10], [100, 110]]
+angle_rad = -0.7853981633974483
+inner_radius_mm = 2.0
+"#
+        ),
+    )
+    .unwrap();
+    let (part, _) = load_any(&dir.join("flange.toml"), "mm").unwrap();
+    let hole = part.loops.iter().find(|l| l.kind == rfa_shared::part::LoopKind::Hole).unwrap();
+    // The flange is flat-on: one height all round the cut-out, the base's
+    // far edge 100 mm × sin 45° lower (heights count from the lowest point).
+    let h = hole.sheet_height_mm[0];
+    assert!(hole.sheet_height_mm.iter().all(|x| (x - h).abs() < 1e-6), "{:?}", hole.sheet_height_mm);
+    assert!((h - 100.0 * s).abs() < 1.0, "cut-out at {h} mm");
+    assert!(hole.sheet_angle_rad.iter().all(|a| a.abs() < 1e-6));
+    let mut req = rfa_shared::msg::SolveRequest::new(part.id.clone());
+    req.finger_radius_mm = 3.0;
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap();
+    for f in &grasps[0].fingers {
+        assert!((f.height_mm - h).abs() < 1e-6, "finger height {} vs sheet {h}", f.height_mm);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

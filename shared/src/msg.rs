@@ -205,6 +205,11 @@ pub struct FingerPlan {
     pub approach: Vector2<f64>,
     /// Index of the part loop the finger sits in.
     pub loop_index: usize,
+    /// Height (mm) of the groove's centre above the part's projection plane:
+    /// the sheet's height at the finger's contacts (0 for flat parts; from
+    /// the geometry service's sheet heights for bent ones).
+    #[serde(default)]
+    pub height_mm: f64,
 }
 
 /// Whether a grasp immobilises the part (see the solver's `certify`).

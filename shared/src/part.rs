@@ -185,6 +185,25 @@ impl PartLoop {
         out
     }
 
+    /// The sheet's height (mm) at the boundary point nearest to `p`,
+    /// interpolated along that edge; 0 for loops without sheet heights.
+    pub fn sheet_height_near(&self, p: &Point2<f64>) -> f64 {
+        let n = self.vertices_mm.len();
+        if self.sheet_height_mm.len() != n {
+            return 0.0;
+        }
+        let mut best = (f64::INFINITY, 0.0);
+        for (i, (a, b)) in self.edges().enumerate() {
+            let ab = b - a;
+            let t = ((p - a).dot(&ab) / ab.norm_squared().max(1e-300)).clamp(0.0, 1.0);
+            let d = (p - (a + ab * t)).norm();
+            if d < best.0 {
+                best = (d, self.sheet_height_mm[i] * (1.0 - t) + self.sheet_height_mm[(i + 1) % n] * t);
+            }
+        }
+        best.1
+    }
+
     /// Distance (mm) from `p` to the loop's boundary, arcs exact.
     pub fn distance_to_boundary_mm(&self, p: &Point2<f64>) -> f64 {
         let n = self.vertices_mm.len();

@@ -191,18 +191,6 @@ impl PartEdges {
         PartEdges { segments, heights, half_thickness: part.thickness_mm / 2.0 }
     }
 
-    /// Sheet height (mm, part frame) at the edge nearest to `c`.
-    pub fn height_near(&self, c: &Point2<f64>) -> f64 {
-        let mut best = (f64::INFINITY, 0.0);
-        for (s, h) in self.segments.iter().zip(&self.heights) {
-            let d = s.distance_to_local_point(c, true);
-            if d < best.0 {
-                best = (d, *h);
-            }
-        }
-        best.1
-    }
-
     /// In-plane distance from the part (part frame) of a disc of radius `r`
     /// centred at `c`.
     pub fn gap_mm(&self, c: &Point2<f64>, r: f64) -> f64 {

@@ -216,8 +216,9 @@ impl SimRobot {
                 let c = part_to_planned_gripper.transform_point(&f.centre_mm);
                 let a = part_to_planned_gripper.rotation * approach_part(i);
                 let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
-                // The groove is set to the sheet's height at the planned contact.
-                let groove_z_mm = planned_edges.height_near(&f.centre_mm);
+                // The groove is set to the plan's finger height (the sheet's
+                // height at the planned contacts).
+                let groove_z_mm = f.height_mm;
                 let actuator = if jaw.is_some() { 0 } else { i };
                 FingerSetup { start_mm: c - a * back + across, approach: a, groove_z_mm, actuator }
             })

@@ -353,12 +353,12 @@ fn make_grasp(
                 }
             }
             let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
-            FingerPlan {
-                centre_mm: c,
-                contacts_mm: contacts_of(part, li, c, req.finger_radius_mm),
-                approach,
-                loop_index: li,
-            }
+            let contacts_mm = contacts_of(part, li, c, req.finger_radius_mm);
+            let height_mm = match (part.loops.get(li), contacts_mm.first()) {
+                (Some(l), Some(q)) => l.sheet_height_near(q),
+                _ => 0.0,
+            };
+            FingerPlan { centre_mm: c, contacts_mm, approach, loop_index: li, height_mm }
         })
         .collect();
     let x = pts[0].0 - centroid;
