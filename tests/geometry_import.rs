@@ -411,3 +411,49 @@ inner_radius_mm = 2.0
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn edges_steeper_than_half_the_groove_angle_are_not_grasped() {
+    // The bent bracket seen along its base's normal: the flange meets the
+    // fingers at 60°, beyond a 90° groove's 45°; its cut-out is refused and
+    // the base's is used.
+    let dir = std::env::temp_dir().join(format!("rfa-geom-steep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("steep.toml"),
+        r#"id = "steep"
+thickness_mm = 1.5
+projection_direction = [0, 0, -1]
+[[loops]]
+kind = "outer"
+vertices_mm = [[0, 0], [180, 0], [180, 100], [0, 100]]
+[[loops]]
+kind = "hole"
+vertices_mm = [[20, 30], [80, 30], [75, 70], [25, 70]]
+[[loops]]
+kind = "hole"
+vertices_mm = [[120, 20], [170, 20], [165, 80], [125, 80]]
+[[bends]]
+line_mm = [[100, -10], [100, 110]]
+angle_rad = 1.0471975511965976
+inner_radius_mm = 2.0
+"#,
+    )
+    .unwrap();
+    let (part, _) = load_any(&dir.join("steep.toml"), "mm").unwrap();
+    let mut req = rfa_shared::msg::SolveRequest::new(part.id.clone());
+    req.finger_radius_mm = 3.0;
+    req.max_results = 50;
+    let (grasps, stats) = rfa_grasp_solver::solve_with(&part, &req).unwrap();
+    for g in &grasps {
+        for f in &g.fingers {
+            let l = &part.loops[f.loop_index];
+            for q in &f.contacts_mm {
+                assert!(l.sheet_angle_near(q) < 1e-6, "a finger on the 60° flange at {q}");
+            }
+        }
+    }
+    assert!(stats.rejected.iter().any(|r| r.reason.starts_with("unreachable: the sheet")), "{:?}", stats.rejected);
+    assert!(!grasps.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -188,8 +188,18 @@ impl PartLoop {
     /// The sheet's height (mm) at the boundary point nearest to `p`,
     /// interpolated along that edge; 0 for loops without sheet heights.
     pub fn sheet_height_near(&self, p: &Point2<f64>) -> f64 {
+        self.interpolate_near(p, &self.sheet_height_mm)
+    }
+
+    /// The sheet's angle to the fingers (rad) at the boundary point nearest
+    /// to `p`; 0 for loops without sheet angles.
+    pub fn sheet_angle_near(&self, p: &Point2<f64>) -> f64 {
+        self.interpolate_near(p, &self.sheet_angle_rad)
+    }
+
+    fn interpolate_near(&self, p: &Point2<f64>, values: &[f64]) -> f64 {
         let n = self.vertices_mm.len();
-        if self.sheet_height_mm.len() != n {
+        if values.len() != n {
             return 0.0;
         }
         let mut best = (f64::INFINITY, 0.0);
@@ -198,7 +208,7 @@ impl PartLoop {
             let t = ((p - a).dot(&ab) / ab.norm_squared().max(1e-300)).clamp(0.0, 1.0);
             let d = (p - (a + ab * t)).norm();
             if d < best.0 {
-                best = (d, self.sheet_height_mm[i] * (1.0 - t) + self.sheet_height_mm[(i + 1) % n] * t);
+                best = (d, values[i] * (1.0 - t) + values[(i + 1) % n] * t);
             }
         }
         best.1

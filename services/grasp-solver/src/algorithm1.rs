@@ -121,6 +121,10 @@ fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, Solve
 /// Returns the grasps, best first (rank 1), with statistics.
 /// Errors: bad options, loops too tight for the finger, nothing graspable,
 /// no solution.
+/// Why a candidate on a too steep sheet is rejected.
+const UNREACHABLE_STEEP: &str =
+    "unreachable: the sheet meets the fingers there at half the groove's included angle or more";
+
 pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     let started = Instant::now();
     if req.fingers != 3 {
@@ -158,6 +162,11 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     };
     let min_sep = 2.0 * req.finger_radius_mm;
     let min_height = part.thickness_mm.max(1.0);
+    // Samples where the sheet meets the fingers at half the groove's angle
+    // or more (bent parts) cannot be held by the V grooves.
+    let limit = req.groove_included_angle_rad / 2.0;
+    let steep: Vec<bool> =
+        s.iter().map(|x| part.loops.get(x.loop_index).is_some_and(|l| l.sheet_angle_near(&x.p) >= limit)).collect();
     let mut found: Vec<(f64, [usize; 3])> = Vec::new();
     let mut rejected: Vec<(f64, [usize; 3], &'static str)> = Vec::new();
     let reject = |rejected: &mut Vec<(f64, [usize; 3], &'static str)>, item| {
@@ -174,6 +183,10 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
                     continue;
                 }
                 let perimeter = d(i, j) + d(j, k) + d(i, k);
+                if steep[i] || steep[j] || steep[k] {
+                    reject(&mut rejected, (perimeter, [i, j, k], UNREACHABLE_STEEP));
+                    continue;
+                }
                 if d(i, j) <= min_sep || d(i, k) <= min_sep || d(j, k) <= min_sep {
                     reject(&mut rejected, (perimeter, [i, j, k], "fingers-collide"));
                     continue;
@@ -235,6 +248,26 @@ pub(crate) fn finish(
             }
         }
         let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, idx.map(|i| points[i]));
+        // The seed's V grooves hold an edge whose sheet meets the fingers at
+        // less than half the included angle (bent parts).
+        let limit = req.groove_included_angle_rad / 2.0;
+        let steep = g.fingers.iter().find_map(|f| {
+            let l = part.loops.get(f.loop_index)?;
+            f.contacts_mm.iter().map(|q| (q, l.sheet_angle_near(q))).find(|(_, a)| *a >= limit)
+        });
+        if let Some((q, angle)) = steep {
+            if not_closed.len() < REJECTED_KEPT {
+                not_closed.push(RejectedGrasp {
+                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
+                    perimeter_mm: *perimeter,
+                    reason: format!(
+                        "unreachable: the sheet at ({:.2}, {:.2}) mm meets the fingers at {angle:.3} rad, not less than half the groove's angle ({limit:.3} rad)",
+                        q.x, q.y
+                    ),
+                });
+            }
+            continue;
+        }
         if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
             // The jaws fix the approach directions: each finger must still
             // press into its contacts.
