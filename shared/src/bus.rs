@@ -272,9 +272,18 @@ impl Bus {
                 .map_err(|e| BusError::BadReply { key: key.to_string(), message: e.to_string() }),
             Err(err) => {
                 let bytes = err.payload().to_bytes();
-                let reply = serde_json::from_slice::<ErrorReply>(&bytes)
-                    .unwrap_or_else(|_| ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned()));
-                Err(BusError::Remote { key: key.to_string(), reply })
+                match serde_json::from_slice::<ErrorReply>(&bytes) {
+                    Ok(reply) => Err(BusError::Remote { key: key.to_string(), reply }),
+                    // zenoh itself answers "Timeout" when the query's time runs
+                    // out with the queryable still working (or gone meanwhile).
+                    Err(_) if &bytes[..] == b"Timeout" => {
+                        Err(BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() })
+                    }
+                    Err(_) => Err(BusError::Remote {
+                        key: key.to_string(),
+                        reply: ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned()),
+                    }),
+                }
             }
         }
     }

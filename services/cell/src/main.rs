@@ -509,11 +509,7 @@ fn solve_offline(
     req.finger_radius_mm = radius;
     req.fingers = fingers;
     req.algorithm = algorithm_kind;
-    req.gripper = match gripper.as_str() {
-        "independent" => rfa_shared::config::GripperKinematics::Independent,
-        "parallel-jaw" => rfa_shared::config::GripperKinematics::ParallelJaw,
-        other => bail!("--gripper {other:?}: use independent or parallel-jaw"),
-    };
+    req.gripper = parse_kinematics("--gripper", &gripper)?;
     let started = std::time::Instant::now();
     let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -563,6 +559,14 @@ fn solve_offline(
     Ok(ExitCode::SUCCESS)
 }
 
+fn parse_kinematics(flag: &str, value: &str) -> anyhow::Result<rfa_shared::config::GripperKinematics> {
+    match value {
+        "independent" => Ok(rfa_shared::config::GripperKinematics::Independent),
+        "parallel-jaw" => Ok(rfa_shared::config::GripperKinematics::ParallelJaw),
+        other => bail!("{flag} {other:?}: use independent or parallel-jaw"),
+    }
+}
+
 fn campaign(
     common: CommonArgs,
     cases: Vec<u32>,
@@ -576,11 +580,7 @@ fn campaign(
     use std::io::Write;
     let mut config = load_config(&common.config)?;
     if let Some(k) = kinematics {
-        config.cell.gripper.kinematics = match k.as_str() {
-            "independent" => rfa_shared::config::GripperKinematics::Independent,
-            "parallel-jaw" => rfa_shared::config::GripperKinematics::ParallelJaw,
-            other => bail!("--kinematics {other:?}: use independent or parallel-jaw"),
-        };
+        config.cell.gripper.kinematics = parse_kinematics("--kinematics", &k)?;
     }
     let file = CampaignFile::load(&common.config)?;
     for c in &cases {
