@@ -204,7 +204,10 @@ impl Recorder {
             .loops
             .iter()
             .map(|l| {
-                let mut s: Vec<[f32; 3]> = l.vertices_mm.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
+                // Bent parts: each vertex at its sheet height.
+                let z = |i: usize| l.sheet_height_mm.get(i).copied().unwrap_or(0.0);
+                let mut s: Vec<[f32; 3]> =
+                    l.vertices_mm.iter().enumerate().map(|(i, v)| [f(v.x), f(v.y), f(z(i))]).collect();
                 s.push(s[0]);
                 s
             })
@@ -513,21 +516,26 @@ impl Spreads {
     }
 }
 
-/// The sheet as a flat triangle mesh (outline with holes), at z = 0.
+/// The sheet as a triangle mesh (outline with holes): at z = 0 for flat
+/// parts, at the vertices' sheet heights for bent ones.
 pub fn sheet_mesh(part: &PartModel) -> Option<rerun::Mesh3D> {
     let mut coords: Vec<f64> = Vec::new();
+    let mut heights: Vec<f64> = Vec::new();
     let mut holes: Vec<usize> = Vec::new();
     for (i, l) in part.loops.iter().enumerate() {
         if i > 0 {
             holes.push(coords.len() / 2);
         }
-        for v in &l.vertices_mm {
+        for (k, v) in l.vertices_mm.iter().enumerate() {
             coords.push(v.x);
             coords.push(v.y);
+            heights.push(l.sheet_height_mm.get(k).copied().unwrap_or(0.0));
         }
     }
     let tris = earcutr::earcut(&coords, &holes, 2).ok()?;
-    let positions: Vec<[f32; 3]> = coords.chunks(2).map(|c| [f(c[0]), f(c[1]), 0.0]).collect();
+    // Bent parts: the mesh follows the loops' sheet heights (a triangle
+    // across a bend is flat between its corners).
+    let positions: Vec<[f32; 3]> = coords.chunks(2).zip(&heights).map(|(c, h)| [f(c[0]), f(c[1]), f(*h)]).collect();
     let triangles: Vec<[u32; 3]> = tris.chunks(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
     Some(
         rerun::Mesh3D::new(positions)
