@@ -256,6 +256,16 @@ impl PartLoop {
         self.edges().map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>() / 2.0
     }
 
+    /// Signed area (mm²) and first moments (mm³) of the polygon: its area
+    /// centroid is moments / area; holes (clockwise) come out negative, so
+    /// the sums over a part's loops are the sheet's.
+    pub fn polygon_moments(&self) -> (f64, Vector2<f64>) {
+        self.edges().fold((0.0, Vector2::zeros()), |(a, m), (p, q)| {
+            let c = p.x * q.y - q.x * p.y;
+            (a + c / 2.0, m + (p.coords + q.coords) * (c / 6.0))
+        })
+    }
+
     pub fn perimeter_mm(&self) -> f64 {
         self.edges().map(|(a, b)| (b - a).norm()).sum()
     }

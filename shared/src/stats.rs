@@ -27,3 +27,12 @@ mod tests {
         assert_eq!(super::sample_std(&[1.0]), 0.0);
     }
 }
+
+/// SplitMix64 of a (seed, stream) pair: distinct, reproducible seeds for
+/// every stream of one seed (per-trial draws of jobs and campaigns).
+pub fn mix_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ stream.wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}

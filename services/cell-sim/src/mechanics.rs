@@ -413,6 +413,12 @@ fn solve_step(
     })
 }
 
+/// How far a twist moves the part (mm): translation plus rotation at the
+/// rotation scale.
+fn twist_size_mm(dq: &[f64; 6], rotation_scale_mm: f64) -> f64 {
+    Vector3::new(dq[0], dq[1], dq[2]).norm() + Vector3::new(dq[3], dq[4], dq[5]).norm() * rotation_scale_mm
+}
+
 fn apply_twist(pose: &Isometry3<f64>, dq: &[f64; 6]) -> Isometry3<f64> {
     let rot = UnitQuaternion::from_scaled_axis(Vector3::new(dq[3], dq[4], dq[5]));
     Isometry3::from_parts(
@@ -542,8 +548,7 @@ pub fn run_grasp(
                 c.friction_n = sol.friction[i];
             }
             pose = apply_twist(&pose, &sol.dq);
-            moved = sol.dq[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
-                + sol.dq[3..].iter().map(|v| v * v).sum::<f64>().sqrt() * p.rotation_scale_mm;
+            moved = twist_size_mm(&sol.dq, p.rotation_scale_mm);
             for (col, t) in terms.iter().enumerate() {
                 s[t.actuator] += sol.ds[col];
             }
@@ -612,8 +617,7 @@ fn probe_held(
         let eps = [p.part_damping_n_per_mm; 6];
         let sol = solve_step(pose, fingers, &[], contacts, f, eps, p, 0.0)
             .map_err(|message| Failure::Solver { step: 0, message })?;
-        let disp = sol.dq[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
-            + sol.dq[3..].iter().map(|v| v * v).sum::<f64>().sqrt() * p.rotation_scale_mm;
+        let disp = twist_size_mm(&sol.dq, p.rotation_scale_mm);
         if disp > 0.25 * p.trust_region_mm {
             return Err(Failure::NotHeld { probe: name, displacement_mm: disp });
         }

@@ -269,17 +269,13 @@ pub fn contact_report(c: &crate::mechanics::Contact) -> ContactReport {
 
 /// Area centroid of the part's sheet (outline minus holes), part frame (mm).
 pub fn part_centroid(part: &PartModel) -> Point2<f64> {
-    let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
-    for l in &part.loops {
-        // Holes run clockwise: their areas and moments subtract by themselves.
-        for (p, q) in l.edges() {
-            let c = p.x * q.y - q.x * p.y;
-            a += c / 2.0;
-            cx += (p.x + q.x) * c / 6.0;
-            cy += (p.y + q.y) * c / 6.0;
-        }
-    }
-    Point2::new(cx / a, cy / a)
+    // Holes run clockwise: their areas and moments subtract by themselves.
+    let (a, m) = part
+        .loops
+        .iter()
+        .map(|l| l.polygon_moments())
+        .fold((0.0, Vector2::zeros()), |(a, m), (la, lm)| (a + la, m + lm));
+    Point2::from(m / a)
 }
 
 /// The part's weight (N): net area × thickness × density × gravity.

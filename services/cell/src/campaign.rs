@@ -193,13 +193,9 @@ fn error_at_centroid(nominal: &Isometry3<f64>, actual: &Isometry3<f64>, c: &nalg
     PoseError6::between(&Isometry3::identity(), &d)
 }
 
-/// Per-trial seed: SplitMix64 of (seed, case, trial).
+/// Per-trial seed: one stream per (case, trial).
 fn trial_seed(seed: u64, case: u32, trial: u64) -> u64 {
-    let mut z =
-        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((case as u64) << 32 | trial).wrapping_add(0xD1B5_4A32_D192_ED03);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    rfa_shared::stats::mix_seed(seed, (case as u64) << 32 | trial)
 }
 
 /// Runs one case: solves the grasp, then `trials` grasps on `threads`

@@ -155,7 +155,6 @@ pub fn parse_descriptor(
     let d: Descriptor = parse_toml(path, text)?;
     let invalid = |message: String| DescriptorError::Invalid { path: path.to_path_buf(), message };
     let mut loops = Vec::new();
-    let mut from_circle = Vec::new();
     let mut sheet = None;
     let mut thickness = d.thickness_mm;
     let mesh_scale = || {
@@ -186,7 +185,6 @@ pub fn parse_descriptor(
                         report.skipped_paper_space
                     );
                 }
-                from_circle = raw.iter().map(|l| l.from_circle).collect();
                 let layers: Vec<Vec<String>> = raw.iter().map(|l| l.layers.clone()).collect();
                 loops = crate::dxf_import::classify_loops(raw, d.round_holes_graspable)
                     .map_err(|m| invalid(format!("{}: {m}", file.display())))?;
@@ -226,13 +224,11 @@ pub fn parse_descriptor(
                 let mut lp = PartLoop::new(l.kind, l.graspable, v);
                 lp.arcs.push(arc);
                 loops.push(lp);
-                from_circle.push(true);
                 continue;
             }
             _ => return Err(invalid(format!("loops[{i}]: give exactly one of vertices_mm or circle"))),
         };
         loops.push(PartLoop::new(l.kind, l.graspable, vertices_mm));
-        from_circle.push(false);
     }
     let thickness_mm =
         thickness.ok_or_else(|| invalid("thickness_mm is missing (mm; required unless source is a mesh)".into()))?;
@@ -250,8 +246,7 @@ pub fn parse_descriptor(
         };
         flat.validate().map_err(|source| DescriptorError::Geometry { path: path.to_path_buf(), source })?;
         sheet = Some(
-            crate::sheet3d::fold(&flat.loops, &[], &d.bends, thickness_mm, &path.display().to_string())
-                .map_err(&invalid)?,
+            crate::sheet3d::fold(&flat.loops, &d.bends, thickness_mm, &path.display().to_string()).map_err(&invalid)?,
         );
     }
     let mut projection = None;
@@ -267,7 +262,8 @@ pub fn parse_descriptor(
             .map(|(p, e)| crate::dxf_import::ImportedLoop {
                 vertices_mm: p.vertices_mm.clone(),
                 arcs: Vec::new(),
-                from_circle: e.from_circle,
+                // Graspability is decided already (round DXF holes included).
+                from_circle: false,
                 origin: e.origin.clone(),
                 layers: Vec::new(),
             })

@@ -43,7 +43,6 @@ pub struct SheetEdge {
     pub normals: Vec<Vector3<f64>>,
     /// May fingers be placed on it (flat pattern: from the 2-D loop).
     pub graspable: bool,
-    pub from_circle: bool,
     /// The part's outline (else a hole); for a mesh, the longest edge.
     pub is_outline: bool,
     /// For messages: where it came from.
@@ -339,7 +338,6 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
             points_mm: points,
             normals: normals_here,
             graspable: true,
-            from_circle: false,
             is_outline: false,
             origin: format!("{file}: sheet edge {wi} through {}", fmt3(&v[start as usize])),
         });
@@ -363,7 +361,6 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
 /// a fixed side that lies in a bend zone.
 pub fn fold(
     loops: &[rfa_shared::part::PartLoop],
-    from_circle: &[bool],
     bends: &[Bend],
     thickness_mm: f64,
     file: &str,
@@ -372,14 +369,8 @@ pub fn fold(
     let outer =
         loops.iter().find(|l| l.kind == LoopKind::Outer).ok_or_else(|| format!("{file}: no outline to fold"))?;
     // The outline's area centroid stays in place.
-    let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
-    for (p, q) in outer.edges() {
-        let c = p.x * q.y - q.x * p.y;
-        a += c / 2.0;
-        cx += (p.x + q.x) * c / 6.0;
-        cy += (p.y + q.y) * c / 6.0;
-    }
-    let base = Point2::new(cx / a, cy / a);
+    let (a, m) = outer.polygon_moments();
+    let base = Point2::from(m / a);
     struct B {
         b: Point2<f64>,
         e: Vector2<f64>,
@@ -503,7 +494,6 @@ pub fn fold(
             points_mm,
             normals,
             graspable: l.graspable,
-            from_circle: from_circle.get(li).copied().unwrap_or(false),
             is_outline: l.kind == LoopKind::Outer,
             origin: format!("{file}: loop {li}"),
         });

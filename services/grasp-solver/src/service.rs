@@ -11,6 +11,7 @@ use rfa_shared::keys;
 use rfa_shared::msg::{ErrorReply, SolveReply, SolveRequest};
 use rfa_shared::part::PartModel;
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -22,17 +23,24 @@ pub async fn run(
 ) -> Result<(), BusError> {
     const GEOMETRY_WAIT: Duration = Duration::from_secs(5);
     let cache: Arc<Mutex<HashMap<String, SolveReply>>> = Arc::default();
+    let geometry_seen = Arc::new(AtomicBool::new(false));
     let b = bus.clone();
     let task = bus
         .serve(&keys::grasp_solve(bus.cell()), move |_key, req: SolveRequest| {
             let bus = b.clone();
             let cache = cache.clone();
+            let geometry_seen = geometry_seen.clone();
             async move {
                 // Right after start-up this session may not have heard of the
                 // geometry service yet; its liveliness token, declared after its
-                // queryables, says it can answer. A dead service is reported
-                // after this short wait, not the full request timeout.
-                let _ = bus.wait_for(&[ServiceName::Geometry], GEOMETRY_WAIT.min(request_timeout)).await;
+                // queryables, says it can answer. Once seen, later requests skip
+                // the wait; a dead service is reported after this short wait,
+                // not the full request timeout.
+                if !geometry_seen.load(Ordering::Relaxed)
+                    && bus.wait_for(&[ServiceName::Geometry], GEOMETRY_WAIT.min(request_timeout)).await.is_ok()
+                {
+                    geometry_seen.store(true, Ordering::Relaxed);
+                }
                 let part: PartModel = bus
                     .request(&keys::geometry_part(bus.cell(), &req.part), &serde_json::json!({}), request_timeout)
                     .await

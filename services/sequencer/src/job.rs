@@ -76,11 +76,7 @@ pub struct RunOptions {
 
 /// Per-trial seed: distinct, reproducible streams for every (seed, trial).
 pub fn trial_seed(seed: u64, trial: u64) -> u64 {
-    // SplitMix64 of the pair.
-    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ trial.wrapping_add(0xD1B5_4A32_D192_ED03);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    rfa_shared::stats::mix_seed(seed, trial)
 }
 
 /// Estimates the part's pose in the gripper from the finger centres the
