@@ -229,6 +229,25 @@ pub struct Closure {
     pub first_order_3d: bool,
     #[serde(default)]
     pub rank_3d: usize,
+    /// Closed at second order (Rimon-Burdick): first order leaves one free
+    /// motion (three fingers on smooth edges: a rotation about the point
+    /// where their normals meet) and the curvature form, weighted by the
+    /// equilibrium forces, is negative along it, so that motion makes a
+    /// finger penetrate.
+    #[serde(default)]
+    pub second_order: bool,
+    /// The weighted curvature form along the free motion (1/mm: the gap's
+    /// second derivative per mm of the fastest finger's displacement);
+    /// negative = immobilised; 0 when first order decides.
+    #[serde(default)]
+    pub curvature_form_per_mm: f64,
+}
+
+impl Closure {
+    /// The part is immobilised: at first order, or at second order by curvature.
+    pub fn holds(&self) -> bool {
+        self.first_order || self.second_order
+    }
 }
 
 /// How good a grasp is.
@@ -250,6 +269,14 @@ pub struct GraspQuality {
     /// The ranking score (see `RankingWeights`).
     #[serde(default)]
     pub score: f64,
+    /// Convergent region (mm): the smallest distance, over the fingers and
+    /// both directions along the curve of finger centres, that a finger
+    /// can start away from its contact and still be driven back to it by
+    /// the lengths it maximises (inside-out) or minimises (outside-in),
+    /// the other fingers in place. Compare it with the expected initial
+    /// positioning error.
+    #[serde(default)]
+    pub convergent_region_mm: f64,
 }
 
 /// A ranked grasp.

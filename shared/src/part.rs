@@ -56,6 +56,36 @@ pub struct LoopArc {
     pub radius_mm: f64,
 }
 
+/// One exact piece of a loop ([`PartLoop::pieces`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LoopPiece {
+    /// A straight edge from the first point to the second.
+    Line(Point2<f64>, Point2<f64>),
+    /// A circular arc from `start_rad`, sweeping `sweep_rad` (positive
+    /// counter-clockwise).
+    Arc { centre_mm: Point2<f64>, radius_mm: f64, start_rad: f64, sweep_rad: f64 },
+}
+
+impl LoopPiece {
+    pub fn length_mm(&self) -> f64 {
+        match *self {
+            LoopPiece::Line(a, b) => (b - a).norm(),
+            LoopPiece::Arc { radius_mm, sweep_rad, .. } => radius_mm * sweep_rad.abs(),
+        }
+    }
+
+    /// The point at fraction `t` ∈ [0, 1] of the piece.
+    pub fn point_at(&self, t: f64) -> Point2<f64> {
+        match *self {
+            LoopPiece::Line(a, b) => a + (b - a) * t,
+            LoopPiece::Arc { centre_mm: c, radius_mm: r, start_rad, sweep_rad } => {
+                let a = start_rad + sweep_rad * t;
+                Point2::new(c.x + r * a.cos(), c.y + r * a.sin())
+            }
+        }
+    }
+}
+
 /// How a 3-D part was projected into its 2-D frame (Section 2.2.2 of the
 /// seed): a 2-D point (x, y) is `origin_mm + x * u_axis + y * v_axis` in the
 /// 3-D model frame, and the fingers are parallel to `direction`.
@@ -119,19 +149,11 @@ impl PartLoop {
         area
     }
 
-    /// Algorithm 1 step 1: points every `spacing_mm` of arc length along the
-    /// loop, starting at vertex 0, following the exact arcs where the loop
-    /// has them (so samples lie on the true circle, not on its chords).
-    ///
-    /// Returns at least 3 points; the last sample is less than `spacing_mm`
-    /// before vertex 0, so the spacing is constant except for that one gap.
-    pub fn discretize(&self, spacing_mm: f64) -> Vec<Point2<f64>> {
+    /// The loop as exact pieces in loop order: straight edges, and each arc
+    /// of [`PartLoop::arcs`] whole (its samples replaced by the circle).
+    /// A loop that is one full circle is one arc piece.
+    pub fn pieces(&self) -> Vec<LoopPiece> {
         let n = self.vertices_mm.len();
-        // Pieces: straight edges, or whole arcs (centre, radius, start angle, sweep).
-        enum Piece {
-            Line(Point2<f64>, Point2<f64>),
-            Arc(Point2<f64>, f64, f64, f64),
-        }
         let mut arc_at = vec![None; n];
         for a in &self.arcs {
             arc_at[a.first_vertex % n] = Some(*a);
@@ -149,19 +171,32 @@ impl PartLoop {
             match arc_at[k] {
                 Some(a) => {
                     let start = self.vertices_mm[k] - a.centre_mm;
-                    pieces.push(Piece::Arc(a.centre_mm, a.radius_mm, start.y.atan2(start.x), self.arc_sweep_rad(&a)));
+                    pieces.push(LoopPiece::Arc {
+                        centre_mm: a.centre_mm,
+                        radius_mm: a.radius_mm,
+                        start_rad: start.y.atan2(start.x),
+                        sweep_rad: self.arc_sweep_rad(&a),
+                    });
                     i += a.edge_count;
                 }
                 None => {
-                    pieces.push(Piece::Line(self.vertices_mm[k], self.vertices_mm[(k + 1) % n]));
+                    pieces.push(LoopPiece::Line(self.vertices_mm[k], self.vertices_mm[(k + 1) % n]));
                     i += 1;
                 }
             }
         }
-        let len = |p: &Piece| match p {
-            Piece::Line(a, b) => (b - a).norm(),
-            Piece::Arc(_, r, _, s) => r * s.abs(),
-        };
+        pieces
+    }
+
+    /// Algorithm 1 step 1: points every `spacing_mm` of arc length along the
+    /// loop, starting at vertex 0, following the exact arcs where the loop
+    /// has them (so samples lie on the true circle, not on its chords).
+    ///
+    /// Returns at least 3 points; the last sample is less than `spacing_mm`
+    /// before vertex 0, so the spacing is constant except for that one gap.
+    pub fn discretize(&self, spacing_mm: f64) -> Vec<Point2<f64>> {
+        let pieces = self.pieces();
+        let len = LoopPiece::length_mm;
         let total: f64 = pieces.iter().map(len).sum();
         let count = ((total / spacing_mm).floor() as usize).max(3);
         let h = if (total / spacing_mm) < 3.0 { total / 3.0 } else { spacing_mm };
@@ -174,13 +209,7 @@ impl PartLoop {
                 piece += 1;
             }
             let t = ((s - before) / len(&pieces[piece]).max(1e-300)).clamp(0.0, 1.0);
-            out.push(match pieces[piece] {
-                Piece::Line(a, b) => a + (b - a) * t,
-                Piece::Arc(c, r, a0, sw) => {
-                    let a = a0 + sw * t;
-                    Point2::new(c.x + r * a.cos(), c.y + r * a.sin())
-                }
-            });
+            out.push(pieces[piece].point_at(t));
         }
         out
     }

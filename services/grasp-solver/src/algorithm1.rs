@@ -17,7 +17,7 @@
 //!
 //! Performance: O(N²) memory and O(N³) time in the number of samples N.
 
-use crate::offset::{centre_curve, OffsetError};
+use crate::curve::OffsetError;
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
 use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, RejectedGrasp, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
@@ -81,17 +81,10 @@ fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, Solve
         if lp.kind != want || !lp.graspable {
             continue;
         }
-        let curve = centre_curve(lp, li, req.finger_radius_mm, req.spacing_mm)?;
+        let curve = crate::curve::CentreCurve::build(lp, li, req.finger_radius_mm)?;
         let first = samples.len();
-        let m = curve.len();
-        for k in 0..m {
-            let a = curve[k].point;
-            let b = curve[(k + 1) % m].point;
-            let pieces = (((b - a).norm() / req.spacing_mm).ceil() as usize).max(1);
-            for j in 0..pieces {
-                let t = j as f64 / pieces as f64;
-                samples.push(Sample { p: a + (b - a) * t, loop_index: li, prev: 0, next: 0 });
-            }
+        for p in crate::curve::sample(&curve, req.spacing_mm) {
+            samples.push(Sample { p, loop_index: li, prev: 0, next: 0 });
         }
         let count = samples.len() - first;
         for k in 0..count {
@@ -160,50 +153,79 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
             SolutionCriterion::Perimeter => sign * ((d(p, q) + d(p, r)) - (d(p2, q) + d(p2, r))) > eps,
         })
     };
-    let min_sep = 2.0 * req.finger_radius_mm;
-    let min_height = part.thickness_mm.max(1.0);
-    // Samples where the sheet meets the fingers at half the groove's angle
-    // or more (bent parts) cannot be held by the V grooves.
-    let limit = req.groove_included_angle_rad / 2.0;
-    let steep: Vec<bool> =
-        s.iter().map(|x| part.loops.get(x.loop_index).is_some_and(|l| l.sheet_angle_near(&x.p) >= limit)).collect();
-    let mut found: Vec<(f64, [usize; 3])> = Vec::new();
-    let mut rejected: Vec<(f64, [usize; 3], &'static str)> = Vec::new();
-    let reject = |rejected: &mut Vec<(f64, [usize; 3], &'static str)>, item| {
-        rejected.push(item);
-        if rejected.len() > 4 * REJECTED_KEPT {
-            rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
-            rejected.truncate(REJECTED_KEPT);
-        }
-    };
+    let points: Vec<(Point2<f64>, usize)> = s.iter().map(|x| (x.p, x.loop_index)).collect();
+    let mut filter = CandidateFilter::new(part, req);
     for i in 0..n {
         for j in (i + 1)..n {
             for k in (j + 1)..n {
-                if !(point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j)) {
-                    continue;
+                if point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j) {
+                    filter.consider(d(i, j) + d(j, k) + d(i, k), [i, j, k], &points);
                 }
-                let perimeter = d(i, j) + d(j, k) + d(i, k);
-                if steep[i] || steep[j] || steep[k] {
-                    reject(&mut rejected, (perimeter, [i, j, k], UNREACHABLE_STEEP));
-                    continue;
-                }
-                if d(i, j) <= min_sep || d(i, k) <= min_sep || d(j, k) <= min_sep {
-                    reject(&mut rejected, (perimeter, [i, j, k], "fingers-collide"));
-                    continue;
-                }
-                let (a, b, c) = (s[i].p, s[j].p, s[k].p);
-                let area2 = ((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs();
-                let longest = d(i, j).max(d(i, k)).max(d(j, k));
-                if area2 / longest < min_height {
-                    reject(&mut rejected, (perimeter, [i, j, k], "collinear"));
-                    continue;
-                }
-                found.push((perimeter, [i, j, k]));
             }
         }
     }
-    let points: Vec<(Point2<f64>, usize)> = s.iter().map(|x| (x.p, x.loop_index)).collect();
+    let (found, rejected) = filter.into_parts();
     finish(part, req, started, n, found, rejected, &points)
+}
+
+/// Step 4 shared by the solvers: a triple that passed step 3 is kept, or
+/// rejected with its reason (unreachable on a steep sheet, fingers that
+/// collide, collinear fingers).
+pub(crate) struct CandidateFilter<'a> {
+    part: &'a PartModel,
+    min_sep: f64,
+    min_height: f64,
+    steep_limit_rad: f64,
+    found: Vec<(f64, [usize; 3])>,
+    rejected: Vec<(f64, [usize; 3], &'static str)>,
+}
+
+impl<'a> CandidateFilter<'a> {
+    pub(crate) fn new(part: &'a PartModel, req: &SolveRequest) -> Self {
+        CandidateFilter {
+            part,
+            min_sep: 2.0 * req.finger_radius_mm,
+            min_height: part.thickness_mm.max(1.0),
+            // The V grooves hold an edge whose sheet meets the fingers at
+            // less than half the included angle (bent parts).
+            steep_limit_rad: req.groove_included_angle_rad / 2.0,
+            found: Vec::new(),
+            rejected: Vec::new(),
+        }
+    }
+
+    /// Considers the triple `idx` of `points` (centre, loop index).
+    pub(crate) fn consider(&mut self, perimeter: f64, idx: [usize; 3], points: &[(Point2<f64>, usize)]) {
+        let [a, b, c] = idx.map(|i| points[i].0);
+        let steep = idx.iter().any(|&i| {
+            self.part.loops.get(points[i].1).is_some_and(|l| l.sheet_angle_near(&points[i].0) >= self.steep_limit_rad)
+        });
+        let (dab, dbc, dac) = ((a - b).norm(), (b - c).norm(), (a - c).norm());
+        let area2 = ((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs();
+        let reason = if steep {
+            Some(UNREACHABLE_STEEP)
+        } else if dab <= self.min_sep || dbc <= self.min_sep || dac <= self.min_sep {
+            Some("fingers-collide")
+        } else if area2 / dab.max(dbc).max(dac) < self.min_height {
+            Some("collinear")
+        } else {
+            None
+        };
+        match reason {
+            None => self.found.push((perimeter, idx)),
+            Some(reason) => {
+                self.rejected.push((perimeter, idx, reason));
+                if self.rejected.len() > 4 * REJECTED_KEPT {
+                    self.rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
+                    self.rejected.truncate(REJECTED_KEPT);
+                }
+            }
+        }
+    }
+
+    pub(crate) fn into_parts(self) -> (Vec<(f64, [usize; 3])>, Vec<(f64, [usize; 3], &'static str)>) {
+        (self.found, self.rejected)
+    }
 }
 
 /// Steps 5-6 shared by the solvers: rank the candidates (triples of indices
@@ -296,7 +318,7 @@ pub(crate) fn finish(
             }
         }
         let (closure, quality) = crate::certify::certify(part, &g.fingers, req.finger_radius_mm);
-        if !closure.first_order {
+        if !closure.holds() {
             if not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {
                     centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
@@ -306,8 +328,13 @@ pub(crate) fn finish(
             }
             continue;
         }
-        let (closed_3d, rank_3d) =
-            crate::certify::certify_vgroove(part, &g.fingers, req.finger_radius_mm, req.groove_included_angle_rad);
+        let (closed_3d, rank_3d) = crate::certify::certify_vgroove(
+            part,
+            &g.fingers,
+            req.finger_radius_mm,
+            req.groove_included_angle_rad,
+            closure.second_order,
+        );
         if !closed_3d {
             if not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {

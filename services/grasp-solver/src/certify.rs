@@ -74,16 +74,16 @@ pub fn contacts_at(
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let Some(lp) = part.loops.get(loop_index) else { return Vec::new() };
     let mut out = Vec::new();
-    for (a, b) in lp.edges() {
-        let ab = b - a;
-        let t = ((c - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-        let q = a + ab * t;
+    for piece in lp.pieces() {
+        let e = crate::curve::Element::from(piece);
+        let (s, q) = e.closest(&c);
         let d = (q - c).norm();
         if (d - radius_mm).abs() > 1e-6 {
             continue;
         }
         // Material is on the left of a loop's direction.
-        let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-ab.y, ab.x).normalize() };
+        let t = e.tangent(s);
+        let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-t.y, t.x) };
         out.push((q, force));
     }
     out
@@ -101,19 +101,20 @@ pub fn wrenches(
         .collect()
 }
 
-/// The LP margin `s*` of the module doc (clarabel); 0 when infeasible.
-fn closure_margin(w: &[Vector3<f64>]) -> f64 {
+/// The LP margin `s*` of the module doc (clarabel) and the balancing
+/// weights `c`; `(0, [])` when infeasible.
+fn closure_margin(w: &[Vector3<f64>]) -> (f64, Vec<f64>) {
     let rows: Vec<Vec<f64>> = w.iter().map(|v| v.iter().copied().collect()).collect();
     closure_margin_n(&rows)
 }
 
 /// [`closure_margin`] for wrenches of any dimension.
-fn closure_margin_n(w: &[Vec<f64>]) -> f64 {
+fn closure_margin_n(w: &[Vec<f64>]) -> (f64, Vec<f64>) {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
     let m = w.len();
     if m == 0 {
-        return 0.0;
+        return (0.0, Vec::new());
     }
     let dim = w[0].len();
     // Variables x = [c_1..c_m, s]; minimise -s.
@@ -156,18 +157,35 @@ fn closure_margin_n(w: &[Vec<f64>]) -> f64 {
     let a = CscMatrix::new_from_triplets(dim + 2 + m, n, ri, ci, v);
     let cones = [SupportedConeT::ZeroConeT(dim + 1), SupportedConeT::NonnegativeConeT(m + 1)];
     let settings = DefaultSettingsBuilder::default().verbose(false).build().unwrap();
-    let Ok(mut solver) = DefaultSolver::new(&pm, &q, &a, &b, &cones, settings) else { return 0.0 };
+    let Ok(mut solver) = DefaultSolver::new(&pm, &q, &a, &b, &cones, settings) else { return (0.0, Vec::new()) };
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => solver.solution.x[m].max(0.0),
-        _ => 0.0,
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            (solver.solution.x[m].max(0.0), solver.solution.x[..m].to_vec())
+        }
+        _ => (0.0, Vec::new()),
     }
 }
 
+/// Smallest negative curvature form (1/mm) that counts as closed at second
+/// order; a circle's constant distances give 0 up to noise far below it.
+pub const MIN_CURVATURE_FORM_PER_MM: f64 = 1e-4;
+/// The finger error (mm) at which a second-order grasp's sensitivity is
+/// quoted: its pose error grows as the square root of the finger's error.
+pub const SECOND_ORDER_QUOTE_MM: f64 = 0.1;
+
 /// Certifies `fingers` on `part`.
 ///
+/// Behavior: first-order closure by the LP of the module doc; when first
+/// order leaves exactly one free motion and the contact forces balance
+/// strictly (rank 2, s* > 0), the second-order test of Rimon and Burdick:
+/// the gaps' second derivatives along that motion, weighted by the
+/// balancing forces, must sum to a negative number (the motion makes the
+/// fingers penetrate). Gaps are measured to the exact loops (arcs exact).
+///
 /// Returns the closure verdict and the quality numbers of the module doc.
-/// Performance: one LP with (contacts + 1) variables and a 3×3 eigen-solve.
+/// Performance: one LP with (contacts + 1) variables, a 3×3 eigen-solve,
+/// and for the second order 3 gap evaluations per finger.
 pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Closure, GraspQuality) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
@@ -178,18 +196,38 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
     for wi in &w {
         gram += wi * wi.transpose();
     }
-    let eig = gram.symmetric_eigenvalues();
-    let (mn, mx) = (eig.min().max(0.0).sqrt(), eig.max().max(0.0).sqrt());
+    let eig = gram.symmetric_eigen();
+    let (mn, mx) = (eig.eigenvalues.min().max(0.0).sqrt(), eig.eigenvalues.max().max(0.0).sqrt());
     let ratio = if mx > 0.0 { mn / mx } else { 0.0 };
-    let rank = eig.iter().filter(|e| e.max(0.0).sqrt() > 1e-9 * mx.max(1e-300)).count();
-    let margin = if rank == 3 { closure_margin(&w) } else { 0.0 };
+    let rank = eig.eigenvalues.iter().filter(|e| e.max(0.0).sqrt() > 1e-7 * mx.max(1e-300)).count();
+    let (margin, weights) = if rank >= 2 { closure_margin(&w) } else { (0.0, Vec::new()) };
     let first_order = rank == 3 && margin > MIN_MARGIN && ratio > MIN_SINGULAR_RATIO;
-    let sensitivity = if rank == 3 { sensitivity(part, fingers, &contacts, &gram, o, length) } else { f64::INFINITY };
-    let reason = if first_order {
+    let mut curvature_form = 0.0;
+    let mut free_twist = None;
+    if !first_order && rank == 2 && margin > MIN_MARGIN {
+        let imin = eig.eigenvalues.imin();
+        let xi: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
+        curvature_form = curvature_form_along(part, fingers, &contacts, &weights, xi, o, length, radius_mm);
+        free_twist = Some(xi);
+    }
+    let second_order = !first_order && free_twist.is_some() && curvature_form < -MIN_CURVATURE_FORM_PER_MM;
+    let sensitivity = if first_order {
+        sensitivity(part, fingers, &contacts, &gram, o, length)
+    } else if second_order {
+        second_order_sensitivity(part, fingers, free_twist.unwrap_or_default(), o, length, curvature_form)
+    } else {
+        f64::INFINITY
+    };
+    let reason = if first_order || second_order {
         None
     } else if rank == 3 && margin > MIN_MARGIN {
         Some(format!(
             "not closed: the part is held only by nearly flat corners (conditioning {ratio:.4} < {MIN_SINGULAR_RATIO})"
+        ))
+    } else if rank == 2 && margin > MIN_MARGIN {
+        Some(format!(
+            "not closed: the {} contact forces leave one free motion and the curvature does not stop it (curvature form {curvature_form:.2e} /mm, needs < -{MIN_CURVATURE_FORM_PER_MM:e}; constant distances, as in a circular hole)",
+            w.len()
         ))
     } else if rank < 3 {
         Some(format!("not closed: the {} contact forces leave {} free motion(s) of the part", w.len(), 3 - rank))
@@ -198,15 +236,112 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
     };
     let epsilon = if first_order { ferrari_canny(&w) } else { 0.0 };
     (
-        Closure { first_order, rank, contacts: w.len(), reason, first_order_3d: false, rank_3d: 0 },
+        Closure {
+            first_order,
+            rank,
+            contacts: w.len(),
+            reason,
+            first_order_3d: false,
+            rank_3d: 0,
+            second_order,
+            curvature_form_per_mm: if first_order { 0.0 } else { curvature_form },
+        },
         GraspQuality {
-            lp_margin: margin,
+            lp_margin: if first_order || second_order { margin } else { 0.0 },
             sensitivity_mm_per_mm: sensitivity,
             min_singular_ratio: ratio,
             epsilon,
             score: 0.0,
+            convergent_region_mm: 0.0,
         },
     )
+}
+
+/// The part's motion for twist `xi` = (v_x, v_y, ω·L) about `o`, scaled so
+/// that the fastest finger centre moves 1 mm per unit: the exponential
+/// (a rotation about the instantaneous centre, or a translation), applied
+/// inversely to the fingers: where finger centre `c` sits in the moved
+/// part's frame after `t`.
+fn finger_in_moved_part(
+    xi: Vector3<f64>,
+    o: Vector2<f64>,
+    length: f64,
+    fingers: &[FingerPlan],
+) -> impl Fn(Point2<f64>, f64) -> Point2<f64> {
+    let (v, omega) = (Vector2::new(xi.x, xi.y), xi.z / length);
+    let speed = |c: &Point2<f64>| {
+        let r = c.coords - o;
+        (v + Vector2::new(-r.y, r.x) * omega).norm()
+    };
+    let fastest = fingers.iter().map(|f| speed(&f.centre_mm)).fold(0.0, f64::max).max(1e-300);
+    let (v, omega) = (v / fastest, omega / fastest);
+    move |c: Point2<f64>, t: f64| {
+        if omega.abs() < 1e-12 {
+            return c - v * t;
+        }
+        // Centre p0 where v + ω × (p0 − o) = 0.
+        let p0 = Point2::from(o + Vector2::new(-v.y, v.x) / omega);
+        let rot = nalgebra::Rotation2::new(-omega * t);
+        p0 + rot * (c - p0)
+    }
+}
+
+/// Rimon-Burdick's second-order form along the free twist `xi`: the
+/// fingers' gap second derivatives (1/mm, per mm of the fastest finger's
+/// motion), weighted by the balancing contact forces `weights`.
+#[allow(clippy::too_many_arguments)]
+fn curvature_form_along(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    weights: &[f64],
+    xi: Vector3<f64>,
+    o: Vector2<f64>,
+    length: f64,
+    radius_mm: f64,
+) -> f64 {
+    let moved = finger_in_moved_part(xi, o, length, fingers);
+    let h = 0.01;
+    let gap = |f: &FingerPlan, c: Point2<f64>| {
+        part.loops.get(f.loop_index).map_or(f64::INFINITY, |l| l.distance_to_boundary_mm(&c)) - radius_mm
+    };
+    let (mut form, mut total) = (0.0, 0.0);
+    for (k, (q, _)) in contacts.iter().enumerate() {
+        // The contact belongs to the finger whose centre is nearest.
+        let Some(f) = fingers.iter().min_by(|a, b| (q - a.centre_mm).norm().total_cmp(&(q - b.centre_mm).norm()))
+        else {
+            continue;
+        };
+        let lambda = weights.get(k).copied().unwrap_or(0.0).max(0.0);
+        let g0 = gap(f, f.centre_mm);
+        let second = (gap(f, moved(f.centre_mm, h)) + gap(f, moved(f.centre_mm, -h)) - 2.0 * g0) / (h * h);
+        form += lambda * second;
+        total += lambda;
+    }
+    if total > 0.0 {
+        form / total
+    } else {
+        0.0
+    }
+}
+
+/// A second-order grasp's outline displacement per mm of finger error,
+/// quoted at [`SECOND_ORDER_QUOTE_MM`]: a finger that falls short by δ
+/// frees the part along the free motion by about √(2δ/|form|).
+fn second_order_sensitivity(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    xi: Vector3<f64>,
+    o: Vector2<f64>,
+    length: f64,
+    form: f64,
+) -> f64 {
+    let amplitude = (2.0 * SECOND_ORDER_QUOTE_MM / form.abs().max(1e-300)).sqrt();
+    let moved = finger_in_moved_part(xi, o, length, fingers);
+    let outline: Vec<Point2<f64>> = part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default();
+    // The outline moves as the fingers do, relative to the part.
+    let worst = outline.iter().map(|p| (moved(*p, amplitude) - p).norm()).fold(0.0, f64::max);
+    worst / SECOND_ORDER_QUOTE_MM
 }
 
 /// Ferrari-Canny ε of unit wrenches: the distance from the origin to the
@@ -249,14 +384,17 @@ pub fn ferrari_canny(w: &[Vector3<f64>]) -> f64 {
     }
 }
 
-/// 3-D first-order closure of V-groove fingers (see the module doc):
-/// `(closed, rank)`. `thickness_mm` is the sheet's, `included_angle_rad`
-/// the groove's.
+/// 3-D closure of V-groove fingers (see the module doc): `(closed, rank)`.
+/// `included_angle_rad` is the groove's. With `planar_second_order` (the
+/// planar test found the part held by curvature) rank 5 suffices: the
+/// flanks hold the three motions out of the plane at first order, and the
+/// in-plane free motion is the planar one, held at second order.
 pub fn certify_vgroove(
     part: &PartModel,
     fingers: &[FingerPlan],
     radius_mm: f64,
     included_angle_rad: f64,
+    planar_second_order: bool,
 ) -> (bool, usize) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
@@ -280,7 +418,7 @@ pub fn certify_vgroove(
     let sv = mat.singular_values();
     let mx = sv.max();
     let rank = sv.iter().filter(|s| **s > 1e-9 * mx.max(1e-300)).count();
-    let closed = rank == 6 && closure_margin_n(&w) > MIN_MARGIN;
+    let closed = (rank == 6 || (rank == 5 && planar_second_order)) && closure_margin_n(&w).0 > MIN_MARGIN;
     (closed, rank)
 }
 

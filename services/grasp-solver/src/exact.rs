@@ -1,113 +1,443 @@
-//! The exact solver for inside-out grasps under the perimeter criterion.
+//! The exact solver: Algorithm 1's solutions found on the exact curves of
+//! finger centres (lines and arcs, [`crate::curve`]) instead of samples.
 //!
-//! On the curve of finger centres of a polygonal hole the perimeter of a
-//! triangle of finger centres is a sum of distances, each convex along a
-//! straight edge, so its strict local maxima sit at the curve's corners
-//! (never inside an edge). A corner triple is a strict local maximum when,
-//! for each of its corners p with partners q, r and each edge direction e
-//! leaving p, `e · (u_qp + u_rp) < 0` (the perimeter strictly decreases
-//! along both edges; `u_qp` is the unit vector from q to p). The solver
-//! therefore tests corner triples only: O(m³) in the number of corners m
-//! instead of O(N³) in the number of samples, and exact (no spacing).
+//! Facts it rests on (three fingers, positions p₀, p₁, p₂, each on a
+//! corner or inside a smooth element of a centre curve):
+//! - On a straight element the distance to a fixed point is convex, so the
+//!   perimeter has no interior maximum there; on arcs it can, where the
+//!   perimeter is stationary: `t · (u_ij + u_ik) = 0` (t the tangent, u_ij
+//!   the unit vector from p_j to p_i).
+//! - Under the maximal-lengths criterion a point inside an element is a
+//!   solution when its two sides change in opposite senses along the
+//!   tangent; the solution set is then a region whose best perimeter lies
+//!   where a side is momentarily constant: `t_i · (p_i − p_j) = 0` (p_i
+//!   at the foot of p_j).
 //!
-//! Corners where the finger rolls round a reflex vertex (arcs) carry no
-//! inside-out maximum (the distance to a point inside the hole is largest
-//! on the far side of the vertex, in the material) and are skipped.
+//! So every solution cluster's best triple has each point on a corner, or
+//! on an element where one of these equations holds. For each triple of
+//! features (corners and elements) and each choice of equation per element
+//! point, the solver solves the system (Newton's method, at most three
+//! unknowns, several starts), keeps the roots inside their elements, nudges
+//! the foot points 10⁻⁴ mm into the region they bound, and keeps the
+//! triples that satisfy the criterion strictly (first-order derivatives,
+//! second order where the first vanishes). Feature triples whose bounding
+//! boxes cannot reach the perimeter fraction of the best found are skipped.
+//! Candidates are then filtered and certified as Algorithm 1's are
+//! ([`crate::algorithm1::finish`]).
 //!
 //! Entry point: [`solve_exact`], same request and reply as
-//! [`crate::algorithm1::solve`], certification included.
+//! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
+//! number F of corners and elements (tens on a real part, against the
+//! thousands of samples of Algorithm 1), most pruned by the bound.
 
-use crate::algorithm1::{finish, SolveError, SolveStats, MAX_SAMPLES};
-use crate::offset::centre_curve;
+use crate::algorithm1::{finish, CandidateFilter, SolveError, SolveStats, MAX_SAMPLES};
+use crate::curve::{CentreCurve, Element};
 use nalgebra::{Point2, Vector2};
 use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
 
-struct Corner {
-    p: Point2<f64>,
-    loop_index: usize,
-    /// Unit directions of the two centre-curve edges leaving the corner.
-    e_prev: Vector2<f64>,
-    e_next: Vector2<f64>,
+/// How far a point on a solution region's boundary is moved into it (mm).
+pub const NUDGE_MM: f64 = 1e-4;
+
+#[derive(Debug, Clone, Copy)]
+enum Feature {
+    Corner { p: Point2<f64>, e_prev: Vector2<f64>, e_next: Vector2<f64>, loop_index: usize },
+    Element { e: Element, loop_index: usize },
 }
 
-/// Solves `req` exactly (inside-out, perimeter criterion, three fingers).
+impl Feature {
+    fn loop_index(&self) -> usize {
+        match *self {
+            Feature::Corner { loop_index, .. } | Feature::Element { loop_index, .. } => loop_index,
+        }
+    }
+    /// Axis-aligned box (min, max), conservative for arcs.
+    fn bbox(&self) -> (Point2<f64>, Point2<f64>) {
+        match *self {
+            Feature::Corner { p, .. } => (p, p),
+            Feature::Element { e: Element::Line { a, b }, .. } => {
+                (Point2::new(a.x.min(b.x), a.y.min(b.y)), Point2::new(a.x.max(b.x), a.y.max(b.y)))
+            }
+            Feature::Element { e: Element::Arc { centre, radius, .. }, .. } => {
+                (centre - Vector2::new(radius, radius), centre + Vector2::new(radius, radius))
+            }
+        }
+    }
+}
+
+fn max_box_distance(a: &(Point2<f64>, Point2<f64>), b: &(Point2<f64>, Point2<f64>)) -> f64 {
+    let dx = (a.1.x - b.0.x).abs().max((b.1.x - a.0.x).abs());
+    let dy = (a.1.y - b.0.y).abs().max((b.1.y - a.0.y).abs());
+    dx.hypot(dy)
+}
+
+/// The equation that places an element point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Rule {
+    /// The perimeter is stationary along the element.
+    Stationary,
+    /// The side to the given other point is stationary (the foot of that point).
+    Foot(usize),
+}
+
+/// A point of a candidate: where it is and how the curve leaves it.
+#[derive(Debug, Clone, Copy)]
+struct Located {
+    p: Point2<f64>,
+    /// Directions leaving the point along the curve, with the curve's
+    /// curvature vector along each (zero on lines and at corners).
+    leave: [(Vector2<f64>, Vector2<f64>); 2],
+}
+
+fn locate(f: &Feature, s: f64) -> Located {
+    match *f {
+        Feature::Corner { p, e_prev, e_next, .. } => {
+            Located { p, leave: [(e_prev, Vector2::zeros()), (e_next, Vector2::zeros())] }
+        }
+        Feature::Element { e, .. } => {
+            let p = e.point(s);
+            let t = e.tangent(s);
+            let k = match e {
+                Element::Arc { centre, radius, .. } => (centre - p) / (radius * radius),
+                Element::Line { .. } => Vector2::zeros(),
+            };
+            Located { p, leave: [(t, k), (-t, k)] }
+        }
+    }
+}
+
+/// Rate of change of |p − q| along (e, k) leaving p: (first, second) derivatives.
+fn side_rates(p: &Located, q: Point2<f64>, e: Vector2<f64>, k: Vector2<f64>) -> (f64, f64) {
+    let d = p.p - q;
+    let len = d.norm().max(1e-300);
+    let u = d / len;
+    let first = e.dot(&u);
+    let second = (1.0 - first * first) / len + k.dot(&u);
+    (first, second)
+}
+
+/// Below this a first derivative counts as zero (the second order decides).
+const RATE_TOL: f64 = 1e-9;
+
+/// `sign · change < 0` (inside-out: strictly shortens), first order first.
+fn improves(first: f64, second: f64, sign: f64) -> bool {
+    if first.abs() > RATE_TOL {
+        sign * first < 0.0
+    } else {
+        sign * second < -RATE_TOL
+    }
+}
+
+/// Algorithm 1's step 3 for a located triple, in the continuum.
+fn strictly_accepted(pts: &[Located; 3], criterion: SolutionCriterion, sign: f64) -> bool {
+    (0..3).all(|i| {
+        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+        pts[i].leave.iter().all(|&(e, kv)| {
+            let (aj, bj) = side_rates(&pts[i], pts[j].p, e, kv);
+            let (ak, bk) = side_rates(&pts[i], pts[k].p, e, kv);
+            match criterion {
+                SolutionCriterion::MaximalLengths => improves(aj, bj, sign) || improves(ak, bk, sign),
+                SolutionCriterion::Perimeter => improves(aj + ak, bj + bk, sign),
+            }
+        })
+    })
+}
+
+/// Solves the rules of the element points of one feature triple.
 ///
-/// Errors: the same as Algorithm 1's, and a refusal for requests this
-/// solver does not cover (outside-in, the maximal-lengths criterion).
-pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
-    let started = Instant::now();
-    if req.fingers != 3 {
-        return Err(SolveError::FingerCount(req.fingers));
+/// Returns every distinct root found from the starts, as arc lengths
+/// (0 for corners).
+fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 3]> {
+    let unknowns: Vec<usize> = (0..3).filter(|&i| rules[i].is_some()).collect();
+    let lens: [f64; 3] = std::array::from_fn(|i| match features[i] {
+        Feature::Element { e, .. } => e.len(),
+        Feature::Corner { .. } => 0.0,
+    });
+    let residual = |s: &[f64; 3]| -> [f64; 3] {
+        let pts: [Located; 3] = std::array::from_fn(|i| locate(&features[i], s[i]));
+        let mut r = [0.0; 3];
+        for (slot, &i) in unknowns.iter().enumerate() {
+            let t = pts[i].leave[0].0;
+            r[slot] = match rules[i].unwrap() {
+                Rule::Stationary => {
+                    let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+                    let u = |q: Point2<f64>| (pts[i].p - q) / (pts[i].p - q).norm().max(1e-300);
+                    t.dot(&(u(pts[j].p) + u(pts[k].p)))
+                }
+                Rule::Foot(j) => t.dot(&(pts[i].p - pts[j].p)) / (pts[i].p - pts[j].p).norm().max(1e-300),
+            };
+        }
+        r
+    };
+    let d = unknowns.len();
+    let starts_of = |i: usize| -> Vec<f64> {
+        match features[i] {
+            Feature::Element { e: Element::Arc { sweep_rad, .. }, .. } if sweep_rad.abs() > std::f64::consts::PI => {
+                vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
+            }
+            Feature::Element { e: Element::Arc { .. }, .. } => vec![lens[i] * 0.25, lens[i] * 0.75],
+            _ => vec![lens[i] * 0.5],
+        }
+    };
+    let mut starts: Vec<[f64; 3]> = vec![[0.0; 3]];
+    for &i in &unknowns {
+        starts = starts
+            .into_iter()
+            .flat_map(|s| {
+                starts_of(i).into_iter().map(move |v| {
+                    let mut x = s;
+                    x[i] = v;
+                    x
+                })
+            })
+            .collect();
     }
-    if req.mode != GraspMode::InsideOut || req.criterion != SolutionCriterion::Perimeter {
-        return Err(SolveError::Unsupported(
-            "the exact solver covers inside-out grasps with criterion = \"perimeter\"; use algorithm = \"brute\" for the rest".into(),
-        ));
-    }
-    let mut corners = Vec::new();
-    for (li, lp) in part.loops.iter().enumerate() {
-        if lp.kind != LoopKind::Hole || !lp.graspable {
+    let mut roots: Vec<[f64; 3]> = Vec::new();
+    for mut s in starts {
+        let mut converged = false;
+        for _ in 0..40 {
+            let r = residual(&s);
+            let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
+            if norm < 1e-12 {
+                converged = true;
+                break;
+            }
+            // Central-difference Jacobian, then a damped Newton step.
+            let mut jac = nalgebra::DMatrix::<f64>::zeros(d, d);
+            for (col, &i) in unknowns.iter().enumerate() {
+                let h = 1e-6 * lens[i].max(1.0);
+                let (mut sp, mut sm) = (s, s);
+                sp[i] += h;
+                sm[i] -= h;
+                let (rp, rm) = (residual(&sp), residual(&sm));
+                for row in 0..d {
+                    jac[(row, col)] = (rp[row] - rm[row]) / (2.0 * h);
+                }
+            }
+            let rhs = nalgebra::DVector::from_iterator(d, r.iter().take(d).map(|v| -v));
+            let jt = jac.transpose();
+            let lhs = &jt * &jac + nalgebra::DMatrix::identity(d, d) * 1e-14;
+            let Some(step) = lhs.cholesky().map(|c| c.solve(&(&jt * rhs))) else { break };
+            for (slot, &i) in unknowns.iter().enumerate() {
+                let cap = 0.25 * lens[i].max(1e-9);
+                s[i] = (s[i] + step[slot].clamp(-cap, cap)).clamp(-0.05 * lens[i], 1.05 * lens[i]);
+            }
+        }
+        if !converged {
             continue;
         }
-        let curve = centre_curve(lp, li, req.finger_radius_mm, req.spacing_mm.max(0.05))?;
-        let m = curve.len();
-        for k in 0..m {
-            if !curve[k].wedge {
-                continue;
-            }
-            let p = curve[k].point;
-            let prev = curve[(k + m - 1) % m].point;
-            let next = curve[(k + 1) % m].point;
-            corners.push(Corner { p, loop_index: li, e_prev: (prev - p).normalize(), e_next: (next - p).normalize() });
+        let tol = 1e-9;
+        if unknowns.iter().any(|&i| s[i] < -tol || s[i] > lens[i] + tol) {
+            continue;
         }
-        if corners.len() > MAX_SAMPLES {
+        for &i in &unknowns {
+            s[i] = s[i].clamp(0.0, lens[i]);
+        }
+        if roots.iter().all(|q| (0..3).any(|i| (q[i] - s[i]).abs() > 1e-7)) {
+            roots.push(s);
+        }
+    }
+    roots
+}
+
+/// The centre curves' features: corners and elements.
+fn features(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Feature>, usize), SolveError> {
+    let want = match req.mode {
+        GraspMode::InsideOut => LoopKind::Hole,
+        GraspMode::OutsideIn => LoopKind::Outer,
+    };
+    let mut out = Vec::new();
+    let mut loops = 0;
+    for (li, lp) in part.loops.iter().enumerate() {
+        if lp.kind != want || !lp.graspable {
+            continue;
+        }
+        loops += 1;
+        let curve = CentreCurve::build(lp, li, req.finger_radius_mm)?;
+        for c in &curve.corners {
+            out.push(Feature::Corner { p: c.point, e_prev: c.e_prev, e_next: c.e_next, loop_index: li });
+        }
+        for e in &curve.elements {
+            if e.len() > 1e-9 {
+                out.push(Feature::Element { e: *e, loop_index: li });
+            }
+        }
+        if out.len() > MAX_SAMPLES {
             return Err(SolveError::TooManySamples {
-                samples: corners.len(),
+                samples: out.len(),
                 spacing_mm: req.spacing_mm,
                 limit: MAX_SAMPLES,
             });
         }
     }
-    if corners.is_empty() {
-        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what: "hole" });
+    if loops == 0 {
+        let what = match req.mode {
+            GraspMode::InsideOut => "hole",
+            GraspMode::OutsideIn => "outline",
+        };
+        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what });
     }
-    let unit = |a: Point2<f64>, b: Point2<f64>| (a - b).normalize();
-    let strict_max = |p: &Corner, q: &Corner, r: &Corner| {
-        let g = unit(p.p, q.p) + unit(p.p, r.p);
-        p.e_prev.dot(&g) < -1e-12 && p.e_next.dot(&g) < -1e-12
+    Ok((out, loops))
+}
+
+/// Solves `req` exactly: inside-out or outside-in, either criterion, three fingers.
+///
+/// Errors: the same as Algorithm 1's.
+pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
+    let started = Instant::now();
+    if req.fingers != 3 {
+        return Err(SolveError::FingerCount(req.fingers));
+    }
+    if !(req.finger_radius_mm >= 0.0) {
+        return Err(SolveError::Radius(req.finger_radius_mm));
+    }
+    let (feats, _) = features(part, req)?;
+    let sign = match req.mode {
+        GraspMode::InsideOut => 1.0,
+        GraspMode::OutsideIn => -1.0,
     };
-    let n = corners.len();
-    let mut found = Vec::new();
-    let mut rejected = Vec::new();
-    let min_sep = 2.0 * req.finger_radius_mm;
-    let min_height = part.thickness_mm.max(1.0);
-    for i in 0..n {
-        for j in (i + 1)..n {
-            for k in (j + 1)..n {
-                let (a, b, c) = (&corners[i], &corners[j], &corners[k]);
-                if !(strict_max(a, b, c) && strict_max(b, a, c) && strict_max(c, a, b)) {
-                    continue;
-                }
-                let (dab, dbc, dac) = ((a.p - b.p).norm(), (b.p - c.p).norm(), (a.p - c.p).norm());
-                let perimeter = dab + dbc + dac;
+    let boxes: Vec<_> = feats.iter().map(Feature::bbox).collect();
+    let corners: Vec<Point2<f64>> = feats
+        .iter()
+        .filter_map(|f| match f {
+            Feature::Corner { p, .. } => Some(*p),
+            Feature::Element { .. } => None,
+        })
+        .collect();
+    let f = feats.len();
+    // Feature triples, best bound first, so the pruning bound rises early.
+    let mut triples: Vec<(f64, [usize; 3])> = Vec::new();
+    for i in 0..f {
+        for j in i..f {
+            for k in j..f {
                 let idx = [i, j, k];
-                if dab <= min_sep || dbc <= min_sep || dac <= min_sep {
-                    rejected.push((perimeter, idx, "fingers-collide"));
+                // A corner holds one finger; two fingers on one line cannot both
+                // be solutions (each would have to lie between the others).
+                let repeated = |a: usize, b: usize| {
+                    idx[a] == idx[b] && !matches!(feats[idx[a]], Feature::Element { e: Element::Arc { .. }, .. })
+                };
+                if repeated(0, 1) || repeated(1, 2) {
                     continue;
                 }
-                let area2 = ((b.p - a.p).x * (c.p - a.p).y - (b.p - a.p).y * (c.p - a.p).x).abs();
-                if area2 / dab.max(dbc).max(dac) < min_height {
-                    rejected.push((perimeter, idx, "collinear"));
-                    continue;
-                }
-                found.push((perimeter, idx));
+                let bound = max_box_distance(&boxes[i], &boxes[j])
+                    + max_box_distance(&boxes[j], &boxes[k])
+                    + max_box_distance(&boxes[i], &boxes[k]);
+                triples.push((bound, idx));
             }
         }
     }
-    let points: Vec<(Point2<f64>, usize)> = corners.iter().map(|c| (c.p, c.loop_index)).collect();
-    finish(part, req, started, n, found, rejected, &points)
+    triples.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let rule_choices = |i: usize| -> Vec<Option<Rule>> {
+        match req.criterion {
+            SolutionCriterion::Perimeter => vec![Some(Rule::Stationary)],
+            SolutionCriterion::MaximalLengths => {
+                vec![Some(Rule::Stationary), Some(Rule::Foot((i + 1) % 3)), Some(Rule::Foot((i + 2) % 3))]
+            }
+        }
+    };
+    let collect = |floor: f64| {
+        let mut cands: Vec<(f64, [Point2<f64>; 3], [usize; 3])> = Vec::new();
+        let mut best: f64 = 0.0;
+        for (bound, idx) in &triples {
+            let threshold = (req.min_perimeter_fraction * best).min(floor);
+            if *bound < threshold - 1e-9 {
+                break;
+            }
+            let fs: [Feature; 3] = idx.map(|i| feats[i]);
+            let per_point: Vec<Vec<Option<Rule>>> = (0..3)
+                .map(|i| if matches!(fs[i], Feature::Corner { .. }) { vec![None] } else { rule_choices(i) })
+                .collect();
+            for r0 in &per_point[0] {
+                for r1 in &per_point[1] {
+                    for r2 in &per_point[2] {
+                        let rules = [*r0, *r1, *r2];
+                        for s in solve_rules(&fs, &rules) {
+                            let Some((pts, perimeter)) = accept(&fs, &rules, s, req.criterion, sign) else { continue };
+                            // An element's end at a corner is the corner's (its own leaving directions).
+                            let at_corner = (0..3).any(|m| {
+                                matches!(fs[m], Feature::Element { .. })
+                                    && corners.iter().any(|c| (c - pts[m]).norm() < 1e-7)
+                            });
+                            if at_corner {
+                                continue;
+                            }
+                            if cands.iter().any(|c| (0..3).all(|m| (0..3).any(|n| (c.1[m] - pts[n]).norm() < 1e-6))) {
+                                continue;
+                            }
+                            best = best.max(perimeter);
+                            cands.push((perimeter, pts, idx.map(|i| feats[i].loop_index())));
+                        }
+                    }
+                }
+            }
+        }
+        cands
+    };
+    let mut floor = f64::INFINITY;
+    loop {
+        let cands = collect(floor);
+        let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
+        let mut filter = CandidateFilter::new(part, req);
+        for (perimeter, pts, loops) in &cands {
+            let base = points.len();
+            for m in 0..3 {
+                points.push((pts[m], loops[m]));
+            }
+            filter.consider(*perimeter, [base, base + 1, base + 2], &points);
+        }
+        let (found, rejected) = filter.into_parts();
+        let result = finish(part, req, started, feats.len(), found, rejected, &points);
+        // The bound pruned below the fraction of the best *candidate*; when
+        // the best certified grasp is worse, search again down to its fraction.
+        if let Ok((grasps, _)) = &result {
+            let best_closed = grasps.iter().map(|g| g.perimeter_mm).fold(0.0, f64::max);
+            let cands_best = cands.iter().map(|c| c.0).fold(0.0, f64::max);
+            let need = req.min_perimeter_fraction * best_closed;
+            if need < req.min_perimeter_fraction * cands_best - 1e-9 && need < floor - 1e-9 {
+                floor = need;
+                continue;
+            }
+        } else if floor > 0.0 && matches!(result, Err(SolveError::NoneClosed { .. })) {
+            floor = 0.0;
+            continue;
+        }
+        return result;
+    }
+}
+
+/// Checks a root: nudges foot points into the region they bound and keeps
+/// the triple if it satisfies the criterion strictly. Returns the points
+/// and the perimeter.
+fn accept(
+    fs: &[Feature; 3],
+    rules: &[Option<Rule>; 3],
+    s: [f64; 3],
+    criterion: SolutionCriterion,
+    sign: f64,
+) -> Option<([Point2<f64>; 3], f64)> {
+    let feet: Vec<usize> = (0..3).filter(|&i| matches!(rules[i], Some(Rule::Foot(_)))).collect();
+    for combo in 0..(1usize << feet.len()) {
+        let mut x = s;
+        for (bit, &i) in feet.iter().enumerate() {
+            let len = match fs[i] {
+                Feature::Element { e, .. } => e.len(),
+                Feature::Corner { .. } => 0.0,
+            };
+            let dir = if combo & (1 << bit) == 0 { 1.0 } else { -1.0 };
+            x[i] = (x[i] + dir * NUDGE_MM).clamp(0.0, len);
+        }
+        let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
+        if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
+            return None;
+        }
+        if strictly_accepted(&pts, criterion, sign) {
+            let p = pts.map(|l| l.p);
+            let perimeter = (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm();
+            return Some((p, perimeter));
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -205,8 +535,5 @@ mod tests {
         let best = 74.0 + 54.0 + (74.0f64.powi(2) + 54.0f64.powi(2)).sqrt();
         assert!((g[0].perimeter_mm - best).abs() < 1e-9);
         assert_eq!(g.iter().filter(|x| (x.perimeter_mm - best).abs() < 1e-9).count(), 4);
-        let mut outside = req.clone();
-        outside.mode = GraspMode::OutsideIn;
-        assert!(matches!(solve_exact(&part, &outside), Err(SolveError::Unsupported(_))));
     }
 }

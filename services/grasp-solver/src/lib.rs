@@ -7,10 +7,11 @@
 //! tested with the acceptance criterion of step 3.
 //!
 //! ## Layout
-//! - [`offset`]: the curve of finger centres of a polygon loop.
+//! - [`curve`]: the exact curve of finger centres of a loop (lines, arcs,
+//!   wedge corners), and its sampling for Algorithm 1.
 //! - [`algorithm1`]: sampling, the distance table and the brute-force search.
-//! - [`exact`]: the exact corner solver (inside-out, perimeter criterion).
-//! - [`certify`]: first-order form closure (LP) and quality of a grasp.
+//! - [`exact`]: the exact solver on the curves' corners and elements.
+//! - [`certify`]: first- and second-order form closure and the quality of a grasp.
 //! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
 //!   the geometry service and caches them per version.
 //!
@@ -19,8 +20,8 @@
 
 pub mod algorithm1;
 pub mod certify;
+pub mod curve;
 pub mod exact;
-pub mod offset;
 pub mod service;
 
 pub use algorithm1::{solve, SolveError, SolveStats};
