@@ -82,10 +82,11 @@ pub enum SolutionCriterion {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Algorithm {
-    /// The seed's Algorithm 1 by brute force on samples.
-    #[default]
+    /// The seed's Algorithm 1 by brute force on samples (the reference).
     Brute,
-    /// Corner triples on the exact centre curve (inside-out, perimeter).
+    /// The exact solver on the curves of finger centres (corners, lines,
+    /// arcs): both modes, both criteria, no spacing.
+    #[default]
     Exact,
 }
 
@@ -186,7 +187,7 @@ impl SolveRequest {
             min_perimeter_fraction: default_fraction(),
             criterion: SolutionCriterion::MaximalLengths,
             max_results: default_max_results(),
-            algorithm: Algorithm::Brute,
+            algorithm: Algorithm::Exact,
             gripper: crate::config::GripperKinematics::Independent,
             groove_included_angle_rad: default_groove_angle(),
             ranking: RankingWeights::default(),

@@ -156,8 +156,8 @@ enum Command {
         /// inside-out | outside-in
         #[arg(long, default_value = "inside-out")]
         mode: String,
-        /// brute (Algorithm 1) | exact (corner triples; inside-out, --criterion perimeter)
-        #[arg(long, default_value = "brute")]
+        /// exact (default: on the exact curves of finger centres) | brute (Algorithm 1 on samples)
+        #[arg(long, default_value = "exact")]
         algorithm: String,
         #[arg(long, default_value_t = 1.0)]
         spacing: f64,

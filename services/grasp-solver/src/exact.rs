@@ -79,6 +79,14 @@ enum Rule {
     Stationary,
     /// The side to the given other point is stationary (the foot of that point).
     Foot(usize),
+    /// The fingers are just clear of each other: the side to the given
+    /// point is [`apart_mm`] long (regions bounded by the collision test).
+    Apart(usize, f64),
+}
+
+/// The length of a side whose fingers (radius `r`) just clear each other.
+fn apart_mm(r: f64) -> f64 {
+    2.0 * r + 1e-6
 }
 
 /// A point of a candidate: where it is and how the curve leaves it.
@@ -166,6 +174,7 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                     t.dot(&(u(pts[j].p) + u(pts[k].p)))
                 }
                 Rule::Foot(j) => t.dot(&(pts[i].p - pts[j].p)) / (pts[i].p - pts[j].p).norm().max(1e-300),
+                Rule::Apart(j, len) => ((pts[i].p - pts[j].p).norm() - len) / len.max(1.0),
             };
         }
         r
@@ -328,32 +337,77 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         }
     }
     triples.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let rule_choices = |i: usize| -> Vec<Option<Rule>> {
-        match req.criterion {
-            SolutionCriterion::Perimeter => vec![Some(Rule::Stationary)],
-            SolutionCriterion::MaximalLengths => {
-                vec![Some(Rule::Stationary), Some(Rule::Foot((i + 1) % 3)), Some(Rule::Foot((i + 2) % 3))]
-            }
+    // Inside-out, a point inside a straight element is never a maximum of
+    // the perimeter (it is convex there): no stationary rule on lines.
+    let stationary_on = |f: &Feature| sign < 0.0 || matches!(f, Feature::Element { e: Element::Arc { .. }, .. });
+    let rule_choices = |i: usize, f: &Feature| -> Vec<Option<Rule>> {
+        let mut rules = Vec::new();
+        if stationary_on(f) {
+            rules.push(Some(Rule::Stationary));
         }
+        if req.criterion == SolutionCriterion::MaximalLengths {
+            rules.push(Some(Rule::Foot((i + 1) % 3)));
+            rules.push(Some(Rule::Foot((i + 2) % 3)));
+        }
+        rules
     };
-    let collect = |floor: f64| {
-        let mut cands: Vec<(f64, [Point2<f64>; 3], [usize; 3])> = Vec::new();
-        let mut best: f64 = 0.0;
-        for (bound, idx) in &triples {
+    let near = |a: usize, b: usize| -> bool {
+        let (p, q) = (&boxes[a], &boxes[b]);
+        let dx = (p.0.x - q.1.x).max(q.0.x - p.1.x).max(0.0);
+        let dy = (p.0.y - q.1.y).max(q.0.y - p.1.y).max(0.0);
+        dx.hypot(dy) <= apart_mm(req.finger_radius_mm)
+    };
+    // Candidates from the triples, best bound first; `next` is where the
+    // scan stopped, so a search down to a lower floor resumes there.
+    let mut cands: Vec<(f64, [Point2<f64>; 3], [usize; 3])> = Vec::new();
+    let mut best: f64 = 0.0;
+    let mut next = 0;
+    let mut scan = |floor: f64, cands: &mut Vec<(f64, [Point2<f64>; 3], [usize; 3])>, next: &mut usize| {
+        while *next < triples.len() {
+            let (bound, idx) = triples[*next];
             let threshold = (req.min_perimeter_fraction * best).min(floor);
-            if *bound < threshold - 1e-9 {
-                break;
+            if bound < threshold - 1e-9 {
+                return;
             }
+            *next += 1;
             let fs: [Feature; 3] = idx.map(|i| feats[i]);
             let per_point: Vec<Vec<Option<Rule>>> = (0..3)
-                .map(|i| if matches!(fs[i], Feature::Corner { .. }) { vec![None] } else { rule_choices(i) })
+                .map(|i| {
+                    if matches!(fs[i], Feature::Corner { .. }) {
+                        return vec![None];
+                    }
+                    let mut rules = rule_choices(i, &fs[i]);
+                    // Regions cut by the collision test end where two fingers just clear.
+                    for j in [(i + 1) % 3, (i + 2) % 3] {
+                        if req.finger_radius_mm > 0.0 && near(idx[i], idx[j]) {
+                            rules.push(Some(Rule::Apart(j, apart_mm(req.finger_radius_mm))));
+                        }
+                    }
+                    rules
+                })
                 .collect();
             for r0 in &per_point[0] {
                 for r1 in &per_point[1] {
                     for r2 in &per_point[2] {
                         let rules = [*r0, *r1, *r2];
+                        // Two points each at the other's foot: parallel
+                        // elements at constant distance, never strict.
+                        let mutual = (0..3).any(|i| match rules[i] {
+                            Some(Rule::Foot(j)) => rules[j] == Some(Rule::Foot(i)),
+                            Some(Rule::Apart(j, _)) => matches!(rules[j], Some(Rule::Apart(k, _)) if k == i),
+                            _ => false,
+                        });
+                        if mutual {
+                            continue;
+                        }
                         for s in solve_rules(&fs, &rules) {
-                            let Some((pts, perimeter)) = accept(&fs, &rules, s, req.criterion, sign) else { continue };
+                            let loops = idx.map(|i| feats[i].loop_index());
+                            let closed = |p: &[Point2<f64>; 3]| held(part, p, loops, req);
+                            let Some((pts, perimeter)) =
+                                accept(&fs, &rules, s, req.criterion, sign, &closed, req.min_perimeter_fraction * best)
+                            else {
+                                continue;
+                            };
                             // An element's end at a corner is the corner's (its own leaving directions).
                             let at_corner = (0..3).any(|m| {
                                 matches!(fs[m], Feature::Element { .. })
@@ -372,11 +426,10 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                 }
             }
         }
-        cands
     };
     let mut floor = f64::INFINITY;
     loop {
-        let cands = collect(floor);
+        scan(floor, &mut cands, &mut next);
         let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
         let mut filter = CandidateFilter::new(part, req);
         for (perimeter, pts, loops) in &cands {
@@ -389,55 +442,117 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         let (found, rejected) = filter.into_parts();
         let result = finish(part, req, started, feats.len(), found, rejected, &points);
         // The bound pruned below the fraction of the best *candidate*; when
-        // the best certified grasp is worse, search again down to its fraction.
-        if let Ok((grasps, _)) = &result {
-            let best_closed = grasps.iter().map(|g| g.perimeter_mm).fold(0.0, f64::max);
-            let cands_best = cands.iter().map(|c| c.0).fold(0.0, f64::max);
-            let need = req.min_perimeter_fraction * best_closed;
-            if need < req.min_perimeter_fraction * cands_best - 1e-9 && need < floor - 1e-9 {
-                floor = need;
+        // the best certified grasp is worse, search on down to its fraction.
+        let more = next < triples.len();
+        match &result {
+            Ok((grasps, _)) if more => {
+                let best_closed = grasps.iter().map(|g| g.perimeter_mm).fold(0.0, f64::max);
+                let need = req.min_perimeter_fraction * best_closed;
+                if need < floor - 1e-9 && triples[next].0 >= need - 1e-9 {
+                    floor = need;
+                    continue;
+                }
+            }
+            Err(SolveError::NoneClosed { .. } | SolveError::NoSolution { .. }) if more && floor > 0.0 => {
+                floor = 0.0;
                 continue;
             }
-        } else if floor > 0.0 && matches!(result, Err(SolveError::NoneClosed { .. })) {
-            floor = 0.0;
-            continue;
+            _ => {}
         }
         return result;
     }
 }
 
+/// The certification of [`crate::algorithm1::finish`] (planar, then the
+/// V-groove contacts in 3-D) for finger centres `p`.
+fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRequest) -> bool {
+    let fingers: Vec<rfa_shared::msg::FingerPlan> = (0..3)
+        .map(|i| rfa_shared::msg::FingerPlan {
+            centre_mm: p[i],
+            contacts_mm: Vec::new(),
+            approach: Vector2::zeros(),
+            loop_index: loops[i],
+            height_mm: 0.0,
+        })
+        .collect();
+    let planar = crate::certify::certify(part, &fingers, req.finger_radius_mm).0;
+    planar.holds()
+        && crate::certify::certify_vgroove(
+            part,
+            &fingers,
+            req.finger_radius_mm,
+            req.groove_included_angle_rad,
+            planar.second_order,
+        )
+        .0
+}
+
 /// Checks a root: nudges foot points into the region they bound and keeps
-/// the triple if it satisfies the criterion strictly. Returns the points
-/// and the perimeter.
+/// the triple if it satisfies the criterion strictly. A region's boundary
+/// can also bound where the part is held (the contact forces stop
+/// balancing before the lengths stop changing): when the nudged triple is
+/// not closed (`closed`), the foot points walk on into the region, and the
+/// first closed triple (found by doubling then bisecting, to 10⁻⁵ mm) is
+/// kept. Returns the points and the perimeter.
 fn accept(
     fs: &[Feature; 3],
     rules: &[Option<Rule>; 3],
     s: [f64; 3],
     criterion: SolutionCriterion,
     sign: f64,
+    closed: &dyn Fn(&[Point2<f64>; 3]) -> bool,
+    walk_above_mm: f64,
 ) -> Option<([Point2<f64>; 3], f64)> {
     let feet: Vec<usize> = (0..3).filter(|&i| matches!(rules[i], Some(Rule::Foot(_)))).collect();
-    for combo in 0..(1usize << feet.len()) {
+    let len = |i: usize| match fs[i] {
+        Feature::Element { e, .. } => e.len(),
+        Feature::Corner { .. } => 0.0,
+    };
+    let perimeter = |p: &[Point2<f64>; 3]| (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm();
+    // The triple with the foot points moved by `t` in the combo's senses,
+    // if it is inside the elements and strictly accepted.
+    let at = |combo: usize, t: f64| -> Option<[Point2<f64>; 3]> {
         let mut x = s;
         for (bit, &i) in feet.iter().enumerate() {
-            let len = match fs[i] {
-                Feature::Element { e, .. } => e.len(),
-                Feature::Corner { .. } => 0.0,
-            };
             let dir = if combo & (1 << bit) == 0 { 1.0 } else { -1.0 };
-            x[i] = (x[i] + dir * NUDGE_MM).clamp(0.0, len);
+            x[i] += dir * t;
+            if x[i] < 0.0 || x[i] > len(i) {
+                return None;
+            }
         }
         let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
         if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
             return None;
         }
-        if strictly_accepted(&pts, criterion, sign) {
-            let p = pts.map(|l| l.p);
-            let perimeter = (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm();
-            return Some((p, perimeter));
+        strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+    };
+    let t0 = if feet.is_empty() { 0.0 } else { NUDGE_MM };
+    let mut unclosed = None;
+    for combo in 0..(1usize << feet.len()) {
+        let Some(p) = at(combo, t0) else { continue };
+        if feet.is_empty() || perimeter(&p) < walk_above_mm || closed(&p) {
+            return Some((p, perimeter(&p)));
+        }
+        unclosed.get_or_insert(p);
+        let (mut lo, mut t) = (t0, t0 * 4.0);
+        while let Some(p) = at(combo, t) {
+            if closed(&p) {
+                let mut hi = t;
+                while hi - lo > 1e-5 {
+                    let mid = 0.5 * (lo + hi);
+                    match at(combo, mid) {
+                        Some(q) if closed(&q) => hi = mid,
+                        _ => lo = mid,
+                    }
+                }
+                let q = at(combo, hi).unwrap_or(p);
+                return Some((q, perimeter(&q)));
+            }
+            lo = t;
+            t *= 4.0;
         }
     }
-    None
+    unclosed.map(|p| (p, perimeter(&p)))
 }
 
 #[cfg(test)]
