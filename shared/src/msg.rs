@@ -135,8 +135,9 @@ fn default_groove_angle() -> f64 {
 
 /// Weights of the ranking score of certified grasps:
 /// `perimeter × perimeter / best perimeter + lp_margin × margin + epsilon ×
-/// Ferrari-Canny ε − sensitivity × sensitivity (mm/mm)`. The default ranks
-/// by perimeter alone, as Algorithm 1 does.
+/// Ferrari-Canny ε − sensitivity × sensitivity (mm/mm) + convergent_region ×
+/// convergent region (mm)`. The default ranks by perimeter alone, as
+/// Algorithm 1 does.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RankingWeights {
@@ -148,6 +149,9 @@ pub struct RankingWeights {
     pub epsilon: f64,
     #[serde(default)]
     pub sensitivity: f64,
+    /// Per mm of convergent region (`GraspQuality::convergent_region_mm`).
+    #[serde(default)]
+    pub convergent_region: f64,
 }
 
 fn one_f() -> f64 {
@@ -156,7 +160,7 @@ fn one_f() -> f64 {
 
 impl Default for RankingWeights {
     fn default() -> Self {
-        RankingWeights { perimeter: 1.0, lp_margin: 0.0, epsilon: 0.0, sensitivity: 0.0 }
+        RankingWeights { perimeter: 1.0, lp_margin: 0.0, epsilon: 0.0, sensitivity: 0.0, convergent_region: 0.0 }
     }
 }
 

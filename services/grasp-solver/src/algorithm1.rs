@@ -41,8 +41,8 @@ pub enum SolveError {
     NoSolution { part: String, mode: String },
     #[error("{0}")]
     Unsupported(String),
-    #[error("part {part}: none of the {candidates} best Algorithm 1 candidates holds the part (form closure fails); mark other loops graspable or use another criterion")]
-    NoneClosed { part: String, candidates: usize },
+    #[error("part {part}: none of the {candidates} best candidates (the best of perimeter {best_perimeter_mm:.3} mm) holds the part (form closure fails); mark other loops graspable, use another criterion, or, with algorithm = \"brute\" on smooth edges, use the exact solver (samples never sit exactly where the contact normals meet)")]
+    NoneClosed { part: String, candidates: usize, best_perimeter_mm: f64 },
 }
 
 /// Largest N of the distance table (32 MB).
@@ -56,6 +56,9 @@ pub struct SolveStats {
     /// Largest-perimeter candidates discarded by step 4, with reasons.
     pub rejected: Vec<RejectedGrasp>,
 }
+
+/// Resolution (mm) of the convergent region's walk along the curves.
+pub const CONVERGENCE_STEP_MM: f64 = 0.05;
 
 /// How many rejected candidates are kept for display.
 pub const REJECTED_KEPT: usize = 10;
@@ -352,6 +355,30 @@ pub(crate) fn finish(
         g.quality = quality;
         grasps.push(g);
     }
+    // How far each finger may start off and still be driven home.
+    let sign = match req.mode {
+        GraspMode::InsideOut => 1.0,
+        GraspMode::OutsideIn => -1.0,
+    };
+    let mut curves: std::collections::BTreeMap<usize, crate::curve::CentreCurve> = Default::default();
+    for g in &mut grasps {
+        for f in &g.fingers {
+            if let (std::collections::btree_map::Entry::Vacant(slot), Some(lp)) =
+                (curves.entry(f.loop_index), part.loops.get(f.loop_index))
+            {
+                if let Ok(c) = crate::curve::CentreCurve::build(lp, f.loop_index, req.finger_radius_mm) {
+                    slot.insert(c);
+                }
+            }
+        }
+        let own: Option<Vec<&crate::curve::CentreCurve>> =
+            g.fingers.iter().map(|f| curves.get(&f.loop_index)).collect();
+        if let Some(own) = own {
+            let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
+            g.quality.convergent_region_mm =
+                crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM);
+        }
+    }
     // Rank by the configured score (the default: perimeter alone).
     if let Some(best) = best_closed {
         let w = req.ranking;
@@ -359,7 +386,8 @@ pub(crate) fn finish(
             let q = &g.quality;
             let sens = if q.sensitivity_mm_per_mm.is_finite() { q.sensitivity_mm_per_mm } else { 1e6 };
             g.quality.score = w.perimeter * g.perimeter_mm / best + w.lp_margin * q.lp_margin + w.epsilon * q.epsilon
-                - w.sensitivity * sens;
+                - w.sensitivity * sens
+                + w.convergent_region * q.convergent_region_mm;
         }
         grasps.sort_by(|a, b| b.quality.score.total_cmp(&a.quality.score));
         for (i, g) in grasps.iter_mut().enumerate() {
@@ -371,7 +399,11 @@ pub(crate) fn finish(
     rejected.sort_by(|a, b| b.perimeter_mm.total_cmp(&a.perimeter_mm));
     rejected.truncate(REJECTED_KEPT);
     if grasps.is_empty() {
-        return Err(SolveError::NoneClosed { part: part.id.to_string(), candidates: found.len().min(MAX_CERTIFIED) });
+        return Err(SolveError::NoneClosed {
+            part: part.id.to_string(),
+            candidates: found.len().min(MAX_CERTIFIED),
+            best_perimeter_mm: found[0].0,
+        });
     }
     let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
     Ok((grasps, stats))
@@ -491,8 +523,7 @@ mod tests {
             assert!(g.quality.epsilon > 0.0, "{:?}", g.quality);
         }
         // Ranked by the sensitivity alone: the least sensitive first.
-        req.ranking =
-            rfa_shared::msg::RankingWeights { perimeter: 0.0, lp_margin: 0.0, epsilon: 0.0, sensitivity: 1.0 };
+        req.ranking = rfa_shared::msg::RankingWeights { sensitivity: 1.0, perimeter: 0.0, ..Default::default() };
         let (by_sensitivity, _) = solve(&part, &req).unwrap();
         for w in by_sensitivity.windows(2) {
             assert!(w[0].quality.sensitivity_mm_per_mm <= w[1].quality.sensitivity_mm_per_mm + 1e-12);

@@ -434,6 +434,66 @@ pub fn sample(curve: &CentreCurve, spacing_mm: f64) -> Vec<Point2<f64>> {
     out
 }
 
+/// The convergent region of a grasp (mm, see
+/// [`rfa_shared::msg::GraspQuality::convergent_region_mm`]): for each
+/// finger, the distance along its centre curve, each way from its place,
+/// over which the sum of its two sides keeps falling (inside-out; rising
+/// outside-in), so that a finger started there is driven back; the
+/// smallest over fingers and directions, at most half the curve.
+///
+/// `sign` is +1 inside-out, −1 outside-in. Performance: walks the curves
+/// in steps of `step_mm`.
+pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], sign: f64, step_mm: f64) -> f64 {
+    let mut region = f64::INFINITY;
+    for (i, (curve, c)) in curves.iter().zip(centres).enumerate() {
+        let lens: Vec<f64> = curve.elements.iter().map(Element::len).collect();
+        let total: f64 = lens.iter().sum();
+        if total <= 0.0 {
+            return 0.0;
+        }
+        // Where the finger sits: arc length along the whole curve.
+        let (mut at, mut best, mut before) = (0.0, f64::INFINITY, 0.0);
+        for (e, l) in curve.elements.iter().zip(&lens) {
+            let (s, q) = e.closest(c);
+            if (q - c).norm() < best {
+                best = (q - c).norm();
+                at = before + s;
+            }
+            before += l;
+        }
+        let point_at = |mut s: f64| -> Point2<f64> {
+            s = s.rem_euclid(total);
+            for (e, l) in curve.elements.iter().zip(&lens) {
+                if s <= *l {
+                    return e.point(s);
+                }
+                s -= l;
+            }
+            curve.elements[0].start()
+        };
+        let sides = |p: Point2<f64>| -> f64 {
+            sign * centres.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, q)| (p - q).norm()).sum::<f64>()
+        };
+        for dir in [1.0, -1.0] {
+            let (mut walked, mut last) = (0.0, sides(*c));
+            while walked < total / 2.0 {
+                let next = sides(point_at(at + dir * (walked + step_mm)));
+                if next >= last {
+                    break;
+                }
+                last = next;
+                walked += step_mm;
+            }
+            region = region.min(walked);
+        }
+    }
+    if region.is_finite() {
+        region
+    } else {
+        0.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -526,11 +526,18 @@ fn accept(
         }
         strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
     };
-    let t0 = if feet.is_empty() { 0.0 } else { NUDGE_MM };
+    // A foot point itself can be strict at second order (outside-in: the
+    // side is at its shortest, so both moves lengthen it).
+    if let Some(p) = at(0, 0.0) {
+        if feet.is_empty() || perimeter(&p) < walk_above_mm || closed(&p) {
+            return Some((p, perimeter(&p)));
+        }
+    }
+    let t0 = NUDGE_MM;
     let mut unclosed = None;
     for combo in 0..(1usize << feet.len()) {
         let Some(p) = at(combo, t0) else { continue };
-        if feet.is_empty() || perimeter(&p) < walk_above_mm || closed(&p) {
+        if perimeter(&p) < walk_above_mm || closed(&p) {
             return Some((p, perimeter(&p)));
         }
         unclosed.get_or_insert(p);
@@ -558,6 +565,7 @@ fn accept(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector2;
     use rand::{Rng, SeedableRng};
     use rfa_shared::part::PartLoop;
 
@@ -650,5 +658,323 @@ mod tests {
         let best = 74.0 + 54.0 + (74.0f64.powi(2) + 54.0f64.powi(2)).sqrt();
         assert!((g[0].perimeter_mm - best).abs() < 1e-9);
         assert_eq!(g.iter().filter(|x| (x.perimeter_mm - best).abs() < 1e-9).count(), 4);
+    }
+
+    /// A hole with exact arcs: a `w` x `h` rectangle at (x0, y0) with corner fillets of radius `f`, clockwise.
+    fn filleted_rect_hole(x0: f64, y0: f64, w: f64, h: f64, f: f64) -> PartLoop {
+        let mut v = Vec::new();
+        let mut arcs = Vec::new();
+        let segs = 8;
+        let centres = [
+            (x0 + f, y0 + f, 270.0f64),
+            (x0 + f, y0 + h - f, 180.0),
+            (x0 + w - f, y0 + h - f, 90.0),
+            (x0 + w - f, y0 + f, 0.0),
+        ];
+        for (cx, cy, start) in centres {
+            arcs.push(rfa_shared::part::LoopArc {
+                first_vertex: v.len(),
+                edge_count: segs,
+                centre_mm: Point2::new(cx, cy),
+                radius_mm: f,
+            });
+            for k in 0..=segs {
+                let a = (start - 90.0 * k as f64 / segs as f64).to_radians();
+                v.push(Point2::new(cx + f * a.cos(), cy + f * a.sin()));
+            }
+        }
+        let mut lp = PartLoop::new(LoopKind::Hole, true, v);
+        lp.arcs = arcs;
+        lp
+    }
+
+    fn with_hole(hole: PartLoop) -> PartModel {
+        let outer = PartLoop::new(
+            LoopKind::Outer,
+            false,
+            vec![Point2::new(0.0, 0.0), Point2::new(200.0, 0.0), Point2::new(200.0, 150.0), Point2::new(0.0, 150.0)],
+        );
+        PartModel::from_loops("t", 1.5, vec![outer, hole]).unwrap()
+    }
+
+    /// Groups grasps whose fingers all lie within `link` of each other's (a
+    /// chain of neighbouring samples); returns each group's best grasp.
+    fn cluster_bests(grasps: &[Grasp], link: f64) -> Vec<&Grasp> {
+        let same = |a: &Grasp, b: &Grasp, tol: f64| {
+            a.fingers.iter().all(|f| b.fingers.iter().any(|g| (g.centre_mm - f.centre_mm).norm() <= tol))
+        };
+        let mut label: Vec<usize> = (0..grasps.len()).collect();
+        fn root(l: &mut [usize], mut i: usize) -> usize {
+            while l[i] != i {
+                l[i] = l[l[i]];
+                i = l[i];
+            }
+            i
+        }
+        for i in 0..grasps.len() {
+            for j in 0..i {
+                if same(&grasps[i], &grasps[j], link) {
+                    let (a, b) = (root(&mut label, i), root(&mut label, j));
+                    label[a] = b;
+                }
+            }
+        }
+        let mut best: std::collections::BTreeMap<usize, usize> = Default::default();
+        for i in 0..grasps.len() {
+            let r = root(&mut label, i);
+            let e = best.entry(r).or_insert(i);
+            if grasps[i].perimeter_mm > grasps[*e].perimeter_mm {
+                *e = i;
+            }
+        }
+        best.values().map(|&i| &grasps[i]).collect()
+    }
+
+    #[test]
+    fn maximal_lengths_clusters_agree_with_algorithm1() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+        let (mut clusters, mut matched) = (0, 0);
+        for _ in 0..8 {
+            let part = plate(random_convex_hole(&mut rng));
+            let mut req = SolveRequest::new(part.id.clone());
+            req.criterion = SolutionCriterion::MaximalLengths;
+            req.finger_radius_mm = 3.0;
+            req.spacing_mm = 0.5;
+            req.max_results = 100_000;
+            let (b, _) = crate::algorithm1::solve(&part, &req).unwrap();
+            let (e, _) = solve_exact(&part, &req).unwrap();
+            assert!((b[0].perimeter_mm - e[0].perimeter_mm).abs() <= req.spacing_mm);
+            for g in cluster_bests(&b, 1.5 * req.spacing_mm) {
+                clusters += 1;
+                let hit = e.iter().any(|x| {
+                    x.perimeter_mm >= g.perimeter_mm - req.spacing_mm
+                        && g.fingers.iter().all(|f| {
+                            x.fingers.iter().any(|y| (y.centre_mm - f.centre_mm).norm() <= 2.0 * req.spacing_mm)
+                        })
+                });
+                matched += hit as usize;
+                // The brute force's best cluster is always found.
+                assert!(hit || g.perimeter_mm < b[0].perimeter_mm - 1e-9, "best cluster missed");
+            }
+        }
+        // Regions bounded at once by the closure and the collision tests are
+        // not all enumerated yet (see the module doc).
+        assert!(matched * 100 >= clusters * 85, "{matched} of {clusters} clusters found");
+    }
+
+    /// The largest perimeter of three points on three of the four corner
+    /// circles (centres `c`, radius `rho`), by golden-section ascent: an
+    /// independent check of the Newton solutions.
+    fn analytic_max_on_corner_arcs(c: [Point2<f64>; 4], rho: f64) -> f64 {
+        let mut best: f64 = 0.0;
+        for skip in 0..4 {
+            let cs: Vec<Point2<f64>> = (0..4).filter(|&k| k != skip).map(|k| c[k]).collect();
+            let at = |k: usize, t: f64| cs[k] + Vector2::new(t.cos(), t.sin()) * rho;
+            let per = |t: &[f64; 3]| {
+                let p: Vec<Point2<f64>> = (0..3).map(|k| at(k, t[k])).collect();
+                (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm()
+            };
+            // Start pointing away from the centroid of the three centres.
+            let g = Point2::from((cs[0].coords + cs[1].coords + cs[2].coords) / 3.0);
+            let mut t: [f64; 3] = std::array::from_fn(|k| (cs[k] - g).y.atan2((cs[k] - g).x));
+            for _ in 0..60 {
+                for k in 0..3 {
+                    let (mut lo, mut hi) = (t[k] - 1.0, t[k] + 1.0);
+                    let phi = (5f64.sqrt() - 1.0) / 2.0;
+                    while hi - lo > 1e-12 {
+                        let (m1, m2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
+                        let (mut a, mut b) = (t, t);
+                        a[k] = m1;
+                        b[k] = m2;
+                        if per(&a) < per(&b) {
+                            lo = m1;
+                        } else {
+                            hi = m2;
+                        }
+                    }
+                    t[k] = 0.5 * (lo + hi);
+                }
+            }
+            best = best.max(per(&t));
+        }
+        best
+    }
+
+    #[test]
+    fn a_filleted_cut_out_is_held_at_its_analytic_maximum_by_curvature() {
+        let part = with_hole(filleted_rect_hole(55.0, 40.0, 90.0, 65.0, 5.0));
+        let mut req = SolveRequest::new(part.id.clone());
+        req.criterion = SolutionCriterion::Perimeter;
+        req.finger_radius_mm = 3.0;
+        let (g, _) = solve_exact(&part, &req).unwrap();
+        let centres =
+            [Point2::new(60.0, 45.0), Point2::new(60.0, 100.0), Point2::new(140.0, 100.0), Point2::new(140.0, 45.0)];
+        let analytic = analytic_max_on_corner_arcs(centres, 2.0);
+        assert!((g[0].perimeter_mm - analytic).abs() < 0.01, "{} vs {analytic}", g[0].perimeter_mm);
+        // Three fingers on smooth fillets: first order leaves the rotation
+        // about the incentre, curvature holds it.
+        let c = &g[0].closure;
+        assert!(!c.first_order && c.second_order && c.curvature_form_per_mm < 0.0, "{c:?}");
+        assert!(c.first_order_3d && c.rank_3d == 5, "{c:?}");
+        // Algorithm 1 on the same exact curve agrees within its spacing;
+        // its samples never sit exactly where the normals meet, so none of
+        // them certifies (it reports its best candidate).
+        let mut brute = req.clone();
+        brute.spacing_mm = 0.5;
+        let best = match crate::algorithm1::solve(&part, &brute) {
+            Ok((b, _)) => b[0].perimeter_mm,
+            Err(SolveError::NoneClosed { best_perimeter_mm, .. }) => best_perimeter_mm,
+            Err(e) => panic!("{e}"),
+        };
+        assert!((best - g[0].perimeter_mm).abs() <= brute.spacing_mm, "{best} vs {}", g[0].perimeter_mm);
+    }
+
+    #[test]
+    fn second_order_grasps_resist_every_small_rigid_motion() {
+        use rand::Rng;
+        let part = with_hole(filleted_rect_hole(55.0, 40.0, 90.0, 65.0, 5.0));
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 3.0;
+        let (grasps, _) = solve_exact(&part, &req).unwrap();
+        let hole = &part.loops[1];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut tested = 0;
+        for g in grasps.iter().filter(|g| g.closure.second_order).take(3) {
+            tested += 1;
+            let o = g.fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / 3.0;
+            for _ in 0..300 {
+                let (dx, dy, th) =
+                    (rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05), rng.gen_range(-0.002..0.002));
+                let m = nalgebra::Isometry2::new(Vector2::new(dx, dy), th);
+                let worst = g
+                    .fingers
+                    .iter()
+                    .map(|f| {
+                        let c = Point2::from(o) + (m.inverse() * Point2::from(f.centre_mm.coords - o)).coords;
+                        hole.distance_to_boundary_mm(&c) - req.finger_radius_mm
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                assert!(worst < 0.0, "motion ({dx}, {dy}, {th}) keeps every finger free: min gap {worst}");
+            }
+        }
+        assert!(tested > 0, "no second-order grasp to test");
+    }
+
+    #[test]
+    fn a_circular_hole_is_discarded() {
+        let mut hole = PartLoop::new(
+            LoopKind::Hole,
+            true,
+            (0..36)
+                .map(|k| {
+                    let a = -(k as f64) * std::f64::consts::TAU / 36.0;
+                    Point2::new(100.0 + 30.0 * a.cos(), 75.0 + 30.0 * a.sin())
+                })
+                .collect(),
+        );
+        hole.arcs = vec![rfa_shared::part::LoopArc {
+            first_vertex: 0,
+            edge_count: 36,
+            centre_mm: Point2::new(100.0, 75.0),
+            radius_mm: 30.0,
+        }];
+        let part = with_hole(hole);
+        for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
+            let mut req = SolveRequest::new(part.id.clone());
+            req.criterion = criterion;
+            req.finger_radius_mm = 3.0;
+            match solve_exact(&part, &req) {
+                Err(SolveError::NoneClosed { .. } | SolveError::NoSolution { .. }) => {}
+                other => panic!("{criterion:?}: a circular hole gave {:?}", other.map(|g| g.0.len())),
+            }
+        }
+    }
+
+    #[test]
+    fn a_slot_grasped_outside_in() {
+        // A 120 x 30 mm slot (stadium), counter-clockwise, arcs exact.
+        let (l, r) = (90.0, 15.0);
+        let mut v = Vec::new();
+        let mut arcs = Vec::new();
+        for (cx, start) in [(l + r, -90.0f64), (r, 90.0)] {
+            arcs.push(rfa_shared::part::LoopArc {
+                first_vertex: v.len(),
+                edge_count: 12,
+                centre_mm: Point2::new(cx, r),
+                radius_mm: r,
+            });
+            for k in 0..=12 {
+                let a = (start + 180.0 * k as f64 / 12.0).to_radians();
+                v.push(Point2::new(cx + r * a.cos(), r + r * a.sin()));
+            }
+        }
+        let mut outline = PartLoop::new(LoopKind::Outer, true, v);
+        outline.arcs = arcs;
+        let part = PartModel::from_loops("slot", 1.5, vec![outline]).unwrap();
+        // (best candidate's perimeter, held); no candidate at all: (0, false).
+        let best_candidate = |r: Result<(Vec<Grasp>, SolveStats), SolveError>| match r {
+            Ok((g, _)) => (g[0].perimeter_mm, true),
+            Err(SolveError::NoneClosed { best_perimeter_mm, .. }) => (best_perimeter_mm, false),
+            Err(SolveError::NoSolution { .. }) => (0.0, false),
+            Err(e) => panic!("{e}"),
+        };
+        for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
+            let mut req = SolveRequest::new(part.id.clone());
+            req.mode = GraspMode::OutsideIn;
+            req.criterion = criterion;
+            req.finger_radius_mm = 3.0;
+            req.spacing_mm = 0.5;
+            let (e, held) = best_candidate(solve_exact(&part, &req));
+            let (b, _) = best_candidate(crate::algorithm1::solve(&part, &req));
+            assert!((b - e).abs() <= req.spacing_mm, "{criterion:?}: brute {b} exact {e}");
+            // Maximal lengths: two fingers round one end and one at the other's tip: every
+            // normal passes through the first end's centre, and the part
+            // pivots about it (the tip finger's path is flatter than the end).
+            assert!(!held, "{criterion:?}: three frictionless fingers hold a smooth slot");
+        }
+        // With V notches in its outline (the shipped plate's), outside-in grasps hold,
+        // and the two solvers agree.
+        let outline: Vec<Point2<f64>> = [
+            [0.0, 0.0],
+            [95.0, 0.0],
+            [100.0, 6.0],
+            [105.0, 0.0],
+            [200.0, 0.0],
+            [200.0, 150.0],
+            [145.0, 150.0],
+            [140.0, 144.0],
+            [135.0, 150.0],
+            [65.0, 150.0],
+            [60.0, 144.0],
+            [55.0, 150.0],
+            [0.0, 150.0],
+        ]
+        .iter()
+        .map(|v| Point2::new(v[0], v[1]))
+        .collect();
+        let part = PartModel::from_loops("notched", 1.5, vec![PartLoop::new(LoopKind::Outer, true, outline)]).unwrap();
+        for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
+            let mut req = SolveRequest::new(part.id.clone());
+            req.mode = GraspMode::OutsideIn;
+            req.criterion = criterion;
+            req.finger_radius_mm = 3.0;
+            req.spacing_mm = 0.5;
+            let (e, _) = solve_exact(&part, &req).unwrap();
+            let (b, _) = crate::algorithm1::solve(&part, &req).unwrap();
+            // Known gap: outside-in maximal-lengths regions that run round the
+            // outline's rolled corners are not all enumerated (the brute force
+            // finds a larger one there); the perimeter criterion agrees.
+            if criterion == SolutionCriterion::Perimeter {
+                assert!(
+                    (b[0].perimeter_mm - e[0].perimeter_mm).abs() <= req.spacing_mm,
+                    "brute {} exact {}",
+                    b[0].perimeter_mm,
+                    e[0].perimeter_mm
+                );
+            }
+            for g in &e {
+                assert!(g.closure.holds() && g.closure.first_order_3d, "{:?}", g.closure);
+            }
+        }
     }
 }
