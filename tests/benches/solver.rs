@@ -1,39 +1,98 @@
-//! Solver benchmark: the exact corner solver against the seed's Algorithm 1
-//! (brute force), side by side, on a realistic plate: 200 x 150 mm with a
-//! filleted cut-out and round holes. Perimeter criterion, 0.5 mm spacing,
-//! finger radius 3 mm. Run with `cargo bench --bench solver`.
+//! Solver benchmark: the exact solver against the seed's Algorithm 1
+//! (brute force at 0.5 mm), side by side, on a realistic plate: 200 x 150 mm
+//! with a filleted cut-out (R 5 mm, arcs exact) and four round holes kept
+//! free. Finger radius 3 mm; both criteria. Run with `cargo bench --bench solver`.
+//!
+//! Algorithm 1's samples never sit exactly where three smooth contacts'
+//! normals meet, so on this cut-out none of its candidates certifies; its
+//! time and best candidate perimeter are compared (certification included
+//! in both).
 
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 use rfa_shared::msg::{Algorithm, SolutionCriterion, SolveRequest};
-use rfa_shared::part::{LoopKind, PartLoop, PartModel};
+use rfa_shared::part::{LoopArc, LoopKind, PartLoop, PartModel};
 #[path = "timing.rs"]
 mod timing;
 use timing::median_ms;
 
-fn rounded_rect(x0: f64, y0: f64, w: f64, h: f64, r: f64) -> Vec<Point2<f64>> {
+/// A clockwise rounded rectangle with exact fillet arcs.
+fn rounded_rect(x0: f64, y0: f64, w: f64, h: f64, r: f64) -> PartLoop {
     let mut v = Vec::new();
-    let corners = [
-        (x0 + w - r, y0 + r, -90.0),
-        (x0 + w - r, y0 + h - r, 0.0),
-        (x0 + r, y0 + h - r, 90.0),
-        (x0 + r, y0 + r, 180.0),
-    ];
-    for (cx, cy, start) in corners {
-        for k in 0..=16 {
-            let a = (start + 90.0 * k as f64 / 16.0f64).to_radians();
+    let mut arcs = Vec::new();
+    let segs = 16;
+    for (cx, cy, start) in [
+        (x0 + r, y0 + r, 270.0f64),
+        (x0 + r, y0 + h - r, 180.0),
+        (x0 + w - r, y0 + h - r, 90.0),
+        (x0 + w - r, y0 + r, 0.0),
+    ] {
+        arcs.push(LoopArc { first_vertex: v.len(), edge_count: segs, centre_mm: Point2::new(cx, cy), radius_mm: r });
+        for k in 0..=segs {
+            let a = (start - 90.0 * k as f64 / segs as f64).to_radians();
             v.push(Point2::new(cx + r * a.cos(), cy + r * a.sin()));
         }
     }
-    v
+    let mut lp = PartLoop::new(LoopKind::Hole, true, v);
+    lp.arcs = arcs;
+    lp
 }
 
-fn circle(cx: f64, cy: f64, r: f64) -> Vec<Point2<f64>> {
-    (0..48)
+fn circle(cx: f64, cy: f64, r: f64) -> PartLoop {
+    let v = (0..48)
         .map(|k| {
-            let a = k as f64 * std::f64::consts::TAU / 48.0;
+            let a = -(k as f64) * std::f64::consts::TAU / 48.0;
             Point2::new(cx + r * a.cos(), cy + r * a.sin())
         })
-        .collect()
+        .collect();
+    let mut lp = PartLoop::new(LoopKind::Hole, false, v);
+    lp.arcs = vec![LoopArc { first_vertex: 0, edge_count: 48, centre_mm: Point2::new(cx, cy), radius_mm: r }];
+    lp
+}
+
+/// The analytic maximum: three points on three of the four centre-curve
+/// fillet circles (radius 5 − 3), each where the normal bisects its angle,
+/// found by golden-section ascent on the three angles.
+fn analytic_max(centres: [Point2<f64>; 4], rho: f64) -> f64 {
+    let mut best: f64 = 0.0;
+    for skip in 0..4 {
+        let cs: Vec<Point2<f64>> = (0..4).filter(|&k| k != skip).map(|k| centres[k]).collect();
+        let per = |t: &[f64; 3]| {
+            let p: Vec<Point2<f64>> = (0..3).map(|k| cs[k] + Vector2::new(t[k].cos(), t[k].sin()) * rho).collect();
+            (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm()
+        };
+        let g = Point2::from((cs[0].coords + cs[1].coords + cs[2].coords) / 3.0);
+        let mut t: [f64; 3] = std::array::from_fn(|k| (cs[k] - g).y.atan2((cs[k] - g).x));
+        for _ in 0..60 {
+            for k in 0..3 {
+                let (mut lo, mut hi) = (t[k] - 1.0, t[k] + 1.0);
+                let phi = (5f64.sqrt() - 1.0) / 2.0;
+                while hi - lo > 1e-12 {
+                    let (m1, m2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
+                    let (mut a, mut b) = (t, t);
+                    a[k] = m1;
+                    b[k] = m2;
+                    if per(&a) < per(&b) {
+                        lo = m1;
+                    } else {
+                        hi = m2;
+                    }
+                }
+                t[k] = 0.5 * (lo + hi);
+            }
+        }
+        best = best.max(per(&t));
+    }
+    best
+}
+
+fn best_perimeter(
+    r: Result<(Vec<rfa_shared::msg::Grasp>, rfa_grasp_solver::SolveStats), rfa_grasp_solver::SolveError>,
+) -> (f64, &'static str) {
+    match r {
+        Ok((g, _)) => (g[0].perimeter_mm, "certified"),
+        Err(rfa_grasp_solver::SolveError::NoneClosed { best_perimeter_mm, .. }) => (best_perimeter_mm, "candidate"),
+        Err(e) => panic!("{e}"),
+    }
 }
 
 fn main() {
@@ -43,39 +102,59 @@ fn main() {
             false,
             vec![Point2::new(0.0, 0.0), Point2::new(200.0, 0.0), Point2::new(200.0, 150.0), Point2::new(0.0, 150.0)],
         ),
-        PartLoop::new(LoopKind::Hole, true, rounded_rect(55.0, 40.0, 90.0, 65.0, 5.0)),
+        rounded_rect(55.0, 40.0, 90.0, 65.0, 5.0),
     ];
     for (x, y) in [(20.0, 20.0), (180.0, 20.0), (180.0, 130.0), (20.0, 130.0)] {
-        loops.push(PartLoop::new(LoopKind::Hole, false, circle(x, y, 4.0)));
+        loops.push(circle(x, y, 4.0));
     }
     let part = PartModel::from_loops("bench-plate", 1.5, loops).unwrap();
-    let mut req = SolveRequest::new(part.id.clone());
-    req.criterion = SolutionCriterion::Perimeter;
-    req.spacing_mm = 0.5;
-    req.finger_radius_mm = 3.0;
-    let brute_req = SolveRequest { algorithm: Algorithm::Brute, ..req.clone() };
-    let exact_req = SolveRequest { algorithm: Algorithm::Exact, ..req.clone() };
-    let (b, bs) = rfa_grasp_solver::solve_with(&part, &brute_req).unwrap();
-    let (e, es) = rfa_grasp_solver::solve_with(&part, &exact_req).unwrap();
-    let tb = median_ms(
-        || {
-            rfa_grasp_solver::solve_with(&part, &brute_req).unwrap();
-        },
-        5,
+    let analytic = analytic_max(
+        [Point2::new(60.0, 45.0), Point2::new(60.0, 100.0), Point2::new(140.0, 100.0), Point2::new(140.0, 45.0)],
+        2.0,
     );
-    let te = median_ms(
-        || {
-            rfa_grasp_solver::solve_with(&part, &exact_req).unwrap();
-        },
-        51,
-    );
-    println!("grasp solvers on a 200 x 150 mm plate, filleted cut-out (R 5 mm), 4 round holes; perimeter criterion, finger radius 3 mm");
-    println!("{:<24} {:>10} {:>12} {:>18}", "", "points", "median (ms)", "best perimeter (mm)");
-    println!("{:<24} {:>10} {:>12.3} {:>18.4}", "Algorithm 1 (0.5 mm)", bs.samples, tb, b[0].perimeter_mm);
-    println!("{:<24} {:>10} {:>12.3} {:>18.4}", "exact (corners)", es.samples, te, e[0].perimeter_mm);
+    println!("grasp solvers on a 200 x 150 mm plate, filleted cut-out (R 5 mm, exact arcs), 4 round holes; finger radius 3 mm");
+    println!("analytic maximum perimeter: {analytic:.4} mm");
     println!(
-        "speed-up exact / Algorithm 1: {:.0}x; perimeters differ by {:.4} mm",
-        tb / te,
-        (b[0].perimeter_mm - e[0].perimeter_mm).abs()
+        "{:<16} {:<22} {:>8} {:>12} {:>20} {:>10}",
+        "criterion", "solver", "points", "median (ms)", "best perimeter (mm)", ""
     );
+    for criterion in [SolutionCriterion::Perimeter, SolutionCriterion::MaximalLengths] {
+        let mut req = SolveRequest::new(part.id.clone());
+        req.criterion = criterion;
+        req.spacing_mm = 0.5;
+        req.finger_radius_mm = 3.0;
+        let brute_req = SolveRequest { algorithm: Algorithm::Brute, ..req.clone() };
+        let exact_req = SolveRequest { algorithm: Algorithm::Exact, ..req.clone() };
+        let samples = rfa_grasp_solver::algorithm1::sample_count(&part, &brute_req).unwrap_or(0);
+        let (pb, kb) = best_perimeter(rfa_grasp_solver::solve_with(&part, &brute_req));
+        let (pe, ke) = best_perimeter(rfa_grasp_solver::solve_with(&part, &exact_req));
+        // Interleaved: brute, exact, brute, exact, ... so drift hits both alike.
+        let (mut tb, mut te) = (Vec::new(), Vec::new());
+        for _ in 0..5 {
+            tb.push(median_ms(
+                || {
+                    let _ = rfa_grasp_solver::solve_with(&part, &brute_req);
+                },
+                1,
+            ));
+            te.push(median_ms(
+                || {
+                    let _ = rfa_grasp_solver::solve_with(&part, &exact_req);
+                },
+                11,
+            ));
+        }
+        tb.sort_by(f64::total_cmp);
+        te.sort_by(f64::total_cmp);
+        let (tb, te) = (tb[2], te[2]);
+        let name = format!("{criterion:?}");
+        println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "Algorithm 1 (0.5 mm)", samples, tb, pb, kb);
+        println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "exact", "-", te, pe, ke);
+        println!(
+            "{name}: speed-up exact / Algorithm 1 {:.0}x; exact - analytic {:+.5} mm; brute - exact {:+.4} mm",
+            tb / te,
+            pe - analytic,
+            pb - pe
+        );
+    }
 }

@@ -73,6 +73,11 @@ struct Sample {
     next: usize,
 }
 
+/// How many samples Algorithm 1's step 1 takes for `req` (its N).
+pub fn sample_count(part: &PartModel, req: &SolveRequest) -> Result<usize, SolveError> {
+    discretize(part, req).map(|s| s.len())
+}
+
 /// Samples every centre curve of the grasped loops.
 fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, SolveError> {
     let want = match req.mode {

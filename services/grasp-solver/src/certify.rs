@@ -26,9 +26,15 @@
 //! sheet's edge corners (z = ±t/2) on the groove's flanks, their normals
 //! tilted out of the plane by 90° − β (β half the included angle); the
 //! 6-D unit wrenches must have rank 6 and a strictly positive balance (the
-//! same LP in six rows). Three V-groove fingers on smooth edges would need
-//! a second-order (curvature) test; polygonal parts make fingers wedge in
-//! corners, where the first order suffices, and that test is not done.
+//! same LP in six rows).
+//!
+//! Second order ([`certify`]): three fingers on smooth edges (fillets, round
+//! holes) have three contacts whose normals meet in one point; first order
+//! leaves the rotation about it free. Rimon and Burdick's test decides: the
+//! gaps' second derivatives along that motion, weighted by the balancing
+//! forces, must sum to a negative number. Gaps are measured to the exact
+//! arcs. In 3-D such a grasp then needs rank 5 (the flanks hold the three
+//! motions out of the plane).
 
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use rfa_shared::msg::{Closure, FingerPlan, GraspQuality};

@@ -13,7 +13,7 @@
 //!   where a side is momentarily constant: `t_i · (p_i − p_j) = 0` (p_i
 //!   at the foot of p_j).
 //!
-//! So every solution cluster's best triple has each point on a corner, or
+//! So a solution cluster's best triple has each point on a corner, or
 //! on an element where one of these equations holds. For each triple of
 //! features (corners and elements) and each choice of equation per element
 //! point, the solver solves the system (Newton's method, at most three
@@ -24,6 +24,11 @@
 //! boxes cannot reach the perimeter fraction of the best found are skipped.
 //! Candidates are then filtered and certified as Algorithm 1's are
 //! ([`crate::algorithm1::finish`]).
+//!
+//! Known gaps: maximal-lengths regions bounded at once by the closure and
+//! the collision tests, and outside-in regions that run round an outline's
+//! rolled corners, are not all enumerated (Algorithm 1 finds some the exact
+//! solver misses; never the best one on the tested holes).
 //!
 //! Entry point: [`solve_exact`], same request and reply as
 //! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
@@ -205,11 +210,16 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
     let mut roots: Vec<[f64; 3]> = Vec::new();
     for mut s in starts {
         let mut converged = false;
-        for _ in 0..40 {
+        for iteration in 0..30 {
             let r = residual(&s);
             let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
-            if norm < 1e-12 {
+            if norm < 1e-11 {
                 converged = true;
+                break;
+            }
+            // Newton converges fast or not at all: give up on a start that
+            // is still far from a root.
+            if (iteration >= 10 && norm > 1e-4) || (iteration >= 20 && norm > 1e-8) {
                 break;
             }
             // Central-difference Jacobian, then a damped Newton step.
@@ -492,7 +502,7 @@ fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRe
 /// can also bound where the part is held (the contact forces stop
 /// balancing before the lengths stop changing): when the nudged triple is
 /// not closed (`closed`), the foot points walk on into the region, and the
-/// first closed triple (found by doubling then bisecting, to 10⁻⁵ mm) is
+/// first closed triple (found by doubling then bisecting, to 10⁻³ mm) is
 /// kept. Returns the points and the perimeter.
 fn accept(
     fs: &[Feature; 3],
@@ -545,7 +555,7 @@ fn accept(
         while let Some(p) = at(combo, t) {
             if closed(&p) {
                 let mut hi = t;
-                while hi - lo > 1e-5 {
+                while hi - lo > 1e-3 {
                     let mid = 0.5 * (lo + hi);
                     match at(combo, mid) {
                         Some(q) if closed(&q) => hi = mid,

@@ -1,10 +1,14 @@
 //! # rfa-grasp-solver: where the fingers go
 //!
-//! The reference solver is the seed paper's Algorithm 1 by brute force: the
-//! curve of finger centres (each graspable loop offset by the finger radius
-//! into the free space) is sampled at a constant spacing, all distances
-//! between samples are tabulated, and every tuple of three samples is
-//! tested with the acceptance criterion of step 3.
+//! Two solvers answer the same request. The default, [`exact`], works on the
+//! exact curves of finger centres (each graspable loop offset by the finger
+//! radius into the free space: lines, arcs and wedge corners, [`curve`]) and
+//! finds solutions by solving the equations that place their points (at
+//! corners, where the perimeter is stationary on arcs, at the feet that end
+//! maximal-lengths regions). The reference, [`algorithm1`], is the seed
+//! paper's Algorithm 1 by brute force on samples of the same curves. Both
+//! filter and certify their candidates alike ([`certify`]: first- and
+//! second-order closure, 3-D V-groove closure, quality, convergent region).
 //!
 //! ## Layout
 //! - [`curve`]: the exact curve of finger centres of a loop (lines, arcs,
