@@ -77,6 +77,107 @@ fn max_box_distance(a: &(Point2<f64>, Point2<f64>), b: &(Point2<f64>, Point2<f64
     dx.hypot(dy)
 }
 
+type Aabb = (Point2<f64>, Point2<f64>);
+
+/// An interval of directions: (start angle, width), width ≥ 2π = all.
+type Arc = (f64, f64);
+
+const TAU: f64 = std::f64::consts::TAU;
+const ALL: Arc = (0.0, TAU);
+
+/// The directions of `a − b` for a in box `a`, b in box `b`, widened by `slack` rad.
+fn directions(a: &Aabb, b: &Aabb, slack: f64) -> Arc {
+    let (lo, hi) = (a.0 - b.1, a.1 - b.0);
+    if lo.x <= 0.0 && hi.x >= 0.0 && lo.y <= 0.0 && hi.y >= 0.0 {
+        return ALL;
+    }
+    let mid = ((lo + hi) / 2.0).y.atan2(((lo + hi) / 2.0).x);
+    let (mut from, mut to) = (0.0f64, 0.0f64);
+    for (x, y) in [(lo.x, lo.y), (lo.x, hi.y), (hi.x, lo.y), (hi.x, hi.y)] {
+        let d = (y.atan2(x) - mid + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
+        from = from.min(d);
+        to = to.max(d);
+    }
+    (mid + from - slack, to - from + 2.0 * slack)
+}
+
+fn overlaps(a: Arc, b: Arc) -> bool {
+    if a.1 >= TAU || b.1 >= TAU {
+        return true;
+    }
+    let d = (b.0 - a.0).rem_euclid(TAU);
+    d <= a.1 || d + b.1 >= TAU
+}
+
+/// The smallest interval holding both (all directions when that is over π).
+fn hull(a: Arc, b: Arc) -> Arc {
+    if a.1 >= TAU || b.1 >= TAU {
+        return ALL;
+    }
+    let d = (b.0 - a.0).rem_euclid(TAU);
+    // b starts d after a's start: either a then b, or b then a.
+    let w1 = (d + b.1).max(a.1);
+    let w2 = (TAU - d + a.1).max(b.1);
+    let h = if w1 <= w2 { (a.0, w1) } else { (b.0, w2) };
+    if h.1 > std::f64::consts::PI {
+        ALL
+    } else {
+        h
+    }
+}
+
+fn negate(a: Arc) -> Arc {
+    (a.0 + std::f64::consts::PI, a.1)
+}
+
+/// The angles an arc element covers, as a direction interval from its centre.
+fn arc_angles(e: &Element) -> Option<(Point2<f64>, Arc)> {
+    match *e {
+        Element::Arc { centre, start_rad, sweep_rad, .. } => {
+            let from = if sweep_rad >= 0.0 { start_rad } else { start_rad + sweep_rad };
+            Some((centre, (from, sweep_rad.abs())))
+        }
+        Element::Line { .. } => None,
+    }
+}
+
+/// Whether `rule` can hold for point `i` of the feature triple, by boxes
+/// alone: a cheap necessary condition checked before Newton's method.
+///
+/// - Stationary on an arc: at an extremum of the two sides on a circle,
+///   `p − centre` lies in the cone of the unit vectors from the other two
+///   points to p (inside-out; minus it outside-in).
+/// - Foot of j on an arc: p is on the line through the centre and p_j.
+/// - Foot of j on a line: p_j projects onto the segment.
+fn may_hold(fs: &[Feature; 3], boxes: &[Aabb; 3], i: usize, rule: Rule, sign: f64) -> bool {
+    let Feature::Element { e, .. } = fs[i] else { return true };
+    let slack = 1e-6;
+    match (rule, arc_angles(&e)) {
+        (Rule::Stationary, Some((_, angles))) => {
+            let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+            let cone = hull(directions(&boxes[i], &boxes[j], slack), directions(&boxes[i], &boxes[k], slack));
+            overlaps(angles, if sign > 0.0 { cone } else { negate(cone) })
+        }
+        (Rule::Foot(j), Some((centre, angles))) => {
+            let towards = directions(&boxes[j], &(centre, centre), slack);
+            overlaps(angles, towards) || overlaps(angles, negate(towards))
+        }
+        (Rule::Foot(j), None) => {
+            let Element::Line { a, b } = e else { return true };
+            let t = (b - a).normalize();
+            let (lo, hi) = (t.dot(&a.coords).min(t.dot(&b.coords)), t.dot(&a.coords).max(t.dot(&b.coords)));
+            let bj = &boxes[j];
+            let proj: Vec<f64> = [(bj.0.x, bj.0.y), (bj.0.x, bj.1.y), (bj.1.x, bj.0.y), (bj.1.x, bj.1.y)]
+                .iter()
+                .map(|c| t.x * c.0 + t.y * c.1)
+                .collect();
+            let (plo, phi) = proj.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |m, v| (m.0.min(*v), m.1.max(*v)));
+            phi >= lo - slack && plo <= hi + slack
+        }
+        _ => true,
+    }
+}
+
 /// The equation that places an element point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Rule {
@@ -108,13 +209,17 @@ fn locate(f: &Feature, s: f64) -> Located {
         Feature::Corner { p, e_prev, e_next, .. } => {
             Located { p, leave: [(e_prev, Vector2::zeros()), (e_next, Vector2::zeros())] }
         }
-        Feature::Element { e, .. } => {
-            let p = e.point(s);
+        Feature::Element { e: e @ Element::Line { .. }, .. } => {
             let t = e.tangent(s);
-            let k = match e {
-                Element::Arc { centre, radius, .. } => (centre - p) / (radius * radius),
-                Element::Line { .. } => Vector2::zeros(),
-            };
+            Located { p: e.point(s), leave: [(t, Vector2::zeros()), (-t, Vector2::zeros())] }
+        }
+        Feature::Element { e: Element::Arc { centre, radius, start_rad, sweep_rad }, .. } => {
+            // One sine and cosine for the point, its tangent and curvature.
+            let sg = sweep_rad.signum();
+            let (sin, cos) = (start_rad + sg * s / radius).sin_cos();
+            let p = centre + Vector2::new(cos, sin) * radius;
+            let t = Vector2::new(-sin, cos) * sg;
+            let k = Vector2::new(-cos, -sin) / radius;
             Located { p, leave: [(t, k), (-t, k)] }
         }
     }
@@ -190,7 +295,12 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
             Feature::Element { e: Element::Arc { sweep_rad, .. }, .. } if sweep_rad.abs() > std::f64::consts::PI => {
                 vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
             }
-            Feature::Element { e: Element::Arc { .. }, .. } => vec![lens[i] * 0.25, lens[i] * 0.75],
+            // Beyond a quarter turn a foot or an extremum can have two roots.
+            Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
+                if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
+            {
+                vec![lens[i] * 0.25, lens[i] * 0.75]
+            }
             _ => vec![lens[i] * 0.5],
         }
     };
@@ -394,6 +504,14 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                         }
                     }
                     rules
+                })
+                .collect();
+            let tbox: [Aabb; 3] = idx.map(|i| boxes[i]);
+            let per_point: Vec<Vec<Option<Rule>>> = per_point
+                .into_iter()
+                .enumerate()
+                .map(|(i, rules)| {
+                    rules.into_iter().filter(|r| r.is_none_or(|r| may_hold(&fs, &tbox, i, r, sign))).collect()
                 })
                 .collect();
             for r0 in &per_point[0] {
