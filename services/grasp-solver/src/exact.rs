@@ -262,109 +262,177 @@ fn strictly_accepted(pts: &[Located; 3], criterion: SolutionCriterion, sign: f64
     })
 }
 
+/// The arc length on element `e` of the foot of `q`: the closest point of
+/// a line's extension, or the point of an arc's circle on the line through
+/// its centre and `q` (`far`: the side away from `q`). May lie outside
+/// `[0, len]`; the caller checks.
+fn foot_on(e: &Element, q: Point2<f64>, far: bool) -> f64 {
+    match *e {
+        Element::Line { a, b } => (q - a).dot(&(b - a).normalize()),
+        Element::Arc { centre, radius, start_rad, sweep_rad } => {
+            let d = if far { centre - q } else { q - centre };
+            let phi = d.y.atan2(d.x);
+            let half = sweep_rad.abs() / 2.0;
+            // Angle from the start in the sweep's sense, nearest the arc's middle.
+            let from_start = ((phi - start_rad) * sweep_rad.signum() - half + std::f64::consts::PI).rem_euclid(TAU)
+                - std::f64::consts::PI
+                + half;
+            from_start * radius
+        }
+    }
+}
+
 /// Solves the rules of the element points of one feature triple.
+///
+/// Behavior: a foot point is an explicit function of the point it is the
+/// foot of ([`foot_on`], two branches on arcs), so only the stationary and
+/// "apart" points (or one point of a cycle of feet) are unknowns of
+/// Newton's method; the feet follow.
 ///
 /// Returns every distinct root found from the starts, as arc lengths
 /// (0 for corners).
 fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 3]> {
-    let unknowns: Vec<usize> = (0..3).filter(|&i| rules[i].is_some()).collect();
     let lens: [f64; 3] = std::array::from_fn(|i| match features[i] {
         Feature::Element { e, .. } => e.len(),
         Feature::Corner { .. } => 0.0,
     });
-    let residual = |s: &[f64; 3]| -> [f64; 3] {
-        let pts: [Located; 3] = std::array::from_fn(|i| locate(&features[i], s[i]));
-        let mut r = [0.0; 3];
-        for (slot, &i) in unknowns.iter().enumerate() {
-            let t = pts[i].leave[0].0;
-            r[slot] = match rules[i].unwrap() {
-                Rule::Stationary => {
-                    let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-                    let u = |q: Point2<f64>| (pts[i].p - q) / (pts[i].p - q).norm().max(1e-300);
-                    t.dot(&(u(pts[j].p) + u(pts[k].p)))
-                }
-                Rule::Foot(j) => t.dot(&(pts[i].p - pts[j].p)) / (pts[i].p - pts[j].p).norm().max(1e-300),
-                Rule::Apart(j, len) => ((pts[i].p - pts[j].p).norm() - len) / len.max(1.0),
-            };
-        }
-        r
+    let element = |i: usize| match features[i] {
+        Feature::Element { e, .. } => Some(e),
+        Feature::Corner { .. } => None,
     };
+    let foot_of = |i: usize| match rules[i] {
+        Some(Rule::Foot(j)) => Some(j),
+        _ => None,
+    };
+    // Three feet in a cycle: the first is solved for, the others follow.
+    let cycle = (0..3).all(|i| foot_of(i).is_some());
+    let unknowns: Vec<usize> = (0..3).filter(|&i| rules[i].is_some() && (foot_of(i).is_none() || (cycle && i == 0))).collect();
+    let followers: Vec<usize> = (0..3).filter(|&i| foot_of(i).is_some() && !unknowns.contains(&i)).collect();
+    // Branches of the followers on arcs (near or far side).
+    let branchy: Vec<usize> = followers.iter().copied().filter(|&i| element(i).is_some_and(|e| e.is_arc())).collect();
     let d = unknowns.len();
-    let starts_of = |i: usize| -> Vec<f64> {
-        match features[i] {
-            Feature::Element { e: Element::Arc { sweep_rad, .. }, .. } if sweep_rad.abs() > std::f64::consts::PI => {
-                vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
-            }
-            // Beyond a quarter turn a foot or an extremum can have two roots.
-            Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
-                if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
-            {
-                vec![lens[i] * 0.25, lens[i] * 0.75]
-            }
-            _ => vec![lens[i] * 0.5],
-        }
-    };
-    let mut starts: Vec<[f64; 3]> = vec![[0.0; 3]];
-    for &i in &unknowns {
-        starts = starts
-            .into_iter()
-            .flat_map(|s| {
-                starts_of(i).into_iter().map(move |v| {
-                    let mut x = s;
-                    x[i] = v;
-                    x
-                })
-            })
-            .collect();
-    }
     let mut roots: Vec<[f64; 3]> = Vec::new();
-    for mut s in starts {
-        let mut converged = false;
-        for iteration in 0..30 {
-            let r = residual(&s);
-            let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
-            if norm < 1e-11 {
-                converged = true;
-                break;
-            }
-            // Newton converges fast or not at all: give up on a start that
-            // is still far from a root.
-            if (iteration >= 10 && norm > 1e-4) || (iteration >= 20 && norm > 1e-8) {
-                break;
-            }
-            // Central-difference Jacobian, then a damped Newton step.
-            let mut jac = nalgebra::DMatrix::<f64>::zeros(d, d);
-            for (col, &i) in unknowns.iter().enumerate() {
-                let h = 1e-6 * lens[i].max(1.0);
-                let (mut sp, mut sm) = (s, s);
-                sp[i] += h;
-                sm[i] -= h;
-                let (rp, rm) = (residual(&sp), residual(&sm));
-                for row in 0..d {
-                    jac[(row, col)] = (rp[row] - rm[row]) / (2.0 * h);
+    for branches in 0..(1usize << branchy.len()) {
+        let far = |i: usize| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0);
+        // All three arc lengths from the unknowns' values.
+        let complete = |s: &[f64; 3]| -> [f64; 3] {
+            let mut x = *s;
+            let mut known: [bool; 3] = std::array::from_fn(|i| !followers.contains(&i));
+            for _ in 0..3 {
+                for &i in &followers {
+                    let j = foot_of(i).unwrap_or(i);
+                    if !known[i] && known[j] {
+                        let q = locate(&features[j], x[j]).p;
+                        if let Some(e) = element(i) {
+                            x[i] = foot_on(&e, q, far(i));
+                        }
+                        known[i] = true;
+                    }
                 }
             }
-            let rhs = nalgebra::DVector::from_iterator(d, r.iter().take(d).map(|v| -v));
-            let jt = jac.transpose();
-            let lhs = &jt * &jac + nalgebra::DMatrix::identity(d, d) * 1e-14;
-            let Some(step) = lhs.cholesky().map(|c| c.solve(&(&jt * rhs))) else { break };
+            x
+        };
+        let residual = |s: &[f64; 3]| -> ([f64; 3], [f64; 3]) {
+            let x = complete(s);
+            let pts: [Located; 3] = std::array::from_fn(|i| locate(&features[i], x[i]));
+            let mut r = [0.0; 3];
             for (slot, &i) in unknowns.iter().enumerate() {
-                let cap = 0.25 * lens[i].max(1e-9);
-                s[i] = (s[i] + step[slot].clamp(-cap, cap)).clamp(-0.05 * lens[i], 1.05 * lens[i]);
+                let t = pts[i].leave[0].0;
+                r[slot] = match rules[i].unwrap() {
+                    Rule::Stationary => {
+                        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+                        let u = |q: Point2<f64>| (pts[i].p - q) / (pts[i].p - q).norm().max(1e-300);
+                        t.dot(&(u(pts[j].p) + u(pts[k].p)))
+                    }
+                    Rule::Foot(j) => t.dot(&(pts[i].p - pts[j].p)) / (pts[i].p - pts[j].p).norm().max(1e-300),
+                    Rule::Apart(j, len) => ((pts[i].p - pts[j].p).norm() - len) / len.max(1.0),
+                };
             }
-        }
-        if !converged {
-            continue;
-        }
-        let tol = 1e-9;
-        if unknowns.iter().any(|&i| s[i] < -tol || s[i] > lens[i] + tol) {
-            continue;
-        }
+            (r, x)
+        };
+        let starts_of = |i: usize| -> Vec<f64> {
+            match features[i] {
+                Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
+                    if sweep_rad.abs() > std::f64::consts::PI =>
+                {
+                    vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
+                }
+                // Beyond a quarter turn a foot or an extremum can have two roots.
+                Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
+                    if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
+                {
+                    vec![lens[i] * 0.25, lens[i] * 0.75]
+                }
+                _ => vec![lens[i] * 0.5],
+            }
+        };
+        let mut starts: Vec<[f64; 3]> = vec![[0.0; 3]];
         for &i in &unknowns {
-            s[i] = s[i].clamp(0.0, lens[i]);
+            starts = starts
+                .into_iter()
+                .flat_map(|s| {
+                    starts_of(i).into_iter().map(move |v| {
+                        let mut x = s;
+                        x[i] = v;
+                        x
+                    })
+                })
+                .collect();
         }
-        if roots.iter().all(|q| (0..3).any(|i| (q[i] - s[i]).abs() > 1e-7)) {
-            roots.push(s);
+        for mut s in starts {
+            let mut converged = d == 0;
+            for iteration in 0..30 {
+                if d == 0 {
+                    break;
+                }
+                let (r, _) = residual(&s);
+                let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
+                if norm < 1e-11 {
+                    converged = true;
+                    break;
+                }
+                // Newton converges fast or not at all: give up on a start
+                // that is still far from a root.
+                if (iteration >= 10 && norm > 1e-4) || (iteration >= 20 && norm > 1e-8) {
+                    break;
+                }
+                // Central-difference Jacobian, then a damped Newton step.
+                let mut jac = nalgebra::DMatrix::<f64>::zeros(d, d);
+                for (col, &i) in unknowns.iter().enumerate() {
+                    let h = 1e-6 * lens[i].max(1.0);
+                    let (mut sp, mut sm) = (s, s);
+                    sp[i] += h;
+                    sm[i] -= h;
+                    let (rp, rm) = (residual(&sp).0, residual(&sm).0);
+                    for row in 0..d {
+                        jac[(row, col)] = (rp[row] - rm[row]) / (2.0 * h);
+                    }
+                }
+                let rhs = nalgebra::DVector::from_iterator(d, r.iter().take(d).map(|v| -v));
+                let jt = jac.transpose();
+                let lhs = &jt * &jac + nalgebra::DMatrix::identity(d, d) * 1e-14;
+                let Some(step) = lhs.cholesky().map(|c| c.solve(&(&jt * rhs))) else { break };
+                for (slot, &i) in unknowns.iter().enumerate() {
+                    let cap = 0.25 * lens[i].max(1e-9);
+                    s[i] = (s[i] + step[slot].clamp(-cap, cap)).clamp(-0.05 * lens[i], 1.05 * lens[i]);
+                }
+            }
+            if !converged {
+                continue;
+            }
+            let (_, mut x) = residual(&s);
+            let tol = 1e-9;
+            if (0..3).any(|i| rules[i].is_some() && (x[i] < -tol || x[i] > lens[i] + tol)) {
+                continue;
+            }
+            for i in 0..3 {
+                if rules[i].is_some() {
+                    x[i] = x[i].clamp(0.0, lens[i]);
+                }
+            }
+            if roots.iter().all(|q| (0..3).any(|i| (q[i] - x[i]).abs() > 1e-7)) {
+                roots.push(x);
+            }
         }
     }
     roots
@@ -479,10 +547,10 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     };
     // Candidates from the triples, best bound first; `next` is where the
     // scan stopped, so a search down to a lower floor resumes there.
-    let mut cands: Vec<(f64, [Point2<f64>; 3], [usize; 3])> = Vec::new();
+    let mut cands: Vec<Candidate> = Vec::new();
     let mut best: f64 = 0.0;
     let mut next = 0;
-    let mut scan = |floor: f64, cands: &mut Vec<(f64, [Point2<f64>; 3], [usize; 3])>, next: &mut usize| {
+    let mut scan = |floor: f64, cands: &mut Vec<Candidate>, next: &mut usize| {
         while *next < triples.len() {
             let (bound, idx) = triples[*next];
             let threshold = (req.min_perimeter_fraction * best).min(floor);
@@ -529,13 +597,10 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                             continue;
                         }
                         for s in solve_rules(&fs, &rules) {
-                            let loops = idx.map(|i| feats[i].loop_index());
-                            let closed = |p: &[Point2<f64>; 3]| held(part, p, loops, req);
-                            let Some((pts, perimeter)) =
-                                accept(&fs, &rules, s, req.criterion, sign, &closed, req.min_perimeter_fraction * best)
-                            else {
+                            let Some((pts, walk)) = accept(&fs, &rules, s, req.criterion, sign) else {
                                 continue;
                             };
+                            let perimeter = perimeter_of(&pts);
                             // An element's end at a corner is the corner's (its own leaving directions).
                             let at_corner = (0..3).any(|m| {
                                 matches!(fs[m], Feature::Element { .. })
@@ -544,11 +609,11 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                             if at_corner {
                                 continue;
                             }
-                            if cands.iter().any(|c| (0..3).all(|m| (0..3).any(|n| (c.1[m] - pts[n]).norm() < 1e-6))) {
+                            if cands.iter().any(|c| (0..3).all(|m| (0..3).any(|n| (c.pts[m] - pts[n]).norm() < 1e-6))) {
                                 continue;
                             }
                             best = best.max(perimeter);
-                            cands.push((perimeter, pts, idx.map(|i| feats[i].loop_index())));
+                            cands.push(Candidate { perimeter, pts, loops: idx.map(|i| feats[i].loop_index()), walk });
                         }
                     }
                 }
@@ -558,16 +623,26 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     let mut floor = f64::INFINITY;
     loop {
         scan(floor, &mut cands, &mut next);
+        // Step 4 first (collisions, collinear, steep), then the lazy closure tests.
         let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
         let mut filter = CandidateFilter::new(part, req);
-        for (perimeter, pts, loops) in &cands {
+        for c in &cands {
             let base = points.len();
             for m in 0..3 {
-                points.push((pts[m], loops[m]));
+                points.push((c.pts[m], c.loops[m]));
             }
-            filter.consider(*perimeter, [base, base + 1, base + 2], &points);
+            filter.consider(c.perimeter, [base, base + 1, base + 2], &points);
         }
-        let (found, rejected) = filter.into_parts();
+        let (kept, rejected) = filter.into_parts();
+        let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
+        let mut found = Vec::new();
+        for c in lazily_held(part, req, &kept, sign) {
+            let base = points.len();
+            for m in 0..3 {
+                points.push((c.pts[m], c.loops[m]));
+            }
+            found.push((c.perimeter, [base, base + 1, base + 2]));
+        }
         let result = finish(part, req, started, feats.len(), found, rejected, &points);
         // The bound pruned below the fraction of the best *candidate*; when
         // the best certified grasp is worse, search on down to its fraction.
@@ -589,6 +664,53 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         }
         return result;
     }
+}
+
+/// A triple that passed step 3, before certification.
+#[derive(Debug, Clone)]
+struct Candidate {
+    perimeter: f64,
+    pts: [Point2<f64>; 3],
+    loops: [usize; 3],
+    walk: Option<Walk>,
+}
+
+/// The candidates worth certifying, best perimeter first: each is tested
+/// for being held only when it could still be reported (at most
+/// `max_results` held ones, down to the perimeter fraction of the best
+/// held), and a region's boundary that is not held walks into its region
+/// then ([`walk_until_held`]), the walked triple taking its place by its
+/// own perimeter.
+fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: f64) -> Vec<Candidate> {
+    let mut queue: Vec<Candidate> = cands.to_vec();
+    queue.sort_by(|a, b| a.perimeter.total_cmp(&b.perimeter));
+    let mut out = Vec::new();
+    let (mut held_count, mut best_held) = (0usize, None::<f64>);
+    while let Some(c) = queue.pop() {
+        if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
+            out.push(c);
+            out.extend(queue.drain(..).rev());
+            break;
+        }
+        let is_held = |p: &[Point2<f64>; 3]| held(part, p, c.loops, req);
+        if is_held(&c.pts) {
+            held_count += 1;
+            best_held.get_or_insert(c.perimeter);
+            out.push(c);
+            continue;
+        }
+        let walked = c.walk.as_ref().and_then(|w| walk_until_held(w, req.criterion, sign, &is_held));
+        match walked {
+            Some(p) => {
+                let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None };
+                let at = queue.partition_point(|x| x.perimeter < moved.perimeter);
+                queue.insert(at, moved);
+            }
+            // Kept so that its reason (not closed) is reported.
+            None => out.push(c),
+        }
+    }
+    out
 }
 
 /// The certification of [`crate::algorithm1::finish`] (planar, then the
@@ -615,79 +737,104 @@ fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRe
         .0
 }
 
-/// Checks a root: nudges foot points into the region they bound and keeps
-/// the triple if it satisfies the criterion strictly. A region's boundary
-/// can also bound where the part is held (the contact forces stop
-/// balancing before the lengths stop changing): when the nudged triple is
-/// not closed (`closed`), the foot points walk on into the region, and the
-/// first closed triple (found by doubling then bisecting, to 10⁻³ mm) is
-/// kept. Returns the points and the perimeter.
+/// The triple `s` of a feature triple with its foot points moved by `t`
+/// (mm) in the senses of `combo` (bit k set: the k-th foot point moves
+/// backwards), if it stays inside the elements and satisfies the criterion
+/// strictly.
+fn moved_triple(
+    fs: &[Feature; 3],
+    rules: &[Option<Rule>; 3],
+    s: [f64; 3],
+    combo: usize,
+    t: f64,
+    criterion: SolutionCriterion,
+    sign: f64,
+) -> Option<[Point2<f64>; 3]> {
+    let mut x = s;
+    let mut bit = 0;
+    for i in 0..3 {
+        if let (Some(Rule::Foot(_)), Feature::Element { e, .. }) = (rules[i], fs[i]) {
+            let dir = if combo & (1 << bit) == 0 { 1.0 } else { -1.0 };
+            bit += 1;
+            x[i] += dir * t;
+            if x[i] < 0.0 || x[i] > e.len() {
+                return None;
+            }
+        }
+    }
+    let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
+    if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
+        return None;
+    }
+    strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+}
+
+fn perimeter_of(p: &[Point2<f64>; 3]) -> f64 {
+    (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm()
+}
+
+/// How a candidate on a region's boundary may walk into the region.
+#[derive(Debug, Clone, Copy)]
+struct Walk {
+    fs: [Feature; 3],
+    rules: [Option<Rule>; 3],
+    s: [f64; 3],
+    combo: usize,
+}
+
+/// Checks a root: the triple itself when it satisfies the criterion
+/// strictly (a foot point can, at second order: outside-in the side is at
+/// its shortest, so both moves lengthen it), or else with its foot points
+/// nudged [`NUDGE_MM`] into the region they bound. Returns the points and
+/// how they may walk on (see [`walk_until_held`]).
 fn accept(
     fs: &[Feature; 3],
     rules: &[Option<Rule>; 3],
     s: [f64; 3],
     criterion: SolutionCriterion,
     sign: f64,
-    closed: &dyn Fn(&[Point2<f64>; 3]) -> bool,
-    walk_above_mm: f64,
-) -> Option<([Point2<f64>; 3], f64)> {
-    let feet: Vec<usize> = (0..3).filter(|&i| matches!(rules[i], Some(Rule::Foot(_)))).collect();
-    let len = |i: usize| match fs[i] {
-        Feature::Element { e, .. } => e.len(),
-        Feature::Corner { .. } => 0.0,
-    };
-    let perimeter = |p: &[Point2<f64>; 3]| (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm();
-    // The triple with the foot points moved by `t` in the combo's senses,
-    // if it is inside the elements and strictly accepted.
-    let at = |combo: usize, t: f64| -> Option<[Point2<f64>; 3]> {
-        let mut x = s;
-        for (bit, &i) in feet.iter().enumerate() {
-            let dir = if combo & (1 << bit) == 0 { 1.0 } else { -1.0 };
-            x[i] += dir * t;
-            if x[i] < 0.0 || x[i] > len(i) {
-                return None;
-            }
-        }
-        let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
-        if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
-            return None;
-        }
-        strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
-    };
-    // A foot point itself can be strict at second order (outside-in: the
-    // side is at its shortest, so both moves lengthen it).
-    if let Some(p) = at(0, 0.0) {
-        if feet.is_empty() || perimeter(&p) < walk_above_mm || closed(&p) {
-            return Some((p, perimeter(&p)));
-        }
+) -> Option<([Point2<f64>; 3], Option<Walk>)> {
+    let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_)))).count();
+    if let Some(p) = moved_triple(fs, rules, s, 0, 0.0, criterion, sign) {
+        return Some((p, None));
     }
-    let t0 = NUDGE_MM;
-    let mut unclosed = None;
-    for combo in 0..(1usize << feet.len()) {
-        let Some(p) = at(combo, t0) else { continue };
-        if perimeter(&p) < walk_above_mm || closed(&p) {
-            return Some((p, perimeter(&p)));
-        }
-        unclosed.get_or_insert(p);
-        let (mut lo, mut t) = (t0, t0 * 4.0);
-        while let Some(p) = at(combo, t) {
-            if closed(&p) {
-                let mut hi = t;
-                while hi - lo > 1e-3 {
-                    let mid = 0.5 * (lo + hi);
-                    match at(combo, mid) {
-                        Some(q) if closed(&q) => hi = mid,
-                        _ => lo = mid,
-                    }
+    if feet == 0 {
+        return None;
+    }
+    (0..(1usize << feet)).find_map(|combo| {
+        moved_triple(fs, rules, s, combo, NUDGE_MM, criterion, sign)
+            .map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
+    })
+}
+
+/// A region's boundary can also bound where the part is held (the contact
+/// forces stop balancing before the lengths stop changing): the foot points
+/// walk on into the region, and the first held triple (found by doubling
+/// then bisecting, to 10⁻³ mm) is returned.
+fn walk_until_held(
+    w: &Walk,
+    criterion: SolutionCriterion,
+    sign: f64,
+    held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
+) -> Option<[Point2<f64>; 3]> {
+    let at = |t: f64| moved_triple(&w.fs, &w.rules, w.s, w.combo, t, criterion, sign);
+    let (mut lo, mut t) = (NUDGE_MM, NUDGE_MM * 4.0);
+    while let Some(p) = at(t) {
+        if held(&p) {
+            let mut hi = t;
+            while hi - lo > 1e-3 {
+                let mid = 0.5 * (lo + hi);
+                match at(mid) {
+                    Some(q) if held(&q) => hi = mid,
+                    _ => lo = mid,
                 }
-                let q = at(combo, hi).unwrap_or(p);
-                return Some((q, perimeter(&q)));
             }
-            lo = t;
-            t *= 4.0;
+            return Some(at(hi).unwrap_or(p));
         }
+        lo = t;
+        t *= 4.0;
     }
-    unclosed.map(|p| (p, perimeter(&p)))
+    None
 }
 
 #[cfg(test)]
