@@ -360,7 +360,6 @@ pub(crate) fn finish(
         g.quality = quality;
         grasps.push(g);
     }
-    if std::env::var("RFA_PROF").is_ok() { eprintln!("PROF certified {:.2} ms, {} grasps", started.elapsed().as_secs_f64()*1e3, grasps.len()); }
     // How far each finger may start off and still be driven home.
     let sign = match req.mode {
         GraspMode::InsideOut => 1.0,
@@ -411,7 +410,6 @@ pub(crate) fn finish(
             best_perimeter_mm: found[0].0,
         });
     }
-    if std::env::var("RFA_PROF").is_ok() { eprintln!("PROF done {:.2} ms", started.elapsed().as_secs_f64()*1e3); }
     let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
     Ok((grasps, stats))
 }

@@ -442,7 +442,7 @@ pub fn sample(curve: &CentreCurve, spacing_mm: f64) -> Vec<Point2<f64>> {
 /// smallest over fingers and directions, at most half the curve.
 ///
 /// `sign` is +1 inside-out, −1 outside-in. Performance: walks the curves
-/// in steps of `step_mm`.
+/// in steps of 10 `step_mm`, then resolves the last to `step_mm`.
 pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], sign: f64, step_mm: f64) -> f64 {
     let mut region = f64::INFINITY;
     for (i, (curve, c)) in curves.iter().zip(centres).enumerate() {
@@ -475,7 +475,18 @@ pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], si
             sign * centres.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, q)| (p - q).norm()).sum::<f64>()
         };
         for dir in [1.0, -1.0] {
+            // Coarse steps of ten, then the last one again at full resolution.
+            let coarse = 10.0 * step_mm;
             let (mut walked, mut last) = (0.0, sides(*c));
+            while walked < total / 2.0 {
+                let next = sides(point_at(at + dir * (walked + coarse)));
+                if next >= last {
+                    break;
+                }
+                last = next;
+                walked += coarse;
+            }
+            let mut last = sides(point_at(at + dir * walked));
             while walked < total / 2.0 {
                 let next = sides(point_at(at + dir * (walked + step_mm)));
                 if next >= last {

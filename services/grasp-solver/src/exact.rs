@@ -306,7 +306,8 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
     };
     // Three feet in a cycle: the first is solved for, the others follow.
     let cycle = (0..3).all(|i| foot_of(i).is_some());
-    let unknowns: Vec<usize> = (0..3).filter(|&i| rules[i].is_some() && (foot_of(i).is_none() || (cycle && i == 0))).collect();
+    let unknowns: Vec<usize> =
+        (0..3).filter(|&i| rules[i].is_some() && (foot_of(i).is_none() || (cycle && i == 0))).collect();
     let followers: Vec<usize> = (0..3).filter(|&i| foot_of(i).is_some() && !unknowns.contains(&i)).collect();
     // Branches of the followers on arcs (near or far side).
     let branchy: Vec<usize> = followers.iter().copied().filter(|&i| element(i).is_some_and(|e| e.is_arc())).collect();
@@ -675,12 +676,12 @@ struct Candidate {
     walk: Option<Walk>,
 }
 
-/// The candidates worth certifying, best perimeter first: each is tested
-/// for being held only when it could still be reported (at most
-/// `max_results` held ones, down to the perimeter fraction of the best
-/// held), and a region's boundary that is not held walks into its region
-/// then ([`walk_until_held`]), the walked triple taking its place by its
-/// own perimeter.
+/// The candidates worth certifying, best perimeter first. A triple on a
+/// region's boundary is tested for being held when it could still be
+/// reported (at most `max_results` held ones, down to the perimeter
+/// fraction of the best held); if it is not, it walks into its region
+/// ([`walk_until_held`]) and the walked triple takes its place by its own
+/// perimeter.
 fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: f64) -> Vec<Candidate> {
     let mut queue: Vec<Candidate> = cands.to_vec();
     queue.sort_by(|a, b| a.perimeter.total_cmp(&b.perimeter));
@@ -692,6 +693,12 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
             out.extend(queue.drain(..).rev());
             break;
         }
+        // Only a boundary triple needs the test now (to decide on walking);
+        // the others are certified once, by `finish`.
+        let Some(walk) = c.walk else {
+            out.push(c);
+            continue;
+        };
         let is_held = |p: &[Point2<f64>; 3]| held(part, p, c.loops, req);
         if is_held(&c.pts) {
             held_count += 1;
@@ -699,7 +706,7 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
             out.push(c);
             continue;
         }
-        let walked = c.walk.as_ref().and_then(|w| walk_until_held(w, req.criterion, sign, &is_held));
+        let walked = walk_until_held(&walk, req.criterion, sign, &is_held);
         match walked {
             Some(p) => {
                 let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None };
