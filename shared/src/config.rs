@@ -301,6 +301,12 @@ pub struct JobSolver {
     /// Weights of the ranking score (default: perimeter alone).
     #[serde(default)]
     pub ranking: crate::msg::RankingWeights,
+    /// `exact` (default) or `brute` (Algorithm 1 at `spacing_mm`).
+    #[serde(default)]
+    pub algorithm: crate::msg::Algorithm,
+    /// Reject grasps whose convergent region is smaller (mm); 0 = off.
+    #[serde(default)]
+    pub min_convergent_region_mm: f64,
 }
 
 fn default_spacing() -> f64 {
@@ -321,6 +327,8 @@ impl Default for JobSolver {
             min_perimeter_fraction: default_fraction(),
             rank: 1,
             ranking: Default::default(),
+            algorithm: Default::default(),
+            min_convergent_region_mm: 0.0,
         }
     }
 }

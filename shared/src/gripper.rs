@@ -43,6 +43,35 @@ pub fn jaw_layout(c: &[Point2<f64>], mode: GraspMode) -> Option<(Vec<Vector2<f64
     Some((dirs, [a1, a2]))
 }
 
+/// Section 2.4 of the seed: moving along its approach vector, each finger
+/// must move away from at least one other finger (inside-out; towards one,
+/// outside-in), so that the lengths it maximises (minimises) grow (shrink)
+/// as it goes. The error names the finger that does not.
+pub fn approaches_converge(
+    centres: &[Point2<f64>],
+    approaches: &[Vector2<f64>],
+    mode: GraspMode,
+) -> Result<(), String> {
+    let sign = match mode {
+        GraspMode::InsideOut => 1.0,
+        GraspMode::OutsideIn => -1.0,
+    };
+    for (i, (c, a)) in centres.iter().zip(approaches).enumerate() {
+        let grows = centres.iter().enumerate().any(|(j, q)| j != i && sign * a.dot(&(c - q)) > 1e-9);
+        if !grows {
+            return Err(format!(
+                "unreachable: moving along ({:.3}, {:.3}) the finger at ({:.2}, {:.2}) mm {} no other finger (Section 2.4)",
+                a.x,
+                a.y,
+                c.x,
+                c.y,
+                if sign > 0.0 { "moves away from" } else { "moves towards" }
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Whether a finger moving along `approach` presses into each of its
 /// planned contacts (by at least [`MIN_PUSH_COS`]); the error names the
 /// contact it slides past.
@@ -58,4 +87,27 @@ pub fn pushes_into_contacts(f: &FingerPlan, approach: &Vector2<f64>) -> Result<(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn approaches_must_move_each_finger_away_from_another() {
+        let c = [Point2::new(0.0, 0.0), Point2::new(10.0, 0.0), Point2::new(5.0, 8.0)];
+        // Inside-out, each finger moving away from the triangle's centre: fine.
+        let g = Point2::new(5.0, 8.0 / 3.0);
+        let out: Vec<Vector2<f64>> = c.iter().map(|p| (p - g).normalize()).collect();
+        assert!(approaches_converge(&c, &out, GraspMode::InsideOut).is_ok());
+        // The same directions close the fingers' lengths outside-in? No: they open them.
+        assert!(approaches_converge(&c, &out, GraspMode::OutsideIn).is_err());
+        let inward: Vec<Vector2<f64>> = out.iter().map(|a| -a).collect();
+        assert!(approaches_converge(&c, &inward, GraspMode::OutsideIn).is_ok());
+        // A finger moving towards both others, inside-out, is named.
+        let mut bad = out.clone();
+        bad[2] = Vector2::new(0.0, -1.0);
+        let e = approaches_converge(&c, &bad, GraspMode::InsideOut).unwrap_err();
+        assert!(e.contains("(5.00, 8.00)") && e.contains("Section 2.4"), "{e}");
+    }
 }

@@ -127,6 +127,11 @@ pub struct SolveRequest {
     /// How certified grasps are ranked.
     #[serde(default)]
     pub ranking: RankingWeights,
+    /// Grasps whose convergent region (`GraspQuality::convergent_region_mm`)
+    /// is smaller than this (mm) are rejected: Section 2.4 of the seed asks
+    /// for a region larger than the initial positioning error. 0 = off.
+    #[serde(default)]
+    pub min_convergent_region_mm: f64,
 }
 
 fn default_groove_angle() -> f64 {
@@ -195,6 +200,7 @@ impl SolveRequest {
             gripper: crate::config::GripperKinematics::Independent,
             groove_included_angle_rad: default_groove_angle(),
             ranking: RankingWeights::default(),
+            min_convergent_region_mm: 0.0,
         }
     }
 }

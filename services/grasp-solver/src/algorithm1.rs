@@ -43,6 +43,8 @@ pub enum SolveError {
     Unsupported(String),
     #[error("part {part}: none of the {candidates} best candidates (the best of perimeter {best_perimeter_mm:.3} mm) holds the part (form closure fails); mark other loops graspable, use another criterion, or, with algorithm = \"brute\" on smooth edges, use the exact solver (samples never sit exactly where the contact normals meet)")]
     NoneClosed { part: String, candidates: usize, best_perimeter_mm: f64 },
+    #[error("part {part}: every held grasp has a convergent region below min_convergent_region_mm = {required_mm} mm (the largest is {largest_mm:.3} mm); lower it, reduce the positioning error, or mark other loops graspable")]
+    NoneConvergent { part: String, largest_mm: f64, required_mm: f64 },
 }
 
 /// Largest N of the distance table (32 MB).
@@ -325,6 +327,16 @@ pub(crate) fn finish(
                 }
             }
         }
+        // Section 2.4: each finger's approach must lengthen (inside-out) or
+        // shorten (outside-in) one of its sides.
+        let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
+        let approaches: Vec<Vector2<f64>> = g.fingers.iter().map(|f| f.approach).collect();
+        if let Err(reason) = rfa_shared::gripper::approaches_converge(&centres, &approaches, req.mode) {
+            if not_closed.len() < REJECTED_KEPT {
+                not_closed.push(RejectedGrasp { centres_mm: centres, perimeter_mm: *perimeter, reason });
+            }
+            continue;
+        }
         let (closure, quality) = crate::certify::certify(part, &g.fingers, req.finger_radius_mm);
         if !closure.holds() {
             if not_closed.len() < REJECTED_KEPT {
@@ -384,6 +396,26 @@ pub(crate) fn finish(
                 crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM);
         }
     }
+    // Section 2.4: the convergent region must exceed the initial error.
+    let mut largest_region: Option<f64> = None;
+    if req.min_convergent_region_mm > 0.0 {
+        grasps.retain(|g| {
+            largest_region = Some(largest_region.unwrap_or(0.0).max(g.quality.convergent_region_mm));
+            let keep = g.quality.convergent_region_mm >= req.min_convergent_region_mm;
+            if !keep && not_closed.len() < REJECTED_KEPT {
+                not_closed.push(RejectedGrasp {
+                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
+                    perimeter_mm: g.perimeter_mm,
+                    reason: format!(
+                        "convergent-region: {:.3} mm, less than min_convergent_region_mm = {:.3} (a finger started that far off is not driven back)",
+                        g.quality.convergent_region_mm, req.min_convergent_region_mm
+                    ),
+                });
+            }
+            keep
+        });
+    }
+    let best_closed = grasps.iter().map(|g| g.perimeter_mm).reduce(f64::max);
     // Rank by the configured score (the default: perimeter alone).
     if let Some(best) = best_closed {
         let w = req.ranking;
@@ -403,6 +435,13 @@ pub(crate) fn finish(
     rejected.extend(not_closed);
     rejected.sort_by(|a, b| b.perimeter_mm.total_cmp(&a.perimeter_mm));
     rejected.truncate(REJECTED_KEPT);
+    if let (true, Some(largest_mm)) = (grasps.is_empty(), largest_region) {
+        return Err(SolveError::NoneConvergent {
+            part: part.id.to_string(),
+            largest_mm,
+            required_mm: req.min_convergent_region_mm,
+        });
+    }
     if grasps.is_empty() {
         return Err(SolveError::NoneClosed {
             part: part.id.to_string(),

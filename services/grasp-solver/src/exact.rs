@@ -1259,4 +1259,28 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn grasps_below_the_required_convergent_region_are_rejected() {
+        let part = plate(vec![
+            Point2::new(60.0, 40.0),
+            Point2::new(140.0, 40.0),
+            Point2::new(140.0, 100.0),
+            Point2::new(60.0, 100.0),
+        ]);
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 3.0;
+        let (all, _) = solve_exact(&part, &req).unwrap();
+        // A corner finger can start anywhere along its two edges up to where
+        // its sides stop falling: tens of mm here.
+        assert!(all[0].quality.convergent_region_mm > 10.0, "{:?}", all[0].quality);
+        req.min_convergent_region_mm = 5.0;
+        let (kept, stats) = solve_exact(&part, &req).unwrap();
+        assert!(kept.iter().all(|g| g.quality.convergent_region_mm >= 5.0));
+        if kept.len() < all.len() {
+            assert!(stats.rejected.iter().any(|r| r.reason.starts_with("convergent-region")), "{:?}", stats.rejected);
+        }
+        req.min_convergent_region_mm = 1e4;
+        assert!(matches!(solve_exact(&part, &req), Err(SolveError::NoneConvergent { .. })));
+    }
 }

@@ -147,6 +147,8 @@ async fn fetch_and_solve<P: CellPort>(
     sreq.spacing_mm = solver.spacing_mm;
     sreq.criterion = solver.criterion;
     sreq.min_perimeter_fraction = solver.min_perimeter_fraction;
+    sreq.algorithm = solver.algorithm;
+    sreq.min_convergent_region_mm = solver.min_convergent_region_mm;
     sreq.max_results = solver.rank.max(sreq.max_results);
     let solved = port.solve(&sreq).await?;
     let Some(grasp) = solved.grasps.iter().find(|g| g.rank == solver.rank).cloned() else {
