@@ -250,6 +250,19 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     std::thread::sleep(Duration::from_millis(500));
     assert_eq!(journal_trials(&journal).len(), paused_at, "trials went on while cell-sim was gone");
     procs.0.push(serve("cell-sim"));
+    // A hang is a failure with the job's log, not a stuck test run.
+    let mut job = job;
+    let deadline = std::time::Instant::now() + Duration::from_secs(300);
+    while job.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            let _ = job.kill();
+            panic!(
+                "the job did not end within 300 s of cell-sim's return: {}",
+                std::fs::read_to_string(&status_log).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
     let out = job.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
     let v = json_stdout(&out);

@@ -132,6 +132,11 @@ pub struct SolveRequest {
     /// for a region larger than the initial positioning error. 0 = off.
     #[serde(default)]
     pub min_convergent_region_mm: f64,
+    /// Height of the fingers' V grooves along their axes (mm), for the
+    /// out-of-plane convergent region (groove height − sheet thickness);
+    /// 0 = unknown (not checked).
+    #[serde(default)]
+    pub groove_height_mm: f64,
 }
 
 fn default_groove_angle() -> f64 {
@@ -201,6 +206,7 @@ impl SolveRequest {
             groove_included_angle_rad: default_groove_angle(),
             ranking: RankingWeights::default(),
             min_convergent_region_mm: 0.0,
+            groove_height_mm: 0.0,
         }
     }
 }
@@ -288,6 +294,12 @@ pub struct GraspQuality {
     /// positioning error.
     #[serde(default)]
     pub convergent_region_mm: f64,
+    /// Out-of-plane convergent region (mm): the groove's height minus the
+    /// sheet's thickness (Section 2.4 of the seed), how far across its plane
+    /// the sheet may start and still slide into the grooves; 0 when the
+    /// request gives no groove height.
+    #[serde(default)]
+    pub convergent_region_z_mm: f64,
 }
 
 /// A ranked grasp.

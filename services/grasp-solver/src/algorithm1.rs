@@ -45,6 +45,8 @@ pub enum SolveError {
     NoneClosed { part: String, candidates: usize, best_perimeter_mm: f64 },
     #[error("part {part}: every held grasp has a convergent region below min_convergent_region_mm = {required_mm} mm (the largest is {largest_mm:.3} mm); lower it, reduce the positioning error, or mark other loops graspable")]
     NoneConvergent { part: String, largest_mm: f64, required_mm: f64 },
+    #[error("part {part}: the sheet ({thickness_mm} mm) is not thinner than the fingers' grooves (groove_height_mm = {groove_height_mm}); use fingers with higher grooves (gripper.groove_height_mm)")]
+    SheetTooThick { part: String, thickness_mm: f64, groove_height_mm: f64 },
 }
 
 /// Largest N of the distance table (32 MB).
@@ -136,6 +138,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     if !(req.spacing_mm >= 0.01) {
         return Err(SolveError::Spacing(req.spacing_mm));
     }
+    check_sheet(part, req)?;
     if !(req.finger_radius_mm >= 0.0) {
         return Err(SolveError::Radius(req.finger_radius_mm));
     }
@@ -176,6 +179,18 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     }
     let (found, rejected) = filter.into_parts();
     finish(part, req, started, n, found, rejected, &points)
+}
+
+/// The sheet must fit the grooves (both solvers).
+pub(crate) fn check_sheet(part: &PartModel, req: &SolveRequest) -> Result<(), SolveError> {
+    if req.groove_height_mm > 0.0 && part.thickness_mm >= req.groove_height_mm {
+        return Err(SolveError::SheetTooThick {
+            part: part.id.to_string(),
+            thickness_mm: part.thickness_mm,
+            groove_height_mm: req.groove_height_mm,
+        });
+    }
+    Ok(())
 }
 
 /// Step 4 shared by the solvers: a triple that passed step 3 is kept, or
@@ -396,19 +411,31 @@ pub(crate) fn finish(
                 crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM);
         }
     }
-    // Section 2.4: the convergent region must exceed the initial error.
+    // Out of the plane the grooves' height less the sheet is the region.
+    if req.groove_height_mm > 0.0 {
+        for g in &mut grasps {
+            g.quality.convergent_region_z_mm = req.groove_height_mm - part.thickness_mm;
+        }
+    }
+    // Section 2.4: the convergent region must exceed the initial error, in
+    // the plane and across it.
     let mut largest_region: Option<f64> = None;
     if req.min_convergent_region_mm > 0.0 {
         grasps.retain(|g| {
-            largest_region = Some(largest_region.unwrap_or(0.0).max(g.quality.convergent_region_mm));
-            let keep = g.quality.convergent_region_mm >= req.min_convergent_region_mm;
+            let region = if req.groove_height_mm > 0.0 {
+                g.quality.convergent_region_mm.min(g.quality.convergent_region_z_mm)
+            } else {
+                g.quality.convergent_region_mm
+            };
+            largest_region = Some(largest_region.unwrap_or(0.0).max(region));
+            let keep = region >= req.min_convergent_region_mm;
             if !keep && not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {
                     centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
                     perimeter_mm: g.perimeter_mm,
                     reason: format!(
-                        "convergent-region: {:.3} mm, less than min_convergent_region_mm = {:.3} (a finger started that far off is not driven back)",
-                        g.quality.convergent_region_mm, req.min_convergent_region_mm
+                        "convergent-region: {:.3} mm in the plane, {:.3} mm across it, less than min_convergent_region_mm = {:.3} (a finger started that far off is not driven back)",
+                        g.quality.convergent_region_mm, g.quality.convergent_region_z_mm, req.min_convergent_region_mm
                     ),
                 });
             }

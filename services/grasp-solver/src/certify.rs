@@ -259,6 +259,7 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
             epsilon,
             score: 0.0,
             convergent_region_mm: 0.0,
+            convergent_region_z_mm: 0.0,
         },
     )
 }

@@ -35,7 +35,7 @@
 //! number F of corners and elements (tens on a real part, against the
 //! thousands of samples of Algorithm 1), most pruned by the bound.
 
-use crate::algorithm1::{finish, CandidateFilter, SolveError, SolveStats, MAX_SAMPLES};
+use crate::algorithm1::{check_sheet, finish, CandidateFilter, SolveError, SolveStats, MAX_SAMPLES};
 use crate::curve::{CentreCurve, Element};
 use nalgebra::{Point2, Vector2};
 use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
@@ -490,6 +490,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     if !(req.finger_radius_mm >= 0.0) {
         return Err(SolveError::Radius(req.finger_radius_mm));
     }
+    check_sheet(part, req)?;
     let (feats, _) = features(part, req)?;
     let sign = match req.mode {
         GraspMode::InsideOut => 1.0,
@@ -1282,5 +1283,15 @@ mod tests {
         }
         req.min_convergent_region_mm = 1e4;
         assert!(matches!(solve_exact(&part, &req), Err(SolveError::NoneConvergent { .. })));
+        // Across the plane: the grooves' height less the 1.5 mm sheet.
+        req.min_convergent_region_mm = 0.0;
+        req.groove_height_mm = 4.0;
+        let (g, _) = solve_exact(&part, &req).unwrap();
+        assert!((g[0].quality.convergent_region_z_mm - 2.5).abs() < 1e-12);
+        req.min_convergent_region_mm = 3.0;
+        assert!(matches!(solve_exact(&part, &req), Err(SolveError::NoneConvergent { .. })));
+        req.groove_height_mm = 1.5;
+        assert!(matches!(solve_exact(&part, &req), Err(SolveError::SheetTooThick { .. })));
+        assert!(matches!(crate::algorithm1::solve(&part, &req), Err(SolveError::SheetTooThick { .. })));
     }
 }

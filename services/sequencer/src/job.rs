@@ -143,6 +143,7 @@ async fn fetch_and_solve<P: CellPort>(
     sreq.finger_radius_mm = config.cell.gripper.finger_radius_mm;
     sreq.gripper = config.cell.gripper.kinematics;
     sreq.groove_included_angle_rad = config.cell.gripper.groove_included_angle_rad;
+    sreq.groove_height_mm = config.cell.gripper.groove_height_mm;
     sreq.ranking = solver.ranking;
     sreq.spacing_mm = solver.spacing_mm;
     sreq.criterion = solver.criterion;
