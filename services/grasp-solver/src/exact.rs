@@ -397,16 +397,16 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                 if (iteration >= 10 && norm > 1e-4) || (iteration >= 20 && norm > 1e-8) {
                     break;
                 }
-                // Central-difference Jacobian, then a damped Newton step.
+                // Forward-difference Jacobian (its O(h) error only slows the
+                // last digits), then a damped Newton step.
                 let mut jac = nalgebra::DMatrix::<f64>::zeros(d, d);
                 for (col, &i) in unknowns.iter().enumerate() {
-                    let h = 1e-6 * lens[i].max(1.0);
-                    let (mut sp, mut sm) = (s, s);
+                    let h = 1e-7 * lens[i].max(1.0);
+                    let mut sp = s;
                     sp[i] += h;
-                    sm[i] -= h;
-                    let (rp, rm) = (residual(&sp).0, residual(&sm).0);
+                    let rp = residual(&sp).0;
                     for row in 0..d {
-                        jac[(row, col)] = (rp[row] - rm[row]) / (2.0 * h);
+                        jac[(row, col)] = (rp[row] - r[row]) / h;
                     }
                 }
                 let rhs = nalgebra::DVector::from_iterator(d, r.iter().take(d).map(|v| -v));
