@@ -178,6 +178,30 @@ fn may_hold(fs: &[Feature; 3], boxes: &[Aabb; 3], i: usize, rule: Rule, sign: f6
     }
 }
 
+/// Whether step 3 can hold for the triple at all, by boxes alone: each
+/// point needs, for each way it can leave along its curve, a side that can
+/// shorten (inside-out; lengthen outside-in) that way. Checked for corners
+/// and lines (arcs turn, and pass).
+fn triple_possible(fs: &[Feature; 3], boxes: &[Aabb; 3], sign: f64) -> bool {
+    let corners = |b: &Aabb| [Point2::new(b.0.x, b.0.y), Point2::new(b.0.x, b.1.y), Point2::new(b.1.x, b.0.y), b.1];
+    (0..3).all(|i| {
+        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+        let (points, dirs): (Vec<Point2<f64>>, [Vector2<f64>; 2]) = match fs[i] {
+            Feature::Corner { p, e_prev, e_next, .. } => (vec![p], [e_prev, e_next]),
+            Feature::Element { e: Element::Line { a, b }, .. } => {
+                let t = (b - a).normalize();
+                (vec![a, b], [t, -t])
+            }
+            Feature::Element { .. } => return true,
+        };
+        // The smallest rate of a side, over the point's positions and the other's box.
+        let can_shorten = |e: &Vector2<f64>, other: usize| {
+            points.iter().any(|p| corners(&boxes[other]).iter().any(|q| sign * e.dot(&(p - q)) < 0.0))
+        };
+        dirs.iter().all(|e| can_shorten(e, j) || can_shorten(e, k))
+    })
+}
+
 /// The equation that places an element point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Rule {
@@ -561,6 +585,9 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             }
             *next += 1;
             let fs: [Feature; 3] = idx.map(|i| feats[i]);
+            if !triple_possible(&fs, &idx.map(|i| boxes[i]), sign) {
+                continue;
+            }
             let per_point: Vec<Vec<Option<Rule>>> = (0..3)
                 .map(|i| {
                     if matches!(fs[i], Feature::Corner { .. }) {
