@@ -25,7 +25,7 @@ use std::time::Instant;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SolveError {
-    #[error("this solver handles 3 fingers; the request asks for {0} (set fingers = 3)")]
+    #[error("fingers = {0}: the exact solver handles 3 fingers, Algorithm 1 3 to 6 (algorithm = \"brute\", rfa solve --algorithm brute)")]
     FingerCount(usize),
     #[error("spacing_mm = {0} must be positive and at least 0.01 mm")]
     Spacing(f64),
@@ -47,6 +47,25 @@ pub enum SolveError {
     NoneConvergent { part: String, largest_mm: f64, required_mm: f64 },
     #[error("part {part}: the sheet ({thickness_mm} mm) is not thinner than the fingers' grooves (groove_height_mm = {groove_height_mm}); use fingers with higher grooves (gripper.groove_height_mm)")]
     SheetTooThick { part: String, thickness_mm: f64, groove_height_mm: f64 },
+}
+
+/// Most fingers Algorithm 1 is asked for (its cost grows as N^n).
+pub const MAX_FINGERS: usize = 6;
+
+/// Every `k`-subset of `0..n` in increasing order, from `from`, passed to `visit`.
+fn subsets(n: usize, k: usize, from: usize, tuple: &mut Vec<usize>, visit: &mut impl FnMut(&[usize])) {
+    if tuple.len() == k {
+        visit(tuple);
+        return;
+    }
+    for i in from..n {
+        if n - i < k - tuple.len() {
+            break;
+        }
+        tuple.push(i);
+        subsets(n, k, i + 1, tuple, visit);
+        tuple.pop();
+    }
 }
 
 /// Largest N of the distance table (32 MB).
@@ -132,7 +151,7 @@ const UNREACHABLE_STEEP: &str =
 
 pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     let started = Instant::now();
-    if req.fingers != 3 {
+    if !(3..=MAX_FINGERS).contains(&req.fingers) {
         return Err(SolveError::FingerCount(req.fingers));
     }
     if !(req.spacing_mm >= 0.01) {
@@ -168,14 +187,35 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     };
     let points: Vec<(Point2<f64>, usize)> = s.iter().map(|x| (x.p, x.loop_index)).collect();
     let mut filter = CandidateFilter::new(part, req);
-    for i in 0..n {
-        for j in (i + 1)..n {
-            for k in (j + 1)..n {
-                if point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j) {
-                    filter.consider(d(i, j) + d(j, k) + d(i, k), [i, j, k], &points);
+    if req.fingers == 3 {
+        for i in 0..n {
+            for j in (i + 1)..n {
+                for k in (j + 1)..n {
+                    if point_ok(i, j, k) && point_ok(j, i, k) && point_ok(k, i, j) {
+                        filter.consider(d(i, j) + d(j, k) + d(i, k), &[i, j, k], &points);
+                    }
                 }
             }
         }
+    } else {
+        // n fingers: every n-subset, its polygon in angular order about its
+        // centroid; each point's sides are its two neighbours on it.
+        let mut tuple = Vec::with_capacity(req.fingers);
+        let mut visit = |t: &[usize]| {
+            let c = t.iter().map(|&i| s[i].p.coords).sum::<Vector2<f64>>() / t.len() as f64;
+            let mut poly = t.to_vec();
+            poly.sort_by(|&a, &b| {
+                let (u, v) = (s[a].p.coords - c, s[b].p.coords - c);
+                u.y.atan2(u.x).total_cmp(&v.y.atan2(v.x))
+            });
+            let m = poly.len();
+            let ok = (0..m).all(|k| point_ok(poly[k], poly[(k + m - 1) % m], poly[(k + 1) % m]));
+            if ok {
+                let perimeter = (0..m).map(|k| d(poly[k], poly[(k + 1) % m])).sum();
+                filter.consider(perimeter, &poly, &points);
+            }
+        };
+        subsets(n, req.fingers, 0, &mut tuple, &mut visit);
     }
     let (found, rejected) = filter.into_parts();
     finish(part, req, started, n, found, rejected, &points)
@@ -201,8 +241,8 @@ pub(crate) struct CandidateFilter<'a> {
     min_sep: f64,
     min_height: f64,
     steep_limit_rad: f64,
-    found: Vec<(f64, [usize; 3])>,
-    rejected: Vec<(f64, [usize; 3], &'static str)>,
+    found: Vec<(f64, Vec<usize>)>,
+    rejected: Vec<(f64, Vec<usize>, &'static str)>,
 }
 
 impl<'a> CandidateFilter<'a> {
@@ -219,23 +259,44 @@ impl<'a> CandidateFilter<'a> {
         }
     }
 
-    /// Considers the triple `idx` of `points` (centre, loop index).
-    pub(crate) fn consider(&mut self, perimeter: f64, idx: [usize; 3], points: &[(Point2<f64>, usize)]) {
-        let [a, b, c] = idx.map(|i| points[i].0);
+    /// Considers the tuple `idx` of `points` (centre, loop index), in the
+    /// order of its polygon.
+    pub(crate) fn consider(&mut self, perimeter: f64, idx: &[usize], points: &[(Point2<f64>, usize)]) {
+        let c: Vec<Point2<f64>> = idx.iter().map(|&i| points[i].0).collect();
         let steep = idx.iter().any(|&i| {
             self.part.loops.get(points[i].1).is_some_and(|l| l.sheet_angle_near(&points[i].0) >= self.steep_limit_rad)
         });
-        let (dab, dbc, dac) = ((a - b).norm(), (b - c).norm(), (a - c).norm());
-        let area2 = ((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs();
+        let mut closest = f64::INFINITY;
+        let mut farthest = (0.0, 0, 0);
+        for a in 0..c.len() {
+            for b in (a + 1)..c.len() {
+                let d = (c[a] - c[b]).norm();
+                closest = closest.min(d);
+                if d > farthest.0 {
+                    farthest = (d, a, b);
+                }
+            }
+        }
+        // Collinear: every finger within min_height of the line through the
+        // two farthest apart (the part could turn about it).
+        let (len, a, b) = farthest;
+        let height = c
+            .iter()
+            .map(|p| {
+                let (u, v) = (c[b] - c[a], p - c[a]);
+                (u.x * v.y - u.y * v.x).abs() / len.max(1e-300)
+            })
+            .fold(0.0, f64::max);
         let reason = if steep {
             Some(UNREACHABLE_STEEP)
-        } else if dab <= self.min_sep || dbc <= self.min_sep || dac <= self.min_sep {
+        } else if closest <= self.min_sep {
             Some("fingers-collide")
-        } else if area2 / dab.max(dbc).max(dac) < self.min_height {
+        } else if height < self.min_height {
             Some("collinear")
         } else {
             None
         };
+        let idx = idx.to_vec();
         match reason {
             None => self.found.push((perimeter, idx)),
             Some(reason) => {
@@ -248,7 +309,7 @@ impl<'a> CandidateFilter<'a> {
         }
     }
 
-    pub(crate) fn into_parts(self) -> (Vec<(f64, [usize; 3])>, Vec<(f64, [usize; 3], &'static str)>) {
+    pub(crate) fn into_parts(self) -> (Vec<(f64, Vec<usize>)>, Vec<(f64, Vec<usize>, &'static str)>) {
         (self.found, self.rejected)
     }
 }
@@ -261,8 +322,8 @@ pub(crate) fn finish(
     req: &SolveRequest,
     started: Instant,
     n: usize,
-    mut found: Vec<(f64, [usize; 3])>,
-    mut rejected: Vec<(f64, [usize; 3], &'static str)>,
+    mut found: Vec<(f64, Vec<usize>)>,
+    mut rejected: Vec<(f64, Vec<usize>, &'static str)>,
     points: &[(Point2<f64>, usize)],
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -294,7 +355,8 @@ pub(crate) fn finish(
                 break;
             }
         }
-        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, idx.map(|i| points[i]));
+        let pts: Vec<(Point2<f64>, usize)> = idx.iter().map(|&i| points[i]).collect();
+        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts);
         // The seed's V grooves hold an edge whose sheet meets the fingers at
         // less than half the included angle (bent parts).
         let limit = req.groove_included_angle_rad / 2.0;
@@ -497,23 +559,23 @@ fn make_grasp(
     req: &SolveRequest,
     rank: usize,
     perimeter: f64,
-    pts: [(Point2<f64>, usize); 3],
+    pts: &[(Point2<f64>, usize)],
 ) -> Grasp {
-    let centroid = Point2::from((pts[0].0.coords + pts[1].0.coords + pts[2].0.coords) / 3.0);
+    let n = pts.len();
+    let centroid = Point2::from(pts.iter().map(|p| p.0.coords).sum::<Vector2<f64>>() / n as f64);
     let sign = match req.mode {
         GraspMode::InsideOut => 1.0,
         GraspMode::OutsideIn => -1.0,
     };
-    let fingers = (0..3)
+    let fingers = (0..n)
         .map(|i| {
             let (c, li) = pts[i];
             // Approach: the direction that lengthens both of this finger's
-            // sides the most (inside-out), or shortens them (outside-in).
+            // sides (its neighbours on the polygon) the most (inside-out),
+            // or shortens them (outside-in).
             let mut a = Vector2::zeros();
-            for j in 0..3 {
-                if j != i {
-                    a += (c - pts[j].0).normalize();
-                }
+            for j in [(i + n - 1) % n, (i + 1) % n] {
+                a += (c - pts[j].0).normalize();
             }
             let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
             let contacts_mm = contacts_of(part, li, c, req.finger_radius_mm);
@@ -698,11 +760,37 @@ mod tests {
     }
 
     #[test]
+    fn four_fingers_take_the_four_corners_of_a_rectangular_hole() {
+        let part = plate_with_hole(vec![[20.0, 20.0], [60.0, 20.0], [60.0, 50.0], [20.0, 50.0]]);
+        for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
+            let mut req = SolveRequest::new(part.id.clone());
+            req.fingers = 4;
+            req.finger_radius_mm = 2.0;
+            req.spacing_mm = 2.0;
+            req.criterion = criterion;
+            let (g, _) = solve(&part, &req).unwrap();
+            // The centre curve is the 36 x 26 mm rectangle inset by 2 mm.
+            assert!((g[0].perimeter_mm - 2.0 * (36.0 + 26.0)).abs() < 1e-9, "{criterion:?}: {}", g[0].perimeter_mm);
+            assert_eq!(g[0].fingers.len(), 4);
+            for f in &g[0].fingers {
+                assert_eq!(f.contacts_mm.len(), 2, "every finger wedges in a corner: {f:?}");
+            }
+            assert!(g[0].closure.first_order && g[0].closure.first_order_3d, "{:?}", g[0].closure);
+        }
+        // The exact solver is for three fingers, and says so.
+        let mut req = SolveRequest::new(part.id.clone());
+        req.fingers = 4;
+        assert_eq!(crate::exact::solve_exact(&part, &req).unwrap_err(), SolveError::FingerCount(4));
+    }
+
+    #[test]
     fn bad_requests_are_refused() {
         let part = plate_with_hole(vec![[10.0, 10.0], [50.0, 10.0], [50.0, 50.0]]);
         let mut req = SolveRequest::new(part.id.clone());
-        req.fingers = 4;
-        assert_eq!(solve(&part, &req).unwrap_err(), SolveError::FingerCount(4));
+        req.fingers = 7;
+        assert_eq!(solve(&part, &req).unwrap_err(), SolveError::FingerCount(7));
+        req.fingers = 2;
+        assert_eq!(solve(&part, &req).unwrap_err(), SolveError::FingerCount(2));
         req.fingers = 3;
         req.spacing_mm = 0.0;
         assert!(matches!(solve(&part, &req).unwrap_err(), SolveError::Spacing(_)));

@@ -660,7 +660,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             for m in 0..3 {
                 points.push((c.pts[m], c.loops[m]));
             }
-            filter.consider(c.perimeter, [base, base + 1, base + 2], &points);
+            filter.consider(c.perimeter, &[base, base + 1, base + 2], &points);
         }
         let (kept, rejected) = filter.into_parts();
         let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
@@ -670,7 +670,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             for m in 0..3 {
                 points.push((c.pts[m], c.loops[m]));
             }
-            found.push((c.perimeter, [base, base + 1, base + 2]));
+            found.push((c.perimeter, vec![base, base + 1, base + 2]));
         }
         let result = finish(part, req, started, feats.len(), found, rejected, &points);
         // The bound pruned below the fraction of the best *candidate*; when
