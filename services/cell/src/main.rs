@@ -535,20 +535,28 @@ fn solve_offline(
         });
         println!("{out}");
     } else {
-        println!(
-            "part {} — {} samples at {spacing} mm, {} Algorithm 1 solutions, {:.1} ms",
-            model.id, stats.samples, stats.solutions_found, solve_ms
-        );
-        println!("rank  perimeter (mm)  LP margin  sensitivity (mm/mm)  finger centres (mm)");
+        match req.algorithm {
+            rfa_shared::msg::Algorithm::Brute => println!(
+                "part {} — Algorithm 1: {} samples at {spacing} mm, {} solutions, {:.1} ms",
+                model.id, stats.samples, stats.solutions_found, solve_ms
+            ),
+            rfa_shared::msg::Algorithm::Exact => println!(
+                "part {} — exact: {} corners and curve elements, {} solutions, {:.1} ms",
+                model.id, stats.samples, stats.solutions_found, solve_ms
+            ),
+        }
+        println!("rank  perimeter (mm)  held by  LP margin  sensitivity (mm/mm)  convergent (mm)  finger centres (mm)");
         for g in &grasps {
             let c: Vec<String> =
                 g.fingers.iter().map(|f| format!("({:.2}, {:.2})", f.centre_mm.x, f.centre_mm.y)).collect();
             println!(
-                "{:>4}  {:>14.3}  {:>9.4}  {:>19.3}  {}",
+                "{:>4}  {:>14.3}  {:>7}  {:>9.4}  {:>19.3}  {:>15.2}  {}",
                 g.rank,
                 g.perimeter_mm,
+                if g.closure.first_order { "1st" } else { "2nd" },
                 g.quality.lp_margin,
                 g.quality.sensitivity_mm_per_mm,
+                g.quality.convergent_region_mm,
                 c.join(" ")
             );
         }
