@@ -35,6 +35,8 @@ pub enum SolveError {
     NothingToGrasp { part: String, what: &'static str },
     #[error("{samples} samples at spacing {spacing_mm} mm exceed the brute-force limit of {limit}; raise spacing_mm")]
     TooManySamples { samples: usize, spacing_mm: f64, limit: usize },
+    #[error("the exact solver: {features} corners and curve elements exceed its limit of {limit}; simplify the graspable loops (exact arcs instead of many short edges), mark fewer loops graspable, or use algorithm = \"brute\" with a coarser spacing_mm")]
+    TooManyFeatures { features: usize, limit: usize },
     #[error(transparent)]
     Offset(#[from] OffsetError),
     #[error("no {mode} grasp found for part {part}: no triple satisfies Algorithm 1 (try another criterion or loop)")]

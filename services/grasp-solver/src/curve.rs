@@ -409,7 +409,7 @@ impl CentreCurve {
                     });
                 }
             }
-            return Ok(CentreCurve { loop_index, elements, corners });
+            return Ok(CentreCurve { loop_index, elements: merge_collinear(elements), corners });
         }
     }
 
@@ -417,6 +417,37 @@ impl CentreCurve {
     pub fn distance(&self, p: &Point2<f64>) -> f64 {
         self.elements.iter().map(|e| (e.closest(p).1 - p).norm()).fold(f64::INFINITY, f64::min)
     }
+}
+
+/// Consecutive lines that continue one another (a polyline drawn in
+/// pieces, a mesh's edge) become one line: fewer features, same curve.
+fn merge_collinear(elements: Vec<Element>) -> Vec<Element> {
+    let continues = |a: &Element, b: &Element| match (a, b) {
+        (Element::Line { a: a0, b: a1 }, Element::Line { a: b0, b: b1 }) => {
+            let (u, v) = (a1 - a0, b1 - b0);
+            (a1 - b0).norm() < 1e-9 && cross(u, v).abs() <= 1e-12 * u.norm() * v.norm() && u.dot(&v) > 0.0
+        }
+        _ => false,
+    };
+    let mut out: Vec<Element> = Vec::with_capacity(elements.len());
+    for e in elements {
+        match (out.last_mut(), e) {
+            (Some(last @ Element::Line { .. }), Element::Line { b, .. }) if continues(last, &e) => {
+                if let Element::Line { b: end, .. } = last {
+                    *end = b;
+                }
+            }
+            _ => out.push(e),
+        }
+    }
+    // The closing joint: the last line may continue into the first.
+    if out.len() > 1 && continues(&out[out.len() - 1], &out[0]) {
+        if let (Element::Line { a, .. }, Element::Line { b, .. }) = (out[out.len() - 1], out[0]) {
+            out[0] = Element::Line { a, b };
+            out.pop();
+        }
+    }
+    out
 }
 
 /// Algorithm 1 step 1 on a centre curve: every element's ends and points

@@ -35,12 +35,17 @@
 //! number F of corners and elements (tens on a real part, against the
 //! thousands of samples of Algorithm 1), most pruned by the bound.
 
-use crate::algorithm1::{check_sheet, finish, CandidateFilter, SolveError, SolveStats, MAX_SAMPLES};
+use crate::algorithm1::{check_sheet, finish, CandidateFilter, SolveError, SolveStats};
 use crate::curve::{CentreCurve, Element};
 use nalgebra::{Point2, Vector2};
 use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
+
+/// Most corners and curve elements the exact solver takes (its cost grows
+/// as their cube): a finely tessellated outline should be simplified, or
+/// given exact arcs, first.
+pub const MAX_FEATURES: usize = 600;
 
 /// How far a point on a solution region's boundary is moved into it (mm).
 pub const NUDGE_MM: f64 = 1e-4;
@@ -485,12 +490,8 @@ fn features(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Feature>, usize
                 out.push(Feature::Element { e: *e, loop_index: li });
             }
         }
-        if out.len() > MAX_SAMPLES {
-            return Err(SolveError::TooManySamples {
-                samples: out.len(),
-                spacing_mm: req.spacing_mm,
-                limit: MAX_SAMPLES,
-            });
+        if out.len() > MAX_FEATURES {
+            return Err(SolveError::TooManyFeatures { features: out.len(), limit: MAX_FEATURES });
         }
     }
     if loops == 0 {
