@@ -8,7 +8,7 @@
 //! time and best candidate perimeter are compared (certification included
 //! in both).
 
-use nalgebra::{Point2, Vector2};
+use nalgebra::Point2;
 use rfa_shared::msg::{Algorithm, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopArc, LoopKind, PartLoop, PartModel};
 #[path = "timing.rs"]
@@ -49,42 +49,6 @@ fn circle(cx: f64, cy: f64, r: f64) -> PartLoop {
     lp
 }
 
-/// The analytic maximum: three points on three of the four centre-curve
-/// fillet circles (radius 5 − 3), each where the normal bisects its angle,
-/// found by golden-section ascent on the three angles.
-fn analytic_max(centres: [Point2<f64>; 4], rho: f64) -> f64 {
-    let mut best: f64 = 0.0;
-    for skip in 0..4 {
-        let cs: Vec<Point2<f64>> = (0..4).filter(|&k| k != skip).map(|k| centres[k]).collect();
-        let per = |t: &[f64; 3]| {
-            let p: Vec<Point2<f64>> = (0..3).map(|k| cs[k] + Vector2::new(t[k].cos(), t[k].sin()) * rho).collect();
-            (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm()
-        };
-        let g = Point2::from((cs[0].coords + cs[1].coords + cs[2].coords) / 3.0);
-        let mut t: [f64; 3] = std::array::from_fn(|k| (cs[k] - g).y.atan2((cs[k] - g).x));
-        for _ in 0..60 {
-            for k in 0..3 {
-                let (mut lo, mut hi) = (t[k] - 1.0, t[k] + 1.0);
-                let phi = (5f64.sqrt() - 1.0) / 2.0;
-                while hi - lo > 1e-12 {
-                    let (m1, m2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
-                    let (mut a, mut b) = (t, t);
-                    a[k] = m1;
-                    b[k] = m2;
-                    if per(&a) < per(&b) {
-                        lo = m1;
-                    } else {
-                        hi = m2;
-                    }
-                }
-                t[k] = 0.5 * (lo + hi);
-            }
-        }
-        best = best.max(per(&t));
-    }
-    best
-}
-
 fn best_perimeter(
     r: Result<(Vec<rfa_shared::msg::Grasp>, rfa_grasp_solver::SolveStats), rfa_grasp_solver::SolveError>,
 ) -> (f64, &'static str) {
@@ -108,7 +72,9 @@ fn main() {
         loops.push(circle(x, y, 4.0));
     }
     let part = PartModel::from_loops("bench-plate", 1.5, loops).unwrap();
-    let analytic = analytic_max(
+    // Three points on three fillet circles of the centre curve (radius 5 − 3),
+    // each where its normal bisects its angle: golden-section ascent.
+    let analytic = rfa_grasp_solver::reference::max_perimeter_on_three_of_four_circles(
         [Point2::new(60.0, 45.0), Point2::new(60.0, 100.0), Point2::new(140.0, 100.0), Point2::new(140.0, 45.0)],
         2.0,
     );

@@ -1073,44 +1073,6 @@ mod tests {
         assert!(matched * 100 >= clusters * 85, "{matched} of {clusters} clusters found");
     }
 
-    /// The largest perimeter of three points on three of the four corner
-    /// circles (centres `c`, radius `rho`), by golden-section ascent: an
-    /// independent check of the Newton solutions.
-    fn analytic_max_on_corner_arcs(c: [Point2<f64>; 4], rho: f64) -> f64 {
-        let mut best: f64 = 0.0;
-        for skip in 0..4 {
-            let cs: Vec<Point2<f64>> = (0..4).filter(|&k| k != skip).map(|k| c[k]).collect();
-            let at = |k: usize, t: f64| cs[k] + Vector2::new(t.cos(), t.sin()) * rho;
-            let per = |t: &[f64; 3]| {
-                let p: Vec<Point2<f64>> = (0..3).map(|k| at(k, t[k])).collect();
-                (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm()
-            };
-            // Start pointing away from the centroid of the three centres.
-            let g = Point2::from((cs[0].coords + cs[1].coords + cs[2].coords) / 3.0);
-            let mut t: [f64; 3] = std::array::from_fn(|k| (cs[k] - g).y.atan2((cs[k] - g).x));
-            for _ in 0..60 {
-                for k in 0..3 {
-                    let (mut lo, mut hi) = (t[k] - 1.0, t[k] + 1.0);
-                    let phi = (5f64.sqrt() - 1.0) / 2.0;
-                    while hi - lo > 1e-12 {
-                        let (m1, m2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
-                        let (mut a, mut b) = (t, t);
-                        a[k] = m1;
-                        b[k] = m2;
-                        if per(&a) < per(&b) {
-                            lo = m1;
-                        } else {
-                            hi = m2;
-                        }
-                    }
-                    t[k] = 0.5 * (lo + hi);
-                }
-            }
-            best = best.max(per(&t));
-        }
-        best
-    }
-
     #[test]
     fn a_filleted_cut_out_is_held_at_its_analytic_maximum_by_curvature() {
         let part = with_hole(filleted_rect_hole(55.0, 40.0, 90.0, 65.0, 5.0));
@@ -1120,7 +1082,7 @@ mod tests {
         let (g, _) = solve_exact(&part, &req).unwrap();
         let centres =
             [Point2::new(60.0, 45.0), Point2::new(60.0, 100.0), Point2::new(140.0, 100.0), Point2::new(140.0, 45.0)];
-        let analytic = analytic_max_on_corner_arcs(centres, 2.0);
+        let analytic = crate::reference::max_perimeter_on_three_of_four_circles(centres, 2.0);
         assert!((g[0].perimeter_mm - analytic).abs() < 0.01, "{} vs {analytic}", g[0].perimeter_mm);
         // Three fingers on smooth fillets: first order leaves the rotation
         // about the incentre, curvature holds it.

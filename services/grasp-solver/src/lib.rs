@@ -16,6 +16,7 @@
 //! - [`algorithm1`]: sampling, the distance table and the brute-force search.
 //! - [`exact`]: the exact solver on the curves' corners and elements.
 //! - [`certify`]: first- and second-order form closure and the quality of a grasp.
+//! - [`reference`]: independent reference values for tests and benchmarks.
 //! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
 //!   the geometry service and caches them per version.
 //!
@@ -26,6 +27,7 @@ pub mod algorithm1;
 pub mod certify;
 pub mod curve;
 pub mod exact;
+pub mod reference;
 pub mod service;
 
 pub use algorithm1::{solve, SolveError, SolveStats};
