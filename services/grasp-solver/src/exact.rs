@@ -26,9 +26,11 @@
 //! ([`crate::algorithm1::finish`]).
 //!
 //! Known gaps: maximal-lengths regions bounded at once by the closure and
-//! the collision tests, and outside-in regions that run round an outline's
-//! rolled corners, are not all enumerated (Algorithm 1 finds some the exact
-//! solver misses; never the best one on the tested holes).
+//! the collision tests are not all enumerated (Algorithm 1 finds a few the
+//! exact solver misses; never the best one on the tested holes), and the
+//! held part of a region of three smooth contacts (where their normals are
+//! concurrent and curvature holds the part) has no equation of its own, so
+//! its best triple can be missed (the notched outline outside-in).
 //!
 //! Entry point: [`solve_exact`], same request and reply as
 //! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
