@@ -416,7 +416,8 @@ pub(crate) fn finish(
             }
             continue;
         }
-        let (closure, quality) = crate::certify::certify(part, &g.fingers, req.finger_radius_mm);
+        let (closure, quality) =
+            crate::certify::certify_grasp(part, &g.fingers, req.finger_radius_mm, req.groove_included_angle_rad);
         if !closure.holds() {
             if not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {
@@ -427,14 +428,8 @@ pub(crate) fn finish(
             }
             continue;
         }
-        let (closed_3d, rank_3d) = crate::certify::certify_vgroove(
-            part,
-            &g.fingers,
-            req.finger_radius_mm,
-            req.groove_included_angle_rad,
-            closure.second_order,
-        );
-        if !closed_3d {
+        if !closure.first_order_3d {
+            let rank_3d = closure.rank_3d;
             if not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {
                     centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
@@ -446,8 +441,6 @@ pub(crate) fn finish(
         }
         best_closed.get_or_insert(*perimeter);
         g.closure = closure;
-        g.closure.first_order_3d = closed_3d;
-        g.closure.rank_3d = rank_3d;
         g.quality = quality;
         grasps.push(g);
     }

@@ -429,6 +429,25 @@ pub fn certify_vgroove(
     (closed, rank)
 }
 
+/// The whole certification of a planned grasp: [`certify`] in the plane,
+/// then, if the plane holds, [`certify_vgroove`] for the V-groove contacts
+/// (`closure.first_order_3d`, `closure.rank_3d`; false and 0 when the plane
+/// already fails).
+pub fn certify_grasp(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    radius_mm: f64,
+    included_angle_rad: f64,
+) -> (Closure, GraspQuality) {
+    let (mut closure, quality) = certify(part, fingers, radius_mm);
+    if closure.holds() {
+        let (closed, rank) = certify_vgroove(part, fingers, radius_mm, included_angle_rad, closure.second_order);
+        closure.first_order_3d = closed;
+        closure.rank_3d = rank;
+    }
+    (closure, quality)
+}
+
 /// Worst outline displacement per unit finger error (see the module doc).
 fn sensitivity(
     part: &PartModel,

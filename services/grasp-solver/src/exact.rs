@@ -763,16 +763,8 @@ fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRe
             height_mm: 0.0,
         })
         .collect();
-    let planar = crate::certify::certify(part, &fingers, req.finger_radius_mm).0;
-    planar.holds()
-        && crate::certify::certify_vgroove(
-            part,
-            &fingers,
-            req.finger_radius_mm,
-            req.groove_included_angle_rad,
-            planar.second_order,
-        )
-        .0
+    let closure = crate::certify::certify_grasp(part, &fingers, req.finger_radius_mm, req.groove_included_angle_rad).0;
+    closure.holds() && closure.first_order_3d
 }
 
 /// The triple `s` of a feature triple with its foot points moved by `t`
