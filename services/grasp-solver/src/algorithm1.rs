@@ -17,7 +17,7 @@
 //!
 //! Performance: O(N²) memory and O(N³) time in the number of samples N.
 
-use crate::curve::OffsetError;
+use crate::curve::{CentreCurve, OffsetError};
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
 use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, RejectedGrasp, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
@@ -100,24 +100,42 @@ struct Sample {
 
 /// How many samples Algorithm 1's step 1 takes for `req` (its N).
 pub fn sample_count(part: &PartModel, req: &SolveRequest) -> Result<usize, SolveError> {
-    discretize(part, req).map(|s| s.len())
+    discretize(&grasped_curves(part, req)?, req).map(|s| s.len())
 }
 
-/// Samples every centre curve of the grasped loops.
-fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, SolveError> {
+/// The curves of finger centres of the loops `req` grasps: the holes
+/// inside-out, the outline outside-in, those marked graspable (shared by
+/// both solvers and their certification's convergent region).
+///
+/// Errors: a loop too tight for the finger; nothing graspable.
+pub(crate) fn grasped_curves(part: &PartModel, req: &SolveRequest) -> Result<Vec<CentreCurve>, SolveError> {
     let want = match req.mode {
         GraspMode::InsideOut => LoopKind::Hole,
         GraspMode::OutsideIn => LoopKind::Outer,
     };
-    let mut samples = Vec::new();
+    let mut curves = Vec::new();
     for (li, lp) in part.loops.iter().enumerate() {
-        if lp.kind != want || !lp.graspable {
-            continue;
+        if lp.kind == want && lp.graspable {
+            curves.push(CentreCurve::build(lp, li, req.finger_radius_mm)?);
         }
-        let curve = crate::curve::CentreCurve::build(lp, li, req.finger_radius_mm)?;
+    }
+    if curves.is_empty() {
+        let what = match req.mode {
+            GraspMode::InsideOut => "hole",
+            GraspMode::OutsideIn => "outline",
+        };
+        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what });
+    }
+    Ok(curves)
+}
+
+/// Samples the centre curves (step 1).
+fn discretize(curves: &[CentreCurve], req: &SolveRequest) -> Result<Vec<Sample>, SolveError> {
+    let mut samples = Vec::new();
+    for curve in curves {
         let first = samples.len();
-        for p in crate::curve::sample(&curve, req.spacing_mm) {
-            samples.push(Sample { p, loop_index: li, prev: 0, next: 0 });
+        for p in crate::curve::sample(curve, req.spacing_mm) {
+            samples.push(Sample { p, loop_index: curve.loop_index, prev: 0, next: 0 });
         }
         let count = samples.len() - first;
         for k in 0..count {
@@ -132,25 +150,18 @@ fn discretize(part: &PartModel, req: &SolveRequest) -> Result<Vec<Sample>, Solve
             });
         }
     }
-    if samples.is_empty() {
-        let what = match req.mode {
-            GraspMode::InsideOut => "hole",
-            GraspMode::OutsideIn => "outline",
-        };
-        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what });
-    }
     Ok(samples)
 }
+
+/// Why a candidate on a too steep sheet is rejected.
+const UNREACHABLE_STEEP: &str =
+    "unreachable: the sheet meets the fingers there at half the groove's included angle or more";
 
 /// Solves for ranked grasps of `part`.
 ///
 /// Returns the grasps, best first (rank 1), with statistics.
 /// Errors: bad options, loops too tight for the finger, nothing graspable,
 /// no solution.
-/// Why a candidate on a too steep sheet is rejected.
-const UNREACHABLE_STEEP: &str =
-    "unreachable: the sheet meets the fingers there at half the groove's included angle or more";
-
 pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     let started = Instant::now();
     if !(3..=MAX_FINGERS).contains(&req.fingers) {
@@ -163,7 +174,8 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     if !(req.finger_radius_mm >= 0.0) {
         return Err(SolveError::Radius(req.finger_radius_mm));
     }
-    let s = discretize(part, req)?;
+    let curves = grasped_curves(part, req)?;
+    let s = discretize(&curves, req)?;
     let n = s.len();
     let mut dist = vec![0.0f64; n * n];
     for i in 0..n {
@@ -220,7 +232,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
         subsets(n, req.fingers, 0, &mut tuple, &mut visit);
     }
     let (found, rejected) = filter.into_parts();
-    finish(part, req, started, n, found, rejected, &points)
+    finish(part, req, started, n, found, rejected, &points, &curves)
 }
 
 /// The sheet must fit the grooves (both solvers).
@@ -327,6 +339,7 @@ pub(crate) fn finish(
     mut found: Vec<(f64, Vec<usize>)>,
     mut rejected: Vec<(f64, Vec<usize>, &'static str)>,
     points: &[(Point2<f64>, usize)],
+    curves: &[CentreCurve],
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
@@ -449,19 +462,9 @@ pub(crate) fn finish(
         GraspMode::InsideOut => 1.0,
         GraspMode::OutsideIn => -1.0,
     };
-    let mut curves: std::collections::BTreeMap<usize, crate::curve::CentreCurve> = Default::default();
     for g in &mut grasps {
-        for f in &g.fingers {
-            if let (std::collections::btree_map::Entry::Vacant(slot), Some(lp)) =
-                (curves.entry(f.loop_index), part.loops.get(f.loop_index))
-            {
-                if let Ok(c) = crate::curve::CentreCurve::build(lp, f.loop_index, req.finger_radius_mm) {
-                    slot.insert(c);
-                }
-            }
-        }
-        let own: Option<Vec<&crate::curve::CentreCurve>> =
-            g.fingers.iter().map(|f| curves.get(&f.loop_index)).collect();
+        let own: Option<Vec<&CentreCurve>> =
+            g.fingers.iter().map(|f| curves.iter().find(|c| c.loop_index == f.loop_index)).collect();
         if let Some(own) = own {
             let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
             g.quality.convergent_region_mm =

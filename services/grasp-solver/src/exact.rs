@@ -37,11 +37,11 @@
 //! number F of corners and elements (tens on a real part, against the
 //! thousands of samples of Algorithm 1), most pruned by the bound.
 
-use crate::algorithm1::{check_sheet, finish, CandidateFilter, SolveError, SolveStats};
+use crate::algorithm1::{check_sheet, finish, grasped_curves, CandidateFilter, SolveError, SolveStats};
 use crate::curve::{CentreCurve, Element};
 use nalgebra::{Point2, Vector2};
 use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
-use rfa_shared::part::{LoopKind, PartModel};
+use rfa_shared::part::PartModel;
 use std::time::Instant;
 
 /// Most corners and curve elements the exact solver takes (its cost grows
@@ -471,19 +471,10 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
 }
 
 /// The centre curves' features: corners and elements.
-fn features(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Feature>, usize), SolveError> {
-    let want = match req.mode {
-        GraspMode::InsideOut => LoopKind::Hole,
-        GraspMode::OutsideIn => LoopKind::Outer,
-    };
+fn features(curves: &[CentreCurve]) -> Result<Vec<Feature>, SolveError> {
     let mut out = Vec::new();
-    let mut loops = 0;
-    for (li, lp) in part.loops.iter().enumerate() {
-        if lp.kind != want || !lp.graspable {
-            continue;
-        }
-        loops += 1;
-        let curve = CentreCurve::build(lp, li, req.finger_radius_mm)?;
+    for curve in curves {
+        let li = curve.loop_index;
         for c in &curve.corners {
             out.push(Feature::Corner { p: c.point, e_prev: c.e_prev, e_next: c.e_next, loop_index: li });
         }
@@ -496,14 +487,7 @@ fn features(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Feature>, usize
             return Err(SolveError::TooManyFeatures { features: out.len(), limit: MAX_FEATURES });
         }
     }
-    if loops == 0 {
-        let what = match req.mode {
-            GraspMode::InsideOut => "hole",
-            GraspMode::OutsideIn => "outline",
-        };
-        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what });
-    }
-    Ok((out, loops))
+    Ok(out)
 }
 
 /// Solves `req` exactly: inside-out or outside-in, either criterion, three fingers.
@@ -518,7 +502,8 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         return Err(SolveError::Radius(req.finger_radius_mm));
     }
     check_sheet(part, req)?;
-    let (feats, _) = features(part, req)?;
+    let curves = grasped_curves(part, req)?;
+    let feats = features(&curves)?;
     let sign = match req.mode {
         GraspMode::InsideOut => 1.0,
         GraspMode::OutsideIn => -1.0,
@@ -675,7 +660,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             }
             found.push((c.perimeter, vec![base, base + 1, base + 2]));
         }
-        let result = finish(part, req, started, feats.len(), found, rejected, &points);
+        let result = finish(part, req, started, feats.len(), found, rejected, &points, &curves);
         // The bound pruned below the fraction of the best *candidate*; when
         // the best certified grasp is worse, search on down to its fraction.
         let more = next < triples.len();
@@ -872,7 +857,7 @@ mod tests {
     use super::*;
     use nalgebra::Vector2;
     use rand::{Rng, SeedableRng};
-    use rfa_shared::part::PartLoop;
+    use rfa_shared::part::{LoopKind, PartLoop};
 
     fn plate(hole: Vec<Point2<f64>>) -> PartModel {
         PartModel::from_loops(
