@@ -506,27 +506,21 @@ pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], si
             sign * centres.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, q)| (p - q).norm()).sum::<f64>()
         };
         for dir in [1.0, -1.0] {
+            // From `walked`, steps of `step` while the sides keep falling.
+            let walk = |mut walked: f64, step: f64| {
+                let mut last = sides(point_at(at + dir * walked));
+                while walked < total / 2.0 {
+                    let next = sides(point_at(at + dir * (walked + step)));
+                    if next >= last {
+                        break;
+                    }
+                    last = next;
+                    walked += step;
+                }
+                walked
+            };
             // Coarse steps of ten, then the last one again at full resolution.
-            let coarse = 10.0 * step_mm;
-            let (mut walked, mut last) = (0.0, sides(*c));
-            while walked < total / 2.0 {
-                let next = sides(point_at(at + dir * (walked + coarse)));
-                if next >= last {
-                    break;
-                }
-                last = next;
-                walked += coarse;
-            }
-            let mut last = sides(point_at(at + dir * walked));
-            while walked < total / 2.0 {
-                let next = sides(point_at(at + dir * (walked + step_mm)));
-                if next >= last {
-                    break;
-                }
-                last = next;
-                walked += step_mm;
-            }
-            region = region.min(walked);
+            region = region.min(walk(walk(0.0, 10.0 * step_mm), step_mm));
         }
     }
     if region.is_finite() {
