@@ -192,6 +192,20 @@ fn default_groove_height() -> f64 {
     4.0
 }
 
+impl GripperConfig {
+    /// A `grasp/solve` request for `part` with this gripper's fingers:
+    /// radius, kinematics, groove angle and height. The one place that maps
+    /// the gripper onto the solver, for jobs and campaigns alike.
+    pub fn solve_request(&self, part: PartId) -> crate::msg::SolveRequest {
+        let mut req = crate::msg::SolveRequest::new(part);
+        req.finger_radius_mm = self.finger_radius_mm;
+        req.gripper = self.kinematics;
+        req.groove_included_angle_rad = self.groove_included_angle_rad;
+        req.groove_height_mm = self.groove_height_mm;
+        req
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum GripperKinematics {

@@ -23,7 +23,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rfa_shared::config::{parse_toml, ConfigDir, PoseErrorStd};
 use rfa_shared::ids::{JobId, PartId, RobotId};
-use rfa_shared::msg::{ExecuteRequest, GraspMode, GraspStatus, SolutionCriterion, SolveRequest};
+use rfa_shared::msg::{ExecuteRequest, GraspMode, GraspStatus, SolutionCriterion};
 use rfa_shared::pose::PoseError6;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -218,13 +218,10 @@ pub fn run_case(
     let part = rfa_geometry::load_descriptor(&part_path)
         .with_context(|| format!("case {}: loading part {} ({})", case.case, case.part, part_path.display()))?;
     let cell = &config.cell;
-    let mut req = SolveRequest::new(part.id.clone());
+    let mut req = cell.gripper.solve_request(part.id.clone());
     req.mode = case.mode;
     req.criterion = case.criterion;
     req.spacing_mm = case.spacing_mm;
-    req.finger_radius_mm = cell.gripper.finger_radius_mm;
-    req.gripper = cell.gripper.kinematics;
-    req.groove_included_angle_rad = cell.gripper.groove_included_angle_rad;
     let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
         .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
     let grasp = grasps

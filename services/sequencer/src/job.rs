@@ -138,12 +138,8 @@ async fn fetch_and_solve<P: CellPort>(
     port.status(job, "fetching-part", None, part.as_str()).await;
     let model = port.part(part).await?;
     port.status(job, "solving", None, &format!("{} v{}", model.id, model.version)).await;
-    let mut sreq = SolveRequest::new(model.id.clone());
+    let mut sreq = config.cell.gripper.solve_request(model.id.clone());
     sreq.mode = job.mode;
-    sreq.finger_radius_mm = config.cell.gripper.finger_radius_mm;
-    sreq.gripper = config.cell.gripper.kinematics;
-    sreq.groove_included_angle_rad = config.cell.gripper.groove_included_angle_rad;
-    sreq.groove_height_mm = config.cell.gripper.groove_height_mm;
     sreq.ranking = solver.ranking;
     sreq.spacing_mm = solver.spacing_mm;
     sreq.criterion = solver.criterion;
