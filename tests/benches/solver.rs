@@ -9,45 +9,12 @@
 //! in both).
 
 use nalgebra::Point2;
+use rfa_grasp_solver::reference::{filleted_rectangle_hole, round_hole};
 use rfa_shared::msg::{Algorithm, SolutionCriterion, SolveRequest};
-use rfa_shared::part::{LoopArc, LoopKind, PartLoop, PartModel};
+use rfa_shared::part::{LoopKind, PartLoop, PartModel};
 #[path = "timing.rs"]
 mod timing;
 use timing::median_ms;
-
-/// A clockwise rounded rectangle with exact fillet arcs.
-fn rounded_rect(x0: f64, y0: f64, w: f64, h: f64, r: f64) -> PartLoop {
-    let mut v = Vec::new();
-    let mut arcs = Vec::new();
-    let segs = 16;
-    for (cx, cy, start) in [
-        (x0 + r, y0 + r, 270.0f64),
-        (x0 + r, y0 + h - r, 180.0),
-        (x0 + w - r, y0 + h - r, 90.0),
-        (x0 + w - r, y0 + r, 0.0),
-    ] {
-        arcs.push(LoopArc { first_vertex: v.len(), edge_count: segs, centre_mm: Point2::new(cx, cy), radius_mm: r });
-        for k in 0..=segs {
-            let a = (start - 90.0 * k as f64 / segs as f64).to_radians();
-            v.push(Point2::new(cx + r * a.cos(), cy + r * a.sin()));
-        }
-    }
-    let mut lp = PartLoop::new(LoopKind::Hole, true, v);
-    lp.arcs = arcs;
-    lp
-}
-
-fn circle(cx: f64, cy: f64, r: f64) -> PartLoop {
-    let v = (0..48)
-        .map(|k| {
-            let a = -(k as f64) * std::f64::consts::TAU / 48.0;
-            Point2::new(cx + r * a.cos(), cy + r * a.sin())
-        })
-        .collect();
-    let mut lp = PartLoop::new(LoopKind::Hole, false, v);
-    lp.arcs = vec![LoopArc { first_vertex: 0, edge_count: 48, centre_mm: Point2::new(cx, cy), radius_mm: r }];
-    lp
-}
 
 fn best_perimeter(
     r: Result<(Vec<rfa_shared::msg::Grasp>, rfa_grasp_solver::SolveStats), rfa_grasp_solver::SolveError>,
@@ -66,10 +33,10 @@ fn main() {
             false,
             vec![Point2::new(0.0, 0.0), Point2::new(200.0, 0.0), Point2::new(200.0, 150.0), Point2::new(0.0, 150.0)],
         ),
-        rounded_rect(55.0, 40.0, 90.0, 65.0, 5.0),
+        filleted_rectangle_hole(55.0, 40.0, 90.0, 65.0, 5.0, 16),
     ];
     for (x, y) in [(20.0, 20.0), (180.0, 20.0), (180.0, 130.0), (20.0, 130.0)] {
-        loops.push(circle(x, y, 4.0));
+        loops.push(round_hole(Point2::new(x, y), 4.0, 48, false));
     }
     let part = PartModel::from_loops("bench-plate", 1.5, loops).unwrap();
     // Three points on three fillet circles of the centre curve (radius 5 − 3),

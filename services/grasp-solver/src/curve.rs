@@ -535,31 +535,9 @@ mod tests {
     use super::*;
     use rfa_shared::part::{LoopArc, LoopKind};
 
+    /// A `s` x `s` mm square hole with exact fillets.
     fn rounded_square_hole(s: f64, fillet: f64, segs: usize) -> PartLoop {
-        // Clockwise (a hole), with exact fillet arcs.
-        let mut v = Vec::new();
-        let mut arcs = Vec::new();
-        let centres = [
-            (fillet, fillet, 270.0f64),
-            (fillet, s - fillet, 180.0),
-            (s - fillet, s - fillet, 90.0),
-            (s - fillet, fillet, 0.0),
-        ];
-        for (cx, cy, start) in centres {
-            arcs.push(LoopArc {
-                first_vertex: v.len(),
-                edge_count: segs,
-                centre_mm: Point2::new(cx, cy),
-                radius_mm: fillet,
-            });
-            for k in 0..=segs {
-                let a = (start - 90.0 * k as f64 / segs as f64).to_radians();
-                v.push(Point2::new(cx + fillet * a.cos(), cy + fillet * a.sin()));
-            }
-        }
-        let mut lp = PartLoop::new(LoopKind::Hole, true, v);
-        lp.arcs = arcs;
-        lp
+        crate::reference::filleted_rectangle_hole(0.0, 0.0, s, s, fillet, segs)
     }
 
     #[test]

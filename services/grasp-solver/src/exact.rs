@@ -860,24 +860,17 @@ mod tests {
     use rfa_shared::part::{LoopKind, PartLoop};
 
     fn plate(hole: Vec<Point2<f64>>) -> PartModel {
-        PartModel::from_loops(
-            "t",
-            1.5,
-            vec![
-                PartLoop::new(
-                    LoopKind::Outer,
-                    false,
-                    vec![
-                        Point2::new(0.0, 0.0),
-                        Point2::new(200.0, 0.0),
-                        Point2::new(200.0, 150.0),
-                        Point2::new(0.0, 150.0),
-                    ],
-                ),
-                PartLoop::new(LoopKind::Hole, true, hole),
-            ],
-        )
-        .unwrap()
+        with_hole(PartLoop::new(LoopKind::Hole, true, hole))
+    }
+
+    /// The 80 x 60 mm rectangular hole of several tests.
+    fn rectangular_hole() -> PartModel {
+        plate(vec![
+            Point2::new(60.0, 40.0),
+            Point2::new(140.0, 40.0),
+            Point2::new(140.0, 100.0),
+            Point2::new(60.0, 100.0),
+        ])
     }
 
     /// A random convex hole: points on an ellipse at random angles.
@@ -934,12 +927,7 @@ mod tests {
 
     #[test]
     fn the_corners_of_a_rectangular_hole() {
-        let part = plate(vec![
-            Point2::new(60.0, 40.0),
-            Point2::new(140.0, 40.0),
-            Point2::new(140.0, 100.0),
-            Point2::new(60.0, 100.0),
-        ]);
+        let part = rectangular_hole();
         let mut req = SolveRequest::new(part.id.clone());
         req.criterion = SolutionCriterion::Perimeter;
         req.finger_radius_mm = 3.0;
@@ -950,32 +938,8 @@ mod tests {
         assert_eq!(g.iter().filter(|x| (x.perimeter_mm - best).abs() < 1e-9).count(), 4);
     }
 
-    /// A hole with exact arcs: a `w` x `h` rectangle at (x0, y0) with corner fillets of radius `f`, clockwise.
     fn filleted_rect_hole(x0: f64, y0: f64, w: f64, h: f64, f: f64) -> PartLoop {
-        let mut v = Vec::new();
-        let mut arcs = Vec::new();
-        let segs = 8;
-        let centres = [
-            (x0 + f, y0 + f, 270.0f64),
-            (x0 + f, y0 + h - f, 180.0),
-            (x0 + w - f, y0 + h - f, 90.0),
-            (x0 + w - f, y0 + f, 0.0),
-        ];
-        for (cx, cy, start) in centres {
-            arcs.push(rfa_shared::part::LoopArc {
-                first_vertex: v.len(),
-                edge_count: segs,
-                centre_mm: Point2::new(cx, cy),
-                radius_mm: f,
-            });
-            for k in 0..=segs {
-                let a = (start - 90.0 * k as f64 / segs as f64).to_radians();
-                v.push(Point2::new(cx + f * a.cos(), cy + f * a.sin()));
-            }
-        }
-        let mut lp = PartLoop::new(LoopKind::Hole, true, v);
-        lp.arcs = arcs;
-        lp
+        crate::reference::filleted_rectangle_hole(x0, y0, w, h, f, 8)
     }
 
     fn with_hole(hole: PartLoop) -> PartModel {
@@ -1114,22 +1078,7 @@ mod tests {
 
     #[test]
     fn a_circular_hole_is_discarded() {
-        let mut hole = PartLoop::new(
-            LoopKind::Hole,
-            true,
-            (0..36)
-                .map(|k| {
-                    let a = -(k as f64) * std::f64::consts::TAU / 36.0;
-                    Point2::new(100.0 + 30.0 * a.cos(), 75.0 + 30.0 * a.sin())
-                })
-                .collect(),
-        );
-        hole.arcs = vec![rfa_shared::part::LoopArc {
-            first_vertex: 0,
-            edge_count: 36,
-            centre_mm: Point2::new(100.0, 75.0),
-            radius_mm: 30.0,
-        }];
+        let hole = crate::reference::round_hole(Point2::new(100.0, 75.0), 30.0, 36, true);
         let part = with_hole(hole);
         for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
             let mut req = SolveRequest::new(part.id.clone());
@@ -1236,12 +1185,7 @@ mod tests {
 
     #[test]
     fn grasps_below_the_required_convergent_region_are_rejected() {
-        let part = plate(vec![
-            Point2::new(60.0, 40.0),
-            Point2::new(140.0, 40.0),
-            Point2::new(140.0, 100.0),
-            Point2::new(60.0, 100.0),
-        ]);
+        let part = rectangular_hole();
         let mut req = SolveRequest::new(part.id.clone());
         req.finger_radius_mm = 3.0;
         let (all, _) = solve_exact(&part, &req).unwrap();

@@ -1,9 +1,61 @@
-//! Reference values for tests and benchmarks, computed independently of
-//! the solvers (no Newton, no curves): golden-section ascent.
+//! Reference parts and values for tests and benchmarks. The values are
+//! computed independently of the solvers (no Newton, no curves):
+//! golden-section ascent.
 //!
-//! Entry point: [`max_perimeter_on_three_of_four_circles`].
+//! Entry points: [`filleted_rectangle_hole`], [`round_hole`],
+//! [`max_perimeter_on_three_of_four_circles`].
 
 use nalgebra::{Point2, Vector2};
+use rfa_shared::part::{LoopArc, LoopKind, PartLoop};
+
+/// A graspable rectangular hole, `w_mm` × `h_mm` from (`x0_mm`, `y0_mm`),
+/// its corners filleted with radius `fillet_mm`: each fillet `segments`
+/// chords plus its exact arc, the loop clockwise as holes are.
+pub fn filleted_rectangle_hole(
+    x0_mm: f64,
+    y0_mm: f64,
+    w_mm: f64,
+    h_mm: f64,
+    fillet_mm: f64,
+    segments: usize,
+) -> PartLoop {
+    let f = fillet_mm;
+    let mut v = Vec::new();
+    let mut arcs = Vec::new();
+    for (cx, cy, start) in [
+        (x0_mm + f, y0_mm + f, 270.0f64),
+        (x0_mm + f, y0_mm + h_mm - f, 180.0),
+        (x0_mm + w_mm - f, y0_mm + h_mm - f, 90.0),
+        (x0_mm + w_mm - f, y0_mm + f, 0.0),
+    ] {
+        arcs.push(LoopArc {
+            first_vertex: v.len(),
+            edge_count: segments,
+            centre_mm: Point2::new(cx, cy),
+            radius_mm: f,
+        });
+        for k in 0..=segments {
+            let a = (start - 90.0 * k as f64 / segments as f64).to_radians();
+            v.push(Point2::new(cx + f * a.cos(), cy + f * a.sin()));
+        }
+    }
+    let mut lp = PartLoop::new(LoopKind::Hole, true, v);
+    lp.arcs = arcs;
+    lp
+}
+
+/// A round hole: `segments` chords plus its exact circle, clockwise.
+pub fn round_hole(centre_mm: Point2<f64>, radius_mm: f64, segments: usize, graspable: bool) -> PartLoop {
+    let v = (0..segments)
+        .map(|k| {
+            let a = -(k as f64) * std::f64::consts::TAU / segments as f64;
+            centre_mm + Vector2::new(a.cos(), a.sin()) * radius_mm
+        })
+        .collect();
+    let mut lp = PartLoop::new(LoopKind::Hole, graspable, v);
+    lp.arcs = vec![LoopArc { first_vertex: 0, edge_count: segments, centre_mm, radius_mm }];
+    lp
+}
 
 /// The largest perimeter of a triangle with one vertex on each of three of
 /// the four circles (centres `centres`, common radius `rho_mm`), as on the
