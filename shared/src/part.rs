@@ -117,13 +117,21 @@ impl PartLoop {
     /// counter-clockwise along it.
     pub fn arc_sweep_rad(&self, arc: &LoopArc) -> f64 {
         let n = self.vertices_mm.len();
-        (0..arc.edge_count)
+        // The exact angle between the arc's ends, plus the whole turns that
+        // the edges' approximate angles (chord / radius, signed; each edge
+        // well under a half turn) say the arc makes: one atan2 per arc
+        // instead of one per edge.
+        let first = self.vertices_mm[arc.first_vertex % n] - arc.centre_mm;
+        let last = self.vertices_mm[(arc.first_vertex + arc.edge_count) % n] - arc.centre_mm;
+        let ends = cross(first, last).atan2(first.dot(&last));
+        let approx: f64 = (0..arc.edge_count)
             .map(|k| {
                 let a = self.vertices_mm[(arc.first_vertex + k) % n] - arc.centre_mm;
                 let b = self.vertices_mm[(arc.first_vertex + k + 1) % n] - arc.centre_mm;
-                cross(a, b).atan2(a.dot(&b))
+                (b - a).norm() / arc.radius_mm.max(1e-300) * cross(a, b).signum()
             })
-            .sum()
+            .sum();
+        ends + std::f64::consts::TAU * ((approx - ends) / std::f64::consts::TAU).round()
     }
 
     /// Signed area (mm²) with arcs exact: the polygon's area corrected by the

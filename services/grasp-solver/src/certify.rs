@@ -47,6 +47,11 @@ pub const MIN_MARGIN: f64 = 1e-6;
 /// for a circle, say): mathematically closed, physically free to turn. The
 /// value admits corners up to about 175°.
 pub const MIN_SINGULAR_RATIO: f64 = 0.02;
+/// Singular values of the planar wrench matrix below this times the largest
+/// count as zero (its rank).
+const PLANAR_RANK_TOL: f64 = 1e-7;
+/// The same for the 6-D V-groove wrenches.
+const VGROOVE_RANK_TOL: f64 = 1e-9;
 
 fn cross2(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
@@ -111,18 +116,56 @@ pub fn wrenches(
 /// weights `c`; `(0, [])` when infeasible.
 fn closure_margin(w: &[Vector3<f64>]) -> (f64, Vec<f64>) {
     let rows: Vec<Vec<f64>> = w.iter().map(|v| v.iter().copied().collect()).collect();
-    closure_margin_n(&rows)
+    closure_margin_n(&rows, PLANAR_RANK_TOL)
 }
 
 /// [`closure_margin`] for wrenches of any dimension.
-fn closure_margin_n(w: &[Vec<f64>]) -> (f64, Vec<f64>) {
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+///
+/// Behavior: independent wrenches (W's null space is {0}) have no balance;
+/// when the wrenches have one balancing combination up to scale
+/// (W's null space is a line: three smooth contacts in the plane, their six
+/// V-groove contacts in 3-D), the LP's feasible set is that one point and
+/// is computed directly; otherwise clarabel solves the LP.
+///
+/// `rank_tol`: singular values of W below it times the largest count as
+/// zero (the caller's rank threshold).
+fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64) -> (f64, Vec<f64>) {
     let m = w.len();
     if m == 0 {
         return (0.0, Vec::new());
     }
     let dim = w[0].len();
+    // The null space of W (dim × m): its right singular vectors of zero
+    // singular value, W padded with zero rows to m × m so that the SVD
+    // returns all m of them (the Gram matrix WᵀW would square away the
+    // precision the threshold needs).
+    let rows = dim.max(m);
+    let padded = nalgebra::DMatrix::from_fn(rows, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
+    let svd = padded.svd(false, true);
+    let Some(v_t) = svd.v_t else { return closure_margin_lp(w, m, dim) };
+    let top = svd.singular_values.max();
+    let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= rank_tol * top.max(1e-300)).collect();
+    if null.is_empty() {
+        // Independent wrenches: only c = 0 balances them.
+        return (0.0, Vec::new());
+    }
+    if null.len() == 1 {
+        let v = v_t.row(null[0]);
+        let total: f64 = v.iter().sum();
+        if total.abs() < 1e-12 {
+            return (0.0, Vec::new());
+        }
+        let c: Vec<f64> = v.iter().map(|x| x / total).collect();
+        let margin = c.iter().copied().fold(f64::INFINITY, f64::min);
+        return if margin > 0.0 { (margin.min(1.0), c) } else { (0.0, Vec::new()) };
+    }
+    closure_margin_lp(w, m, dim)
+}
+
+/// The LP of [`closure_margin_n`] by clarabel.
+fn closure_margin_lp(w: &[Vec<f64>], m: usize, dim: usize) -> (f64, Vec<f64>) {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
     // Variables x = [c_1..c_m, s]; minimise -s.
     let n = m + 1;
     let pm = CscMatrix::<f64>::zeros((n, n));
@@ -205,7 +248,7 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
     let eig = gram.symmetric_eigen();
     let (mn, mx) = (eig.eigenvalues.min().max(0.0).sqrt(), eig.eigenvalues.max().max(0.0).sqrt());
     let ratio = if mx > 0.0 { mn / mx } else { 0.0 };
-    let rank = eig.eigenvalues.iter().filter(|e| e.max(0.0).sqrt() > 1e-7 * mx.max(1e-300)).count();
+    let rank = eig.eigenvalues.iter().filter(|e| e.max(0.0).sqrt() > PLANAR_RANK_TOL * mx.max(1e-300)).count();
     let (margin, weights) = if rank >= 2 { closure_margin(&w) } else { (0.0, Vec::new()) };
     let first_order = rank == 3 && margin > MIN_MARGIN && ratio > MIN_SINGULAR_RATIO;
     let mut curvature_form = 0.0;
@@ -424,8 +467,9 @@ pub fn certify_vgroove(
     let mat = nalgebra::DMatrix::from_fn(6, w.len(), |r, c| w[c][r]);
     let sv = mat.singular_values();
     let mx = sv.max();
-    let rank = sv.iter().filter(|s| **s > 1e-9 * mx.max(1e-300)).count();
-    let closed = (rank == 6 || (rank == 5 && planar_second_order)) && closure_margin_n(&w).0 > MIN_MARGIN;
+    let rank = sv.iter().filter(|s| **s > VGROOVE_RANK_TOL * mx.max(1e-300)).count();
+    let closed =
+        (rank == 6 || (rank == 5 && planar_second_order)) && closure_margin_n(&w, VGROOVE_RANK_TOL).0 > MIN_MARGIN;
     (closed, rank)
 }
 
@@ -481,4 +525,46 @@ fn sensitivity(
         }
     }
     worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Random wrench sets with a one-dimensional null space: the direct
+    /// margin and weights equal the LP's (clarabel to its tolerance).
+    #[test]
+    fn a_single_balance_is_computed_as_the_lp_would() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut feasible, mut infeasible) = (0, 0);
+        for trial in 0..400 {
+            let dim = if trial % 2 == 0 { 3 } else { 6 };
+            // dim + 1 wrenches in general position have one balance up to
+            // scale; every other pair of trials builds one that balances
+            // with positive weights (the last wrench closes a positive sum).
+            let mut w: Vec<Vec<f64>> =
+                (0..=dim).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
+            if trial % 4 < 2 {
+                let c: Vec<f64> = (0..=dim).map(|_| rng.gen_range(0.1..1.0)).collect();
+                for row in 0..dim {
+                    let sum: f64 = (0..dim).map(|k| c[k] * w[k][row]).sum();
+                    w[dim][row] = -sum / c[dim];
+                }
+            }
+            let (direct, weights) = closure_margin_n(&w, 1e-9);
+            let (lp, _) = closure_margin_lp(&w, w.len(), dim);
+            assert!((direct - lp).abs() < 1e-6, "trial {trial}: direct {direct} vs LP {lp}");
+            if direct > 0.0 {
+                feasible += 1;
+                for row in 0..dim {
+                    let sum: f64 = w.iter().zip(&weights).map(|(wi, c)| wi[row] * c).sum();
+                    assert!(sum.abs() < 1e-9, "trial {trial}: the weights leave {sum} in row {row}");
+                }
+            } else {
+                infeasible += 1;
+            }
+        }
+        assert!(feasible > 100 && infeasible > 100, "{feasible} feasible, {infeasible} not");
+    }
 }

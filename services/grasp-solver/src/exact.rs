@@ -39,7 +39,7 @@
 
 use crate::algorithm1::{check_sheet, finish, grasped_curves, CandidateFilter, SolveError, SolveStats};
 use crate::curve::{CentreCurve, Element};
-use nalgebra::{Point2, Vector2};
+use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
 use rfa_shared::part::PartModel;
 use std::time::Instant;
@@ -313,6 +313,50 @@ fn foot_on(e: &Element, q: Point2<f64>, far: bool) -> f64 {
     }
 }
 
+/// The rate of [`foot_on`]'s arc length as `q` moves along `tq` (the same
+/// on both branches of an arc).
+fn foot_rate(e: &Element, q: Point2<f64>, tq: Vector2<f64>) -> f64 {
+    match *e {
+        Element::Line { a, b } => (b - a).normalize().dot(&tq),
+        Element::Arc { centre, radius, sweep_rad, .. } => {
+            let d = q - centre;
+            sweep_rad.signum() * radius * (d.x * tq.y - d.y * tq.x) / d.norm_squared().max(1e-300)
+        }
+    }
+}
+
+/// The side from point `q` to point `p` of a triple, seen from `p`: its
+/// rate along `p`'s curve (`t · u`) and that rate's derivatives by the two
+/// points' arc lengths, for Newton's method.
+struct Side {
+    u: Vector2<f64>,
+    len: f64,
+    rate: f64,
+    /// The curvature vector of `p`'s curve along `u`.
+    k_u: f64,
+    /// `p`'s and `q`'s tangents along their curves.
+    t_own: Vector2<f64>,
+    t_other: Vector2<f64>,
+}
+
+impl Side {
+    fn new(p: &Located, q: &Located) -> Side {
+        let d = p.p - q.p;
+        let len = d.norm().max(1e-300);
+        let u = d / len;
+        let (t_own, k) = p.leave[0];
+        Side { u, len, rate: t_own.dot(&u), k_u: k.dot(&u), t_own, t_other: q.leave[0].0 }
+    }
+    /// d(t · u)/ds along `p`'s own curve.
+    fn by_own(&self) -> f64 {
+        self.k_u + (self.t_own.norm_squared() - self.rate * self.rate) / self.len
+    }
+    /// d(t · u)/ds along `q`'s curve.
+    fn by_other(&self) -> f64 {
+        -(self.t_own.dot(&self.t_other) - self.rate * self.u.dot(&self.t_other)) / self.len
+    }
+}
+
 /// Solves the rules of the element points of one feature triple.
 ///
 /// Behavior: a foot point is an explicit function of the point it is the
@@ -344,43 +388,83 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
     let branchy: Vec<usize> = followers.iter().copied().filter(|&i| element(i).is_some_and(|e| e.is_arc())).collect();
     let d = unknowns.len();
     let mut roots: Vec<[f64; 3]> = Vec::new();
+    // A foot on an arc lies where the line from its centre through the point
+    // it follows meets the arc: the near branch only if the arc faces that
+    // point's box, the far one only if it faces away.
+    let branch_possible = |i: usize, far: bool| -> bool {
+        let (Some(e), Some(j)) = (element(i), foot_of(i)) else { return true };
+        let Some((centre, angles)) = arc_angles(&e) else { return true };
+        let towards = directions(&features[j].bbox(), &(centre, centre), 1e-6);
+        overlaps(angles, if far { negate(towards) } else { towards })
+    };
     for branches in 0..(1usize << branchy.len()) {
         let far = |i: usize| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0);
-        // All three arc lengths from the unknowns' values.
-        let complete = |s: &[f64; 3]| -> [f64; 3] {
+        if branchy.iter().any(|&i| !branch_possible(i, far(i))) {
+            continue;
+        }
+        // All three arc lengths from the unknowns' values, with their
+        // derivatives by the unknowns (`dx[m][slot]`): a follower's is its
+        // foot's rate along the point it follows (chain rule).
+        let complete = |s: &[f64; 3]| -> ([f64; 3], [[f64; 3]; 3], [Located; 3]) {
             let mut x = *s;
+            let mut dx = [[0.0; 3]; 3];
+            for (slot, &i) in unknowns.iter().enumerate() {
+                dx[i][slot] = 1.0;
+            }
             let mut known: [bool; 3] = std::array::from_fn(|i| !followers.contains(&i));
+            let mut pts: [Located; 3] =
+                std::array::from_fn(|i| locate(&features[i], if known[i] { x[i] } else { 0.0 }));
             for _ in 0..3 {
                 for &i in &followers {
                     let j = foot_of(i).unwrap_or(i);
                     if !known[i] && known[j] {
-                        let q = locate(&features[j], x[j]).p;
                         if let Some(e) = element(i) {
-                            x[i] = foot_on(&e, q, far(i));
+                            x[i] = foot_on(&e, pts[j].p, far(i));
+                            let rate = foot_rate(&e, pts[j].p, pts[j].leave[0].0);
+                            dx[i] = dx[j].map(|v| v * rate);
+                            pts[i] = locate(&features[i], x[i]);
                         }
                         known[i] = true;
                     }
                 }
             }
-            x
+            (x, dx, pts)
         };
-        let residual = |s: &[f64; 3]| -> ([f64; 3], [f64; 3]) {
-            let x = complete(s);
-            let pts: [Located; 3] = std::array::from_fn(|i| locate(&features[i], x[i]));
-            let mut r = [0.0; 3];
+        // The rules' residuals at `s` and their Jacobian by the unknowns.
+        let evaluate = |s: &[f64; 3]| -> ([f64; 3], Matrix3<f64>, [f64; 3]) {
+            let (x, dx, pts) = complete(s);
+            let (mut r, mut jac) = ([0.0; 3], Matrix3::zeros());
             for (slot, &i) in unknowns.iter().enumerate() {
-                let t = pts[i].leave[0].0;
+                // Partial derivatives by the three points' arc lengths.
+                let mut by_x = [0.0; 3];
                 r[slot] = match rules[i].unwrap() {
                     Rule::Stationary => {
                         let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-                        let u = |q: Point2<f64>| (pts[i].p - q) / (pts[i].p - q).norm().max(1e-300);
-                        t.dot(&(u(pts[j].p) + u(pts[k].p)))
+                        let (sj, sk) = (Side::new(&pts[i], &pts[j]), Side::new(&pts[i], &pts[k]));
+                        by_x[i] = sj.by_own() + sk.by_own();
+                        by_x[j] = sj.by_other();
+                        by_x[k] = sk.by_other();
+                        sj.rate + sk.rate
                     }
-                    Rule::Foot(j) => t.dot(&(pts[i].p - pts[j].p)) / (pts[i].p - pts[j].p).norm().max(1e-300),
-                    Rule::Apart(j, len) => ((pts[i].p - pts[j].p).norm() - len) / len.max(1.0),
+                    Rule::Foot(j) => {
+                        let sj = Side::new(&pts[i], &pts[j]);
+                        by_x[i] = sj.by_own();
+                        by_x[j] = sj.by_other();
+                        sj.rate
+                    }
+                    Rule::Apart(j, len) => {
+                        let sj = Side::new(&pts[i], &pts[j]);
+                        let scale = len.max(1.0);
+                        by_x[i] = sj.rate / scale;
+                        by_x[j] = -sj.u.dot(&sj.t_other) / scale;
+                        (sj.len - len) / scale
+                    }
                 };
+                for col in 0..unknowns.len() {
+                    jac[(slot, col)] = (0..3).map(|m| by_x[m] * dx[m][col]).sum();
+                }
             }
-            (r, x)
+            (r, jac, x)
         };
         let starts_of = |i: usize| -> Vec<f64> {
             match features[i] {
@@ -413,11 +497,13 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
         }
         for mut s in starts {
             let mut converged = d == 0;
+            // Unknowns held at their clamp by the last step (a root beyond the element).
+            let mut pinned = [false; 3];
             for iteration in 0..30 {
                 if d == 0 {
                     break;
                 }
-                let (r, _) = residual(&s);
+                let (r, jac, _) = evaluate(&s);
                 let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
                 if norm < 1e-11 {
                     converged = true;
@@ -425,34 +511,37 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                 }
                 // Newton converges fast or not at all: give up on a start
                 // that is still far from a root.
-                if (iteration >= 10 && norm > 1e-4) || (iteration >= 20 && norm > 1e-8) {
+                if (iteration >= 8 && norm > 1e-4) || (iteration >= 16 && norm > 1e-8) {
                     break;
                 }
-                // Forward-difference Jacobian (its O(h) error only slows the
-                // last digits), then a damped Newton step.
-                let mut jac = nalgebra::DMatrix::<f64>::zeros(d, d);
-                for (col, &i) in unknowns.iter().enumerate() {
-                    let h = 1e-7 * lens[i].max(1.0);
-                    let mut sp = s;
-                    sp[i] += h;
-                    let rp = residual(&sp).0;
-                    for row in 0..d {
-                        jac[(row, col)] = (rp[row] - r[row]) / h;
-                    }
+                // Damped Newton step on the normal equations (unused
+                // unknowns padded with the identity).
+                let mut lhs = jac.transpose() * jac + Matrix3::identity() * 1e-14;
+                for slot in d..3 {
+                    lhs[(slot, slot)] = 1.0;
                 }
-                let rhs = nalgebra::DVector::from_iterator(d, r.iter().take(d).map(|v| -v));
-                let jt = jac.transpose();
-                let lhs = &jt * &jac + nalgebra::DMatrix::identity(d, d) * 1e-14;
-                let Some(step) = lhs.cholesky().map(|c| c.solve(&(&jt * rhs))) else { break };
+                let rhs = -(jac.transpose() * Vector3::new(r[0], r[1], r[2]));
+                let Some(step) = lhs.cholesky().map(|c| c.solve(&rhs)) else { break };
+                let mut stuck = false;
                 for (slot, &i) in unknowns.iter().enumerate() {
                     let cap = 0.25 * lens[i].max(1e-9);
-                    s[i] = (s[i] + step[slot].clamp(-cap, cap)).clamp(-0.05 * lens[i], 1.05 * lens[i]);
+                    let (lo, hi) = (-0.05 * lens[i], 1.05 * lens[i]);
+                    let want = s[i] + step[slot].clamp(-cap, cap);
+                    let clamped = !(lo..=hi).contains(&want);
+                    stuck |= clamped && pinned[slot];
+                    pinned[slot] = clamped;
+                    s[i] = want.clamp(lo, hi);
+                }
+                // Pushed out of its element twice running: the root, if
+                // any, lies beyond it.
+                if stuck {
+                    break;
                 }
             }
             if !converged {
                 continue;
             }
-            let (_, mut x) = residual(&s);
+            let (_, _, mut x) = evaluate(&s);
             let tol = 1e-9;
             if (0..3).any(|i| rules[i].is_some() && (x[i] < -tol || x[i] > lens[i] + tol)) {
                 continue;
@@ -529,6 +618,13 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                     idx[a] == idx[b] && !matches!(feats[idx[a]], Feature::Element { e: Element::Arc { .. }, .. })
                 };
                 if repeated(0, 1) || repeated(1, 2) {
+                    continue;
+                }
+                // Two features too small and close for two fingers (a fillet
+                // smaller than a finger, say): every triple there collides
+                // (step 4), so none is solved for.
+                let pairs = [(i, j), (j, k), (i, k)];
+                if pairs.iter().any(|&(a, b)| max_box_distance(&boxes[a], &boxes[b]) < 2.0 * req.finger_radius_mm) {
                     continue;
                 }
                 let bound = max_box_distance(&boxes[i], &boxes[j])
