@@ -117,21 +117,21 @@ impl PartLoop {
     /// counter-clockwise along it.
     pub fn arc_sweep_rad(&self, arc: &LoopArc) -> f64 {
         let n = self.vertices_mm.len();
-        // The exact angle between the arc's ends, plus the whole turns that
-        // the edges' approximate angles (chord / radius, signed; each edge
-        // well under a half turn) say the arc makes: one atan2 per arc
-        // instead of one per edge.
-        let first = self.vertices_mm[arc.first_vertex % n] - arc.centre_mm;
-        let last = self.vertices_mm[(arc.first_vertex + arc.edge_count) % n] - arc.centre_mm;
+        let at = |k: usize| self.vertices_mm[(arc.first_vertex + k) % n] - arc.centre_mm;
+        // The exact angle between the arc's ends, turned the way its first
+        // edge goes (an arc is less than a whole turn, or a whole circle
+        // when its ends meet): O(1) instead of one angle per edge.
+        let (first, last) = (at(0), at(arc.edge_count));
+        let turn = if cross(first, at(1)) >= 0.0 { 1.0 } else { -1.0 };
+        if (last - first).norm() <= 1e-9 * arc.radius_mm.max(1e-300) {
+            return turn * std::f64::consts::TAU;
+        }
         let ends = cross(first, last).atan2(first.dot(&last));
-        let approx: f64 = (0..arc.edge_count)
-            .map(|k| {
-                let a = self.vertices_mm[(arc.first_vertex + k) % n] - arc.centre_mm;
-                let b = self.vertices_mm[(arc.first_vertex + k + 1) % n] - arc.centre_mm;
-                (b - a).norm() / arc.radius_mm.max(1e-300) * cross(a, b).signum()
-            })
-            .sum();
-        ends + std::f64::consts::TAU * ((approx - ends) / std::f64::consts::TAU).round()
+        if ends * turn < 0.0 {
+            ends + turn * std::f64::consts::TAU
+        } else {
+            ends
+        }
     }
 
     /// Signed area (mm²) with arcs exact: the polygon's area corrected by the
@@ -618,6 +618,39 @@ mod tests {
             source: "test".into(),
             projection: None,
         }
+    }
+
+    #[test]
+    fn arc_sweeps_of_every_size_and_sense() {
+        // Arcs of radius 5 about (1, 2) from angle 0.3, in 8 edges each.
+        for sweep in [0.4, std::f64::consts::FRAC_PI_2, 3.0, std::f64::consts::PI, 4.5, 6.0] {
+            for sense in [1.0, -1.0] {
+                let edges = 8;
+                let v: Vec<Point2<f64>> = (0..=edges)
+                    .map(|k| {
+                        let a = 0.3 + sense * sweep * k as f64 / edges as f64;
+                        Point2::new(1.0 + 5.0 * a.cos(), 2.0 + 5.0 * a.sin())
+                    })
+                    .collect();
+                let mut lp = PartLoop::new(LoopKind::Outer, true, v);
+                let arc =
+                    LoopArc { first_vertex: 0, edge_count: edges, centre_mm: Point2::new(1.0, 2.0), radius_mm: 5.0 };
+                lp.arcs = vec![arc];
+                let got = lp.arc_sweep_rad(&arc);
+                assert!((got - sense * sweep).abs() < 1e-12, "sweep {} gave {got}", sense * sweep);
+            }
+        }
+        // A whole circle: its last edge closes on the first vertex.
+        let v: Vec<Point2<f64>> = (0..12)
+            .map(|k| {
+                let a = -(k as f64) * std::f64::consts::TAU / 12.0;
+                Point2::new(5.0 * a.cos(), 5.0 * a.sin())
+            })
+            .collect();
+        let mut lp = PartLoop::new(LoopKind::Hole, true, v);
+        let arc = LoopArc { first_vertex: 0, edge_count: 12, centre_mm: Point2::origin(), radius_mm: 5.0 };
+        lp.arcs = vec![arc];
+        assert!((lp.arc_sweep_rad(&arc) + std::f64::consts::TAU).abs() < 1e-12);
     }
 
     #[test]

@@ -47,6 +47,9 @@ pub const MIN_MARGIN: f64 = 1e-6;
 /// for a circle, say): mathematically closed, physically free to turn. The
 /// value admits corners up to about 175°.
 pub const MIN_SINGULAR_RATIO: f64 = 0.02;
+/// Contacts of one finger closer than this (mm), pushing within this
+/// (rad) of one direction, are one contact.
+const SAME_CONTACT_MM: f64 = 1e-3;
 /// Singular values of the planar wrench matrix below this times the largest
 /// count as zero (its rank).
 const PLANAR_RANK_TOL: f64 = 1e-7;
@@ -84,20 +87,31 @@ pub fn contacts_at(
     radius_mm: f64,
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let Some(lp) = part.loops.get(loop_index) else { return Vec::new() };
-    let mut out = Vec::new();
+    // (point, force, gap): the gap decides between near-duplicates below.
+    let mut out: Vec<(Point2<f64>, Vector2<f64>, f64)> = Vec::new();
     for piece in lp.pieces() {
         let e = crate::curve::Element::from(piece);
         let (s, q) = e.closest(&c);
         let d = (q - c).norm();
-        if (d - radius_mm).abs() > 1e-6 {
+        let gap = (d - radius_mm).abs();
+        if gap > 1e-6 {
             continue;
         }
         // Material is on the left of a loop's direction.
         let t = e.tangent(s);
         let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-t.y, t.x) };
-        out.push((q, force));
+        // Next to a smooth junction of two pieces the finger is within the
+        // tolerance of both: one contact, the nearer (a vertex, where both
+        // pieces end at one point and push alike, is one contact too; a
+        // point finger in a corner has two, pushing differently).
+        match out.iter_mut().find(|(p, f, _)| (p - q).norm() < SAME_CONTACT_MM && (f - force).norm() < SAME_CONTACT_MM)
+        {
+            Some(kept) if gap < kept.2 => *kept = (q, force, gap),
+            Some(_) => {}
+            None => out.push((q, force, gap)),
+        }
     }
-    out
+    out.into_iter().map(|(q, force, _)| (q, force)).collect()
 }
 
 /// The unit wrenches of the contacts, about `o`.
@@ -236,6 +250,17 @@ pub const SECOND_ORDER_QUOTE_MM: f64 = 0.1;
 /// Performance: one LP with (contacts + 1) variables, a 3×3 eigen-solve,
 /// and for the second order 3 gap evaluations per finger.
 pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Closure, GraspQuality) {
+    certify_with(part, fingers, radius_mm, true)
+}
+
+/// [`certify`], the quality's sensitivity and ε only `with_quality` (a
+/// search that only asks whether the part is held skips them).
+fn certify_with(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    radius_mm: f64,
+    with_quality: bool,
+) -> (Closure, GraspQuality) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
@@ -260,7 +285,9 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
         free_twist = Some(xi);
     }
     let second_order = !first_order && free_twist.is_some() && curvature_form < -MIN_CURVATURE_FORM_PER_MM;
-    let sensitivity = if first_order {
+    let sensitivity = if !with_quality {
+        f64::NAN
+    } else if first_order {
         sensitivity(part, fingers, &contacts, &gram, o, length)
     } else if second_order {
         second_order_sensitivity(part, fingers, free_twist.unwrap_or_default(), o, length, curvature_form)
@@ -283,7 +310,7 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
     } else {
         Some(format!("not closed: no strictly positive balance of the {} contact forces", w.len()))
     };
-    let epsilon = if first_order { ferrari_canny(&w) } else { 0.0 };
+    let epsilon = if first_order && with_quality { ferrari_canny(&w) } else { 0.0 };
     (
         Closure {
             first_order,
@@ -483,7 +510,24 @@ pub fn certify_grasp(
     radius_mm: f64,
     included_angle_rad: f64,
 ) -> (Closure, GraspQuality) {
-    let (mut closure, quality) = certify(part, fingers, radius_mm);
+    certify_grasp_with(part, fingers, radius_mm, included_angle_rad, true)
+}
+
+/// Whether [`certify_grasp`] finds the part held in the plane and in 3-D,
+/// without the quality numbers.
+pub fn holds(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64, included_angle_rad: f64) -> bool {
+    let closure = certify_grasp_with(part, fingers, radius_mm, included_angle_rad, false).0;
+    closure.holds() && closure.first_order_3d
+}
+
+fn certify_grasp_with(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    radius_mm: f64,
+    included_angle_rad: f64,
+    with_quality: bool,
+) -> (Closure, GraspQuality) {
+    let (mut closure, quality) = certify_with(part, fingers, radius_mm, with_quality);
     if closure.holds() {
         let (closed, rank) = certify_vgroove(part, fingers, radius_mm, included_angle_rad, closure.second_order);
         closure.first_order_3d = closed;

@@ -25,12 +25,21 @@
 //! Candidates are then filtered and certified as Algorithm 1's are
 //! ([`crate::algorithm1::finish`]).
 //!
-//! Known gaps: maximal-lengths regions bounded at once by the closure and
-//! the collision tests are not all enumerated (Algorithm 1 finds a few the
-//! exact solver misses; never the best one on the tested holes), and the
-//! held part of a region of three smooth contacts (where their normals are
-//! concurrent and curvature holds the part) has no equation of its own, so
-//! its best triple can be missed (the notched outline outside-in).
+//! Three smooth contacts (no corner) hold only at second order, where
+//! their normals meet in one point and curvature stops the turn about it;
+//! the curvature changes where an element meets the next smoothly, so the
+//! held part of a region can end next to such a junction while the lengths
+//! grow on past it. For those triples the solver also seeds walks at
+//! element ends (two points at ends or one at the other's foot) along
+//! which the third point is kept where its normal passes through the
+//! others' ([`walk_until_held`]).
+//!
+//! Known gap: regions cut by the closure test of a triple with a corner
+//! (four or more contacts, held at first order) are entered only from
+//! their foot points, so the best triple on the held part's edge can be
+//! missed when it lies elsewhere on that edge (Algorithm 1 finds a few
+//! such clusters the exact solver misses; never the best one on the
+//! tested holes).
 //!
 //! Entry point: [`solve_exact`], same request and reply as
 //! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
@@ -181,7 +190,117 @@ fn may_hold(fs: &[Feature; 3], boxes: &[Aabb; 3], i: usize, rule: Rule, sign: f6
             let (plo, phi) = proj.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |m, v| (m.0.min(*v), m.1.max(*v)));
             phi >= lo - slack && plo <= hi + slack
         }
+        (Rule::End(far), _) => {
+            // The perimeter must grow on past the end: t · (u_ij + u_ik) > 0
+            // for the outward tangent t, u the unit vectors from the others.
+            let (len, end) = (e.len(), e.point(if far { e.len() } else { 0.0 }));
+            let out = if far { e.tangent(len) } else { -e.tangent(0.0) };
+            let heading = out.y.atan2(out.x);
+            let best_rate = |j: usize| {
+                // The largest cos(angle − heading) over the directions of end − p_j.
+                let (from, width) = directions(&(end, end), &boxes[j], slack);
+                if width >= TAU {
+                    return 1.0;
+                }
+                let off = (heading - from).rem_euclid(TAU);
+                if off <= width {
+                    1.0
+                } else {
+                    (from - heading).cos().max((from + width - heading).cos())
+                }
+            };
+            best_rate((i + 1) % 3) + best_rate((i + 2) % 3) > 0.0
+        }
         _ => true,
+    }
+}
+
+/// Seeds for walks along the held triples of three smooth contacts: two
+/// points at element ends where the next element continues smoothly (or
+/// one there and the other at its foot), the third (marked stationary, its
+/// arc length a guess) placed by the others' normals once they move
+/// ([`moved_triple`]). No equation is solved: the points are explicit.
+fn walk_seeds(
+    fs: &[Feature; 3],
+    boxes: &[Aabb; 3],
+    corners: &[Point2<f64>],
+    sign: f64,
+) -> Vec<([Option<Rule>; 3], [f64; 3])> {
+    let mut out = Vec::new();
+    let elements: [Option<Element>; 3] = std::array::from_fn(|i| match fs[i] {
+        Feature::Element { e, .. } => Some(e),
+        Feature::Corner { .. } => None,
+    });
+    let Some(elements) = elements.iter().copied().collect::<Option<Vec<Element>>>() else { return out };
+    let ends_of = |i: usize| -> Vec<(Rule, f64)> {
+        let e = &elements[i];
+        [false, true]
+            .into_iter()
+            .filter(|&far| {
+                let end = e.point(if far { e.len() } else { 0.0 });
+                !corners.iter().any(|c| (c - end).norm() < 1e-7) && may_hold(fs, boxes, i, Rule::End(far), sign)
+            })
+            .map(|far| (Rule::End(far), if far { e.len() } else { 0.0 }))
+            .collect()
+    };
+    // The arc lengths on element `i` of the foot of `q` (both branches on an arc).
+    let feet_of = |i: usize, q: Point2<f64>| -> Vec<f64> {
+        let e = &elements[i];
+        let branches: &[bool] = if e.is_arc() { &[false, true] } else { &[false] };
+        branches.iter().map(|&far| foot_on(e, q, far)).filter(|v| (0.0..=e.len()).contains(v)).collect()
+    };
+    for c in 0..3 {
+        let (a, b) = ((c + 1) % 3, (c + 2) % 3);
+        let mut pairs: Vec<([Rule; 2], [f64; 2])> = Vec::new();
+        for (ra, sa) in ends_of(a) {
+            // b at an end too, or at a's foot.
+            for (rb, sb) in ends_of(b) {
+                pairs.push(([ra, rb], [sa, sb]));
+            }
+            for sb in feet_of(b, elements[a].point(sa)) {
+                pairs.push(([ra, Rule::Foot(a)], [sa, sb]));
+            }
+        }
+        // ... or a at the foot of b at an end.
+        for (rb, sb) in ends_of(b) {
+            for sa in feet_of(a, elements[b].point(sb)) {
+                pairs.push(([Rule::Foot(b), rb], [sa, sb]));
+            }
+        }
+        for ([ra, rb], [sa, sb]) in pairs {
+            let mut rules = [None; 3];
+            let mut s = [0.0; 3];
+            (rules[a], rules[b], rules[c]) = (Some(ra), Some(rb), Some(Rule::Stationary));
+            (s[a], s[b], s[c]) = (sa, sb, elements[c].len() / 2.0);
+            out.push((rules, s));
+        }
+    }
+    out
+}
+
+/// The directions (an interval) of the force a finger on element `f`
+/// applies to the part: from its centre to its contact, the curve's normal
+/// on the part's side (found at the element's middle; it turns with an arc).
+/// `None` for corners and where no contact is found.
+fn force_directions(part: &PartModel, f: &Feature, radius_mm: f64) -> Option<Arc> {
+    let Feature::Element { e, loop_index } = *f else { return None };
+    let mid = e.len() / 2.0;
+    let t = e.tangent(mid);
+    let left = Vector2::new(-t.y, t.x);
+    let (_, force) = *crate::certify::contacts_at(part, loop_index, e.point(mid), radius_mm).first()?;
+    let side = if force.dot(&left) >= 0.0 { 1.0 } else { -1.0 };
+    let normal_at = |s: f64| {
+        let t = e.tangent(s);
+        let n = Vector2::new(-t.y, t.x) * side;
+        n.y.atan2(n.x)
+    };
+    match e {
+        Element::Line { .. } => Some((normal_at(0.0), 0.0)),
+        Element::Arc { sweep_rad, .. } => {
+            // The normal turns with the tangent, in the sweep's sense.
+            let (a, b) = (normal_at(0.0), normal_at(e.len()));
+            Some(if sweep_rad >= 0.0 { (a, sweep_rad) } else { (b, -sweep_rad) })
+        }
     }
 }
 
@@ -219,6 +338,12 @@ enum Rule {
     /// The fingers are just clear of each other: the side to the given
     /// point is [`apart_mm`] long (regions bounded by the collision test).
     Apart(usize, f64),
+    /// The point sits at an end of its element (`true`: the far end) where
+    /// the next element continues smoothly. Three smooth contacts are held
+    /// only at second order, and the curvature that decides it changes
+    /// there, so the held part of a region can reach up to such an end
+    /// while the lengths go on growing past it.
+    End(bool),
 }
 
 /// The length of a side whose fingers (radius `r`) just clear each other.
@@ -381,12 +506,27 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
     };
     // Three feet in a cycle: the first is solved for, the others follow.
     let cycle = (0..3).all(|i| foot_of(i).is_some());
-    let unknowns: Vec<usize> =
-        (0..3).filter(|&i| rules[i].is_some() && (foot_of(i).is_none() || (cycle && i == 0))).collect();
-    let followers: Vec<usize> = (0..3).filter(|&i| foot_of(i).is_some() && !unknowns.contains(&i)).collect();
+    // Index sets of at most three points, without allocating (this runs
+    // thousands of times per solve).
+    let pick = |keep: &dyn Fn(usize) -> bool| {
+        let (mut set, mut n) = ([0usize; 3], 0);
+        for i in (0..3).filter(|&i| keep(i)) {
+            set[n] = i;
+            n += 1;
+        }
+        (set, n)
+    };
+    let (unknowns, nu) = pick(&|i| rules[i].is_some() && (foot_of(i).is_none() || (cycle && i == 0)));
+    let unknowns = &unknowns[..nu];
+    let (followers, nf) = pick(&|i| foot_of(i).is_some() && !unknowns.contains(&i));
+    let followers = &followers[..nf];
     // Branches of the followers on arcs (near or far side).
-    let branchy: Vec<usize> = followers.iter().copied().filter(|&i| element(i).is_some_and(|e| e.is_arc())).collect();
+    let (branchy, nb) = pick(&|i| followers.contains(&i) && element(i).is_some_and(|e| e.is_arc()));
+    let branchy = &branchy[..nb];
     let d = unknowns.len();
+    // Corners stay where they are: located once.
+    let base = [0.0; 3];
+    let placed: [Located; 3] = std::array::from_fn(|i| locate(&features[i], base[i]));
     let mut roots: Vec<[f64; 3]> = Vec::new();
     // A foot on an arc lies where the line from its centre through the point
     // it follows meets the arc: the near branch only if the arc faces that
@@ -413,9 +553,9 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
             }
             let mut known: [bool; 3] = std::array::from_fn(|i| !followers.contains(&i));
             let mut pts: [Located; 3] =
-                std::array::from_fn(|i| locate(&features[i], if known[i] { x[i] } else { 0.0 }));
+                std::array::from_fn(|i| if unknowns.contains(&i) { locate(&features[i], x[i]) } else { placed[i] });
             for _ in 0..3 {
-                for &i in &followers {
+                for &i in followers {
                     let j = foot_of(i).unwrap_or(i);
                     if !known[i] && known[j] {
                         if let Some(e) = element(i) {
@@ -459,6 +599,7 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                         by_x[j] = -sj.u.dot(&sj.t_other) / scale;
                         (sj.len - len) / scale
                     }
+                    Rule::End(_) => unreachable!("ends are placed by walk_seeds, not solved for"),
                 };
                 for col in 0..unknowns.len() {
                     jac[(slot, col)] = (0..3).map(|m| by_x[m] * dx[m][col]).sum();
@@ -482,8 +623,8 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                 _ => vec![lens[i] * 0.5],
             }
         };
-        let mut starts: Vec<[f64; 3]> = vec![[0.0; 3]];
-        for &i in &unknowns {
+        let mut starts: Vec<[f64; 3]> = vec![base];
+        for &i in unknowns {
             starts = starts
                 .into_iter()
                 .flat_map(|s| {
@@ -514,14 +655,25 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                 if (iteration >= 8 && norm > 1e-4) || (iteration >= 16 && norm > 1e-8) {
                     break;
                 }
-                // Damped Newton step on the normal equations (unused
-                // unknowns padded with the identity).
-                let mut lhs = jac.transpose() * jac + Matrix3::identity() * 1e-14;
+                // Newton's step (unused unknowns padded with the
+                // identity); where the Jacobian is singular, the
+                // regularised least-squares step.
+                let mut square = jac;
                 for slot in d..3 {
-                    lhs[(slot, slot)] = 1.0;
+                    square[(slot, slot)] = 1.0;
                 }
-                let rhs = -(jac.transpose() * Vector3::new(r[0], r[1], r[2]));
-                let Some(step) = lhs.cholesky().map(|c| c.solve(&rhs)) else { break };
+                let r3 = Vector3::new(r[0], r[1], r[2]);
+                let step = match square.try_inverse() {
+                    Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
+                    _ => {
+                        let mut lhs = jac.transpose() * jac + Matrix3::identity() * 1e-14;
+                        for slot in d..3 {
+                            lhs[(slot, slot)] = 1.0;
+                        }
+                        let Some(step) = lhs.cholesky().map(|c| c.solve(&-(jac.transpose() * r3))) else { break };
+                        step
+                    }
+                };
                 let mut stuck = false;
                 for (slot, &i) in unknowns.iter().enumerate() {
                     let cap = 0.25 * lens[i].max(1e-9);
@@ -598,6 +750,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         GraspMode::OutsideIn => -1.0,
     };
     let boxes: Vec<_> = feats.iter().map(Feature::bbox).collect();
+    let forces: Vec<Option<Arc>> = feats.iter().map(|f| force_directions(part, f, req.finger_radius_mm)).collect();
     let corners: Vec<Point2<f64>> = feats
         .iter()
         .filter_map(|f| match f {
@@ -672,6 +825,15 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             if !triple_possible(&fs, &idx.map(|i| boxes[i]), sign) {
                 continue;
             }
+            // Three smooth contacts (no corner): held at second order only.
+            let smooth = fs.iter().all(|f| matches!(f, Feature::Element { .. }));
+            // ... and only where their forces can balance: not all pushing
+            // into one half-plane.
+            let can_balance = || match idx.map(|i| forces[i]) {
+                [Some(a), Some(b), Some(c)] => hull(hull(a, b), c).1 >= std::f64::consts::PI - 1e-9,
+                _ => true,
+            };
+            let smooth_held = smooth && can_balance();
             let per_point: Vec<Vec<Option<Rule>>> = (0..3)
                 .map(|i| {
                     if matches!(fs[i], Feature::Corner { .. }) {
@@ -695,6 +857,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                     rules.into_iter().filter(|r| r.is_none_or(|r| may_hold(&fs, &tbox, i, r, sign))).collect()
                 })
                 .collect();
+            let mut roots: Vec<([Option<Rule>; 3], [f64; 3])> = Vec::new();
             for r0 in &per_point[0] {
                 for r1 in &per_point[1] {
                     for r2 in &per_point[2] {
@@ -710,26 +873,35 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                             continue;
                         }
                         for s in solve_rules(&fs, &rules) {
-                            let Some((pts, walk)) = accept(&fs, &rules, s, req.criterion, sign) else {
-                                continue;
-                            };
-                            let perimeter = perimeter_of(&pts);
-                            // An element's end at a corner is the corner's (its own leaving directions).
-                            let at_corner = (0..3).any(|m| {
-                                matches!(fs[m], Feature::Element { .. })
-                                    && corners.iter().any(|c| (c - pts[m]).norm() < 1e-7)
-                            });
-                            if at_corner {
-                                continue;
-                            }
-                            if cands.iter().any(|c| (0..3).all(|m| (0..3).any(|n| (c.pts[m] - pts[n]).norm() < 1e-6))) {
-                                continue;
-                            }
-                            best = best.max(perimeter);
-                            cands.push(Candidate { perimeter, pts, loops: idx.map(|i| feats[i].loop_index()), walk });
+                            roots.push((rules, s));
                         }
                     }
                 }
+            }
+            if smooth_held && req.criterion == SolutionCriterion::MaximalLengths {
+                roots.extend(walk_seeds(&fs, &tbox, &corners, sign));
+            }
+            for (rules, s) in roots {
+                let Some((pts, walk)) = accept(&fs, &rules, s, req.criterion, sign) else {
+                    continue;
+                };
+                let perimeter = perimeter_of(&pts);
+                // An element's end at a corner is the corner's (its own leaving directions).
+                let at_corner = (0..3).any(|m| {
+                    matches!(fs[m], Feature::Element { .. }) && corners.iter().any(|c| (c - pts[m]).norm() < 1e-7)
+                });
+                if at_corner {
+                    continue;
+                }
+                // The same triple (points within 10⁻⁶ mm, so perimeters within 6·10⁻⁶).
+                if cands.iter().any(|c| {
+                    (c.perimeter - perimeter).abs() < 1e-5
+                        && (0..3).all(|m| (0..3).any(|n| (c.pts[m] - pts[n]).norm() < 1e-6))
+                }) {
+                    continue;
+                }
+                best = best.max(perimeter);
+                cands.push(Candidate { perimeter, pts, loops: idx.map(|i| feats[i].loop_index()), walk });
             }
         }
     };
@@ -844,14 +1016,18 @@ fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRe
             height_mm: 0.0,
         })
         .collect();
-    let closure = crate::certify::certify_grasp(part, &fingers, req.finger_radius_mm, req.groove_included_angle_rad).0;
-    closure.holds() && closure.first_order_3d
+    crate::certify::holds(part, &fingers, req.finger_radius_mm, req.groove_included_angle_rad)
 }
 
 /// The triple `s` of a feature triple with its foot points moved by `t`
 /// (mm) in the senses of `combo` (bit k set: the k-th foot point moves
-/// backwards), if it stays inside the elements and satisfies the criterion
-/// strictly.
+/// backwards) and its end points moved `t` into their elements, if it stays
+/// inside the elements and satisfies the criterion strictly.
+///
+/// Three smooth contacts are held only where their normals meet in one
+/// point: when the others move and one point stays, that point is moved to
+/// where its normal passes through the others' normals' intersection
+/// ([`concurrent_on`]), so that the walk follows the triples that can hold.
 fn moved_triple(
     fs: &[Feature; 3],
     rules: &[Option<Rule>; 3],
@@ -863,21 +1039,68 @@ fn moved_triple(
 ) -> Option<[Point2<f64>; 3]> {
     let mut x = s;
     let mut bit = 0;
+    let mut staying = Vec::new();
     for i in 0..3 {
-        if let (Some(Rule::Foot(_)), Feature::Element { e, .. }) = (rules[i], fs[i]) {
-            let dir = if combo & (1 << bit) == 0 { 1.0 } else { -1.0 };
-            bit += 1;
-            x[i] += dir * t;
-            if x[i] < 0.0 || x[i] > e.len() {
-                return None;
+        let Feature::Element { e, .. } = fs[i] else { continue };
+        let dir = match rules[i] {
+            Some(Rule::Foot(_)) => {
+                bit += 1;
+                if combo & (1 << (bit - 1)) == 0 {
+                    1.0
+                } else {
+                    -1.0
+                }
             }
+            Some(Rule::End(far)) => {
+                if far {
+                    -1.0
+                } else {
+                    1.0
+                }
+            }
+            _ => {
+                staying.push(i);
+                continue;
+            }
+        };
+        x[i] += dir * t;
+        if x[i] < 0.0 || x[i] > e.len() {
+            return None;
         }
+    }
+    let smooth = fs.iter().all(|f| matches!(f, Feature::Element { .. }));
+    if smooth && staying.len() == 1 && t > 0.0 {
+        let c = staying[0];
+        x[c] = concurrent_on(fs, &x, c)?;
     }
     let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
     if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
         return None;
     }
     strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+}
+
+/// Where on its element point `c` of a smooth triple has its normal through
+/// the intersection of the other two points' normals (the branch nearest
+/// its arc length in `x`); `None` when those normals are parallel or no
+/// such point lies on the element.
+fn concurrent_on(fs: &[Feature; 3], x: &[f64; 3], c: usize) -> Option<f64> {
+    let Feature::Element { e, .. } = fs[c] else { return None };
+    let (a, b) = ((c + 1) % 3, (c + 2) % 3);
+    let (pa, pb) = (locate(&fs[a], x[a]), locate(&fs[b], x[b]));
+    // A normal is the line through the point across its tangent: t · q = t · p.
+    let (ta, tb) = (pa.leave[0].0, pb.leave[0].0);
+    let det = ta.x * tb.y - ta.y * tb.x;
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let (ra, rb) = (ta.dot(&pa.p.coords), tb.dot(&pb.p.coords));
+    let q = Point2::new((ra * tb.y - rb * ta.y) / det, (ta.x * rb - tb.x * ra) / det);
+    [false, true]
+        .into_iter()
+        .map(|far| foot_on(&e, q, far))
+        .filter(|v| (0.0..=e.len()).contains(v))
+        .min_by(|u, v| (u - x[c]).abs().total_cmp(&(v - x[c]).abs()))
 }
 
 fn perimeter_of(p: &[Point2<f64>; 3]) -> f64 {
@@ -906,22 +1129,40 @@ fn accept(
     sign: f64,
 ) -> Option<([Point2<f64>; 3], Option<Walk>)> {
     let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_)))).count();
+    let ends = rules.iter().any(|r| matches!(r, Some(Rule::End(_))));
+    let nudged = || {
+        (0..(1usize << feet)).find_map(|combo| {
+            moved_triple(fs, rules, s, combo, NUDGE_MM, criterion, sign)
+                .map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
+        })
+    };
+    if ends {
+        // A walk seed (its third point is placed by the others' normals
+        // once they move): taken where the perimeter grows on past its
+        // ends (the element's best triple would otherwise lie inside).
+        let (p, walk) = nudged()?;
+        let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], s[i]));
+        let grows_past = |i: usize, far: bool| {
+            let (out, k) = pts[i].leave[if far { 0 } else { 1 }];
+            let rate = |j: usize| side_rates(&pts[i], p[j], out, k).0;
+            rate((i + 1) % 3) + rate((i + 2) % 3) > RATE_TOL
+        };
+        return (0..3).all(|i| !matches!(rules[i], Some(Rule::End(far)) if !grows_past(i, far))).then_some((p, walk));
+    }
     if let Some(p) = moved_triple(fs, rules, s, 0, 0.0, criterion, sign) {
         return Some((p, None));
     }
     if feet == 0 {
         return None;
     }
-    (0..(1usize << feet)).find_map(|combo| {
-        moved_triple(fs, rules, s, combo, NUDGE_MM, criterion, sign)
-            .map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
-    })
+    nudged()
 }
 
 /// A region's boundary can also bound where the part is held (the contact
-/// forces stop balancing before the lengths stop changing): the foot points
-/// walk on into the region, and the first held triple (found by doubling
-/// then bisecting, to 10⁻³ mm) is returned.
+/// forces stop balancing before the lengths stop changing): the foot and
+/// end points walk on into the region (three smooth contacts keeping their
+/// normals concurrent, [`moved_triple`]), and the first held triple (found
+/// by doubling then bisecting, to 10⁻³ mm) is returned.
 fn walk_until_held(
     w: &Walk,
     criterion: SolutionCriterion,
@@ -1262,17 +1503,27 @@ mod tests {
             req.spacing_mm = 0.5;
             let (e, _) = solve_exact(&part, &req).unwrap();
             let (b, _) = crate::algorithm1::solve(&part, &req).unwrap();
-            // Known gap: outside-in maximal-lengths regions that run round the
-            // outline's rolled corners are not all enumerated (the brute force
-            // finds a larger one there); the perimeter criterion agrees.
-            if criterion == SolutionCriterion::Perimeter {
-                assert!(
-                    (b[0].perimeter_mm - e[0].perimeter_mm).abs() <= req.spacing_mm,
-                    "brute {} exact {}",
-                    b[0].perimeter_mm,
-                    e[0].perimeter_mm
-                );
-            }
+            // Maximal lengths: the best held triples have two fingers on the
+            // straight edges next to two corners and one rolling round a
+            // third, held at second order; the region goes on past the
+            // corners, where it is not held, and the exact solver walks in
+            // from there (see `walk_seeds`). That best lies on the held
+            // set's edge, not at a stationary point, so the samples lose to
+            // first order: up to a spacing along each of the two fingers
+            // that move, each side changing at most as fast as a finger.
+            // Never worse than the samples, but for the walk's last bisection
+            // (10⁻³ mm along two fingers).
+            const WALK_TOL: f64 = 4e-3;
+            let tolerance = match criterion {
+                SolutionCriterion::Perimeter => req.spacing_mm,
+                SolutionCriterion::MaximalLengths => 2.0 * req.spacing_mm,
+            };
+            assert!(
+                e[0].perimeter_mm >= b[0].perimeter_mm - WALK_TOL && e[0].perimeter_mm - b[0].perimeter_mm <= tolerance,
+                "{criterion:?}: brute {} exact {}",
+                b[0].perimeter_mm,
+                e[0].perimeter_mm
+            );
             for g in &e {
                 assert!(g.closure.holds() && g.closure.first_order_3d, "{:?}", g.closure);
             }
