@@ -813,6 +813,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     let mut cands: Vec<Candidate> = Vec::new();
     let mut best: f64 = 0.0;
     let mut next = 0;
+    let (with_unheld, skipped_unheld) = (std::cell::Cell::new(false), std::cell::Cell::new(false));
     let mut scan = |floor: f64, cands: &mut Vec<Candidate>, next: &mut usize| {
         while *next < triples.len() {
             let (bound, idx) = triples[*next];
@@ -834,6 +835,12 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                 _ => true,
             };
             let smooth_held = smooth && can_balance();
+            // Triples that can never hold are only worth their candidates
+            // when nothing holds (for the error's best candidate).
+            if smooth && !smooth_held && !with_unheld.get() {
+                skipped_unheld.set(true);
+                continue;
+            }
             let per_point: Vec<Vec<Option<Rule>>> = (0..3)
                 .map(|i| {
                     if matches!(fs[i], Feature::Corner { .. }) {
@@ -943,6 +950,15 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             }
             Err(SolveError::NoneClosed { .. } | SolveError::NoSolution { .. }) if more && floor > 0.0 => {
                 floor = 0.0;
+                continue;
+            }
+            Err(SolveError::NoneClosed { .. } | SolveError::NoSolution { .. })
+                if skipped_unheld.get() && !with_unheld.get() =>
+            {
+                // Nothing holds: scan again with every triple, so that the
+                // error names the best candidate as Algorithm 1's would.
+                with_unheld.set(true);
+                (next, floor) = (0, 0.0);
                 continue;
             }
             _ => {}
