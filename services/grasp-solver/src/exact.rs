@@ -101,19 +101,65 @@ type Arc = (f64, f64);
 const TAU: f64 = std::f64::consts::TAU;
 const ALL: Arc = (0.0, TAU);
 
-/// The directions of `a − b` for a in box `a`, b in box `b`, widened by `slack` rad.
+/// Largest error (rad) of [`fast_atan2`].
+const FAST_ATAN2_ERR: f64 = 1e-7;
+
+/// `y.atan2(x)` to within [`FAST_ATAN2_ERR`] (Abramowitz and Stegun
+/// 4.4.49, error ≤ 2·10⁻⁸ on [−1, 1]), for the box tests, which run
+/// thousands of times per solve and only need conservative angles.
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    let z = if ay > ax { ax / ay } else { ay / ax };
+    let z2 = z * z;
+    let c = [
+        0.9999993329,
+        -0.3332985605,
+        0.1994653599,
+        -0.1390853351,
+        0.0964200441,
+        -0.0559098861,
+        0.0218612288,
+        -0.0040540580,
+    ];
+    let mut a = c.iter().rev().fold(0.0, |acc, k| acc * z2 + k) * z;
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
+    }
+}
+
+/// The directions of `a − b` for a in box `a`, b in box `b`, widened by
+/// `slack` rad (and by the error of the angles taken).
 fn directions(a: &Aabb, b: &Aabb, slack: f64) -> Arc {
     let (lo, hi) = (a.0 - b.1, a.1 - b.0);
     if lo.x <= 0.0 && hi.x >= 0.0 && lo.y <= 0.0 && hi.y >= 0.0 {
         return ALL;
     }
-    let mid = ((lo + hi) / 2.0).y.atan2(((lo + hi) / 2.0).x);
+    let mid = fast_atan2(((lo + hi) / 2.0).y, ((lo + hi) / 2.0).x);
     let (mut from, mut to) = (0.0f64, 0.0f64);
     for (x, y) in [(lo.x, lo.y), (lo.x, hi.y), (hi.x, lo.y), (hi.x, hi.y)] {
-        let d = (y.atan2(x) - mid + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
+        // Both angles in [−π, π]: one turn at most wraps the difference.
+        let mut d = fast_atan2(y, x) - mid;
+        if d > std::f64::consts::PI {
+            d -= TAU;
+        } else if d < -std::f64::consts::PI {
+            d += TAU;
+        }
         from = from.min(d);
         to = to.max(d);
     }
+    let slack = slack + 4.0 * FAST_ATAN2_ERR;
     (mid + from - slack, to - from + 2.0 * slack)
 }
 
@@ -232,7 +278,7 @@ fn walk_seeds(
         Feature::Corner { .. } => None,
     });
     let Some(elements) = elements.iter().copied().collect::<Option<Vec<Element>>>() else { return out };
-    let ends_of = |i: usize| -> Vec<(Rule, f64)> {
+    let ends: [Vec<(Rule, f64)>; 3] = std::array::from_fn(|i| {
         let e = &elements[i];
         [false, true]
             .into_iter()
@@ -242,7 +288,8 @@ fn walk_seeds(
             })
             .map(|far| (Rule::End(far), if far { e.len() } else { 0.0 }))
             .collect()
-    };
+    });
+    let ends_of = |i: usize| ends[i].iter().copied();
     // The arc lengths on element `i` of the foot of `q` (both branches on an arc).
     let feet_of = |i: usize, q: Point2<f64>| -> Vec<f64> {
         let e = &elements[i];
@@ -1233,6 +1280,20 @@ mod tests {
         angles.sort_by(f64::total_cmp);
         let (a, b) = (rng.gen_range(30.0..60.0), rng.gen_range(25.0..45.0));
         angles.into_iter().map(|t| Point2::new(100.0 + a * t.cos(), 75.0 + b * t.sin())).collect()
+    }
+
+    #[test]
+    fn fast_atan2_is_within_its_error() {
+        let mut worst: f64 = 0.0;
+        for k in 0..200_000 {
+            let t = k as f64 / 200_000.0 * TAU - std::f64::consts::PI;
+            for r in [1e-6, 1.0, 1e6] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x) + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
+                worst = worst.max(d.abs());
+            }
+        }
+        assert!(worst < FAST_ATAN2_ERR, "{worst}");
     }
 
     #[test]
