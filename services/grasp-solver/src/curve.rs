@@ -473,7 +473,7 @@ pub fn sample(curve: &CentreCurve, spacing_mm: f64) -> Vec<Point2<f64>> {
 /// smallest over fingers and directions, at most half the curve.
 ///
 /// `sign` is +1 inside-out, −1 outside-in. Performance: walks the curves
-/// in steps of 10 `step_mm`, then resolves the last to `step_mm`.
+/// in steps of 100 `step_mm`, then resolves the last to 10 and 1 `step_mm`.
 pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], sign: f64, step_mm: f64) -> f64 {
     let mut region = f64::INFINITY;
     for (i, (curve, c)) in curves.iter().zip(centres).enumerate() {
@@ -519,8 +519,9 @@ pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], si
                 }
                 walked
             };
-            // Coarse steps of ten, then the last one again at full resolution.
-            region = region.min(walk(walk(0.0, 10.0 * step_mm), step_mm));
+            // Steps of a hundred, then the last one again in steps of ten,
+            // then at full resolution.
+            region = region.min(walk(walk(walk(0.0, 100.0 * step_mm), 10.0 * step_mm), step_mm));
         }
     }
     if region.is_finite() {
