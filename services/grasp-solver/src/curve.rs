@@ -473,7 +473,7 @@ pub fn sample(curve: &CentreCurve, spacing_mm: f64) -> Vec<Point2<f64>> {
 /// smallest over fingers and directions, at most half the curve.
 ///
 /// `sign` is +1 inside-out, −1 outside-in. Performance: walks the curves
-/// in steps of 100 `step_mm`, then resolves the last to 10 and 1 `step_mm`.
+/// in steps of 10 `step_mm`, then resolves the last to `step_mm`.
 pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], sign: f64, step_mm: f64) -> f64 {
     let mut region = f64::INFINITY;
     for (i, (curve, c)) in curves.iter().zip(centres).enumerate() {
@@ -519,9 +519,8 @@ pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], si
                 }
                 walked
             };
-            // Steps of a hundred, then the last one again in steps of ten,
-            // then at full resolution.
-            region = region.min(walk(walk(walk(0.0, 100.0 * step_mm), 10.0 * step_mm), step_mm));
+            // Coarse steps of ten, then the last one again at full resolution.
+            region = region.min(walk(walk(0.0, 10.0 * step_mm), step_mm));
         }
     }
     if region.is_finite() {
@@ -555,6 +554,47 @@ mod tests {
                 let lp = rounded_square_hole(40.0, 5.0, 8);
                 assert!((lp.distance_to_boundary_mm(&p) - 3.0).abs() < 1e-9);
             }
+        }
+    }
+
+    #[test]
+    fn the_convergent_region_is_the_plain_walk_to_its_resolution() {
+        // Three fingers in a 40 mm filleted square hole, at random places
+        // on its centre curve: the coarse-to-fine walk ends where a walk in
+        // single steps does (within one step).
+        use rand::{Rng, SeedableRng};
+        let c = CentreCurve::build(&rounded_square_hole(40.0, 5.0, 8), 1, 3.0).unwrap();
+        let total: f64 = c.elements.iter().map(Element::len).sum();
+        let point_at = |mut s: f64| {
+            s = s.rem_euclid(total);
+            for e in &c.elements {
+                if s <= e.len() {
+                    return e.point(s);
+                }
+                s -= e.len();
+            }
+            c.elements[0].start()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let step = 0.05;
+        for _ in 0..2000 {
+            let at: [f64; 3] = std::array::from_fn(|_| rng.gen_range(0.0..total));
+            let centres = at.map(point_at);
+            let plain = (0..3)
+                .flat_map(|i| [1.0, -1.0].map(|dir| (i, dir)))
+                .map(|(i, dir)| {
+                    let sides = |s: f64| -> f64 {
+                        (0..3).filter(|&j| j != i).map(|j| (point_at(at[i] + dir * s) - centres[j]).norm()).sum()
+                    };
+                    let mut walked = 0.0;
+                    while walked < total / 2.0 && sides(walked + step) < sides(walked) {
+                        walked += step;
+                    }
+                    walked
+                })
+                .fold(f64::INFINITY, f64::min);
+            let region = convergent_region_mm(&[&c, &c, &c], &centres, 1.0, step);
+            assert!((region - plain).abs() <= step + 1e-9, "{region} vs {plain}");
         }
     }
 
