@@ -391,6 +391,12 @@ enum Rule {
     /// there, so the held part of a region can reach up to such an end
     /// while the lengths go on growing past it.
     End(bool),
+    /// The point lies where a corner finger of the triple (`corner`),
+    /// leaving along its `leave`-th direction, keeps its side to this point
+    /// momentarily constant: on the line through the corner across that
+    /// direction (`far`: the second crossing of an arc). Regions end there
+    /// when the corner's own test of step 3 stops holding.
+    Axis { corner: usize, leave: usize, far: bool },
 }
 
 /// The length of a side whose fingers (radius `r`) just clear each other.
@@ -472,17 +478,49 @@ fn strictly_accepted(pts: &[Located; 3], criterion: SolutionCriterion, sign: f64
 fn foot_on(e: &Element, q: Point2<f64>, far: bool) -> f64 {
     match *e {
         Element::Line { a, b } => (q - a).dot(&(b - a).normalize()),
-        Element::Arc { centre, radius, start_rad, sweep_rad } => {
+        Element::Arc { centre, .. } => {
             let d = if far { centre - q } else { q - centre };
-            let phi = d.y.atan2(d.x);
-            let half = sweep_rad.abs() / 2.0;
-            // Angle from the start in the sweep's sense, nearest the arc's middle.
-            let from_start = ((phi - start_rad) * sweep_rad.signum() - half + std::f64::consts::PI).rem_euclid(TAU)
-                - std::f64::consts::PI
-                + half;
-            from_start * radius
+            arc_length_at(e, d.y.atan2(d.x))
         }
     }
+}
+
+/// The arc length on arc `e` of the point at angle `phi` about its centre,
+/// measured from its start in its sweep's sense, the turn chosen nearest
+/// the arc's middle (may lie outside `[0, len]`). 0 on lines.
+fn arc_length_at(e: &Element, phi: f64) -> f64 {
+    let Element::Arc { radius, start_rad, sweep_rad, .. } = *e else { return 0.0 };
+    let half = sweep_rad.abs() / 2.0;
+    let from_start = ((phi - start_rad) * sweep_rad.signum() - half + std::f64::consts::PI).rem_euclid(TAU)
+        - std::f64::consts::PI
+        + half;
+    from_start * radius
+}
+
+/// The arc length on element `e` where it crosses the line through `c`
+/// across `dir` (`dir · (q − c) = 0`), if it does within the element
+/// (`far`: an arc's second crossing; a line has one).
+fn axis_on(e: &Element, c: Point2<f64>, dir: Vector2<f64>, far: bool) -> Option<f64> {
+    let s = match *e {
+        Element::Line { a, b } => {
+            let t = (b - a).normalize();
+            if far || dir.dot(&t).abs() < 1e-12 {
+                return None;
+            }
+            dir.dot(&(c - a)) / dir.dot(&t)
+        }
+        Element::Arc { centre, radius, .. } => {
+            // dir · (centre − c) + R |dir| cos(φ − θ) = 0.
+            let v = -dir.dot(&(centre - c)) / (radius * dir.norm()).max(1e-300);
+            if v.abs() > 1.0 {
+                return None;
+            }
+            let theta = dir.y.atan2(dir.x);
+            let phi = if far { theta - v.acos() } else { theta + v.acos() };
+            arc_length_at(e, phi)
+        }
+    };
+    (-1e-12..=e.len() + 1e-12).contains(&s).then(|| s.clamp(0.0, e.len()))
 }
 
 /// The rate of [`foot_on`]'s arc length as `q` moves along `tq` (the same
@@ -563,7 +601,8 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
         }
         (set, n)
     };
-    let (unknowns, nu) = pick(&|i| rules[i].is_some() && (foot_of(i).is_none() || (cycle && i == 0)));
+    let is_axis = |i: usize| matches!(rules[i], Some(Rule::Axis { .. }));
+    let (unknowns, nu) = pick(&|i| rules[i].is_some() && !is_axis(i) && (foot_of(i).is_none() || (cycle && i == 0)));
     let unknowns = &unknowns[..nu];
     let (followers, nf) = pick(&|i| foot_of(i).is_some() && !unknowns.contains(&i));
     let followers = &followers[..nf];
@@ -571,8 +610,15 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
     let (branchy, nb) = pick(&|i| followers.contains(&i) && element(i).is_some_and(|e| e.is_arc()));
     let branchy = &branchy[..nb];
     let d = unknowns.len();
-    // Corners stay where they are: located once.
-    let base = [0.0; 3];
+    // Corners and axis points stay where they are: located once.
+    let mut base = [0.0; 3];
+    for i in 0..3 {
+        if let (Some(Rule::Axis { corner, leave, far }), Some(e)) = (rules[i], element(i)) {
+            let Feature::Corner { p, e_prev, e_next, .. } = features[corner] else { return Vec::new() };
+            let Some(s) = axis_on(&e, p, if leave == 0 { e_prev } else { e_next }, far) else { return Vec::new() };
+            base[i] = s;
+        }
+    }
     let placed: [Located; 3] = std::array::from_fn(|i| locate(&features[i], base[i]));
     let mut roots: Vec<[f64; 3]> = Vec::new();
     // A foot on an arc lies where the line from its centre through the point
@@ -646,7 +692,7 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                         by_x[j] = -sj.u.dot(&sj.t_other) / scale;
                         (sj.len - len) / scale
                     }
-                    Rule::End(_) => unreachable!("ends are placed by walk_seeds, not solved for"),
+                    Rule::End(_) | Rule::Axis { .. } => unreachable!("placed, not solved for"),
                 };
                 for col in 0..unknowns.len() {
                     jac[(slot, col)] = (0..3).map(|m| by_x[m] * dx[m][col]).sum();
@@ -894,6 +940,21 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                         return vec![None];
                     }
                     let mut rules = rule_choices(i, &fs[i]);
+                    // Regions cut by a corner finger's own test.
+                    if req.criterion == SolutionCriterion::MaximalLengths {
+                        if let Feature::Element { e, .. } = fs[i] {
+                            for j in [(i + 1) % 3, (i + 2) % 3] {
+                                let Feature::Corner { p, e_prev, e_next, .. } = fs[j] else { continue };
+                                for (leave, dir) in [e_prev, e_next].into_iter().enumerate() {
+                                    for far in [false, true] {
+                                        if axis_on(&e, p, dir, far).is_some() {
+                                            rules.push(Some(Rule::Axis { corner: j, leave, far }));
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
                     // Regions cut by the collision test end where two fingers just clear.
                     for j in [(i + 1) % 3, (i + 2) % 3] {
                         if req.finger_radius_mm > 0.0 && near(idx[i], idx[j]) {
@@ -1106,7 +1167,7 @@ fn moved_triple(
     for i in 0..3 {
         let Feature::Element { e, .. } = fs[i] else { continue };
         let dir = match rules[i] {
-            Some(Rule::Foot(_)) => {
+            Some(Rule::Foot(_) | Rule::Axis { .. }) => {
                 bit += 1;
                 if combo & (1 << (bit - 1)) == 0 {
                     1.0
@@ -1191,7 +1252,8 @@ fn accept(
     criterion: SolutionCriterion,
     sign: f64,
 ) -> Option<([Point2<f64>; 3], Option<Walk>)> {
-    let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_)))).count();
+    // Feet and axis points bound regions: they are nudged into them.
+    let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_) | Rule::Axis { .. }))).count();
     let ends = rules.iter().any(|r| matches!(r, Some(Rule::End(_))));
     let nudged = || {
         (0..(1usize << feet)).find_map(|combo| {
