@@ -34,12 +34,19 @@
 //! which the third point is kept where its normal passes through the
 //! others' ([`walk_until_held`]).
 //!
-//! Known gap: regions cut by the closure test of a triple with a corner
+//! A corner finger's own test bounds regions too: where, leaving along one
+//! of its edges, its side to another point is momentarily constant (that
+//! point on the line through the corner across the edge, `Rule::Axis`).
+//!
+//! Known gaps: regions cut by the closure test of a triple with a corner
 //! (four or more contacts, held at first order) are entered only from
-//! their foot points, so the best triple on the held part's edge can be
-//! missed when it lies elsewhere on that edge (Algorithm 1 finds a few
-//! such clusters the exact solver misses; never the best one on the
-//! tested holes).
+//! their foot points. On 20 random holes Algorithm 1 (0.5 mm) finds 66
+//! clusters and the exact solver all but three, never the best: two are
+//! Algorithm 1's samples stopping a few spacings short of a wedge corner
+//! where the exact solver's better triple sits (they meet at 0.1 mm); one
+//! is a small region (two fingers on straight edges, one in a corner, held
+//! with margin, so not cut by the closure test) whose bound is not among
+//! the equations above.
 //!
 //! Entry point: [`solve_exact`], same request and reply as
 //! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
@@ -1487,9 +1494,11 @@ mod tests {
                 assert!(hit || g.perimeter_mm < b[0].perimeter_mm - 1e-9, "best cluster missed");
             }
         }
-        // Regions bounded at once by the closure and the collision tests are
-        // not all enumerated yet (see the module doc).
-        assert!(matched * 100 >= clusters * 85, "{matched} of {clusters} clusters found");
+        // Near a wedge corner Algorithm 1's discrete test stops its samples
+        // a few spacings short of the corner, where the exact solver's
+        // (better) triple sits, beyond the matching tolerance; and a few
+        // regions' bounds are not enumerated (see the module doc).
+        assert!(matched * 100 >= clusters * 90, "{matched} of {clusters} clusters found");
     }
 
     #[test]
