@@ -38,15 +38,18 @@
 //! of its edges, its side to another point is momentarily constant (that
 //! point on the line through the corner across the edge, `Rule::Axis`).
 //!
-//! Known gaps: regions cut by the closure test of a triple with a corner
+//! Known gap: regions cut by the closure test of a triple with a corner
 //! (four or more contacts, held at first order) are entered only from
-//! their foot points. On 20 random holes Algorithm 1 (0.5 mm) finds 66
-//! clusters and the exact solver all but three, never the best: two are
-//! Algorithm 1's samples stopping a few spacings short of a wedge corner
-//! where the exact solver's better triple sits (they meet at 0.1 mm); one
-//! is a small region (two fingers on straight edges, one in a corner, held
-//! with margin, so not cut by the closure test) whose bound is not among
-//! the equations above.
+//! their foot points, so a best triple elsewhere on the held part's edge
+//! is not an equation of its own (not met in the tests).
+//!
+//! Against Algorithm 1 (0.5 mm) on 20 random holes: 66 clusters, the
+//! exact solver at all but three, never the best, and those three are the
+//! samples' doing: two stop a few spacings short of a wedge corner where
+//! the exact solver's better triple sits (they meet at 0.1 mm), and one is
+//! an island of samples on a thin region (one finger within a fraction of
+//! a millimetre of another's foot) that rises, unbroken in the continuum,
+//! to the exact solver's better triple 4 mm away.
 //!
 //! Entry point: [`solve_exact`], same request and reply as
 //! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
@@ -1494,10 +1497,9 @@ mod tests {
                 assert!(hit || g.perimeter_mm < b[0].perimeter_mm - 1e-9, "best cluster missed");
             }
         }
-        // Near a wedge corner Algorithm 1's discrete test stops its samples
-        // a few spacings short of the corner, where the exact solver's
-        // (better) triple sits, beyond the matching tolerance; and a few
-        // regions' bounds are not enumerated (see the module doc).
+        // Algorithm 1's samples break thin regions into islands and stop
+        // short of wedge corners, where the exact solver's (better) triple
+        // lies beyond the matching tolerance (see the module doc).
         assert!(matched * 100 >= clusters * 90, "{matched} of {clusters} clusters found");
     }
 
