@@ -144,9 +144,16 @@ fn closure_margin(w: &[Vector3<f64>]) -> (f64, Vec<f64>) {
 /// `rank_tol`: singular values of W below it times the largest count as
 /// zero (the caller's rank threshold).
 fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64) -> (f64, Vec<f64>) {
+    let (margin, weights, _) = closure_margin_ranked(w, rank_tol, 0);
+    (margin, weights)
+}
+
+/// [`closure_margin_n`] and the rank of W (from the same SVD); the margin
+/// is only sought (and 0 otherwise) when the rank is at least `min_rank`.
+fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize) -> (f64, Vec<f64>, usize) {
     let m = w.len();
     if m == 0 {
-        return (0.0, Vec::new());
+        return (0.0, Vec::new(), 0);
     }
     let dim = w[0].len();
     // The null space of W (dim × m): its right singular vectors of zero
@@ -156,24 +163,32 @@ fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64) -> (f64, Vec<f64>) {
     let rows = dim.max(m);
     let padded = nalgebra::DMatrix::from_fn(rows, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
     let svd = padded.svd(false, true);
-    let Some(v_t) = svd.v_t else { return closure_margin_lp(w, m, dim) };
     let top = svd.singular_values.max();
     let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= rank_tol * top.max(1e-300)).collect();
+    let rank = m - null.len();
+    if rank < min_rank {
+        return (0.0, Vec::new(), rank);
+    }
+    let Some(v_t) = svd.v_t else {
+        let (margin, weights) = closure_margin_lp(w, m, dim);
+        return (margin, weights, rank);
+    };
     if null.is_empty() {
         // Independent wrenches: only c = 0 balances them.
-        return (0.0, Vec::new());
+        return (0.0, Vec::new(), rank);
     }
     if null.len() == 1 {
         let v = v_t.row(null[0]);
         let total: f64 = v.iter().sum();
         if total.abs() < 1e-12 {
-            return (0.0, Vec::new());
+            return (0.0, Vec::new(), rank);
         }
         let c: Vec<f64> = v.iter().map(|x| x / total).collect();
         let margin = c.iter().copied().fold(f64::INFINITY, f64::min);
-        return if margin > 0.0 { (margin.min(1.0), c) } else { (0.0, Vec::new()) };
+        return if margin > 0.0 { (margin.min(1.0), c, rank) } else { (0.0, Vec::new(), rank) };
     }
-    closure_margin_lp(w, m, dim)
+    let (margin, weights) = closure_margin_lp(w, m, dim);
+    (margin, weights, rank)
 }
 
 /// The LP of [`closure_margin_n`] by clarabel.
@@ -250,17 +265,19 @@ pub const SECOND_ORDER_QUOTE_MM: f64 = 0.1;
 /// Performance: one LP with (contacts + 1) variables, a 3×3 eigen-solve,
 /// and for the second order 3 gap evaluations per finger.
 pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Closure, GraspQuality) {
-    certify_with(part, fingers, radius_mm, true)
+    let (closure, quality, _) = certify_with(part, fingers, radius_mm, true);
+    (closure, quality)
 }
 
 /// [`certify`], the quality's sensitivity and ε only `with_quality` (a
 /// search that only asks whether the part is held skips them).
+#[allow(clippy::type_complexity)]
 fn certify_with(
     part: &PartModel,
     fingers: &[FingerPlan],
     radius_mm: f64,
     with_quality: bool,
-) -> (Closure, GraspQuality) {
+) -> (Closure, GraspQuality, Vec<(Point2<f64>, Vector2<f64>)>) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
@@ -331,6 +348,7 @@ fn certify_with(
             convergent_region_mm: 0.0,
             convergent_region_z_mm: 0.0,
         },
+        contacts,
     )
 }
 
@@ -473,13 +491,25 @@ pub fn certify_vgroove(
     included_angle_rad: f64,
     planar_second_order: bool,
 ) -> (bool, usize) {
+    let contacts = contact_forces(part, fingers, radius_mm);
+    vgroove_closed(part, fingers, &contacts, included_angle_rad, planar_second_order)
+}
+
+/// [`certify_vgroove`] for the planar contacts already found.
+fn vgroove_closed(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    included_angle_rad: f64,
+    planar_second_order: bool,
+) -> (bool, usize) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
     let beta = included_angle_rad / 2.0;
     let half_t = part.thickness_mm / 2.0;
     let mut w: Vec<Vec<f64>> = Vec::new();
-    for (p, f) in contact_forces(part, fingers, radius_mm) {
+    for &(p, f) in contacts {
         for side in [1.0, -1.0] {
             // The top corner meets the upper flank, which pushes it down.
             let n = nalgebra::Vector3::new(f.x * beta.sin(), f.y * beta.sin(), -side * beta.cos());
@@ -491,13 +521,10 @@ pub fn certify_vgroove(
     if w.is_empty() {
         return (false, 0);
     }
-    let mat = nalgebra::DMatrix::from_fn(6, w.len(), |r, c| w[c][r]);
-    let sv = mat.singular_values();
-    let mx = sv.max();
-    let rank = sv.iter().filter(|s| **s > VGROOVE_RANK_TOL * mx.max(1e-300)).count();
-    let closed =
-        (rank == 6 || (rank == 5 && planar_second_order)) && closure_margin_n(&w, VGROOVE_RANK_TOL).0 > MIN_MARGIN;
-    (closed, rank)
+    // Rank 6, or 5 when the plane holds at second order.
+    let min_rank = if planar_second_order { 5 } else { 6 };
+    let (margin, _, rank) = closure_margin_ranked(&w, VGROOVE_RANK_TOL, min_rank);
+    (rank >= min_rank && margin > MIN_MARGIN, rank)
 }
 
 /// The whole certification of a planned grasp: [`certify`] in the plane,
@@ -527,9 +554,9 @@ fn certify_grasp_with(
     included_angle_rad: f64,
     with_quality: bool,
 ) -> (Closure, GraspQuality) {
-    let (mut closure, quality) = certify_with(part, fingers, radius_mm, with_quality);
+    let (mut closure, quality, contacts) = certify_with(part, fingers, radius_mm, with_quality);
     if closure.holds() {
-        let (closed, rank) = certify_vgroove(part, fingers, radius_mm, included_angle_rad, closure.second_order);
+        let (closed, rank) = vgroove_closed(part, fingers, &contacts, included_angle_rad, closure.second_order);
         closure.first_order_3d = closed;
         closure.rank_3d = rank;
     }
