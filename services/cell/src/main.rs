@@ -490,11 +490,16 @@ fn solve_offline(
     };
     let model =
         rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?;
-    let radius = match finger_radius {
-        Some(r) => r,
-        None => load_config(&common.config).map(|c| c.cell.gripper.finger_radius_mm).unwrap_or(3.0),
+    // The cell's fingers (radius, groove angle and height) as jobs use them,
+    // when its configuration loads; the kinematics come from --gripper alone.
+    let mut req = match load_config(&common.config) {
+        Ok(c) => c.cell.gripper.solve_request(model.id.clone()),
+        Err(_) => SolveRequest { finger_radius_mm: 3.0, ..SolveRequest::new(model.id.clone()) },
     };
-    let mut req = SolveRequest::new(model.id.clone());
+    if let Some(r) = finger_radius {
+        req.finger_radius_mm = r;
+    }
+    let radius = req.finger_radius_mm;
     req.mode = match mode.as_str() {
         "inside-out" => GraspMode::InsideOut,
         "outside-in" => GraspMode::OutsideIn,
@@ -506,7 +511,6 @@ fn solve_offline(
         other => bail!("--criterion {other:?}: use maximal-lengths or perimeter"),
     };
     req.spacing_mm = spacing;
-    req.finger_radius_mm = radius;
     req.fingers = fingers;
     req.algorithm = algorithm_kind;
     req.gripper = parse_kinematics("--gripper", &gripper)?;
