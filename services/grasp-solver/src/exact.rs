@@ -1542,7 +1542,7 @@ mod tests {
         let hole = &part.loops[1];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let mut tested = 0;
-        for g in grasps.iter().filter(|g| g.closure.second_order).take(3) {
+        for g in grasps.iter().filter(|g| g.closure.second_order) {
             tested += 1;
             let o = g.fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / 3.0;
             for _ in 0..300 {
@@ -1559,8 +1559,31 @@ mod tests {
                     .fold(f64::INFINITY, f64::min);
                 assert!(worst < 0.0, "motion ({dx}, {dy}, {th}) keeps every finger free: min gap {worst}");
             }
+            // The one motion first order leaves free: turning about the
+            // point where the contact normals meet. Curvature must make a
+            // finger penetrate whichever way and however little it turns.
+            let line = |f: &rfa_shared::msg::FingerPlan| {
+                let n = f.contacts_mm[0] - f.centre_mm;
+                (Vector2::new(-n.y, n.x), Vector2::new(-n.y, n.x).dot(&f.centre_mm.coords))
+            };
+            let ((n1, c1), (n2, c2)) = (line(&g.fingers[0]), line(&g.fingers[1]));
+            let det = n1.x * n2.y - n1.y * n2.x;
+            let q = Point2::new((c1 * n2.y - c2 * n1.y) / det, (n1.x * c2 - n2.x * c1) / det);
+            for th in [-1e-2, -3e-3, -1e-3, 1e-3, 3e-3, 1e-2] {
+                let turn = nalgebra::Rotation2::new(-th);
+                let worst = g
+                    .fingers
+                    .iter()
+                    .map(|f| hole.distance_to_boundary_mm(&(q + turn * (f.centre_mm - q))) - req.finger_radius_mm)
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    worst < 0.0,
+                    "{:.3} mm grasp: turning {th} rad about {q} keeps every finger free: min gap {worst}",
+                    g.perimeter_mm
+                );
+            }
         }
-        assert!(tested > 0, "no second-order grasp to test");
+        assert!(tested >= 4, "only {tested} second-order grasps to test");
     }
 
     #[test]
