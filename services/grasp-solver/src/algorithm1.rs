@@ -232,7 +232,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
         subsets(n, req.fingers, 0, &mut tuple, &mut visit);
     }
     let (found, rejected) = filter.into_parts();
-    finish(part, req, started, n, found, rejected, &points, &curves)
+    finish(part, req, &curves, Search { started, searched: n, points: &points, found, rejected })
 }
 
 /// The sheet must fit the grooves (both solvers).
@@ -328,19 +328,29 @@ impl<'a> CandidateFilter<'a> {
     }
 }
 
-/// Steps 5-6 shared by the solvers: rank the candidates (triples of indices
-/// into `points`) by perimeter, certify them best first, keep the closed
-/// ones within the perimeter fraction.
+/// What a search hands to [`finish`].
+pub(crate) struct Search<'a> {
+    pub started: Instant,
+    /// Samples (Algorithm 1) or corners and curve elements (exact) searched.
+    pub searched: usize,
+    /// Finger centres and their loops; the tuples below index into it.
+    pub points: &'a [(Point2<f64>, usize)],
+    /// Candidate tuples with their perimeters (mm).
+    pub found: Vec<(f64, Vec<usize>)>,
+    /// Tuples step 4 rejected, with the reason.
+    pub rejected: Vec<(f64, Vec<usize>, &'static str)>,
+}
+
+/// Steps 5-6 shared by the solvers: rank the candidates of `search` by
+/// perimeter, certify them best first, keep the closed ones within the
+/// perimeter fraction, and measure their convergent regions on `curves`.
 pub(crate) fn finish(
     part: &PartModel,
     req: &SolveRequest,
-    started: Instant,
-    n: usize,
-    mut found: Vec<(f64, Vec<usize>)>,
-    mut rejected: Vec<(f64, Vec<usize>, &'static str)>,
-    points: &[(Point2<f64>, usize)],
     curves: &[CentreCurve],
+    search: Search,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
+    let Search { started, searched: n, points, mut found, mut rejected } = search;
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
     let rejected: Vec<RejectedGrasp> = rejected

@@ -56,7 +56,7 @@
 //! number F of corners and elements (tens on a real part, against the
 //! thousands of samples of Algorithm 1), most pruned by the bound.
 
-use crate::algorithm1::{check_sheet, finish, grasped_curves, CandidateFilter, SolveError, SolveStats};
+use crate::algorithm1::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
 use crate::curve::{CentreCurve, Element};
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
@@ -1053,7 +1053,8 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             }
             found.push((c.perimeter, vec![base, base + 1, base + 2]));
         }
-        let result = finish(part, req, started, feats.len(), found, rejected, &points, &curves);
+        let search = Search { started, searched: feats.len(), points: &points, found, rejected };
+        let result = finish(part, req, &curves, search);
         // The bound pruned below the fraction of the best *candidate*; when
         // the best certified grasp is worse, search on down to its fraction.
         let more = next < triples.len();
