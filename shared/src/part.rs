@@ -586,13 +586,17 @@ impl PartModel {
     /// Axis-aligned size of the outline (mm).
     pub fn size_mm(&self) -> (f64, f64) {
         let Some(outer) = self.outer() else { return (0.0, 0.0) };
-        let (mut lo, mut hi) = (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN));
-        for v in &outer.vertices_mm {
-            lo = Point2::new(lo.x.min(v.x), lo.y.min(v.y));
-            hi = Point2::new(hi.x.max(v.x), hi.y.max(v.y));
-        }
+        let (lo, hi) = bounds_mm(outer.vertices_mm.iter().copied());
         (hi.x - lo.x, hi.y - lo.y)
     }
+}
+
+/// The axis-aligned box (lowest, highest corner; mm) of `points`; inverted
+/// (lowest at +MAX) when there are none.
+pub fn bounds_mm(points: impl Iterator<Item = Point2<f64>>) -> (Point2<f64>, Point2<f64>) {
+    points.fold((Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN)), |(lo, hi), p| {
+        (Point2::new(lo.x.min(p.x), lo.y.min(p.y)), Point2::new(hi.x.max(p.x), hi.y.max(p.y)))
+    })
 }
 
 #[cfg(test)]

@@ -19,6 +19,17 @@ pub fn mean(values: &[f64]) -> f64 {
     }
 }
 
+/// The spread of pose errors: sample standard deviations of the three
+/// translations (mm) and the three rotations (mrad), for run summaries and
+/// campaign tables alike.
+pub fn pose_spread(errors: &[crate::pose::PoseError6]) -> (crate::msg::StdMm, crate::msg::StdMrad) {
+    let col = |f: fn(&crate::pose::PoseError6) -> f64| sample_std(&errors.iter().map(f).collect::<Vec<_>>());
+    (
+        crate::msg::StdMm { x: col(|e| e.x_mm), y: col(|e| e.y_mm), z: col(|e| e.z_mm) },
+        crate::msg::StdMrad { rx: col(|e| e.rx_rad) * 1e3, ry: col(|e| e.ry_rad) * 1e3, rz: col(|e| e.rz_rad) * 1e3 },
+    )
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -118,15 +118,8 @@ pub struct Std6 {
 
 impl Std6 {
     fn of(errors: &[PoseError6]) -> Std6 {
-        let col = |f: fn(&PoseError6) -> f64| rfa_shared::stats::sample_std(&errors.iter().map(f).collect::<Vec<_>>());
-        Std6 {
-            x_mm: col(|e| e.x_mm),
-            y_mm: col(|e| e.y_mm),
-            z_mm: col(|e| e.z_mm),
-            rx_mrad: col(|e| e.rx_rad) * 1e3,
-            ry_mrad: col(|e| e.ry_rad) * 1e3,
-            rz_mrad: col(|e| e.rz_rad) * 1e3,
-        }
+        let (mm, mrad) = rfa_shared::stats::pose_spread(errors);
+        Std6 { x_mm: mm.x, y_mm: mm.y, z_mm: mm.z, rx_mrad: mrad.rx, ry_mrad: mrad.ry, rz_mrad: mrad.rz }
     }
 
     /// From the paper's row order (X, Y, Rot Z, Z, Rot X, Rot Y; mm).

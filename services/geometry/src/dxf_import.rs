@@ -690,7 +690,7 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
         ));
     }
     if unitless {
-        let (lo, hi) = bbox(pieces.iter().flat_map(|p| p.pts.iter().copied()));
+        let (lo, hi) = rfa_shared::part::bounds_mm(pieces.iter().flat_map(|p| p.pts.iter().copied()));
         report.warnings.push(format!(
             "{file}: $INSUNITS missing or unitless; assumed units = {:?} from the descriptor, which makes the drawing {:.3} x {:.3} mm",
             opts.fallback_units,
@@ -702,12 +702,6 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
     remove_duplicates(&mut pieces, tol, &mut report);
     let loops = chain(pieces, tol)?;
     Ok((loops, report))
-}
-
-fn bbox(pts: impl Iterator<Item = Point2<f64>>) -> (Point2<f64>, Point2<f64>) {
-    pts.fold((Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN)), |(lo, hi), p| {
-        (Point2::new(lo.x.min(p.x), lo.y.min(p.y)), Point2::new(hi.x.max(p.x), hi.y.max(p.y)))
-    })
 }
 
 /// Removes edges drawn twice and merges overlapping collinear lines.
@@ -980,7 +974,8 @@ pub fn classify_loops(
             p
         })
         .collect();
-    let boxes: Vec<(Point2<f64>, Point2<f64>)> = loops.iter().map(|l| bbox(l.vertices_mm.iter().copied())).collect();
+    let boxes: Vec<(Point2<f64>, Point2<f64>)> =
+        loops.iter().map(|l| rfa_shared::part::bounds_mm(l.vertices_mm.iter().copied())).collect();
     let areas: Vec<f64> = loops.iter().map(|l| l.signed_area_mm2().abs()).collect();
     let depth: Vec<usize> = (0..loops.len())
         .map(|i| {
@@ -1002,7 +997,7 @@ pub fn classify_loops(
         let boxes: Vec<String> = outers
             .iter()
             .map(|&i| {
-                let (lo, hi) = bbox(loops[i].vertices_mm.iter().copied());
+                let (lo, hi) = rfa_shared::part::bounds_mm(loops[i].vertices_mm.iter().copied());
                 format!("[{:.3}, {:.3}] to [{:.3}, {:.3}] mm ({})", lo.x, lo.y, hi.x, hi.y, raw[i].origin)
             })
             .collect();

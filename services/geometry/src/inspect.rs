@@ -91,10 +91,8 @@ pub struct PartSummary {
 }
 
 fn bbox(l: &PartLoop) -> [f64; 4] {
-    let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
-    for v in &l.vertices_mm {
-        b = [b[0].min(v.x), b[1].min(v.y), b[2].max(v.x), b[3].max(v.y)];
-    }
+    let (lo, hi) = rfa_shared::part::bounds_mm(l.vertices_mm.iter().copied());
+    let mut b = [lo.x, lo.y, hi.x, hi.y];
     // An arc bulges past its samples by up to the chord error: widen exactly.
     for a in &l.arcs {
         let n = l.vertices_mm.len();

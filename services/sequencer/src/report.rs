@@ -1,10 +1,9 @@
 //! Trial errors and the summary of a run.
 
 use nalgebra::{Isometry3, Point3};
-use rfa_shared::msg::{RunSummary, StdMm, StdMrad, TrialResult};
+use rfa_shared::msg::{RunSummary, TrialResult};
 use rfa_shared::part::PartModel;
-use rfa_shared::pose::PoseError6;
-use rfa_shared::stats::{mean, sample_std};
+use rfa_shared::stats::{mean, pose_spread};
 
 /// Largest displacement (mm) of any outline vertex between the nominal and
 /// the actual part pose: the error a joint at the part's edge would see.
@@ -17,14 +16,6 @@ pub fn max_vertex_error_mm(part: &PartModel, nominal: &Isometry3<f64>, actual: &
             (nominal * p - actual * p).norm()
         })
         .fold(0.0, f64::max)
-}
-
-fn spread(values: &[PoseError6]) -> (StdMm, StdMrad) {
-    let col = |f: fn(&PoseError6) -> f64| sample_std(&values.iter().map(f).collect::<Vec<_>>());
-    (
-        StdMm { x: col(|e| e.x_mm), y: col(|e| e.y_mm), z: col(|e| e.z_mm) },
-        StdMrad { rx: col(|e| e.rx_rad) * 1e3, ry: col(|e| e.ry_rad) * 1e3, rz: col(|e| e.rz_rad) * 1e3 },
-    )
 }
 
 /// Context of a summary that is not in the trial results.
@@ -46,8 +37,8 @@ pub fn summarize(
 ) -> RunSummary {
     let before: Vec<_> = results.iter().map(|r| r.before).collect();
     let after: Vec<_> = results.iter().filter(|r| r.held).map(|r| r.after).collect();
-    let (before_std_mm, before_std_mrad) = spread(&before);
-    let (after_std_mm, after_std_mrad) = spread(&after);
+    let (before_std_mm, before_std_mrad) = pose_spread(&before);
+    let (after_std_mm, after_std_mrad) = pose_spread(&after);
     let finals: Vec<f64> = results.iter().filter(|r| r.held).map(|r| r.final_error_mm).collect();
     RunSummary {
         job,
