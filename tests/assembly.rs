@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, json_stdout, rfa, Procs};
+use support::{config_dir, free_port, json_stdout, rfa, rfa_run, Procs};
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("rfa-asm-{name}-{}", std::process::id()));
@@ -141,18 +141,7 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
 fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
     let dir = temp_dir("resume");
     let journal = dir.join("j.jsonl");
-    let mut first = rfa()
-        .args([
-            "run",
-            "--job",
-            "bracket-on-plate",
-            "--trials",
-            "12",
-            "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            "--config",
-        ])
-        .arg(config_dir())
+    let mut first = rfa_run(&config_dir(), &["--job", "bracket-on-plate", "--trials", "12"])
         .arg("--journal")
         .arg(&journal)
         .stdout(Stdio::null())
@@ -164,18 +153,7 @@ fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
     first.wait().unwrap();
     let before = journal_trials(&journal).len();
     assert!(before < 12, "the run finished before it could be killed");
-    let out = rfa()
-        .args([
-            "run",
-            "--job",
-            "bracket-on-plate",
-            "--resume",
-            "--json",
-            "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            "--config",
-        ])
-        .arg(config_dir())
+    let out = rfa_run(&config_dir(), &["--job", "bracket-on-plate", "--resume", "--json"])
         .arg("--journal")
         .arg(&journal)
         .output()
@@ -289,13 +267,7 @@ fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
             .replace("robot = \"robot-b\"", "robot = \"robot-q\""),
     )
     .unwrap();
-    let run = |job: &str| {
-        rfa()
-            .args(["run", "--job", job, "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"])
-            .arg(&cfg)
-            .output()
-            .unwrap()
-    };
+    let run = |job: &str| rfa_run(&cfg, &["--job", job]).output().unwrap();
     let out = run("bad-part");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -315,19 +287,7 @@ fn a_failed_grasp_triggers_a_regrasp() {
     // inside the part, the grasp fails, the sequencer grasps again.
     let cfg = config_copy("regrasp", &[("start_clearance_mm = 2.0", "start_clearance_mm = 0.6")]);
     let journal = cfg.parent().unwrap().join("j.jsonl");
-    let out = rfa()
-        .args([
-            "run",
-            "--job",
-            "bracket-on-plate",
-            "--trials",
-            "10",
-            "--json",
-            "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            "--config",
-        ])
-        .arg(&cfg)
+    let out = rfa_run(&cfg, &["--job", "bracket-on-plate", "--trials", "10", "--json"])
         .arg("--journal")
         .arg(&journal)
         .output()
@@ -366,21 +326,7 @@ fn swapping_the_jobs_parts_is_a_change_to_toml_files_only() {
         .replace("at_mm = [115.0, 12.0]", "at_mm = [18.0, 60.0]");
     assert!(swapped.contains("panel") && swapped.contains("gusset") && swapped.contains("[60.0, 18.0]"));
     std::fs::write(cfg.join("jobs/gusset-on-panel.toml"), swapped).unwrap();
-    let out = rfa()
-        .args([
-            "run",
-            "--job",
-            "gusset-on-panel",
-            "--trials",
-            "5",
-            "--json",
-            "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            "--config",
-        ])
-        .arg(&cfg)
-        .output()
-        .unwrap();
+    let out = rfa_run(&cfg, &["--job", "gusset-on-panel", "--trials", "5", "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v = json_stdout(&out);
     assert_eq!(

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, json_stdout, rfa, Procs};
+use support::{config_dir, free_port, json_stdout, rfa, rfa_run, Procs};
 
 fn check_summary(v: &Value, trials: u64) {
     assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
@@ -66,20 +66,8 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
     let dir = std::env::temp_dir().join(format!("rfa-e2e-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let rrd = dir.join("run.rrd");
-    let out = rfa()
-        .args([
-            "run",
-            "--json",
-            "--trials",
-            "25",
-            "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            "--rerun",
-            "save",
-        ])
+    let out = rfa_run(&config_dir(), &["--json", "--trials", "25", "--rerun", "save"])
         .arg(&rrd)
-        .arg("--config")
-        .arg(config_dir())
         .arg("--journal")
         .arg(dir.join("journal.jsonl"))
         .output()
@@ -115,11 +103,7 @@ fn a_job_with_an_unknown_robot_is_refused_naming_it() {
         "id = \"plate-inside-out\"\npart = \"plate\"\nrobot = \"robot-z\"\n",
     )
     .unwrap();
-    let out = rfa()
-        .args(["run", "--job", "plate-inside-out", "--listen", "tcp/127.0.0.1:0", "--config"])
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = rfa_run(&dir, &["--job", "plate-inside-out"]).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(stderr.contains("robot-z") && stderr.contains("plate-inside-out.toml"), "{stderr}");
@@ -219,19 +203,7 @@ fn a_part_from_a_dxf_flat_pattern_is_solved_and_simulated_end_to_end() {
     let dir = std::env::temp_dir().join(format!("rfa-dxf-e2e-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let journal = dir.join("j.jsonl");
-    let out = rfa()
-        .args([
-            "run",
-            "--job",
-            "cover-inside-out",
-            "--trials",
-            "10",
-            "--json",
-            "--listen",
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            "--config",
-        ])
-        .arg(config_dir())
+    let out = rfa_run(&config_dir(), &["--job", "cover-inside-out", "--trials", "10", "--json"])
         .arg("--journal")
         .arg(&journal)
         .output()

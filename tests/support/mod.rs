@@ -11,6 +11,14 @@ pub fn rfa() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rfa"))
 }
 
+/// `rfa run` with the configuration in `config`, listening on a fresh
+/// loopback port, then `args` (job, trials, --json, ...).
+pub fn rfa_run(config: &std::path::Path, args: &[&str]) -> Command {
+    let mut run = rfa();
+    run.args(["run", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"]).arg(config).args(args);
+    run
+}
+
 pub fn config_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cell-config")
 }
