@@ -32,10 +32,7 @@ pub fn jaw_layout(c: &[Point2<f64>], mode: GraspMode) -> Option<(Vec<Vector2<f64
     if m.dot(&(c[b] - c[a1])) < 0.0 {
         m = -m;
     }
-    let opening = match mode {
-        GraspMode::InsideOut => 1.0,
-        GraspMode::OutsideIn => -1.0,
-    };
+    let opening = mode.sign();
     let mut dirs = vec![Vector2::zeros(); 3];
     dirs[b] = m * opening;
     dirs[a1] = -m * opening;
@@ -52,10 +49,7 @@ pub fn approaches_converge(
     approaches: &[Vector2<f64>],
     mode: GraspMode,
 ) -> Result<(), String> {
-    let sign = match mode {
-        GraspMode::InsideOut => 1.0,
-        GraspMode::OutsideIn => -1.0,
-    };
+    let sign = mode.sign();
     for (i, (c, a)) in centres.iter().zip(approaches).enumerate() {
         let grows = centres.iter().enumerate().any(|(j, q)| j != i && sign * a.dot(&(c - q)) > 1e-9);
         if !grows {

@@ -66,6 +66,18 @@ pub enum GraspMode {
     OutsideIn,
 }
 
+impl GraspMode {
+    /// +1 inside-out (the fingers open, the sides should lengthen), −1
+    /// outside-in (they close): the sign that turns one mode's tests into
+    /// the other's.
+    pub fn sign(self) -> f64 {
+        match self {
+            GraspMode::InsideOut => 1.0,
+            GraspMode::OutsideIn => -1.0,
+        }
+    }
+}
+
 /// Acceptance criterion of Algorithm 1 step 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]

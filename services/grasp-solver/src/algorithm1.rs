@@ -187,10 +187,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     // Lengths compare with a tolerance far below any spacing, so that float
     // noise on symmetric features does not count as a strict change.
     let eps = 1e-9 * (1.0 + req.spacing_mm);
-    let sign = match req.mode {
-        GraspMode::InsideOut => 1.0,
-        GraspMode::OutsideIn => -1.0,
-    };
+    let sign = req.mode.sign();
     // A move from p to p2 "improves" (strictly, in the mode's sense) length to q.
     let shortens = |p: usize, p2: usize, q: usize| sign * (d(p, q) - d(p2, q)) > eps;
     let point_ok = |p: usize, q: usize, r: usize| -> bool {
@@ -468,10 +465,7 @@ pub(crate) fn finish(
         grasps.push(g);
     }
     // How far each finger may start off and still be driven home.
-    let sign = match req.mode {
-        GraspMode::InsideOut => 1.0,
-        GraspMode::OutsideIn => -1.0,
-    };
+    let sign = req.mode.sign();
     for g in &mut grasps {
         let own: Option<Vec<&CentreCurve>> =
             g.fingers.iter().map(|f| curves.iter().find(|c| c.loop_index == f.loop_index)).collect();
@@ -571,10 +565,7 @@ fn make_grasp(
 ) -> Grasp {
     let n = pts.len();
     let centroid = Point2::from(pts.iter().map(|p| p.0.coords).sum::<Vector2<f64>>() / n as f64);
-    let sign = match req.mode {
-        GraspMode::InsideOut => 1.0,
-        GraspMode::OutsideIn => -1.0,
-    };
+    let sign = req.mode.sign();
     let fingers = (0..n)
         .map(|i| {
             let (c, li) = pts[i];
