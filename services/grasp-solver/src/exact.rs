@@ -59,7 +59,7 @@
 use crate::algorithm1::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
 use crate::curve::{CentreCurve, Element};
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
-use rfa_shared::msg::{Grasp, GraspMode, SolutionCriterion, SolveRequest};
+use rfa_shared::msg::{Grasp, SolutionCriterion, SolveRequest};
 use rfa_shared::part::PartModel;
 use std::time::Instant;
 
@@ -78,6 +78,13 @@ enum Feature {
 }
 
 impl Feature {
+    /// The curve element, `None` for a corner.
+    fn element(&self) -> Option<Element> {
+        match *self {
+            Feature::Element { e, .. } => Some(e),
+            Feature::Corner { .. } => None,
+        }
+    }
     fn loop_index(&self) -> usize {
         match *self {
             Feature::Corner { loop_index, .. } | Feature::Element { loop_index, .. } => loop_index,
@@ -283,29 +290,20 @@ fn walk_seeds(
     sign: f64,
 ) -> Vec<([Option<Rule>; 3], [f64; 3])> {
     let mut out = Vec::new();
-    let elements: [Option<Element>; 3] = std::array::from_fn(|i| match fs[i] {
-        Feature::Element { e, .. } => Some(e),
-        Feature::Corner { .. } => None,
-    });
-    let Some(elements) = elements.iter().copied().collect::<Option<Vec<Element>>>() else { return out };
+    let Some(elements) = fs.iter().map(Feature::element).collect::<Option<Vec<Element>>>() else { return out };
     let ends: [Vec<(Rule, f64)>; 3] = std::array::from_fn(|i| {
         let e = &elements[i];
         [false, true]
             .into_iter()
             .filter(|&far| {
                 let end = e.point(if far { e.len() } else { 0.0 });
-                !corners.iter().any(|c| (c - end).norm() < 1e-7) && may_hold(fs, boxes, i, Rule::End(far), sign)
+                !at_corner(corners, end) && may_hold(fs, boxes, i, Rule::End(far), sign)
             })
             .map(|far| (Rule::End(far), if far { e.len() } else { 0.0 }))
             .collect()
     });
     let ends_of = |i: usize| ends[i].iter().copied();
-    // The arc lengths on element `i` of the foot of `q` (both branches on an arc).
-    let feet_of = |i: usize, q: Point2<f64>| -> Vec<f64> {
-        let e = &elements[i];
-        let branches: &[bool] = if e.is_arc() { &[false, true] } else { &[false] };
-        branches.iter().map(|&far| foot_on(e, q, far)).filter(|v| (0.0..=e.len()).contains(v)).collect()
-    };
+    let feet_of = |i: usize, q: Point2<f64>| feet_within(&elements[i], q);
     for c in 0..3 {
         let (a, b) = ((c + 1) % 3, (c + 2) % 3);
         let mut pairs: Vec<([Rule; 2], [f64; 2])> = Vec::new();
@@ -495,6 +493,18 @@ fn foot_on(e: &Element, q: Point2<f64>, far: bool) -> f64 {
     }
 }
 
+/// The arc lengths within element `e` of the feet of `q` ([`foot_on`]:
+/// one on a line, the near and far one on an arc).
+fn feet_within(e: &Element, q: Point2<f64>) -> Vec<f64> {
+    let branches: &[bool] = if e.is_arc() { &[false, true] } else { &[false] };
+    branches.iter().map(|&far| foot_on(e, q, far)).filter(|v| (0.0..=e.len()).contains(v)).collect()
+}
+
+/// Whether `p` is one of the curves' corners (within 10⁻⁷ mm).
+fn at_corner(corners: &[Point2<f64>], p: Point2<f64>) -> bool {
+    corners.iter().any(|c| (c - p).norm() < 1e-7)
+}
+
 /// The arc length on arc `e` of the point at angle `phi` about its centre,
 /// measured from its start in its sweep's sense, the turn chosen nearest
 /// the arc's middle (may lie outside `[0, len]`). 0 on lines.
@@ -587,14 +597,8 @@ impl Side {
 /// Returns every distinct root found from the starts, as arc lengths
 /// (0 for corners).
 fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 3]> {
-    let lens: [f64; 3] = std::array::from_fn(|i| match features[i] {
-        Feature::Element { e, .. } => e.len(),
-        Feature::Corner { .. } => 0.0,
-    });
-    let element = |i: usize| match features[i] {
-        Feature::Element { e, .. } => Some(e),
-        Feature::Corner { .. } => None,
-    };
+    let lens: [f64; 3] = std::array::from_fn(|i| features[i].element().map_or(0.0, |e| e.len()));
+    let element = |i: usize| features[i].element();
     let foot_of = |i: usize| match rules[i] {
         Some(Rule::Foot(j)) => Some(j),
         _ => None,
@@ -769,11 +773,8 @@ fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 
                 let step = match square.try_inverse() {
                     Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
                     _ => {
-                        let mut lhs = jac.transpose() * jac + Matrix3::identity() * 1e-14;
-                        for slot in d..3 {
-                            lhs[(slot, slot)] = 1.0;
-                        }
-                        let Some(step) = lhs.cholesky().map(|c| c.solve(&-(jac.transpose() * r3))) else { break };
+                        let lhs = square.transpose() * square + Matrix3::identity() * 1e-14;
+                        let Some(step) = lhs.cholesky().map(|c| c.solve(&-(square.transpose() * r3))) else { break };
                         step
                     }
                 };
@@ -850,10 +851,7 @@ struct FeatureSet<'a> {
 impl<'a> FeatureSet<'a> {
     fn new(part: &PartModel, req: &'a SolveRequest, curves: &[CentreCurve]) -> Result<Self, SolveError> {
         let feats = features(curves)?;
-        let sign = match req.mode {
-            GraspMode::InsideOut => 1.0,
-            GraspMode::OutsideIn => -1.0,
-        };
+        let sign = req.mode.sign();
         let boxes: Vec<_> = feats.iter().map(Feature::bbox).collect();
         let forces = feats.iter().map(|f| force_directions(part, f, req.finger_radius_mm)).collect();
         let corners = feats
@@ -1007,11 +1005,7 @@ impl<'a> FeatureSet<'a> {
             .into_iter()
             .filter_map(|(rules, s)| accept(&fs, &rules, s, req.criterion, sign))
             // An element's end at a corner is the corner's (its own leaving directions).
-            .filter(|(pts, _)| {
-                !(0..3).any(|m| {
-                    matches!(fs[m], Feature::Element { .. }) && self.corners.iter().any(|c| (c - pts[m]).norm() < 1e-7)
-                })
-            })
+            .filter(|(pts, _)| !(0..3).any(|m| fs[m].element().is_some() && at_corner(&self.corners, pts[m])))
             .collect();
         Some(accepted)
     }
@@ -1266,11 +1260,7 @@ fn concurrent_on(fs: &[Feature; 3], x: &[f64; 3], c: usize) -> Option<f64> {
     }
     let (ra, rb) = (ta.dot(&pa.p.coords), tb.dot(&pb.p.coords));
     let q = Point2::new((ra * tb.y - rb * ta.y) / det, (ta.x * rb - tb.x * ra) / det);
-    [false, true]
-        .into_iter()
-        .map(|far| foot_on(&e, q, far))
-        .filter(|v| (0.0..=e.len()).contains(v))
-        .min_by(|u, v| (u - x[c]).abs().total_cmp(&(v - x[c]).abs()))
+    feet_within(&e, q).into_iter().min_by(|u, v| (u - x[c]).abs().total_cmp(&(v - x[c]).abs()))
 }
 
 fn perimeter_of(p: &[Point2<f64>; 3]) -> f64 {
@@ -1365,6 +1355,7 @@ mod tests {
     use super::*;
     use nalgebra::Vector2;
     use rand::{Rng, SeedableRng};
+    use rfa_shared::msg::GraspMode;
     use rfa_shared::part::{LoopKind, PartLoop};
 
     fn plate(hole: Vec<Point2<f64>>) -> PartModel {
