@@ -147,7 +147,8 @@ enum Command {
         #[arg(long)]
         kinematics: Option<String>,
     },
-    /// Solve grasps for a part, offline (no cell needed).
+    /// Solve grasps for a part, offline (no cell needed). The fingers'
+    /// radius and grooves (angle, height) are cell.toml's gripper's.
     Solve {
         /// A part id of cell-config/parts/, or a descriptor file.
         part: String,
