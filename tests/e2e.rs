@@ -184,7 +184,7 @@ async fn the_sequencer_names_the_services_it_is_missing() {
     let e = bus
         .request::<_, Value>(
             &keys::sequencer_run(bus.cell()),
-            &RunRequest { job: None, trials: Some(1), seed: None, resume: false, journal: None },
+            &RunRequest { job: None, trials: Some(1), seed: None, resume: false, journal: None, force: false },
             Duration::from_secs(30),
         )
         .await

@@ -80,7 +80,7 @@ fn default_request_timeout() -> f64 {
 }
 
 /// Standard deviations of the robot's positioning error, per axis.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PoseErrorStd {
     #[serde(default = "default_xy_std")]
@@ -159,7 +159,7 @@ pub struct GripperConfig {
     pub start_clearance_mm: f64,
     /// Stiffness of each finger's position controller (N/mm).
     pub finger_stiffness_n_per_mm: f64,
-    /// A finger locks when its force reaches this (N).
+    /// Each finger's force limit (N); the fingers lock together once all have stalled at it.
     pub lock_force_n: f64,
     /// Finger speed along its approach vector (mm/s).
     pub finger_speed_mm_s: f64,
@@ -285,6 +285,39 @@ pub struct CellConfig {
     pub sim: SimConfig,
 }
 
+impl CellConfig {
+    /// The error sources a grasp by `robot` sees, for its prediction: the
+    /// robot's positioning error and the station's `placement` error
+    /// (independent, so their variances add per axis), the gripper's and
+    /// the simulated part's sources as configured.
+    pub fn error_sources(&self, robot: &RobotId, placement: Option<&PoseErrorStd>) -> crate::msg::ErrorSources {
+        let zero = PoseErrorStd { x_mm: 0.0, y_mm: 0.0, rz_mrad: 0.0, z_mm: 0.0, rx_mrad: 0.0, ry_mrad: 0.0 };
+        let r = self.robots.iter().find(|r| &r.id == robot).map(|r| r.pose_error).unwrap_or(zero);
+        let p = placement.copied().unwrap_or(zero);
+        let rss = |a: f64, b: f64| (a * a + b * b).sqrt();
+        let g = &self.gripper;
+        crate::msg::ErrorSources {
+            start_std: PoseErrorStd {
+                x_mm: rss(r.x_mm, p.x_mm),
+                y_mm: rss(r.y_mm, p.y_mm),
+                rz_mrad: rss(r.rz_mrad, p.rz_mrad),
+                z_mm: rss(r.z_mm, p.z_mm),
+                rx_mrad: rss(r.rx_mrad, p.rx_mrad),
+                ry_mrad: rss(r.ry_mrad, p.ry_mrad),
+            },
+            start_clearance_mm: g.start_clearance_mm,
+            finger_position_std_mm: g.finger_position_std_mm,
+            lock_repeatability_mm: g.lock_repeatability_mm,
+            edge_offset_std_mm: self.sim.part_edge_offset_std_mm,
+            edge_waviness_mm: self.sim.edge_waviness_mm,
+            edge_waviness_wavelength_mm: self.sim.edge_waviness_wavelength_mm,
+            friction_coefficient: self.sim.friction_coefficient,
+            lock_force_n: g.lock_force_n,
+            finger_stiffness_n_per_mm: g.finger_stiffness_n_per_mm,
+        }
+    }
+}
+
 /// A planar station pose: where a part lies before it is grasped.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -321,6 +354,12 @@ pub struct JobSolver {
     /// Reject grasps whose convergent region is smaller (mm); 0 = off.
     #[serde(default)]
     pub min_convergent_region_mm: f64,
+    /// How grasps are ordered before `rank` picks one: `prediction` (the
+    /// default: most likely to end as planned, then the smallest predicted
+    /// error) or `score` (the ranking weights alone; by default perimeter,
+    /// Algorithm 1's order).
+    #[serde(default)]
+    pub order: crate::msg::GraspOrder,
 }
 
 fn default_spacing() -> f64 {
@@ -343,6 +382,7 @@ impl Default for JobSolver {
             ranking: Default::default(),
             algorithm: Default::default(),
             min_convergent_region_mm: 0.0,
+            order: Default::default(),
         }
     }
 }

@@ -11,6 +11,8 @@
 //! - [`msg`]: every message that crosses the bus (serde, JSON).
 //! - [`config`]: `cell-config/` (cell.toml, parts/, jobs/) loading with errors
 //!   that name the file and the setting to change.
+//! - [`diagnosis`]: whether a grasp locates its part within a tolerance,
+//!   why not in words, and the changes worth solving.
 //! - [`keys`]: every Zenoh key expression, built in one place.
 //! - [`bus`]: the small layer over Zenoh: sessions, typed JSON publish /
 //!   subscribe, request / reply with timeout, liveliness.
@@ -25,6 +27,7 @@
 
 pub mod bus;
 pub mod config;
+pub mod diagnosis;
 pub mod gripper;
 pub mod ids;
 pub mod keys;

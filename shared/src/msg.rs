@@ -149,6 +149,159 @@ pub struct SolveRequest {
     /// 0 = unknown (not checked).
     #[serde(default)]
     pub groove_height_mm: f64,
+    /// What varies from grasp to grasp (start pose, fingers, part edges,
+    /// friction) and the fingers' force: the inputs of every grasp's
+    /// [`GraspPrediction`]. Default: `cell-config/cell.toml` as shipped.
+    #[serde(default)]
+    pub errors: ErrorSources,
+    /// How certified grasps are ordered: by `prediction` (the default:
+    /// probability of the planned end state, then predicted 99 % error,
+    /// then the score) or by `score` alone (Algorithm 1's order with the
+    /// default weights).
+    #[serde(default)]
+    pub order: GraspOrder,
+}
+
+/// The order of the grasps of a [`SolveReply`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GraspOrder {
+    /// Most likely to end in the planned contact set first; among equally
+    /// likely ones (within 1 %), the smaller predicted 99 % outline error,
+    /// then the higher score.
+    #[default]
+    Prediction,
+    /// The ranking score alone ([`RankingWeights`]; by default perimeter,
+    /// the seed paper's order).
+    Score,
+}
+
+/// The error sources a grasp prediction propagates, as the cell configures
+/// them (mm, mrad, N). See `docs/prediction.md`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ErrorSources {
+    /// Where the gripper starts relative to the part: the robot's
+    /// positioning error and the station's placement error together
+    /// (standard deviations per axis).
+    pub start_std: crate::config::PoseErrorStd,
+    /// Fingers start this far (mm) from the planned part's edges.
+    pub start_clearance_mm: f64,
+    /// Each finger off its planned line, across it (standard deviation, mm).
+    pub finger_position_std_mm: f64,
+    /// Each finger's lock position along its approach (standard deviation, mm).
+    pub lock_repeatability_mm: f64,
+    /// The real part's edges off the drawing, one offset per part
+    /// (standard deviation, mm).
+    pub edge_offset_std_mm: f64,
+    /// Edge waviness: amplitude (mm) and wavelength (mm).
+    pub edge_waviness_mm: f64,
+    pub edge_waviness_wavelength_mm: f64,
+    /// Coulomb friction between fingers and part.
+    pub friction_coefficient: f64,
+    /// Each finger's force when it locks (N).
+    pub lock_force_n: f64,
+    /// Servo stiffness of a finger (N/mm); a locked finger is 50 times stiffer.
+    pub finger_stiffness_n_per_mm: f64,
+}
+
+impl Default for ErrorSources {
+    fn default() -> Self {
+        ErrorSources {
+            start_std: crate::config::PoseErrorStd {
+                x_mm: 0.45,
+                y_mm: 0.45,
+                rz_mrad: 1.0,
+                z_mm: 0.26,
+                rx_mrad: 1.4,
+                ry_mrad: 1.4,
+            },
+            start_clearance_mm: 2.0,
+            finger_position_std_mm: 0.015,
+            lock_repeatability_mm: 0.002,
+            edge_offset_std_mm: 0.01,
+            edge_waviness_mm: 0.005,
+            edge_waviness_wavelength_mm: 20.0,
+            friction_coefficient: 0.1,
+            lock_force_n: 20.0,
+            finger_stiffness_n_per_mm: 200.0,
+        }
+    }
+}
+
+/// What a grasp is predicted to do, before any robot moves: the solver's
+/// model of the force-limited fingers' end state (`docs/prediction.md`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct GraspPrediction {
+    /// Where the part is expected to end in the planned contact set,
+    /// relative to its nominal pose in the gripper (part frame, as
+    /// `TrialResult::after`): the force balance of the fingers, which a
+    /// finger on a smooth edge reaches away from its planned point.
+    pub planned_bias_mm: StdMm,
+    pub planned_bias_mrad: StdMrad,
+    /// Standard deviation of the part's pose after the grasp in the planned
+    /// contact set, per axis, about the part frame's origin (the spread of
+    /// `TrialResult::after`).
+    pub after_std_mm: StdMm,
+    pub after_std_mrad: StdMrad,
+    /// Probability that the grasp ends in its planned contact set.
+    pub planned_probability: f64,
+    /// The other stable end states the model finds, most likely first.
+    pub other_end_states: Vec<EndState>,
+    /// Largest displacement of any outline vertex from its nominal place
+    /// (mm, as `TrialResult::final_error_mm`) that 99 % of grasps stay
+    /// under, every end state included.
+    pub error_p99_mm: f64,
+    /// The same in the planned contact set alone.
+    pub planned_error_p99_mm: f64,
+    /// The distribution of that largest displacement, every end state
+    /// included: `[fraction, mm]` pairs (a fraction of grasps stays under mm).
+    #[serde(default)]
+    pub error_percentiles_mm: Vec<[f64; 2]>,
+    /// Fingers seated in a corner (two edges each): they locate by the
+    /// corner's geometry; the others by the balance of the fingers' forces.
+    pub wedged_fingers: usize,
+    /// What limits the accuracy, in words, largest first.
+    pub limits: Vec<String>,
+}
+
+impl GraspPrediction {
+    /// The predicted fraction of grasps whose largest outline displacement
+    /// stays within `tolerance_mm` (interpolated in `error_percentiles_mm`).
+    pub fn fraction_within(&self, tolerance_mm: f64) -> f64 {
+        let p = &self.error_percentiles_mm;
+        match (p.first(), p.last()) {
+            (Some(first), Some(last)) => {
+                if tolerance_mm < first[1] {
+                    return first[0] * (tolerance_mm / first[1].max(1e-12)).clamp(0.0, 1.0);
+                }
+                if tolerance_mm >= last[1] {
+                    return 1.0;
+                }
+                for w in p.windows(2) {
+                    let ([f0, e0], [f1, e1]) = (w[0], w[1]);
+                    if tolerance_mm < e1 {
+                        let t = if e1 > e0 { (tolerance_mm - e0) / (e1 - e0) } else { 1.0 };
+                        return f0 + (f1 - f0) * t;
+                    }
+                }
+                last[0]
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+/// A stable end state other than the planned one.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EndState {
+    /// The finger that ends elsewhere than planned.
+    pub finger: usize,
+    /// In words: where the finger ends and why.
+    pub description: String,
+    pub probability: f64,
+    /// Median largest outline displacement (mm) in this state.
+    pub error_mm: f64,
 }
 
 fn default_groove_angle() -> f64 {
@@ -219,6 +372,8 @@ impl SolveRequest {
             ranking: RankingWeights::default(),
             min_convergent_region_mm: 0.0,
             groove_height_mm: 0.0,
+            errors: ErrorSources::default(),
+            order: GraspOrder::default(),
         }
     }
 }
@@ -333,6 +488,10 @@ pub struct Grasp {
     /// finger 0, z along the part normal.
     #[serde(with = "pose::wire")]
     pub gripper_in_part: Isometry3<f64>,
+    /// What the grasp is predicted to do with the request's error sources;
+    /// every grasp the solver returns has one.
+    #[serde(default)]
+    pub prediction: Option<GraspPrediction>,
 }
 
 /// A candidate that satisfied Algorithm 1's step 3 but was discarded.
@@ -555,14 +714,14 @@ pub struct TrialResult {
 }
 
 /// Per-axis spreads of a run.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
 pub struct StdMm {
     pub x: f64,
     pub y: f64,
     pub z: f64,
 }
 
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
 pub struct StdMrad {
     pub rx: f64,
     pub ry: f64,
@@ -593,6 +752,29 @@ pub struct RunSummary {
     /// Present for assembly jobs.
     #[serde(flatten, skip_serializing_if = "Option::is_none", default)]
     pub assembly: Option<AssemblyStats>,
+    /// What the solver predicted for each grasp the run used, beside what
+    /// the simulation gave.
+    #[serde(default)]
+    pub predicted: Vec<PredictedBeside>,
+}
+
+/// A grasp's prediction beside the run's simulated outcome for that part.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PredictedBeside {
+    pub part: PartId,
+    pub robot: RobotId,
+    /// Predicted: grasps expected to end within tolerance (the predicted
+    /// fraction within it × the grasps simulated).
+    pub expected_successes: f64,
+    /// Simulated: trials whose grasp of this part was held within tolerance.
+    pub simulated_successes: u64,
+    pub simulated_trials: u64,
+    pub predicted_after_std_mm: StdMm,
+    pub predicted_after_std_mrad: StdMrad,
+    pub simulated_after_std_mm: StdMm,
+    pub simulated_after_std_mrad: StdMrad,
+    pub predicted_error_p99_mm: f64,
+    pub simulated_max_error_mm: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
@@ -657,6 +839,11 @@ pub struct RunRequest {
     /// `<cell.journal_dir>/<job>.jsonl`).
     #[serde(default)]
     pub journal: Option<std::path::PathBuf>,
+    /// Run even when the chosen grasp is predicted not to locate the part
+    /// within the job's tolerance (otherwise the job fails before its first
+    /// trial, saying why and what to change).
+    #[serde(default)]
+    pub force: bool,
 }
 
 /// A liveliness token, decoded from its key.

@@ -32,9 +32,9 @@
 //! step (parry segment queries in the plane, exact groove profile across).
 //!
 //! Each finger's servo force saturates at the lock force (a force-limited
-//! position servo, like the pneumatic jaw of the seed's gripper): a finger
-//! locks when it has stalled at that force for a few steps, its lock
-//! position off by the lock repeatability. The grasp is complete when every
+//! position servo, like the pneumatic jaw of the seed's gripper); the locks
+//! engage together when every servo has stalled at that force for a few
+//! steps, each lock position off by the lock repeatability. The grasp is complete when every
 //! finger is locked and the part is at rest; then the part is probed with
 //! small forces and torques along the six axes, fingers rigid: it is held
 //! when none can move it.
@@ -315,6 +315,7 @@ struct FingerTerm {
 }
 
 /// One conic program: the motion of the part and of the fingers.
+#[allow(clippy::too_many_arguments)]
 fn solve_step(
     pose: &Isometry3<f64>,
     fingers: &[FingerSetup],
@@ -324,6 +325,22 @@ fn solve_step(
     stiff: [f64; 6],
     p: &MechanicsParams,
     finger_step: f64,
+) -> Result<StepSolution, String> {
+    solve_step_with(pose, fingers, terms, contacts, force, stiff, p, finger_step, 200)
+}
+
+/// [`solve_step`] with an interior-point iteration budget.
+#[allow(clippy::too_many_arguments)]
+fn solve_step_with(
+    pose: &Isometry3<f64>,
+    fingers: &[FingerSetup],
+    terms: &[FingerTerm],
+    contacts: &[Contact],
+    force: [f64; 6],
+    stiff: [f64; 6],
+    p: &MechanicsParams,
+    finger_step: f64,
+    max_iter: u32,
 ) -> Result<StepSolution, String> {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -393,7 +410,8 @@ fn solve_step(
         }
     }
     let am = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
-    let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(200).build().map_err(|e| e.to_string())?;
+    let settings =
+        DefaultSettingsBuilder::default().verbose(false).max_iter(max_iter).build().map_err(|e| e.to_string())?;
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).map_err(|e| format!("{e:?}"))?;
     solver.solve();
     match solver.solution.status {
@@ -447,9 +465,9 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) ->
 ///
 /// Behavior: free fingers advance at `finger_speed_mm_s` in steps of the
 /// trust region; every step re-detects contacts and solves the step
-/// program; a finger locks when it has stalled at its lock force, at its
-/// position plus `lock_offsets_mm[i]` (the lock's repeatability, drawn by
-/// the caller; zeros for an ideal lock). When all fingers are locked and
+/// program; when every finger has stalled at its lock force, all lock, each
+/// at its position plus `lock_offsets_mm[i]` (the lock's repeatability,
+/// drawn by the caller; zeros for an ideal lock). When all fingers are locked and
 /// the part is at rest, the part is probed (see the module doc).
 ///
 /// Performance: one small conic program (6 + fingers variables, one cone
@@ -564,10 +582,19 @@ pub fn run_grasp(
             let at_force = k * (cmd[i] - s[i]) >= STALL_FORCE_FRACTION * p.lock_force_n;
             let still = (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta;
             stalled[i] = if at_force && still { stalled[i] + 1 } else { 0 };
-            if stalled[i] >= STALL_STEPS {
-                locked[i] = true;
-                lock_target[i] = s[i] + lock_offsets_mm.get(i).copied().unwrap_or(0.0);
-                lock_preload[i] = k * (cmd[i] - s[i]);
+        }
+        // The grasp is complete when every servo has stalled at its force
+        // together: only then do the locks engage, all at once. A finger
+        // that stalls while the others still move keeps pushing with its
+        // force and follows the part (locking it early would freeze the
+        // part wherever the first two fingers happened to squeeze it).
+        if locked.iter().any(|l| !l) && (0..na).all(|i| locked[i] || stalled[i] >= STALL_STEPS) {
+            for i in 0..na {
+                if !locked[i] {
+                    locked[i] = true;
+                    lock_target[i] = s[i] + lock_offsets_mm.get(i).copied().unwrap_or(0.0);
+                    lock_preload[i] = k * (cmd[i] - s[i]);
+                }
             }
         }
         let fingers_still = (0..na).all(|i| (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta);
@@ -596,30 +623,74 @@ pub fn run_grasp(
             c.friction_n = o.friction_n;
         }
     }
-    let held = probe_held(&pose, fingers, &final_contacts, p);
+    // The deepest penetration of any finger at a moved pose (mm).
+    let penetration = |moved: &Isometry3<f64>| {
+        let mut found = Vec::new();
+        detect_all(moved, &s, 0.0, &mut found);
+        found.iter().map(|c| -c.gap_mm).fold(0.0, f64::max)
+    };
+    let held = probe_held(&pose, fingers, &final_contacts, p, &penetration);
     finish(pose, &s, final_contacts, step, held)
 }
 
-/// Pushes the part with small forces and torques along the six axes,
-/// fingers rigid and the support ignored.
+/// A probe step that moves some coordinate this close to the trust region
+/// was stopped by the trust region, not by a contact: the motion is free
+/// at first order.
+pub const PROBE_FREE_FRACTION: f64 = 0.99;
+/// How far (mm, rotations at the rotation scale) the second-order check
+/// moves the part along a motion first order leaves free.
+pub const PROBE_SECOND_ORDER_MM: f64 = 0.05;
+/// A contact that penetrates by more than this (mm) at that distance
+/// blocks the motion (the edges' curvature closes it).
+pub const PROBE_PENETRATION_MM: f64 = 1e-6;
+
+/// Pushes the part with forces and torques along the six axes, fingers
+/// rigid and the support ignored: it is held when no push moves it.
+///
+/// Behavior: each push is one step of the contact program with the
+/// fingers fixed. Contacts are rigid there, so a held part moves only to
+/// close the open gaps of its contacts; a free motion runs into the trust
+/// region. A push whose motion reaches the trust region in some
+/// coordinate ([`PROBE_FREE_FRACTION`]) is free at first order; the part
+/// is then moved [`PROBE_SECOND_ORDER_MM`] along that motion and it is
+/// held if a contact penetrates there by more than [`PROBE_PENETRATION_MM`]
+/// (second-order closure: the edges' curvature blocks it), and not held
+/// otherwise. The threshold is thus the trust region itself, the only
+/// bound of an unresisted motion, not a fraction of it. A conic program
+/// that does not converge is retried with a tenfold iteration budget, then
+/// reported as [`Failure::Solver`] of the held check.
 fn probe_held(
     pose: &Isometry3<f64>,
     fingers: &[FingerSetup],
     contacts: &[Contact],
     p: &MechanicsParams,
+    second_order: &dyn Fn(&Isometry3<f64>) -> f64,
 ) -> Result<(), Failure> {
     const NAMES: [&str; 12] =
         ["+x", "-x", "+y", "-y", "+z", "-z", "+rot x", "-rot x", "+rot y", "-rot y", "+rot z", "-rot z"];
+    let l = p.rotation_scale_mm;
     for (k, name) in NAMES.iter().enumerate() {
         let mut f = [0.0; 6];
         // Large against the damping: a free direction runs to the trust region.
         f[k / 2] = if k % 2 == 0 { 10.0 } else { -10.0 };
         let eps = [p.part_damping_n_per_mm; 6];
-        let sol = solve_step(pose, fingers, &[], contacts, f, eps, p, 0.0)
-            .map_err(|message| Failure::Solver { step: 0, message })?;
-        let disp = twist_size_mm(&sol.dq, p.rotation_scale_mm);
-        if disp > 0.25 * p.trust_region_mm {
-            return Err(Failure::NotHeld { probe: name, displacement_mm: disp });
+        let sol = match solve_step(pose, fingers, &[], contacts, f, eps, p, 0.0) {
+            Ok(sol) => sol,
+            Err(_) => solve_step_with(pose, fingers, &[], contacts, f, eps, p, 0.0, 2000).map_err(|message| {
+                Failure::Solver { step: 0, message: format!("the held check's push along {name}: {message}") }
+            })?,
+        };
+        let scaled: Vec<f64> = (0..6).map(|j| if j < 3 { sol.dq[j] } else { sol.dq[j] * l }).collect();
+        let reach = scaled.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if reach < PROBE_FREE_FRACTION * p.trust_region_mm {
+            continue;
+        }
+        // Free at first order: does the curvature of the edges block it?
+        let size = twist_size_mm(&sol.dq, l);
+        let step: [f64; 6] = std::array::from_fn(|j| sol.dq[j] / size.max(1e-300) * PROBE_SECOND_ORDER_MM);
+        let penetration = second_order(&apply_twist(pose, &step));
+        if penetration <= PROBE_PENETRATION_MM {
+            return Err(Failure::NotHeld { probe: name, displacement_mm: twist_size_mm(&sol.dq, l) });
         }
     }
     Ok(())
@@ -767,9 +838,9 @@ mod tests {
                 .sum::<f64>()
                 / starts.len() as f64
         };
-        let (e0, e1, e2) = (mean_error(0.0), mean_error(0.6), mean_error(0.9));
+        let (e0, e1, e2) = (mean_error(0.0), mean_error(0.8), mean_error(0.9));
         assert!(e0 < 1e-3, "{e0}");
-        assert!(e1 > e0 + 1e-3 && e2 > e1, "dead zone: mu 0 {e0}, 0.6 {e1}, 0.9 {e2}");
+        assert!(e1 > e0 + 1e-3 && e2 > e1, "dead zone: mu 0 {e0}, 0.8 {e1}, 0.9 {e2}");
     }
 
     #[test]
@@ -798,6 +869,47 @@ mod tests {
         let run = run_grasp(&part, &fingers, pose6([0.2, 0.1, 2.5, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
         let f = error6(&run);
         assert!(run.result.is_err() || f[2].abs() > 0.5, "{:?} {f:?}", run.result);
+    }
+
+    #[test]
+    fn a_part_free_along_a_slot_fails_the_probe() {
+        // Two fingers on the long sides of a rectangular hole, pushing
+        // apart along one line: balanced, but nothing resists a slide
+        // along the sides, at any order.
+        let part = PartModel::from_loops(
+            "slot",
+            1.5,
+            vec![
+                PartLoop::new(
+                    LoopKind::Outer,
+                    false,
+                    vec![
+                        Point2::new(0.0, 0.0),
+                        Point2::new(100.0, 0.0),
+                        Point2::new(100.0, 60.0),
+                        Point2::new(0.0, 60.0),
+                    ],
+                ),
+                PartLoop::new(
+                    LoopKind::Hole,
+                    true,
+                    vec![
+                        Point2::new(20.0, 20.0),
+                        Point2::new(20.0, 40.0),
+                        Point2::new(80.0, 40.0),
+                        Point2::new(80.0, 20.0),
+                    ],
+                ),
+            ],
+        )
+        .unwrap();
+        let plan =
+            vec![(Point2::new(50.0, 23.0), Vector2::new(0.0, -1.0)), (Point2::new(50.0, 37.0), Vector2::new(0.0, 1.0))];
+        let run = run_grasp(&part, &fingers_from(&plan, 2.0), Isometry3::identity(), &params(), &[], &mut |_| {}, 0);
+        match run.result {
+            Err(Failure::NotHeld { probe, .. }) => assert!(probe.contains('x'), "freed along {probe}"),
+            other => panic!("a slot must fail the held check: {other:?}"),
+        }
     }
 
     #[test]

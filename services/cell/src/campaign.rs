@@ -86,11 +86,19 @@ pub struct CampaignFile {
     /// vertex ends within this distance of its solution place (mm): the
     /// paper's "locate and hold".
     pub located_within_mm: f64,
+    /// How the solver orders the grasps `rank` picks from: `score` (the
+    /// default here: the paper's own order, by perimeter) or `prediction`.
+    #[serde(default = "paper_order")]
+    pub order: rfa_shared::msg::GraspOrder,
     pub cases: Vec<CaseConfig>,
 }
 
 fn default_trials() -> u64 {
     25
+}
+
+fn paper_order() -> rfa_shared::msg::GraspOrder {
+    rfa_shared::msg::GraspOrder::Score
 }
 
 impl CampaignFile {
@@ -176,6 +184,13 @@ pub struct CaseResult {
     pub paper_trials: u64,
     /// Why trials failed, with counts.
     pub failures: Vec<(String, u64)>,
+    /// The solver's prediction for the case's grasp, at the centroid as
+    /// the simulation is measured (gauge noise not included).
+    pub predicted_after_std: Std6,
+    /// Predicted trials ending within `located_within_mm`.
+    pub predicted_successes: f64,
+    pub predicted_planned_probability: f64,
+    pub predicted_error_p99_mm: f64,
 }
 
 /// The part's pose error (actual against nominal, both part-in-gripper)
@@ -215,6 +230,16 @@ pub fn run_case(
     req.mode = case.mode;
     req.criterion = case.criterion;
     req.spacing_mm = case.spacing_mm;
+    req.order = file.order;
+    // The bench's error sources: the case's start spread (the robot places
+    // exactly), the gripper's and the part's as configured.
+    let mut errors = cell.error_sources(&file.robot, None);
+    errors.start_std = case.before_std;
+    if let Some(c) = case.start_clearance_mm {
+        errors.start_clearance_mm = c;
+    }
+    // The bench's start spread is the case's own (the robot places exactly).
+    req.errors = errors;
     let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
         .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
     let grasp = grasps
@@ -330,6 +355,18 @@ pub fn run_case(
             None => failures.push((kind, 1)),
         }
     }
+    let (prediction, samples) = rfa_grasp_solver::predict::predict_with_samples(&part, &grasp, &req);
+    let at_centroid: Vec<PoseError6> = samples
+        .iter()
+        .map(|&[x, y, rz]| PoseError6 {
+            x_mm: x - rz * centroid.y,
+            y_mm: y + rz * centroid.x,
+            z_mm: 0.0,
+            rx_rad: 0.0,
+            ry_rad: 0.0,
+            rz_rad: rz,
+        })
+        .collect();
     let result = CaseResult {
         case: case.case,
         mode: case.mode,
@@ -345,6 +382,10 @@ pub fn run_case(
         paper_successes: case.paper.successes,
         paper_trials: case.paper.trials,
         failures,
+        predicted_after_std: Std6::of(&at_centroid),
+        predicted_successes: prediction.fraction_within(file.located_within_mm) * trials as f64,
+        predicted_planned_probability: prediction.planned_probability,
+        predicted_error_p99_mm: prediction.error_p99_mm,
     };
     Ok((result, rows))
 }
@@ -372,6 +413,7 @@ pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Res
         ("Before  simulation", r.before_std),
         ("Before  paper", r.paper_before_std),
         ("After   simulation", r.after_std),
+        ("After   predicted", r.predicted_after_std),
         ("After   paper", r.paper_after_std),
     ] {
         let v = s.row();
@@ -381,6 +423,14 @@ pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Res
             v[0], v[1], v[2], v[3], v[4], v[5]
         )?;
     }
+    writeln!(
+        out,
+        "  predicted: {:.1}/{} located and held, planned end state {:.0} %, 99 % error {:.4} mm",
+        r.predicted_successes,
+        r.trials,
+        r.predicted_planned_probability * 100.0,
+        r.predicted_error_p99_mm
+    )?;
     for (why, n) in &r.failures {
         writeln!(out, "  failed {n}x: {why}")?;
     }

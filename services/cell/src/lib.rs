@@ -8,8 +8,10 @@
 //! - [`start`]: start any set of services on one bus, stop them cleanly.
 //! - [`bench`]: the echo server of the bus benchmark.
 //! - [`campaign`]: the seed paper's experiment, in process on every core.
+//! - [`calibrate`]: the grasp prediction against the simulator, in process.
 //! - `main.rs`: the command line (thin).
 
 pub mod bench;
+pub mod calibrate;
 pub mod campaign;
 pub mod start;

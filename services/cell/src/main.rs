@@ -67,6 +67,11 @@ struct JobArgs {
     /// The results journal (default: cell.journal_dir/<job>.jsonl).
     #[arg(long)]
     journal: Option<PathBuf>,
+    /// Run even when the chosen grasp is predicted not to locate the part
+    /// within the job's tolerance (otherwise the job fails before its first
+    /// trial, saying why and what would work).
+    #[arg(long)]
+    force: bool,
 }
 
 impl JobArgs {
@@ -77,6 +82,7 @@ impl JobArgs {
             seed: self.seed,
             resume: self.resume,
             journal: self.journal.clone(),
+            force: self.force,
         })
     }
 }
@@ -173,6 +179,9 @@ enum Command {
         /// maximal-lengths | perimeter
         #[arg(long, default_value = "maximal-lengths")]
         criterion: String,
+        /// The tolerance (mm) the diagnosis judges the best grasp against.
+        #[arg(long, default_value_t = 0.1)]
+        tolerance: f64,
         #[arg(long)]
         json: bool,
     },
@@ -180,6 +189,23 @@ enum Command {
     Parts {
         #[command(subcommand)]
         action: PartsAction,
+    },
+    /// The grasp prediction against the simulator (docs/prediction.md):
+    /// every shipped job's parts and unseen cut-outs, several seeds.
+    Calibrate {
+        #[command(flatten)]
+        common: CommonArgs,
+        /// Trials per case and seed.
+        #[arg(long, default_value_t = 50)]
+        trials: u64,
+        /// Seeds (repeatable).
+        #[arg(long = "seed", default_values_t = [1u64, 2, 3])]
+        seeds: Vec<u64>,
+        /// Only the cases whose name contains this.
+        #[arg(long)]
+        only: Option<String>,
+        #[arg(long)]
+        json: bool,
     },
     /// Echo server for the bus benchmark (tests/benches/bus.rs).
     #[command(hide = true)]
@@ -238,13 +264,27 @@ fn main() -> ExitCode {
                 gripper,
                 fingers,
                 criterion,
+                tolerance,
                 json,
-            }) => {
-                solve_offline(part, common, mode, algorithm, spacing, finger_radius, gripper, fingers, criterion, json)
-            }
+            }) => solve_offline(
+                part,
+                common,
+                mode,
+                algorithm,
+                spacing,
+                finger_radius,
+                gripper,
+                fingers,
+                criterion,
+                tolerance,
+                json,
+            ),
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
             Some(Command::Campaign { common, cases, all: _, trials, seed, json, out, kinematics }) => {
                 campaign(common, cases, trials, seed, json, out, kinematics)
+            }
+            Some(Command::Calibrate { common, trials, seeds, only, json }) => {
+                calibrate(common, trials, seeds, only, json)
             }
             Some(Command::BenchEcho { listen }) => {
                 rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS)
@@ -355,8 +395,25 @@ async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::from(130));
     }
     joined.map_err(anyhow::Error::msg)?;
-    let summary = outcome?;
-    Ok(report(&summary, args.job.json))
+    finish_job(outcome, request.job.as_ref(), args.job.json)
+}
+
+/// The job's summary, or its failure: with `--json` as one JSON object
+/// `{"job", "status": "failed", "error"}` on stdout (exit 1), else as an
+/// error (exit 2).
+fn finish_job(
+    outcome: Result<RunSummary, rfa_shared::bus::BusError>,
+    job: Option<&JobId>,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    match outcome {
+        Ok(summary) => Ok(report(&summary, json)),
+        Err(e) if json => {
+            println!("{}", serde_json::json!({ "job": job, "status": "failed", "error": e.to_string() }));
+            Ok(ExitCode::FAILURE)
+        }
+        Err(e) => Err(e.into()),
+    }
 }
 
 /// Opens the one-process cell's session, explaining a busy port.
@@ -401,6 +458,33 @@ fn print_human(s: &RunSummary) {
         s.max_final_error_mm, s.mean_final_error_mm
     );
     println!("time: {:.2} s compute, {:.2} s simulated motion", s.compute_time_s, s.simulated_motion_s);
+    for p in &s.predicted {
+        println!();
+        println!(
+            "{} by {}: predicted {:.1} of {} grasps within tolerance, simulated {}; 99 % error predicted {:.4} mm, largest simulated {:.4} mm",
+            p.part,
+            p.robot,
+            p.expected_successes,
+            p.simulated_trials,
+            p.simulated_successes,
+            p.predicted_error_p99_mm,
+            p.simulated_max_error_mm
+        );
+        let (pm, pr, sm, sr) = (
+            p.predicted_after_std_mm,
+            p.predicted_after_std_mrad,
+            p.simulated_after_std_mm,
+            p.simulated_after_std_mrad,
+        );
+        println!(
+            "  after, predicted {:>8.4} {:>8.4} {:>13.4} {:>8.4} {:>13.4} {:>13.4}",
+            pm.x, pm.y, pr.rz, pm.z, pr.rx, pr.ry
+        );
+        println!(
+            "  after, simulated {:>8.4} {:>8.4} {:>13.4} {:>8.4} {:>13.4} {:>13.4}",
+            sm.x, sm.y, sr.rz, sm.z, sr.rx, sr.ry
+        );
+    }
     if let Some(a) = &s.assembly {
         println!();
         println!(
@@ -459,10 +543,10 @@ async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> a
     let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
     bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
     let request = job.request()?;
-    let summary: RunSummary =
-        bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await?;
+    let outcome: Result<RunSummary, _> =
+        bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await;
     bus.close().await;
-    Ok(report(&summary, job.json))
+    finish_job(outcome, request.job.as_ref(), job.json)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -476,6 +560,7 @@ fn solve_offline(
     gripper: String,
     fingers: usize,
     criterion: String,
+    tolerance: f64,
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     use rfa_shared::msg::{GraspMode, SolutionCriterion, SolveRequest};
@@ -494,7 +579,14 @@ fn solve_offline(
     // The cell's fingers (radius, groove angle and height) as jobs use them,
     // when its configuration loads; the kinematics come from --gripper alone.
     let mut req = match load_config(&common.config) {
-        Ok(c) => c.cell.gripper.solve_request(model.id.clone()),
+        Ok(c) => {
+            let mut req = c.cell.gripper.solve_request(model.id.clone());
+            // The first robot's positioning error, no station error.
+            if let Some(robot) = c.cell.robots.first() {
+                req.errors = c.cell.error_sources(&robot.id, None);
+            }
+            req
+        }
         Err(_) => SolveRequest { finger_radius_mm: 3.0, ..SolveRequest::new(model.id.clone()) },
     };
     if let Some(r) = finger_radius {
@@ -518,6 +610,7 @@ fn solve_offline(
     let started = std::time::Instant::now();
     let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;
+    let diagnosis = solve_diagnosis(&model, &req, grasps.first(), tolerance);
     if json {
         let out = serde_json::json!({
             "algorithm": algorithm,
@@ -535,8 +628,10 @@ fn solve_offline(
                 "contacts_mm": g.fingers.iter().flat_map(|f| f.contacts_mm.iter().map(|c| [c.x, c.y])).collect::<Vec<_>>(),
                 "closure": g.closure,
                 "quality": g.quality,
+                "prediction": g.prediction,
             })).collect::<Vec<_>>(),
             "rejected": stats.rejected,
+            "diagnosis": diagnosis,
         });
         println!("{out}");
     } else {
@@ -550,26 +645,122 @@ fn solve_offline(
                 model.id, stats.samples, stats.solutions_found, solve_ms
             ),
         }
-        println!("rank  perimeter (mm)  held by  LP margin  sensitivity (mm/mm)  convergent (mm)  finger centres (mm)");
+        println!(
+            "rank  perimeter (mm)  held by  wedged  P(planned)  99 % error (mm)  convergent (mm)  finger centres (mm)"
+        );
         for g in &grasps {
             let c: Vec<String> =
                 g.fingers.iter().map(|f| format!("({:.2}, {:.2})", f.centre_mm.x, f.centre_mm.y)).collect();
+            let (wedged, p, e99) = match &g.prediction {
+                Some(p) => (
+                    p.wedged_fingers.to_string(),
+                    format!("{:.2}", p.planned_probability),
+                    format!("{:.4}", p.error_p99_mm),
+                ),
+                None => ("-".into(), "-".into(), "-".into()),
+            };
             println!(
-                "{:>4}  {:>14.3}  {:>7}  {:>9.4}  {:>19.3}  {:>15.2}  {}",
+                "{:>4}  {:>14.3}  {:>7}  {:>6}  {:>10}  {:>15}  {:>15.2}  {}",
                 g.rank,
                 g.perimeter_mm,
                 if g.closure.first_order { "1st" } else { "2nd" },
-                g.quality.lp_margin,
-                g.quality.sensitivity_mm_per_mm,
+                wedged,
+                p,
+                e99,
                 g.quality.convergent_region_mm,
                 c.join(" ")
             );
+        }
+        match &diagnosis {
+            Some(d) => println!("\n{d}"),
+            None => println!("\nthe best grasp locates the part within {tolerance} mm (predicted 99 % error)"),
         }
         for r in &stats.rejected {
             println!("rejected {:.3} mm: {}", r.perimeter_mm, r.reason);
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `rfa solve`'s diagnosis: `None` when the best grasp locates within
+/// `tolerance_mm`, else why not and which changes would (each solved).
+fn solve_diagnosis(
+    model: &rfa_shared::part::PartModel,
+    req: &rfa_shared::msg::SolveRequest,
+    best: Option<&rfa_shared::msg::Grasp>,
+    tolerance_mm: f64,
+) -> Option<String> {
+    use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Verdict};
+    let best = best?;
+    if !matches!(verdict(best, tolerance_mm), Verdict::DoesNotLocate { .. }) {
+        return None;
+    }
+    let checked: Vec<_> = alternatives(model, req, Some(best))
+        .into_iter()
+        .map(|alt| {
+            let r = rfa_grasp_solver::solve_with(model, &alt.request).map_err(|e| e.to_string()).and_then(|(g, _)| {
+                g.first().and_then(|g| g.prediction.as_ref()).map(|p| p.error_p99_mm).ok_or_else(|| "no grasp".into())
+            });
+            (alt, r)
+        })
+        .collect();
+    Some(format!(
+        "does not locate within {tolerance_mm} mm: {}. {}",
+        explain(model, best, req, tolerance_mm),
+        summarize_checks(&checked, tolerance_mm)
+    ))
+}
+
+fn calibrate(
+    common: CommonArgs,
+    trials: u64,
+    seeds: Vec<u64>,
+    only: Option<String>,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    use rfa_cell::calibrate::{run_case, study_cases};
+    let config = load_config(&common.config)?;
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut results = Vec::new();
+    let mut failures = Vec::new();
+    for case in study_cases(&config)? {
+        if only.as_ref().is_some_and(|o| !case.name.contains(o.as_str())) {
+            continue;
+        }
+        for &seed in &seeds {
+            let r = run_case(&config, &case, trials, seed, threads)?;
+            if !json {
+                println!(
+                    "{:<34} seed {seed}: planned {:>3}/{} (predicted {:>5.1}), within 0.1 mm {:>3} (predicted {:>5.1}), held {:>3}; after x/y/rz predicted {:.4} {:.4} {:.3}, simulated {:.4} {:.4} {:.3}; p99 predicted {:.3}, simulated {:.3}",
+                    r.name,
+                    r.simulated_planned,
+                    r.trials,
+                    r.predicted_planned_probability * r.trials as f64,
+                    r.simulated_within_0_1,
+                    r.predicted_within_0_1 * r.trials as f64,
+                    r.simulated_held,
+                    r.predicted_after_std_mm.x,
+                    r.predicted_after_std_mm.y,
+                    r.predicted_after_std_mrad.rz,
+                    r.simulated_after_std_mm.x,
+                    r.simulated_after_std_mm.y,
+                    r.simulated_after_std_mrad.rz,
+                    r.predicted_error_p99_mm,
+                    r.simulated_error_p99_mm.min(999.0)
+                );
+            }
+            failures.extend(r.check());
+            results.push(r);
+        }
+    }
+    if json {
+        println!("{}", serde_json::json!({ "cases": results, "failures": failures }));
+    } else {
+        for f in &failures {
+            println!("outside the criteria: {f}");
+        }
+    }
+    Ok(if failures.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
 fn parse_kinematics(flag: &str, value: &str) -> anyhow::Result<rfa_shared::config::GripperKinematics> {

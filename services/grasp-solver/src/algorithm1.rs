@@ -1,6 +1,6 @@
 //! Algorithm 1 of the seed paper, by brute force, for three fingers.
 //!
-//! 1. Each graspable loop's centre curve ([`crate::offset`]) is sampled so
+//! 1. Each graspable loop's centre curve ([`crate::curve`]) is sampled so
 //!    that, on every edge, samples are equally spaced at most `h` apart;
 //!    the curve's vertices are samples (Algorithm 1: "discretize each edge").
 //! 2. The distances between all samples are tabulated (N² entries).
@@ -17,39 +17,13 @@
 //!
 //! Performance: O(N²) memory and O(N³) time in the number of samples N.
 
-use crate::curve::{CentreCurve, OffsetError};
-use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
-use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, RejectedGrasp, SolutionCriterion, SolveRequest};
-use rfa_shared::part::{LoopKind, PartModel};
+use crate::curve::CentreCurve;
+use crate::pipeline::{check_sheet, finish, grasped_curves, CandidateFilter, Search};
+pub use crate::pipeline::{SolveError, SolveStats};
+use nalgebra::{Point2, Vector2};
+use rfa_shared::msg::{Grasp, SolutionCriterion, SolveRequest};
+use rfa_shared::part::PartModel;
 use std::time::Instant;
-
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum SolveError {
-    #[error("fingers = {0}: the exact solver handles 3 fingers, Algorithm 1 3 to 6 (algorithm = \"brute\", rfa solve --algorithm brute)")]
-    FingerCount(usize),
-    #[error("spacing_mm = {0} must be positive and at least 0.01 mm")]
-    Spacing(f64),
-    #[error("finger_radius_mm = {0} must be >= 0")]
-    Radius(f64),
-    #[error("part {part} has no graspable {what}; mark one graspable = true in its descriptor")]
-    NothingToGrasp { part: String, what: &'static str },
-    #[error("{samples} samples at spacing {spacing_mm} mm exceed the brute-force limit of {limit}; raise spacing_mm")]
-    TooManySamples { samples: usize, spacing_mm: f64, limit: usize },
-    #[error("the exact solver: {features} corners and curve elements exceed its limit of {limit}; simplify the graspable loops (exact arcs instead of many short edges), mark fewer loops graspable, or use algorithm = \"brute\" with a coarser spacing_mm")]
-    TooManyFeatures { features: usize, limit: usize },
-    #[error(transparent)]
-    Offset(#[from] OffsetError),
-    #[error("no {mode} grasp found for part {part}: no triple satisfies Algorithm 1 (try another criterion or loop)")]
-    NoSolution { part: String, mode: String },
-    #[error("{0}")]
-    Unsupported(String),
-    #[error("part {part}: none of the {candidates} best candidates (the best of perimeter {best_perimeter_mm:.3} mm) holds the part (form closure fails); mark other loops graspable, use another criterion, or, with algorithm = \"brute\" on smooth edges, use the exact solver (samples never sit exactly where the contact normals meet)")]
-    NoneClosed { part: String, candidates: usize, best_perimeter_mm: f64 },
-    #[error("part {part}: every held grasp has a convergent region below min_convergent_region_mm = {required_mm} mm (the largest is {largest_mm:.3} mm); lower it, reduce the positioning error, or mark other loops graspable")]
-    NoneConvergent { part: String, largest_mm: f64, required_mm: f64 },
-    #[error("part {part}: the sheet ({thickness_mm} mm) is not thinner than the fingers' grooves (groove_height_mm = {groove_height_mm}); use fingers with higher grooves (gripper.groove_height_mm)")]
-    SheetTooThick { part: String, thickness_mm: f64, groove_height_mm: f64 },
-}
 
 /// Most fingers Algorithm 1 is asked for (its cost grows as N^n).
 pub const MAX_FINGERS: usize = 6;
@@ -73,23 +47,6 @@ fn subsets(n: usize, k: usize, from: usize, tuple: &mut Vec<usize>, visit: &mut 
 /// Largest N of the distance table (32 MB).
 pub const MAX_SAMPLES: usize = 2000;
 
-#[derive(Debug, Clone, Default)]
-pub struct SolveStats {
-    pub samples: usize,
-    pub solutions_found: usize,
-    pub compute_time_s: f64,
-    /// Largest-perimeter candidates discarded by step 4, with reasons.
-    pub rejected: Vec<RejectedGrasp>,
-}
-
-/// Resolution (mm) of the convergent region's walk along the curves.
-pub const CONVERGENCE_STEP_MM: f64 = 0.05;
-
-/// How many rejected candidates are kept for display.
-pub const REJECTED_KEPT: usize = 10;
-/// How many candidates (best perimeter first) are certified at most.
-pub const MAX_CERTIFIED: usize = 5000;
-
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     p: Point2<f64>,
@@ -101,32 +58,6 @@ struct Sample {
 /// How many samples Algorithm 1's step 1 takes for `req` (its N).
 pub fn sample_count(part: &PartModel, req: &SolveRequest) -> Result<usize, SolveError> {
     discretize(&grasped_curves(part, req)?, req).map(|s| s.len())
-}
-
-/// The curves of finger centres of the loops `req` grasps: the holes
-/// inside-out, the outline outside-in, those marked graspable (shared by
-/// both solvers and their certification's convergent region).
-///
-/// Errors: a loop too tight for the finger; nothing graspable.
-pub(crate) fn grasped_curves(part: &PartModel, req: &SolveRequest) -> Result<Vec<CentreCurve>, SolveError> {
-    let want = match req.mode {
-        GraspMode::InsideOut => LoopKind::Hole,
-        GraspMode::OutsideIn => LoopKind::Outer,
-    };
-    let mut curves = Vec::new();
-    for (li, lp) in part.loops.iter().enumerate() {
-        if lp.kind == want && lp.graspable {
-            curves.push(CentreCurve::build(lp, li, req.finger_radius_mm)?);
-        }
-    }
-    if curves.is_empty() {
-        let what = match req.mode {
-            GraspMode::InsideOut => "hole",
-            GraspMode::OutsideIn => "outline",
-        };
-        return Err(SolveError::NothingToGrasp { part: part.id.to_string(), what });
-    }
-    Ok(curves)
 }
 
 /// Samples the centre curves (step 1).
@@ -154,7 +85,7 @@ fn discretize(curves: &[CentreCurve], req: &SolveRequest) -> Result<Vec<Sample>,
 }
 
 /// Why a candidate on a too steep sheet is rejected.
-const UNREACHABLE_STEEP: &str =
+pub(crate) const UNREACHABLE_STEEP: &str =
     "unreachable: the sheet meets the fingers there at half the groove's included angle or more";
 
 /// Solves for ranked grasps of `part`.
@@ -232,380 +163,10 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
     finish(part, req, &curves, Search { started, searched: n, points: &points, found, rejected })
 }
 
-/// The sheet must fit the grooves (both solvers).
-pub(crate) fn check_sheet(part: &PartModel, req: &SolveRequest) -> Result<(), SolveError> {
-    if req.groove_height_mm > 0.0 && part.thickness_mm >= req.groove_height_mm {
-        return Err(SolveError::SheetTooThick {
-            part: part.id.to_string(),
-            thickness_mm: part.thickness_mm,
-            groove_height_mm: req.groove_height_mm,
-        });
-    }
-    Ok(())
-}
-
-/// Step 4 shared by the solvers: a triple that passed step 3 is kept, or
-/// rejected with its reason (unreachable on a steep sheet, fingers that
-/// collide, collinear fingers).
-pub(crate) struct CandidateFilter<'a> {
-    part: &'a PartModel,
-    min_sep: f64,
-    min_height: f64,
-    steep_limit_rad: f64,
-    found: Vec<(f64, Vec<usize>)>,
-    rejected: Vec<(f64, Vec<usize>, &'static str)>,
-}
-
-impl<'a> CandidateFilter<'a> {
-    pub(crate) fn new(part: &'a PartModel, req: &SolveRequest) -> Self {
-        CandidateFilter {
-            part,
-            min_sep: 2.0 * req.finger_radius_mm,
-            min_height: part.thickness_mm.max(1.0),
-            // The V grooves hold an edge whose sheet meets the fingers at
-            // less than half the included angle (bent parts).
-            steep_limit_rad: req.groove_included_angle_rad / 2.0,
-            found: Vec::new(),
-            rejected: Vec::new(),
-        }
-    }
-
-    /// Considers the tuple `idx` of `points` (centre, loop index), in the
-    /// order of its polygon.
-    pub(crate) fn consider(&mut self, perimeter: f64, idx: &[usize], points: &[(Point2<f64>, usize)]) {
-        let c: Vec<Point2<f64>> = idx.iter().map(|&i| points[i].0).collect();
-        let steep = idx.iter().any(|&i| {
-            self.part.loops.get(points[i].1).is_some_and(|l| l.sheet_angle_near(&points[i].0) >= self.steep_limit_rad)
-        });
-        let mut closest = f64::INFINITY;
-        let mut farthest = (0.0, 0, 0);
-        for a in 0..c.len() {
-            for b in (a + 1)..c.len() {
-                let d = (c[a] - c[b]).norm();
-                closest = closest.min(d);
-                if d > farthest.0 {
-                    farthest = (d, a, b);
-                }
-            }
-        }
-        // Collinear: every finger within min_height of the line through the
-        // two farthest apart (the part could turn about it).
-        let (len, a, b) = farthest;
-        let height = c
-            .iter()
-            .map(|p| {
-                let (u, v) = (c[b] - c[a], p - c[a]);
-                (u.x * v.y - u.y * v.x).abs() / len.max(1e-300)
-            })
-            .fold(0.0, f64::max);
-        let reason = if steep {
-            Some(UNREACHABLE_STEEP)
-        } else if closest <= self.min_sep {
-            Some("fingers-collide")
-        } else if height < self.min_height {
-            Some("collinear")
-        } else {
-            None
-        };
-        let idx = idx.to_vec();
-        match reason {
-            None => self.found.push((perimeter, idx)),
-            Some(reason) => {
-                self.rejected.push((perimeter, idx, reason));
-                if self.rejected.len() > 4 * REJECTED_KEPT {
-                    self.rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
-                    self.rejected.truncate(REJECTED_KEPT);
-                }
-            }
-        }
-    }
-
-    pub(crate) fn into_parts(self) -> (Vec<(f64, Vec<usize>)>, Vec<(f64, Vec<usize>, &'static str)>) {
-        (self.found, self.rejected)
-    }
-}
-
-/// What a search hands to [`finish`].
-pub(crate) struct Search<'a> {
-    pub started: Instant,
-    /// Samples (Algorithm 1) or corners and curve elements (exact) searched.
-    pub searched: usize,
-    /// Finger centres and their loops; the tuples below index into it.
-    pub points: &'a [(Point2<f64>, usize)],
-    /// Candidate tuples with their perimeters (mm).
-    pub found: Vec<(f64, Vec<usize>)>,
-    /// Tuples step 4 rejected, with the reason.
-    pub rejected: Vec<(f64, Vec<usize>, &'static str)>,
-}
-
-/// Steps 5-6 shared by the solvers: rank the candidates of `search` by
-/// perimeter, certify them best first, keep the closed ones within the
-/// perimeter fraction, and measure their convergent regions on `curves`.
-pub(crate) fn finish(
-    part: &PartModel,
-    req: &SolveRequest,
-    curves: &[CentreCurve],
-    search: Search,
-) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
-    let Search { started, searched: n, points, mut found, mut rejected } = search;
-    rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
-    rejected.truncate(REJECTED_KEPT);
-    let rejected: Vec<RejectedGrasp> = rejected
-        .into_iter()
-        .map(|(perimeter_mm, idx, reason)| RejectedGrasp {
-            centres_mm: idx.iter().map(|&i| points[i].0).collect(),
-            perimeter_mm,
-            reason: reason.into(),
-        })
-        .collect();
-    let solutions_found = found.len();
-    if found.is_empty() {
-        return Err(SolveError::NoSolution { part: part.id.to_string(), mode: format!("{:?}", req.mode) });
-    }
-    found.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-    // Step 6 (ours): certify each candidate, best perimeter first; keep the
-    // closed ones whose perimeter is within the fraction of the best closed.
-    let mut grasps: Vec<Grasp> = Vec::new();
-    let mut not_closed: Vec<RejectedGrasp> = Vec::new();
-    let mut best_closed: Option<f64> = None;
-    for (tried, (perimeter, idx)) in found.iter().enumerate() {
-        if grasps.len() >= req.max_results || tried >= MAX_CERTIFIED {
-            break;
-        }
-        if let Some(best) = best_closed {
-            if *perimeter < req.min_perimeter_fraction * best - 1e-9 {
-                break;
-            }
-        }
-        let pts: Vec<(Point2<f64>, usize)> = idx.iter().map(|&i| points[i]).collect();
-        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts);
-        // The seed's V grooves hold an edge whose sheet meets the fingers at
-        // less than half the included angle (bent parts).
-        let limit = req.groove_included_angle_rad / 2.0;
-        let steep = g.fingers.iter().find_map(|f| {
-            let l = part.loops.get(f.loop_index)?;
-            f.contacts_mm.iter().map(|q| (q, l.sheet_angle_near(q))).find(|(_, a)| *a >= limit)
-        });
-        if let Some((q, angle)) = steep {
-            if not_closed.len() < REJECTED_KEPT {
-                not_closed.push(RejectedGrasp {
-                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
-                    perimeter_mm: *perimeter,
-                    reason: format!(
-                        "unreachable: the sheet at ({:.2}, {:.2}) mm meets the fingers at {angle:.3} rad, not less than half the groove's angle ({limit:.3} rad)",
-                        q.x, q.y
-                    ),
-                });
-            }
-            continue;
-        }
-        if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
-            // The jaws fix the approach directions: each finger must still
-            // press into its contacts.
-            let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
-            let reach = match rfa_shared::gripper::jaw_layout(&centres, req.mode) {
-                None => Err(format!("unreachable: a parallel jaw carries 3 fingers, not {}", centres.len())),
-                Some((dirs, _)) => g
-                    .fingers
-                    .iter()
-                    .zip(&dirs)
-                    .try_for_each(|(f, a)| rfa_shared::gripper::pushes_into_contacts(f, a))
-                    .map(|()| dirs),
-            };
-            match reach {
-                Ok(dirs) => {
-                    for (f, a) in g.fingers.iter_mut().zip(dirs) {
-                        f.approach = a;
-                    }
-                }
-                Err(reason) => {
-                    if not_closed.len() < REJECTED_KEPT {
-                        not_closed.push(RejectedGrasp { centres_mm: centres, perimeter_mm: *perimeter, reason });
-                    }
-                    continue;
-                }
-            }
-        }
-        // Section 2.4: each finger's approach must lengthen (inside-out) or
-        // shorten (outside-in) one of its sides.
-        let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
-        let approaches: Vec<Vector2<f64>> = g.fingers.iter().map(|f| f.approach).collect();
-        if let Err(reason) = rfa_shared::gripper::approaches_converge(&centres, &approaches, req.mode) {
-            if not_closed.len() < REJECTED_KEPT {
-                not_closed.push(RejectedGrasp { centres_mm: centres, perimeter_mm: *perimeter, reason });
-            }
-            continue;
-        }
-        let (closure, quality) =
-            crate::certify::certify_grasp(part, &g.fingers, req.finger_radius_mm, req.groove_included_angle_rad);
-        if !closure.holds() {
-            if not_closed.len() < REJECTED_KEPT {
-                not_closed.push(RejectedGrasp {
-                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
-                    perimeter_mm: *perimeter,
-                    reason: format!("not-closed: {}", closure.reason.clone().unwrap_or_default()),
-                });
-            }
-            continue;
-        }
-        if !closure.first_order_3d {
-            let rank_3d = closure.rank_3d;
-            if not_closed.len() < REJECTED_KEPT {
-                not_closed.push(RejectedGrasp {
-                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
-                    perimeter_mm: *perimeter,
-                    reason: format!("not-closed-3d: the V-groove contact wrenches have rank {rank_3d} of 6 or no strictly positive balance"),
-                });
-            }
-            continue;
-        }
-        best_closed.get_or_insert(*perimeter);
-        g.closure = closure;
-        g.quality = quality;
-        grasps.push(g);
-    }
-    // How far each finger may start off and still be driven home.
-    let sign = req.mode.sign();
-    for g in &mut grasps {
-        let own: Option<Vec<&CentreCurve>> =
-            g.fingers.iter().map(|f| curves.iter().find(|c| c.loop_index == f.loop_index)).collect();
-        if let Some(own) = own {
-            let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
-            g.quality.convergent_region_mm =
-                crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM);
-        }
-    }
-    // Out of the plane the grooves' height less the sheet is the region.
-    if req.groove_height_mm > 0.0 {
-        for g in &mut grasps {
-            g.quality.convergent_region_z_mm = req.groove_height_mm - part.thickness_mm;
-        }
-    }
-    // Section 2.4: the convergent region must exceed the initial error, in
-    // the plane and across it.
-    let mut largest_region: Option<f64> = None;
-    if req.min_convergent_region_mm > 0.0 {
-        grasps.retain(|g| {
-            let region = if req.groove_height_mm > 0.0 {
-                g.quality.convergent_region_mm.min(g.quality.convergent_region_z_mm)
-            } else {
-                g.quality.convergent_region_mm
-            };
-            largest_region = Some(largest_region.unwrap_or(0.0).max(region));
-            let keep = region >= req.min_convergent_region_mm;
-            if !keep && not_closed.len() < REJECTED_KEPT {
-                not_closed.push(RejectedGrasp {
-                    centres_mm: g.fingers.iter().map(|f| f.centre_mm).collect(),
-                    perimeter_mm: g.perimeter_mm,
-                    reason: format!(
-                        "convergent-region: {:.3} mm in the plane, {:.3} mm across it, less than min_convergent_region_mm = {:.3} (a finger started that far off is not driven back)",
-                        g.quality.convergent_region_mm, g.quality.convergent_region_z_mm, req.min_convergent_region_mm
-                    ),
-                });
-            }
-            keep
-        });
-    }
-    let best_closed = grasps.iter().map(|g| g.perimeter_mm).reduce(f64::max);
-    // Rank by the configured score (the default: perimeter alone).
-    if let Some(best) = best_closed {
-        let w = req.ranking;
-        for g in &mut grasps {
-            let q = &g.quality;
-            let sens = if q.sensitivity_mm_per_mm.is_finite() { q.sensitivity_mm_per_mm } else { 1e6 };
-            g.quality.score = w.perimeter * g.perimeter_mm / best + w.lp_margin * q.lp_margin + w.epsilon * q.epsilon
-                - w.sensitivity * sens
-                + w.convergent_region * q.convergent_region_mm;
-        }
-        grasps.sort_by(|a, b| b.quality.score.total_cmp(&a.quality.score));
-        for (i, g) in grasps.iter_mut().enumerate() {
-            g.rank = i + 1;
-        }
-    }
-    let mut rejected = rejected;
-    rejected.extend(not_closed);
-    rejected.sort_by(|a, b| b.perimeter_mm.total_cmp(&a.perimeter_mm));
-    rejected.truncate(REJECTED_KEPT);
-    if let (true, Some(largest_mm)) = (grasps.is_empty(), largest_region) {
-        return Err(SolveError::NoneConvergent {
-            part: part.id.to_string(),
-            largest_mm,
-            required_mm: req.min_convergent_region_mm,
-        });
-    }
-    if grasps.is_empty() {
-        return Err(SolveError::NoneClosed {
-            part: part.id.to_string(),
-            candidates: found.len().min(MAX_CERTIFIED),
-            best_perimeter_mm: found[0].0,
-        });
-    }
-    let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
-    Ok((grasps, stats))
-}
-
-/// Contact points of a finger of radius r centred at `c`: the closest points
-/// of the loop's edges that lie at distance r (two in a wedge corner).
-fn contacts_of(part: &PartModel, loop_index: usize, c: Point2<f64>, r: f64) -> Vec<Point2<f64>> {
-    let mut out: Vec<Point2<f64>> = Vec::new();
-    for (q, _) in crate::certify::contacts_at(part, loop_index, c, r) {
-        if out.iter().all(|o| (o - q).norm() > 1e-6) {
-            out.push(q);
-        }
-    }
-    out
-}
-
-fn make_grasp(
-    part: &PartModel,
-    req: &SolveRequest,
-    rank: usize,
-    perimeter: f64,
-    pts: &[(Point2<f64>, usize)],
-) -> Grasp {
-    let n = pts.len();
-    let centroid = Point2::from(pts.iter().map(|p| p.0.coords).sum::<Vector2<f64>>() / n as f64);
-    let sign = req.mode.sign();
-    let fingers = (0..n)
-        .map(|i| {
-            let (c, li) = pts[i];
-            // Approach: the direction that lengthens both of this finger's
-            // sides (its neighbours on the polygon) the most (inside-out),
-            // or shortens them (outside-in).
-            let mut a = Vector2::zeros();
-            for j in [(i + n - 1) % n, (i + 1) % n] {
-                a += (c - pts[j].0).normalize();
-            }
-            let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
-            let contacts_mm = contacts_of(part, li, c, req.finger_radius_mm);
-            let height_mm = match (part.loops.get(li), contacts_mm.first()) {
-                (Some(l), Some(q)) => l.sheet_height_near(q),
-                _ => 0.0,
-            };
-            FingerPlan { centre_mm: c, contacts_mm, approach, loop_index: li, height_mm }
-        })
-        .collect();
-    let x = pts[0].0 - centroid;
-    let gripper_in_part = Isometry3::from_parts(
-        Translation3::new(centroid.x, centroid.y, 0.0),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), x.y.atan2(x.x)),
-    );
-    Grasp {
-        rank,
-        mode: req.mode,
-        fingers,
-        perimeter_mm: perimeter,
-        finger_radius_mm: req.finger_radius_mm,
-        closure: Default::default(),
-        quality: Default::default(),
-        gripper_in_part,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rfa_shared::part::PartLoop;
+    use rfa_shared::part::{LoopKind, PartLoop};
 
     fn plate_with_hole(hole: Vec<[f64; 2]>) -> PartModel {
         PartModel::from_loops(

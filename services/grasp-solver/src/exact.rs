@@ -23,7 +23,7 @@
 //! second order where the first vanishes). Feature triples whose bounding
 //! boxes cannot reach the perimeter fraction of the best found are skipped.
 //! Candidates are then filtered and certified as Algorithm 1's are
-//! ([`crate::algorithm1::finish`]).
+//! ([`crate::pipeline::finish`]).
 //!
 //! Three smooth contacts (no corner) hold only at second order, where
 //! their normals meet in one point and curvature stops the turn about it;
@@ -56,8 +56,8 @@
 //! number F of corners and elements (tens on a real part, against the
 //! thousands of samples of Algorithm 1), most pruned by the bound.
 
-use crate::algorithm1::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
 use crate::curve::{CentreCurve, Element};
+use crate::pipeline::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use rfa_shared::msg::{Grasp, SolutionCriterion, SolveRequest};
 use rfa_shared::part::PartModel;
@@ -1168,7 +1168,7 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
     out
 }
 
-/// The certification of [`crate::algorithm1::finish`] (planar, then the
+/// The certification of [`crate::pipeline::finish`] (planar, then the
 /// V-groove contacts in 3-D) for finger centres `p`.
 fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRequest) -> bool {
     let fingers: Vec<rfa_shared::msg::FingerPlan> = (0..3)

@@ -15,23 +15,33 @@
 //!   wedge corners), and its sampling for Algorithm 1.
 //! - [`algorithm1`]: sampling, the distance table and the brute-force search.
 //! - [`exact`]: the exact solver on the curves' corners and elements.
+//! - [`pipeline`]: what both solvers share: request checks, the grasped
+//!   loops, step 4's filter, and the steps after the search (certification,
+//!   convergent region, ranking).
 //! - [`certify`]: first- and second-order form closure and the quality of a grasp.
+//! - [`predict`]: what a grasp will do: its end state, spread, other end
+//!   states and 99 % outline error under the cell's error sources.
 //! - [`reference`]: independent reference values for tests and benchmarks.
 //! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
 //!   the geometry service and caches them per version.
 //!
-//! ## Entry point
-//! [`solve`]`(part, request) -> Result<Vec<Grasp>, SolveError>`.
+//! ## Entry points
+//! - [`solve_with`]`(part, request) -> Result<(Vec<Grasp>, SolveStats), SolveError>`:
+//!   the algorithm the request names.
+//! - [`solve_exact`] (the default) and [`solve`] (Algorithm 1) directly.
 
 pub mod algorithm1;
 pub mod certify;
 pub mod curve;
 pub mod exact;
+pub mod pipeline;
+pub mod predict;
 pub mod reference;
 pub mod service;
 
-pub use algorithm1::{solve, SolveError, SolveStats};
+pub use algorithm1::solve;
 pub use exact::solve_exact;
+pub use pipeline::{SolveError, SolveStats};
 
 /// Solves with the algorithm the request names.
 pub fn solve_with(

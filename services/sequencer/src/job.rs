@@ -15,9 +15,10 @@
 //! Every trial's result is journaled (flushed to disk) before it is published.
 
 use crate::journal::{Header, Journal, Line};
-use crate::report::{max_vertex_error_mm, summarize, RunContext};
+use crate::report::{max_vertex_error_mm, predicted_beside, summarize, RunContext};
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
 use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd, StationPose};
+use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Verdict};
 use rfa_shared::ids::{PartId, RobotId, ServiceName};
 use rfa_shared::msg::{
     AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, MeanMax, MoveOutcome,
@@ -72,6 +73,9 @@ pub struct RunOptions {
     pub resume: bool,
     /// Where the journal goes (default: none).
     pub journal: Option<PathBuf>,
+    /// Run even when the chosen grasp is predicted not to locate the part
+    /// within the job's tolerance.
+    pub force: bool,
 }
 
 /// Per-trial seed: distinct, reproducible streams for every (seed, trial).
@@ -128,13 +132,28 @@ impl Side<'_> {
     }
 }
 
+/// What a job grasps on one side: the part, by which robot, from a
+/// station with which placement error, with which solver settings.
+struct Target<'a> {
+    part: &'a PartId,
+    robot: &'a RobotId,
+    placement_error: Option<&'a PoseErrorStd>,
+    solver: &'a JobSolver,
+}
+
+/// Fetches the part, solves its grasps with the cell's error sources and
+/// chooses the job's rank. Unless `opts.force`, a grasp whose predicted
+/// 99 % outline error exceeds the job's tolerance ends the job here, before
+/// any robot moves, with the diagnosis and the changes that were checked
+/// by solving them.
 async fn fetch_and_solve<P: CellPort>(
     port: &P,
     config: &ConfigDir,
     job: &JobConfig,
-    part: &PartId,
-    solver: &JobSolver,
+    target: Target<'_>,
+    opts: &RunOptions,
 ) -> Result<(PartModel, Grasp), String> {
+    let Target { part, robot, placement_error, solver } = target;
     port.status(job, "fetching-part", None, part.as_str()).await;
     let model = port.part(part).await?;
     port.status(job, "solving", None, &format!("{} v{}", model.id, model.version)).await;
@@ -147,6 +166,8 @@ async fn fetch_and_solve<P: CellPort>(
     sreq.algorithm = solver.algorithm;
     sreq.min_convergent_region_mm = solver.min_convergent_region_mm;
     sreq.max_results = solver.rank.max(sreq.max_results);
+    sreq.order = solver.order;
+    sreq.errors = config.cell.error_sources(robot, placement_error);
     let solved = port.solve(&sreq).await?;
     let Some(grasp) = solved.grasps.iter().find(|g| g.rank == solver.rank).cloned() else {
         return Err(format!(
@@ -171,6 +192,35 @@ async fn fetch_and_solve<P: CellPort>(
         Some(grasp.rank),
     )
     .await;
+    if let Verdict::DoesNotLocate { .. } = verdict(&grasp, job.tolerance_mm) {
+        let why = explain(&model, &grasp, &sreq, job.tolerance_mm);
+        if opts.force {
+            port.status(job, "grasp-chosen", None, &format!("run anyway (--force): {why}")).await;
+        } else {
+            port.status(job, "checking-alternatives", None, &why).await;
+            let mut checked = Vec::new();
+            for alt in alternatives(&model, &sreq, Some(&grasp)) {
+                let result = match port.solve(&alt.request).await {
+                    Ok(reply) => reply
+                        .grasps
+                        .first()
+                        .and_then(|g| g.prediction.as_ref())
+                        .map(|p| p.error_p99_mm)
+                        .ok_or_else(|| "no grasp".to_string()),
+                    Err(e) => Err(e),
+                };
+                checked.push((alt, result));
+            }
+            return Err(format!(
+                "job {}: the cell cannot locate {} within {} mm, so no trial was run: {}. {}. Change the setting that locates it, or run anyway with --force",
+                job.id,
+                model.id,
+                job.tolerance_mm,
+                why,
+                summarize_checks(&checked, job.tolerance_mm)
+            ));
+        }
+    }
     Ok((model, grasp))
 }
 
@@ -290,7 +340,13 @@ async fn run_grasp_trials<P: CellPort>(
     stop: &AtomicBool,
     started: Instant,
 ) -> Result<RunSummary, String> {
-    let (part, chosen) = fetch_and_solve(port, config, job, &job.part, &job.solver).await?;
+    let target = Target {
+        part: &job.part,
+        robot: &job.robot,
+        placement_error: job.placement_error.as_ref(),
+        solver: &job.solver,
+    };
+    let (part, chosen) = fetch_and_solve(port, config, job, target, opts).await?;
     let side = Side {
         robot: &job.robot,
         part,
@@ -328,7 +384,9 @@ async fn run_grasp_trials<P: CellPort>(
         compute_time_s: started.elapsed().as_secs_f64(),
         simulated_motion_s: simulated,
     };
-    Ok(summarize(&results, &ctx, job.id.clone(), side.part.id.clone(), job.mode))
+    let mut summary = summarize(&results, &ctx, job.id.clone(), side.part.id.clone(), job.mode);
+    summary.predicted.extend(predicted_beside(&side.grasp, &results, &side.part.id, side.robot, job.tolerance_mm));
+    Ok(summary)
 }
 
 /// Largest displacement of part B's outline vertices between where it is
@@ -366,8 +424,20 @@ async fn run_assembly<P: CellPort>(
     started: Instant,
 ) -> Result<RunSummary, String> {
     let asm = job.assembly.as_ref().ok_or("assembly job without [assembly]")?;
-    let (part_a, grasp_a) = fetch_and_solve(port, config, job, &job.part, &job.solver).await?;
-    let (part_b, grasp_b) = fetch_and_solve(port, config, job, &asm.part, &asm.solver).await?;
+    let target_a = Target {
+        part: &job.part,
+        robot: &job.robot,
+        placement_error: job.placement_error.as_ref(),
+        solver: &job.solver,
+    };
+    let (part_a, grasp_a) = fetch_and_solve(port, config, job, target_a, opts).await?;
+    let target_b = Target {
+        part: &asm.part,
+        robot: &asm.robot,
+        placement_error: asm.placement_error.as_ref(),
+        solver: &asm.solver,
+    };
+    let (part_b, grasp_b) = fetch_and_solve(port, config, job, target_b, opts).await?;
     check_joins(job, asm, &part_a, &part_b)?;
     let a = Side {
         robot: &job.robot,
@@ -428,6 +498,9 @@ async fn run_assembly<P: CellPort>(
         rejected: records.iter().filter(|r| !r.accepted).count() as u64,
         joins_per_assembly: asm.joins.len(),
     });
+    for side in [&a, &b] {
+        summary.predicted.extend(predicted_beside(&side.grasp, &grasps, &side.part.id, side.robot, job.tolerance_mm));
+    }
     Ok(summary)
 }
 

@@ -63,5 +63,34 @@ pub fn summarize(
             simulated_motion: ctx.simulated_motion_s,
         },
         assembly: None,
+        predicted: Vec::new(),
     }
+}
+
+/// `grasp`'s prediction beside the simulated grasps of its part in
+/// `results` (re-grasps included), or `None` without a prediction.
+pub fn predicted_beside(
+    grasp: &rfa_shared::msg::Grasp,
+    results: &[TrialResult],
+    part: &rfa_shared::PartId,
+    robot: &rfa_shared::RobotId,
+    tolerance_mm: f64,
+) -> Option<rfa_shared::msg::PredictedBeside> {
+    let p = grasp.prediction.as_ref()?;
+    let mine: Vec<&TrialResult> = results.iter().filter(|r| &r.part == part && &r.robot == robot).collect();
+    let after: Vec<_> = mine.iter().filter(|r| r.held).map(|r| r.after).collect();
+    let (simulated_after_std_mm, simulated_after_std_mrad) = pose_spread(&after);
+    Some(rfa_shared::msg::PredictedBeside {
+        part: part.clone(),
+        robot: robot.clone(),
+        expected_successes: p.fraction_within(tolerance_mm) * mine.len() as f64,
+        simulated_successes: mine.iter().filter(|r| r.within_tolerance).count() as u64,
+        simulated_trials: mine.len() as u64,
+        predicted_after_std_mm: p.after_std_mm,
+        predicted_after_std_mrad: p.after_std_mrad,
+        simulated_after_std_mm,
+        simulated_after_std_mrad,
+        predicted_error_p99_mm: p.error_p99_mm,
+        simulated_max_error_mm: mine.iter().filter(|r| r.held).map(|r| r.final_error_mm).fold(0.0, f64::max),
+    })
 }

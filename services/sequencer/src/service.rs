@@ -183,6 +183,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                         seed: req.seed,
                         resume: req.resume,
                         journal: Some(req.journal.clone().unwrap_or_else(|| journal_path(&config, &job.id))),
+                        force: req.force,
                     };
                     run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
                 }

@@ -1,0 +1,939 @@
+//! What a grasp will do before any robot moves: the end state of the
+//! force-limited fingers, its spread, the other stable end states, and the
+//! outline error they add up to ([`GraspPrediction`]).
+//!
+//! ## Model (derived in `docs/prediction.md`)
+//! Each finger moves along its approach line with the lock force F until
+//! the part stops it; the part is free in its plane. The end state is the
+//! static equilibrium of the planned contact set: every contact closed
+//! (finger centre at the radius from its edge, the edge as the part model
+//! has it: a line, an arc, or a vertex), each finger's contact forces
+//! balancing F along its approach, and the part's forces and torque
+//! balancing. That is a square system in the relative pose (3), the
+//! finger travels (n) and the contact forces (one per contact), solved by
+//! Newton's method from the plan. A finger wedged in a corner (two
+//! contacts) is located by the corner; a finger on a smooth edge by the
+//! balance, which may lie away from its planned point (the bias).
+//!
+//! The error sources of [`ErrorSources`] are propagated through the
+//! system's Jacobian at that equilibrium: the fingers' placement across
+//! their lines, the lock's repeatability (a locked finger is a 50 times
+//! stiffer spring about its lock position), the part's edge offset and
+//! waviness. Coulomb friction makes the equilibrium a dead zone: the part
+//! stops where the friction forces (at most μ times each normal force) can
+//! balance what is left, on the side it came from; its size is the
+//! system's response to those forces.
+//!
+//! Other end states: a wedged finger lands on one of its corner's two
+//! edges first (which one depends on the start error) and must slide along
+//! it into the corner. Where the friction at that contact can hold the
+//! finger on the edge alone (the force that would slide it is within μ
+//! times its normal force), the grasp can end there, short of the corner.
+//!
+//! The probabilities and the 99 % error come from the start error's normal
+//! distribution, evaluated on this linear model with a fixed seed.
+//!
+//! ## Entry point
+//! [`predict`]`(part, grasp, request) -> GraspPrediction`. Cost: a few
+//! Newton solves of at most 3 + 3n unknowns and a few hundred samples of
+//! the linear model, well under a millisecond for three fingers.
+
+use nalgebra::{DMatrix, DVector, Point2, Vector2};
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use rfa_shared::msg::{EndState, ErrorSources, Grasp, GraspPrediction, SolveRequest, StdMm, StdMrad};
+use rfa_shared::part::{LoopPiece, PartModel};
+
+/// A locked finger holds its position this many times stiffer than its
+/// servo (the simulator's lock).
+pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
+/// Samples of the linear model for the spreads and the 99 % error.
+pub const SAMPLES: usize = 600;
+/// The 99 % error reported when the model cannot place the grasp (mm):
+/// larger than any tolerance.
+pub const UNKNOWN_ERROR_MM: f64 = 1e3;
+/// Lever (mm) that turns rotations into lengths for the dead zone's metric.
+const ROTATION_SCALE_MM: f64 = 50.0;
+
+/// One edge a finger touches, as the part model has it near the contact.
+#[derive(Debug, Clone, Copy)]
+enum Edge {
+    /// A straight edge through `point` whose unit `normal` points to the finger.
+    Line { point: Point2<f64>, normal: Vector2<f64> },
+    /// A circle: an arc of the loop, or a vertex the finger rests on
+    /// (radius 0); `outside`: the finger centre lies outside it.
+    Circle { centre: Point2<f64>, radius: f64, outside: bool },
+}
+
+impl Edge {
+    /// Distance from the finger centre `c` to the edge (mm) and its unit
+    /// gradient (from the edge towards the finger).
+    fn distance(&self, c: &Point2<f64>) -> (f64, Vector2<f64>) {
+        match *self {
+            Edge::Line { point, normal } => (normal.dot(&(c - point)), normal),
+            Edge::Circle { centre, radius, outside } => {
+                let w = c - centre;
+                let d = w.norm().max(1e-12);
+                if outside {
+                    (d - radius, w / d)
+                } else {
+                    (radius - d, -w / d)
+                }
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Contact {
+    finger: usize,
+    edge: Edge,
+    piece: LoopPiece,
+    /// Arc length along the loop (mm), for the waviness's phase.
+    along_mm: f64,
+    loop_index: usize,
+}
+
+#[derive(Debug, Clone)]
+struct Finger {
+    centre: Point2<f64>,
+    approach: Vector2<f64>,
+}
+
+/// The planar statics of one contact set.
+#[derive(Debug, Clone)]
+struct Statics {
+    fingers: Vec<Finger>,
+    contacts: Vec<Contact>,
+    radius: f64,
+    force: f64,
+}
+
+/// Perturbations of the statics (see the module doc).
+#[derive(Debug, Clone)]
+struct Inputs {
+    across_mm: Vec<f64>,
+    edge_mm: Vec<f64>,
+    friction_n: Vec<f64>,
+}
+
+impl Inputs {
+    fn zero(fingers: usize, contacts: usize) -> Self {
+        Inputs { across_mm: vec![0.0; fingers], edge_mm: vec![0.0; contacts], friction_n: vec![0.0; contacts] }
+    }
+}
+
+/// A finger held on its single edge at distance `u` (mm) along `tangent`
+/// from its planned centre, by a tangential force at `contact`.
+#[derive(Debug, Clone, Copy)]
+struct Pin {
+    finger: usize,
+    contact: usize,
+    tangent: Vector2<f64>,
+    u: f64,
+}
+
+fn perp(v: Vector2<f64>) -> Vector2<f64> {
+    Vector2::new(-v.y, v.x)
+}
+
+fn cross(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+fn rotate(v: Vector2<f64>, t: f64) -> Vector2<f64> {
+    let (s, c) = t.sin_cos();
+    Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+impl Statics {
+    fn unknowns(&self, pin: Option<&Pin>) -> usize {
+        3 + self.fingers.len() + self.contacts.len() + usize::from(pin.is_some())
+    }
+
+    /// Finger `i`'s centre in the part frame for the unknowns `x`.
+    fn centre(&self, x: &[f64], inp: &Inputs, i: usize) -> Point2<f64> {
+        let f = &self.fingers[i];
+        let local = f.centre.coords + f.approach * x[3 + i] + perp(f.approach) * inp.across_mm[i];
+        Point2::from(rotate(local, x[2]) + Vector2::new(x[0], x[1]))
+    }
+
+    /// The residual: contacts closed, fingers and part in balance (and the
+    /// pin's position, if any). Rows: contacts, fingers, force x, y, torque
+    /// (per `ROTATION_SCALE_MM`), pin.
+    fn residual(&self, x: &[f64], inp: &Inputs, pin: Option<&Pin>) -> Vec<f64> {
+        let (m, k) = (self.fingers.len(), self.contacts.len());
+        let centres: Vec<Point2<f64>> = (0..m).map(|i| self.centre(x, inp, i)).collect();
+        let mut r = vec![0.0; k + m + 3 + usize::from(pin.is_some())];
+        let mut axial = vec![self.force; m];
+        let (mut fx, mut fy, mut tz) = (0.0, 0.0, 0.0);
+        for (c, ct) in self.contacts.iter().enumerate() {
+            let centre = centres[ct.finger];
+            let (d, n) = ct.edge.distance(&centre);
+            r[c] = d - self.radius - inp.edge_mm[c];
+            let mut tangential = inp.friction_n[c];
+            if pin.is_some_and(|p| p.contact == c) {
+                tangential += x[3 + m + k];
+            }
+            let f = n * x[3 + m + c] + perp(n) * tangential;
+            axial[ct.finger] += f.dot(&rotate(self.fingers[ct.finger].approach, x[2]));
+            let at = centre - n * d;
+            fx += f.x;
+            fy += f.y;
+            tz += cross(at.coords, f) / ROTATION_SCALE_MM;
+        }
+        r[k..k + m].copy_from_slice(&axial);
+        r[k + m] = fx;
+        r[k + m + 1] = fy;
+        r[k + m + 2] = tz;
+        if let Some(p) = pin {
+            let moved = centres[p.finger] - self.fingers[p.finger].centre;
+            r[k + m + 3] = p.tangent.dot(&moved) - p.u;
+        }
+        r
+    }
+
+    fn jacobian(&self, x: &[f64], inp: &Inputs, pin: Option<&Pin>) -> DMatrix<f64> {
+        let n = x.len();
+        let mut j = DMatrix::zeros(n, n);
+        let mut xp = x.to_vec();
+        for col in 0..n {
+            let h = if col == 2 { 1e-8 } else { 1e-6 };
+            xp[col] = x[col] + h;
+            let rp = self.residual(&xp, inp, pin);
+            xp[col] = x[col] - h;
+            let rm = self.residual(&xp, inp, pin);
+            xp[col] = x[col];
+            for row in 0..n {
+                j[(row, col)] = (rp[row] - rm[row]) / (2.0 * h);
+            }
+        }
+        j
+    }
+
+    /// Contact forces that balance the fingers at the plan (least squares),
+    /// the start of Newton's method.
+    fn start(&self, pin: Option<&Pin>) -> Vec<f64> {
+        let n = self.unknowns(pin);
+        let mut x = vec![0.0; n];
+        let m = self.fingers.len();
+        // Each finger's force split evenly over its contacts.
+        for (c, ct) in self.contacts.iter().enumerate() {
+            let (_, nrm) = ct.edge.distance(&self.fingers[ct.finger].centre);
+            let share = self.contacts.iter().filter(|o| o.finger == ct.finger).count() as f64;
+            let along = -nrm.dot(&self.fingers[ct.finger].approach);
+            x[3 + m + c] = self.force / share / along.max(0.2);
+        }
+        x
+    }
+
+    /// The equilibrium near the plan: `(unknowns, Jacobian)`, or `None`
+    /// when Newton's method does not converge within 1 mm of the plan.
+    fn solve(&self, inp: &Inputs, pin: Option<&Pin>) -> Option<(Vec<f64>, DMatrix<f64>)> {
+        let mut x = self.start(pin);
+        let m = self.fingers.len();
+        for _ in 0..40 {
+            let r = self.residual(&x, inp, pin);
+            let j = self.jacobian(&x, inp, pin);
+            let scale = self.force.max(1.0);
+            let norm: f64 = r
+                .iter()
+                .enumerate()
+                .map(|(i, v)| if i < self.contacts.len() { v.abs() } else { v.abs() / scale })
+                .fold(0.0, f64::max);
+            if norm < 1e-10 {
+                return Some((x, j));
+            }
+            let dx = j.clone().lu().solve(&DVector::from_vec(r))?;
+            // Damped: no geometric step beyond 0.2 mm (or 4 mrad).
+            let geo = (0..3 + m)
+                .map(|i| if i == 2 { dx[i].abs() * ROTATION_SCALE_MM } else { dx[i].abs() })
+                .fold(0.0, f64::max);
+            let t = if geo > 0.2 { 0.2 / geo } else { 1.0 };
+            for (xi, d) in x.iter_mut().zip(dx.iter()) {
+                *xi -= t * d;
+            }
+            if x[..3 + m].iter().any(|v| !v.is_finite() || v.abs() > 5.0) {
+                return None;
+            }
+        }
+        None
+    }
+
+    /// Column responses of the unknowns to each input at the equilibrium
+    /// `x` with Jacobian `j`: `dx/d(input)` for the given perturbation.
+    fn response(
+        &self,
+        x: &[f64],
+        j: &DMatrix<f64>,
+        pin: Option<&Pin>,
+        bump: &dyn Fn(&mut Inputs, f64),
+    ) -> Option<DVector<f64>> {
+        let (m, k) = (self.fingers.len(), self.contacts.len());
+        let h = 1e-6;
+        let mut plus = Inputs::zero(m, k);
+        bump(&mut plus, h);
+        let mut minus = Inputs::zero(m, k);
+        bump(&mut minus, -h);
+        let rp = DVector::from_vec(self.residual(x, &plus, pin));
+        let rm = DVector::from_vec(self.residual(x, &minus, pin));
+        let dr = (rp - rm) / (2.0 * h);
+        j.clone().lu().solve(&(-dr))
+    }
+
+    /// Whether the contacts at `x` stay as assumed: every normal force
+    /// positive, every contact point on its own piece.
+    fn valid(&self, x: &[f64], inp: &Inputs) -> Result<(), String> {
+        let m = self.fingers.len();
+        for (c, ct) in self.contacts.iter().enumerate() {
+            if x[3 + m + c] < 0.0 {
+                return Err(format!("finger {} would pull on its edge", ct.finger));
+            }
+            let centre = self.centre(x, inp, ct.finger);
+            let (d, n) = ct.edge.distance(&centre);
+            let at = centre - n * d;
+            let (_, q) = crate::curve::Element::from(ct.piece).closest(&at);
+            if (q - at).norm() > 1e-3 {
+                return Err(format!("finger {} would slide off its edge at ({:.2}, {:.2}) mm", ct.finger, at.x, at.y));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The arc length of `q` along loop `li` (mm).
+fn along_loop(part: &PartModel, li: usize, q: &Point2<f64>) -> (LoopPiece, f64) {
+    let pieces = part.loops[li].pieces();
+    let mut best = (f64::INFINITY, pieces[0], 0.0);
+    let mut start = 0.0;
+    for p in &pieces {
+        let e = crate::curve::Element::from(*p);
+        let (s, at) = e.closest(q);
+        let d = (at - q).norm();
+        // Prefer a piece whose interior holds the point (a vertex is the end of two).
+        let interior = s > 1e-6 && s < e.len() - 1e-6;
+        let key = d - if interior { 1e-9 } else { 0.0 };
+        if key < best.0 {
+            best = (key, *p, start + s);
+        }
+        start += e.len();
+    }
+    (best.1, best.2)
+}
+
+/// The edge model of the contact at `q` of a finger centred at `c`.
+fn edge_at(piece: LoopPiece, q: Point2<f64>, c: Point2<f64>) -> Edge {
+    let e = crate::curve::Element::from(piece);
+    let (s, _) = e.closest(&q);
+    let at_end = s <= 1e-6 || s >= e.len() - 1e-6;
+    let to_finger = (c - q).try_normalize(1e-12).unwrap_or(Vector2::x());
+    // A finger resting on a corner of a convex vertex touches a point.
+    let tangent = e.tangent(s.clamp(0.0, e.len()));
+    if at_end && to_finger.dot(&perp(tangent)).abs() < 1.0 - 1e-6 {
+        return Edge::Circle { centre: q, radius: 0.0, outside: true };
+    }
+    match piece {
+        LoopPiece::Line(..) => Edge::Line { point: q, normal: to_finger },
+        LoopPiece::Arc { centre_mm, radius_mm, .. } => {
+            Edge::Circle { centre: centre_mm, radius: radius_mm, outside: (c - centre_mm).norm() > radius_mm }
+        }
+    }
+}
+
+/// How the prediction's sources enter one sample.
+struct Sampled {
+    across: Vec<f64>,
+    edge: Vec<f64>,
+    lock: Vec<f64>,
+    start: [f64; 3],
+}
+
+fn normal(rng: &mut rand_chacha::ChaCha8Rng, std: f64) -> f64 {
+    let z: f64 = StandardNormal.sample(rng);
+    z * std
+}
+
+fn quantile(values: &mut [f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let i = ((values.len() as f64 - 1.0) * q).round() as usize;
+    values[i.min(values.len() - 1)]
+}
+
+/// Two fingers' own balance, where they lock when they arrive first.
+struct PairLock {
+    fingers: (usize, usize),
+    third: Vec<usize>,
+    /// The relative pose (gx, gy, gθ) of that balance.
+    g: [f64; 3],
+}
+
+/// The planned centres of the fingers of `pair`.
+fn key_fingers(statics: &Statics, pair: (usize, usize)) -> impl Iterator<Item = Point2<f64>> + '_ {
+    [pair.0, pair.1].into_iter().map(|f| statics.fingers[f].centre)
+}
+
+/// The gripper's stall window in mm of finger travel: a finger locks after
+/// ten steps of the simulator's 5 µm trust region at its lock force.
+const STALL_TRAVEL_MM: f64 = 0.05;
+
+/// A wedged finger's other end state: held by friction on one edge.
+struct Stuck {
+    finger: usize,
+    /// `|a⊥ · tangent|`: landing distance along the edge per mm of lateral offset.
+    lateral_to_u: f64,
+    /// Sign of the lateral offset that lands on this edge.
+    side: f64,
+    /// The tangential force that holds the finger at `u` (mm from the
+    /// corner): `φ0 + φ1 u` (N), positive away from the corner; the normal
+    /// force `λ0 + λ1 u`.
+    phi: (f64, f64),
+    lambda: (f64, f64),
+    mu: f64,
+    /// How far along the edge the finger can go (mm).
+    edge_mm: f64,
+    /// Pose response (gx, gy, gθ) per mm of `u`.
+    per_u: [f64; 3],
+    at: Point2<f64>,
+}
+
+impl Stuck {
+    fn holds(&self, u: f64) -> bool {
+        let (phi, lam) = (self.phi.0 + self.phi.1 * u, self.lambda.0 + self.lambda.1 * u);
+        lam > 0.0 && phi.abs() <= self.mu * lam
+    }
+
+    /// Where a finger that lands on this edge at `u_land` ends: `None` in
+    /// its corner (planned), else the distance from the corner (mm).
+    ///
+    /// It stays where friction holds it; else it drifts the way the force
+    /// that would hold it opposes (towards the corner when that force
+    /// points away from it) until friction holds it, the corner, or the
+    /// edge's end.
+    fn end_u(&self, u_land: f64) -> Option<f64> {
+        if self.holds(u_land) {
+            return Some(u_land);
+        }
+        let phi = self.phi.0 + self.phi.1 * u_land;
+        // Where |φ| = μλ on either side: the held interval's ends.
+        let mut ends = Vec::new();
+        for sign in [1.0, -1.0] {
+            let (c0, c1) = (sign * self.phi.0 - self.mu * self.lambda.0, sign * self.phi.1 - self.mu * self.lambda.1);
+            if c1.abs() > 1e-12 {
+                let u = -c0 / c1;
+                if u > 0.0 && u <= self.edge_mm {
+                    ends.push(u);
+                }
+            }
+        }
+        if phi > 0.0 {
+            // Held from away: the finger drifts towards the corner.
+            ends.iter().copied().filter(|u| *u < u_land && *u > 0.0).reduce(f64::max)
+        } else {
+            let u = ends.iter().copied().filter(|u| *u > u_land).reduce(f64::min);
+            Some(u.unwrap_or(self.edge_mm))
+        }
+    }
+}
+
+/// Predicts what `grasp` does under the request's error sources.
+///
+/// Behavior: see the module doc. A grasp the model cannot place (Newton's
+/// method diverges, or the planned contacts do not survive the balance)
+/// gets a planned probability of 0 and a limit saying why.
+///
+/// Returns the prediction; never fails.
+pub fn predict(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> GraspPrediction {
+    predict_with_samples(part, grasp, req).0
+}
+
+/// [`predict`], with the samples of the part's pose error in the planned
+/// contact set (x mm, y mm, rz rad about the part frame's origin), for
+/// spreads about another point.
+pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> (GraspPrediction, Vec<[f64; 3]>) {
+    let e: &ErrorSources = &req.errors;
+    let r = grasp.finger_radius_mm;
+    let fingers: Vec<Finger> =
+        grasp.fingers.iter().map(|f| Finger { centre: f.centre_mm, approach: f.approach }).collect();
+    let mut contacts = Vec::new();
+    for (i, f) in grasp.fingers.iter().enumerate() {
+        for q in &f.contacts_mm {
+            let (piece, along_mm) = along_loop(part, f.loop_index, q);
+            contacts.push(Contact {
+                finger: i,
+                edge: edge_at(piece, *q, f.centre_mm),
+                piece,
+                along_mm,
+                loop_index: f.loop_index,
+            });
+        }
+    }
+    let statics = Statics { fingers, contacts, radius: r, force: e.lock_force_n.max(1e-3) };
+    let (m, k) = (statics.fingers.len(), statics.contacts.len());
+    let mut limits: Vec<(f64, String)> = Vec::new();
+    let wedged: Vec<bool> = (0..m).map(|i| statics.contacts.iter().filter(|c| c.finger == i).count() >= 2).collect();
+    let wedged_fingers = wedged.iter().filter(|w| **w).count();
+    let zero = Inputs::zero(m, k);
+    let outline: Vec<Point2<f64>> = part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default();
+    let vertex_error = |g: [f64; 3]| -> f64 {
+        outline.iter().map(|v| (Vector2::new(g[0], g[1]) + perp(v.coords) * g[2]).norm()).fold(0.0, f64::max)
+    };
+    let failed = |why: String| {
+        let p = GraspPrediction {
+            planned_probability: 0.0,
+            wedged_fingers,
+            error_p99_mm: UNKNOWN_ERROR_MM,
+            planned_error_p99_mm: UNKNOWN_ERROR_MM,
+            limits: vec![why],
+            ..Default::default()
+        };
+        (p, Vec::new())
+    };
+    let Some((x0, j0)) = statics.solve(&zero, None) else {
+        return failed(
+            "the fingers' forces find no balance near the planned contacts: the part would slide away from the plan"
+                .into(),
+        );
+    };
+    if let Err(why) = statics.valid(&x0, &zero) {
+        return failed(format!("{why} before the forces balance: the planned contact set is not where the grasp ends"));
+    }
+    // Stability: pushed, the part must give way along the push.
+    let compliance = {
+        // dx/dW: the part's balance rows carry W on their right-hand side.
+        let mut c = DMatrix::zeros(3, 3);
+        let lu = j0.clone().lu();
+        let mut ok = true;
+        for axis in 0..3 {
+            let mut rhs = DVector::zeros(x0.len());
+            rhs[k + m + axis] = if axis == 2 { 1.0 / ROTATION_SCALE_MM } else { 1.0 };
+            match lu.solve(&rhs) {
+                Some(dx) => {
+                    for row in 0..3 {
+                        c[(row, axis)] = dx[row];
+                    }
+                }
+                None => ok = false,
+            }
+        }
+        ok.then_some(c)
+    };
+    let Some(compliance) = compliance else {
+        return failed("the balance is singular: a motion of the part changes no finger's travel (it is free at first and second order)".into());
+    };
+    // The gripper moves by dx when the part is pushed by W: the part moves
+    // by -dx; stable when that motion follows the push.
+    let sym = -(&compliance + compliance.transpose()) / 2.0;
+    let scaled = {
+        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1.0, ROTATION_SCALE_MM]));
+        &s * sym * &s
+    };
+    let eig = scaled.symmetric_eigenvalues();
+    let least = eig.iter().cloned().fold(f64::INFINITY, f64::min);
+    if least < -1e-9 {
+        return failed(format!(
+            "the balance is unstable (stiffness {:.3} N/mm along one motion): the part turns away from the plan",
+            -1.0 / least
+        ));
+    }
+    let softest_compliance = eig.iter().cloned().fold(0.0, f64::max);
+    let bias = [x0[0], x0[1], x0[2]];
+    let lambda: Vec<f64> = (0..k).map(|c| x0[3 + m + c]).collect();
+    // Linear responses of the pose to each source at the equilibrium.
+    let pose_of = |dx: &DVector<f64>| [dx[0], dx[1], dx[2]];
+    let mut across_resp = Vec::new();
+    for i in 0..m {
+        let d = statics.response(&x0, &j0, None, &|inp, h| inp.across_mm[i] += h);
+        across_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
+    }
+    let mut edge_resp = Vec::new();
+    let mut friction_resp = Vec::new();
+    for c in 0..k {
+        let d = statics.response(&x0, &j0, None, &|inp, h| inp.edge_mm[c] += h);
+        edge_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
+        let d = statics.response(&x0, &j0, None, &|inp, h| inp.friction_n[c] += h);
+        friction_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
+    }
+    // The lock: each finger a stiff spring about its lock position, moved
+    // by the lock's error. Its response: the same system with the fingers'
+    // rows stiffened.
+    let k_lock = e.finger_stiffness_n_per_mm.max(1e-6) * LOCK_STIFFNESS_FACTOR;
+    let lock_resp: Vec<[f64; 3]> = {
+        let mut jl = j0.clone();
+        for i in 0..m {
+            jl[(k + i, 3 + i)] -= k_lock;
+        }
+        let lu = jl.lu();
+        (0..m)
+            .map(|i| {
+                let mut rhs = DVector::zeros(x0.len());
+                rhs[k + i] = -k_lock;
+                lu.solve(&rhs).map(|d| pose_of(&d)).unwrap_or([0.0; 3])
+            })
+            .collect()
+    };
+    // Friction's dead zone: the generators of the pose it can hold.
+    let mu = e.friction_coefficient.max(0.0);
+    let generators: Vec<[f64; 3]> = (0..k)
+        .map(|c| {
+            let b = mu * lambda[c].max(0.0);
+            let g = friction_resp[c];
+            [g[0] * b, g[1] * b, g[2] * b]
+        })
+        .collect();
+    // Wedged fingers: can friction hold one on a single edge?
+    let mut stuck: Vec<Stuck> = Vec::new();
+    for i in (0..m).filter(|&i| wedged[i]) {
+        let own: Vec<usize> = (0..k).filter(|&c| statics.contacts[c].finger == i).collect();
+        for &kept in &own {
+            let mut single = statics.clone();
+            let dropped: Vec<usize> = own.iter().copied().filter(|&c| c != kept).collect();
+            let keep_index: Vec<usize> = (0..k).filter(|c| !dropped.contains(c)).collect();
+            single.contacts = keep_index.iter().map(|&c| statics.contacts[c].clone()).collect();
+            let kept_new = keep_index.iter().position(|&c| c == kept).unwrap_or(0);
+            let (_, n) = statics.contacts[kept].edge.distance(&statics.fingers[i].centre);
+            // Along the kept edge, away from the corner: away from the dropped edge (along its normal).
+            let mut tangent = perp(n);
+            if let Some(&d) = dropped.first() {
+                let (_, nd) = statics.contacts[d].edge.distance(&statics.fingers[i].centre);
+                if tangent.dot(&nd) < 0.0 {
+                    tangent = -tangent;
+                }
+            }
+            let a = statics.fingers[i].approach;
+            let lateral_to_u = cross(a, tangent).abs().max(1e-6);
+            let side = cross(a, tangent).signum();
+            let pin0 = Pin { finger: i, contact: kept_new, tangent, u: 0.0 };
+            let zero_single = Inputs::zero(m, single.contacts.len());
+            let Some((xs, js)) = single.solve(&zero_single, Some(&pin0)) else { continue };
+            let ks = single.contacts.len();
+            let phi = xs[3 + m + ks];
+            let lam = xs[3 + m + kept_new];
+            let Some(du) = js.clone().lu().solve(&{
+                let mut rhs = DVector::zeros(xs.len());
+                rhs[ks + m + 3] = 1.0;
+                rhs
+            }) else {
+                continue;
+            };
+            let (dphi, dlam) = (du[3 + m + ks], du[3 + m + kept_new]);
+            let per_u = [du[0], du[1], du[2]];
+            let at = statics.fingers[i].centre - n * r;
+            // The pin's force acts along perp(n); count it away from the corner.
+            let away = perp(n).dot(&tangent).signum();
+            let piece = crate::curve::Element::from(statics.contacts[kept].piece);
+            let (s_at, _) = piece.closest(&at);
+            let forward = piece.tangent(s_at.clamp(0.0, piece.len())).dot(&tangent) > 0.0;
+            let edge_mm = if forward { piece.len() - s_at } else { s_at }.clamp(0.0, 10.0);
+            if std::env::var_os("RFA_PREDICT_DEBUG").is_some() {
+                eprintln!("finger {i} kept {kept}: phi {:.3}+{:.3}u lam {:.3}+{:.3}u edge {edge_mm:.2} lat {lateral_to_u:.3} per_u {per_u:?}", away * phi, away * dphi, lam, dlam);
+            }
+            if lam <= 0.0 {
+                continue;
+            }
+            stuck.push(Stuck {
+                finger: i,
+                lateral_to_u,
+                side,
+                phi: (away * phi, away * dphi),
+                lambda: (lam, dlam),
+                mu,
+                edge_mm,
+                per_u,
+                at,
+            });
+        }
+    }
+    // The first two fingers to arrive squeeze the part between them; when
+    // the pair finds a balance of its own and stalls at the lock force
+    // before the third arrives, both lock there, and the third finger
+    // only rests on the part where it meets it.
+    let mut pairs: Vec<PairLock> = Vec::new();
+    for i in 0..m {
+        for j in (i + 1)..m {
+            let third: Vec<usize> = (0..m).filter(|&f| f != i && f != j).collect();
+            let mut pair = statics.clone();
+            pair.fingers = vec![statics.fingers[i].clone(), statics.fingers[j].clone()];
+            pair.contacts = statics
+                .contacts
+                .iter()
+                .filter(|c| c.finger == i || c.finger == j)
+                .map(|c| Contact { finger: usize::from(c.finger == j), ..c.clone() })
+                .collect();
+            let zero_pair = Inputs::zero(2, pair.contacts.len());
+            let Some((xp, _)) = pair.solve(&zero_pair, None) else { continue };
+            if pair.valid(&xp, &zero_pair).is_err() {
+                continue;
+            }
+            let g = [xp[0], xp[1], xp[2]];
+            pairs.push(PairLock { fingers: (i, j), third, g });
+        }
+    }
+    // How far each finger starts back along its approach: the start
+    // clearance from the edges it will touch.
+    let back: Vec<f64> = (0..m)
+        .map(|i| {
+            statics
+                .contacts
+                .iter()
+                .filter(|c| c.finger == i)
+                .map(|c| {
+                    let (_, n) = c.edge.distance(&statics.fingers[i].centre);
+                    e.start_clearance_mm / (-n.dot(&statics.fingers[i].approach)).max(0.05)
+                })
+                .fold(e.start_clearance_mm, f64::max)
+        })
+        .collect();
+    // The pair stalls once its servos have lagged to the lock force and
+    // stood still for the gripper's stall window, in mm of finger travel.
+    let lock_delay_mm = e.lock_force_n / e.finger_stiffness_n_per_mm.max(1e-6) + STALL_TRAVEL_MM;
+    let mut pair_counts = vec![0usize; pairs.len()];
+    let mut pair_errors: Vec<Vec<f64>> = vec![Vec::new(); pairs.len()];
+    // Sampling the linear model.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x7072_6564_6963_74);
+    let s = &e.start_std;
+    let centroid = grasp.gripper_in_part.translation.vector;
+    let waves: Vec<usize> = {
+        let mut loops: Vec<usize> = statics.contacts.iter().map(|c| c.loop_index).collect();
+        loops.sort();
+        loops.dedup();
+        loops
+    };
+    let mut axes: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    let mut errors_all = Vec::with_capacity(SAMPLES);
+    let mut errors_planned = Vec::with_capacity(SAMPLES);
+    let mut state_errors: Vec<Vec<f64>> = vec![Vec::new(); stuck.len()];
+    let mut state_counts = vec![0usize; stuck.len()];
+    let mut elsewhere = 0usize;
+    for _ in 0..SAMPLES {
+        let sample = Sampled {
+            across: (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect(),
+            edge: {
+                let offset = normal(&mut rng, e.edge_offset_std_mm);
+                let phases: Vec<f64> = waves.iter().map(|_| rng.gen_range(0.0..std::f64::consts::TAU)).collect();
+                statics
+                    .contacts
+                    .iter()
+                    .map(|c| {
+                        let phase = phases[waves.iter().position(|l| *l == c.loop_index).unwrap_or(0)];
+                        let wave = if e.edge_waviness_mm > 0.0 && e.edge_waviness_wavelength_mm > 0.0 {
+                            e.edge_waviness_mm
+                                * (std::f64::consts::TAU * c.along_mm / e.edge_waviness_wavelength_mm + phase).sin()
+                        } else {
+                            0.0
+                        };
+                        offset + wave
+                    })
+                    .collect()
+            },
+            lock: (0..m).map(|_| normal(&mut rng, e.lock_repeatability_mm)).collect(),
+            start: [normal(&mut rng, s.x_mm), normal(&mut rng, s.y_mm), normal(&mut rng, s.rz_mrad * 1e-3)],
+        };
+        let mut g = bias;
+        let add = |resp: [f64; 3], v: f64, g: &mut [f64; 3]| {
+            for a in 0..3 {
+                g[a] += resp[a] * v;
+            }
+        };
+        for i in 0..m {
+            add(across_resp[i], sample.across[i], &mut g);
+            add(lock_resp[i], sample.lock[i], &mut g);
+        }
+        for c in 0..k {
+            add(edge_resp[c], sample.edge[c], &mut g);
+        }
+        // The start offset of the gripper in the part frame (its error is
+        // drawn about the gripper's centre).
+        let (dx, dy, dt) = (sample.start[0], sample.start[1], sample.start[2]);
+        let start_t = Vector2::new(dx, dy) - perp(Vector2::new(centroid.x, centroid.y)) * dt;
+        // Friction: the part stops on the dead zone's side it comes from.
+        let dir = [start_t.x, start_t.y, dt * ROTATION_SCALE_MM * ROTATION_SCALE_MM];
+        for gen in &generators {
+            let dot = gen[0] * dir[0] + gen[1] * dir[1] + gen[2] * dir[2];
+            let sg = if dot >= 0.0 { 1.0 } else { -1.0 };
+            add(*gen, sg, &mut g);
+        }
+        let planned = vertex_error(g);
+        errors_planned.push(planned);
+        for a in 0..3 {
+            axes[a].push(-g[a]);
+        }
+        // Which fingers arrive first: each closes its start gap at the
+        // finger speed; once the first touches, it carries the part along
+        // its approach, and the others close theirs at 1 - a1·aj that speed.
+        let offsets: Vec<Vector2<f64>> =
+            (0..m).map(|f| start_t + perp(statics.fingers[f].centre.coords) * dt).collect();
+        let gap: Vec<f64> = (0..m).map(|f| back[f] - statics.fingers[f].approach.dot(&offsets[f])).collect();
+        let mut locked_pair: Option<usize> = None;
+        if m == 3 {
+            let first = (0..m).min_by(|&a, &b| gap[a].total_cmp(&gap[b])).unwrap_or(0);
+            let a1 = statics.fingers[first].approach;
+            let closing = |f: usize| (1.0 - a1.dot(&statics.fingers[f].approach)).max(0.05);
+            let others: Vec<usize> = (0..m).filter(|&f| f != first).collect();
+            let t = |f: usize| (gap[f] - gap[first]) / closing(f);
+            let (second, third) =
+                if t(others[0]) <= t(others[1]) { (others[0], others[1]) } else { (others[1], others[0]) };
+            let left_for_third = (gap[third] - gap[first]) - closing(third) * t(second);
+            let key = (first.min(second), first.max(second));
+            if let Some(pi) = pairs.iter().position(|p| p.fingers == key && p.third == [third]) {
+                let pg = pairs[pi].g;
+                // The pair's way to its balance, at the finger speed.
+                let travel = key_fingers(&statics, key)
+                    .map(|c| (Vector2::new(pg[0], pg[1]) - start_t + perp(c.coords) * (pg[2] - dt)).norm())
+                    .fold(0.0, f64::max);
+                if left_for_third > lock_delay_mm + travel {
+                    locked_pair = Some(pi);
+                }
+            }
+        }
+        if let Some(pi) = locked_pair {
+            let mut locked = g;
+            for a in 0..3 {
+                locked[a] += pairs[pi].g[a] - bias[a];
+            }
+            pair_counts[pi] += 1;
+            pair_errors[pi].push(vertex_error(locked));
+            elsewhere += 1;
+            errors_all.push(vertex_error(locked));
+            continue;
+        }
+        // Other end states: where each wedged finger lands first.
+        let mut total = g;
+        let mut here = false;
+        for (si, st) in stuck.iter().enumerate() {
+            let c = statics.fingers[st.finger].centre.coords;
+            let offset = start_t + perp(c) * dt;
+            let lateral = perp(statics.fingers[st.finger].approach).dot(&offset);
+            if lateral * st.side <= 0.0 {
+                continue;
+            }
+            let u_land = lateral.abs() / st.lateral_to_u;
+            let Some(u) = st.end_u(u_land) else { continue };
+            let mut alone = g;
+            add(st.per_u, u, &mut alone);
+            add(st.per_u, u, &mut total);
+            state_counts[si] += 1;
+            state_errors[si].push(vertex_error(alone));
+            here = true;
+        }
+        elsewhere += usize::from(here);
+        errors_all.push(vertex_error(total));
+    }
+    let std = |v: &[f64]| {
+        let n = v.len().max(1) as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
+    };
+    // Any end state other than planned in a sample counts once.
+    let mut other_end_states: Vec<EndState> = stuck
+        .iter()
+        .zip(state_counts.iter().zip(state_errors.iter_mut()))
+        .filter(|(_, (n, _))| **n > 0)
+        .map(|(st, (n, errs))| EndState {
+            finger: st.finger,
+            description: format!(
+                "finger {} stays on the edge at ({:.2}, {:.2}) mm alone, short of its corner (friction μ {} or the forces' balance hold it there)",
+                st.finger, st.at.x, st.at.y, st.mu
+            ),
+            probability: *n as f64 / SAMPLES as f64,
+            error_mm: quantile(errs, 0.5),
+        })
+        .collect();
+    for (pi, p) in pairs.iter().enumerate() {
+        if pair_counts[pi] == 0 {
+            continue;
+        }
+        other_end_states.push(EndState {
+            finger: p.third[0],
+            description: format!(
+                "fingers {} and {} arrive first, balance the part between them and lock before finger {} arrives, which then only rests on it",
+                p.fingers.0, p.fingers.1, p.third[0]
+            ),
+            probability: pair_counts[pi] as f64 / SAMPLES as f64,
+            error_mm: quantile(&mut pair_errors[pi], 0.5),
+        });
+    }
+    other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+    let p_other = elsewhere as f64 / SAMPLES as f64;
+    // What limits the accuracy.
+    let rms = |resp: &[[f64; 3]], sigma: f64| -> f64 {
+        (resp.iter().map(|g| vertex_error(*g).powi(2)).sum::<f64>()).sqrt() * sigma
+    };
+    let bias_error = vertex_error(bias);
+    if bias_error > 0.005 {
+        limits.push((
+            bias_error,
+            format!(
+                "the fingers' forces balance {bias_error:.3} mm (largest outline displacement) away from the planned contacts: {} of {m} fingers rest on smooth edges, where the balance, not a corner, sets the position",
+                m - wedged_fingers
+            ),
+        ));
+    }
+    let fric: f64 = generators.iter().map(|g| vertex_error(*g)).sum();
+    if fric > 1e-4 {
+        limits.push((
+            fric,
+            format!(
+                "friction (μ {mu}) lets the part stop up to {fric:.3} mm from the balance, on the side it comes from"
+            ),
+        ));
+    }
+    let fp = rms(&across_resp, e.finger_position_std_mm);
+    if fp > 1e-4 {
+        limits.push((
+            fp,
+            format!(
+                "finger placement ({} mm across each line) moves the outline by {fp:.3} mm (1 σ)",
+                e.finger_position_std_mm
+            ),
+        ));
+    }
+    let edges = rms(&edge_resp, (e.edge_offset_std_mm.powi(2) + e.edge_waviness_mm.powi(2) / 2.0).sqrt());
+    if edges > 1e-4 {
+        limits.push((
+            edges,
+            format!(
+                "the part's edges (offset {} mm, waviness {} mm) move it by {edges:.3} mm (1 σ)",
+                e.edge_offset_std_mm, e.edge_waviness_mm
+            ),
+        ));
+    }
+    for st in &other_end_states {
+        limits.push((
+            st.error_mm * st.probability.sqrt(),
+            format!("{} in {:.0} % of grasps ({:.3} mm)", st.description, st.probability * 100.0, st.error_mm),
+        ));
+    }
+    if softest_compliance > 0.0 {
+        let stiffness = 1.0 / softest_compliance;
+        if stiffness < 50.0 {
+            limits.push((
+                0.0,
+                format!(
+                    "held only by the curvature of its edges along one motion (stiffness {stiffness:.2} N/mm under the fingers' {:.0} N): every force on the part there moves it",
+                    statics.force
+                ),
+            ));
+        }
+    }
+    limits.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let samples: Vec<[f64; 3]> = (0..axes[0].len()).map(|i| [axes[0][i], axes[1][i], axes[2][i]]).collect();
+    let error_percentiles_mm =
+        [0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 1.0].iter().map(|&q| [q, quantile(&mut errors_all, q)]).collect();
+    let prediction = GraspPrediction {
+        planned_bias_mm: StdMm { x: -bias[0], y: -bias[1], z: 0.0 },
+        planned_bias_mrad: StdMrad { rx: 0.0, ry: 0.0, rz: -bias[2] * 1e3 },
+        after_std_mm: StdMm { x: std(&axes[0]), y: std(&axes[1]), z: 0.0 },
+        after_std_mrad: StdMrad { rx: 0.0, ry: 0.0, rz: std(&axes[2]) * 1e3 },
+        planned_probability: (1.0 - p_other).clamp(0.0, 1.0),
+        other_end_states,
+        error_p99_mm: quantile(&mut errors_all, 0.99),
+        planned_error_p99_mm: quantile(&mut errors_planned, 0.99),
+        error_percentiles_mm,
+        wedged_fingers,
+        limits: limits.into_iter().map(|(_, s)| s).collect(),
+    };
+    (prediction, samples)
+}
