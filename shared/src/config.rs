@@ -358,8 +358,12 @@ pub struct JobSolver {
     /// default: most likely to end as planned, then the smallest predicted
     /// error) or `score` (the ranking weights alone; by default perimeter,
     /// Algorithm 1's order).
-    #[serde(default)]
+    #[serde(default = "predicted_order")]
     pub order: crate::msg::GraspOrder,
+}
+
+fn predicted_order() -> crate::msg::GraspOrder {
+    crate::msg::GraspOrder::Prediction
 }
 
 fn default_spacing() -> f64 {
@@ -382,7 +386,7 @@ impl Default for JobSolver {
             ranking: Default::default(),
             algorithm: Default::default(),
             min_convergent_region_mm: 0.0,
-            order: Default::default(),
+            order: predicted_order(),
         }
     }
 }

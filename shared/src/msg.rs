@@ -154,10 +154,10 @@ pub struct SolveRequest {
     /// [`GraspPrediction`]. Default: `cell-config/cell.toml` as shipped.
     #[serde(default)]
     pub errors: ErrorSources,
-    /// How certified grasps are ordered: by `prediction` (the default:
-    /// probability of the planned end state, then predicted 99 % error,
-    /// then the score) or by `score` alone (Algorithm 1's order with the
-    /// default weights).
+    /// How certified grasps are ordered: by `score` (the default here:
+    /// Algorithm 1's order with the default weights) or by `prediction`
+    /// (probability of the planned end state, then predicted 99 % error,
+    /// then the score; what jobs ask for by default).
     #[serde(default)]
     pub order: GraspOrder,
 }
@@ -169,10 +169,10 @@ pub enum GraspOrder {
     /// Most likely to end in the planned contact set first; among equally
     /// likely ones (within 1 %), the smaller predicted 99 % outline error,
     /// then the higher score.
-    #[default]
     Prediction,
     /// The ranking score alone ([`RankingWeights`]; by default perimeter,
     /// the seed paper's order).
+    #[default]
     Score,
 }
 

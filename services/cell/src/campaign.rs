@@ -87,7 +87,7 @@ pub struct CampaignFile {
     /// paper's "locate and hold".
     pub located_within_mm: f64,
     /// How the solver orders the grasps `rank` picks from: `score` (the
-    /// default here: the paper's own order, by perimeter) or `prediction`.
+    /// default: the paper's own order, by perimeter) or `prediction`.
     #[serde(default = "paper_order")]
     pub order: rfa_shared::msg::GraspOrder,
     pub cases: Vec<CaseConfig>,

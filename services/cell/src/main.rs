@@ -179,6 +179,10 @@ enum Command {
         /// maximal-lengths | perimeter
         #[arg(long, default_value = "maximal-lengths")]
         criterion: String,
+        /// prediction (the default: most likely to locate first, as jobs
+        /// order them) | score (perimeter, Algorithm 1's order)
+        #[arg(long, default_value = "prediction")]
+        order: String,
         /// The tolerance (mm) the diagnosis judges the best grasp against.
         #[arg(long, default_value_t = 0.1)]
         tolerance: f64,
@@ -264,6 +268,7 @@ fn main() -> ExitCode {
                 gripper,
                 fingers,
                 criterion,
+                order,
                 tolerance,
                 json,
             }) => solve_offline(
@@ -276,6 +281,7 @@ fn main() -> ExitCode {
                 gripper,
                 fingers,
                 criterion,
+                order,
                 tolerance,
                 json,
             ),
@@ -560,6 +566,7 @@ fn solve_offline(
     gripper: String,
     fingers: usize,
     criterion: String,
+    order: String,
     tolerance: f64,
     json: bool,
 ) -> anyhow::Result<ExitCode> {
@@ -603,6 +610,11 @@ fn solve_offline(
         "perimeter" => SolutionCriterion::Perimeter,
         other => bail!("--criterion {other:?}: use maximal-lengths or perimeter"),
     };
+    req.order = match order.as_str() {
+        "prediction" => rfa_shared::msg::GraspOrder::Prediction,
+        "score" => rfa_shared::msg::GraspOrder::Score,
+        other => bail!("--order {other:?}: use prediction or score"),
+    };
     req.spacing_mm = spacing;
     req.fingers = fingers;
     req.algorithm = algorithm_kind;
@@ -619,7 +631,7 @@ fn solve_offline(
             "finger_radius_mm": radius,
             "samples": stats.samples,
             "solutions_found": stats.solutions_found,
-            "max_perimeter_mm": grasps.first().map(|g| g.perimeter_mm),
+            "max_perimeter_mm": grasps.iter().map(|g| g.perimeter_mm).reduce(f64::max),
             "solve_ms": solve_ms,
             "grasps": grasps.iter().map(|g| serde_json::json!({
                 "rank": g.rank,
