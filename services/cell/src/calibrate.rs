@@ -265,7 +265,9 @@ pub fn plate_with_cutout(id: &str, size: (f64, f64), hole: (f64, f64), fillet_mm
             _ => -std::f64::consts::FRAC_PI_2,
         } + std::f64::consts::FRAC_PI_2;
         let first = vertices.len();
-        let pieces = 8;
+        // Chords within 0.005 mm of the arc, as the DXF import samples them.
+        let chord = 2.0 * (1.0 - (0.005f64 / fillet_mm).min(1.0)).acos();
+        let pieces = (std::f64::consts::FRAC_PI_2 / chord.max(1e-3)).ceil() as usize;
         for i in 0..=pieces {
             let t = start_angle - std::f64::consts::FRAC_PI_2 * i as f64 / pieces as f64 + turn_rad;
             vertices.push(c + rot * centre + Vector2::new(t.cos(), t.sin()) * fillet_mm);

@@ -230,7 +230,11 @@ impl Statics {
     /// The equilibrium near the plan: `(unknowns, Jacobian)`, or `None`
     /// when Newton's method does not converge within 1 mm of the plan.
     fn solve(&self, inp: &Inputs, pin: Option<&Pin>) -> Option<(Vec<f64>, DMatrix<f64>)> {
-        let mut x = self.start(pin);
+        self.solve_from(self.start(pin), inp, pin)
+    }
+
+    /// [`Statics::solve`] from the unknowns `x` (a neighbouring solution).
+    fn solve_from(&self, mut x: Vec<f64>, inp: &Inputs, pin: Option<&Pin>) -> Option<(Vec<f64>, DMatrix<f64>)> {
         let m = self.fingers.len();
         for _ in 0..40 {
             let r = self.residual(&x, inp, pin);
@@ -386,22 +390,35 @@ struct Stuck {
     lateral_to_u: f64,
     /// Sign of the lateral offset that lands on this edge.
     side: f64,
-    /// The tangential force that holds the finger at `u` (mm from the
-    /// corner): `φ0 + φ1 u` (N), positive away from the corner; the normal
-    /// force `λ0 + λ1 u`.
-    phi: (f64, f64),
-    lambda: (f64, f64),
+    /// Slip along the edge (mm, away from the corner positive) per mm of
+    /// the finger's travel while it pushes the free part alone.
+    slip_per_mm: f64,
+    /// The finger held on the edge alone at distance u (mm) from the
+    /// corner: `(u, φ, λ, pose)`, φ the tangential force that holds it there
+    /// (N, positive away from the corner), λ its normal force (N), pose the
+    /// relative pose (gx, gy, gθ). Solved at a few u, linear between.
+    profile: Vec<(f64, f64, f64, [f64; 3])>,
     mu: f64,
-    /// How far along the edge the finger can go (mm).
-    edge_mm: f64,
-    /// Pose response (gx, gy, gθ) per mm of `u`.
-    per_u: [f64; 3],
     at: Point2<f64>,
 }
 
 impl Stuck {
+    /// `(φ, λ, pose)` at `u`, interpolated in the profile.
+    fn at_u(&self, u: f64) -> (f64, f64, [f64; 3]) {
+        let p = &self.profile;
+        let k = p.iter().position(|q| q.0 >= u).unwrap_or(p.len() - 1).clamp(1, p.len() - 1);
+        let (a, b) = (&p[k - 1], &p[k]);
+        let t = if b.0 > a.0 { ((u - a.0) / (b.0 - a.0)).clamp(0.0, 1.0) } else { 0.0 };
+        let lerp = |x: f64, y: f64| x + (y - x) * t;
+        (lerp(a.1, b.1), lerp(a.2, b.2), std::array::from_fn(|i| lerp(a.3[i], b.3[i])))
+    }
+
+    fn edge_mm(&self) -> f64 {
+        self.profile.last().map(|p| p.0).unwrap_or(0.0)
+    }
+
     fn holds(&self, u: f64) -> bool {
-        let (phi, lam) = (self.phi.0 + self.phi.1 * u, self.lambda.0 + self.lambda.1 * u);
+        let (phi, lam, _) = self.at_u(u);
         lam > 0.0 && phi.abs() <= self.mu * lam
     }
 
@@ -411,29 +428,27 @@ impl Stuck {
     /// It stays where friction holds it; else it drifts the way the force
     /// that would hold it opposes (towards the corner when that force
     /// points away from it) until friction holds it, the corner, or the
-    /// edge's end.
+    /// end of what was solved of the edge.
     fn end_u(&self, u_land: f64) -> Option<f64> {
-        if self.holds(u_land) {
-            return Some(u_land);
-        }
-        let phi = self.phi.0 + self.phi.1 * u_land;
-        // Where |φ| = μλ on either side: the held interval's ends.
-        let mut ends = Vec::new();
-        for sign in [1.0, -1.0] {
-            let (c0, c1) = (sign * self.phi.0 - self.mu * self.lambda.0, sign * self.phi.1 - self.mu * self.lambda.1);
-            if c1.abs() > 1e-12 {
-                let u = -c0 / c1;
-                if u > 0.0 && u <= self.edge_mm {
-                    ends.push(u);
+        const STEP_MM: f64 = 0.02;
+        let end = self.edge_mm();
+        let mut u = u_land.clamp(0.0, end);
+        loop {
+            if self.holds(u) {
+                return Some(u);
+            }
+            let (phi, _, _) = self.at_u(u);
+            if phi > 0.0 {
+                u -= STEP_MM;
+                if u <= 0.0 {
+                    return None;
+                }
+            } else {
+                u += STEP_MM;
+                if u >= end {
+                    return Some(end);
                 }
             }
-        }
-        if phi > 0.0 {
-            // Held from away: the finger drifts towards the corner.
-            ends.iter().copied().filter(|u| *u < u_land && *u > 0.0).reduce(f64::max)
-        } else {
-            let u = ends.iter().copied().filter(|u| *u > u_land).reduce(f64::min);
-            Some(u.unwrap_or(self.edge_mm))
         }
     }
 }
@@ -605,21 +620,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             let a = statics.fingers[i].approach;
             let lateral_to_u = cross(a, tangent).abs().max(1e-6);
             let side = cross(a, tangent).signum();
-            let pin0 = Pin { finger: i, contact: kept_new, tangent, u: 0.0 };
-            let zero_single = Inputs::zero(m, single.contacts.len());
-            let Some((xs, js)) = single.solve(&zero_single, Some(&pin0)) else { continue };
             let ks = single.contacts.len();
-            let phi = xs[3 + m + ks];
-            let lam = xs[3 + m + kept_new];
-            let Some(du) = js.clone().lu().solve(&{
-                let mut rhs = DVector::zeros(xs.len());
-                rhs[ks + m + 3] = 1.0;
-                rhs
-            }) else {
-                continue;
-            };
-            let (dphi, dlam) = (du[3 + m + ks], du[3 + m + kept_new]);
-            let per_u = [du[0], du[1], du[2]];
             let at = statics.fingers[i].centre - n * r;
             // The pin's force acts along perp(n); count it away from the corner.
             let away = perp(n).dot(&tangent).signum();
@@ -627,23 +628,34 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             let (s_at, _) = piece.closest(&at);
             let forward = piece.tangent(s_at.clamp(0.0, piece.len())).dot(&tangent) > 0.0;
             let edge_mm = if forward { piece.len() - s_at } else { s_at }.clamp(0.0, 10.0);
-            if std::env::var_os("RFA_PREDICT_DEBUG").is_some() {
-                eprintln!("finger {i} kept {kept}: phi {:.3}+{:.3}u lam {:.3}+{:.3}u edge {edge_mm:.2} lat {lateral_to_u:.3} per_u {per_u:?}", away * phi, away * dphi, lam, dlam);
+            let zero_single = Inputs::zero(m, ks);
+            let mut profile = Vec::new();
+            let mut warm: Option<Vec<f64>> = None;
+            for u in [0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0] {
+                let u = f64::min(u, edge_mm);
+                let pin = Pin { finger: i, contact: kept_new, tangent, u };
+                let solved = match warm.take() {
+                    Some(x) => single.solve_from(x, &zero_single, Some(&pin)),
+                    None => single.solve(&zero_single, Some(&pin)),
+                };
+                let Some((xs, _)) = solved else { break };
+                profile.push((u, away * xs[3 + m + ks], xs[3 + m + kept_new], [xs[0], xs[1], xs[2]]));
+                warm = Some(xs);
+                if u >= edge_mm {
+                    break;
+                }
             }
-            if lam <= 0.0 {
+            if std::env::var_os("RFA_PREDICT_DEBUG").is_some() {
+                eprintln!("finger {i} kept {kept}: edge {edge_mm:.2} lat {lateral_to_u:.3} profile {profile:?}");
+            }
+            if profile.len() < 2 || profile[0].2 <= 0.0 {
                 continue;
             }
-            stuck.push(Stuck {
-                finger: i,
-                lateral_to_u,
-                side,
-                phi: (away * phi, away * dphi),
-                lambda: (lam, dlam),
-                mu,
-                edge_mm,
-                per_u,
-                at,
-            });
+            // Pushing the free part alone, the finger slips along the edge
+            // where its approach leaves the friction cone.
+            let (along, into) = (a.dot(&tangent), -a.dot(&n));
+            let slip_per_mm = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
+            stuck.push(Stuck { finger: i, lateral_to_u, side, slip_per_mm, profile, mu, at });
         }
     }
     // The first two fingers to arrive squeeze the part between them; when
@@ -767,12 +779,14 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             (0..m).map(|f| start_t + perp(statics.fingers[f].centre.coords) * dt).collect();
         let gap: Vec<f64> = (0..m).map(|f| back[f] - statics.fingers[f].approach.dot(&offsets[f])).collect();
         let mut locked_pair: Option<usize> = None;
+        let first = (0..m).min_by(|&a, &b| gap[a].total_cmp(&gap[b])).unwrap_or(0);
+        let a1 = statics.fingers[first].approach;
+        let closing = |f: usize| (1.0 - a1.dot(&statics.fingers[f].approach)).max(0.05);
+        let t = |f: usize| (gap[f] - gap[first]) / closing(f);
+        // How far the first finger pushes the part alone (mm).
+        let alone_mm = (0..m).filter(|&f| f != first).map(t).fold(f64::INFINITY, f64::min).min(10.0);
         if m == 3 {
-            let first = (0..m).min_by(|&a, &b| gap[a].total_cmp(&gap[b])).unwrap_or(0);
-            let a1 = statics.fingers[first].approach;
-            let closing = |f: usize| (1.0 - a1.dot(&statics.fingers[f].approach)).max(0.05);
             let others: Vec<usize> = (0..m).filter(|&f| f != first).collect();
-            let t = |f: usize| (gap[f] - gap[first]) / closing(f);
             let (second, third) =
                 if t(others[0]) <= t(others[1]) { (others[0], others[1]) } else { (others[1], others[0]) };
             let left_for_third = (gap[third] - gap[first]) - closing(third) * t(second);
@@ -809,11 +823,20 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             if lateral * st.side <= 0.0 {
                 continue;
             }
-            let u_land = lateral.abs() / st.lateral_to_u;
+            let mut u_land = lateral.abs() / st.lateral_to_u;
+            if st.finger == first {
+                u_land += st.slip_per_mm * alone_mm;
+                if u_land <= 0.0 {
+                    continue;
+                }
+            }
             let Some(u) = st.end_u(u_land) else { continue };
+            let (_, _, pose) = st.at_u(u);
             let mut alone = g;
-            add(st.per_u, u, &mut alone);
-            add(st.per_u, u, &mut total);
+            for a in 0..3 {
+                alone[a] += pose[a] - bias[a];
+                total[a] += pose[a] - bias[a];
+            }
             state_counts[si] += 1;
             state_errors[si].push(vertex_error(alone));
             here = true;
