@@ -210,15 +210,70 @@ fn a_part_from_a_dxf_flat_pattern_is_solved_and_simulated_end_to_end() {
         .unwrap();
     let v = json_stdout(&out);
     assert_eq!((v["part"].as_str(), v["trials"].as_u64()), (Some("cover"), Some(10)), "{v}");
-    // The cover's best-perimeter grasp has two fingers on one straight edge
-    // of the cut-out: frictionless it converges, but with the cell's finger
-    // friction (0.1) the part stops several mm short along that edge in the
-    // simulation (issue #4: rank grasps by their convergent region). The
-    // run must report what happened: exit status, successes and the
-    // largest final error agree.
-    let ok = v["successes"].as_u64().unwrap();
-    assert_eq!(out.status.success(), ok == 10, "{v}");
-    let tolerance = v["tolerance_mm"].as_f64().unwrap();
-    assert_eq!(v["max_final_error_mm"].as_f64().unwrap() > tolerance, ok < 10, "{v}");
+    // The cover's grasp wedges every finger in a corner of the cut-out (its
+    // 1 mm fillets are smaller than the 3 mm fingers): the prediction says
+    // it locates, and the simulation agrees on every trial.
+    let predicted = &v["predicted"][0];
+    assert!(predicted["predicted_error_p99_mm"].as_f64().unwrap() <= 0.1, "{v}");
+    assert_eq!(v["successes"].as_u64(), Some(10), "{v}");
+    assert!(out.status.success(), "{v}");
+    assert!(v["max_final_error_mm"].as_f64().unwrap() <= v["tolerance_mm"].as_f64().unwrap(), "{v}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A copy of the shipped configuration with `job`'s file edited.
+fn config_with_job_edit(name: &str, job: &str, from: &str, to: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("rfa-{name}-{}", std::process::id())).join("cell-config");
+    for sub in ["parts", "jobs"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+        for e in std::fs::read_dir(config_dir().join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            std::fs::copy(&p, dir.join(sub).join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    std::fs::copy(config_dir().join("cell.toml"), dir.join("cell.toml")).unwrap();
+    let path = dir.join("jobs").join(format!("{job}.toml"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains(from), "{job}.toml has no {from:?}");
+    std::fs::write(&path, text.replace(from, to)).unwrap();
+    dir
+}
+
+#[test]
+fn a_job_the_cell_cannot_locate_is_refused_before_its_first_trial() {
+    // The cover's grasp is predicted to 0.07 mm at 99 %: a 0.01 mm
+    // tolerance cannot be met, and the job must say so before any robot
+    // moves, with the changes it checked.
+    let cfg = config_with_job_edit("refuse", "cover-inside-out", "tolerance_mm = 0.1", "tolerance_mm = 0.01");
+    let journal = cfg.parent().unwrap().join("j.jsonl");
+    let out = rfa_run(&cfg, &["--job", "cover-inside-out", "--trials", "3", "--json"])
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    let v = json_stdout(&out);
+    assert!(!out.status.success(), "{v}");
+    assert_eq!(v["status"].as_str(), Some("failed"), "{v}");
+    let error = v["error"].as_str().unwrap();
+    for words in [
+        "cannot locate cover within 0.01 mm",
+        "no trial was run",
+        "predicted 99 % error",
+        "--force",
+        "gripper.finger_radius_mm",
+    ] {
+        assert!(error.contains(words), "{words:?} missing from: {error}");
+    }
+    let trials =
+        std::fs::read_to_string(&journal).unwrap_or_default().lines().filter(|l| l.contains("\"trial\"")).count();
+    assert_eq!(trials, 0, "a refused job ran trials");
+    // --force runs it anyway, and reports what happened.
+    let out = rfa_run(&cfg, &["--job", "cover-inside-out", "--trials", "3", "--json", "--force"])
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    let v = json_stdout(&out);
+    assert_eq!(v["trials"].as_u64(), Some(3), "{v}");
+    std::fs::remove_dir_all(cfg.parent().unwrap()).ok();
 }
