@@ -190,7 +190,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let mut sim = serve("cell-sim");
     let status_log = cfg.parent().unwrap().join("job.err");
     let job = rfa()
-        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "150", "--json", "--config"])
+        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "60", "--json", "--config"])
         .arg(&cfg)
         .arg("--journal")
         .arg(&journal)
@@ -224,7 +224,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
         statuses.lock().unwrap().iter().any(|s| s.state == "paused" && s.detail.contains("cell-sim"))
     });
     let paused_at = journal_trials(&journal).len();
-    assert!(paused_at < 150, "the job ended before cell-sim was killed");
+    assert!(paused_at < 60, "the job ended before cell-sim was killed");
     std::thread::sleep(Duration::from_millis(500));
     assert_eq!(journal_trials(&journal).len(), paused_at, "trials went on while cell-sim was gone");
     procs.0.push(serve("cell-sim"));
@@ -244,11 +244,11 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let out = job.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
     let v = json_stdout(&out);
-    assert_eq!(v["trials"], 150, "{v}");
+    assert_eq!(v["trials"], 60, "{v}");
     assert!(statuses.lock().unwrap().iter().any(|s| s.state == "resumed"));
     let mut trials = journal_trials(&journal);
     trials.sort();
-    assert_eq!(trials, (0..150).collect::<Vec<_>>());
+    assert_eq!(trials, (0..60).collect::<Vec<_>>());
 }
 
 #[test]

@@ -156,7 +156,8 @@ enum Command {
     /// Solve grasps for a part, offline (no cell needed). The fingers'
     /// radius and grooves (angle, height) are cell.toml's gripper's.
     Solve {
-        /// A part id of cell-config/parts/, or a descriptor file.
+        /// A part id of cell-config/parts/, a descriptor file, or a DXF, STL
+        /// or OBJ file on its own (the descriptor's defaults, listed).
         part: String,
         #[command(flatten)]
         common: CommonArgs,
@@ -576,13 +577,35 @@ fn solve_offline(
         "exact" => rfa_shared::msg::Algorithm::Exact,
         other => bail!("--algorithm {other:?}: use brute (Algorithm 1) or exact"),
     };
-    let path = if part.ends_with(".toml") {
-        PathBuf::from(&part)
+    let file = PathBuf::from(&part);
+    let ext = file.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
+    let model = if matches!(ext.as_str(), "dxf" | "stl" | "obj") {
+        // A bare CAD file: the descriptor's defaults, said out loud.
+        let (model, warnings) = rfa_geometry::inspect::load_any(&file, "mm")
+            .map_err(|e| anyhow::anyhow!("loading {}: {e}", file.display()))?;
+        for w in warnings {
+            eprintln!("warning: {w}");
+        }
+        let assumed = if ext == "dxf" {
+            format!("thickness_mm = {} and units = \"mm\" where the DXF has no $INSUNITS", model.thickness_mm)
+        } else {
+            format!("thickness_mm = {:.3} as measured, the projection chosen automatically", model.thickness_mm)
+        };
+        eprintln!(
+            "{}: no descriptor, so part {:?} assumes {assumed}, and the graspable loops of the descriptor defaults; write cell-config/parts/{}.toml (docs/parts.md) to change them",
+            file.display(),
+            model.id.as_str(),
+            model.id.as_str()
+        );
+        model
     } else {
-        common.config.join("parts").join(format!("{part}.toml"))
+        let path = if part.ends_with(".toml") {
+            file.clone()
+        } else {
+            common.config.join("parts").join(format!("{part}.toml"))
+        };
+        rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?
     };
-    let model =
-        rfa_geometry::load_descriptor(&path).with_context(|| format!("loading part {part:?} ({})", path.display()))?;
     // The cell's fingers (radius, groove angle and height) as jobs use them,
     // when its configuration loads; the kinematics come from --gripper alone.
     let mut req = match load_config(&common.config) {

@@ -879,6 +879,20 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
                     for a in &mut arcs {
                         a.first_vertex %= n;
                     }
+                    // Chained ends are shared with the neighbouring piece,
+                    // whose end may lie up to the chain tolerance away (CAD
+                    // files round their coordinates): put an arc's vertices
+                    // back on its circle, so that it stays exact.
+                    for a in &arcs {
+                        for k in 0..=a.edge_count {
+                            let v = &mut pts[(a.first_vertex + k) % n];
+                            let w = *v - a.centre_mm;
+                            let off = (w.norm() - a.radius_mm).abs();
+                            if off > 0.0 && off <= tol && w.norm() > 0.0 {
+                                *v = a.centre_mm + w * (a.radius_mm / w.norm());
+                            }
+                        }
+                    }
                     let origin = if origins.len() <= 3 {
                         origins.iter().map(|o| o.to_string()).collect::<Vec<_>>().join(", ")
                     } else {
@@ -1081,6 +1095,30 @@ mod tests {
         );
         let e = import_dxf(&p, &DxfOptions::default()).unwrap_err();
         assert!(e.contains("open contour") && e.contains("mm"), "{e}");
+    }
+
+    #[test]
+    fn arc_ends_rounded_off_their_circle_stay_exact_arcs() {
+        // A CAD export's rounding: the lines meet the corner arc 1e-5 mm off
+        // its circle, far inside the chain tolerance.
+        let arc = Entity::new(EntityType::Arc(Arc::new(Point::new(35.0, 25.0, 0.0), 5.0, 0.0, 90.0)));
+        let p = save(
+            "rounded",
+            vec![
+                line(0.0, 0.0, 40.0, 0.0),
+                line(40.0, 0.0, 40.0, 25.0 - 1e-5),
+                arc,
+                line(35.0 + 1e-5, 30.0, 0.0, 30.0),
+                line(0.0, 30.0, 0.0, 0.0),
+            ],
+            dxf::enums::Units::Millimeters,
+        );
+        let (loops, _) = import_dxf(&p, &DxfOptions::default()).unwrap();
+        assert_eq!(loops[0].arcs.len(), 1, "the arc stays exact");
+        let mut outline =
+            rfa_shared::part::PartLoop::new(rfa_shared::part::LoopKind::Outer, false, loops[0].vertices_mm.clone());
+        outline.arcs = loops[0].arcs.clone();
+        rfa_shared::part::PartModel::from_loops("rounded", 1.0, vec![outline]).expect("a valid part");
     }
 
     #[test]

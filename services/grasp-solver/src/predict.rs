@@ -25,10 +25,12 @@
 //! system's response to those forces.
 //!
 //! Other end states: a wedged finger lands on one of its corner's two
-//! edges first (which one depends on the start error) and must slide along
-//! it into the corner. Where the friction at that contact can hold the
-//! finger on the edge alone (the force that would slide it is within μ
-//! times its normal force), the grasp can end there, short of the corner.
+//! edges first (which one depends on the start error; the first finger to
+//! arrive also slips along its edge while it pushes the part alone) and
+//! must slide along it into the corner. The single-edge balance is solved
+//! along the edge; where the friction at that contact can hold the finger
+//! there (the force that would slide it is within μ times its normal
+//! force), the grasp ends there, short of the corner.
 //!
 //! The probabilities and the 99 % error come from the start error's normal
 //! distribution, evaluated on this linear model with a fixed seed.
@@ -344,6 +346,39 @@ fn edge_at(piece: LoopPiece, q: Point2<f64>, c: Point2<f64>) -> Edge {
     }
 }
 
+/// The coefficients `c` (each in [-1, 1]) of the point `Σ c_k G_k` of the
+/// zonotope spanned by `generators` nearest to `target` (x mm, y mm, θ rad;
+/// rotations weighed at `ROTATION_SCALE_MM`): coordinate descent on the
+/// box-constrained least squares, exact for the few generators met here.
+fn nearest_in_zonotope(generators: &[[f64; 3]], target: [f64; 3]) -> Vec<f64> {
+    let w = [1.0, 1.0, ROTATION_SCALE_MM * ROTATION_SCALE_MM];
+    let dot = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|i| w[i] * a[i] * b[i]).sum::<f64>();
+    let mut c = vec![0.0; generators.len()];
+    let mut residual = target;
+    for _ in 0..30 {
+        let mut moved = 0.0f64;
+        for (k, gen) in generators.iter().enumerate() {
+            let norm2 = dot(gen, gen);
+            if norm2 <= 1e-30 {
+                continue;
+            }
+            let next = (c[k] + dot(&residual, gen) / norm2).clamp(-1.0, 1.0);
+            let step = next - c[k];
+            if step != 0.0 {
+                for i in 0..3 {
+                    residual[i] -= step * gen[i];
+                }
+                c[k] = next;
+                moved = moved.max(step.abs());
+            }
+        }
+        if moved < 1e-9 {
+            break;
+        }
+    }
+    c
+}
+
 /// How the prediction's sources enter one sample.
 struct Sampled {
     across: Vec<f64>,
@@ -365,23 +400,6 @@ fn quantile(values: &mut [f64], q: f64) -> f64 {
     let i = ((values.len() as f64 - 1.0) * q).round() as usize;
     values[i.min(values.len() - 1)]
 }
-
-/// Two fingers' own balance, where they lock when they arrive first.
-struct PairLock {
-    fingers: (usize, usize),
-    third: Vec<usize>,
-    /// The relative pose (gx, gy, gθ) of that balance.
-    g: [f64; 3],
-}
-
-/// The planned centres of the fingers of `pair`.
-fn key_fingers(statics: &Statics, pair: (usize, usize)) -> impl Iterator<Item = Point2<f64>> + '_ {
-    [pair.0, pair.1].into_iter().map(|f| statics.fingers[f].centre)
-}
-
-/// The gripper's stall window in mm of finger travel: a finger locks after
-/// ten steps of the simulator's 5 µm trust region at its lock force.
-const STALL_TRAVEL_MM: f64 = 0.05;
 
 /// A wedged finger's other end state: held by friction on one edge.
 struct Stuck {
@@ -658,31 +676,6 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             stuck.push(Stuck { finger: i, lateral_to_u, side, slip_per_mm, profile, mu, at });
         }
     }
-    // The first two fingers to arrive squeeze the part between them; when
-    // the pair finds a balance of its own and stalls at the lock force
-    // before the third arrives, both lock there, and the third finger
-    // only rests on the part where it meets it.
-    let mut pairs: Vec<PairLock> = Vec::new();
-    for i in 0..m {
-        for j in (i + 1)..m {
-            let third: Vec<usize> = (0..m).filter(|&f| f != i && f != j).collect();
-            let mut pair = statics.clone();
-            pair.fingers = vec![statics.fingers[i].clone(), statics.fingers[j].clone()];
-            pair.contacts = statics
-                .contacts
-                .iter()
-                .filter(|c| c.finger == i || c.finger == j)
-                .map(|c| Contact { finger: usize::from(c.finger == j), ..c.clone() })
-                .collect();
-            let zero_pair = Inputs::zero(2, pair.contacts.len());
-            let Some((xp, _)) = pair.solve(&zero_pair, None) else { continue };
-            if pair.valid(&xp, &zero_pair).is_err() {
-                continue;
-            }
-            let g = [xp[0], xp[1], xp[2]];
-            pairs.push(PairLock { fingers: (i, j), third, g });
-        }
-    }
     // How far each finger starts back along its approach: the start
     // clearance from the edges it will touch.
     let back: Vec<f64> = (0..m)
@@ -698,11 +691,6 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
                 .fold(e.start_clearance_mm, f64::max)
         })
         .collect();
-    // The pair stalls once its servos have lagged to the lock force and
-    // stood still for the gripper's stall window, in mm of finger travel.
-    let lock_delay_mm = e.lock_force_n / e.finger_stiffness_n_per_mm.max(1e-6) + STALL_TRAVEL_MM;
-    let mut pair_counts = vec![0usize; pairs.len()];
-    let mut pair_errors: Vec<Vec<f64>> = vec![Vec::new(); pairs.len()];
     // Sampling the linear model.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x7072_6564_6963_74);
     let s = &e.start_std;
@@ -760,12 +748,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         // drawn about the gripper's centre).
         let (dx, dy, dt) = (sample.start[0], sample.start[1], sample.start[2]);
         let start_t = Vector2::new(dx, dy) - perp(Vector2::new(centroid.x, centroid.y)) * dt;
-        // Friction: the part stops on the dead zone's side it comes from.
-        let dir = [start_t.x, start_t.y, dt * ROTATION_SCALE_MM * ROTATION_SCALE_MM];
-        for gen in &generators {
-            let dot = gen[0] * dir[0] + gen[1] * dir[1] + gen[2] * dir[2];
-            let sg = if dot >= 0.0 { 1.0 } else { -1.0 };
-            add(*gen, sg, &mut g);
+        // Friction: the part stays where it is when friction can hold it
+        // there, else stops where it enters the dead zone: the zone's point
+        // nearest to its start.
+        for (gen, c) in generators.iter().zip(nearest_in_zonotope(&generators, [start_t.x, start_t.y, dt])) {
+            add(*gen, c, &mut g);
         }
         let planned = vertex_error(g);
         errors_planned.push(planned);
@@ -778,41 +765,12 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         let offsets: Vec<Vector2<f64>> =
             (0..m).map(|f| start_t + perp(statics.fingers[f].centre.coords) * dt).collect();
         let gap: Vec<f64> = (0..m).map(|f| back[f] - statics.fingers[f].approach.dot(&offsets[f])).collect();
-        let mut locked_pair: Option<usize> = None;
         let first = (0..m).min_by(|&a, &b| gap[a].total_cmp(&gap[b])).unwrap_or(0);
         let a1 = statics.fingers[first].approach;
         let closing = |f: usize| (1.0 - a1.dot(&statics.fingers[f].approach)).max(0.05);
         let t = |f: usize| (gap[f] - gap[first]) / closing(f);
         // How far the first finger pushes the part alone (mm).
         let alone_mm = (0..m).filter(|&f| f != first).map(t).fold(f64::INFINITY, f64::min).min(10.0);
-        if m == 3 {
-            let others: Vec<usize> = (0..m).filter(|&f| f != first).collect();
-            let (second, third) =
-                if t(others[0]) <= t(others[1]) { (others[0], others[1]) } else { (others[1], others[0]) };
-            let left_for_third = (gap[third] - gap[first]) - closing(third) * t(second);
-            let key = (first.min(second), first.max(second));
-            if let Some(pi) = pairs.iter().position(|p| p.fingers == key && p.third == [third]) {
-                let pg = pairs[pi].g;
-                // The pair's way to its balance, at the finger speed.
-                let travel = key_fingers(&statics, key)
-                    .map(|c| (Vector2::new(pg[0], pg[1]) - start_t + perp(c.coords) * (pg[2] - dt)).norm())
-                    .fold(0.0, f64::max);
-                if left_for_third > lock_delay_mm + travel {
-                    locked_pair = Some(pi);
-                }
-            }
-        }
-        if let Some(pi) = locked_pair {
-            let mut locked = g;
-            for a in 0..3 {
-                locked[a] += pairs[pi].g[a] - bias[a];
-            }
-            pair_counts[pi] += 1;
-            pair_errors[pi].push(vertex_error(locked));
-            elsewhere += 1;
-            errors_all.push(vertex_error(locked));
-            continue;
-        }
         // Other end states: where each wedged finger lands first.
         let mut total = g;
         let mut here = false;
@@ -864,20 +822,6 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             error_mm: quantile(errs, 0.5),
         })
         .collect();
-    for (pi, p) in pairs.iter().enumerate() {
-        if pair_counts[pi] == 0 {
-            continue;
-        }
-        other_end_states.push(EndState {
-            finger: p.third[0],
-            description: format!(
-                "fingers {} and {} arrive first, balance the part between them and lock before finger {} arrives, which then only rests on it",
-                p.fingers.0, p.fingers.1, p.third[0]
-            ),
-            probability: pair_counts[pi] as f64 / SAMPLES as f64,
-            error_mm: quantile(&mut pair_errors[pi], 0.5),
-        });
-    }
     other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
     let p_other = elsewhere as f64 / SAMPLES as f64;
     // What limits the accuracy.
