@@ -90,7 +90,7 @@ pub fn explain(part: &PartModel, grasp: &Grasp, req: &SolveRequest, tolerance_mm
         })
         .collect();
     if p.wedged_fingers == n {
-        s += &format!("every finger wedges in a corner; ");
+        s += "every finger wedges in a corner; ";
     } else if !fillets.is_empty() {
         let radii: Vec<String> = fillets.iter().map(|(i, r)| format!("finger {i} on R {r:.1} mm")).collect();
         s += &format!(
@@ -154,8 +154,8 @@ pub fn alternatives(part: &PartModel, req: &SolveRequest, grasp: Option<&Grasp>)
         .flat_map(|l| l.arcs.iter().filter(|a| a.edge_count < l.vertices_mm.len()).map(|a| a.radius_mm))
         .reduce(f64::max)
         .or_else(|| grasp.and_then(|g| largest_fillet_touched(part, g)));
-    if let Some(r) = largest {
-        radius(r * 1.2 + 0.5, &mut out);
+    if let Some(r) = largest.map(|r| r * 1.2 + 0.5).filter(|r| *r > req.finger_radius_mm) {
+        radius(r, &mut out);
     }
     radius(req.finger_radius_mm / 2.0, &mut out);
     let mut other_mode = req.clone();
