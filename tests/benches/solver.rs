@@ -5,8 +5,10 @@
 //!
 //! Algorithm 1's samples never sit exactly where three smooth contacts'
 //! normals meet, so on this cut-out none of its candidates certifies; its
-//! time and best candidate perimeter are compared (certification included
-//! in both).
+//! time and best candidate perimeter are compared (certification and each
+//! kept grasp's prediction included in both). The prediction's own cost
+//! (`rfa_grasp_solver::predict`) is measured per grasp at the end, against
+//! the exact solve it is part of.
 
 use nalgebra::Point2;
 use rfa_grasp_solver::reference::{filleted_rectangle_hole, round_hole};
@@ -90,4 +92,27 @@ fn main() {
             pb - pe
         );
     }
+    // The prediction's share: every grasp the exact solver keeps gets one.
+    let req = SolveRequest { algorithm: Algorithm::Exact, ..SolveRequest::new(part.id.clone()) };
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap();
+    let solve = median_ms(
+        || {
+            let _ = rfa_grasp_solver::solve_with(&part, &req);
+        },
+        11,
+    );
+    let each = median_ms(
+        || {
+            for g in &grasps {
+                let _ = rfa_grasp_solver::predict::predict(&part, g, &req);
+            }
+        },
+        11,
+    ) / grasps.len().max(1) as f64;
+    println!(
+        "prediction: {each:.3} ms per grasp, {} grasps = {:.1} ms of the exact solve's {solve:.3} ms ({:.0} %)",
+        grasps.len(),
+        each * grasps.len() as f64,
+        100.0 * each * grasps.len() as f64 / solve
+    );
 }
