@@ -608,7 +608,12 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             .collect()
     };
     // Friction's dead zone: the generators of the pose it can hold.
-    let mu = e.friction_coefficient.max(0.0);
+    // Each planar contact is two flank contacts of the V groove, tilted by
+    // its half angle β: the normal force on each flank is λ / (2 sin β)
+    // of the planar λ, so the friction they can carry in the plane is
+    // μ λ / sin β: the groove wedges friction up.
+    let half_groove = (req.groove_included_angle_rad / 2.0).clamp(0.1, std::f64::consts::FRAC_PI_2);
+    let mu = e.friction_coefficient.max(0.0) / half_groove.sin();
     let generators: Vec<[f64; 3]> = (0..k)
         .map(|c| {
             let b = mu * lambda[c].max(0.0);
