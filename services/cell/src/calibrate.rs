@@ -22,7 +22,6 @@ use rfa_shared::msg::{ExecuteRequest, GraspMode, GraspStatus, StdMm, StdMrad};
 use rfa_shared::part::PartModel;
 use rfa_shared::pose::PoseError6;
 use serde::Serialize;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One calibration case.
 #[derive(Debug, Clone)]
@@ -162,37 +161,30 @@ pub fn run_case(
     let nominal = grasp.gripper_in_part.inverse();
     let planned_edges: Vec<usize> = grasp.fingers.iter().map(|f| f.contacts_mm.len().min(2)).collect();
     let job = JobId::new("calibration").expect("a valid id");
-    let next = AtomicUsize::new(0);
-    let rows = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..threads.max(1) {
-            s.spawn(|| loop {
-                let t = next.fetch_add(1, Ordering::SeqCst) as u64;
-                if t >= trials {
-                    break;
-                }
-                let req = ExecuteRequest {
-                    job: job.clone(),
-                    trial: t,
-                    seed: rfa_shared::stats::mix_seed(seed, t),
-                    part: case.part.clone(),
-                    part_pose_world: Isometry3::identity(),
-                    grasp: grasp.clone(),
-                    placement_error: case.placement_error,
-                };
-                let out = robot.execute(&req, &mut |_, _| {});
-                let held = matches!(out.status, GraspStatus::Held);
-                let planned =
-                    held && planned_edges.iter().enumerate().all(|(f, want)| edges_touched(&out.contacts, f) == *want);
-                let error =
-                    rfa_sequencer::report::max_vertex_error_mm(&case.part, &nominal, &out.part_in_gripper_final);
-                let after = PoseError6::between(&nominal, &out.part_in_gripper_final);
-                let touched: Vec<usize> = (0..planned_edges.len()).map(|f| edges_touched(&out.contacts, f)).collect();
-                rows.lock().unwrap().push((held, planned, error, after, touched));
-            });
-        }
-    });
-    let rows = rows.into_inner().unwrap();
+    let rows = crate::campaign::parallel_trials(
+        trials,
+        threads,
+        &|t| {
+            let req = ExecuteRequest {
+                job: job.clone(),
+                trial: t,
+                seed: rfa_shared::stats::mix_seed(seed, t),
+                part: case.part.clone(),
+                part_pose_world: Isometry3::identity(),
+                grasp: grasp.clone(),
+                placement_error: case.placement_error,
+            };
+            let out = robot.execute(&req, &mut |_, _| {});
+            let held = matches!(out.status, GraspStatus::Held);
+            let planned =
+                held && planned_edges.iter().enumerate().all(|(f, want)| edges_touched(&out.contacts, f) == *want);
+            let error = rfa_sequencer::report::max_vertex_error_mm(&case.part, &nominal, &out.part_in_gripper_final);
+            let after = PoseError6::between(&nominal, &out.part_in_gripper_final);
+            let touched: Vec<usize> = (0..planned_edges.len()).map(|f| edges_touched(&out.contacts, f)).collect();
+            (held, planned, error, after, touched)
+        },
+        &|_| {},
+    );
     let planned_after: Vec<PoseError6> = rows.iter().filter(|r| r.1).map(|r| r.3).collect();
     let (simulated_after_std_mm, simulated_after_std_mrad) = rfa_shared::stats::pose_spread(&planned_after);
     let mut all: Vec<f64> = rows.iter().map(|r| if r.0 { r.2 } else { f64::INFINITY }).collect();

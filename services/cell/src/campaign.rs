@@ -265,77 +265,68 @@ pub fn run_case(
     let gauge = cell.sim.gauge_noise_mm;
     let lever = file.paper_rotation_lever_mm;
     let job = JobId::new(&format!("campaign-case-{}", case.case)).expect("a valid id");
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let rows = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..threads.max(1) {
-            s.spawn(|| loop {
-                let t = next.fetch_add(1, Ordering::SeqCst) as u64;
-                if t >= trials {
-                    break;
+    let rows = parallel_trials(
+        trials,
+        threads,
+        &|t| {
+            let trial_seed = trial_seed(seed, case.case, t);
+            let req = ExecuteRequest {
+                job: job.clone(),
+                trial: t,
+                seed: trial_seed,
+                part: part.clone(),
+                part_pose_world: Isometry3::identity(),
+                grasp: grasp.clone(),
+                placement_error: Some(case.before_std),
+            };
+            let out = robot.execute(&req, &mut |_, _| {});
+            let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(trial_seed ^ 0x6761_7567_65);
+            let mut measure = |e: PoseError6| {
+                if gauge <= 0.0 {
+                    return e;
                 }
-                let trial_seed = trial_seed(seed, case.case, t);
-                let req = ExecuteRequest {
-                    job: job.clone(),
-                    trial: t,
-                    seed: trial_seed,
-                    part: part.clone(),
-                    part_pose_world: Isometry3::identity(),
-                    grasp: grasp.clone(),
-                    placement_error: Some(case.before_std),
-                };
-                let out = robot.execute(&req, &mut |_, _| {});
-                let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(trial_seed ^ 0x6761_7567_65);
-                let mut measure = |e: PoseError6| {
-                    if gauge <= 0.0 {
-                        return e;
-                    }
-                    let n = Normal::new(0.0, gauge).unwrap();
-                    let mut d = || n.sample(&mut noise);
-                    PoseError6 {
-                        x_mm: e.x_mm + d(),
-                        y_mm: e.y_mm + d(),
-                        z_mm: e.z_mm + d(),
-                        rx_rad: e.rx_rad + d() / lever,
-                        ry_rad: e.ry_rad + d() / lever,
-                        rz_rad: e.rz_rad + d() / lever,
-                    }
-                };
-                let before = measure(error_at_centroid(&nominal, &out.part_in_gripper_before, &centroid));
-                let after = measure(error_at_centroid(&nominal, &out.part_in_gripper_final, &centroid));
-                let final_error_mm =
-                    rfa_sequencer::report::max_vertex_error_mm(&part, &nominal, &out.part_in_gripper_final);
-                let (held, reason) = match &out.status {
-                    GraspStatus::Held if final_error_mm <= file.located_within_mm => (true, None),
-                    GraspStatus::Held => (
-                        false,
-                        Some(format!(
-                            "held, but not located: the part ended {final_error_mm:.3} mm from the solution (located_within_mm = {})",
-                            file.located_within_mm
-                        )),
-                    ),
-                    GraspStatus::Failed { reason } => (false, Some(reason.clone())),
-                };
-                let row = TrialRow {
-                    case: case.case,
-                    trial: t,
-                    seed: trial_seed,
-                    held,
-                    reason,
-                    before,
-                    after,
-                    final_error_mm,
-                    steps: out.steps,
-                    compute_s: out.compute_time_s,
-                };
-                rows.lock().unwrap().push(row);
-                progress(done.fetch_add(1, Ordering::SeqCst) as u64 + 1);
-            });
-        }
-    });
-    let mut rows = rows.into_inner().unwrap();
-    rows.sort_by_key(|r| r.trial);
+                let n = Normal::new(0.0, gauge).unwrap();
+                let mut d = || n.sample(&mut noise);
+                PoseError6 {
+                    x_mm: e.x_mm + d(),
+                    y_mm: e.y_mm + d(),
+                    z_mm: e.z_mm + d(),
+                    rx_rad: e.rx_rad + d() / lever,
+                    ry_rad: e.ry_rad + d() / lever,
+                    rz_rad: e.rz_rad + d() / lever,
+                }
+            };
+            let before = measure(error_at_centroid(&nominal, &out.part_in_gripper_before, &centroid));
+            let after = measure(error_at_centroid(&nominal, &out.part_in_gripper_final, &centroid));
+            let final_error_mm =
+                rfa_sequencer::report::max_vertex_error_mm(&part, &nominal, &out.part_in_gripper_final);
+            let (held, reason) = match &out.status {
+            GraspStatus::Held if final_error_mm <= file.located_within_mm => (true, None),
+            GraspStatus::Held => (
+                false,
+                Some(format!(
+                    "held, but not located: the part ended {final_error_mm:.3} mm from the solution (located_within_mm = {})",
+                    file.located_within_mm
+                )),
+            ),
+            GraspStatus::Failed { reason } => (false, Some(reason.clone())),
+        };
+            let row = TrialRow {
+                case: case.case,
+                trial: t,
+                seed: trial_seed,
+                held,
+                reason,
+                before,
+                after,
+                final_error_mm,
+                steps: out.steps,
+                compute_s: out.compute_time_s,
+            };
+            row
+        },
+        progress,
+    );
     let held: Vec<&TrialRow> = rows.iter().filter(|r| r.held).collect();
     let mut failures: Vec<(String, u64)> = Vec::new();
     for r in rows.iter().filter(|r| !r.held) {
@@ -388,6 +379,35 @@ pub fn run_case(
         predicted_error_p99_mm: prediction.error_p99_mm,
     };
     Ok((result, rows))
+}
+
+/// Runs `run(t)` for every trial `t` in `0..trials` on `threads` threads,
+/// calling `progress(done)` as each ends; returns the results in trial order.
+pub fn parallel_trials<R: Send>(
+    trials: u64,
+    threads: usize,
+    run: &(dyn Fn(u64) -> R + Sync),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let rows = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| loop {
+                let t = next.fetch_add(1, Ordering::SeqCst) as u64;
+                if t >= trials {
+                    break;
+                }
+                let row = run(t);
+                rows.lock().unwrap().push((t, row));
+                progress(done.fetch_add(1, Ordering::SeqCst) as u64 + 1);
+            });
+        }
+    });
+    let mut rows = rows.into_inner().unwrap();
+    rows.sort_by_key(|r| r.0);
+    rows.into_iter().map(|r| r.1).collect()
 }
 
 /// The paper's table layout with the simulation beside the paper.

@@ -102,6 +102,9 @@ struct Finger {
     approach: Vector2<f64>,
 }
 
+/// An LU factorisation of a statics Jacobian.
+type Factored = nalgebra::linalg::LU<f64, nalgebra::Dyn, nalgebra::Dyn>;
+
 /// The planar statics of one contact set.
 #[derive(Debug, Clone)]
 struct Statics {
@@ -267,24 +270,19 @@ impl Statics {
     }
 
     /// Column responses of the unknowns to each input at the equilibrium
-    /// `x` with Jacobian `j`: `dx/d(input)` for the given perturbation.
-    fn response(
-        &self,
-        x: &[f64],
-        j: &DMatrix<f64>,
-        pin: Option<&Pin>,
-        bump: &dyn Fn(&mut Inputs, f64),
-    ) -> Option<DVector<f64>> {
+    /// `x`, whose Jacobian is factored in `lu`: `dx/d(input)` for the
+    /// given perturbation.
+    fn response(&self, x: &[f64], lu: &Factored, bump: &dyn Fn(&mut Inputs, f64)) -> Option<DVector<f64>> {
         let (m, k) = (self.fingers.len(), self.contacts.len());
         let h = 1e-6;
         let mut plus = Inputs::zero(m, k);
         bump(&mut plus, h);
         let mut minus = Inputs::zero(m, k);
         bump(&mut minus, -h);
-        let rp = DVector::from_vec(self.residual(x, &plus, pin));
-        let rm = DVector::from_vec(self.residual(x, &minus, pin));
+        let rp = DVector::from_vec(self.residual(x, &plus, None));
+        let rm = DVector::from_vec(self.residual(x, &minus, None));
         let dr = (rp - rm) / (2.0 * h);
-        j.clone().lu().solve(&(-dr))
+        lu.solve(&(-dr))
     }
 
     /// Whether the contacts at `x` stay as assumed: every normal force
@@ -533,11 +531,13 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     if let Err(why) = statics.valid(&x0, &zero) {
         return failed(format!("{why} before the forces balance: the planned contact set is not where the grasp ends"));
     }
+    // One factorisation of the balance's Jacobian serves every response.
+    let lu0 = j0.clone().lu();
     // Stability: pushed, the part must give way along the push.
     let compliance = {
         // dx/dW: the part's balance rows carry W on their right-hand side.
         let mut c = DMatrix::zeros(3, 3);
-        let lu = j0.clone().lu();
+        let lu = &lu0;
         let mut ok = true;
         for axis in 0..3 {
             let mut rhs = DVector::zeros(x0.len());
@@ -578,15 +578,15 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let pose_of = |dx: &DVector<f64>| [dx[0], dx[1], dx[2]];
     let mut across_resp = Vec::new();
     for i in 0..m {
-        let d = statics.response(&x0, &j0, None, &|inp, h| inp.across_mm[i] += h);
+        let d = statics.response(&x0, &lu0, &|inp, h| inp.across_mm[i] += h);
         across_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
     }
     let mut edge_resp = Vec::new();
     let mut friction_resp = Vec::new();
     for c in 0..k {
-        let d = statics.response(&x0, &j0, None, &|inp, h| inp.edge_mm[c] += h);
+        let d = statics.response(&x0, &lu0, &|inp, h| inp.edge_mm[c] += h);
         edge_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
-        let d = statics.response(&x0, &j0, None, &|inp, h| inp.friction_n[c] += h);
+        let d = statics.response(&x0, &lu0, &|inp, h| inp.friction_n[c] += h);
         friction_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
     }
     // The lock: each finger a stiff spring about its lock position, moved
@@ -667,9 +667,6 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
                 if u >= edge_mm {
                     break;
                 }
-            }
-            if std::env::var_os("RFA_PREDICT_DEBUG").is_some() {
-                eprintln!("finger {i} kept {kept}: edge {edge_mm:.2} lat {lateral_to_u:.3} profile {profile:?}");
             }
             if profile.len() < 2 || profile[0].2 <= 0.0 {
                 continue;
