@@ -79,7 +79,15 @@ fn check_bent_bracket(part: &rfa_shared::part::PartModel, s: &PartSummary, want:
     assert!(rel(s.outer.area, f(&want["outline_projected_area"])) < 1e-3, "outline {}", s.outer.area);
     let holes: Vec<&rfa_shared::part::PartLoop> =
         part.loops.iter().filter(|l| l.kind == rfa_shared::part::LoopKind::Hole).collect();
-    assert_eq!(holes.len(), 2);
+    assert_eq!(holes.len(), want["holes"].as_array().unwrap().len());
+    // The flange's hole is edge-on in this view: left out, and said so.
+    assert_eq!(
+        s.warnings.iter().filter(|w| w.contains("left out of the 2-D model")).count(),
+        want["hidden_holes"].as_array().unwrap().len(),
+        "{:?}",
+        s.warnings
+    );
+    assert!(s.warnings.iter().any(|w| w.contains("bounds the outline")), "{:?}", s.warnings);
     for w in want["holes"].as_array().unwrap() {
         let c = Point3::new(f(&w["centre_3d"][0]), f(&w["centre_3d"][1]), f(&w["centre_3d"][2]));
         // Each hole's edge, lifted back to 3-D by its sheet heights, is the
@@ -159,18 +167,16 @@ k_factor = 0.5
     std::fs::write(dir.join("bracket-flat.toml"), toml).unwrap();
     let (part, s) = check(&dir.join("bracket-flat.toml"));
     let mut want = want.clone();
-    // Same holes, with the base's mid-surface at z = 0 instead of z = 1; the
-    // circles are polygons after folding (chord error 0.005 mm).
+    // Same base hole, with the base's mid-surface at z = 0 instead of z = 1;
+    // the circle is a polygon after folding (chord error 0.005 mm). The
+    // neutral fibre of this pattern is the mid-surface, so the bend's
+    // radius there (4 mm) is the mesh's too.
     for h in want["holes"].as_array_mut().unwrap() {
         let z = f(&h["centre_3d"][2]);
         h["centre_3d"][2] = (z - 1.0).into();
-        let r: f64 = if z < 2.0 { 6.0 } else { 5.0 };
-        let c45 = std::f64::consts::FRAC_1_SQRT_2;
-        h["area_3d"] = (std::f64::consts::PI * r * r).into();
-        h["projected_area"] = (std::f64::consts::PI * r * r * c45).into();
+        h["area_3d"] = (std::f64::consts::PI * 36.0).into();
+        h["projected_area"] = (std::f64::consts::PI * 36.0).into();
     }
-    want["outline_projected_area"] =
-        ((60.0 * 40.0 + 50.0 * 40.0) * std::f64::consts::FRAC_1_SQRT_2 + std::f64::consts::SQRT_2 * 4.0 * 40.0).into();
     check_bent_bracket(&part, &s, &want, 3e-3);
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -455,5 +461,97 @@ inner_radius_mm = 2.0
     }
     assert!(stats.rejected.iter().any(|r| r.reason.starts_with("unreachable: the sheet")), "{:?}", stats.rejected);
     assert!(!grasps.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The corners of a projected loop lifted back to 3-D lie on `corners`.
+fn lifts_back_onto(part: &rfa_shared::part::PartModel, l: &rfa_shared::part::PartLoop, corners: &Value) {
+    let proj = part.projection.as_ref().unwrap();
+    let pts: Vec<Point3<f64>> =
+        l.vertices_mm.iter().zip(&l.sheet_height_mm).map(|(v, h)| project_back(proj, v.x, v.y, *h)).collect();
+    for c in corners.as_array().unwrap() {
+        let c = Point3::new(f(&c[0]), f(&c[1]), f(&c[2]));
+        let d = pts.iter().map(|p| (p - c).norm()).fold(f64::INFINITY, f64::min);
+        assert!(d < 0.01, "no vertex of the cut-out lifts back to its corner {c} (nearest {d} mm)");
+    }
+}
+
+#[test]
+fn an_l_bracket_is_grasped_on_the_face_that_holds_its_cut_out_and_its_flange_bounds_the_outline() {
+    let want = &expected()["l_bracket_cutouts.stl"];
+    let stl = fixtures().join("l_bracket_cutouts.stl");
+    let (part, s) = check(&stl);
+    let proj = part.projection.clone().unwrap();
+    assert!(proj.automatic);
+    for (d, w) in proj.direction.iter().zip(want["direction"].as_array().unwrap()) {
+        assert!((d - f(w)).abs() < 1e-3, "direction {:?}", proj.direction);
+    }
+    assert!(rel(s.outer.area, f(&want["outline_projected_area"])) < 1e-3, "outline {}", s.outer.area);
+    let holes: Vec<&rfa_shared::part::PartLoop> =
+        part.loops.iter().filter(|l| l.kind == rfa_shared::part::LoopKind::Hole).collect();
+    assert_eq!(holes.len(), 1, "the flange's cut-out is edge-on in the base's view");
+    assert!(rel(holes[0].signed_area_mm2().abs(), f(&want["cutout"]["area"])) < 1e-4);
+    lifts_back_onto(&part, holes[0], &want["cutout"]["corners_3d"]);
+    // Which face, why, and the setting that grasps the other one.
+    assert!(s.warnings.iter().any(|w| w.contains("the face that sees the most graspable holes")), "{:?}", s.warnings);
+    assert!(
+        s.warnings.iter().any(|w| w.contains("projection_direction = [1.0000, 0.0000, 0.0000]")),
+        "{:?}",
+        s.warnings
+    );
+
+    // Grasped inside-out in the base's cut-out, every finger at the base's
+    // height, none on the edge-on flange.
+    let mut req = rfa_shared::msg::SolveRequest::new(part.id.clone());
+    req.finger_radius_mm = 3.0;
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap_or_else(|e| panic!("{e}"));
+    let best = &grasps[0];
+    let prediction = best.prediction.as_ref().unwrap();
+    assert!(prediction.error_p99_mm <= 0.1, "{prediction:?}");
+    for f in &best.fingers {
+        assert_eq!(part.loops[f.loop_index].kind, rfa_shared::part::LoopKind::Hole);
+        let lifted = project_back(&proj, f.centre_mm.x, f.centre_mm.y, f.height_mm);
+        assert!((lifted.z - 1.0).abs() < 1e-6, "finger at {lifted}, off the base's mid-surface z = 1 mm");
+    }
+    // Outside-in, the flange's side of the outline is never touched.
+    let mut outside = req.clone();
+    outside.mode = rfa_shared::msg::GraspMode::OutsideIn;
+    if let Ok((grasps, _)) = rfa_grasp_solver::solve_with(&part, &outside) {
+        for g in &grasps {
+            for f in &g.fingers {
+                let lifted = project_back(&proj, f.centre_mm.x, f.centre_mm.y, f.height_mm);
+                assert!(lifted.x < 80.0, "an outside-in finger at {lifted}, on the bend or the flange");
+            }
+        }
+    }
+
+    // The other face, as the note says to set it.
+    let dir = std::env::temp_dir().join(format!("rfa-geom-l-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fd = &want["flange_direction"];
+    std::fs::write(
+        dir.join("l-flange.toml"),
+        format!(
+            "id = \"l-flange\"\nsource = {:?}\nprojection_direction = [{}, {}, {}]\n",
+            stl.display().to_string(),
+            f(&fd[0]),
+            f(&fd[1]),
+            f(&fd[2])
+        ),
+    )
+    .unwrap();
+    let (part, s) = check(&dir.join("l-flange.toml"));
+    assert!(rel(s.outer.area, f(&want["flange_outline_projected_area"])) < 1e-3, "outline {}", s.outer.area);
+    let holes: Vec<&rfa_shared::part::PartLoop> =
+        part.loops.iter().filter(|l| l.kind == rfa_shared::part::LoopKind::Hole).collect();
+    assert_eq!(holes.len(), 1);
+    lifts_back_onto(&part, holes[0], &want["flange_cutout"]["corners_3d"]);
+    let proj = part.projection.clone().unwrap();
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap_or_else(|e| panic!("{e}"));
+    let x_flange = f(&want["flange_cutout"]["corners_3d"][0][0]);
+    for f in &grasps[0].fingers {
+        let lifted = project_back(&proj, f.centre_mm.x, f.centre_mm.y, f.height_mm);
+        assert!((lifted.x - x_flange).abs() < 1e-6, "finger at {lifted}, off the flange's mid-surface");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -266,6 +266,16 @@ pub struct GraspPrediction {
 }
 
 impl GraspPrediction {
+    /// The 99 % error reported when the model cannot place the grasp (mm):
+    /// larger than any tolerance.
+    pub const UNKNOWN_ERROR_MM: f64 = 1e3;
+
+    /// The model found no balance for the planned contacts (the part would
+    /// slide away from the plan), so its errors are unknown.
+    pub fn is_unbalanced(&self) -> bool {
+        self.error_p99_mm >= Self::UNKNOWN_ERROR_MM
+    }
+
     /// The predicted fraction of grasps whose largest outline displacement
     /// stays within `tolerance_mm` (interpolated in `error_percentiles_mm`).
     pub fn fraction_within(&self, tolerance_mm: f64) -> f64 {

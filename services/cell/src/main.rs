@@ -690,7 +690,7 @@ fn solve_offline(
                 Some(p) => (
                     p.wedged_fingers.to_string(),
                     format!("{:.2}", p.planned_probability),
-                    format!("{:.4}", p.error_p99_mm),
+                    if p.is_unbalanced() { "no balance".into() } else { format!("{:.4}", p.error_p99_mm) },
                 ),
                 None => ("-".into(), "-".into(), "-".into()),
             };

@@ -251,14 +251,22 @@ pub fn parse_descriptor(
     }
     let mut projection = None;
     if let Some(sheet) = sheet {
-        let (direction, automatic) = match d.projection_direction {
-            Some(v) => (nalgebra::Vector3::new(v[0], v[1], v[2]), false),
-            None => (crate::sheet3d::choose_direction(&sheet), true),
+        let (direction, automatic, mut notes) = match d.projection_direction {
+            Some(v) => (nalgebra::Vector3::new(v[0], v[1], v[2]), false, Vec::new()),
+            None => {
+                let view = crate::sheet3d::choose_view(&sheet);
+                (view.direction, true, view.notes)
+            }
         };
         let (projected, proj) = crate::sheet3d::project(&sheet, direction, automatic).map_err(&invalid)?;
+        notes.extend(crate::sheet3d::hidden_notes(&sheet, &projected));
+        warnings.extend(notes);
+        // Holes on faces seen edge-on are not in this view's model.
+        let (projected, edges): (Vec<_>, Vec<_>) =
+            projected.into_iter().zip(&sheet.edges).filter(|(p, _)| !p.is_hidden()).unzip();
         let raw: Vec<crate::dxf_import::ImportedLoop> = projected
             .iter()
-            .zip(&sheet.edges)
+            .zip(&edges)
             .map(|(p, e)| crate::dxf_import::ImportedLoop {
                 vertices_mm: p.vertices_mm.clone(),
                 arcs: Vec::new(),
@@ -269,7 +277,7 @@ pub fn parse_descriptor(
             })
             .collect();
         let mut classified = crate::dxf_import::classify_loops(raw, true).map_err(&invalid)?;
-        for ((l, p), e) in classified.iter_mut().zip(projected).zip(&sheet.edges) {
+        for ((l, p), e) in classified.iter_mut().zip(projected).zip(&edges) {
             l.sheet_height_mm = p.sheet_height_mm;
             l.sheet_angle_rad = p.sheet_angle_rad;
             // A folded pattern keeps its loops' graspable flags (round DXF holes already decided).

@@ -8,10 +8,12 @@
 //!   sheet (outline and holes) as a closed curve on its mid-surface with the
 //!   sheet's normal there ([`Sheet`]).
 //! - [`fold`]: a flat pattern and its [`Bend`]s into the same [`Sheet`].
-//! - [`choose_direction`], [`project`]: the projection direction (given, or
-//!   chosen so that the fingers are as perpendicular as possible, on
-//!   average, to the sheet near the grasp edges) and the 2-D loops with each
-//!   vertex's sheet height and sheet angle.
+//! - [`choose_view`]: the projection direction when the descriptor gives
+//!   none: the normal of the face that sees the most graspable holes
+//!   square to the fingers (or [`choose_direction`]'s average of the holes'
+//!   normals), with notes saying why and what the other faces would give.
+//! - [`project`]: the 2-D loops with each vertex's sheet height and sheet
+//!   angle; flanges seen edge-on bound the outline and are not grasped.
 //!
 //! ## How a mesh is read
 //! A sheet of thickness t is a closed solid whose faces are of two kinds:
@@ -551,20 +553,48 @@ pub fn choose_direction(sheet: &Sheet) -> Vector3<f64> {
     }
 }
 
+/// Below this cosine between the sheet's normal and the view the sheet is
+/// taken for seen edge-on (87°): a flange along the fingers, not a face.
+pub const EDGE_ON_COS: f64 = 0.05;
+
+/// A feature whose sheet normals all lie within this of the view (rad,
+/// 2°) is seen face-on: its edge sits square in the grooves.
+pub const FACE_ON_RAD: f64 = 0.035;
+
 /// A sheet edge in the projection plane, with its heights and angles.
 pub struct ProjectedEdge {
     pub vertices_mm: Vec<Point2<f64>>,
     pub sheet_height_mm: Vec<f64>,
     pub sheet_angle_rad: Vec<f64>,
+    /// Points of the edge left out because the sheet is seen edge-on or
+    /// from behind there (on a flange along the view): 0 when the edge is
+    /// seen whole. The edge then runs straight across the gap, between
+    /// points whose sheet angles (87° or more) keep fingers off it.
+    pub hidden_points: usize,
+    /// Where the hidden part starts (mm, model frame), for messages.
+    pub first_hidden_mm: Option<Point3<f64>>,
+}
+
+impl ProjectedEdge {
+    /// Nothing of the edge can be seen (a hole in an edge-on flange).
+    pub fn is_hidden(&self) -> bool {
+        self.vertices_mm.len() < 3
+    }
 }
 
 /// Projects a sheet along `direction` (unit, from the palm into the
 /// sheet). The 2-D frame's z axis points back to the palm; heights are
 /// measured along it from the lowest point of the sheet's edges.
 ///
+/// Behavior: where the sheet is seen edge-on or from behind (a flange
+/// along the view, cosine below [`EDGE_ON_COS`]) an edge's points are left
+/// out, so such a flange bounds the outline without being grasped (the
+/// gap's end points are 87° or steeper, which the solver's groove limit
+/// refuses) and a hole on it is not part of this view
+/// ([`ProjectedEdge::is_hidden`]).
+///
 /// # Errors
-/// An edge seen edge-on or from behind (the sheet folds back over itself
-/// along this direction), naming the point in mm.
+/// The outline seen edge-on all round, naming the direction.
 pub fn project(
     sheet: &Sheet,
     direction: Vector3<f64>,
@@ -580,19 +610,19 @@ pub fn project(
     let origin = w * low;
     let mut out = Vec::new();
     for e in &sheet.edges {
-        let mut pe = ProjectedEdge { vertices_mm: vec![], sheet_height_mm: vec![], sheet_angle_rad: vec![] };
+        let mut pe = ProjectedEdge {
+            vertices_mm: vec![],
+            sheet_height_mm: vec![],
+            sheet_angle_rad: vec![],
+            hidden_points: 0,
+            first_hidden_mm: None,
+        };
         for (p, n) in e.points_mm.iter().zip(&e.normals) {
             let cos = n.dot(&w);
-            if cos < 0.05 {
-                return Err(format!(
-                    "{}: at {} the sheet is seen edge-on or from behind along the projection direction ({:.3}, {:.3}, {:.3}) (sheet angle {:.1}°); set projection_direction in the descriptor, or grasp this part in another setup",
-                    e.origin,
-                    fmt3(p),
-                    d.x,
-                    d.y,
-                    d.z,
-                    cos.clamp(-1.0, 1.0).acos().to_degrees()
-                ));
+            if cos < EDGE_ON_COS {
+                pe.hidden_points += 1;
+                pe.first_hidden_mm.get_or_insert(*p);
+                continue;
             }
             let r = p.coords - origin;
             let q = Point2::new(r.dot(&u), r.dot(&vv));
@@ -608,6 +638,12 @@ pub fn project(
             pe.sheet_height_mm.pop();
             pe.sheet_angle_rad.pop();
         }
+        if e.is_outline && pe.is_hidden() {
+            return Err(format!(
+                "{}: the part's outline is seen edge-on or from behind all round along the projection direction ({:.3}, {:.3}, {:.3}); set projection_direction in the descriptor to the normal of the face to grasp",
+                e.origin, d.x, d.y, d.z
+            ));
+        }
         out.push(pe);
     }
     Ok((
@@ -620,4 +656,175 @@ pub fn project(
             automatic,
         },
     ))
+}
+
+/// The view the fingers take of a 3-D sheet, chosen among its faces.
+#[derive(Debug, Clone)]
+pub struct ViewChoice {
+    /// From the palm into the sheet (unit, model frame).
+    pub direction: Vector3<f64>,
+    /// Why this view, and what the other faces would give, in a person's
+    /// words with the `projection_direction` to set for each.
+    pub notes: Vec<String>,
+}
+
+/// How well one view serves the grasp, best first when compared.
+#[derive(Debug, Clone)]
+struct ViewScore {
+    face_on: usize,
+    reachable: usize,
+    hidden: usize,
+    area_mm2: f64,
+}
+
+fn score_view(sheet: &Sheet, direction: Vector3<f64>) -> Option<(ViewScore, Vec<ProjectedEdge>)> {
+    let (projected, _) = project(sheet, direction, true).ok()?;
+    let mut s = ViewScore { face_on: 0, reachable: 0, hidden: 0, area_mm2: 0.0 };
+    for (e, p) in sheet.edges.iter().zip(&projected) {
+        if e.is_outline {
+            s.area_mm2 = shoelace(&p.vertices_mm).abs();
+            continue;
+        }
+        if !e.graspable {
+            continue;
+        }
+        if p.hidden_points > 0 {
+            s.hidden += 1;
+            continue;
+        }
+        let steepest = p.sheet_angle_rad.iter().fold(0.0f64, |a, b| a.max(*b));
+        s.face_on += (steepest <= FACE_ON_RAD) as usize;
+        s.reachable += (steepest < std::f64::consts::FRAC_PI_4) as usize;
+    }
+    Some((s, projected))
+}
+
+fn shoelace(v: &[Point2<f64>]) -> f64 {
+    (0..v.len()).map(|i| v[i].coords.perp(&v[(i + 1) % v.len()].coords)).sum::<f64>() / 2.0
+}
+
+/// The sheet's faces: clusters of the top side's normals along its edges
+/// (within [`FACE_ON_RAD`]), each with the edge length that lies on it.
+fn face_normals(sheet: &Sheet) -> Vec<(Vector3<f64>, f64)> {
+    // Per face: the distinct normals met on it with their lengths. A flat
+    // face's own normal is the one most of its length has (the points at
+    // its seams carry normals averaged with the next face).
+    let mut faces: Vec<(Vector3<f64>, Vec<(Vector3<f64>, f64)>)> = Vec::new();
+    for e in &sheet.edges {
+        let n = e.points_mm.len();
+        for i in 0..n {
+            let len = (e.points_mm[(i + 1) % n] - e.points_mm[i]).norm();
+            let normal = e.normals[i];
+            let face = match faces.iter().position(|(seed, _)| seed.angle(&normal) <= FACE_ON_RAD) {
+                Some(k) => &mut faces[k].1,
+                None => {
+                    faces.push((normal, Vec::new()));
+                    &mut faces.last_mut().unwrap().1
+                }
+            };
+            match face.iter_mut().find(|(m, _)| m.angle(&normal) <= 1e-6) {
+                Some(m) => m.1 += len,
+                None => face.push((normal, len)),
+            }
+        }
+    }
+    let total: f64 = faces.iter().flat_map(|f| f.1.iter().map(|m| m.1)).sum();
+    let mut out: Vec<(Vector3<f64>, f64)> = faces
+        .into_iter()
+        .map(|(_, members)| {
+            let len = members.iter().map(|m| m.1).sum::<f64>();
+            let own = members.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+            (own, len)
+        })
+        .filter(|f| f.1 >= 0.05 * total)
+        .collect();
+    out.sort_by(|a, b| b.1.total_cmp(&a.1));
+    out
+}
+
+/// Chooses the view of a 3-D sheet: along the normal of one of its faces
+/// (or [`choose_direction`]'s compromise when no face serves better).
+///
+/// Behavior: every face (a cluster of the sheet's normals along its edges
+/// holding at least 5 % of their length) and the compromise direction are
+/// projected ([`project`]); the view that sees the most graspable holes
+/// face-on wins, then the most a 90° groove can reach (under 45°), then
+/// the largest outline. Faces seen edge-on in that view (flanges along the
+/// fingers) bound the outline and their holes are left out
+/// ([`hidden_notes`] says which); the notes give the `projection_direction`
+/// of every other face that sees a graspable hole.
+/// Views are from the top side (the side that faces +z more).
+///
+/// Performance: one projection per face, O(faces × edge points).
+pub fn choose_view(sheet: &Sheet) -> ViewChoice {
+    let compromise = choose_direction(sheet);
+    let mut candidates: Vec<(Vector3<f64>, bool)> = face_normals(sheet).into_iter().map(|(n, _)| (-n, false)).collect();
+    if !candidates.iter().any(|(c, _)| c.angle(&compromise) <= FACE_ON_RAD) {
+        candidates.push((compromise, true));
+    }
+    let scored: Vec<(Vector3<f64>, bool, ViewScore, Vec<ProjectedEdge>)> = candidates
+        .iter()
+        .filter_map(|&(d, is_compromise)| score_view(sheet, d).map(|(s, p)| (d, is_compromise, s, p)))
+        .collect();
+    let Some(best) = (0..scored.len()).max_by(|&a, &b| {
+        let (sa, sb) = (&scored[a].2, &scored[b].2);
+        (sa.face_on, sa.reachable)
+            .cmp(&(sb.face_on, sb.reachable))
+            .then(sa.area_mm2.total_cmp(&sb.area_mm2))
+            .then(b.cmp(&a))
+    }) else {
+        return ViewChoice { direction: compromise, notes: Vec::new() };
+    };
+    let (d, is_compromise, s, _) = &scored[best];
+    // No "-0.0000": a component that prints as zero is zero.
+    let c = |x: f64| if x.abs() < 5e-5 { 0.0 } else { x };
+    let fmt_d = |d: &Vector3<f64>| format!("[{:.4}, {:.4}, {:.4}]", c(d.x), c(d.y), c(d.z));
+    let holes = sheet.edges.iter().filter(|e| e.graspable && !e.is_outline).count();
+    let mut notes = vec![format!(
+        "projected along {} (from the palm into the sheet), {}: {} of {} graspable hole(s) seen face-on, {} within a 90° groove's reach, outline {:.1} mm² in view",
+        fmt_d(d),
+        if *is_compromise {
+            "the holes' normals averaged, as no single face sees more of them"
+        } else {
+            "the normal of the face that sees the most graspable holes square to the fingers"
+        },
+        s.face_on,
+        holes,
+        s.reachable,
+        s.area_mm2
+    )];
+    for (i, (od, _, os, _)) in scored.iter().enumerate() {
+        if i != best && os.face_on + os.reachable > 0 {
+            notes.push(format!(
+                "another face: projection_direction = {} sees {} graspable hole(s) face-on ({} left out); set it in the descriptor to grasp that face instead",
+                fmt_d(od),
+                os.face_on,
+                os.hidden
+            ));
+        }
+    }
+    ViewChoice { direction: *d, notes }
+}
+
+/// What a view leaves out: flanges seen edge-on that bound the outline,
+/// holes on them, one note per edge (with the point in mm).
+pub fn hidden_notes(sheet: &Sheet, projected: &[ProjectedEdge]) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (e, p) in sheet.edges.iter().zip(projected) {
+        if p.hidden_points == 0 {
+            continue;
+        }
+        let at = p.first_hidden_mm.map(|q| fmt3(&q)).unwrap_or_default();
+        notes.push(if e.is_outline {
+            format!(
+                "{}: the sheet from {at} on is seen edge-on (a flange along the fingers); it bounds the outline there and is not grasped",
+                e.origin
+            )
+        } else if p.is_hidden() {
+            format!("{}: this hole lies on a face seen edge-on in this view and is left out of the 2-D model", e.origin)
+        } else {
+            format!("{}: part of this hole, from {at}, is seen edge-on; it is not grasped there", e.origin)
+        });
+    }
+    notes
 }

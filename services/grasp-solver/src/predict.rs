@@ -51,9 +51,8 @@ use rfa_shared::part::{LoopPiece, PartModel};
 pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
 /// Samples of the linear model for the spreads and the 99 % error.
 pub const SAMPLES: usize = 600;
-/// The 99 % error reported when the model cannot place the grasp (mm):
-/// larger than any tolerance.
-pub const UNKNOWN_ERROR_MM: f64 = 1e3;
+/// The 99 % error reported when the model cannot place the grasp (mm).
+pub const UNKNOWN_ERROR_MM: f64 = GraspPrediction::UNKNOWN_ERROR_MM;
 /// Lever (mm) that turns rotations into lengths for the dead zone's metric.
 const ROTATION_SCALE_MM: f64 = 50.0;
 
