@@ -555,3 +555,94 @@ fn an_l_bracket_is_grasped_on_the_face_that_holds_its_cut_out_and_its_flange_bou
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bend_lines_of_a_flat_pattern_are_skipped_by_their_layer_or_named_in_the_error() {
+    use dxf::enums::Units::Millimeters;
+    let dir = std::env::temp_dir().join(format!("rfa-geom-bendlines-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let on = |layer: &str, es: Vec<dxf::entities::Entity>| -> Vec<dxf::entities::Entity> {
+        es.into_iter()
+            .map(|mut e| {
+                e.common.layer = layer.into();
+                e
+            })
+            .collect()
+    };
+    // A 140 x 100 mm flat pattern with a cut-out, and its bend line across
+    // it at x = 100, on a layer of its own as CAD exports it.
+    let drawing = |bend_layer: &str| {
+        let mut es = on("OUTLINE", rect(0.0, 0.0, 140.0, 100.0));
+        es.extend(on("CUTOUT", rect(30.0, 30.0, 70.0, 70.0)));
+        es.extend(on(bend_layer, vec![line(100.0, 0.0, 100.0, 100.0)]));
+        es
+    };
+    let descriptor = |name: &str, extra: &str| {
+        std::fs::write(
+            dir.join(format!("{name}.toml")),
+            format!("id = \"{name}\"\nthickness_mm = 1.5\nsource = \"{name}.dxf\"\n{extra}"),
+        )
+        .unwrap();
+        dir.join(format!("{name}.toml"))
+    };
+    for (name, layer) in [("sw", "BEND_LINES"), ("inv", "IV_BEND_DOWN"), ("plain", "Bend lines")] {
+        write_dxf(&dir, &format!("{name}.dxf"), Millimeters, drawing(layer));
+        let (part, s) = check(&descriptor(name, ""));
+        assert_eq!(part.loops.len(), 2, "{layer}: {:?}", s.warnings);
+        assert!((s.outer.area - 14000.0).abs() < 1e-6, "{layer}: {}", s.outer.area);
+        assert!(
+            s.warnings.iter().any(|w| w.contains("1 bend line")
+                && w.contains(layer)
+                && w.contains("(100.000, 0.000)-(100.000, 100.000) mm")),
+            "{layer}: {:?}",
+            s.warnings
+        );
+    }
+    // Folded along the line the warning gives.
+    let (part, _) = check(&descriptor(
+        "sw",
+        "[[bends]]\nline_mm = [[100, 0], [100, 100]]\nangle_rad = 0.5\ninner_radius_mm = 2.0\n",
+    ));
+    assert!(part.projection.is_some());
+    // A layer whose name says nothing: the error names the entity, where
+    // its end is, and the ignore_layers entry that fixes it.
+    write_dxf(&dir, "marks.dxf", Millimeters, drawing("MARKS"));
+    let e = err(&descriptor("marks", ""));
+    for want in ["marks.dxf", "open contour", "on layer \"MARKS\"", "(100.0000, ", "ignore_layers = [\"MARKS\"]"] {
+        assert!(e.contains(want), "error lacks {want:?}: {e}");
+    }
+    let (part, _) = check(&descriptor("marks", "ignore_layers = [\"MARKS\"]\n"));
+    assert_eq!(part.loops.len(), 2);
+    // CAD often splits the outline where a bend line meets it: then three
+    // ends meet there, and the error names the odd layer out.
+    let mut split = on(
+        "OUTLINE",
+        vec![
+            line(0.0, 0.0, 100.0, 0.0),
+            line(100.0, 0.0, 140.0, 0.0),
+            line(140.0, 0.0, 140.0, 100.0),
+            line(140.0, 100.0, 100.0, 100.0),
+            line(100.0, 100.0, 0.0, 100.0),
+            line(0.0, 100.0, 0.0, 0.0),
+        ],
+    );
+    split.extend(on("CUTOUT", rect(30.0, 30.0, 70.0, 70.0)));
+    let mut marked = split.clone();
+    marked.extend(on("MARKS", vec![line(100.0, 0.0, 100.0, 100.0)]));
+    write_dxf(&dir, "split.dxf", Millimeters, marked);
+    let e = err(&descriptor("split", ""));
+    assert!(e.contains("three or more ends meet") && e.contains("ignore_layers = [\"MARKS\"]"), "{e}");
+    split.extend(on("BEND", vec![line(100.0, 0.0, 100.0, 100.0)]));
+    write_dxf(&dir, "split.dxf", Millimeters, split);
+    let (part, _) = check(&descriptor("split", ""));
+    assert_eq!(part.loops.len(), 2);
+    // A genuinely open cut contour gets no such advice.
+    let mut open = on("OUTLINE", rect(0.0, 0.0, 140.0, 100.0));
+    open.pop();
+    open.extend(on("OUTLINE", vec![line(0.0, 100.0, 0.0, 1.0)]));
+    open.extend(on("CUTOUT", rect(30.0, 30.0, 70.0, 70.0)));
+    write_dxf(&dir, "open.dxf", Millimeters, open);
+    let e = err(&descriptor("open", ""));
+    assert!(e.contains("open contour") && !e.contains("ignore_layers"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -14,7 +14,10 @@
 //! extrusion), entities on layer `0` inside a block taking the INSERT's
 //! layer. Entities with extrusion (0, 0, −1) (mirrored object coordinates)
 //! are placed correctly; anything not parallel to the XY plane is refused.
-//! Text, dimensions, hatches and other annotation are skipped and counted.
+//! Text, dimensions, hatches and other annotation are skipped and counted;
+//! so are bend lines, by their layer's name ([`is_bend_line_layer`]), with
+//! a warning giving their end points. An entity that breaks the chain on
+//! a layer of its own is named with the `ignore_layers` entry that drops it.
 //! Any other entity is refused with its handle and layer, so a drawing is
 //! never imported with pieces silently missing.
 //!
@@ -71,6 +74,13 @@ pub struct DxfReport {
     pub entities_read: usize,
     pub skipped_annotation: usize,
     pub skipped_by_layer: usize,
+    /// Entities on layers named for bend lines ([`is_bend_line_layer`]),
+    /// skipped unless `layers` lists them.
+    pub skipped_bend_lines: usize,
+    /// Those layers, and the first bend lines' end points (mm), for the
+    /// warning that says where they are.
+    pub bend_line_layers: Vec<String>,
+    pub bend_lines_mm: Vec<[Point2<f64>; 2]>,
     pub skipped_paper_space: usize,
     /// Duplicate edges removed and overlapping lines merged.
     pub duplicates_removed: usize,
@@ -331,6 +341,15 @@ fn is_annotation(kind: &str) -> bool {
         .contains(&kind)
 }
 
+/// Whether a layer's name marks the bend lines of a flat pattern, as CAD
+/// exports them (BEND, BENDLINES, BEND_UP, BEND-DOWN, IV_BEND, "Bend
+/// lines", FOLD, ...): case and separators aside, it names a bend or a fold.
+/// Bend lines cross the part and are not cut edges.
+pub fn is_bend_line_layer(layer: &str) -> bool {
+    let letters: String = layer.chars().filter(|c| c.is_ascii_alphanumeric()).collect::<String>().to_ascii_uppercase();
+    letters.contains("BEND") || letters.contains("FOLD")
+}
+
 impl<'a> Reader<'a> {
     fn layer_wanted(&self, layer: &str) -> bool {
         (self.opts.layers.is_empty() || self.opts.layers.iter().any(|l| l == layer))
@@ -427,6 +446,21 @@ impl<'a> Reader<'a> {
             };
             if !self.layer_wanted(layer) {
                 self.report.skipped_by_layer += 1;
+                continue;
+            }
+            // Layers chosen by name in `layers` are read whatever they are called.
+            if self.opts.layers.is_empty() && is_bend_line_layer(layer) {
+                let r = &mut self.report;
+                r.skipped_bend_lines += 1;
+                if !r.bend_line_layers.iter().any(|l| l == layer) {
+                    r.bend_line_layers.push(layer.to_string());
+                }
+                if let dxf::entities::EntityType::Line(l) = &e.specific {
+                    if r.bend_lines_mm.len() < 4 {
+                        r.bend_lines_mm
+                            .push([t.apply(Point2::new(l.p1.x, l.p1.y)), t.apply(Point2::new(l.p2.x, l.p2.y))]);
+                    }
+                }
                 continue;
             }
             let kind = entity_kind(&e.specific);
@@ -698,9 +732,29 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
             hi.y - lo.y
         ));
     }
+    if report.skipped_bend_lines > 0 {
+        let lines: Vec<String> = report
+            .bend_lines_mm
+            .iter()
+            .map(|[a, b]| format!("({:.3}, {:.3})-({:.3}, {:.3}) mm", a.x, a.y, b.x, b.y))
+            .collect();
+        report.warnings.push(format!(
+            "{file}: skipped {} bend line(s) on layer(s) {} ({}{}): bend lines cross a flat pattern and are not cut edges; to fold the part along them give [[bends]] with their line_mm in the descriptor; to read them as geometry list the layers in layers",
+            report.skipped_bend_lines,
+            report.bend_line_layers.iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", "),
+            lines.join(", "),
+            if report.skipped_bend_lines > lines.len() { ", ..." } else { "" }
+        ));
+    }
     let tol = opts.chain_tolerance_mm;
     remove_duplicates(&mut pieces, tol, &mut report);
     let loops = chain(pieces, tol)?;
+    if loops.is_empty() && report.skipped_bend_lines > 0 {
+        return Err(format!(
+            "{file}: no closed contour: the only geometry is on layers {} that were taken for bend lines by their names and skipped; list the part's layers in layers",
+            report.bend_line_layers.iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", ")
+        ));
+    }
     Ok((loops, report))
 }
 
@@ -832,6 +886,27 @@ fn remove_duplicates(pieces: &mut Vec<Piece>, tol: f64, report: &mut DxfReport) 
 
 /// Chains pieces into closed loops (see the module doc).
 fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
+    // An entity that breaks the chain is often not a cut edge at all (a
+    // bend, etch or centre line): say which ignore_layers entry leaves it out.
+    let hint = |layers: &[&str]| -> String {
+        if layers.is_empty() {
+            return String::new();
+        }
+        let list = layers.iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", ");
+        format!("; if layer {list} holds no cut edges (bend, etch or centre lines), add ignore_layers = [{list}] to the descriptor")
+    };
+    // A line across the part ends on the middle of another edge.
+    let touches_an_edge = |p: &Point2<f64>, not: usize| -> Option<usize> {
+        pieces.iter().enumerate().position(|(i, q)| {
+            i != not
+                && q.pts.windows(2).any(|w| {
+                    let (a, b) = (w[0], w[1]);
+                    let d = b - a;
+                    let t = ((p - a).dot(&d) / d.norm_squared().max(1e-300)).clamp(0.0, 1.0);
+                    (a + d * t - p).norm() <= tol && (p - a).norm() > tol && (p - b).norm() > tol
+                })
+        })
+    };
     let cell = tol.max(1e-9) * 2.0;
     let key = |p: &Point2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
     let mut grid: HashMap<(i64, i64), Vec<(usize, bool)>> = HashMap::new();
@@ -865,6 +940,7 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
         let mut arcs = Vec::new();
         let mut origins = vec![pieces[seed].origin.clone()];
         let mut layers: Vec<String> = pieces[seed].layer.iter().map(|l| l.to_string()).collect();
+        let mut last = seed;
         if let Some((c, r)) = pieces[seed].arc {
             arcs.push(LoopArc { first_vertex: 0, edge_count: pts.len() - 1, centre_mm: c, radius_mm: r });
         }
@@ -918,16 +994,25 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
                         .filter(|d| *d > tol)
                         .fold(f64::INFINITY, f64::min);
                     return Err(format!(
-                        "open contour: the end of {} at ({:.4}, {:.4}) mm meets no other end (the nearest end is {:.4} mm away, chain_tolerance_mm = {tol}); close the drawing there, or raise chain_tolerance_mm above the gap",
+                        "open contour: the end of {} at ({:.4}, {:.4}) mm meets no other end (the nearest end is {:.4} mm away, chain_tolerance_mm = {tol}); close the drawing there, or raise chain_tolerance_mm above the gap{}",
                         origins.last().unwrap(),
                         end.x,
                         end.y,
-                        nearest
+                        nearest,
+                        match (touches_an_edge(&end, last), pieces[last].layer.as_deref()) {
+                            (Some(j), Some(layer)) if pieces[j].layer.as_deref() != Some(layer) => format!(
+                                "; it ends on the middle of {}, as a line across the part does{}",
+                                pieces[j].origin,
+                                hint(&[layer])
+                            ),
+                            _ => String::new(),
+                        }
                     ));
                 }
                 (false, [(i, reversed)]) => {
                     let (i, reversed) = (*i, *reversed);
                     used[i] = true;
+                    last = i;
                     let mut next = pieces[i].pts.clone();
                     if reversed {
                         next.reverse();
@@ -950,12 +1035,27 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
                 }
                 _ => {
                     let names: Vec<String> = others.iter().map(|(i, _)| pieces[*i].origin.to_string()).collect();
+                    // The one layer with a single end here, beside a layer
+                    // with two (the contour it would branch off), is suspect.
+                    let mut count: Vec<(&str, usize)> = Vec::new();
+                    for i in others.iter().map(|(i, _)| *i).chain([last]) {
+                        if let Some(l) = pieces[i].layer.as_deref() {
+                            match count.iter_mut().find(|c| c.0 == l) {
+                                Some(c) => c.1 += 1,
+                                None => count.push((l, 1)),
+                            }
+                        }
+                    }
+                    let single: Vec<&str> = count.iter().filter(|c| c.1 == 1).map(|c| c.0).collect();
+                    let layers: Vec<&str> =
+                        if single.len() == 1 && count.iter().any(|c| c.1 >= 2) { single } else { Vec::new() };
                     return Err(format!(
-                        "three or more ends meet at ({:.4}, {:.4}) mm ({} and {}); the outline is ambiguous: remove the extra or crossing entity",
+                        "three or more ends meet at ({:.4}, {:.4}) mm ({} and {}); the outline is ambiguous: remove the extra or crossing entity{}",
                         end.x,
                         end.y,
                         origins.last().unwrap(),
-                        names.join(", ")
+                        names.join(", "),
+                        hint(&layers)
                     ));
                 }
             }
