@@ -61,7 +61,6 @@ fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
 async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let dir = temp_dir("fifty");
     let _procs = Procs(vec![rfa()
         .args(["up", "--listen", &ep, "--config"])
         .arg(config_dir())
@@ -98,8 +97,9 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
         rfa()
             .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "50", "--json", "--config"])
             .arg(config_dir())
+            // A remote sequencer writes only inside its journal directory.
             .arg("--journal")
-            .arg(dir.join("j.jsonl"))
+            .arg(format!("fifty-{}.jsonl", std::process::id()))
             .output()
             .unwrap()
     })
@@ -171,7 +171,9 @@ fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
 #[test]
 fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let cfg = config_copy("pause", &[("request_timeout_s = 120", "request_timeout_s = 5")]);
-    let journal = cfg.parent().unwrap().join("j.jsonl");
+    // The sequencer's journal directory (cell.journal_dir, relative to the
+    // config's parent): a remote client names only the file.
+    let journal = cfg.parent().unwrap().join("out/journal/j.jsonl");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let serve = |s: &str| {
@@ -193,7 +195,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
         .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "60", "--json", "--config"])
         .arg(&cfg)
         .arg("--journal")
-        .arg(&journal)
+        .arg("j.jsonl")
         .stdout(Stdio::piped())
         .stderr(std::fs::File::create(&status_log).unwrap())
         .spawn()

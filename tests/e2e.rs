@@ -47,8 +47,9 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
     let out = rfa()
         .args(["job", "--connect", &ep, "--trials", "25", "--json", "--config"])
         .arg(&cfg)
+        // A remote sequencer writes only inside its journal directory.
         .arg("--journal")
-        .arg(std::env::temp_dir().join(format!("rfa-compose-{}.jsonl", std::process::id())))
+        .arg(format!("compose-{}.jsonl", std::process::id()))
         .output()
         .unwrap();
     for c in &mut procs.0 {

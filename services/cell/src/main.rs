@@ -64,7 +64,9 @@ struct JobArgs {
     /// Continue the job's results journal (after a kill) instead of starting anew.
     #[arg(long)]
     resume: bool,
-    /// The results journal (default: cell.journal_dir/<job>.jsonl).
+    /// The results journal (default: cell.journal_dir/<job>.jsonl). `rfa
+    /// run`: any path; `rfa job`: a file name in the sequencer's
+    /// journal directory, on its host.
     #[arg(long)]
     journal: Option<PathBuf>,
     /// Run even when the chosen grasp is predicted not to locate the part
@@ -376,9 +378,19 @@ impl CellServices {
 }
 
 async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
-    let config = load_config(&args.common.config)?;
+    let mut config = load_config(&args.common.config)?;
     let rerun = rerun_mode(&args.common.rerun)?;
     let mut request = args.job.request()?;
+    // This process runs the sequencer itself, so the operator's --journal
+    // PATH is where the journal goes: its directory becomes the journal
+    // directory (a request over the network may only name a file in it).
+    if let Some(path) = request.journal.take() {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            config.cell.cell.journal_dir =
+                std::path::absolute(dir).with_context(|| format!("--journal {}", path.display()))?;
+        }
+        request.journal = path.file_name().map(PathBuf::from);
+    }
     let job = request.job.clone().unwrap_or_else(|| config.cell.cell.default_job.clone());
     // Refuse a bad job file before anything starts.
     config.job(&job)?;

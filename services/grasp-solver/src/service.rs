@@ -2,7 +2,13 @@
 //!
 //! The part is fetched from the geometry service on every request (a small
 //! message) so that a re-imported part is never solved at a stale version;
-//! solutions are cached per (part, version, request).
+//! solutions are cached per (part, version, request), the last
+//! [`Limits::cache_entries`] of them.
+//!
+//! Requests come off the network, so what one may cost is bounded before
+//! any work ([`Limits`], [`admit`]): Algorithm 1's tuples, the results
+//! asked for, and how many solves run or wait at once. Each refusal names
+//! the bound and the request field to change.
 
 use crate::solve_with;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
@@ -10,19 +16,123 @@ use rfa_shared::ids::ServiceName;
 use rfa_shared::keys;
 use rfa_shared::msg::{ErrorReply, SolveReply, SolveRequest};
 use rfa_shared::part::PartModel;
-use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+
+/// What one solver instance accepts from the network.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Most finger tuples Algorithm 1 (`algorithm = "brute"`) may visit per
+    /// request: C(N, fingers) for N samples. 10⁸ is about 5 s of one core
+    /// (C(1300, 3) = 3.7·10⁸ took 17 s).
+    pub max_brute_tuples: f64,
+    /// Most grasps a request may ask for (`max_results`).
+    pub max_results: usize,
+    /// Solves computed at once (each takes a core) ...
+    pub concurrent_solves: usize,
+    /// ... and how many more may wait for one; beyond, requests are refused
+    /// as `unavailable` (retry later) instead of queueing without bound.
+    pub queued_solves: usize,
+    /// Replies kept for repeated requests (oldest dropped first).
+    pub cache_entries: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_brute_tuples: 1e8,
+            max_results: 100,
+            concurrent_solves: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+            queued_solves: 8,
+            cache_entries: 256,
+        }
+    }
+}
+
+/// C(n, k) as a float (no overflow for the sizes met).
+fn binomial(n: usize, k: usize) -> f64 {
+    if k > n {
+        return 0.0;
+    }
+    (0..k).map(|i| (n - i) as f64 / (i + 1) as f64).product()
+}
+
+/// Checks a request against `limits` before any work.
+///
+/// # Errors
+/// `bad-request` naming the bound and the field to change: more results
+/// than [`Limits::max_results`], or Algorithm 1 on more tuples than
+/// [`Limits::max_brute_tuples`] (with the spacing that would fit).
+pub fn admit(part: &PartModel, req: &SolveRequest, limits: &Limits) -> Result<(), ErrorReply> {
+    if req.max_results > limits.max_results {
+        return Err(ErrorReply::bad_request(format!(
+            "max_results = {}: this solver returns at most {} grasps per request; ask for fewer",
+            req.max_results, limits.max_results
+        )));
+    }
+    if req.algorithm == rfa_shared::msg::Algorithm::Brute {
+        // A bad request (spacing, fingers) is left for the solve to explain.
+        if let Ok(n) = crate::algorithm1::sample_count(part, req) {
+            let tuples = binomial(n, req.fingers);
+            if tuples > limits.max_brute_tuples {
+                // Tuples grow as (length / spacing)^fingers.
+                let fits = req.spacing_mm * (tuples / limits.max_brute_tuples).powf(1.0 / req.fingers as f64);
+                return Err(ErrorReply::bad_request(format!(
+                    "algorithm = \"brute\": {n} samples at spacing_mm = {} make {tuples:.3e} finger tuples, over this solver's budget of {:.0e} per request; raise spacing_mm to {:.2} or more, or use algorithm = \"exact\"",
+                    req.spacing_mm,
+                    limits.max_brute_tuples,
+                    (fits * 100.0).ceil() / 100.0
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The last `capacity` replies, by request.
+struct ReplyCache {
+    capacity: usize,
+    replies: HashMap<String, SolveReply>,
+    order: VecDeque<String>,
+}
+
+impl ReplyCache {
+    fn get(&self, key: &str) -> Option<SolveReply> {
+        self.replies.get(key).cloned()
+    }
+    fn insert(&mut self, key: String, reply: SolveReply) {
+        if self.capacity == 0 {
+            return;
+        }
+        if self.replies.insert(key.clone(), reply).is_none() {
+            self.order.push_back(key);
+        }
+        while self.order.len() > self.capacity {
+            if let Some(old) = self.order.pop_front() {
+                self.replies.remove(&old);
+            }
+        }
+    }
+}
 
 pub async fn run(
     bus: Bus,
     instance: String,
     request_timeout: Duration,
+    limits: Limits,
     mut shutdown: Shutdown,
 ) -> Result<(), BusError> {
     const GEOMETRY_WAIT: Duration = Duration::from_secs(5);
-    let cache: Arc<Mutex<HashMap<String, SolveReply>>> = Arc::default();
+    let cache = Arc::new(Mutex::new(ReplyCache {
+        capacity: limits.cache_entries,
+        replies: HashMap::new(),
+        order: VecDeque::new(),
+    }));
+    let solving = Arc::new(tokio::sync::Semaphore::new(limits.concurrent_solves.max(1)));
+    let in_flight = Arc::new(AtomicUsize::new(0));
+    let limits = Arc::new(limits);
     let geometry_seen = Arc::new(AtomicBool::new(false));
     let b = bus.clone();
     let task = bus
@@ -30,6 +140,7 @@ pub async fn run(
             let bus = b.clone();
             let cache = cache.clone();
             let geometry_seen = geometry_seen.clone();
+            let (solving, in_flight, limits) = (solving.clone(), in_flight.clone(), limits.clone());
             async move {
                 // Right after start-up this session may not have heard of the
                 // geometry service yet; its liveliness token, declared after its
@@ -50,8 +161,23 @@ pub async fn run(
                     })?;
                 let cache_key = format!("{}@{}:{}", part.id, part.version, serde_json::to_string(&req).unwrap_or_default());
                 if let Some(hit) = cache.lock().unwrap().get(&cache_key) {
-                    return Ok(hit.clone());
+                    return Ok(hit);
                 }
+                admit(&part, &req, &limits)?;
+                let waiting_room = limits.concurrent_solves.max(1) + limits.queued_solves;
+                let ahead = in_flight.fetch_add(1, Ordering::SeqCst);
+                let _counted = InFlight(in_flight.clone());
+                if ahead >= waiting_room {
+                    return Err(ErrorReply {
+                        kind: "unavailable".into(),
+                        message: format!(
+                            "the solver is busy: {} solves running and {} waiting, its limit; retry later",
+                            limits.concurrent_solves.max(1),
+                            limits.queued_solves
+                        ),
+                    });
+                }
+                let _permit = solving.acquire().await.map_err(|_| ErrorReply::failed("the solver is shutting down"))?;
                 let solved = tokio::task::spawn_blocking(move || {
                     let r = solve_with(&part, &req);
                     (part, r)
@@ -83,4 +209,82 @@ pub async fn run(
     shutdown.wait().await;
     task.abort();
     Ok(())
+}
+
+/// Counts a request out of the solver's waiting room when it ends, however
+/// it ends (reply, error or a dropped query).
+struct InFlight(Arc<AtomicUsize>);
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point2;
+    use rfa_shared::msg::Algorithm;
+    use rfa_shared::part::{LoopKind, PartLoop};
+
+    fn plate() -> PartModel {
+        let poly = |v: &[[f64; 2]]| v.iter().map(|p| Point2::new(p[0], p[1])).collect();
+        PartModel::from_loops(
+            "t",
+            1.5,
+            vec![
+                PartLoop::new(LoopKind::Outer, false, poly(&[[0.0, 0.0], [200.0, 0.0], [200.0, 150.0], [0.0, 150.0]])),
+                PartLoop::new(
+                    LoopKind::Hole,
+                    true,
+                    poly(&[[60.0, 40.0], [140.0, 40.0], [140.0, 100.0], [60.0, 100.0]]),
+                ),
+            ],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn costly_requests_are_refused_before_any_work_naming_the_field_to_change() {
+        let (part, limits) = (plate(), Limits::default());
+        let mut req = SolveRequest::new(part.id.clone());
+        assert!(admit(&part, &req, &limits).is_ok());
+        req.max_results = 101;
+        let e = admit(&part, &req, &limits).unwrap_err();
+        assert!(e.kind == "bad-request" && e.message.contains("max_results = 101"), "{e:?}");
+        req.max_results = 20;
+        req.algorithm = Algorithm::Brute;
+        req.spacing_mm = 1.0;
+        assert!(admit(&part, &req, &limits).is_ok(), "about 260 samples are cheap");
+        req.spacing_mm = 0.2;
+        let e = admit(&part, &req, &limits).unwrap_err();
+        assert!(e.message.contains("raise spacing_mm to") && e.message.contains("budget"), "{}", e.message);
+        // The spacing it suggests fits the budget.
+        let at: f64 =
+            e.message.split("raise spacing_mm to ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+        req.spacing_mm = at;
+        assert!(admit(&part, &req, &limits).is_ok(), "spacing {at} suggested but refused");
+    }
+
+    #[test]
+    fn the_reply_cache_keeps_only_the_latest_replies() {
+        let mut cache = ReplyCache { capacity: 3, replies: HashMap::new(), order: VecDeque::new() };
+        let reply = |n: usize| SolveReply {
+            part: rfa_shared::ids::PartId::new("t").unwrap(),
+            part_version: n as u64,
+            grasps: vec![],
+            rejected: vec![],
+            samples: 0,
+            solutions_found: 0,
+            compute_time_s: 0.0,
+        };
+        for n in 0..10 {
+            cache.insert(format!("k{n}"), reply(n));
+            cache.insert(format!("k{n}"), reply(n));
+        }
+        assert_eq!(cache.replies.len(), 3);
+        assert!(cache.get("k6").is_none());
+        assert_eq!(cache.get("k9").unwrap().part_version, 9);
+    }
 }

@@ -142,9 +142,66 @@ pub fn load_job(config: &ConfigDir, req: &RunRequest) -> Result<JobConfig, Error
     config.job(&id).map_err(|e| ErrorReply::bad_request(e.to_string()))
 }
 
+/// Most trials one `sequencer/run` request may ask for (a day of the
+/// simulated cell at a few seconds each); the cell runs one job at a time.
+pub const MAX_TRIALS: u64 = 100_000;
+
 /// Where a job's journal lives.
 pub fn journal_path(config: &ConfigDir, job: &JobId) -> std::path::PathBuf {
     config.journal_dir().join(format!("{job}.jsonl"))
+}
+
+/// The journal a request may write: a `.jsonl` file directly in the
+/// cell's journal directory, named by `requested` (a file name, or a path
+/// whose directory is the journal directory), else the job's default.
+///
+/// Requests come off the network: a journal anywhere else would let any
+/// client create files on the sequencer's host, and `--resume`-less opens
+/// rename an existing file of that name aside. A symbolic link in the
+/// journal directory is refused for the same reason.
+///
+/// # Errors
+/// `bad_request` naming the path, the journal directory and what to give.
+pub fn resolve_journal(
+    config: &ConfigDir,
+    job: &JobId,
+    requested: Option<&std::path::Path>,
+) -> Result<std::path::PathBuf, ErrorReply> {
+    use std::path::Component;
+    let dir = config.journal_dir();
+    let Some(p) = requested else { return Ok(journal_path(config, job)) };
+    let refuse = |why: &str| {
+        ErrorReply::bad_request(format!(
+            "journal = {:?}: {why}; a journal is a .jsonl file in the sequencer's journal directory {} (cell.journal_dir): give a file name such as \"my-run.jsonl\"",
+            p.display().to_string(),
+            dir.display()
+        ))
+    };
+    let name = match p.file_name() {
+        Some(n)
+            if p.components()
+                .all(|c| matches!(c, Component::Normal(_) | Component::RootDir | Component::Prefix(_))) =>
+        {
+            n
+        }
+        _ => return Err(refuse("not a plain file name")),
+    };
+    if p.components().count() > 1 && p.parent() != Some(dir.as_path()) {
+        return Err(refuse("outside the journal directory"));
+    }
+    let name_ok = name.to_str().is_some_and(|n| {
+        n.ends_with(".jsonl")
+            && !n.starts_with('.')
+            && n.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
+    });
+    if !name_ok {
+        return Err(refuse("a journal's name is letters, digits, '.', '-' and '_', ending in .jsonl"));
+    }
+    let path = dir.join(name);
+    if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(refuse("a symbolic link is never written through"));
+    }
+    Ok(path)
 }
 
 /// Serves `sequencer/run` until `shutdown`. Runs one job at a time. On
@@ -164,6 +221,12 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                 let (lock, stop) = (l.clone(), s.clone());
                 async move {
                     let job = load_job(&config, &req)?;
+                    let journal = resolve_journal(&config, &job.id, req.journal.as_deref())?;
+                    if let Some(n) = req.trials.filter(|n| *n > MAX_TRIALS) {
+                        return Err(ErrorReply::bad_request(format!(
+                            "trials = {n}: a job runs at most {MAX_TRIALS} trials per request; split it into several runs (--resume continues a journal)"
+                        )));
+                    }
                     let _one_job = lock.lock().await;
                     if stop.load(Ordering::SeqCst) {
                         return Err(ErrorReply {
@@ -182,7 +245,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                         trials: req.trials,
                         seed: req.seed,
                         resume: req.resume,
-                        journal: Some(req.journal.clone().unwrap_or_else(|| journal_path(&config, &job.id))),
+                        journal: Some(journal),
                         force: req.force,
                     };
                     run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
@@ -199,4 +262,41 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
     let _done = lock.lock().await;
     task.abort();
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn a_journal_is_only_ever_a_file_in_the_journal_directory() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cell-config");
+        let mut config = ConfigDir::load(&root).unwrap();
+        let dir = std::env::temp_dir().join(format!("rfa-journal-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        config.cell.cell.journal_dir = dir.clone();
+        let job = JobId::new("plate-inside-out").unwrap();
+        let resolve = |p: Option<&str>| resolve_journal(&config, &job, p.map(Path::new));
+        assert_eq!(resolve(None).unwrap(), dir.join("plate-inside-out.jsonl"));
+        assert_eq!(resolve(Some("my-run.jsonl")).unwrap(), dir.join("my-run.jsonl"));
+        let inside = dir.join("x.jsonl");
+        assert_eq!(resolve(Some(inside.to_str().unwrap())).unwrap(), inside);
+        std::os::unix::fs::symlink("/etc/passwd", dir.join("link.jsonl")).unwrap();
+        for hostile in [
+            "/tmp/anything.jsonl",
+            "../x.jsonl",
+            "sub/x.jsonl",
+            ".hidden.jsonl",
+            "x.txt",
+            "a b.jsonl",
+            "link.jsonl",
+            "..",
+        ] {
+            let e = resolve(Some(hostile)).expect_err(hostile);
+            assert_eq!(e.kind, "bad-request", "{hostile}: {e:?}");
+            assert!(e.message.contains(hostile) && e.message.contains("cell.journal_dir"), "{}", e.message);
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
