@@ -157,9 +157,30 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
         .await
         .unwrap_err();
     assert!(e.to_string().contains("nope") && e.to_string().contains("plate"), "{e}");
-    // A wildcard query is refused, not answered for every part.
+    // Read-only keys answer a wildcard query (discovery), one reply per
+    // part under its own key; a solve, which costs a core, is never run by
+    // one: it is refused.
+    let found = bus
+        .request_all::<_, PartModel>("rfa/v1/*/geometry/part/*", &serde_json::json!({}), Duration::from_secs(5))
+        .await
+        .unwrap();
+    let parts: PartList = bus.request(&keys::geometry_parts(&cell), &serde_json::json!({}), t).await.unwrap();
+    assert_eq!(found.len(), parts.parts.len(), "{:?}", found.iter().map(|f| &f.0).collect::<Vec<_>>());
+    for (key, part) in &found {
+        let part = part.as_ref().unwrap_or_else(|e| panic!("{key}: {e:?}"));
+        assert_eq!(key, &keys::geometry_part(&cell, &part.id));
+    }
+    let listed = bus
+        .request_all::<_, PartList>("rfa/v1/*/geometry/parts", &serde_json::json!({}), Duration::from_secs(5))
+        .await
+        .unwrap();
+    assert!(matches!(listed.as_slice(), [(k, Ok(_))] if k == &keys::geometry_parts(&cell)), "{listed:?}");
     let e = bus
-        .request::<_, PartModel>(&format!("rfa/v1/{cell}/geometry/part/*"), &serde_json::json!({}), t)
+        .request::<_, SolveReply>(
+            &format!("rfa/v1/{cell}/grasp/*"),
+            &SolveRequest::new(PartId::new("plate").unwrap()),
+            t,
+        )
         .await
         .unwrap_err();
     assert!(e.to_string().contains("wildcards"), "{e}");

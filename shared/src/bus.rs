@@ -288,6 +288,43 @@ impl Bus {
         }
     }
 
+    /// Every reply to a query (a wildcard's included), each with its key,
+    /// until `timeout` or the last reply.
+    pub async fn request_all<Req: Serialize, Rep: DeserializeOwned>(
+        &self,
+        key: &str,
+        request: &Req,
+        timeout: Duration,
+    ) -> Result<Vec<(String, Result<Rep, ErrorReply>)>, BusError> {
+        let bytes = serde_json::to_vec(request).map_err(|e| BusError::Encode(e.to_string()))?;
+        let replies = self
+            .session
+            .get(key.to_string())
+            .payload(bytes)
+            .encoding(Encoding::APPLICATION_JSON)
+            .timeout(timeout)
+            .await
+            .map_err(zerr)?;
+        let mut out = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            match reply.result() {
+                Ok(sample) => {
+                    let k = sample.key_expr().as_str().to_string();
+                    let parsed = serde_json::from_slice::<Rep>(&sample.payload().to_bytes())
+                        .map_err(|e| ErrorReply::failed(format!("undecodable reply: {e}")));
+                    out.push((k, parsed));
+                }
+                Err(err) => {
+                    let b = err.payload().to_bytes();
+                    let e = serde_json::from_slice::<ErrorReply>(&b)
+                        .unwrap_or_else(|_| ErrorReply::failed(String::from_utf8_lossy(&b).into_owned()));
+                    out.push((key.to_string(), Err(e)));
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// Serves `key` until `shutdown`: each query's JSON payload is decoded as
     /// `Req` (an empty payload reads as `{}`), handed to `handler`, and its
     /// result sent back as JSON or as an [`ErrorReply`].
@@ -296,9 +333,54 @@ impl Bus {
     /// a slow request does not hold up the next. A malformed payload never
     /// reaches the handler; the caller gets a `bad-request` reply naming the
     /// problem. The handler receives the query's key (for `.../part/<id>`).
+    ///
+    /// A query with wildcards is refused (`bad-request`): the handler acts,
+    /// and a wildcard must never act on every key it matches. Read-only keys
+    /// use [`Bus::serve_read`].
     pub async fn serve<Req, Rep, F, Fut>(
         &self,
         key: &str,
+        handler: F,
+        shutdown: Shutdown,
+    ) -> Result<tokio::task::JoinHandle<()>, BusError>
+    where
+        Req: DeserializeOwned + Send + 'static,
+        Rep: Serialize + Send + 'static,
+        F: Fn(String, Req) -> Fut + Send + Sync + 'static,
+        Fut: Future<Output = Result<Rep, ErrorReply>> + Send + 'static,
+    {
+        self.serve_keys(key, None, handler, shutdown).await
+    }
+
+    /// [`Bus::serve`] for a read-only, side-effect-free key, which also
+    /// answers wildcard queries, as Zenoh's discovery expects (`get
+    /// rfa/v1/*/geometry/parts`, `rfa/v1/<cell>/**`).
+    ///
+    /// Behavior: a wildcard query gets one reply per concrete key of
+    /// `concrete_keys()` (the keys served right now: for `.../part/*`, one
+    /// per part) that it matches, each under its own key; keys whose
+    /// handler fails are left out, so discovery lists what can be read.
+    pub async fn serve_read<Req, Rep, F, Fut, K>(
+        &self,
+        key: &str,
+        concrete_keys: K,
+        handler: F,
+        shutdown: Shutdown,
+    ) -> Result<tokio::task::JoinHandle<()>, BusError>
+    where
+        Req: DeserializeOwned + Send + 'static,
+        Rep: Serialize + Send + 'static,
+        F: Fn(String, Req) -> Fut + Send + Sync + 'static,
+        Fut: Future<Output = Result<Rep, ErrorReply>> + Send + 'static,
+        K: Fn() -> Vec<String> + Send + Sync + 'static,
+    {
+        self.serve_keys(key, Some(Arc::new(concrete_keys)), handler, shutdown).await
+    }
+
+    async fn serve_keys<Req, Rep, F, Fut>(
+        &self,
+        key: &str,
+        concrete_keys: Option<Arc<dyn Fn() -> Vec<String> + Send + Sync>>,
         handler: F,
         mut shutdown: Shutdown,
     ) -> Result<tokio::task::JoinHandle<()>, BusError>
@@ -319,11 +401,34 @@ impl Bus {
                 };
                 let handler = handler.clone();
                 let served = served.clone();
+                let concrete_keys = concrete_keys.clone();
                 tokio::spawn(async move {
                     let qkey = query.key_expr().as_str().to_string();
                     let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
                     let bytes = if bytes.iter().all(|b| b.is_ascii_whitespace()) { b"{}".to_vec() } else { bytes };
-                    let result = if qkey.contains('*') || qkey.contains('$') {
+                    let wildcard = qkey.contains('*') || qkey.contains('$');
+                    if let (true, Some(list)) = (wildcard, &concrete_keys) {
+                        for k in list() {
+                            let matches = zenoh::key_expr::KeyExpr::try_from(k.as_str())
+                                .is_ok_and(|ke| ke.intersects(query.key_expr()));
+                            if !matches {
+                                continue;
+                            }
+                            // Decoded per key: handlers take the request by value.
+                            // A malformed one gets no replies (there is no one key to answer under).
+                            let Ok(req) = decode::<Req>(&bytes) else { return };
+                            if let Ok(rep) = handler(k.clone(), req).await {
+                                if let Ok(b) = serde_json::to_vec(&rep) {
+                                    if let Err(e) = query.reply(k.clone(), b).encoding(Encoding::APPLICATION_JSON).await
+                                    {
+                                        tracing::warn!(key = %k, "could not send reply: {e}");
+                                    }
+                                }
+                            }
+                        }
+                        return;
+                    }
+                    let result = if wildcard {
                         Err(ErrorReply::bad_request(format!(
                             "query key {qkey:?} has wildcards; ask for one concrete key of {served}"
                         )))

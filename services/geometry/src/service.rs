@@ -27,10 +27,16 @@ pub async fn run(bus: Bus, store: PartStore, instance: String, mut shutdown: Shu
     let store = Arc::new(RwLock::new(store));
     let cell = bus.cell().clone();
 
+    // Both keys are read-only, so wildcard queries (discovery) are answered.
     let s = store.clone();
+    let parts_key = keys::geometry_parts(&cell);
     let list = bus
-        .serve(
-            &keys::geometry_parts(&cell),
+        .serve_read(
+            &parts_key,
+            {
+                let k = parts_key.clone();
+                move || vec![k.clone()]
+            },
             move |_key, _req: ListPartsRequest| {
                 let parts = s.read().unwrap().list();
                 async move { Ok(PartList { parts }) }
@@ -40,9 +46,12 @@ pub async fn run(bus: Bus, store: PartStore, instance: String, mut shutdown: Shu
         .await?;
 
     let s = store.clone();
+    let listed = store.clone();
+    let c = cell.clone();
     let part = bus
-        .serve(
+        .serve_read(
             &keys::geometry_part_any(&cell),
+            move || listed.read().unwrap().list().into_iter().map(|p| keys::geometry_part(&c, &p.id)).collect(),
             move |key: String, _req: ListPartsRequest| {
                 let id = keys::last_chunk(&key).to_string();
                 let found: Result<PartModel, ErrorReply> = match PartId::new(id.clone()) {
