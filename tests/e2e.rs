@@ -299,3 +299,21 @@ fn a_job_the_cell_cannot_locate_is_refused_before_its_first_trial() {
     assert_eq!(v["trials"].as_u64(), Some(3), "{v}");
     std::fs::remove_dir_all(cfg.parent().unwrap()).ok();
 }
+
+#[test]
+fn a_table_printed_into_a_closed_pipe_ends_quietly() {
+    // `rfa solve plate | head -1`, with the reader gone before the first
+    // line: every write meets a closed pipe.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = rfa()
+        .args(["solve", "plate", "--config"])
+        .arg(config_dir())
+        .stdout(writer)
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(out.status.success(), "exit {:?}: {stderr}", out.status);
+}

@@ -13,6 +13,40 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+/// Standard output that a closed pipe (`rfa solve plate | head`) silences
+/// instead of panicking: the command still finishes its work (its journal
+/// and recording intact) and exits as it would have.
+struct Stdout;
+
+impl std::io::Write for Stdout {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match std::io::stdout().write(buf) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(buf.len()),
+            other => other,
+        }
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        match std::io::stdout().flush() {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+            other => other,
+        }
+    }
+}
+
+// Every print of this file goes through `Stdout` (std's panic on a closed pipe).
+macro_rules! println {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(Stdout, $($t)*);
+    }};
+}
+macro_rules! print {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(Stdout, $($t)*);
+    }};
+}
+
 /// Default endpoint of `rfa up` / `rfa run`: outside clients join here.
 const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
@@ -859,7 +893,7 @@ fn campaign(
         let (r, mut t) = run_case(&config, &file, case, trials, seed, threads, &bar)?;
         eprintln!();
         if !json {
-            print_table(&r, &mut std::io::stdout())?;
+            print_table(&r, &mut Stdout)?;
         }
         results.push(r);
         rows.append(&mut t);
