@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 TARGET=${CARGO_TARGET_DIR:-target}
 RFA=${RFA:-$TARGET/release/rfa}
-VENV=$TARGET/py-tools
+VENV=$TARGET/py-rerun
 OUT=${1:-docs/viewer.png}
 [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
 [ -x "$VENV/bin/rerun" ] || "$VENV/bin/pip" install -q rerun-sdk==0.36.3

@@ -337,3 +337,37 @@ fn swapping_the_jobs_parts_is_a_change_to_toml_files_only() {
         "{v}"
     );
 }
+
+#[test]
+fn every_grasp_of_a_trial_is_journaled_once_a_grasp_released_for_the_assembly_included() {
+    // A tolerance the assembly often misses: the part at fault is released
+    // and grasped again, and that released grasp is listed once (held, with
+    // the reason it was released), not again as a failed one.
+    let cfg = config_copy("released", &[]);
+    let job = cfg.join("jobs/bracket-on-plate.toml");
+    let text = std::fs::read_to_string(&job).unwrap();
+    assert!(text.contains("tolerance_mm = 0.1\n"));
+    std::fs::write(&job, text.replace("tolerance_mm = 0.1\n", "tolerance_mm = 0.03\n")).unwrap();
+    let journal = cfg.parent().unwrap().join("j.jsonl");
+    let out = rfa_run(&cfg, &["--job", "bracket-on-plate", "--trials", "6", "--json", "--force"])
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    let v = json_stdout(&out);
+    let trials: Vec<Value> = std::fs::read_to_string(&journal)
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| v.get("assembly").cloned())
+        .collect();
+    assert_eq!(trials.len(), 6);
+    let mut released = 0;
+    for t in &trials {
+        let grasps = t["grasps"].as_array().unwrap();
+        assert_eq!(grasps.len() as u64, 2 + t["retries"].as_u64().unwrap(), "trial {}: {grasps:#?}", t["trial"]);
+        released += grasps.iter().filter(|g| g["reason"].as_str().is_some_and(|r| r.starts_with("released"))).count();
+    }
+    assert!(released > 0, "no assembly went over 0.03 mm in 6 trials: {v}");
+    assert_eq!(v["retries"].as_u64().unwrap(), trials.iter().map(|t| t["retries"].as_u64().unwrap()).sum::<u64>());
+}

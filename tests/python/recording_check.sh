@@ -6,14 +6,18 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 TARGET=${CARGO_TARGET_DIR:-target}
 RFA=${RFA:-$TARGET/release/rfa}
-VENV=$TARGET/py-tools
+# A venv of its own: what it holds never depends on which script ran first.
+VENV=$TARGET/py-rerun
 [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
 [ -x "$VENV/bin/rerun" ] || "$VENV/bin/pip" install -q rerun-sdk==0.36.3
+# Every step is bounded, and a cell left running by a failed step is stopped.
+UP=
+trap '[ -n "$UP" ] && { kill -INT $UP 2>/dev/null; wait $UP 2>/dev/null || true; }' EXIT
 export RERUN_ANALYTICS=0
 "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
 RRD=$TARGET/recording-check.rrd
 rm -f "$RRD"
-"$RFA" run --trials 3 --listen tcp/127.0.0.1:0 --rerun save "$RRD" --config cell-config >/dev/null 2>"$TARGET/recording-check.log"
+timeout 600 "$RFA" run --trials 3 --listen tcp/127.0.0.1:0 --rerun save "$RRD" --config cell-config >/dev/null 2>"$TARGET/recording-check.log"
 "$VENV/bin/rerun" rrd verify "$RRD"
 PRINTED=$("$VENV/bin/rerun" rrd print "$RRD" 2>&1)
 fail=0
@@ -46,9 +50,11 @@ rm -f "$RRD2"
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 "$RFA" up --listen "tcp/127.0.0.1:$PORT" --rerun save "$RRD2" --config cell-config 2>"$TARGET/recording-up.log" &
 UP=$!
-"$RFA" job --connect "tcp/127.0.0.1:$PORT" --trials 2 --json --config cell-config >/dev/null 2>>"$TARGET/recording-up.log"
+timeout 600 "$RFA" job --connect "tcp/127.0.0.1:$PORT" --trials 2 --json --config cell-config >/dev/null 2>>"$TARGET/recording-up.log"
 kill -INT $UP
+timeout 120 tail --pid=$UP -f /dev/null
 wait $UP
+UP=
 "$VENV/bin/rerun" rrd verify "$RRD2" || { echo "recording closed by Ctrl-C fails verification" >&2; fail=1; }
 [ $fail -eq 0 ] && echo "recording check: ok"
 exit $fail

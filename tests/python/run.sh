@@ -7,13 +7,13 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 TARGET=${CARGO_TARGET_DIR:-target}
 RFA=${RFA:-$TARGET/release/rfa}
-VENV=$TARGET/py-tools
-if [ ! -x "$VENV/bin/python" ]; then
-  python3 -m venv "$VENV"
-  "$VENV/bin/pip" install -q eclipse-zenoh==1.10.2
-fi
+# A venv of its own: what it holds never depends on which script ran first.
+VENV=$TARGET/py-zenoh
+[ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+"$VENV/bin/python" -c 'import zenoh' 2>/dev/null || "$VENV/bin/pip" install -q eclipse-zenoh==1.10.2
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 "$RFA" up --listen "tcp/127.0.0.1:$PORT" --config cell-config 2>$TARGET/py-client-cell.log &
 CELL=$!
 trap 'kill -INT $CELL 2>/dev/null; wait $CELL 2>/dev/null || true' EXIT
-"$VENV/bin/python" tests/python/protocol_client.py "tcp/127.0.0.1:$PORT" rfa-lab
+# Bounded: a hung client fails the check instead of holding CI.
+timeout 600 "$VENV/bin/python" tests/python/protocol_client.py "tcp/127.0.0.1:$PORT" rfa-lab

@@ -521,6 +521,9 @@ async fn assembly_trial<P: CellPort>(
     let mut retries = 0u32;
     let mut simulated = 0.0;
     let mut attempt = [0u32, 0u32];
+    // A grasp released by the assembly check is journaled there, as held
+    // (the gripper did hold it), so the re-grasp loop must not list it again.
+    let mut journaled = [false, false];
     let reject = |grasps: Vec<TrialResult>, retries, simulated, reason: String| AssemblyTrialResult {
         job: job.id.clone(),
         trial,
@@ -541,8 +544,10 @@ async fn assembly_trial<P: CellPort>(
         // Re-grasp whichever grasp failed.
         for k in 0..2 {
             while outs[k].status != GraspStatus::Held {
-                grasps.push(grasp_result(job, trial, sides[k], &outs[k]));
-                simulated += outs[k].simulated_time_s;
+                if !std::mem::take(&mut journaled[k]) {
+                    grasps.push(grasp_result(job, trial, sides[k], &outs[k]));
+                    simulated += outs[k].simulated_time_s;
+                }
                 if retries >= job.retry.max_regrasps {
                     let _ = release_all(port, job, trial, &sides).await;
                     let reason =
@@ -635,7 +640,10 @@ async fn assembly_trial<P: CellPort>(
                 return Ok(reject(grasps, retries, simulated, reason));
             }
             port.release(sides[k].robot).await?;
-            grasps.push(grasp_result(job, trial, sides[k], &outs[k]));
+            let mut released = grasp_result(job, trial, sides[k], &outs[k]);
+            released.reason = Some(format!("released: assembly error {error:.4} mm over {} mm", job.tolerance_mm));
+            grasps.push(released);
+            journaled[k] = true;
             simulated += outs[k].simulated_time_s;
             outs[k].status = GraspStatus::Failed { reason: format!("assembly over tolerance ({error:.4} mm)") };
             continue;
