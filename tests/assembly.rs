@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, json_stdout, rfa, rfa_run, Procs};
+use support::{config_dir, free_port, json_stdout, rfa, rfa_run, OutputWithin, Procs, COMMAND_LIMIT};
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("rfa-asm-{name}-{}", std::process::id()));
@@ -100,8 +100,7 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
             // A remote sequencer writes only inside its journal directory.
             .arg("--journal")
             .arg(format!("fifty-{}.jsonl", std::process::id()))
-            .output()
-            .unwrap()
+            .output_within(COMMAND_LIMIT)
     })
     .await
     .unwrap();
@@ -141,23 +140,23 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
 fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
     let dir = temp_dir("resume");
     let journal = dir.join("j.jsonl");
-    let mut first = rfa_run(&config_dir(), &["--job", "bracket-on-plate", "--trials", "12"])
+    // In a guard: a failed wait below must not leave the run going.
+    let mut first = Procs(vec![rfa_run(&config_dir(), &["--job", "bracket-on-plate", "--trials", "12"])
         .arg("--journal")
         .arg(&journal)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap();
+        .unwrap()]);
     wait_until("4 journaled trials", Duration::from_secs(60), || journal_trials(&journal).len() >= 4);
-    first.kill().unwrap(); // SIGKILL
-    first.wait().unwrap();
+    first.0[0].kill().unwrap(); // SIGKILL
+    first.0[0].wait().unwrap();
     let before = journal_trials(&journal).len();
     assert!(before < 12, "the run finished before it could be killed");
     let out = rfa_run(&config_dir(), &["--job", "bracket-on-plate", "--resume", "--json"])
         .arg("--journal")
         .arg(&journal)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v = json_stdout(&out);
     assert_eq!(v["trials"], 12, "{v}");
@@ -269,7 +268,7 @@ fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
             .replace("robot = \"robot-b\"", "robot = \"robot-q\""),
     )
     .unwrap();
-    let run = |job: &str| rfa_run(&cfg, &["--job", job]).output().unwrap();
+    let run = |job: &str| rfa_run(&cfg, &["--job", job]).output_within(COMMAND_LIMIT);
     let out = run("bad-part");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -292,8 +291,7 @@ fn a_failed_grasp_triggers_a_regrasp() {
     let out = rfa_run(&cfg, &["--job", "bracket-on-plate", "--trials", "10", "--json"])
         .arg("--journal")
         .arg(&journal)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     let v = json_stdout(&out);
     assert!(v["retries"].as_u64().unwrap() > 0, "{v}");
     // In the journal, a failed grasp of a part is followed by another grasp
@@ -328,7 +326,7 @@ fn swapping_the_jobs_parts_is_a_change_to_toml_files_only() {
         .replace("at_mm = [115.0, 12.0]", "at_mm = [18.0, 60.0]");
     assert!(swapped.contains("panel") && swapped.contains("gusset") && swapped.contains("[60.0, 18.0]"));
     std::fs::write(cfg.join("jobs/gusset-on-panel.toml"), swapped).unwrap();
-    let out = rfa_run(&cfg, &["--job", "gusset-on-panel", "--trials", "5", "--json"]).output().unwrap();
+    let out = rfa_run(&cfg, &["--job", "gusset-on-panel", "--trials", "5", "--json"]).output_within(COMMAND_LIMIT);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v = json_stdout(&out);
     assert_eq!(
@@ -352,8 +350,7 @@ fn every_grasp_of_a_trial_is_journaled_once_a_grasp_released_for_the_assembly_in
     let out = rfa_run(&cfg, &["--job", "bracket-on-plate", "--trials", "6", "--json", "--force"])
         .arg("--journal")
         .arg(&journal)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     let v = json_stdout(&out);
     let trials: Vec<Value> = std::fs::read_to_string(&journal)
         .unwrap()

@@ -5,10 +5,11 @@
 mod support;
 
 use serde_json::Value;
-use support::{config_dir, json_stdout, rfa};
+use support::{config_dir, json_stdout, rfa, OutputWithin, COMMAND_LIMIT};
 
 fn campaign(args: &[&str]) -> Value {
-    let out = rfa().arg("campaign").args(args).arg("--json").arg("--config").arg(config_dir()).output().unwrap();
+    let out =
+        rfa().arg("campaign").args(args).arg("--json").arg("--config").arg(config_dir()).output_within(COMMAND_LIMIT);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     json_stdout(&out)
 }

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, json_stdout, rfa, rfa_run, Procs};
+use support::{config_dir, free_port, json_stdout, rfa, rfa_run, OutputWithin, Procs, COMMAND_LIMIT};
 
 fn check_summary(v: &Value, trials: u64) {
     assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
@@ -50,8 +50,7 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
         // A remote sequencer writes only inside its journal directory.
         .arg("--journal")
         .arg(format!("compose-{}.jsonl", std::process::id()))
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     for c in &mut procs.0 {
         assert!(c.try_wait().unwrap().is_none(), "a service process (pid {}) exited during the job", c.id());
     }
@@ -71,8 +70,7 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
         .arg(&rrd)
         .arg("--journal")
         .arg(dir.join("journal.jsonl"))
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert!(out.status.success(), "rfa run failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(stdout.trim().lines().count(), 1, "stdout must hold exactly one JSON object: {stdout}");
@@ -104,7 +102,7 @@ fn a_job_with_an_unknown_robot_is_refused_naming_it() {
         "id = \"plate-inside-out\"\npart = \"plate\"\nrobot = \"robot-z\"\n",
     )
     .unwrap();
-    let out = rfa_run(&dir, &["--job", "plate-inside-out"]).output().unwrap();
+    let out = rfa_run(&dir, &["--job", "plate-inside-out"]).output_within(COMMAND_LIMIT);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(stderr.contains("robot-z") && stderr.contains("plate-inside-out.toml"), "{stderr}");
@@ -228,8 +226,7 @@ fn a_part_from_a_dxf_flat_pattern_is_solved_and_simulated_end_to_end() {
     let out = rfa_run(&config_dir(), &["--job", "cover-inside-out", "--trials", "10", "--json"])
         .arg("--journal")
         .arg(&journal)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     let v = json_stdout(&out);
     assert_eq!((v["part"].as_str(), v["trials"].as_u64()), (Some("cover"), Some(10)), "{v}");
     // The cover's grasp wedges every finger in a corner of the cut-out (its
@@ -271,8 +268,7 @@ fn a_job_the_cell_cannot_locate_is_refused_before_its_first_trial() {
     let out = rfa_run(&cfg, &["--job", "cover-inside-out", "--trials", "3", "--json"])
         .arg("--journal")
         .arg(&journal)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     let v = json_stdout(&out);
     assert!(!out.status.success(), "{v}");
     assert_eq!(v["status"].as_str(), Some("failed"), "{v}");
@@ -293,8 +289,7 @@ fn a_job_the_cell_cannot_locate_is_refused_before_its_first_trial() {
     let out = rfa_run(&cfg, &["--job", "cover-inside-out", "--trials", "3", "--json", "--force"])
         .arg("--journal")
         .arg(&journal)
-        .output()
-        .unwrap();
+        .output_within(COMMAND_LIMIT);
     let v = json_stdout(&out);
     assert_eq!(v["trials"].as_u64(), Some(3), "{v}");
     std::fs::remove_dir_all(cfg.parent().unwrap()).ok();

@@ -4,8 +4,50 @@
 
 #![allow(dead_code)]
 
+use std::io::Read;
 use std::path::PathBuf;
-use std::process::{Child, Command, Output};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Longest any one command of a test may run before it is killed and the
+/// test fails: far above the slowest (a campaign, a few minutes on two
+/// busy cores), so it only ever catches a hang.
+pub const COMMAND_LIMIT: Duration = Duration::from_secs(900);
+
+/// [`Command::output`] with an outer bound: a command still running after
+/// `limit` is killed and the test fails, with what it printed so far.
+pub trait OutputWithin {
+    fn output_within(&mut self, limit: Duration) -> Output;
+}
+
+impl OutputWithin for Command {
+    fn output_within(&mut self, limit: Duration) -> Output {
+        let mut child = self.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+        let drain = |mut r: Box<dyn Read + Send>| {
+            std::thread::spawn(move || {
+                let mut b = Vec::new();
+                let _ = r.read_to_end(&mut b);
+                b
+            })
+        };
+        let stdout = drain(Box::new(child.stdout.take().unwrap()));
+        let stderr = drain(Box::new(child.stderr.take().unwrap()));
+        let started = Instant::now();
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
+            if started.elapsed() > limit {
+                let _ = child.kill();
+                let _ = child.wait();
+                let err = String::from_utf8_lossy(&stderr.join().unwrap_or_default()).into_owned();
+                panic!("{self:?} still running after {limit:?}: killed. Its stderr:\n{err}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        Output { status, stdout: stdout.join().unwrap(), stderr: stderr.join().unwrap() }
+    }
+}
 
 pub fn rfa() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rfa"))
