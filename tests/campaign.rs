@@ -56,3 +56,32 @@ fn the_outside_in_case_reports_a_measured_success_count_and_the_run_is_reproduci
     assert_eq!(ok + failed, 6, "{c}");
     assert_eq!(a, b, "same seed, same campaign");
 }
+
+#[test]
+fn a_campaign_streamed_to_rerun_holds_every_trial_and_the_table() {
+    let dir = std::env::temp_dir().join(format!("rfa-campaign-rrd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rrd = dir.join("campaign.rrd");
+    let out = rfa()
+        .args(["campaign", "--case", "1", "--case", "4", "--trials", "3", "--seed", "2", "--rerun", "save"])
+        .arg(&rrd)
+        .arg("--config")
+        .arg(config_dir())
+        .output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let scalars = rfa_monitor::readback::trials_with(&rrd, "Scalars:scalars").unwrap();
+    for case in [1, 4] {
+        for series in ["final_error_mm", "after/x_mm", "after/rz_mrad"] {
+            let key = format!("/campaign/{series}/case_{case}");
+            assert_eq!(
+                scalars.get(&key).map(|t| t.iter().copied().collect::<Vec<_>>()),
+                Some(vec![0, 1, 2]),
+                "{key} in {:?}",
+                scalars.keys()
+            );
+        }
+    }
+    let table = rfa_monitor::readback::trials_with(&rrd, "TextDocument:text").unwrap();
+    assert!(table.contains_key("/campaign/table"), "{:?}", table.keys());
+    std::fs::remove_dir_all(&dir).ok();
+}

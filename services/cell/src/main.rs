@@ -868,6 +868,10 @@ fn campaign(
         config.cell.gripper.kinematics = parse_kinematics("--kinematics", &k)?;
     }
     let file = CampaignFile::load(&common.config)?;
+    // Opened before the first case, so a bad --rerun fails before any work.
+    let recording =
+        rfa_monitor::campaign::CampaignRecording::new(&rerun_mode(&common.rerun)?).map_err(anyhow::Error::msg)?;
+    let mut table = Vec::new();
     for c in &cases {
         if !file.cases.iter().any(|k| k.case == *c) {
             let known: Vec<u32> = file.cases.iter().map(|k| k.case).collect();
@@ -894,6 +898,24 @@ fn campaign(
         eprintln!();
         if !json {
             print_table(&r, &mut Stdout)?;
+        }
+        if recording.is_on() {
+            print_table(&r, &mut table)?;
+            let trials: Vec<rfa_monitor::campaign::CampaignTrial> = t
+                .iter()
+                .map(|row| rfa_monitor::campaign::CampaignTrial {
+                    trial: row.trial,
+                    held: row.held,
+                    located: row.held && row.final_error_mm <= file.located_within_mm,
+                    reason: row.reason.clone(),
+                    after: row.after,
+                    final_error_mm: row.final_error_mm,
+                })
+                .collect();
+            // A prediction that found no balance has no error to draw.
+            let predicted =
+                Some(r.predicted_error_p99_mm).filter(|e| *e < rfa_shared::msg::GraspPrediction::UNKNOWN_ERROR_MM);
+            recording.log_case(r.case, &trials, predicted, file.located_within_mm, &String::from_utf8_lossy(&table));
         }
         results.push(r);
         rows.append(&mut t);

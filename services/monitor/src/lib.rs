@@ -3,6 +3,8 @@
 //! The only crate of the project that links `rerun`.
 //!
 //! ## Layout
+//! - [`campaign`]: a campaign's recording (`rfa campaign --rerun ...`): the
+//!   paper's table as it fills, each case's trials beside its prediction.
 //! - [`recorder`]: maps cell messages to Rerun entities (the entity tree of
 //!   `docs/monitoring.md`); decodes every payload itself and logs a warning
 //!   entry, never a panic, for one it cannot read.
@@ -10,6 +12,7 @@
 //! - [`service`]: the Zenoh adapter: subscribes to `rfa/v1/<cell>/**`,
 //!   fetches part geometry from the geometry service once per part version.
 
+pub mod campaign;
 pub mod readback;
 pub mod recorder;
 pub mod service;

@@ -60,7 +60,7 @@ impl RerunMode {
 pub const VIEWER_MEMORY_LIMIT: &str = "25%";
 
 pub struct Recorder {
-    rec: Option<rerun::RecordingStream>,
+    pub(crate) rec: Option<rerun::RecordingStream>,
     /// (robot, part) pairs whose outline is drawn; cleared for a part when
     /// the geometry service announces a new version.
     parts_logged: HashSet<(String, String)>,
@@ -71,6 +71,18 @@ pub struct Recorder {
     spreads: HashMap<(String, String), Spreads>,
     /// Messages that could not be decoded.
     pub rejected: u64,
+}
+
+/// A pose error's six components by their entity names (mm, mrad).
+pub(crate) fn axes(a: &rfa_shared::pose::PoseError6) -> [(&'static str, f64); 6] {
+    [
+        ("x_mm", a.x_mm),
+        ("y_mm", a.y_mm),
+        ("z_mm", a.z_mm),
+        ("rx_mrad", a.rx_rad * 1e3),
+        ("ry_mrad", a.ry_rad * 1e3),
+        ("rz_mrad", a.rz_rad * 1e3),
+    ]
 }
 
 fn f(v: f64) -> f32 {
@@ -107,9 +119,12 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
 
 impl Recorder {
     pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, String> {
-        let builder = rerun::RecordingStreamBuilder::new("rfa")
-            .recording_name(format!("cell {cell}"))
-            .with_blueprint(blueprint());
+        Self::open(mode, &format!("cell {cell}"), blueprint())
+    }
+
+    /// A recording named `name` laid out by `layout`, sent where `mode` says.
+    pub(crate) fn open(mode: &RerunMode, name: &str, layout: rerun::blueprint::Blueprint) -> Result<Recorder, String> {
+        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(name).with_blueprint(layout);
         let mut web_server = None;
         let rec = match mode {
             RerunMode::Off => None,
@@ -455,15 +470,7 @@ impl Recorder {
 
     fn log_result(&self, rec: &rerun::RecordingStream, r: &TrialResult) {
         rec.set_time_sequence("trial", r.trial as i64);
-        let a = r.after;
-        for (name, v) in [
-            ("x_mm", a.x_mm),
-            ("y_mm", a.y_mm),
-            ("z_mm", a.z_mm),
-            ("rx_mrad", a.rx_rad * 1e3),
-            ("ry_mrad", a.ry_rad * 1e3),
-            ("rz_mrad", a.rz_rad * 1e3),
-        ] {
+        for (name, v) in axes(&r.after) {
             let _ = rec.log(format!("errors/after/{name}"), &rerun::Scalars::new([v]));
         }
         let b = r.before;
