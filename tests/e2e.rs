@@ -312,3 +312,22 @@ fn a_table_printed_into_a_closed_pipe_ends_quietly() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(out.status.success(), "exit {:?}: {stderr}", out.status);
 }
+
+#[test]
+fn an_offline_solve_streamed_to_rerun_shows_the_part_its_centre_curves_and_the_grasps() {
+    let dir = std::env::temp_dir().join(format!("rfa-solve-rrd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rrd = dir.join("solve.rrd");
+    let out = rfa()
+        .args(["solve", "plate", "--rerun", "save"])
+        .arg(&rrd)
+        .arg("--config")
+        .arg(config_dir())
+        .output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let strips = rfa_monitor::readback::entities_with(&rrd, "LineStrips3D:strips").unwrap();
+    for e in ["part", "centre_curves", "candidates", "chosen"] {
+        assert!(strips.contains(&format!("/plans/plate/{e}")), "no {e} in {strips:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

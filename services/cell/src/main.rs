@@ -688,9 +688,29 @@ fn solve_offline(
     req.fingers = fingers;
     req.algorithm = algorithm_kind;
     req.gripper = parse_kinematics("--gripper", &gripper)?;
+    // Opened first, so a bad --rerun fails before the solve.
+    let mut recorder =
+        rfa_monitor::Recorder::for_solve(&rerun_mode(&common.rerun)?, model.id.as_str()).map_err(anyhow::Error::msg)?;
     let started = std::time::Instant::now();
     let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;
+    if recorder.is_on() {
+        let curves: Vec<Vec<[f64; 2]>> = rfa_grasp_solver::pipeline::grasped_curves(&model, &req)?
+            .iter()
+            .map(|c| rfa_grasp_solver::curve::sample(c, 0.25).iter().map(|p| [p.x, p.y]).collect())
+            .collect();
+        let reply = rfa_shared::msg::SolveReply {
+            part: model.id.clone(),
+            part_version: model.version,
+            grasps: grasps.clone(),
+            rejected: stats.rejected.clone(),
+            samples: stats.samples,
+            solutions_found: stats.solutions_found,
+            compute_time_s: stats.compute_time_s,
+        };
+        recorder.log_solve(&model, &reply, &curves);
+        recorder.close();
+    }
     let diagnosis = solve_diagnosis(&model, &req, grasps.first(), tolerance);
     if json {
         let out = serde_json::json!({

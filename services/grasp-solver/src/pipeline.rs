@@ -70,7 +70,7 @@ pub const MAX_CERTIFIED: usize = 5000;
 /// both solvers and their certification's convergent region).
 ///
 /// Errors: a loop too tight for the finger; nothing graspable.
-pub(crate) fn grasped_curves(part: &PartModel, req: &SolveRequest) -> Result<Vec<CentreCurve>, SolveError> {
+pub fn grasped_curves(part: &PartModel, req: &SolveRequest) -> Result<Vec<CentreCurve>, SolveError> {
     let want = match req.mode {
         GraspMode::InsideOut => LoopKind::Hole,
         GraspMode::OutsideIn => LoopKind::Outer,

@@ -39,3 +39,26 @@ pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTre
     }
     Ok(out)
 }
+
+/// The entity paths that hold a non-empty `component` anywhere in the
+/// recording (static data included).
+///
+/// Errors: the file cannot be read or is not a valid recording.
+pub fn entities_with(path: &Path, component: &str) -> Result<BTreeSet<String>, String> {
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let decoder =
+        DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out = BTreeSet::new();
+    for msg in decoder {
+        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
+        let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
+        let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
+        for (id, column) in chunk.components().iter() {
+            let list = &column.list_array;
+            if id.as_str() == component && (0..list.len()).any(|row| list.is_valid(row) && list.value_length(row) > 0) {
+                out.insert(chunk.entity_path().to_string());
+            }
+        }
+    }
+    Ok(out)
+}

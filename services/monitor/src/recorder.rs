@@ -117,7 +117,19 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
     ]))
 }
 
+/// The layout of an offline solve: the part frame from above.
+pub fn solve_blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{Blueprint, Spatial3DView};
+    Blueprint::new(Spatial3DView::new("Grasps found (part frame, mm)").with_origin("plans"))
+}
+
 impl Recorder {
+    /// A recording of one solve (`rfa solve --rerun`), laid out by
+    /// [`solve_blueprint`]; log it with [`Recorder::log_solve`].
+    pub fn for_solve(mode: &RerunMode, part: &str) -> Result<Recorder, String> {
+        Self::open(mode, &format!("solve {part}"), solve_blueprint())
+    }
+
     pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, String> {
         Self::open(mode, &format!("cell {cell}"), blueprint())
     }
@@ -352,6 +364,46 @@ impl Recorder {
 
     /// Plans are static: they belong to a part version, not to a trial, so
     /// they show on every timeline; a new solve replaces them.
+    /// An offline solve (`rfa solve --rerun`): the part's loops, the
+    /// curves the finger centres may follow (`centre_curves_mm`, closed
+    /// polylines), and the grasps found, rank 1 as the chosen one, under
+    /// `plans/<part>` (`docs/monitoring.md`).
+    pub fn log_solve(&mut self, part: &PartModel, reply: &SolveReply, centre_curves_mm: &[Vec<[f64; 2]>]) {
+        let Some(rec) = self.rec.clone() else { return };
+        let base = format!("plans/{}", part.id);
+        let closed = |pts: &mut Vec<[f32; 3]>| {
+            if let Some(first) = pts.first().copied() {
+                pts.push(first);
+            }
+        };
+        let loops: Vec<Vec<[f32; 3]>> = part
+            .loops
+            .iter()
+            .map(|l| {
+                let mut s: Vec<[f32; 3]> = l.vertices_mm.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
+                closed(&mut s);
+                s
+            })
+            .collect();
+        let _ = rec.log_static(
+            format!("{base}/part"),
+            &rerun::LineStrips3D::new(loops).with_colors([rerun::Color::from_rgb(150, 150, 150)]).with_radii([0.3f32]),
+        );
+        let curves: Vec<Vec<[f32; 3]>> = centre_curves_mm
+            .iter()
+            .map(|c| {
+                let mut s: Vec<[f32; 3]> = c.iter().map(|p| [f(p[0]), f(p[1]), 0.0]).collect();
+                closed(&mut s);
+                s
+            })
+            .collect();
+        let _ = rec.log_static(
+            format!("{base}/centre_curves"),
+            &rerun::LineStrips3D::new(curves).with_colors([rerun::Color::from_rgb(90, 170, 90)]).with_radii([0.12f32]),
+        );
+        self.log_plans(&rec, reply, reply.grasps.first().map(|g| g.rank));
+    }
+
     fn log_plans(&self, rec: &rerun::RecordingStream, p: &SolveReply, chosen: Option<usize>) {
         let tri = |c: &[nalgebra::Point2<f64>]| -> Vec<[f32; 3]> {
             let mut s: Vec<[f32; 3]> = c.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
