@@ -88,6 +88,26 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
         poses.contains_key("/cell/robot-a/gripper") && poses.contains_key("/cell/robot-a/gripper/part"),
         "{poses:?}"
     );
+    // The journal of the same run, replayed into a recording after the
+    // fact, holds every trial's end state of both robots and its assembly error.
+    let replayed = dir.join("replay.rrd");
+    let out = rfa()
+        .arg("replay")
+        .arg(dir.join("journal.jsonl"))
+        .args(["--rerun", "save"])
+        .arg(&replayed)
+        .arg("--config")
+        .arg(config_dir())
+        .output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "rfa replay failed: {}", String::from_utf8_lossy(&out.stderr));
+    let contacts = rfa_monitor::readback::trials_with(&replayed, "Points3D:positions").unwrap();
+    let poses = rfa_monitor::readback::trials_with(&replayed, "Transform3D:translation").unwrap();
+    let scalars = rfa_monitor::readback::trials_with(&replayed, "Scalars:scalars").unwrap();
+    for robot in ["robot-a", "robot-b"] {
+        assert_eq!(contacts.get(&format!("/trials/{robot}/final_contacts")), Some(&all), "{contacts:?}");
+        assert_eq!(poses.get(&format!("/trials/{robot}/final_part_pose")), Some(&all), "{poses:?}");
+    }
+    assert_eq!(scalars.get("/errors/assembly_mm"), Some(&all), "{:?}", scalars.keys());
     std::fs::remove_dir_all(&dir).ok();
 }
 

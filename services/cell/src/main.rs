@@ -158,6 +158,15 @@ enum Command {
         #[arg(long)]
         listen: Vec<String>,
     },
+    /// A results journal (out/journal/JOB.jsonl) turned into a Rerun
+    /// recording after the fact: every trial's end state (final part pose,
+    /// contacts, errors), the spreads and the assembly errors, as the live
+    /// monitor draws them. Needs --rerun (save FILE.rrd, spawn, connect, serve).
+    Replay {
+        journal: PathBuf,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
     /// A Zenoh router for multi-process and multi-host setups.
     Router {
         #[arg(long, default_value = DEFAULT_LISTEN)]
@@ -323,6 +332,7 @@ fn main() -> ExitCode {
                 json,
             ),
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => parts_check(file, units, json),
+            Some(Command::Replay { journal, common }) => replay(journal, common),
             Some(Command::Campaign { common, cases, all: _, trials, seed, json, out, kinematics }) => {
                 campaign(common, cases, trials, seed, json, out, kinematics)
             }
@@ -947,6 +957,56 @@ fn campaign(
     if json {
         println!("{}", serde_json::json!({ "seed": seed, "cases": results }));
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `rfa replay`: see [`Command::Replay`].
+fn replay(journal: PathBuf, common: CommonArgs) -> anyhow::Result<ExitCode> {
+    use rfa_sequencer::journal::Line;
+    let mode = rerun_mode(&common.rerun)?;
+    if mode == RerunMode::Off {
+        bail!("rfa replay draws a journal in Rerun: give --rerun save FILE.rrd, spawn, connect [URL] or serve [PORT]");
+    }
+    let text = std::fs::read_to_string(&journal).with_context(|| format!("reading {}", journal.display()))?;
+    let count = text.lines().count();
+    let mut lines = Vec::new();
+    for (n, raw) in text.lines().enumerate() {
+        match serde_json::from_str::<Line>(raw) {
+            Ok(l) => lines.push(l),
+            // A run killed mid-write leaves a torn last line: the rest stands.
+            Err(_) if n + 1 == count => eprintln!("{}:{}: torn last line skipped", journal.display(), n + 1),
+            Err(e) => bail!("{}:{}: not a journal line: {e}", journal.display(), n + 1),
+        }
+    }
+    let Some(Line::Header(header)) = lines.first() else {
+        bail!("{}: no header line first; not a results journal (out/journal/JOB.jsonl)", journal.display());
+    };
+    let job = header.job.clone();
+    let config = load_config(&common.config)?;
+    let cell = config.cell.cell.id.clone();
+    let mut recorder = rfa_monitor::Recorder::new(&mode, cell.as_str()).map_err(anyhow::Error::msg)?;
+    let (mut trials, mut drawn) = (0u64, std::collections::HashSet::new());
+    for line in &lines[1..] {
+        let (grasps, payload) = match line {
+            Line::Header(_) => bail!("{}: a second header line; not one run's journal", journal.display()),
+            Line::Grasp(r) => (vec![r.clone()], serde_json::to_vec(r)?),
+            Line::Assembly(a) => (a.grasps.clone(), serde_json::to_vec(a)?),
+        };
+        // Each part's outline once per robot, from this configuration's parts.
+        for g in &grasps {
+            if drawn.insert((g.robot.clone(), g.part.clone())) {
+                let path = config.parts_dir().join(format!("{}.toml", g.part));
+                match rfa_geometry::load_descriptor(&path) {
+                    Ok(part) => recorder.log_part(g.robot.as_str(), &part),
+                    Err(e) => eprintln!("part {} not drawn: {e}", g.part),
+                }
+            }
+        }
+        recorder.handle(&keys::result(&cell, &job, line.trial().unwrap_or(0)), &payload);
+        trials += 1;
+    }
+    recorder.close();
+    eprintln!("replayed {trials} trials of job {job} from {}", journal.display());
     Ok(ExitCode::SUCCESS)
 }
 
