@@ -49,6 +49,17 @@ fn journal_trials(path: &Path) -> Vec<u64> {
         .collect()
 }
 
+/// `rfa serve SERVICE` on the cell at `ep`, its output discarded.
+fn serve_quietly(ep: &str, cfg: &Path, service: &str) -> std::process::Child {
+    rfa()
+        .args(["serve", service, "--connect", ep, "--config"])
+        .arg(cfg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
     let end = Instant::now() + timeout;
     while !f() {
@@ -175,15 +186,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let journal = cfg.parent().unwrap().join("out/journal/j.jsonl");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let serve = |s: &str| {
-        rfa()
-            .args(["serve", s, "--connect", &ep, "--config"])
-            .arg(&cfg)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap()
-    };
+    let serve = |s: &str| serve_quietly(&ep, &cfg, s);
     let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
     for s in ["geometry", "grasp-solver", "sequencer"] {
         procs.0.push(serve(s));
@@ -367,4 +370,55 @@ fn every_grasp_of_a_trial_is_journaled_once_a_grasp_released_for_the_assembly_in
     }
     assert!(released > 0, "no assembly went over 0.03 mm in 6 trials: {v}");
     assert_eq!(v["retries"].as_u64().unwrap(), trials.iter().map(|t| t["retries"].as_u64().unwrap()).sum::<u64>());
+}
+
+#[test]
+fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
+    let cfg = config_copy("seqkill", &[]);
+    let journal = cfg.parent().unwrap().join("out/journal/k.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let serve = |s: &str| serve_quietly(&ep, &cfg, s);
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    for s in ["geometry", "grasp-solver", "cell-sim"] {
+        procs.0.push(serve(s));
+    }
+    let mut sequencer = Procs(vec![serve("sequencer")]);
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![rfa()
+        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "20", "--json", "--config"])
+        .arg(&cfg)
+        .arg("--journal")
+        .arg("k.jsonl")
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&client_log).unwrap())
+        .spawn()
+        .unwrap()]);
+    wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
+    sequencer.0[0].kill().unwrap(); // SIGKILL, mid-job
+    sequencer.0[0].wait().unwrap();
+    let at_kill = journal_trials(&journal).len();
+    assert!(at_kill < 20, "the job ended before the sequencer was killed");
+    std::thread::sleep(Duration::from_secs(1));
+    procs.0.push(serve("sequencer"));
+    let end = Instant::now() + Duration::from_secs(300);
+    while job.0[0].try_wait().unwrap().is_none() {
+        assert!(
+            Instant::now() < end,
+            "the job did not end within 300 s of the sequencer's return: {}",
+            std::fs::read_to_string(&client_log).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(job.0[0].stdout.as_mut().unwrap(), &mut stdout).unwrap();
+    let said = std::fs::read_to_string(&client_log).unwrap_or_default();
+    assert!(job.0[0].try_wait().unwrap().unwrap().success(), "{said}\n{stdout}");
+    assert!(said.contains("the sequencer went away") && said.contains("resuming"), "{said}");
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["trials"], 20, "{v}");
+    // Every trial journaled exactly once, across the kill.
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the kill at {at_kill} trials");
 }

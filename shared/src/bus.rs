@@ -52,6 +52,9 @@ const NO_ROUTE_QUICK: Duration = Duration::from_millis(200);
 /// ... and is asked again, every `NO_ROUTE_RETRY`, for this long at most.
 const NO_ROUTE_GRACE: Duration = Duration::from_secs(5);
 const NO_ROUTE_RETRY: Duration = Duration::from_millis(50);
+/// A query that ends this long or more before its timeout without an
+/// answer is [`BusError::Gone`], not a timeout.
+const GONE_MARGIN: Duration = Duration::from_secs(1);
 
 /// How to open a session. Endpoints are zenoh locators such as
 /// `tcp/127.0.0.1:7447`.
@@ -70,6 +73,10 @@ pub enum BusError {
     Endpoint { endpoint: String, message: String },
     #[error("no reply on {key} within {timeout_s:.1} s (is the service that serves it running?)")]
     Timeout { key: String, timeout_s: f64 },
+    /// The query ended early with no answer: whoever served it went away
+    /// (stopped, killed, or its host dropped off) while working on it.
+    #[error("no reply on {key}: the service serving it went away after {after_s:.1} s without answering (stopped or killed?)")]
+    Gone { key: String, after_s: f64 },
     #[error("{key} answered with an error ({}): {}", .reply.kind, .reply.message)]
     Remote { key: String, reply: ErrorReply },
     #[error("reply on {key} could not be read: {message}")]
@@ -248,6 +255,15 @@ impl Bus {
         // joins, its declarations may still be on their way: such a quick
         // "nobody answered" is retried for a short grace period.
         let started = std::time::Instant::now();
+        // A query that ends well before its timeout without an answer lost
+        // its queryable on the way: say so, not "no reply within <timeout>".
+        let ended = |started: std::time::Instant| {
+            if started.elapsed() + GONE_MARGIN < timeout {
+                BusError::Gone { key: key.to_string(), after_s: started.elapsed().as_secs_f64() }
+            } else {
+                BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() }
+            }
+        };
         let reply = loop {
             let left = timeout.saturating_sub(started.elapsed());
             let replies = self
@@ -264,7 +280,7 @@ impl Bus {
                 Err(_) if asked.elapsed() < NO_ROUTE_QUICK && started.elapsed() < NO_ROUTE_GRACE.min(timeout) => {
                     tokio::time::sleep(NO_ROUTE_RETRY).await;
                 }
-                Err(_) => return Err(BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() }),
+                Err(_) => return Err(ended(started)),
             }
         };
         match reply.result() {
@@ -276,9 +292,7 @@ impl Bus {
                     Ok(reply) => Err(BusError::Remote { key: key.to_string(), reply }),
                     // zenoh itself answers "Timeout" when the query's time runs
                     // out with the queryable still working (or gone meanwhile).
-                    Err(_) if &bytes[..] == b"Timeout" => {
-                        Err(BusError::Timeout { key: key.to_string(), timeout_s: timeout.as_secs_f64() })
-                    }
+                    Err(_) if &bytes[..] == b"Timeout" => Err(ended(started)),
                     Err(_) => Err(BusError::Remote {
                         key: key.to_string(),
                         reply: ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned()),

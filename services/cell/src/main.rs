@@ -605,9 +605,46 @@ async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> a
         Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
     let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
     bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
-    let request = job.request()?;
-    let outcome: Result<RunSummary, _> =
-        bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await;
+    let mut request = job.request()?;
+    // The sequencer journals every trial before it publishes it: when it
+    // goes away mid-job (killed, restarted, its host rebooted), wait for it
+    // to come back and ask it to resume that journal, so no trial is lost or
+    // repeated; say how to do it by hand when it does not return in time.
+    let back_within = Duration::from_secs_f64(config.cell.cell.pause_timeout_s);
+    const MAX_RESUMES: u32 = 5;
+    let mut resumes = 0;
+    let outcome: Result<RunSummary, _> = loop {
+        match bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await {
+            Err(rfa_shared::bus::BusError::Gone { after_s, .. }) => {
+                eprintln!(
+                    "the sequencer went away {after_s:.1} s into the job; waiting up to {:.0} s (cell.pause_timeout_s) for it to return, then resuming its journal",
+                    back_within.as_secs_f64()
+                );
+                // Its old liveliness token may linger a moment: wait until it
+                // is gone, then for a new one.
+                let deadline = std::time::Instant::now() + back_within;
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                let left = deadline.saturating_duration_since(std::time::Instant::now());
+                if let Err(e) = bus.wait_for(&[ServiceName::Sequencer], left).await {
+                    let job_arg = request.job.as_ref().map(|j| format!(" --job {j}")).unwrap_or_default();
+                    let journal_arg =
+                        request.journal.as_ref().map(|j| format!(" --journal {}", j.display())).unwrap_or_default();
+                    bus.close().await;
+                    bail!(
+                        "{e}; the sequencer did not return: start it again (rfa serve sequencer ...) and run `rfa job --resume{job_arg}{journal_arg}` to finish the job; every trial it finished is in its journal"
+                    );
+                }
+                resumes += 1;
+                if resumes > MAX_RESUMES {
+                    bus.close().await;
+                    bail!("the sequencer went away {resumes} times; run `rfa job --resume` once it runs steadily");
+                }
+                eprintln!("the sequencer is back: resuming the job from its journal");
+                request.resume = true;
+            }
+            other => break other,
+        }
+    };
     bus.close().await;
     finish_job(outcome, request.job.as_ref(), job.json)
 }

@@ -241,6 +241,16 @@ pub async fn run_job<P: CellPort>(
         port.status(job, "failed", None, &e).await;
         return Err(e);
     }
+    // A run that was interrupted (the sequencer killed mid-trial) may have
+    // left parts in the grippers: start from empty grippers.
+    let mut robots = vec![&job.robot];
+    robots.extend(job.assembly.as_ref().map(|a| &a.robot));
+    for robot in robots {
+        if let Err(e) = port.release(robot).await {
+            port.status(job, "failed", None, &e).await;
+            return Err(e);
+        }
+    }
     let result = match job.kind {
         JobKind::GraspTrials => run_grasp_trials(port, config, job, opts, stop, started).await,
         JobKind::Assembly => run_assembly(port, config, job, opts, stop, started).await,

@@ -63,7 +63,7 @@ impl BusPort {
     ) -> Result<Rep, String> {
         loop {
             match self.bus.request::<Req, Rep>(key, req, self.request_timeout).await {
-                Err(BusError::Timeout { .. })
+                Err(BusError::Timeout { .. } | BusError::Gone { .. })
                     if !self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) =>
                 {
                     if let Some(job) = &self.job {
