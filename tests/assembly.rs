@@ -60,6 +60,39 @@ fn serve_quietly(ep: &str, cfg: &Path, service: &str) -> std::process::Child {
         .unwrap()
 }
 
+/// `rfa job` of 20 bracket-on-plate trials on the cell at `ep`, journaled
+/// as `journal` in its journal directory, stderr to `log`.
+fn twenty_trials_journaled(ep: &str, cfg: &Path, journal: &str, log: &Path) -> std::process::Child {
+    rfa()
+        .args(["job", "--connect", ep, "--job", "bracket-on-plate", "--trials", "20", "--json", "--config"])
+        .arg(cfg)
+        .arg("--journal")
+        .arg(journal)
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits (300 s at most, after `since`) for a spawned `rfa job` to succeed;
+/// returns its stdout and what it said on stderr (`log`).
+fn job_output(job: &mut std::process::Child, log: &Path, since: &str) -> (String, String) {
+    let end = Instant::now() + Duration::from_secs(300);
+    while job.try_wait().unwrap().is_none() {
+        assert!(
+            Instant::now() < end,
+            "the job did not end within 300 s of {since}: {}",
+            std::fs::read_to_string(log).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(job.stdout.as_mut().unwrap(), &mut stdout).unwrap();
+    let said = std::fs::read_to_string(log).unwrap_or_default();
+    assert!(job.try_wait().unwrap().unwrap().success(), "{said}\n{stdout}");
+    (stdout, said)
+}
+
 fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
     let end = Instant::now() + timeout;
     while !f() {
@@ -385,15 +418,7 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
     }
     let mut sequencer = Procs(vec![serve("sequencer")]);
     let client_log = cfg.parent().unwrap().join("job.err");
-    let mut job = Procs(vec![rfa()
-        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "20", "--json", "--config"])
-        .arg(&cfg)
-        .arg("--journal")
-        .arg("k.jsonl")
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&client_log).unwrap())
-        .spawn()
-        .unwrap()]);
+    let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "k.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
     sequencer.0[0].kill().unwrap(); // SIGKILL, mid-job
     sequencer.0[0].wait().unwrap();
@@ -401,19 +426,7 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
     assert!(at_kill < 20, "the job ended before the sequencer was killed");
     std::thread::sleep(Duration::from_secs(1));
     procs.0.push(serve("sequencer"));
-    let end = Instant::now() + Duration::from_secs(300);
-    while job.0[0].try_wait().unwrap().is_none() {
-        assert!(
-            Instant::now() < end,
-            "the job did not end within 300 s of the sequencer's return: {}",
-            std::fs::read_to_string(&client_log).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    let mut stdout = String::new();
-    std::io::Read::read_to_string(job.0[0].stdout.as_mut().unwrap(), &mut stdout).unwrap();
-    let said = std::fs::read_to_string(&client_log).unwrap_or_default();
-    assert!(job.0[0].try_wait().unwrap().unwrap().success(), "{said}\n{stdout}");
+    let (stdout, said) = job_output(&mut job.0[0], &client_log, "the sequencer's return");
     assert!(said.contains("the sequencer went away") && said.contains("resuming"), "{said}");
     let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
     assert_eq!(v["trials"], 20, "{v}");
@@ -421,4 +434,37 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
     let mut trials = journal_trials(&journal);
     trials.sort();
     assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the kill at {at_kill} trials");
+}
+
+#[test]
+fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
+    let cfg = config_copy("routerkill", &[]);
+    let journal = cfg.parent().unwrap().join("out/journal/r.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let router =
+        || rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let mut routers = Procs(vec![router()]);
+    let mut procs = Procs(Vec::new());
+    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
+        procs.0.push(serve_quietly(&ep, &cfg, s));
+    }
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "r.jsonl", &client_log)]);
+    wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
+    routers.0[0].kill().unwrap(); // SIGKILL: every link of the cell drops
+    routers.0[0].wait().unwrap();
+    let at_kill = journal_trials(&journal).len();
+    assert!(at_kill < 20, "the job ended before the router was killed");
+    std::thread::sleep(Duration::from_secs(2));
+    routers.0.push(router());
+    let (stdout, said) = job_output(&mut job.0[0], &client_log, "the router's return");
+    for c in &mut procs.0 {
+        assert!(c.try_wait().unwrap().is_none(), "a service (pid {}) exited when the router went away", c.id());
+    }
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["trials"], 20, "{v}");
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the kill at {at_kill} trials: {said}");
 }

@@ -617,7 +617,7 @@ async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> a
         match bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await {
             Err(rfa_shared::bus::BusError::Gone { after_s, .. }) => {
                 eprintln!(
-                    "the sequencer went away {after_s:.1} s into the job; waiting up to {:.0} s (cell.pause_timeout_s) for it to return, then resuming its journal",
+                    "the sequencer went away {after_s:.1} s into the job (it stopped, or the network to it did); waiting up to {:.0} s (cell.pause_timeout_s) for it to answer again, then resuming its journal",
                     back_within.as_secs_f64()
                 );
                 // Its old liveliness token may linger a moment: wait until it
@@ -639,7 +639,9 @@ async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> a
                     bus.close().await;
                     bail!("the sequencer went away {resumes} times; run `rfa job --resume` once it runs steadily");
                 }
-                eprintln!("the sequencer is back: resuming the job from its journal");
+                eprintln!(
+                    "the sequencer is back: resuming the job from its journal (a job it still runs finishes first)"
+                );
                 request.resume = true;
             }
             other => break other,
