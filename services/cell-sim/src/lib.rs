@@ -7,8 +7,9 @@
 //! quasi-statically: the simulator never reads a planned part pose.
 //!
 //! ## Layout
-//! - [`mechanics`]: planar (x, y, rot z) quasi-static contact stepping with a
-//!   convex QP per step (clarabel), contact detection with parry.
+//! - [`mechanics`]: 6-DOF quasi-static contact stepping of the sheet
+//!   between the V grooves' flanks, a second-order cone program per step
+//!   (clarabel, friction cones), contact detection with parry.
 //! - [`robot`]: the robot's error model and the execution of a grasp command.
 //! - [`service`]: the Zenoh adapter (`robot/<robot>/execute`, state and
 //!   contact publications).
