@@ -13,12 +13,16 @@
 //!   that name the file and the setting to change.
 //! - [`diagnosis`]: whether a grasp locates its part within a tolerance,
 //!   why not in words, and the changes worth solving.
+//! - [`gripper`]: gripper kinematics both the solver and the simulator use
+//!   (the parallel jaw's layout, whether a finger presses into its contacts).
+//! - [`stats`]: sample spreads of pose errors, seed mixing for per-trial
+//!   streams.
 //! - [`keys`]: every Zenoh key expression, built in one place.
 //! - [`bus`]: the small layer over Zenoh: sessions, typed JSON publish /
 //!   subscribe, request / reply with timeout, liveliness.
 //!
-//! The domain modules (`ids`, `pose`, `part`, `msg`, `config`) never touch
-//! Zenoh; only [`bus`] does.
+//! The domain modules (everything but [`bus`]) never touch Zenoh; only
+//! [`bus`] does (so the crate links zenoh even where only they are used).
 //!
 //! ## Units
 //! Lengths are millimetres, angles radians, forces newtons, times seconds,
