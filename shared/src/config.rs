@@ -276,6 +276,56 @@ fn default_publish_every() -> u64 {
     50
 }
 
+/// What one grasp-solver instance accepts from the network
+/// (`[solver_service]` of cell.toml, optional): requests come from anyone on
+/// the bus, so their cost is bounded before any work.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverServiceConfig {
+    /// Most finger tuples Algorithm 1 (`algorithm = "brute"`) may visit per
+    /// request: C(samples, fingers). 10⁸ is about 5 s of one core.
+    #[serde(default = "default_max_brute_tuples")]
+    pub max_brute_tuples: f64,
+    /// Most grasps a request may ask for (`max_results`).
+    #[serde(default = "default_max_results_served")]
+    pub max_results: usize,
+    /// Solves computed at once (0: one per core) ...
+    #[serde(default)]
+    pub concurrent_solves: usize,
+    /// ... and how many more may wait; beyond, requests are refused as
+    /// `unavailable` (retry later).
+    #[serde(default = "default_queued_solves")]
+    pub queued_solves: usize,
+    /// Replies kept for repeated requests (oldest dropped first).
+    #[serde(default = "default_cache_entries")]
+    pub cache_entries: usize,
+}
+
+fn default_max_brute_tuples() -> f64 {
+    1e8
+}
+fn default_max_results_served() -> usize {
+    100
+}
+fn default_queued_solves() -> usize {
+    8
+}
+fn default_cache_entries() -> usize {
+    256
+}
+
+impl Default for SolverServiceConfig {
+    fn default() -> Self {
+        SolverServiceConfig {
+            max_brute_tuples: default_max_brute_tuples(),
+            max_results: default_max_results_served(),
+            concurrent_solves: 0,
+            queued_solves: default_queued_solves(),
+            cache_entries: default_cache_entries(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CellConfig {
@@ -283,6 +333,8 @@ pub struct CellConfig {
     pub robots: Vec<RobotConfig>,
     pub gripper: GripperConfig,
     pub sim: SimConfig,
+    #[serde(default)]
+    pub solver_service: SolverServiceConfig,
 }
 
 impl CellConfig {

@@ -41,12 +41,20 @@ pub struct Limits {
 
 impl Default for Limits {
     fn default() -> Self {
+        Limits::from(&rfa_shared::config::SolverServiceConfig::default())
+    }
+}
+
+impl From<&rfa_shared::config::SolverServiceConfig> for Limits {
+    /// cell.toml's `[solver_service]`; `concurrent_solves = 0` is one per core.
+    fn from(c: &rfa_shared::config::SolverServiceConfig) -> Self {
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         Limits {
-            max_brute_tuples: 1e8,
-            max_results: 100,
-            concurrent_solves: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-            queued_solves: 8,
-            cache_entries: 256,
+            max_brute_tuples: c.max_brute_tuples,
+            max_results: c.max_results,
+            concurrent_solves: if c.concurrent_solves == 0 { cores } else { c.concurrent_solves },
+            queued_solves: c.queued_solves,
+            cache_entries: c.cache_entries,
         }
     }
 }
@@ -68,7 +76,7 @@ fn binomial(n: usize, k: usize) -> f64 {
 pub fn admit(part: &PartModel, req: &SolveRequest, limits: &Limits) -> Result<(), ErrorReply> {
     if req.max_results > limits.max_results {
         return Err(ErrorReply::bad_request(format!(
-            "max_results = {}: this solver returns at most {} grasps per request; ask for fewer",
+            "max_results = {}: this solver returns at most {} grasps per request (cell.toml [solver_service] max_results); ask for fewer",
             req.max_results, limits.max_results
         )));
     }
@@ -80,7 +88,7 @@ pub fn admit(part: &PartModel, req: &SolveRequest, limits: &Limits) -> Result<()
                 // Tuples grow as (length / spacing)^fingers.
                 let fits = req.spacing_mm * (tuples / limits.max_brute_tuples).powf(1.0 / req.fingers as f64);
                 return Err(ErrorReply::bad_request(format!(
-                    "algorithm = \"brute\": {n} samples at spacing_mm = {} make {tuples:.3e} finger tuples, over this solver's budget of {:.0e} per request; raise spacing_mm to {:.2} or more, or use algorithm = \"exact\"",
+                    "algorithm = \"brute\": {n} samples at spacing_mm = {} make {tuples:.3e} finger tuples, over this solver's budget of {:.0e} per request (cell.toml [solver_service] max_brute_tuples); raise spacing_mm to {:.2} or more, or use algorithm = \"exact\"",
                     req.spacing_mm,
                     limits.max_brute_tuples,
                     (fits * 100.0).ceil() / 100.0
@@ -171,7 +179,7 @@ pub async fn run(
                     return Err(ErrorReply {
                         kind: "unavailable".into(),
                         message: format!(
-                            "the solver is busy: {} solves running and {} waiting, its limit; retry later",
+                            "the solver is busy: {} solves running and {} waiting, its limit (cell.toml [solver_service]); retry later",
                             limits.concurrent_solves.max(1),
                             limits.queued_solves
                         ),
