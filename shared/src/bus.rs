@@ -73,9 +73,10 @@ pub enum BusError {
     Endpoint { endpoint: String, message: String },
     #[error("no reply on {key} within {timeout_s:.1} s (is the service that serves it running?)")]
     Timeout { key: String, timeout_s: f64 },
-    /// The query ended early with no answer: whoever served it went away
-    /// (stopped, killed, or its host dropped off) while working on it.
-    #[error("no reply on {key}: the service serving it went away after {after_s:.1} s without answering (stopped or killed?)")]
+    /// The query ended well before its timeout with no answer: nobody
+    /// serves the key now (the service is not running, or it stopped, was
+    /// killed or lost its network while working on the query).
+    #[error("no reply on {key}: the query ended after {after_s:.1} s unanswered (the service that serves it is not running, or it stopped or was cut off while working on it)")]
     Gone { key: String, after_s: f64 },
     #[error("{key} answered with an error ({}): {}", .reply.kind, .reply.message)]
     Remote { key: String, reply: ErrorReply },
