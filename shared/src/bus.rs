@@ -88,6 +88,12 @@ pub enum BusError {
     Encode(String),
 }
 
+/// An error reply's payload: the service's [`ErrorReply`], or zenoh's own
+/// text wrapped as `failed`.
+fn error_reply(bytes: &[u8]) -> ErrorReply {
+    serde_json::from_slice(bytes).unwrap_or_else(|_| ErrorReply::failed(String::from_utf8_lossy(bytes).into_owned()))
+}
+
 fn zerr(e: impl std::fmt::Display) -> BusError {
     BusError::Zenoh(e.to_string())
 }
@@ -289,15 +295,12 @@ impl Bus {
                 .map_err(|e| BusError::BadReply { key: key.to_string(), message: e.to_string() }),
             Err(err) => {
                 let bytes = err.payload().to_bytes();
-                match serde_json::from_slice::<ErrorReply>(&bytes) {
-                    Ok(reply) => Err(BusError::Remote { key: key.to_string(), reply }),
-                    // zenoh itself answers "Timeout" when the query's time runs
-                    // out with the queryable still working (or gone meanwhile).
-                    Err(_) if &bytes[..] == b"Timeout" => Err(ended(started)),
-                    Err(_) => Err(BusError::Remote {
-                        key: key.to_string(),
-                        reply: ErrorReply::failed(String::from_utf8_lossy(&bytes).into_owned()),
-                    }),
+                // zenoh itself answers "Timeout" when the query's time runs
+                // out with the queryable still working (or gone meanwhile).
+                if &bytes[..] == b"Timeout" {
+                    Err(ended(started))
+                } else {
+                    Err(BusError::Remote { key: key.to_string(), reply: error_reply(&bytes) })
                 }
             }
         }
@@ -329,12 +332,7 @@ impl Bus {
                         .map_err(|e| ErrorReply::failed(format!("undecodable reply: {e}")));
                     out.push((k, parsed));
                 }
-                Err(err) => {
-                    let b = err.payload().to_bytes();
-                    let e = serde_json::from_slice::<ErrorReply>(&b)
-                        .unwrap_or_else(|_| ErrorReply::failed(String::from_utf8_lossy(&b).into_owned()));
-                    out.push((key.to_string(), Err(e)));
-                }
+                Err(err) => out.push((key.to_string(), Err(error_reply(&err.payload().to_bytes())))),
             }
         }
         Ok(out)

@@ -744,19 +744,11 @@ fn solve_offline(
     let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;
     if recorder.is_on() {
-        let curves: Vec<Vec<[f64; 2]>> = rfa_grasp_solver::pipeline::grasped_curves(&model, &req)?
+        let curves: Vec<Vec<nalgebra::Point2<f64>>> = rfa_grasp_solver::pipeline::grasped_curves(&model, &req)?
             .iter()
-            .map(|c| rfa_grasp_solver::curve::sample(c, 0.25).iter().map(|p| [p.x, p.y]).collect())
+            .map(|c| rfa_grasp_solver::curve::sample(c, 0.25))
             .collect();
-        let reply = rfa_shared::msg::SolveReply {
-            part: model.id.clone(),
-            part_version: model.version,
-            grasps: grasps.clone(),
-            rejected: stats.rejected.clone(),
-            samples: stats.samples,
-            solutions_found: stats.solutions_found,
-            compute_time_s: stats.compute_time_s,
-        };
+        let reply = stats.clone().into_reply(&model, grasps.clone());
         recorder.log_solve(&model, &reply, &curves);
         recorder.close();
     }
@@ -974,8 +966,8 @@ fn campaign(
                 .iter()
                 .map(|row| rfa_monitor::campaign::CampaignTrial {
                     trial: row.trial,
-                    held: row.held,
-                    located: row.held && row.final_error_mm <= file.located_within_mm,
+                    // A campaign's `held` is "located and held" already.
+                    located: row.held,
                     reason: row.reason.clone(),
                     after: row.after,
                     final_error_mm: row.final_error_mm,
@@ -1006,18 +998,15 @@ fn replay(journal: PathBuf, common: CommonArgs) -> anyhow::Result<ExitCode> {
     if mode == RerunMode::Off {
         bail!("rfa replay draws a journal in Rerun: give --rerun save FILE.rrd, spawn, connect [URL] or serve [PORT]");
     }
-    let text = std::fs::read_to_string(&journal).with_context(|| format!("reading {}", journal.display()))?;
-    let count = text.lines().count();
-    let mut lines = Vec::new();
-    for (n, raw) in text.lines().enumerate() {
-        match serde_json::from_str::<Line>(raw) {
-            Ok(l) => lines.push(l),
-            // A run killed mid-write leaves a torn last line: the rest stands.
-            Err(_) if n + 1 == count => eprintln!("{}:{}: torn last line skipped", journal.display(), n + 1),
-            Err(e) => bail!("{}:{}: not a journal line: {e}", journal.display(), n + 1),
-        }
+    // Read as a resumed run would read it (rfa_sequencer::journal::read).
+    let contents = rfa_sequencer::journal::read(&journal).map_err(anyhow::Error::msg)?;
+    match &contents.stopped {
+        // A run killed mid-write leaves a torn last line: the rest stands.
+        Some(s) if s.lines_after == 0 => eprintln!("{}:{}: torn last line skipped", journal.display(), s.line),
+        Some(s) => bail!("{}:{}: not a journal line: {}", journal.display(), s.line, s.error),
+        None => {}
     }
-    let Some(Line::Header(header)) = lines.first() else {
+    let Some(header) = &contents.header else {
         bail!("{}: no header line first; not a results journal (out/journal/JOB.jsonl)", journal.display());
     };
     let job = header.job.clone();
@@ -1025,7 +1014,7 @@ fn replay(journal: PathBuf, common: CommonArgs) -> anyhow::Result<ExitCode> {
     let cell = config.cell.cell.id.clone();
     let mut recorder = rfa_monitor::Recorder::new(&mode, cell.as_str()).map_err(anyhow::Error::msg)?;
     let (mut trials, mut drawn) = (0u64, std::collections::HashSet::new());
-    for line in &lines[1..] {
+    for line in &contents.records {
         let (grasps, payload) = match line {
             Line::Header(_) => bail!("{}: a second header line; not one run's journal", journal.display()),
             Line::Grasp(r) => (vec![r.clone()], serde_json::to_vec(r)?),

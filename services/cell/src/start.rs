@@ -35,7 +35,7 @@ pub fn spawn_service(
             }
             ServiceName::GraspSolver => {
                 let timeout = Duration::from_secs_f64(config.cell.cell.request_timeout_s);
-                let limits = (&config.cell.solver_service).into();
+                let limits = config.cell.solver_service.clone();
                 rfa_grasp_solver::service::run(bus, instance, timeout, limits, shutdown).await
             }
             ServiceName::CellSim => rfa_cell_sim::service::run(bus, config.cell.clone(), instance, shutdown).await,

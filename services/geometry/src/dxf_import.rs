@@ -341,6 +341,11 @@ fn is_annotation(kind: &str) -> bool {
         .contains(&kind)
 }
 
+/// Layer names for a message: `"A", "B"`.
+fn quoted<'s>(layers: impl IntoIterator<Item = &'s str>) -> String {
+    layers.into_iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", ")
+}
+
 /// Whether a layer's name marks the bend lines of a flat pattern, as CAD
 /// exports them (BEND, BENDLINES, BEND_UP, BEND-DOWN, IV_BEND, "Bend
 /// lines", FOLD, ...): case and separators aside, it names a bend or a fold.
@@ -741,7 +746,7 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
         report.warnings.push(format!(
             "{file}: skipped {} bend line(s) on layer(s) {} ({}{}): bend lines cross a flat pattern and are not cut edges; to fold the part along them give [[bends]] with their line_mm in the descriptor; to read them as geometry list the layers in layers",
             report.skipped_bend_lines,
-            report.bend_line_layers.iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", "),
+            quoted(report.bend_line_layers.iter().map(String::as_str)),
             lines.join(", "),
             if report.skipped_bend_lines > lines.len() { ", ..." } else { "" }
         ));
@@ -752,7 +757,7 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
     if loops.is_empty() && report.skipped_bend_lines > 0 {
         return Err(format!(
             "{file}: no closed contour: the only geometry is on layers {} that were taken for bend lines by their names and skipped; list the part's layers in layers",
-            report.bend_line_layers.iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", ")
+            quoted(report.bend_line_layers.iter().map(String::as_str))
         ));
     }
     Ok((loops, report))
@@ -892,7 +897,7 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
         if layers.is_empty() {
             return String::new();
         }
-        let list = layers.iter().map(|l| format!("{l:?}")).collect::<Vec<_>>().join(", ");
+        let list = quoted(layers.iter().copied());
         format!("; if layer {list} holds no cut edges (bend, etch or centre lines), add ignore_layers = [{list}] to the descriptor")
     };
     // A line across the part ends on the middle of another edge.
@@ -901,9 +906,9 @@ fn chain(pieces: Vec<Piece>, tol: f64) -> Result<Vec<ImportedLoop>, String> {
             i != not
                 && q.pts.windows(2).any(|w| {
                     let (a, b) = (w[0], w[1]);
-                    let d = b - a;
-                    let t = ((p - a).dot(&d) / d.norm_squared().max(1e-300)).clamp(0.0, 1.0);
-                    (a + d * t - p).norm() <= tol && (p - a).norm() > tol && (p - b).norm() > tol
+                    rfa_shared::part::point_segment_distance(p, &a, &b) <= tol
+                        && (p - a).norm() > tol
+                        && (p - b).norm() > tol
                 })
         })
     };

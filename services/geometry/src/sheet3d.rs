@@ -677,12 +677,14 @@ struct ViewScore {
     area_mm2: f64,
 }
 
-fn score_view(sheet: &Sheet, direction: Vector3<f64>) -> Option<(ViewScore, Vec<ProjectedEdge>)> {
+fn score_view(sheet: &Sheet, direction: Vector3<f64>) -> Option<ViewScore> {
     let (projected, _) = project(sheet, direction, true).ok()?;
     let mut s = ViewScore { face_on: 0, reachable: 0, hidden: 0, area_mm2: 0.0 };
     for (e, p) in sheet.edges.iter().zip(&projected) {
         if e.is_outline {
-            s.area_mm2 = shoelace(&p.vertices_mm).abs();
+            let outline =
+                rfa_shared::part::PartLoop::new(rfa_shared::part::LoopKind::Outer, false, p.vertices_mm.clone());
+            s.area_mm2 = outline.signed_area_mm2().abs();
             continue;
         }
         if !e.graspable {
@@ -696,11 +698,7 @@ fn score_view(sheet: &Sheet, direction: Vector3<f64>) -> Option<(ViewScore, Vec<
         s.face_on += (steepest <= FACE_ON_RAD) as usize;
         s.reachable += (steepest < std::f64::consts::FRAC_PI_4) as usize;
     }
-    Some((s, projected))
-}
-
-fn shoelace(v: &[Point2<f64>]) -> f64 {
-    (0..v.len()).map(|i| v[i].coords.perp(&v[(i + 1) % v.len()].coords)).sum::<f64>() / 2.0
+    Some(s)
 }
 
 /// The sheet's faces: clusters of the top side's normals along its edges
@@ -762,9 +760,9 @@ pub fn choose_view(sheet: &Sheet) -> ViewChoice {
     if !candidates.iter().any(|(c, _)| c.angle(&compromise) <= FACE_ON_RAD) {
         candidates.push((compromise, true));
     }
-    let scored: Vec<(Vector3<f64>, bool, ViewScore, Vec<ProjectedEdge>)> = candidates
+    let scored: Vec<(Vector3<f64>, bool, ViewScore)> = candidates
         .iter()
-        .filter_map(|&(d, is_compromise)| score_view(sheet, d).map(|(s, p)| (d, is_compromise, s, p)))
+        .filter_map(|&(d, is_compromise)| score_view(sheet, d).map(|s| (d, is_compromise, s)))
         .collect();
     let Some(best) = (0..scored.len()).max_by(|&a, &b| {
         let (sa, sb) = (&scored[a].2, &scored[b].2);
@@ -775,7 +773,7 @@ pub fn choose_view(sheet: &Sheet) -> ViewChoice {
     }) else {
         return ViewChoice { direction: compromise, notes: Vec::new() };
     };
-    let (d, is_compromise, s, _) = &scored[best];
+    let (d, is_compromise, s) = &scored[best];
     // No "-0.0000": a component that prints as zero is zero.
     let c = |x: f64| if x.abs() < 5e-5 { 0.0 } else { x };
     let fmt_d = |d: &Vector3<f64>| format!("[{:.4}, {:.4}, {:.4}]", c(d.x), c(d.y), c(d.z));
@@ -793,7 +791,7 @@ pub fn choose_view(sheet: &Sheet) -> ViewChoice {
         s.reachable,
         s.area_mm2
     )];
-    for (i, (od, _, os, _)) in scored.iter().enumerate() {
+    for (i, (od, _, os)) in scored.iter().enumerate() {
         if i != best && os.face_on + os.reachable > 0 {
             notes.push(format!(
                 "another face: projection_direction = {} sees {} graspable hole(s) face-on ({} left out); set it in the descriptor to grasp that face instead",

@@ -57,6 +57,21 @@ pub struct SolveStats {
     pub rejected: Vec<RejectedGrasp>,
 }
 
+impl SolveStats {
+    /// The wire reply of a solve of `part`: its grasps and these stats.
+    pub fn into_reply(self, part: &PartModel, grasps: Vec<rfa_shared::msg::Grasp>) -> rfa_shared::msg::SolveReply {
+        rfa_shared::msg::SolveReply {
+            part: part.id.clone(),
+            part_version: part.version,
+            grasps,
+            rejected: self.rejected,
+            samples: self.samples,
+            solutions_found: self.solutions_found,
+            compute_time_s: self.compute_time_s,
+        }
+    }
+}
+
 /// Resolution (mm) of the convergent region's walk along the curves.
 pub const CONVERGENCE_STEP_MM: f64 = 0.05;
 

@@ -3,12 +3,12 @@
 //! The part is fetched from the geometry service on every request (a small
 //! message) so that a re-imported part is never solved at a stale version;
 //! solutions are cached per (part, version, request), the last
-//! [`Limits::cache_entries`] of them.
+//! `cache_entries` of them.
 //!
 //! Requests come off the network, so what one may cost is bounded before
-//! any work ([`Limits`], [`admit`]): Algorithm 1's tuples, the results
-//! asked for, and how many solves run or wait at once. Each refusal names
-//! the bound and the request field to change.
+//! any work (cell.toml's `[solver_service]`, [`Limits`], and [`admit`]):
+//! Algorithm 1's tuples, the results asked for, and how many solves run or
+//! wait at once. Each refusal names the bound and the setting to change.
 
 use crate::solve_with;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
@@ -21,43 +21,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-/// What one solver instance accepts from the network.
-#[derive(Debug, Clone)]
-pub struct Limits {
-    /// Most finger tuples Algorithm 1 (`algorithm = "brute"`) may visit per
-    /// request: C(N, fingers) for N samples. 10⁸ is about 5 s of one core
-    /// (C(1300, 3) = 3.7·10⁸ took 17 s).
-    pub max_brute_tuples: f64,
-    /// Most grasps a request may ask for (`max_results`).
-    pub max_results: usize,
-    /// Solves computed at once (each takes a core) ...
-    pub concurrent_solves: usize,
-    /// ... and how many more may wait for one; beyond, requests are refused
-    /// as `unavailable` (retry later) instead of queueing without bound.
-    pub queued_solves: usize,
-    /// Replies kept for repeated requests (oldest dropped first).
-    pub cache_entries: usize,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits::from(&rfa_shared::config::SolverServiceConfig::default())
-    }
-}
-
-impl From<&rfa_shared::config::SolverServiceConfig> for Limits {
-    /// cell.toml's `[solver_service]`; `concurrent_solves = 0` is one per core.
-    fn from(c: &rfa_shared::config::SolverServiceConfig) -> Self {
-        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        Limits {
-            max_brute_tuples: c.max_brute_tuples,
-            max_results: c.max_results,
-            concurrent_solves: if c.concurrent_solves == 0 { cores } else { c.concurrent_solves },
-            queued_solves: c.queued_solves,
-            cache_entries: c.cache_entries,
-        }
-    }
-}
+/// What one solver instance accepts from the network: cell.toml's
+/// `[solver_service]` (`concurrent_solves = 0` is one per core).
+pub use rfa_shared::config::SolverServiceConfig as Limits;
 
 /// C(n, k) as a float (no overflow for the sizes met).
 fn binomial(n: usize, k: usize) -> f64 {
@@ -71,8 +37,8 @@ fn binomial(n: usize, k: usize) -> f64 {
 ///
 /// # Errors
 /// `bad-request` naming the bound and the field to change: more results
-/// than [`Limits::max_results`], or Algorithm 1 on more tuples than
-/// [`Limits::max_brute_tuples`] (with the spacing that would fit).
+/// than `max_results`, or Algorithm 1 on more tuples than
+/// `max_brute_tuples` (with the spacing that would fit).
 pub fn admit(part: &PartModel, req: &SolveRequest, limits: &Limits) -> Result<(), ErrorReply> {
     if req.max_results > limits.max_results {
         return Err(ErrorReply::bad_request(format!(
@@ -138,7 +104,11 @@ pub async fn run(
         replies: HashMap::new(),
         order: VecDeque::new(),
     }));
-    let solving = Arc::new(tokio::sync::Semaphore::new(limits.concurrent_solves.max(1)));
+    let concurrent = match limits.concurrent_solves {
+        0 => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        n => n,
+    };
+    let solving = Arc::new(tokio::sync::Semaphore::new(concurrent));
     let in_flight = Arc::new(AtomicUsize::new(0));
     let limits = Arc::new(limits);
     let geometry_seen = Arc::new(AtomicBool::new(false));
@@ -172,7 +142,7 @@ pub async fn run(
                     return Ok(hit);
                 }
                 admit(&part, &req, &limits)?;
-                let waiting_room = limits.concurrent_solves.max(1) + limits.queued_solves;
+                let waiting_room = concurrent + limits.queued_solves;
                 let ahead = in_flight.fetch_add(1, Ordering::SeqCst);
                 let _counted = InFlight(in_flight.clone());
                 if ahead >= waiting_room {
@@ -180,8 +150,7 @@ pub async fn run(
                         kind: "unavailable".into(),
                         message: format!(
                             "the solver is busy: {} solves running and {} waiting, its limit (cell.toml [solver_service]); retry later",
-                            limits.concurrent_solves.max(1),
-                            limits.queued_solves
+                            concurrent, limits.queued_solves
                         ),
                     });
                 }
@@ -195,15 +164,7 @@ pub async fn run(
                 let (part, result) = solved;
                 let (grasps, stats) = result.map_err(|e| ErrorReply::failed(e.to_string()))?;
                 tracing::info!(part = %part.id, samples = stats.samples, solutions = stats.solutions_found, t_s = stats.compute_time_s, "solved");
-                let reply = SolveReply {
-                    part: part.id.clone(),
-                    part_version: part.version,
-                    grasps,
-                    rejected: stats.rejected,
-                    samples: stats.samples,
-                    solutions_found: stats.solutions_found,
-                    compute_time_s: stats.compute_time_s,
-                };
+                let reply = stats.into_reply(&part, grasps);
                 cache.lock().unwrap().insert(cache_key, reply.clone());
                 if let Err(e) = bus.put(&keys::grasp_plans(bus.cell(), &reply.part), &reply).await {
                     tracing::warn!("grasp plans not published: {e}");

@@ -20,9 +20,9 @@ use rfa_shared::pose::PoseError6;
 #[derive(Debug, Clone)]
 pub struct CampaignTrial {
     pub trial: u64,
-    pub held: bool,
     /// Held and within the campaign's `located_within_mm`.
     pub located: bool,
+    /// Why not, when not.
     pub reason: Option<String>,
     pub after: PoseError6,
     pub final_error_mm: f64,
@@ -93,11 +93,7 @@ impl CampaignRecording {
             }
             let _ = rec.log("campaign/located_within_mm", &rerun::Scalars::new([located_within_mm]));
             if !t.located {
-                let why = match (&t.reason, t.held) {
-                    (Some(r), _) => r.clone(),
-                    (None, true) => format!("held {:.4} mm off, over {located_within_mm} mm", t.final_error_mm),
-                    (None, false) => "not held".into(),
-                };
+                let why = t.reason.as_deref().unwrap_or("not located");
                 let _ = rec.log(
                     "campaign/log",
                     &rerun::TextLog::new(format!("case {case}, trial {}: {why}", t.trial))

@@ -8,22 +8,29 @@ use rerun::log::{Chunk, LogMsg};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
+/// Calls `visit` on every chunk of the recording at `path`.
+fn each_chunk(path: &Path, mut visit: impl FnMut(&Chunk)) -> Result<(), String> {
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let decoder =
+        DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
+    for msg in decoder {
+        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
+        let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
+        visit(&Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?);
+    }
+    Ok(())
+}
+
 /// For each entity path (e.g. `/trials/robot-a/final_contacts`), the
 /// `trial` values at which a non-empty `component` (e.g.
 /// `Points3D:positions`) was logged.
 ///
 /// Errors: the file cannot be read or is not a valid recording.
 pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTreeSet<i64>>, String> {
-    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let decoder =
-        DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out: BTreeMap<String, BTreeSet<i64>> = BTreeMap::new();
-    for msg in decoder {
-        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
-        let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
-        let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
+    each_chunk(path, |chunk| {
         let Some(trial) = chunk.timelines().iter().find(|(name, _)| name.as_str() == "trial").map(|(_, t)| t) else {
-            continue;
+            return;
         };
         for (id, column) in chunk.components().iter() {
             if id.as_str() != component {
@@ -36,7 +43,7 @@ pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTre
                 }
             }
         }
-    }
+    })?;
     Ok(out)
 }
 
@@ -45,20 +52,14 @@ pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTre
 ///
 /// Errors: the file cannot be read or is not a valid recording.
 pub fn entities_with(path: &Path, component: &str) -> Result<BTreeSet<String>, String> {
-    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let decoder =
-        DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out = BTreeSet::new();
-    for msg in decoder {
-        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
-        let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
-        let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
+    each_chunk(path, |chunk| {
         for (id, column) in chunk.components().iter() {
             let list = &column.list_array;
             if id.as_str() == component && (0..list.len()).any(|row| list.is_valid(row) && list.value_length(row) > 0) {
                 out.insert(chunk.entity_path().to_string());
             }
         }
-    }
+    })?;
     Ok(out)
 }

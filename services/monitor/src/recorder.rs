@@ -89,6 +89,15 @@ fn f(v: f64) -> f32 {
     v as f32
 }
 
+/// Points of the part frame's plane as a closed strip at z = 0.
+fn closed_strip(points: &[nalgebra::Point2<f64>]) -> Vec<[f32; 3]> {
+    let mut s: Vec<[f32; 3]> = points.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
+    if let Some(first) = s.first().copied() {
+        s.push(first);
+    }
+    s
+}
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).unwrap_or(9876)
 }
@@ -362,41 +371,19 @@ impl Recorder {
         None
     }
 
-    /// Plans are static: they belong to a part version, not to a trial, so
-    /// they show on every timeline; a new solve replaces them.
     /// An offline solve (`rfa solve --rerun`): the part's loops, the
     /// curves the finger centres may follow (`centre_curves_mm`, closed
     /// polylines), and the grasps found, rank 1 as the chosen one, under
     /// `plans/<part>` (`docs/monitoring.md`).
-    pub fn log_solve(&mut self, part: &PartModel, reply: &SolveReply, centre_curves_mm: &[Vec<[f64; 2]>]) {
+    pub fn log_solve(&mut self, part: &PartModel, reply: &SolveReply, centre_curves_mm: &[Vec<nalgebra::Point2<f64>>]) {
         let Some(rec) = self.rec.clone() else { return };
         let base = format!("plans/{}", part.id);
-        let closed = |pts: &mut Vec<[f32; 3]>| {
-            if let Some(first) = pts.first().copied() {
-                pts.push(first);
-            }
-        };
-        let loops: Vec<Vec<[f32; 3]>> = part
-            .loops
-            .iter()
-            .map(|l| {
-                let mut s: Vec<[f32; 3]> = l.vertices_mm.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
-                closed(&mut s);
-                s
-            })
-            .collect();
+        let loops: Vec<Vec<[f32; 3]>> = part.loops.iter().map(|l| closed_strip(&l.vertices_mm)).collect();
         let _ = rec.log_static(
             format!("{base}/part"),
             &rerun::LineStrips3D::new(loops).with_colors([rerun::Color::from_rgb(150, 150, 150)]).with_radii([0.3f32]),
         );
-        let curves: Vec<Vec<[f32; 3]>> = centre_curves_mm
-            .iter()
-            .map(|c| {
-                let mut s: Vec<[f32; 3]> = c.iter().map(|p| [f(p[0]), f(p[1]), 0.0]).collect();
-                closed(&mut s);
-                s
-            })
-            .collect();
+        let curves: Vec<Vec<[f32; 3]>> = centre_curves_mm.iter().map(|c| closed_strip(c)).collect();
         let _ = rec.log_static(
             format!("{base}/centre_curves"),
             &rerun::LineStrips3D::new(curves).with_colors([rerun::Color::from_rgb(90, 170, 90)]).with_radii([0.12f32]),
@@ -404,17 +391,15 @@ impl Recorder {
         self.log_plans(&rec, reply, reply.grasps.first().map(|g| g.rank));
     }
 
+    /// Plans are static: they belong to a part version, not to a trial, so
+    /// they show on every timeline; a new solve replaces them.
     fn log_plans(&self, rec: &rerun::RecordingStream, p: &SolveReply, chosen: Option<usize>) {
-        let tri = |c: &[nalgebra::Point2<f64>]| -> Vec<[f32; 3]> {
-            let mut s: Vec<[f32; 3]> = c.iter().map(|v| [f(v.x), f(v.y), 0.0]).collect();
-            if let Some(first) = s.first().copied() {
-                s.push(first);
-            }
-            s
-        };
         let n = p.grasps.len().max(1) as f32;
-        let strips: Vec<Vec<[f32; 3]>> =
-            p.grasps.iter().map(|g| tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>())).collect();
+        let strips: Vec<Vec<[f32; 3]>> = p
+            .grasps
+            .iter()
+            .map(|g| closed_strip(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>()))
+            .collect();
         // Best rank blue, fading to grey.
         let colors: Vec<rerun::Color> = p
             .grasps
@@ -437,7 +422,7 @@ impl Recorder {
             .collect();
         let _ = rec.log_static(format!("{base}/contacts"), &rerun::Points3D::new(contacts).with_radii([0.5f32]));
         if let Some(g) = chosen.and_then(|r| p.grasps.iter().find(|g| g.rank == r)) {
-            let s = tri(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>());
+            let s = closed_strip(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>());
             let _ = rec.log(
                 format!("{base}/chosen"),
                 &rerun::LineStrips3D::new([s])
@@ -447,7 +432,7 @@ impl Recorder {
             );
         }
         if !p.rejected.is_empty() {
-            let strips: Vec<Vec<[f32; 3]>> = p.rejected.iter().map(|r| tri(&r.centres_mm)).collect();
+            let strips: Vec<Vec<[f32; 3]>> = p.rejected.iter().map(|r| closed_strip(&r.centres_mm)).collect();
             let labels: Vec<String> =
                 p.rejected.iter().map(|r| format!("rejected: {} ({:.1} mm)", r.reason, r.perimeter_mm)).collect();
             let _ = rec.log_static(

@@ -10,7 +10,7 @@
 use rfa_shared::ids::JobId;
 use rfa_shared::msg::{AssemblyTrialResult, TrialResult};
 use serde::{Deserialize, Serialize};
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -59,21 +59,8 @@ impl Journal {
             std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         }
         if resume && path.exists() {
-            let text = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-            let mut good_len = 0usize;
-            let mut lines = Vec::new();
-            for line in text.split_inclusive(|b| *b == b'\n') {
-                // A line without its newline was torn by a kill mid-write.
-                if !line.ends_with(b"\n") {
-                    break;
-                }
-                match serde_json::from_slice::<Line>(line) {
-                    Ok(l) => lines.push(l),
-                    Err(_) => break,
-                }
-                good_len += line.len();
-            }
-            let Some(Line::Header(found)) = lines.first().cloned() else {
+            let Contents { header: found, records, good_len, .. } = read(path)?;
+            let Some(found) = found else {
                 return Err(format!(
                     "{}: not a journal (no header line); remove it or run without --resume",
                     path.display()
@@ -90,7 +77,6 @@ impl Journal {
             let mut file = file;
             use std::io::Seek;
             file.seek(std::io::SeekFrom::End(0)).map_err(|e| e.to_string())?;
-            let records = lines.into_iter().skip(1).collect();
             return Ok(Opened { journal: Journal { file, path: path.to_path_buf() }, header: found, records });
         }
         if path.exists() {
@@ -120,17 +106,51 @@ impl Journal {
     }
 }
 
-/// Reads a journal's trial records (for tests and reports).
-pub fn read_trials(path: &Path) -> Result<Vec<Line>, String> {
-    let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut out = Vec::new();
-    for line in std::io::BufReader::new(f).lines() {
-        let line = line.map_err(|e| e.to_string())?;
-        if let Ok(l) = serde_json::from_str::<Line>(&line) {
-            if l.trial().is_some() {
-                out.push(l);
+/// What a journal file holds, up to its first line that is torn (no
+/// newline: a kill mid-write leaves one, last) or unreadable.
+pub struct Contents {
+    /// The header, when the first line is one.
+    pub header: Option<Header>,
+    /// The trial lines after the header.
+    pub records: Vec<Line>,
+    /// Bytes of the lines read (a resumed journal is cut back to this).
+    pub good_len: usize,
+    /// The first line not read (1-based), why, and how many lines follow it.
+    pub stopped: Option<Stopped>,
+}
+
+pub struct Stopped {
+    pub line: usize,
+    pub error: String,
+    pub lines_after: usize,
+}
+
+/// Reads the journal at `path` (see [`Contents`]).
+///
+/// Errors: the file cannot be read.
+pub fn read(path: &Path) -> Result<Contents, String> {
+    let text = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let raw: Vec<&[u8]> = text.split_inclusive(|b| *b == b'\n').collect();
+    let (mut good_len, mut lines, mut stopped) = (0usize, Vec::new(), None);
+    for (n, line) in raw.iter().enumerate() {
+        let parsed = if line.ends_with(b"\n") {
+            serde_json::from_slice::<Line>(line).map_err(|e| e.to_string())
+        } else {
+            Err("torn: no newline".to_string())
+        };
+        match parsed {
+            Ok(l) => lines.push(l),
+            Err(error) => {
+                stopped = Some(Stopped { line: n + 1, error, lines_after: raw.len() - n - 1 });
+                break;
             }
         }
+        good_len += line.len();
     }
-    Ok(out)
+    let header = match lines.first() {
+        Some(Line::Header(h)) => Some(h.clone()),
+        _ => None,
+    };
+    let records = if header.is_some() { lines.split_off(1) } else { Vec::new() };
+    Ok(Contents { header, records, good_len, stopped })
 }
