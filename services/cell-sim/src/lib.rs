@@ -11,9 +11,12 @@
 //!   between the V grooves' flanks, a second-order cone program per step
 //!   (clarabel, friction cones), contact detection with parry.
 //! - [`robot`]: the robot's error model and the execution of a grasp command.
+//! - [`world`]: what a robot holds between requests (grasp only with an
+//!   empty gripper, carry on moves, let go on release).
 //! - [`service`]: the Zenoh adapter (`robot/<robot>/execute`, state and
 //!   contact publications).
 
 pub mod mechanics;
 pub mod robot;
 pub mod service;
+pub mod world;

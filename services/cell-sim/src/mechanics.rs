@@ -155,6 +155,8 @@ impl std::fmt::Display for Failure {
     }
 }
 
+impl std::error::Error for Failure {}
+
 #[derive(Debug, Clone)]
 pub struct GraspRun {
     pub part_in_gripper_before: Isometry3<f64>,

@@ -3,29 +3,22 @@
 //! publications of each grasp.
 //!
 //! Grasps of one robot run one at a time (a robot has one gripper); the
-//! robots of the cell run concurrently. Each robot remembers the part it
-//! holds after a successful grasp, so that `robot/<robot>/move` carries the
-//! part along and `robot/<robot>/release` lets it go.
+//! robots of the cell run concurrently. What each robot holds, and so what
+//! `robot/<robot>/move` carries and `robot/<robot>/release` lets go, is
+//! [`crate::world::RobotWorld`]'s rule.
 
 use crate::robot::{contact_report, lift, SimRobot};
+use crate::world::RobotWorld;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::CellConfig;
-use rfa_shared::ids::PartId;
 use rfa_shared::ids::ServiceName;
 use rfa_shared::keys;
 use rfa_shared::msg::{
-    ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, GraspStatus, MoveOutcome, MoveRequest, ReleaseOutcome,
-    ReleaseRequest, RobotState,
+    ContactsMsg, ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest,
+    RobotState,
 };
 use std::sync::Arc;
 use tokio::sync::Mutex;
-
-/// What one simulated robot is doing: where its tool is, what it holds.
-struct RobotWorld {
-    tool_pose_world: nalgebra::Isometry3<f64>,
-    /// The held part and its true pose in the gripper.
-    held: Option<(PartId, nalgebra::Isometry3<f64>)>,
-}
 
 enum Live {
     State(RobotState),
@@ -37,7 +30,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
     for rc in &cell.robots {
         let robot = Arc::new(SimRobot::from_config(&cell, &rc.id).expect("robot from its own config"));
         let robot_for_moves = robot.clone();
-        let world = Arc::new(Mutex::new(RobotWorld { tool_pose_world: robot.base_pose_world(), held: None }));
+        let world = Arc::new(Mutex::new(RobotWorld::new(rc.id.clone(), robot.base_pose_world())));
         let busy = world.clone();
         let b = bus.clone();
         let key = keys::robot_execute(bus.cell(), &rc.id);
@@ -54,12 +47,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         return Err(ErrorReply::bad_request("grasp has fewer than 2 fingers"));
                     }
                     let mut world = busy.lock().await;
-                    if let Some((held, _)) = &world.held {
-                        return Err(ErrorReply::bad_request(format!(
-                            "robot {} already holds part {held}; release it (robot/{}/release) before grasping",
-                            robot.robot.id, robot.robot.id
-                        )));
-                    }
+                    world.may_grasp().map_err(|e| ErrorReply::bad_request(e.to_string()))?;
                     // The mechanics run on a blocking thread; live messages
                     // flow back through a bounded channel and are published
                     // here, in order.
@@ -105,10 +93,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         };
                     }
                     let outcome = worker.await.map_err(|e| ErrorReply::failed(format!("simulation task failed: {e}")))?;
-                    world.tool_pose_world = outcome.gripper_pose_world;
-                    if outcome.status == GraspStatus::Held {
-                        world.held = Some((part_of_request.clone(), outcome.part_in_gripper_final));
-                    }
+                    world.grasped(part_of_request, &outcome);
                     tracing::info!(robot = %outcome.robot, trial = outcome.trial, steps = outcome.steps, status = ?outcome.status, "grasp executed");
                     Ok(outcome)
                 }
@@ -125,12 +110,12 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                     async move {
                         let mut world = world.lock().await;
                         let (reached, time) = robot.move_tool(&world.tool_pose_world, &req.tool_target_world, req.seed);
-                        world.tool_pose_world = reached;
+                        let carried = world.moved(reached);
                         Ok(MoveOutcome {
                             robot: robot.robot.id.clone(),
                             tool_pose_world: reached,
-                            part: world.held.as_ref().map(|(p, _)| p.clone()),
-                            part_pose_world: world.held.as_ref().map(|(_, in_gripper)| reached * in_gripper),
+                            part: carried.as_ref().map(|(p, _)| p.clone()),
+                            part_pose_world: carried.map(|(_, pose)| pose),
                             simulated_time_s: time,
                         })
                     }
@@ -146,7 +131,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                 move |_key, _req: ReleaseRequest| {
                     let (robot, world) = (r.clone(), w.clone());
                     async move {
-                        let released = world.lock().await.held.take().map(|(p, _)| p);
+                        let released = world.lock().await.release();
                         Ok(ReleaseOutcome { robot: robot.robot.id.clone(), released })
                     }
                 },
