@@ -45,3 +45,58 @@ fn predicted_end_states_and_spreads_agree_with_the_simulator_on_the_shipped_part
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// Out of the plane the grooves set the sheet, so its After spread there
+/// comes from what moves the grooves and the sheet's edges: finger heights,
+/// axis lean, cut faces off square (and the gauges that read it). Switched
+/// off, Z and the tilts After fall to nothing, in the simulation and in the
+/// prediction; switched on, both show them.
+#[test]
+fn out_of_plane_after_spreads_come_from_the_out_of_plane_sources() {
+    use rfa_cell::campaign::{run_case, CampaignFile};
+    let on = ConfigDir::load(support::config_dir()).unwrap();
+    let file = CampaignFile::load(&on.root).unwrap();
+    let mut off = on.clone();
+    off.cell.gripper.finger_height_std_mm = 0.0;
+    off.cell.gripper.finger_tilt_std_mrad = 0.0;
+    off.cell.sim.edge_squareness_std_mm = 0.0;
+    off.cell.sim.gauge_noise_mm = 0.0;
+    off.cell.sim.gauge_resolution_mm = 0.0;
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    // Cases 1 and 2: the flat plate and the bent bracket.
+    for case in file.cases.iter().filter(|c| c.case <= 2) {
+        for seed in [5, 6] {
+            let (with, _) = run_case(&on, &file, case, 10, seed, threads, &|_| {}).unwrap();
+            let (without, _) = run_case(&off, &file, case, 10, seed, threads, &|_| {}).unwrap();
+            assert_eq!((with.successes, without.successes), (10, 10), "case {} seed {seed}", case.case);
+            for (what, s) in [("simulated", without.after_std), ("predicted", without.predicted_after_std)] {
+                assert!(
+                    s.z_mm < 1e-3 && s.rx_mrad < 0.02 && s.ry_mrad < 0.02,
+                    "case {} seed {seed}: {what} Z {:.4} mm, Rot X {:.3}, Rot Y {:.3} mrad with the sources off",
+                    case.case,
+                    s.z_mm,
+                    s.rx_mrad,
+                    s.ry_mrad
+                );
+            }
+            for (what, s) in [("simulated", with.after_std), ("predicted", with.predicted_after_std)] {
+                assert!(
+                    s.z_mm > 2e-3 && s.rx_mrad.max(s.ry_mrad) > 0.05,
+                    "case {} seed {seed}: {what} Z {:.4} mm, Rot X {:.3}, Rot Y {:.3} mrad with the sources on",
+                    case.case,
+                    s.z_mm,
+                    s.rx_mrad,
+                    s.ry_mrad
+                );
+            }
+            // In the plane the out-of-plane sources change little.
+            assert!(
+                (with.after_std.x_mm - without.after_std.x_mm).abs() < 0.5 * without.after_std.x_mm.max(0.005),
+                "case {} seed {seed}: X After {:.4} with, {:.4} without",
+                case.case,
+                with.after_std.x_mm,
+                without.after_std.x_mm
+            );
+        }
+    }
+}

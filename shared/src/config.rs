@@ -186,6 +186,15 @@ pub struct GripperConfig {
     /// its approach line (mm), drawn per grasp. 0 switches it off.
     #[serde(default)]
     pub finger_position_std_mm: f64,
+    /// Error source: standard deviation of each finger's groove height off
+    /// its planned height (mm), drawn per grasp (the fingers are set to the
+    /// plan's heights for every grasp). 0 switches it off.
+    #[serde(default)]
+    pub finger_height_std_mm: f64,
+    /// Error source: standard deviation of each finger axis's lean off the
+    /// gripper's z axis, per direction (mrad), drawn per grasp. 0 switches it off.
+    #[serde(default)]
+    pub finger_tilt_std_mrad: f64,
 }
 
 fn default_groove_height() -> f64 {
@@ -253,10 +262,22 @@ pub struct SimConfig {
     pub edge_waviness_mm: f64,
     #[serde(default = "default_wavelength")]
     pub edge_waviness_wavelength_mm: f64,
+    /// Error source: the part's cut faces off square, drawn per part: the
+    /// bottom corner of every edge lies further into the free space than its
+    /// top corner by a taper (alike on every edge) plus the cutting beam's
+    /// lean along the edge's normal, each drawn with this standard deviation
+    /// (mm over the sheet's thickness). 0 switches it off.
+    #[serde(default)]
+    pub edge_squareness_std_mm: f64,
     /// Error source: noise of the pose measurement (the paper's six dial
     /// gauges), standard deviation per axis (mm; mrad for rotations).
     #[serde(default)]
     pub gauge_noise_mm: f64,
+    /// The gauges' resolution (mm): every reading is rounded to it (a
+    /// rotation as its displacement at the campaign's rotation lever).
+    /// 0: readings are not rounded.
+    #[serde(default)]
+    pub gauge_resolution_mm: f64,
 }
 
 fn default_support_stiffness() -> f64 {
@@ -360,6 +381,10 @@ impl CellConfig {
             start_clearance_mm: g.start_clearance_mm,
             finger_position_std_mm: g.finger_position_std_mm,
             lock_repeatability_mm: g.lock_repeatability_mm,
+            finger_height_std_mm: g.finger_height_std_mm,
+            finger_tilt_std_mrad: g.finger_tilt_std_mrad,
+            edge_squareness_std_mm: self.sim.edge_squareness_std_mm,
+            same_part_every_grasp: false,
             edge_offset_std_mm: self.sim.part_edge_offset_std_mm,
             edge_waviness_mm: self.sim.edge_waviness_mm,
             edge_waviness_wavelength_mm: self.sim.edge_waviness_wavelength_mm,

@@ -191,6 +191,22 @@ pub struct ErrorSources {
     pub finger_position_std_mm: f64,
     /// Each finger's lock position along its approach (standard deviation, mm).
     pub lock_repeatability_mm: f64,
+    /// Each finger's groove height off the plan (standard deviation, mm).
+    #[serde(default)]
+    pub finger_height_std_mm: f64,
+    /// Each finger axis's lean off the gripper's z axis, per direction
+    /// (standard deviation, mrad).
+    #[serde(default)]
+    pub finger_tilt_std_mrad: f64,
+    /// The part's cut faces off square: the taper and the beam's lean, each
+    /// with this standard deviation (mm over the thickness), one per part.
+    #[serde(default)]
+    pub edge_squareness_std_mm: f64,
+    /// Every grasp takes the same physical part (a campaign's bench), not a
+    /// new one: the per-part sources (edge offset, waviness, cut faces) are
+    /// then drawn once and move the part's mean pose, not its spread.
+    #[serde(default)]
+    pub same_part_every_grasp: bool,
     /// The real part's edges off the drawing, one offset per part
     /// (standard deviation, mm).
     pub edge_offset_std_mm: f64,
@@ -219,6 +235,10 @@ impl Default for ErrorSources {
             start_clearance_mm: 2.0,
             finger_position_std_mm: 0.015,
             lock_repeatability_mm: 0.002,
+            finger_height_std_mm: 0.008,
+            finger_tilt_std_mrad: 0.5,
+            edge_squareness_std_mm: 0.013,
+            same_part_every_grasp: false,
             edge_offset_std_mm: 0.01,
             edge_waviness_mm: 0.005,
             edge_waviness_wavelength_mm: 20.0,

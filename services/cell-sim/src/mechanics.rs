@@ -3,8 +3,10 @@
 //!
 //! ## Model
 //! The part is a rigid sheet of thickness t: its 2-D loops (part frame)
-//! extruded ±t/2 about its mid-surface (at each edge's sheet height). Each
-//! finger is a cylinder whose axis is parallel to the gripper's z axis, with
+//! extruded ±t/2 about its mid-surface (at each edge's sheet height), its
+//! cut faces square or leaning as [`CutFaces`] says. Each finger is a
+//! cylinder whose axis is parallel to the gripper's z axis (or leans by a
+//! small angle, [`FingerSetup::tilt_rad`]), with
 //! a circumferential V groove: radius `r_root + |ζ| cot β` at height ζ from
 //! the groove centre (β = half the included angle) for |ζ| ≤ H/2, and the
 //! body radius above and below. The sheet's edge sits between the flanks:
@@ -41,7 +43,8 @@
 //!
 //! ## Entry points
 //! - [`run_grasp`]: one grasp from a start pose to its [`GraspRun`].
-//! - [`PartEdges`]: the part's edges for contact queries and start planning.
+//! - [`PartEdges`]: the part's edges for contact queries and start planning
+//!   ([`PartEdges::with_cut_faces`]: a real part's faces off square).
 
 use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use parry2d_f64::query::PointQuery;
@@ -92,7 +95,7 @@ pub struct MechanicsParams {
 }
 
 /// A finger's start, direction of travel and groove height, gripper frame.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FingerSetup {
     pub start_mm: Point2<f64>,
     pub approach: Vector2<f64>,
@@ -102,6 +105,10 @@ pub struct FingerSetup {
     /// coupled to move symmetrically) travel together, each along its own
     /// approach. Independent fingers have one each: 0, 1, 2, ...
     pub actuator: usize,
+    /// How the finger's axis leans off the gripper's z axis (rad, small): the
+    /// axis is displaced by `tilt_rad · ζ` (mm) at height ζ above the groove
+    /// centre. Zero: the axis is parallel to z.
+    pub tilt_rad: Vector2<f64>,
 }
 
 /// One contact, in the gripper frame.
@@ -172,17 +179,48 @@ pub struct GraspRun {
 pub struct PartEdges {
     segments: Vec<Segment>,
     heights: Vec<f64>,
+    /// Unit normal of each edge into the free space (away from material).
+    free_normals: Vec<Vector2<f64>>,
+    /// How far each edge's bottom corner lies further into the free space
+    /// than its top corner (mm): the cut face off square. The mid-plane
+    /// edge is the drawing's.
+    squareness_mm: Vec<f64>,
     half_thickness: f64,
 }
 
+/// How the cut faces of one part lean off square (mm over the sheet's
+/// thickness): every edge's bottom corner lies `taper_mm + tilt_mm · n`
+/// further into the free space than its top corner, `n` the edge's unit
+/// normal into the free space. `taper_mm` is the kerf's taper (alike on
+/// every edge), `tilt_mm` the cutting beam's lean off the sheet's normal.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CutFaces {
+    pub taper_mm: f64,
+    pub tilt_mm: Vector2<f64>,
+}
+
 impl PartEdges {
+    /// The part's edges as drawn: cut faces square.
     pub fn new(part: &PartModel) -> Self {
+        Self::with_cut_faces(part, CutFaces::default())
+    }
+
+    /// The part's edges with cut faces that lean as `faces` says.
+    pub fn with_cut_faces(part: &PartModel, faces: CutFaces) -> Self {
         let mut segments = Vec::new();
         let mut heights = Vec::new();
+        let mut free_normals = Vec::new();
+        let mut squareness_mm = Vec::new();
         for l in &part.loops {
             let n = l.vertices_mm.len();
             for (i, (a, b)) in l.edges().enumerate() {
                 segments.push(Segment::new(a, b));
+                // Free space lies on the right of every loop's direction of
+                // travel (outline counter-clockwise, holes clockwise).
+                let d = b - a;
+                let free = Vector2::new(d.y, -d.x).try_normalize(1e-12).unwrap_or_else(Vector2::zeros);
+                free_normals.push(free);
+                squareness_mm.push(faces.taper_mm + faces.tilt_mm.dot(&free));
                 heights.push(if l.sheet_height_mm.len() == n {
                     (l.sheet_height_mm[i] + l.sheet_height_mm[(i + 1) % n]) / 2.0
                 } else {
@@ -190,7 +228,12 @@ impl PartEdges {
                 });
             }
         }
-        PartEdges { segments, heights, half_thickness: part.thickness_mm / 2.0 }
+        PartEdges { segments, heights, free_normals, squareness_mm, half_thickness: part.thickness_mm / 2.0 }
+    }
+
+    /// The sheet's thickness (mm).
+    pub fn thickness_mm(&self) -> f64 {
+        2.0 * self.half_thickness
     }
 
     /// In-plane distance from the part (part frame) of a disc of radius `r`
@@ -210,9 +253,10 @@ impl PartEdges {
         s
     }
 
-    /// Contacts of finger `finger` (axis through `c`, groove centre at
-    /// height `gz`, gripper frame) with the sheet at `pose`: every edge
-    /// corner whose normalised gap to the groove is at most `margin`.
+    /// Contacts of finger `finger` (axis through `c` at the groove centre's
+    /// height `gz`, leaning by `tilt`, gripper frame) with the sheet at
+    /// `pose`: every edge corner whose normalised gap to the groove is at
+    /// most `margin`.
     #[allow(clippy::too_many_arguments)]
     fn detect(
         &self,
@@ -220,23 +264,30 @@ impl PartEdges {
         finger: usize,
         c: Point2<f64>,
         gz: f64,
+        tilt: Vector2<f64>,
         g: &Groove,
         margin: f64,
         out: &mut Vec<Contact>,
     ) {
         let first = out.len();
         let local_c = pose.inverse_transform_point(&Point3::new(c.x, c.y, gz));
-        for (seg, h) in self.segments.iter().zip(&self.heights) {
+        for (j, (seg, h)) in self.segments.iter().zip(&self.heights).enumerate() {
             // Cheap in-plane rejection before the 3-D corners.
             if seg.distance_to_local_point(&Point2::new(local_c.x, local_c.y), true) > g.body_radius + margin + 1.0 {
                 continue;
             }
             for side in [1.0, -1.0] {
                 let z = h + side * self.half_thickness;
-                let p0 = pose * Point3::new(seg.a.x, seg.a.y, z);
-                let p1 = pose * Point3::new(seg.b.x, seg.b.y, z);
+                // The corner of a cut face off square: the bottom one
+                // further into the free space.
+                let shift = self.free_normals[j] * (-side * self.squareness_mm[j] / 2.0);
+                let (a, b) = (seg.a + shift, seg.b + shift);
+                let p0 = pose * Point3::new(a.x, a.y, z);
+                let p1 = pose * Point3::new(b.x, b.y, z);
                 let d = p1 - p0;
                 let dxy = Vector2::new(d.x, d.y);
+                // The finger's axis where it passes the corner's height.
+                let c = c + tilt * (p0.z - gz);
                 let tau = ((c - Point2::new(p0.x, p0.y)).dot(&dxy) / dxy.norm_squared().max(1e-300)).clamp(0.0, 1.0);
                 let p = p0 + d * tau;
                 let rel = Vector2::new(p.x - c.x, p.y - c.y);
@@ -476,7 +527,7 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) ->
 /// per contact) per step in contact; steps without contact cost a few
 /// distance queries.
 pub fn run_grasp(
-    part: &PartModel,
+    edges: &PartEdges,
     fingers: &[FingerSetup],
     part_in_gripper_before: Isometry3<f64>,
     p: &MechanicsParams,
@@ -484,7 +535,6 @@ pub fn run_grasp(
     observer: &mut dyn FnMut(&Snapshot),
     observe_every: u64,
 ) -> GraspRun {
-    let edges = PartEdges::new(part);
     let nf = fingers.len();
     // Actuators: what the servos move (a finger, or a jaw).
     let na = fingers.iter().map(|f| f.actuator + 1).max().unwrap_or(0);
@@ -505,14 +555,14 @@ pub fn run_grasp(
         time_s: steps as f64 * dt,
         result,
     };
-    let groove = match Groove::new(p, part.thickness_mm) {
+    let groove = match Groove::new(p, edges.thickness_mm()) {
         Ok(g) => g,
         Err(f) => return finish(pose, &s, vec![], 0, Err(f)),
     };
     let detect_all = |pose: &Isometry3<f64>, s: &[f64], margin: f64, out: &mut Vec<Contact>| {
         out.clear();
         for i in 0..nf {
-            edges.detect(pose, i, centre(s, i), fingers[i].groove_z_mm, &groove, margin, out);
+            edges.detect(pose, i, centre(s, i), fingers[i].groove_z_mm, fingers[i].tilt_rad, &groove, margin, out);
         }
     };
     // Fingers must start in free space.
@@ -764,7 +814,13 @@ mod tests {
     pub(crate) fn fingers_from(plan: &[(Point2<f64>, Vector2<f64>)], clearance: f64) -> Vec<FingerSetup> {
         plan.iter()
             .enumerate()
-            .map(|(i, (c, a))| FingerSetup { start_mm: c - a * clearance, approach: *a, groove_z_mm: 0.0, actuator: i })
+            .map(|(i, (c, a))| FingerSetup {
+                start_mm: c - a * clearance,
+                approach: *a,
+                groove_z_mm: 0.0,
+                actuator: i,
+                tilt_rad: Vector2::zeros(),
+            })
             .collect()
     }
 
@@ -776,6 +832,70 @@ mod tests {
         let t = run.part_in_gripper_final.translation.vector;
         let r = run.part_in_gripper_final.rotation.scaled_axis();
         [t.x, t.y, t.z, r.x, r.y, r.z]
+    }
+
+    /// The sheet's mid-plane height (gripper frame) under finger `i`'s contacts.
+    fn height_at(run: &GraspRun, i: usize) -> f64 {
+        let own: Vec<&Contact> = run.contacts.iter().filter(|k| k.finger == i).collect();
+        let mean = own.iter().map(|k| k.point_mm.coords).sum::<Vector3<f64>>() / own.len() as f64;
+        let q = run.part_in_gripper_final.inverse_transform_point(&Point3::from(mean));
+        (run.part_in_gripper_final * Point3::new(q.x, q.y, 0.0)).z
+    }
+
+    #[test]
+    fn the_grooves_set_the_sheet_out_of_its_plane_as_the_fingers_and_cut_faces_are() {
+        // In a groove of half angle β, a sheet whose bottom corner lies δ
+        // nearer the finger axis than its top corner sits δ tan β / 2 higher
+        // (docs/prediction.md); a finger set h higher lifts the sheet there by h.
+        let (part, plan) = setup();
+        let start = pose6([0.3, -0.2, 0.1, 0.001, -0.002, 0.001]);
+        let fingers = fingers_from(&plan, 3.0);
+        let tan_half = (params().groove_included_angle_rad / 2.0).tan();
+        let taper = 0.04;
+        let faces = CutFaces { taper_mm: taper, tilt_mm: Vector2::zeros() };
+        let run = run_grasp(&PartEdges::with_cut_faces(&part, faces), &fingers, start, &params(), &[], &mut |_| {}, 0);
+        assert_eq!(run.result, Ok(()));
+        let f = error6(&run);
+        assert!((f[2] - taper * tan_half / 2.0).abs() < 2e-3, "taper {taper} mm: ended at {f:?}");
+        assert!(f[0].abs() < 1e-3 && f[1].abs() < 1e-3, "a taper moves the sheet in its plane: {f:?}");
+        assert!((f[3].abs() + f[4].abs()) * 50.0 < 2e-3, "an even taper tilts the sheet: {f:?}");
+
+        // One finger 0.06 mm higher: the sheet tilts up towards it (the
+        // tilted sheet's corners shift a few µm in the other grooves).
+        let mut raised = fingers.clone();
+        raised[0].groove_z_mm = 0.06;
+        let run = run_grasp(&PartEdges::new(&part), &raised, start, &params(), &[], &mut |_| {}, 0);
+        assert_eq!(run.result, Ok(()));
+        let at = |i: usize| height_at(&run, i);
+        assert!(
+            (at(0) - 0.06).abs() < 5e-3 && at(1).abs() < 5e-3 && at(2).abs() < 5e-3,
+            "{}, {}, {}",
+            at(0),
+            at(1),
+            at(2)
+        );
+
+        // Every finger leaning 20 mrad towards its corner: each top flank
+        // nearer its edges, so the sheet sinks.
+        let mut leaning = fingers.clone();
+        for (f, (_, a)) in leaning.iter_mut().zip(&plan) {
+            f.tilt_rad = a * 0.02;
+        }
+        let run = run_grasp(&PartEdges::new(&part), &leaning, start, &params(), &[], &mut |_| {}, 0);
+        assert_eq!(run.result, Ok(()));
+        // Expected at each finger: -(tilt · u) t tan β / 2, u from its axis to each contact.
+        for (i, (_, a)) in plan.iter().enumerate() {
+            let own: Vec<&Contact> = run.contacts.iter().filter(|k| k.finger == i).collect();
+            let lean: f64 =
+                own.iter().map(|k| (a * 0.02).dot(&Vector2::new(k.normal.x, k.normal.y).normalize())).sum::<f64>()
+                    / own.len() as f64;
+            let expected = -lean * part.thickness_mm * tan_half / 2.0;
+            let got = height_at(&run, i);
+            assert!(
+                expected < -0.005 && (got - expected).abs() < 0.3 * expected.abs(),
+                "finger {i}: {got} vs {expected}"
+            );
+        }
     }
 
     #[test]
@@ -791,7 +911,7 @@ mod tests {
             [0.2, 0.7, 0.45, 0.004, 0.004, -0.004],
             [-0.8, -0.2, -0.45, -0.004, -0.002, 0.002],
         ] {
-            let run = run_grasp(&part, &fingers, pose6(e), &params(), &[], &mut |_| {}, 0);
+            let run = run_grasp(&PartEdges::new(&part), &fingers, pose6(e), &params(), &[], &mut |_| {}, 0);
             assert_eq!(run.result, Ok(()), "start {e:?}");
             let f = error6(&run);
             let trans = (f[0].powi(2) + f[1].powi(2) + f[2].powi(2)).sqrt();
@@ -822,7 +942,13 @@ mod tests {
             .map(|(i, (c, a))| {
                 let a = turn * a;
                 let back = edges.back_off_mm(c, &a, 3.0, 1.0);
-                FingerSetup { start_mm: c - a * back, approach: a, groove_z_mm: 0.0, actuator: i }
+                FingerSetup {
+                    start_mm: c - a * back,
+                    approach: a,
+                    groove_z_mm: 0.0,
+                    actuator: i,
+                    tilt_rad: Vector2::zeros(),
+                }
             })
             .collect();
         let starts = [[0.45, -0.3, 0.3, 0.002, -0.003, 0.001], [-0.4, 0.35, -0.3, -0.002, 0.002, -0.002]];
@@ -832,7 +958,7 @@ mod tests {
             starts
                 .iter()
                 .map(|e| {
-                    let run = run_grasp(&part, &fingers, pose6(*e), &p, &[], &mut |_| {}, 0);
+                    let run = run_grasp(&PartEdges::new(&part), &fingers, pose6(*e), &p, &[], &mut |_| {}, 0);
                     assert_eq!(run.result, Ok(()), "mu {mu} start {e:?}");
                     let f = error6(&run);
                     (f[0].powi(2) + f[1].powi(2) + f[2].powi(2)).sqrt()
@@ -849,7 +975,15 @@ mod tests {
     fn without_the_part_the_fingers_run_to_their_travel_limit() {
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 3.0);
-        let far = run_grasp(&part, &fingers, pose6([500.0, 0.0, 0.0, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
+        let far = run_grasp(
+            &PartEdges::new(&part),
+            &fingers,
+            pose6([500.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            &params(),
+            &[],
+            &mut |_| {},
+            0,
+        );
         assert!(matches!(far.result, Err(Failure::TravelLimit { .. })), "{:?}", far.result);
     }
 
@@ -857,7 +991,15 @@ mod tests {
     fn a_finger_starting_inside_the_material_is_reported() {
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 0.5);
-        let run = run_grasp(&part, &fingers, pose6([0.0, 2.0, 0.0, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
+        let run = run_grasp(
+            &PartEdges::new(&part),
+            &fingers,
+            pose6([0.0, 2.0, 0.0, 0.0, 0.0, 0.0]),
+            &params(),
+            &[],
+            &mut |_| {},
+            0,
+        );
         assert!(matches!(run.result, Err(Failure::StartsInCollision { .. })), "{:?}", run.result);
         assert!(run.result.unwrap_err().to_string().contains("start_clearance_mm"));
     }
@@ -868,7 +1010,15 @@ mod tests {
         // sheet 1.5): the body pushes it in the plane only, and z is left.
         let (part, plan) = setup();
         let fingers = fingers_from(&plan, 3.0);
-        let run = run_grasp(&part, &fingers, pose6([0.2, 0.1, 2.5, 0.0, 0.0, 0.0]), &params(), &[], &mut |_| {}, 0);
+        let run = run_grasp(
+            &PartEdges::new(&part),
+            &fingers,
+            pose6([0.2, 0.1, 2.5, 0.0, 0.0, 0.0]),
+            &params(),
+            &[],
+            &mut |_| {},
+            0,
+        );
         let f = error6(&run);
         assert!(run.result.is_err() || f[2].abs() > 0.5, "{:?} {f:?}", run.result);
     }
@@ -907,7 +1057,15 @@ mod tests {
         .unwrap();
         let plan =
             vec![(Point2::new(50.0, 23.0), Vector2::new(0.0, -1.0)), (Point2::new(50.0, 37.0), Vector2::new(0.0, 1.0))];
-        let run = run_grasp(&part, &fingers_from(&plan, 2.0), Isometry3::identity(), &params(), &[], &mut |_| {}, 0);
+        let run = run_grasp(
+            &PartEdges::new(&part),
+            &fingers_from(&plan, 2.0),
+            Isometry3::identity(),
+            &params(),
+            &[],
+            &mut |_| {},
+            0,
+        );
         match run.result {
             Err(Failure::NotHeld { probe, .. }) => assert!(probe.contains('x'), "freed along {probe}"),
             other => panic!("a slot must fail the held check: {other:?}"),
@@ -917,8 +1075,15 @@ mod tests {
     #[test]
     fn one_finger_pushes_the_free_part_away() {
         let (part, plan) = setup();
-        let run =
-            run_grasp(&part, &fingers_from(&plan[..1], 3.0), Isometry3::identity(), &params(), &[], &mut |_| {}, 0);
+        let run = run_grasp(
+            &PartEdges::new(&part),
+            &fingers_from(&plan[..1], 3.0),
+            Isometry3::identity(),
+            &params(),
+            &[],
+            &mut |_| {},
+            0,
+        );
         assert!(matches!(run.result, Err(Failure::TravelLimit { .. })), "{:?}", run.result);
     }
 }

@@ -1,7 +1,7 @@
 //! The simulated robot: places the gripper with a seeded positioning error,
 //! then runs the gripper's fingers through [`crate::mechanics`].
 
-use crate::mechanics::{run_grasp, FingerSetup, MechanicsParams, Snapshot};
+use crate::mechanics::{run_grasp, CutFaces, FingerSetup, MechanicsParams, PartEdges, Snapshot};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -21,6 +21,10 @@ pub struct SimRobot {
     pub groove_height_mm: f64,
     pub finger_position_std_mm: f64,
     pub lock_repeatability_mm: f64,
+    /// Each finger's groove height off the plan, per grasp (std, mm).
+    pub finger_height_std_mm: f64,
+    /// Each finger axis's lean per direction, per grasp (std, rad).
+    pub finger_tilt_std_rad: f64,
     pub part_errors: PartErrors,
     pub publish_every_steps: u64,
     pub gravity_mm_s2: f64,
@@ -38,6 +42,8 @@ pub struct PartErrors {
     pub edge_offset_std_mm: f64,
     pub waviness_mm: f64,
     pub wavelength_mm: f64,
+    /// The cut faces' taper and the beam's lean (std each, mm over the thickness).
+    pub squareness_std_mm: f64,
 }
 
 /// Distinct random streams drawn from one request seed.
@@ -46,6 +52,9 @@ const MOVE_STREAM: u64 = 0x6d_6f_76_65;
 const PLACEMENT_STREAM: u64 = 0x70_6c_61_63_65;
 const LOCK_STREAM: u64 = 0x6c_6f_63_6b;
 const PART_STREAM: u64 = 0x70_61_72_74;
+const HEIGHT_STREAM: u64 = 0x68_65_69_67_68_74;
+const TILT_STREAM: u64 = 0x74_69_6c_74;
+const CUT_STREAM: u64 = 0x63_75_74;
 
 fn rng(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
     let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -88,10 +97,13 @@ impl SimRobot {
             groove_height_mm: g.groove_height_mm,
             finger_position_std_mm: g.finger_position_std_mm,
             lock_repeatability_mm: g.lock_repeatability_mm,
+            finger_height_std_mm: g.finger_height_std_mm,
+            finger_tilt_std_rad: g.finger_tilt_std_mrad * 1e-3,
             part_errors: PartErrors {
                 edge_offset_std_mm: cell.sim.part_edge_offset_std_mm,
                 waviness_mm: cell.sim.edge_waviness_mm,
                 wavelength_mm: cell.sim.edge_waviness_wavelength_mm,
+                squareness_std_mm: cell.sim.edge_squareness_std_mm,
             },
             publish_every_steps: cell.sim.publish_every_steps,
             gravity_mm_s2: cell.sim.gravity_mm_s2,
@@ -175,11 +187,18 @@ impl SimRobot {
         // The real part: its drawing with this part's tolerance and waviness.
         let part_seed = self.part_instance_seed.unwrap_or(req.seed);
         let real_part = perturb_part(&req.part, &self.part_errors, &mut rng(part_seed, PART_STREAM));
+        let cut_faces = {
+            let mut r = rng(part_seed, CUT_STREAM);
+            let std = self.part_errors.squareness_std_mm;
+            CutFaces { taper_mm: normal(&mut r, std), tilt_mm: Vector2::new(normal(&mut r, std), normal(&mut r, std)) }
+        };
         // Each finger starts back along its approach line until it clears the
         // planned part's edges by the start clearance (the gripper knows the
         // plan, not where the part really is), and sits slightly off its
         // planned line (an error source).
         let mut finger_rng = rng(req.seed, FINGER_STREAM);
+        let mut height_rng = rng(req.seed, HEIGHT_STREAM);
+        let mut tilt_rng = rng(req.seed, TILT_STREAM);
         let planned_edges = crate::mechanics::PartEdges::new(&req.part);
         // Approach directions: the plan's (independent fingers), or the
         // jaws' (two fingers on one jaw, one on the other, the jaws moving
@@ -217,10 +236,13 @@ impl SimRobot {
                 let a = part_to_planned_gripper.rotation * approach_part(i);
                 let across = Vector2::new(-a.y, a.x) * normal(&mut finger_rng, self.finger_position_std_mm);
                 // The groove is set to the plan's finger height (the sheet's
-                // height at the planned contacts).
-                let groove_z_mm = f.height_mm;
+                // height at the planned contacts), as well as the finger's
+                // mount repeats.
+                let groove_z_mm = f.height_mm + normal(&mut height_rng, self.finger_height_std_mm);
+                let t = self.finger_tilt_std_rad;
+                let tilt_rad = Vector2::new(normal(&mut tilt_rng, t), normal(&mut tilt_rng, t));
                 let actuator = if jaw.is_some() { 0 } else { i };
-                FingerSetup { start_mm: c - a * back + across, approach: a, groove_z_mm, actuator }
+                FingerSetup { start_mm: c - a * back + across, approach: a, groove_z_mm, actuator, tilt_rad }
             })
             .collect();
         let mut mech = self.mechanics.clone();
@@ -230,7 +252,7 @@ impl SimRobot {
         let lock_offsets: Vec<f64> =
             fingers.iter().map(|_| normal(&mut lock_rng, self.lock_repeatability_mm)).collect();
         let run = run_grasp(
-            &real_part,
+            &PartEdges::with_cut_faces(&real_part, cut_faces),
             &fingers,
             before,
             &mech,

@@ -76,9 +76,9 @@ impl Calibration {
     /// - The simulated count of planned end states lies in the binomial
     ///   band of the predicted probability: within 3 σ + 1 trial.
     /// - Where the planned state has at least 5 simulated trials, each
-    ///   in-plane axis's predicted spread is within a factor of 2 of the
-    ///   simulated one where either exceeds 0.005 mm (rotations at 50 mm),
-    ///   within 0.005 mm otherwise.
+    ///   axis's predicted spread, in the plane and out of it, is within a
+    ///   factor of 2 of the simulated one where either exceeds 0.005 mm
+    ///   (rotations at 50 mm), within 0.005 mm otherwise.
     pub fn check(&self) -> Vec<String> {
         let mut out = Vec::new();
         let n = self.trials as f64;
@@ -98,6 +98,9 @@ impl Calibration {
                 ("x", self.predicted_after_std_mm.x, self.simulated_after_std_mm.x),
                 ("y", self.predicted_after_std_mm.y, self.simulated_after_std_mm.y),
                 ("rz at 50 mm", self.predicted_after_std_mrad.rz * 0.05, self.simulated_after_std_mrad.rz * 0.05),
+                ("z", self.predicted_after_std_mm.z, self.simulated_after_std_mm.z),
+                ("rx at 50 mm", self.predicted_after_std_mrad.rx * 0.05, self.simulated_after_std_mrad.rx * 0.05),
+                ("ry at 50 mm", self.predicted_after_std_mrad.ry * 0.05, self.simulated_after_std_mrad.ry * 0.05),
             ];
             for (axis, predicted, simulated) in pairs {
                 let ok = if predicted.max(simulated) > 0.005 {

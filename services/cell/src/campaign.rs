@@ -184,8 +184,8 @@ pub struct CaseResult {
     pub paper_trials: u64,
     /// Why trials failed, with counts.
     pub failures: Vec<(String, u64)>,
-    /// The solver's prediction for the case's grasp, at the centroid as
-    /// the simulation is measured (gauge noise not included).
+    /// The solver's prediction for the case's grasp, at the centroid and
+    /// read by the gauges as the simulation is (their noise and resolution).
     pub predicted_after_std: Std6,
     /// Predicted trials ending within `located_within_mm`.
     pub predicted_successes: f64,
@@ -210,9 +210,10 @@ fn trial_seed(seed: u64, case: u32, trial: u64) -> u64 {
 /// threads; `progress(done)` is called as trials finish.
 ///
 /// Behavior: the simulator never sees the planned outcome; the part's
-/// final pose is the mechanics' result. Gauge noise (`sim.gauge_noise_mm`;
-/// rotations: that noise over the rotation lever) is added to both
-/// measurements.
+/// final pose is the mechanics' result. Both measurements are read as the
+/// gauges read them: with their noise (`sim.gauge_noise_mm`) and rounded to
+/// their resolution (`sim.gauge_resolution_mm`); a rotation as its
+/// displacement at the rotation lever.
 pub fn run_case(
     config: &ConfigDir,
     file: &CampaignFile,
@@ -238,7 +239,8 @@ pub fn run_case(
     if let Some(c) = case.start_clearance_mm {
         errors.start_clearance_mm = c;
     }
-    // The bench's start spread is the case's own (the robot places exactly).
+    // One physical part per case (as the simulator's part_instance_seed below).
+    errors.same_part_every_grasp = true;
     req.errors = errors;
     let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
         .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
@@ -263,6 +265,7 @@ pub fn run_case(
     robot.part_instance_seed = Some(trial_seed(seed, case.case, u64::MAX));
     let nominal = grasp.gripper_in_part.inverse();
     let gauge = cell.sim.gauge_noise_mm;
+    let resolution = cell.sim.gauge_resolution_mm;
     let lever = file.paper_rotation_lever_mm;
     let job = JobId::new(&format!("campaign-case-{}", case.case)).expect("a valid id");
     let rows = parallel_trials(
@@ -281,21 +284,7 @@ pub fn run_case(
             };
             let out = robot.execute(&req, &mut |_, _| {});
             let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(trial_seed ^ 0x6761_7567_65);
-            let mut measure = |e: PoseError6| {
-                if gauge <= 0.0 {
-                    return e;
-                }
-                let n = Normal::new(0.0, gauge).unwrap();
-                let mut d = || n.sample(&mut noise);
-                PoseError6 {
-                    x_mm: e.x_mm + d(),
-                    y_mm: e.y_mm + d(),
-                    z_mm: e.z_mm + d(),
-                    rx_rad: e.rx_rad + d() / lever,
-                    ry_rad: e.ry_rad + d() / lever,
-                    rz_rad: e.rz_rad + d() / lever,
-                }
-            };
+            let mut measure = |e: PoseError6| gauge_reading(e, gauge, resolution, lever, &mut noise);
             let before = measure(error_at_centroid(&nominal, &out.part_in_gripper_before, &centroid));
             let after = measure(error_at_centroid(&nominal, &out.part_in_gripper_final, &centroid));
             let final_error_mm =
@@ -347,15 +336,19 @@ pub fn run_case(
         }
     }
     let (prediction, samples) = rfa_grasp_solver::predict::predict_with_samples(&part, &grasp, &req);
+    // The prediction as the gauges would read it: at the centroid, with
+    // their noise and resolution.
+    let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(trial_seed(seed, case.case, u64::MAX - 1));
     let at_centroid: Vec<PoseError6> = samples
         .iter()
-        .map(|&[x, y, rz]| PoseError6 {
-            x_mm: x - rz * centroid.y,
-            y_mm: y + rz * centroid.x,
-            z_mm: 0.0,
-            rx_rad: 0.0,
-            ry_rad: 0.0,
-            rz_rad: rz,
+        .map(|p| {
+            let at = PoseError6 {
+                x_mm: p.x_mm - p.rz_rad * centroid.y,
+                y_mm: p.y_mm + p.rz_rad * centroid.x,
+                z_mm: p.z_mm + p.rx_rad * centroid.y - p.ry_rad * centroid.x,
+                ..*p
+            };
+            gauge_reading(at, gauge, resolution, lever, &mut noise)
         })
         .collect();
     let result = CaseResult {
@@ -379,6 +372,34 @@ pub fn run_case(
         predicted_error_p99_mm: prediction.error_p99_mm,
     };
     Ok((result, rows))
+}
+
+/// A pose error (at the centroid) as the bench's gauges read it: each
+/// reading (mm; a rotation as its displacement at `lever_mm`) with the
+/// gauges' noise, rounded to their resolution (0: not rounded).
+fn gauge_reading(
+    e: PoseError6,
+    noise_mm: f64,
+    resolution_mm: f64,
+    lever_mm: f64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> PoseError6 {
+    let mut read = |mm: f64| {
+        let noisy = if noise_mm > 0.0 { mm + Normal::new(0.0, noise_mm).unwrap().sample(rng) } else { mm };
+        if resolution_mm > 0.0 {
+            (noisy / resolution_mm).round() * resolution_mm
+        } else {
+            noisy
+        }
+    };
+    PoseError6 {
+        x_mm: read(e.x_mm),
+        y_mm: read(e.y_mm),
+        z_mm: read(e.z_mm),
+        rx_rad: read(e.rx_rad * lever_mm) / lever_mm,
+        ry_rad: read(e.ry_rad * lever_mm) / lever_mm,
+        rz_rad: read(e.rz_rad * lever_mm) / lever_mm,
+    }
 }
 
 /// Runs `run(t)` for every trial `t` in `0..trials` on `threads` threads,

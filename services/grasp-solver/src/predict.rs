@@ -45,6 +45,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rfa_shared::msg::{EndState, ErrorSources, Grasp, GraspPrediction, SolveRequest, StdMm, StdMrad};
 use rfa_shared::part::{LoopPiece, PartModel};
+use rfa_shared::pose::PoseError6;
 
 /// A locked finger holds its position this many times stiffer than its
 /// servo (the simulator's lock).
@@ -124,6 +125,80 @@ struct Inputs {
 impl Inputs {
     fn zero(fingers: usize, contacts: usize) -> Self {
         Inputs { across_mm: vec![0.0; fingers], edge_mm: vec![0.0; contacts], friction_n: vec![0.0; contacts] }
+    }
+}
+
+/// Where the grooves seat the sheet across its plane. In a groove of half
+/// angle β a sheet edge whose bottom corner lies Δρ further from the finger
+/// axis than its top corner sits Δρ tan β / 2 lower than the groove's
+/// centre; a finger set h high lifts it by h. The sheet's plane is the
+/// least-squares plane through those heights at the fingers' seats.
+struct OutOfPlane {
+    /// Per finger: the free-space normals of the edges it touches (part frame).
+    normals: Vec<Vec<Vector2<f64>>>,
+    /// (z, rot x, rot y) of the part frame from the fingers' heights: 3 × m.
+    fit: DMatrix<f64>,
+    /// +1 when the gripper's z axis is the part frame's, -1 when opposed.
+    up: f64,
+    thickness_mm: f64,
+    tan_half: f64,
+}
+
+impl OutOfPlane {
+    /// `None` when the seats lie on one line (the tilt about it is free).
+    fn new(part: &PartModel, grasp: &Grasp, statics: &Statics, half_groove: f64) -> Option<Self> {
+        let m = statics.fingers.len();
+        let mut normals = vec![Vec::new(); m];
+        let mut seats = vec![Vector2::zeros(); m];
+        for (i, f) in grasp.fingers.iter().enumerate() {
+            let points = &f.contacts_mm;
+            seats[i] = points.iter().map(|q| q.coords).sum::<Vector2<f64>>() / points.len().max(1) as f64;
+        }
+        for c in &statics.contacts {
+            normals[c.finger].push(c.edge.distance(&statics.fingers[c.finger].centre).1);
+        }
+        // A point (x, y) of the sheet rises by z + rx·y - ry·x.
+        let a = DMatrix::from_fn(m, 3, |i, j| match j {
+            0 => 1.0,
+            1 => seats[i].y,
+            _ => -seats[i].x,
+        });
+        let sv = a.clone().svd(false, false).singular_values;
+        let (least, most) = sv.iter().fold((f64::INFINITY, 0.0f64), |(l, h), v| (l.min(*v), h.max(*v)));
+        if m < 3 || least < 1e-6 * most {
+            return None;
+        }
+        let fit = a.pseudo_inverse(1e-12).ok()?;
+        let up = if (grasp.gripper_in_part.rotation * nalgebra::Vector3::z()).z >= 0.0 { 1.0 } else { -1.0 };
+        Some(OutOfPlane { normals, fit, up, thickness_mm: part.thickness_mm, tan_half: half_groove.tan() })
+    }
+
+    /// One draw of the sources: the part's (z mm, rot x rad, rot y rad).
+    fn sample(&self, e: &ErrorSources, rng: &mut rand_chacha::ChaCha8Rng) -> [f64; 3] {
+        // The part's kerf taper and the beam's lean: drawn for each grasp's
+        // part, or once for the one part every grasp takes.
+        let mut one_part = rand_chacha::ChaCha8Rng::seed_from_u64(0x6375_745f_6661_6365);
+        let part_rng = if e.same_part_every_grasp { &mut one_part } else { &mut *rng };
+        let s = e.edge_squareness_std_mm;
+        let taper = normal(part_rng, s);
+        let lean = Vector2::new(normal(part_rng, s), normal(part_rng, s));
+        let tilt_std = e.finger_tilt_std_mrad * 1e-3;
+        let heights: Vec<f64> = self
+            .normals
+            .iter()
+            .map(|normals| {
+                let h = normal(rng, e.finger_height_std_mm);
+                let tilt = Vector2::new(normal(rng, tilt_std), normal(rng, tilt_std));
+                // Δρ = ρ_bottom - ρ_top: the cut face's offset towards the
+                // finger, and the axis leaning towards the edge (-n) at the top.
+                let d_rho =
+                    normals.iter().map(|n| -(taper + lean.dot(n)) - tilt.dot(n) * self.thickness_mm).sum::<f64>()
+                        / normals.len().max(1) as f64;
+                self.up * (h - d_rho * self.tan_half / 2.0)
+            })
+            .collect();
+        let o = &self.fit * DVector::from_vec(heights);
+        [o[0], o[1], o[2]]
     }
 }
 
@@ -480,9 +555,9 @@ pub fn predict(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> GraspPred
 }
 
 /// [`predict`], with the samples of the part's pose error in the planned
-/// contact set (x mm, y mm, rz rad about the part frame's origin), for
-/// spreads about another point.
-pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> (GraspPrediction, Vec<[f64; 3]>) {
+/// contact set (about the part frame's origin, part frame), for spreads
+/// about another point.
+pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> (GraspPrediction, Vec<PoseError6>) {
     let e: &ErrorSources = &req.errors;
     let r = grasp.finger_radius_mm;
     let fingers: Vec<Finger> =
@@ -507,9 +582,19 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let wedged_fingers = wedged.iter().filter(|w| **w).count();
     let zero = Inputs::zero(m, k);
     let outline: Vec<Point2<f64>> = part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default();
-    let vertex_error = |g: [f64; 3]| -> f64 {
-        outline.iter().map(|v| (Vector2::new(g[0], g[1]) + perp(v.coords) * g[2]).norm()).fold(0.0, f64::max)
+    // An outline vertex's displacement: in the plane from the gripper's
+    // planar offset `g`, across it from the sheet's (z, rot x, rot y) `o`.
+    let vertex_error_3d = |g: [f64; 3], o: [f64; 3]| -> f64 {
+        outline
+            .iter()
+            .map(|v| {
+                let planar = (Vector2::new(g[0], g[1]) + perp(v.coords) * g[2]).norm();
+                let across = o[0] + o[1] * v.y - o[2] * v.x;
+                planar.hypot(across)
+            })
+            .fold(0.0, f64::max)
     };
+    let vertex_error = |g: [f64; 3]| vertex_error_3d(g, [0.0; 3]);
     let failed = |why: String| {
         let p = GraspPrediction {
             planned_probability: 0.0,
@@ -692,8 +777,13 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
                 .fold(e.start_clearance_mm, f64::max)
         })
         .collect();
+    let seats = OutOfPlane::new(part, grasp, &statics, half_groove);
     // Sampling the linear model.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x7072_6564_6963_74);
+    // The out-of-plane sources draw from a stream of their own, so that
+    // switching them leaves the in-plane samples as they were.
+    let mut rng_across = rand_chacha::ChaCha8Rng::seed_from_u64(0x6f75_745f_6f66_5f70);
+    let mut out_of_plane: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     let s = &e.start_std;
     let centroid = grasp.gripper_in_part.translation.vector;
     let waves: Vec<usize> = {
@@ -712,8 +802,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         let sample = Sampled {
             across: (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect(),
             edge: {
-                let offset = normal(&mut rng, e.edge_offset_std_mm);
-                let phases: Vec<f64> = waves.iter().map(|_| rng.gen_range(0.0..std::f64::consts::TAU)).collect();
+                // One physical part for every grasp: the same draws each time.
+                let mut one_part = rand_chacha::ChaCha8Rng::seed_from_u64(0x6f6e_655f_7061_7274);
+                let part_rng = if e.same_part_every_grasp { &mut one_part } else { &mut rng };
+                let offset = normal(part_rng, e.edge_offset_std_mm);
+                let phases: Vec<f64> = waves.iter().map(|_| part_rng.gen_range(0.0..std::f64::consts::TAU)).collect();
                 statics
                     .contacts
                     .iter()
@@ -755,7 +848,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         for (gen, c) in generators.iter().zip(nearest_in_zonotope(&generators, [start_t.x, start_t.y, dt])) {
             add(*gen, c, &mut g);
         }
-        let planned = vertex_error(g);
+        let o = seats.as_ref().map(|seats| seats.sample(e, &mut rng_across)).unwrap_or([0.0; 3]);
+        for a in 0..3 {
+            out_of_plane[a].push(o[a]);
+        }
+        let planned = vertex_error_3d(g, o);
         errors_planned.push(planned);
         for a in 0..3 {
             axes[a].push(-g[a]);
@@ -797,11 +894,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
                 total[a] += pose[a] - bias[a];
             }
             state_counts[si] += 1;
-            state_errors[si].push(vertex_error(alone));
+            state_errors[si].push(vertex_error_3d(alone, o));
             here = true;
         }
         elsewhere += usize::from(here);
-        errors_all.push(vertex_error(total));
+        errors_all.push(vertex_error_3d(total, o));
     }
     let std = |v: &[f64]| {
         let n = v.len().max(1) as f64;
@@ -874,6 +971,27 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             format!("{} in {:.0} % of grasps ({:.3} mm)", st.description, st.probability * 100.0, st.error_mm),
         ));
     }
+    let across_rms = {
+        let n = out_of_plane[0].len().max(1) as f64;
+        let at_outline = (0..out_of_plane[0].len())
+            .map(|j| vertex_error_3d([0.0; 3], [out_of_plane[0][j], out_of_plane[1][j], out_of_plane[2][j]]).powi(2))
+            .sum::<f64>();
+        (at_outline / n).sqrt()
+    };
+    match &seats {
+        Some(_) if across_rms > 1e-4 => limits.push((
+            across_rms,
+            format!(
+                "the grooves set the sheet's height under each finger: finger heights ({} mm), axis lean ({} mrad) and cut faces off square ({} mm) tilt it by {across_rms:.3} mm at the outline (RMS)",
+                e.finger_height_std_mm, e.finger_tilt_std_mrad, e.edge_squareness_std_mm
+            ),
+        )),
+        Some(_) => {}
+        None => limits.push((
+            0.0,
+            "the fingers' seats lie on one line: nothing but the support sets the sheet's tilt about it (out-of-plane spread not predicted)".into(),
+        )),
+    }
     if softest_compliance > 0.0 {
         let stiffness = 1.0 / softest_compliance;
         if stiffness < 50.0 {
@@ -887,14 +1005,27 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         }
     }
     limits.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let samples: Vec<[f64; 3]> = (0..axes[0].len()).map(|i| [axes[0][i], axes[1][i], axes[2][i]]).collect();
+    let samples: Vec<PoseError6> = (0..axes[0].len())
+        .map(|i| PoseError6 {
+            x_mm: axes[0][i],
+            y_mm: axes[1][i],
+            z_mm: out_of_plane[0][i],
+            rx_rad: out_of_plane[1][i],
+            ry_rad: out_of_plane[2][i],
+            rz_rad: axes[2][i],
+        })
+        .collect();
     let error_percentiles_mm =
         [0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 1.0].iter().map(|&q| [q, quantile(&mut errors_all, q)]).collect();
     let prediction = GraspPrediction {
         planned_bias_mm: StdMm { x: -bias[0], y: -bias[1], z: 0.0 },
         planned_bias_mrad: StdMrad { rx: 0.0, ry: 0.0, rz: -bias[2] * 1e3 },
-        after_std_mm: StdMm { x: std(&axes[0]), y: std(&axes[1]), z: 0.0 },
-        after_std_mrad: StdMrad { rx: 0.0, ry: 0.0, rz: std(&axes[2]) * 1e3 },
+        after_std_mm: StdMm { x: std(&axes[0]), y: std(&axes[1]), z: std(&out_of_plane[0]) },
+        after_std_mrad: StdMrad {
+            rx: std(&out_of_plane[1]) * 1e3,
+            ry: std(&out_of_plane[2]) * 1e3,
+            rz: std(&axes[2]) * 1e3,
+        },
         planned_probability: (1.0 - p_other).clamp(0.0, 1.0),
         other_end_states,
         error_p99_mm: quantile(&mut errors_all, 0.99),
