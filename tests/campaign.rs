@@ -50,11 +50,39 @@ fn the_outside_in_case_reports_a_measured_success_count_and_the_run_is_reproduci
     let b = campaign(&["--case", "4", "--trials", "6", "--seed", "9"]);
     let c = &a["cases"][0];
     assert_eq!(c["mode"], "outside-in");
-    let ok = c["successes"].as_u64().unwrap();
-    // Every trial that did not succeed says why.
-    let failed: u64 = c["failures"].as_array().unwrap().iter().map(|f| f[1].as_u64().unwrap()).sum();
+    let (ok, held) = (c["successes"].as_u64().unwrap(), c["held"].as_u64().unwrap());
+    assert!(ok <= held && held <= 6, "{c}");
+    // Every trial that did not succeed says why, and held-but-not-located
+    // ones say so: held and located are counted apart, as the paper does.
+    let failures = c["failures"].as_array().unwrap();
+    let failed: u64 = failures.iter().map(|f| f[1].as_u64().unwrap()).sum();
     assert_eq!(ok + failed, 6, "{c}");
+    let not_located: u64 = failures
+        .iter()
+        .filter(|f| f[0].as_str().unwrap().starts_with("held, but not located"))
+        .map(|f| f[1].as_u64().unwrap())
+        .sum();
+    assert_eq!(held - ok, not_located, "{c}");
     assert_eq!(a, b, "same seed, same campaign");
+}
+
+#[test]
+fn a_case_without_a_grasp_is_a_row_with_its_reason_and_the_campaign_goes_on() {
+    // With the paper's parallel jaw the solver finds no outside-in grasp on
+    // the plate (case 4); the campaign still reports all four cases.
+    let v = campaign(&["--kinematics", "parallel-jaw", "--trials", "2", "--seed", "3"]);
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.iter().map(|c| c["case"].as_u64().unwrap()).collect::<Vec<_>>(), vec![1, 2, 3, 4], "{v}");
+    for c in cases {
+        match c["no_grasp"].as_str() {
+            Some(why) => {
+                assert!(why.contains("no grasp") || why.contains("rank"), "{c}");
+                assert_eq!(c["trials"], 0, "{c}");
+            }
+            None => assert_eq!(c["trials"], 2, "{c}"),
+        }
+    }
+    assert!(cases.iter().filter(|c| c["case"].as_u64() != Some(4)).all(|c| c["no_grasp"].is_null()), "{v}");
 }
 
 #[test]

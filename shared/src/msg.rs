@@ -156,8 +156,9 @@ pub struct SolveRequest {
     pub errors: ErrorSources,
     /// How certified grasps are ordered: by `score` (the default here:
     /// Algorithm 1's order with the default weights) or by `prediction`
-    /// (probability of the planned end state, then predicted 99 % error,
-    /// then the score; what jobs ask for by default).
+    /// (probability of the planned end state, then predicted 99 % error in
+    /// 5 % steps, then the convergent region, then the score; what jobs ask
+    /// for by default).
     #[serde(default)]
     pub order: GraspOrder,
 }
@@ -167,8 +168,9 @@ pub struct SolveRequest {
 #[serde(rename_all = "kebab-case")]
 pub enum GraspOrder {
     /// Most likely to end in the planned contact set first; among equally
-    /// likely ones (within 1 %), the smaller predicted 99 % outline error,
-    /// then the higher score.
+    /// likely ones (within 1 %), the smaller predicted 99 % outline error
+    /// (in steps of 5 %, the 600-sample estimate's resolution), then the
+    /// larger convergent region, then the higher score.
     Prediction,
     /// The ranking score alone ([`RankingWeights`]; by default perimeter,
     /// the seed paper's order).

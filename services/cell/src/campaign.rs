@@ -23,7 +23,8 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rfa_shared::config::{parse_toml, ConfigDir, PoseErrorStd};
 use rfa_shared::ids::{JobId, PartId, RobotId};
-use rfa_shared::msg::{ExecuteRequest, GraspMode, GraspStatus, SolutionCriterion};
+use rfa_shared::msg::{ExecuteRequest, GraspMode, GraspPrediction, GraspStatus, SolutionCriterion};
+use rfa_shared::part::PartModel;
 use rfa_shared::pose::PoseError6;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -154,9 +155,13 @@ pub struct TrialRow {
     pub case: u32,
     pub trial: u64,
     pub seed: u64,
+    /// The grasp held the part: force closure at its end (the probe).
     pub held: bool,
+    /// Held, and every outline vertex within `located_within_mm` of its
+    /// place in the solution: the paper's success.
+    pub located: bool,
     pub reason: Option<String>,
-    /// Measured (gauge noise included) pose error before and after.
+    /// Measured (gauges' noise and resolution included) pose error before and after.
     pub before: PoseError6,
     pub after: PoseError6,
     /// Largest displacement of an outline vertex from its nominal place (true pose).
@@ -173,6 +178,11 @@ pub struct CaseResult {
     pub trials: u64,
     /// Trials that located and held the part (see `located_within_mm`).
     pub successes: u64,
+    /// Trials that held the part (force closure), located or not.
+    pub held: u64,
+    /// Why the case ran no trial: the solver found no grasp (every other
+    /// field then describes no trial).
+    pub no_grasp: Option<String>,
     pub before_std: Std6,
     /// Over the successful trials.
     pub after_std: Std6,
@@ -191,6 +201,35 @@ pub struct CaseResult {
     pub predicted_successes: f64,
     pub predicted_planned_probability: f64,
     pub predicted_error_p99_mm: f64,
+}
+
+impl CaseResult {
+    /// A case that ran no trial because there was no grasp to run: `why`.
+    fn without_grasp(file: &CampaignFile, case: &CaseConfig, part: &PartModel, why: String) -> CaseResult {
+        let lever = file.paper_rotation_lever_mm;
+        CaseResult {
+            case: case.case,
+            mode: case.mode,
+            part: part.id.clone(),
+            trials: 0,
+            successes: 0,
+            held: 0,
+            no_grasp: Some(why),
+            before_std: Std6::default(),
+            after_std: Std6::default(),
+            max_final_error_mm: 0.0,
+            grasp_perimeter_mm: 0.0,
+            paper_before_std: Std6::from_paper(&case.paper.before, lever),
+            paper_after_std: Std6::from_paper(&case.paper.after, lever),
+            paper_successes: case.paper.successes,
+            paper_trials: case.paper.trials,
+            failures: Vec::new(),
+            predicted_after_std: Std6::default(),
+            predicted_successes: 0.0,
+            predicted_planned_probability: 0.0,
+            predicted_error_p99_mm: GraspPrediction::UNKNOWN_ERROR_MM,
+        }
+    }
 }
 
 /// The part's pose error (actual against nominal, both part-in-gripper)
@@ -242,14 +281,21 @@ pub fn run_case(
     // One physical part per case (as the simulator's part_instance_seed below).
     errors.same_part_every_grasp = true;
     req.errors = errors;
-    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req)
-        .map_err(|e| anyhow::anyhow!("case {}: the solver found no grasp: {e}", case.case))?;
-    let grasp = grasps
-        .get(case.rank.saturating_sub(1))
-        .with_context(|| {
-            format!("case {}: rank = {} but the solver returned {} grasps", case.case, case.rank, grasps.len())
-        })?
-        .clone();
+    // A case without a grasp is a row of the table with its reason, not
+    // the end of the campaign.
+    let grasps = match rfa_grasp_solver::solve_with(&part, &req) {
+        Ok((grasps, _)) => grasps,
+        Err(e) => {
+            return Ok((
+                CaseResult::without_grasp(file, case, &part, format!("the solver found no grasp: {e}")),
+                Vec::new(),
+            ))
+        }
+    };
+    let Some(grasp) = grasps.get(case.rank.saturating_sub(1)).cloned() else {
+        let why = format!("rank = {} but the solver returned {} grasps", case.rank, grasps.len());
+        return Ok((CaseResult::without_grasp(file, case, &part, why), Vec::new()));
+    };
     let mut cell_for_case = cell.clone();
     if let Some(c) = case.start_clearance_mm {
         cell_for_case.gripper.start_clearance_mm = c;
@@ -289,22 +335,24 @@ pub fn run_case(
             let after = measure(error_at_centroid(&nominal, &out.part_in_gripper_final, &centroid));
             let final_error_mm =
                 rfa_sequencer::report::max_vertex_error_mm(&part, &nominal, &out.part_in_gripper_final);
-            let (held, reason) = match &out.status {
-            GraspStatus::Held if final_error_mm <= file.located_within_mm => (true, None),
-            GraspStatus::Held => (
-                false,
-                Some(format!(
-                    "held, but not located: the part ended {final_error_mm:.3} mm from the solution (located_within_mm = {})",
-                    file.located_within_mm
-                )),
-            ),
-            GraspStatus::Failed { reason } => (false, Some(reason.clone())),
-        };
+            let (held, located, reason) = match &out.status {
+                GraspStatus::Held if final_error_mm <= file.located_within_mm => (true, true, None),
+                GraspStatus::Held => (
+                    true,
+                    false,
+                    Some(format!(
+                        "held, but not located: the part ended {final_error_mm:.3} mm from the solution (located_within_mm = {})",
+                        file.located_within_mm
+                    )),
+                ),
+                GraspStatus::Failed { reason } => (false, false, Some(reason.clone())),
+            };
             let row = TrialRow {
                 case: case.case,
                 trial: t,
                 seed: trial_seed,
                 held,
+                located,
                 reason,
                 before,
                 after,
@@ -316,9 +364,9 @@ pub fn run_case(
         },
         progress,
     );
-    let held: Vec<&TrialRow> = rows.iter().filter(|r| r.held).collect();
+    let located: Vec<&TrialRow> = rows.iter().filter(|r| r.located).collect();
     let mut failures: Vec<(String, u64)> = Vec::new();
-    for r in rows.iter().filter(|r| !r.held) {
+    for r in rows.iter().filter(|r| !r.located) {
         // Group by the reason's kind: its text with the numbers blanked.
         let mut kind = String::new();
         for c in r.reason.clone().unwrap_or_default().chars() {
@@ -356,10 +404,12 @@ pub fn run_case(
         mode: case.mode,
         part: part.id.clone(),
         trials,
-        successes: held.len() as u64,
+        successes: located.len() as u64,
+        held: rows.iter().filter(|r| r.held).count() as u64,
+        no_grasp: None,
         before_std: Std6::of(&rows.iter().map(|r| r.before).collect::<Vec<_>>()),
-        after_std: Std6::of(&held.iter().map(|r| r.after).collect::<Vec<_>>()),
-        max_final_error_mm: held.iter().map(|r| r.final_error_mm).fold(0.0, f64::max),
+        after_std: Std6::of(&located.iter().map(|r| r.after).collect::<Vec<_>>()),
+        max_final_error_mm: located.iter().map(|r| r.final_error_mm).fold(0.0, f64::max),
         grasp_perimeter_mm: grasp.perimeter_mm,
         paper_before_std: Std6::from_paper(&case.paper.before, lever),
         paper_after_std: Std6::from_paper(&case.paper.after, lever),
@@ -433,17 +483,22 @@ pub fn parallel_trials<R: Send>(
 
 /// The paper's table layout with the simulation beside the paper.
 pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    let mode = match r.mode {
+        GraspMode::InsideOut => "inside-out",
+        GraspMode::OutsideIn => "outside-in",
+    };
+    if let Some(why) = &r.no_grasp {
+        writeln!(out, "Case {} ({mode}, part {}): no trials: {why}", r.case, r.part)?;
+        return writeln!(out, "  paper: {}/{} located and held\n", r.paper_successes, r.paper_trials);
+    }
     writeln!(
         out,
-        "Case {} ({}, part {}): {}/{} located and held (paper: {}/{}); largest final error {:.4} mm",
+        "Case {} ({mode}, part {}): {}/{} located and held, {} held (paper: {}/{} located and held); largest final error {:.4} mm",
         r.case,
-        match r.mode {
-            GraspMode::InsideOut => "inside-out",
-            GraspMode::OutsideIn => "outside-in",
-        },
         r.part,
         r.successes,
         r.trials,
+        r.held,
         r.paper_successes,
         r.paper_trials,
         r.max_final_error_mm
@@ -482,7 +537,7 @@ pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Res
 pub fn write_outputs(dir: &Path, results: &[CaseResult], rows: &[TrialRow]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut csv = String::from(
-        "case,trial,seed,held,before_x_mm,before_y_mm,before_z_mm,before_rx_mrad,before_ry_mrad,before_rz_mrad,after_x_mm,after_y_mm,after_z_mm,after_rx_mrad,after_ry_mrad,after_rz_mrad,final_error_mm,steps,compute_s,reason\n",
+        "case,trial,seed,held,located,before_x_mm,before_y_mm,before_z_mm,before_rx_mrad,before_ry_mrad,before_rz_mrad,after_x_mm,after_y_mm,after_z_mm,after_rx_mrad,after_ry_mrad,after_rz_mrad,final_error_mm,steps,compute_s,reason\n",
     );
     for r in rows {
         let e = |p: &PoseError6| {
@@ -497,11 +552,12 @@ pub fn write_outputs(dir: &Path, results: &[CaseResult], rows: &[TrialRow]) -> a
             )
         };
         csv += &format!(
-            "{},{},{},{},{},{},{:.6},{},{:.4},\"{}\"\n",
+            "{},{},{},{},{},{},{},{:.6},{},{:.4},\"{}\"\n",
             r.case,
             r.trial,
             r.seed,
             r.held,
+            r.located,
             e(&r.before),
             e(&r.after),
             r.final_error_mm,

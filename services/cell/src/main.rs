@@ -966,8 +966,7 @@ fn campaign(
                 .iter()
                 .map(|row| rfa_monitor::campaign::CampaignTrial {
                     trial: row.trial,
-                    // A campaign's `held` is "located and held" already.
-                    located: row.held,
+                    located: row.located,
                     reason: row.reason.clone(),
                     after: row.after,
                     final_error_mm: row.final_error_mm,

@@ -396,8 +396,13 @@ pub(crate) fn finish(
             g.prediction = Some(crate::predict::predict(part, g, req));
         }
         if req.order == GraspOrder::Prediction {
-            // Stable: equal predictions keep the score's order.
-            grasps.sort_by(|a, b| prediction_order(a).total_cmp(&prediction_order(b)));
+            // Stable: grasps the prediction cannot tell apart, converging
+            // from equally far, keep the score's order.
+            grasps.sort_by(|a, b| {
+                prediction_order(a)
+                    .total_cmp(&prediction_order(b))
+                    .then(b.quality.convergent_region_mm.total_cmp(&a.quality.convergent_region_mm))
+            });
         }
         for (i, g) in grasps.iter_mut().enumerate() {
             g.rank = i + 1;
@@ -425,12 +430,23 @@ pub(crate) fn finish(
     Ok((grasps, stats))
 }
 
+/// The resolution of the predicted 99 % error, as a ratio: it is about the
+/// sixth largest of 600 samples, whose count above it is 6 ± 2.4, so it is
+/// known to about ±5 %.
+const P99_RESOLUTION: f64 = 1.05;
+
 /// The key of [`GraspOrder::Prediction`], smallest first: the planned end
 /// state's probability in whole percent (higher first), then the predicted
-/// 99 % outline error in µm.
+/// 99 % outline error in steps of [`P99_RESOLUTION`]. Grasps within one
+/// step are ranked by their convergent region (larger first): when the
+/// prediction cannot tell them apart, the one that converges from further
+/// away has the margin against what the model leaves out.
 fn prediction_order(g: &Grasp) -> f64 {
     match &g.prediction {
-        Some(p) => -(p.planned_probability * 100.0).round() * 1e9 + (p.error_p99_mm * 1e3).round().min(1e8),
+        Some(p) => {
+            let step = (p.error_p99_mm.max(1e-6).ln() / P99_RESOLUTION.ln()).floor().clamp(-1e6, 1e6);
+            -(p.planned_probability * 100.0).round() * 1e9 + step
+        }
         None => f64::MAX,
     }
 }
