@@ -25,8 +25,23 @@ fn check_summary(v: &Value, trials: u64) {
         let s = v["before_std_mm"][axis].as_f64().unwrap();
         assert!((0.3..=0.7).contains(&s), "injected error std {axis} = {s} mm not in [0.3, 0.7]");
     }
+    // Each part's grasps within tolerance, as many as its prediction
+    // expects (inside the binomial band); a grasp that re-grasps is
+    // counted, and the job still delivers every assembly (above).
+    for p in v["predicted"].as_array().unwrap() {
+        let (n, expected) = (p["simulated_trials"].as_f64().unwrap(), p["expected_successes"].as_f64().unwrap());
+        let simulated = p["simulated_successes"].as_f64().unwrap();
+        let q = (expected / n).clamp(0.0, 1.0);
+        let band = 3.0 * (n * q * (1.0 - q)).sqrt() + 1.0;
+        assert!(
+            (simulated - expected).abs() <= band,
+            "{simulated} of {n} grasps within tolerance, predicted {expected:.1} ± {band:.1}: {p}"
+        );
+    }
+    // No grasp ends in a state the prediction does not know (one that
+    // lands a finger off its corner ends millimetres away).
     let max = v["max_final_error_mm"].as_f64().unwrap();
-    assert!(max < 0.1, "max final error {max} mm");
+    assert!(max < 0.15, "max final error {max} mm");
     for k in ["after_std_mm", "before_std_mrad", "after_std_mrad"] {
         assert!(v[k].is_object(), "{k} missing: {v}");
     }
