@@ -1,0 +1,267 @@
+//! The exact solver: Algorithm 1's solutions found on the exact curves of
+//! finger centres (lines and arcs, [`crate::curve`]) instead of samples.
+//!
+//! Facts it rests on (three fingers, positions p₀, p₁, p₂, each on a
+//! corner or inside a smooth element of a centre curve):
+//! - On a straight element the distance to a fixed point is convex, so the
+//!   perimeter has no interior maximum there; on arcs it can, where the
+//!   perimeter is stationary: `t · (u_ij + u_ik) = 0` (t the tangent, u_ij
+//!   the unit vector from p_j to p_i).
+//! - Under the maximal-lengths criterion a point inside an element is a
+//!   solution when its two sides change in opposite senses along the
+//!   tangent; the solution set is then a region whose best perimeter lies
+//!   where a side is momentarily constant: `t_i · (p_i − p_j) = 0` (p_i
+//!   at the foot of p_j).
+//!
+//! So a solution cluster's best triple has each point on a corner, or
+//! on an element where one of these equations holds. For each triple of
+//! features (corners and elements) and each choice of equation per element
+//! point, the solver solves the system (Newton's method, at most three
+//! unknowns, several starts), keeps the roots inside their elements, nudges
+//! the foot points 10⁻⁴ mm into the region they bound, and keeps the
+//! triples that satisfy the criterion strictly (first-order derivatives,
+//! second order where the first vanishes). Feature triples whose bounding
+//! boxes cannot reach the perimeter fraction of the best found are skipped.
+//! Candidates are then filtered and certified as Algorithm 1's are
+//! ([`crate::pipeline::finish`]).
+//!
+//! Three smooth contacts (no corner) hold only at second order, where
+//! their normals meet in one point and curvature stops the turn about it;
+//! the curvature changes where an element meets the next smoothly, so the
+//! held part of a region can end next to such a junction while the lengths
+//! grow on past it. For those triples the solver also seeds walks at
+//! element ends (two points at ends or one at the other's foot) along
+//! which the third point is kept where its normal passes through the
+//! others' ([`walk_until_held`]).
+//!
+//! A corner finger's own test bounds regions too: where, leaving along one
+//! of its edges, its side to another point is momentarily constant (that
+//! point on the line through the corner across the edge, `Rule::Axis`).
+//!
+//! Known gap: regions cut by the closure test of a triple with a corner
+//! (four or more contacts, held at first order) are entered only from
+//! their foot points, so a best triple elsewhere on the held part's edge
+//! is not an equation of its own (not met in the tests).
+//!
+//! Against Algorithm 1 (0.5 mm) on 20 random holes: 66 clusters, the
+//! exact solver at all but three, never the best, and those three are the
+//! samples' doing: two stop a few spacings short of a wedge corner where
+//! the exact solver's better triple sits (they meet at 0.1 mm), and one is
+//! an island of samples on a thin region (one finger within a fraction of
+//! a millimetre of another's foot) that rises, unbroken in the continuum,
+//! to the exact solver's better triple 4 mm away.
+//!
+//! Entry point: [`solve_exact`], same request and reply as
+//! [`crate::algorithm1::solve`]. Performance: O(F³) feature triples in the
+//! number F of corners and elements (tens on a real part, against the
+//! thousands of samples of Algorithm 1), most pruned by the bound.
+//!
+//! ## Layout
+//! - this module: [`solve_exact`], the pipeline from features to certified
+//!   grasps, and the lazy closure test of the candidates;
+//! - `features`: corners and elements of the centre curves, the triples
+//!   worth solving;
+//! - `bounds`: boxes and angle ranges that prune triples before solving;
+//! - `rules`: the equations that place a solution's points and their
+//!   solution per triple, and the criterion's strict test;
+//! - `walk`: walks along the held triples of three smooth contacts;
+//! - `tests`: against Algorithm 1 and known answers.
+
+use crate::curve::{CentreCurve, Element};
+use crate::pipeline::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
+use nalgebra::{Matrix3, Point2, Vector2, Vector3};
+use rfa_shared::msg::{Grasp, SolutionCriterion, SolveRequest};
+use rfa_shared::part::PartModel;
+use std::time::Instant;
+
+mod bounds;
+mod features;
+mod rules;
+#[cfg(test)]
+mod tests;
+mod walk;
+
+use bounds::*;
+use features::*;
+use rules::*;
+use walk::*;
+
+/// Most corners and curve elements the exact solver takes (its cost grows
+/// as their cube): a finely tessellated outline should be simplified, or
+/// given exact arcs, first.
+pub const MAX_FEATURES: usize = 600;
+
+/// How far a point on a solution region's boundary is moved into it (mm).
+pub const NUDGE_MM: f64 = 1e-4;
+
+/// Solves `req` exactly: inside-out or outside-in, either criterion, three fingers.
+///
+/// Errors: the same as Algorithm 1's.
+pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
+    let started = Instant::now();
+    if req.fingers != 3 {
+        return Err(SolveError::FingerCount(req.fingers));
+    }
+    if !(req.finger_radius_mm >= 0.0) {
+        return Err(SolveError::Radius(req.finger_radius_mm));
+    }
+    check_sheet(part, req)?;
+    let curves = grasped_curves(part, req)?;
+    let set = FeatureSet::new(part, req, &curves)?;
+    let sign = set.sign;
+    let triples = set.triples();
+    // Candidates from the triples, best bound first; `next` is where the
+    // scan stopped, so a search down to a lower floor resumes there.
+    let mut cands: Vec<Candidate> = Vec::new();
+    let mut best: f64 = 0.0;
+    let mut next = 0;
+    let (with_unheld, skipped_unheld) = (std::cell::Cell::new(false), std::cell::Cell::new(false));
+    let mut scan = |floor: f64, cands: &mut Vec<Candidate>, next: &mut usize| {
+        while *next < triples.len() {
+            let (bound, idx) = triples[*next];
+            let threshold = (req.min_perimeter_fraction * best).min(floor);
+            if bound < threshold - 1e-9 {
+                return;
+            }
+            *next += 1;
+            let Some(found) = set.triple_candidates(idx, with_unheld.get()) else {
+                skipped_unheld.set(true);
+                continue;
+            };
+            for (pts, walk) in found {
+                let perimeter = perimeter_of(&pts);
+                // The same triple (points within 10⁻⁶ mm, so perimeters within 6·10⁻⁶).
+                if cands.iter().any(|c| {
+                    (c.perimeter - perimeter).abs() < 1e-5
+                        && (0..3).all(|m| (0..3).any(|n| (c.pts[m] - pts[n]).norm() < 1e-6))
+                }) {
+                    continue;
+                }
+                best = best.max(perimeter);
+                cands.push(Candidate { perimeter, pts, loops: idx.map(|i| set.feats[i].loop_index()), walk });
+            }
+        }
+    };
+    let mut floor = f64::INFINITY;
+    loop {
+        scan(floor, &mut cands, &mut next);
+        // Step 4 first (collisions, collinear, steep), then the lazy closure tests.
+        let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
+        let mut filter = CandidateFilter::new(part, req);
+        for c in &cands {
+            let base = points.len();
+            for m in 0..3 {
+                points.push((c.pts[m], c.loops[m]));
+            }
+            filter.consider(c.perimeter, &[base, base + 1, base + 2], &points);
+        }
+        let (kept, rejected) = filter.into_parts();
+        let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
+        let mut found = Vec::new();
+        for c in lazily_held(part, req, &kept, sign) {
+            let base = points.len();
+            for m in 0..3 {
+                points.push((c.pts[m], c.loops[m]));
+            }
+            found.push((c.perimeter, vec![base, base + 1, base + 2]));
+        }
+        let search = Search { started, searched: set.feats.len(), points: &points, found, rejected };
+        let result = finish(part, req, &curves, search);
+        // The bound pruned below the fraction of the best *candidate*; when
+        // the best certified grasp is worse, search on down to its fraction.
+        let more = next < triples.len();
+        match &result {
+            Ok((grasps, _)) if more => {
+                let best_closed = grasps.iter().map(|g| g.perimeter_mm).fold(0.0, f64::max);
+                let need = req.min_perimeter_fraction * best_closed;
+                if need < floor - 1e-9 && triples[next].0 >= need - 1e-9 {
+                    floor = need;
+                    continue;
+                }
+            }
+            Err(SolveError::NoneClosed { .. } | SolveError::NoSolution { .. }) if more && floor > 0.0 => {
+                floor = 0.0;
+                continue;
+            }
+            Err(SolveError::NoneClosed { .. } | SolveError::NoSolution { .. })
+                if skipped_unheld.get() && !with_unheld.get() =>
+            {
+                // Nothing holds: scan again with every triple, so that the
+                // error names the best candidate as Algorithm 1's would.
+                with_unheld.set(true);
+                (next, floor) = (0, 0.0);
+                continue;
+            }
+            _ => {}
+        }
+        return result;
+    }
+}
+
+/// A triple that passed step 3, before certification.
+#[derive(Debug, Clone)]
+struct Candidate {
+    perimeter: f64,
+    pts: [Point2<f64>; 3],
+    loops: [usize; 3],
+    walk: Option<Walk>,
+}
+
+/// The candidates worth certifying, best perimeter first. A triple on a
+/// region's boundary is tested for being held when it could still be
+/// reported (at most `max_results` held ones, down to the perimeter
+/// fraction of the best held); if it is not, it walks into its region
+/// ([`walk_until_held`]) and the walked triple takes its place by its own
+/// perimeter.
+fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: f64) -> Vec<Candidate> {
+    let mut queue: Vec<Candidate> = cands.to_vec();
+    queue.sort_by(|a, b| a.perimeter.total_cmp(&b.perimeter));
+    let mut out = Vec::new();
+    let (mut held_count, mut best_held) = (0usize, None::<f64>);
+    while let Some(c) = queue.pop() {
+        if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
+            out.push(c);
+            out.extend(queue.drain(..).rev());
+            break;
+        }
+        // Only a boundary triple needs the test now (to decide on walking);
+        // the others are certified once, by `finish`.
+        let Some(walk) = c.walk else {
+            out.push(c);
+            continue;
+        };
+        let is_held = |p: &[Point2<f64>; 3]| held(part, p, c.loops, req);
+        if is_held(&c.pts) {
+            held_count += 1;
+            best_held.get_or_insert(c.perimeter);
+            out.push(c);
+            continue;
+        }
+        let walked = walk_until_held(&walk, req.criterion, sign, &is_held);
+        match walked {
+            Some(p) => {
+                let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None };
+                let at = queue.partition_point(|x| x.perimeter < moved.perimeter);
+                queue.insert(at, moved);
+            }
+            // Kept so that its reason (not closed) is reported.
+            None => out.push(c),
+        }
+    }
+    out
+}
+
+/// The certification of [`crate::pipeline::finish`] (planar, then the
+/// V-groove contacts in 3-D) for finger centres `p`.
+fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRequest) -> bool {
+    let fingers: Vec<rfa_shared::msg::FingerPlan> = (0..3)
+        .map(|i| rfa_shared::msg::FingerPlan {
+            centre_mm: p[i],
+            contacts_mm: Vec::new(),
+            approach: Vector2::zeros(),
+            loop_index: loops[i],
+            height_mm: 0.0,
+        })
+        .collect();
+    crate::certify::holds(part, &fingers, req.finger_radius_mm, req.groove_included_angle_rad)
+}

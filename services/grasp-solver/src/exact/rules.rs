@@ -1,0 +1,437 @@
+//! The equations that place a solution's points ([`Rule`]) and their
+//! solution for one feature triple ([`solve_rules`]), with the criterion's
+//! strict test of the triples found.
+
+use super::*;
+
+/// The equation that places an element point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Rule {
+    /// The perimeter is stationary along the element.
+    Stationary,
+    /// The side to the given other point is stationary (the foot of that point).
+    Foot(usize),
+    /// The fingers are just clear of each other: the side to the given
+    /// point is [`apart_mm`] long (regions bounded by the collision test).
+    Apart(usize, f64),
+    /// The point sits at an end of its element (`true`: the far end) where
+    /// the next element continues smoothly. Three smooth contacts are held
+    /// only at second order, and the curvature that decides it changes
+    /// there, so the held part of a region can reach up to such an end
+    /// while the lengths go on growing past it.
+    End(bool),
+    /// The point lies where a corner finger of the triple (`corner`),
+    /// leaving along its `leave`-th direction, keeps its side to this point
+    /// momentarily constant: on the line through the corner across that
+    /// direction (`far`: the second crossing of an arc). Regions end there
+    /// when the corner's own test of step 3 stops holding.
+    Axis { corner: usize, leave: usize, far: bool },
+}
+
+/// The length of a side whose fingers (radius `r`) just clear each other.
+pub(super) fn apart_mm(r: f64) -> f64 {
+    2.0 * r + 1e-6
+}
+
+/// A point of a candidate: where it is and how the curve leaves it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Located {
+    pub(super) p: Point2<f64>,
+    /// Directions leaving the point along the curve, with the curve's
+    /// curvature vector along each (zero on lines and at corners).
+    pub(super) leave: [(Vector2<f64>, Vector2<f64>); 2],
+}
+
+pub(super) fn locate(f: &Feature, s: f64) -> Located {
+    match *f {
+        Feature::Corner { p, e_prev, e_next, .. } => {
+            Located { p, leave: [(e_prev, Vector2::zeros()), (e_next, Vector2::zeros())] }
+        }
+        Feature::Element { e: e @ Element::Line { .. }, .. } => {
+            let t = e.tangent(s);
+            Located { p: e.point(s), leave: [(t, Vector2::zeros()), (-t, Vector2::zeros())] }
+        }
+        Feature::Element { e: Element::Arc { centre, radius, start_rad, sweep_rad }, .. } => {
+            // One sine and cosine for the point, its tangent and curvature.
+            let sg = sweep_rad.signum();
+            let (sin, cos) = (start_rad + sg * s / radius).sin_cos();
+            let p = centre + Vector2::new(cos, sin) * radius;
+            let t = Vector2::new(-sin, cos) * sg;
+            let k = Vector2::new(-cos, -sin) / radius;
+            Located { p, leave: [(t, k), (-t, k)] }
+        }
+    }
+}
+
+/// Rate of change of |p − q| along (e, k) leaving p: (first, second) derivatives.
+pub(super) fn side_rates(p: &Located, q: Point2<f64>, e: Vector2<f64>, k: Vector2<f64>) -> (f64, f64) {
+    let d = p.p - q;
+    let len = d.norm().max(1e-300);
+    let u = d / len;
+    let first = e.dot(&u);
+    let second = (1.0 - first * first) / len + k.dot(&u);
+    (first, second)
+}
+
+/// Below this a first derivative counts as zero (the second order decides).
+pub(super) const RATE_TOL: f64 = 1e-9;
+
+/// `sign · change < 0` (inside-out: strictly shortens), first order first.
+pub(super) fn improves(first: f64, second: f64, sign: f64) -> bool {
+    if first.abs() > RATE_TOL {
+        sign * first < 0.0
+    } else {
+        sign * second < -RATE_TOL
+    }
+}
+
+/// Algorithm 1's step 3 for a located triple, in the continuum.
+pub(super) fn strictly_accepted(pts: &[Located; 3], criterion: SolutionCriterion, sign: f64) -> bool {
+    (0..3).all(|i| {
+        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+        pts[i].leave.iter().all(|&(e, kv)| {
+            let (aj, bj) = side_rates(&pts[i], pts[j].p, e, kv);
+            let (ak, bk) = side_rates(&pts[i], pts[k].p, e, kv);
+            match criterion {
+                SolutionCriterion::MaximalLengths => improves(aj, bj, sign) || improves(ak, bk, sign),
+                SolutionCriterion::Perimeter => improves(aj + ak, bj + bk, sign),
+            }
+        })
+    })
+}
+
+/// The arc length on element `e` of the foot of `q`: the closest point of
+/// a line's extension, or the point of an arc's circle on the line through
+/// its centre and `q` (`far`: the side away from `q`). May lie outside
+/// `[0, len]`; the caller checks.
+pub(super) fn foot_on(e: &Element, q: Point2<f64>, far: bool) -> f64 {
+    match *e {
+        Element::Line { a, b } => (q - a).dot(&(b - a).normalize()),
+        Element::Arc { centre, .. } => {
+            let d = if far { centre - q } else { q - centre };
+            arc_length_at(e, d.y.atan2(d.x))
+        }
+    }
+}
+
+/// The arc lengths within element `e` of the feet of `q` ([`foot_on`]:
+/// one on a line, the near and far one on an arc).
+pub(super) fn feet_within(e: &Element, q: Point2<f64>) -> Vec<f64> {
+    let branches: &[bool] = if e.is_arc() { &[false, true] } else { &[false] };
+    branches.iter().map(|&far| foot_on(e, q, far)).filter(|v| (0.0..=e.len()).contains(v)).collect()
+}
+
+/// Whether `p` is one of the curves' corners (within 10⁻⁷ mm).
+pub(super) fn at_corner(corners: &[Point2<f64>], p: Point2<f64>) -> bool {
+    corners.iter().any(|c| (c - p).norm() < 1e-7)
+}
+
+/// The arc length on arc `e` of the point at angle `phi` about its centre,
+/// measured from its start in its sweep's sense, the turn chosen nearest
+/// the arc's middle (may lie outside `[0, len]`). 0 on lines.
+pub(super) fn arc_length_at(e: &Element, phi: f64) -> f64 {
+    let Element::Arc { radius, start_rad, sweep_rad, .. } = *e else { return 0.0 };
+    let half = sweep_rad.abs() / 2.0;
+    let from_start = ((phi - start_rad) * sweep_rad.signum() - half + std::f64::consts::PI).rem_euclid(TAU)
+        - std::f64::consts::PI
+        + half;
+    from_start * radius
+}
+
+/// The arc length on element `e` where it crosses the line through `c`
+/// across `dir` (`dir · (q − c) = 0`), if it does within the element
+/// (`far`: an arc's second crossing; a line has one).
+pub(super) fn axis_on(e: &Element, c: Point2<f64>, dir: Vector2<f64>, far: bool) -> Option<f64> {
+    let s = match *e {
+        Element::Line { a, b } => {
+            let t = (b - a).normalize();
+            if far || dir.dot(&t).abs() < 1e-12 {
+                return None;
+            }
+            dir.dot(&(c - a)) / dir.dot(&t)
+        }
+        Element::Arc { centre, radius, .. } => {
+            // dir · (centre − c) + R |dir| cos(φ − θ) = 0.
+            let v = -dir.dot(&(centre - c)) / (radius * dir.norm()).max(1e-300);
+            if v.abs() > 1.0 {
+                return None;
+            }
+            let theta = dir.y.atan2(dir.x);
+            let phi = if far { theta - v.acos() } else { theta + v.acos() };
+            arc_length_at(e, phi)
+        }
+    };
+    (-1e-12..=e.len() + 1e-12).contains(&s).then(|| s.clamp(0.0, e.len()))
+}
+
+/// The rate of [`foot_on`]'s arc length as `q` moves along `tq` (the same
+/// on both branches of an arc).
+pub(super) fn foot_rate(e: &Element, q: Point2<f64>, tq: Vector2<f64>) -> f64 {
+    match *e {
+        Element::Line { a, b } => (b - a).normalize().dot(&tq),
+        Element::Arc { centre, radius, sweep_rad, .. } => {
+            let d = q - centre;
+            sweep_rad.signum() * radius * (d.x * tq.y - d.y * tq.x) / d.norm_squared().max(1e-300)
+        }
+    }
+}
+
+/// The side from point `q` to point `p` of a triple, seen from `p`: its
+/// rate along `p`'s curve (`t · u`) and that rate's derivatives by the two
+/// points' arc lengths, for Newton's method.
+pub(super) struct Side {
+    pub(super) u: Vector2<f64>,
+    pub(super) len: f64,
+    pub(super) rate: f64,
+    /// The curvature vector of `p`'s curve along `u`.
+    pub(super) k_u: f64,
+    /// `p`'s and `q`'s tangents along their curves.
+    pub(super) t_own: Vector2<f64>,
+    pub(super) t_other: Vector2<f64>,
+}
+
+impl Side {
+    pub(super) fn new(p: &Located, q: &Located) -> Side {
+        let d = p.p - q.p;
+        let len = d.norm().max(1e-300);
+        let u = d / len;
+        let (t_own, k) = p.leave[0];
+        Side { u, len, rate: t_own.dot(&u), k_u: k.dot(&u), t_own, t_other: q.leave[0].0 }
+    }
+    /// d(t · u)/ds along `p`'s own curve.
+    pub(super) fn by_own(&self) -> f64 {
+        self.k_u + (self.t_own.norm_squared() - self.rate * self.rate) / self.len
+    }
+    /// d(t · u)/ds along `q`'s curve.
+    pub(super) fn by_other(&self) -> f64 {
+        -(self.t_own.dot(&self.t_other) - self.rate * self.u.dot(&self.t_other)) / self.len
+    }
+}
+
+/// Solves the rules of the element points of one feature triple.
+///
+/// Behavior: a foot point is an explicit function of the point it is the
+/// foot of ([`foot_on`], two branches on arcs), so only the stationary and
+/// "apart" points (or one point of a cycle of feet) are unknowns of
+/// Newton's method; the feet follow.
+///
+/// Returns every distinct root found from the starts, as arc lengths
+/// (0 for corners).
+pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 3]> {
+    let lens: [f64; 3] = std::array::from_fn(|i| features[i].element().map_or(0.0, |e| e.len()));
+    let element = |i: usize| features[i].element();
+    let foot_of = |i: usize| match rules[i] {
+        Some(Rule::Foot(j)) => Some(j),
+        _ => None,
+    };
+    // Three feet in a cycle: the first is solved for, the others follow.
+    let cycle = (0..3).all(|i| foot_of(i).is_some());
+    // Index sets of at most three points, without allocating (this runs
+    // thousands of times per solve).
+    let pick = |keep: &dyn Fn(usize) -> bool| {
+        let (mut set, mut n) = ([0usize; 3], 0);
+        for i in (0..3).filter(|&i| keep(i)) {
+            set[n] = i;
+            n += 1;
+        }
+        (set, n)
+    };
+    let is_axis = |i: usize| matches!(rules[i], Some(Rule::Axis { .. }));
+    let (unknowns, nu) = pick(&|i| rules[i].is_some() && !is_axis(i) && (foot_of(i).is_none() || (cycle && i == 0)));
+    let unknowns = &unknowns[..nu];
+    let (followers, nf) = pick(&|i| foot_of(i).is_some() && !unknowns.contains(&i));
+    let followers = &followers[..nf];
+    // Branches of the followers on arcs (near or far side).
+    let (branchy, nb) = pick(&|i| followers.contains(&i) && element(i).is_some_and(|e| e.is_arc()));
+    let branchy = &branchy[..nb];
+    let d = unknowns.len();
+    // Corners and axis points stay where they are: located once.
+    let mut base = [0.0; 3];
+    for i in 0..3 {
+        if let (Some(Rule::Axis { corner, leave, far }), Some(e)) = (rules[i], element(i)) {
+            let Feature::Corner { p, e_prev, e_next, .. } = features[corner] else { return Vec::new() };
+            let Some(s) = axis_on(&e, p, if leave == 0 { e_prev } else { e_next }, far) else { return Vec::new() };
+            base[i] = s;
+        }
+    }
+    let placed: [Located; 3] = std::array::from_fn(|i| locate(&features[i], base[i]));
+    let mut roots: Vec<[f64; 3]> = Vec::new();
+    // A foot on an arc lies where the line from its centre through the point
+    // it follows meets the arc: the near branch only if the arc faces that
+    // point's box, the far one only if it faces away.
+    let branch_possible = |i: usize, far: bool| -> bool {
+        let (Some(e), Some(j)) = (element(i), foot_of(i)) else { return true };
+        let Some((centre, angles)) = arc_angles(&e) else { return true };
+        let towards = directions(&features[j].bbox(), &(centre, centre), 1e-6);
+        overlaps(angles, if far { negate(towards) } else { towards })
+    };
+    for branches in 0..(1usize << branchy.len()) {
+        let far = |i: usize| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0);
+        if branchy.iter().any(|&i| !branch_possible(i, far(i))) {
+            continue;
+        }
+        // All three arc lengths from the unknowns' values, with their
+        // derivatives by the unknowns (`dx[m][slot]`): a follower's is its
+        // foot's rate along the point it follows (chain rule).
+        let complete = |s: &[f64; 3]| -> ([f64; 3], [[f64; 3]; 3], [Located; 3]) {
+            let mut x = *s;
+            let mut dx = [[0.0; 3]; 3];
+            for (slot, &i) in unknowns.iter().enumerate() {
+                dx[i][slot] = 1.0;
+            }
+            let mut known: [bool; 3] = std::array::from_fn(|i| !followers.contains(&i));
+            let mut pts: [Located; 3] =
+                std::array::from_fn(|i| if unknowns.contains(&i) { locate(&features[i], x[i]) } else { placed[i] });
+            for _ in 0..3 {
+                for &i in followers {
+                    let j = foot_of(i).unwrap_or(i);
+                    if !known[i] && known[j] {
+                        if let Some(e) = element(i) {
+                            x[i] = foot_on(&e, pts[j].p, far(i));
+                            let rate = foot_rate(&e, pts[j].p, pts[j].leave[0].0);
+                            dx[i] = dx[j].map(|v| v * rate);
+                            pts[i] = locate(&features[i], x[i]);
+                        }
+                        known[i] = true;
+                    }
+                }
+            }
+            (x, dx, pts)
+        };
+        // The rules' residuals at `s` and their Jacobian by the unknowns.
+        let evaluate = |s: &[f64; 3]| -> ([f64; 3], Matrix3<f64>, [f64; 3]) {
+            let (x, dx, pts) = complete(s);
+            let (mut r, mut jac) = ([0.0; 3], Matrix3::zeros());
+            for (slot, &i) in unknowns.iter().enumerate() {
+                // Partial derivatives by the three points' arc lengths.
+                let mut by_x = [0.0; 3];
+                r[slot] = match rules[i].unwrap() {
+                    Rule::Stationary => {
+                        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+                        let (sj, sk) = (Side::new(&pts[i], &pts[j]), Side::new(&pts[i], &pts[k]));
+                        by_x[i] = sj.by_own() + sk.by_own();
+                        by_x[j] = sj.by_other();
+                        by_x[k] = sk.by_other();
+                        sj.rate + sk.rate
+                    }
+                    Rule::Foot(j) => {
+                        let sj = Side::new(&pts[i], &pts[j]);
+                        by_x[i] = sj.by_own();
+                        by_x[j] = sj.by_other();
+                        sj.rate
+                    }
+                    Rule::Apart(j, len) => {
+                        let sj = Side::new(&pts[i], &pts[j]);
+                        let scale = len.max(1.0);
+                        by_x[i] = sj.rate / scale;
+                        by_x[j] = -sj.u.dot(&sj.t_other) / scale;
+                        (sj.len - len) / scale
+                    }
+                    Rule::End(_) | Rule::Axis { .. } => unreachable!("placed, not solved for"),
+                };
+                for col in 0..unknowns.len() {
+                    jac[(slot, col)] = (0..3).map(|m| by_x[m] * dx[m][col]).sum();
+                }
+            }
+            (r, jac, x)
+        };
+        let starts_of = |i: usize| -> Vec<f64> {
+            match features[i] {
+                Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
+                    if sweep_rad.abs() > std::f64::consts::PI =>
+                {
+                    vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
+                }
+                // Beyond a quarter turn a foot or an extremum can have two roots.
+                Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
+                    if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
+                {
+                    vec![lens[i] * 0.25, lens[i] * 0.75]
+                }
+                _ => vec![lens[i] * 0.5],
+            }
+        };
+        let mut starts: Vec<[f64; 3]> = vec![base];
+        for &i in unknowns {
+            starts = starts
+                .into_iter()
+                .flat_map(|s| {
+                    starts_of(i).into_iter().map(move |v| {
+                        let mut x = s;
+                        x[i] = v;
+                        x
+                    })
+                })
+                .collect();
+        }
+        for mut s in starts {
+            let mut converged = d == 0;
+            // Unknowns held at their clamp by the last step (a root beyond the element).
+            let mut pinned = [false; 3];
+            for iteration in 0..30 {
+                if d == 0 {
+                    break;
+                }
+                let (r, jac, _) = evaluate(&s);
+                let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
+                if norm < 1e-11 {
+                    converged = true;
+                    break;
+                }
+                // Newton converges fast or not at all: give up on a start
+                // that is still far from a root.
+                if (iteration >= 8 && norm > 1e-4) || (iteration >= 16 && norm > 1e-8) {
+                    break;
+                }
+                // Newton's step (unused unknowns padded with the
+                // identity); where the Jacobian is singular, the
+                // regularised least-squares step.
+                let mut square = jac;
+                for slot in d..3 {
+                    square[(slot, slot)] = 1.0;
+                }
+                let r3 = Vector3::new(r[0], r[1], r[2]);
+                let step = match square.try_inverse() {
+                    Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
+                    _ => {
+                        let lhs = square.transpose() * square + Matrix3::identity() * 1e-14;
+                        let Some(step) = lhs.cholesky().map(|c| c.solve(&-(square.transpose() * r3))) else { break };
+                        step
+                    }
+                };
+                let mut stuck = false;
+                for (slot, &i) in unknowns.iter().enumerate() {
+                    let cap = 0.25 * lens[i].max(1e-9);
+                    let (lo, hi) = (-0.05 * lens[i], 1.05 * lens[i]);
+                    let want = s[i] + step[slot].clamp(-cap, cap);
+                    let clamped = !(lo..=hi).contains(&want);
+                    stuck |= clamped && pinned[slot];
+                    pinned[slot] = clamped;
+                    s[i] = want.clamp(lo, hi);
+                }
+                // Pushed out of its element twice running: the root, if
+                // any, lies beyond it.
+                if stuck {
+                    break;
+                }
+            }
+            if !converged {
+                continue;
+            }
+            let (_, _, mut x) = evaluate(&s);
+            let tol = 1e-9;
+            if (0..3).any(|i| rules[i].is_some() && (x[i] < -tol || x[i] > lens[i] + tol)) {
+                continue;
+            }
+            for i in 0..3 {
+                if rules[i].is_some() {
+                    x[i] = x[i].clamp(0.0, lens[i]);
+                }
+            }
+            if roots.iter().all(|q| (0..3).any(|i| (q[i] - x[i]).abs() > 1e-7)) {
+                roots.push(x);
+            }
+        }
+    }
+    roots
+}

@@ -1,0 +1,226 @@
+//! Walks along the held triples of three smooth contacts, seeded at
+//! element ends ([`walk_seeds`], [`walk_until_held`]).
+
+use super::*;
+
+/// Seeds for walks along the held triples of three smooth contacts: two
+/// points at element ends where the next element continues smoothly (or
+/// one there and the other at its foot), the third (marked stationary, its
+/// arc length a guess) placed by the others' normals once they move
+/// ([`moved_triple`]). No equation is solved: the points are explicit.
+pub(super) fn walk_seeds(
+    fs: &[Feature; 3],
+    boxes: &[Aabb; 3],
+    corners: &[Point2<f64>],
+    sign: f64,
+) -> Vec<([Option<Rule>; 3], [f64; 3])> {
+    let mut out = Vec::new();
+    let Some(elements) = fs.iter().map(Feature::element).collect::<Option<Vec<Element>>>() else { return out };
+    let ends: [Vec<(Rule, f64)>; 3] = std::array::from_fn(|i| {
+        let e = &elements[i];
+        [false, true]
+            .into_iter()
+            .filter(|&far| {
+                let end = e.point(if far { e.len() } else { 0.0 });
+                !at_corner(corners, end) && may_hold(fs, boxes, i, Rule::End(far), sign)
+            })
+            .map(|far| (Rule::End(far), if far { e.len() } else { 0.0 }))
+            .collect()
+    });
+    let ends_of = |i: usize| ends[i].iter().copied();
+    let feet_of = |i: usize, q: Point2<f64>| feet_within(&elements[i], q);
+    for c in 0..3 {
+        let (a, b) = ((c + 1) % 3, (c + 2) % 3);
+        let mut pairs: Vec<([Rule; 2], [f64; 2])> = Vec::new();
+        for (ra, sa) in ends_of(a) {
+            // b at an end too, or at a's foot.
+            for (rb, sb) in ends_of(b) {
+                pairs.push(([ra, rb], [sa, sb]));
+            }
+            for sb in feet_of(b, elements[a].point(sa)) {
+                pairs.push(([ra, Rule::Foot(a)], [sa, sb]));
+            }
+        }
+        // ... or a at the foot of b at an end.
+        for (rb, sb) in ends_of(b) {
+            for sa in feet_of(a, elements[b].point(sb)) {
+                pairs.push(([Rule::Foot(b), rb], [sa, sb]));
+            }
+        }
+        for ([ra, rb], [sa, sb]) in pairs {
+            let mut rules = [None; 3];
+            let mut s = [0.0; 3];
+            (rules[a], rules[b], rules[c]) = (Some(ra), Some(rb), Some(Rule::Stationary));
+            (s[a], s[b], s[c]) = (sa, sb, elements[c].len() / 2.0);
+            out.push((rules, s));
+        }
+    }
+    out
+}
+
+/// The triple `s` of a feature triple with its foot points moved by `t`
+/// (mm) in the senses of `combo` (bit k set: the k-th foot point moves
+/// backwards) and its end points moved `t` into their elements, if it stays
+/// inside the elements and satisfies the criterion strictly.
+///
+/// Three smooth contacts are held only where their normals meet in one
+/// point: when the others move and one point stays, that point is moved to
+/// where its normal passes through the others' normals' intersection
+/// ([`concurrent_on`]), so that the walk follows the triples that can hold.
+pub(super) fn moved_triple(
+    fs: &[Feature; 3],
+    rules: &[Option<Rule>; 3],
+    s: [f64; 3],
+    combo: usize,
+    t: f64,
+    criterion: SolutionCriterion,
+    sign: f64,
+) -> Option<[Point2<f64>; 3]> {
+    let mut x = s;
+    let mut bit = 0;
+    let mut staying = Vec::new();
+    for i in 0..3 {
+        let Feature::Element { e, .. } = fs[i] else { continue };
+        let dir = match rules[i] {
+            Some(Rule::Foot(_) | Rule::Axis { .. }) => {
+                bit += 1;
+                if combo & (1 << (bit - 1)) == 0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            }
+            Some(Rule::End(far)) => {
+                if far {
+                    -1.0
+                } else {
+                    1.0
+                }
+            }
+            _ => {
+                staying.push(i);
+                continue;
+            }
+        };
+        x[i] += dir * t;
+        if x[i] < 0.0 || x[i] > e.len() {
+            return None;
+        }
+    }
+    let smooth = fs.iter().all(|f| matches!(f, Feature::Element { .. }));
+    if smooth && staying.len() == 1 && t > 0.0 {
+        let c = staying[0];
+        x[c] = concurrent_on(fs, &x, c)?;
+    }
+    let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
+    if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
+        return None;
+    }
+    strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+}
+
+/// Where on its element point `c` of a smooth triple has its normal through
+/// the intersection of the other two points' normals (the branch nearest
+/// its arc length in `x`); `None` when those normals are parallel or no
+/// such point lies on the element.
+pub(super) fn concurrent_on(fs: &[Feature; 3], x: &[f64; 3], c: usize) -> Option<f64> {
+    let Feature::Element { e, .. } = fs[c] else { return None };
+    let (a, b) = ((c + 1) % 3, (c + 2) % 3);
+    let (pa, pb) = (locate(&fs[a], x[a]), locate(&fs[b], x[b]));
+    // A normal is the line through the point across its tangent: t · q = t · p.
+    let (ta, tb) = (pa.leave[0].0, pb.leave[0].0);
+    let det = ta.x * tb.y - ta.y * tb.x;
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let (ra, rb) = (ta.dot(&pa.p.coords), tb.dot(&pb.p.coords));
+    let q = Point2::new((ra * tb.y - rb * ta.y) / det, (ta.x * rb - tb.x * ra) / det);
+    feet_within(&e, q).into_iter().min_by(|u, v| (u - x[c]).abs().total_cmp(&(v - x[c]).abs()))
+}
+
+pub(super) fn perimeter_of(p: &[Point2<f64>; 3]) -> f64 {
+    (p[0] - p[1]).norm() + (p[1] - p[2]).norm() + (p[0] - p[2]).norm()
+}
+
+/// How a candidate on a region's boundary may walk into the region.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Walk {
+    pub(super) fs: [Feature; 3],
+    pub(super) rules: [Option<Rule>; 3],
+    pub(super) s: [f64; 3],
+    pub(super) combo: usize,
+}
+
+/// Checks a root: the triple itself when it satisfies the criterion
+/// strictly (a foot point can, at second order: outside-in the side is at
+/// its shortest, so both moves lengthen it), or else with its foot points
+/// nudged [`NUDGE_MM`] into the region they bound. Returns the points and
+/// how they may walk on (see [`walk_until_held`]).
+pub(super) fn accept(
+    fs: &[Feature; 3],
+    rules: &[Option<Rule>; 3],
+    s: [f64; 3],
+    criterion: SolutionCriterion,
+    sign: f64,
+) -> Option<([Point2<f64>; 3], Option<Walk>)> {
+    // Feet and axis points bound regions: they are nudged into them.
+    let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_) | Rule::Axis { .. }))).count();
+    let ends = rules.iter().any(|r| matches!(r, Some(Rule::End(_))));
+    let nudged = || {
+        (0..(1usize << feet)).find_map(|combo| {
+            moved_triple(fs, rules, s, combo, NUDGE_MM, criterion, sign)
+                .map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
+        })
+    };
+    if ends {
+        // A walk seed (its third point is placed by the others' normals
+        // once they move): taken where the perimeter grows on past its
+        // ends (the element's best triple would otherwise lie inside).
+        let (p, walk) = nudged()?;
+        let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], s[i]));
+        let grows_past = |i: usize, far: bool| {
+            let (out, k) = pts[i].leave[if far { 0 } else { 1 }];
+            let rate = |j: usize| side_rates(&pts[i], p[j], out, k).0;
+            rate((i + 1) % 3) + rate((i + 2) % 3) > RATE_TOL
+        };
+        return (0..3).all(|i| !matches!(rules[i], Some(Rule::End(far)) if !grows_past(i, far))).then_some((p, walk));
+    }
+    if let Some(p) = moved_triple(fs, rules, s, 0, 0.0, criterion, sign) {
+        return Some((p, None));
+    }
+    if feet == 0 {
+        return None;
+    }
+    nudged()
+}
+
+/// A region's boundary can also bound where the part is held (the contact
+/// forces stop balancing before the lengths stop changing): the foot and
+/// end points walk on into the region (three smooth contacts keeping their
+/// normals concurrent, [`moved_triple`]), and the first held triple (found
+/// by doubling then bisecting, to 10⁻³ mm) is returned.
+pub(super) fn walk_until_held(
+    w: &Walk,
+    criterion: SolutionCriterion,
+    sign: f64,
+    held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
+) -> Option<[Point2<f64>; 3]> {
+    let at = |t: f64| moved_triple(&w.fs, &w.rules, w.s, w.combo, t, criterion, sign);
+    let (mut lo, mut t) = (NUDGE_MM, NUDGE_MM * 4.0);
+    while let Some(p) = at(t) {
+        if held(&p) {
+            let mut hi = t;
+            while hi - lo > 1e-3 {
+                let mid = 0.5 * (lo + hi);
+                match at(mid) {
+                    Some(q) if held(&q) => hi = mid,
+                    _ => lo = mid,
+                }
+            }
+            return Some(at(hi).unwrap_or(p));
+        }
+        lo = t;
+        t *= 4.0;
+    }
+    None
+}
