@@ -482,3 +482,46 @@ fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
     trials.sort();
     assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the kill at {at_kill} trials: {said}");
 }
+
+/// Geometry, the grasp solver and the monitor each SIGKILLed and restarted
+/// while a job runs (after 3, 6 and 9 journaled trials): the job completes
+/// with every trial journaled once, and its results are those of an
+/// uninterrupted one-process run of the same seed (the simulation is
+/// seeded per trial; no service holds state the trials depend on).
+#[test]
+fn killed_geometry_solver_and_monitor_leave_the_results_of_an_uninterrupted_run() {
+    let cfg = config_copy("servicekill", &[]);
+    let journal = cfg.parent().unwrap().join("out/journal/s.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let serve = |s: &str| serve_quietly(&ep, &cfg, s);
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    for s in ["cell-sim", "sequencer"] {
+        procs.0.push(serve(s));
+    }
+    let mut victims = Procs(["geometry", "grasp-solver", "monitor"].iter().map(|s| serve(s)).collect());
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "s.jsonl", &client_log)]);
+    for (k, name) in ["geometry", "grasp-solver", "monitor"].iter().enumerate() {
+        let after = 3 * (k + 1);
+        wait_until(&format!("{after} journaled trials"), Duration::from_secs(120), || {
+            journal_trials(&journal).len() >= after
+        });
+        victims.0[k].kill().unwrap(); // SIGKILL, mid-job
+        victims.0[k].wait().unwrap();
+        assert!(journal_trials(&journal).len() < 20, "the job ended before {name} was killed");
+        victims.0[k] = serve(name);
+    }
+    let (stdout, said) = job_output(&mut job.0[0], &client_log, "the services' return");
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}\n{said}"));
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..20).collect::<Vec<u64>>());
+    // The same job, seed and trials, uninterrupted in one process.
+    let out = rfa_run(&cfg, &["--job", "bracket-on-plate", "--trials", "20", "--json"]).output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let u = json_stdout(&out);
+    for k in ["trials", "successes", "retries", "rejected", "assembly_error_mm", "max_final_error_mm", "after_std_mm"] {
+        assert_eq!(v[k], u[k], "{k}: interrupted {} vs uninterrupted {}", v[k], u[k]);
+    }
+}
