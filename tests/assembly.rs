@@ -267,7 +267,11 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     sim.kill().unwrap();
     sim.wait().unwrap();
     wait_until("a paused status naming cell-sim", Duration::from_secs(30), || {
-        statuses.lock().unwrap().iter().any(|s| s.state == "paused" && s.detail.contains("cell-sim"))
+        statuses
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains("cell-sim"))
     });
     let paused_at = journal_trials(&journal).len();
     assert!(paused_at < 60, "the job ended before cell-sim was killed");
@@ -291,7 +295,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
     let v = json_stdout(&out);
     assert_eq!(v["trials"], 60, "{v}");
-    assert!(statuses.lock().unwrap().iter().any(|s| s.state == "resumed"));
+    assert!(statuses.lock().unwrap().iter().any(|s| s.state == rfa_shared::msg::JobState::Resumed));
     let mut trials = journal_trials(&journal);
     trials.sort();
     assert_eq!(trials, (0..60).collect::<Vec<_>>());

@@ -703,11 +703,78 @@ mod opt_pose {
 
 // --------------------------------------------------------------- sequencer
 
+/// Where a job is, as `sequencer/status` reports it (kebab-case on the wire:
+/// `"checking-services"`, `"grasp-chosen"`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JobState {
+    /// Waiting for the services the job needs.
+    CheckingServices,
+    FetchingPart,
+    Solving,
+    /// A grasp is chosen (`grasp_rank` says which).
+    GraspChosen,
+    /// The chosen grasp is predicted not to locate: trying the changes that might.
+    CheckingAlternatives,
+    Grasping,
+    Regrasping,
+    Measuring,
+    Estimating,
+    Presenting,
+    Verifying,
+    OverTolerance,
+    Joining,
+    Releasing,
+    /// A trial given up (its detail says why).
+    Rejected,
+    /// A service the job needs went away: the job waits for it.
+    Paused,
+    Resumed,
+    Done,
+    Failed,
+    /// Stopped on shutdown, between steps.
+    Stopped,
+}
+
+impl JobState {
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobState::CheckingServices => "checking-services",
+            JobState::FetchingPart => "fetching-part",
+            JobState::Solving => "solving",
+            JobState::GraspChosen => "grasp-chosen",
+            JobState::CheckingAlternatives => "checking-alternatives",
+            JobState::Grasping => "grasping",
+            JobState::Regrasping => "regrasping",
+            JobState::Measuring => "measuring",
+            JobState::Estimating => "estimating",
+            JobState::Presenting => "presenting",
+            JobState::Verifying => "verifying",
+            JobState::OverTolerance => "over-tolerance",
+            JobState::Joining => "joining",
+            JobState::Releasing => "releasing",
+            JobState::Rejected => "rejected",
+            JobState::Paused => "paused",
+            JobState::Resumed => "resumed",
+            JobState::Done => "done",
+            JobState::Failed => "failed",
+            JobState::Stopped => "stopped",
+        }
+    }
+}
+
+impl std::fmt::Display for JobState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// Published on `sequencer/status` at every state transition.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StatusMsg {
     pub job: JobId,
-    pub state: String,
+    pub state: JobState,
     pub trial: Option<u64>,
     pub detail: String,
     /// The rank of the grasp the job uses, once chosen.

@@ -331,8 +331,11 @@ impl Recorder {
             },
             ("sequencer", _) if sub == Some("status") => match serde_json::from_slice::<StatusMsg>(payload) {
                 Ok(s) => {
-                    let level =
-                        if s.state == "failed" { rerun::TextLogLevel::ERROR } else { rerun::TextLogLevel::INFO };
+                    let level = if s.state == rfa_shared::msg::JobState::Failed {
+                        rerun::TextLogLevel::ERROR
+                    } else {
+                        rerun::TextLogLevel::INFO
+                    };
                     if let Some(t) = s.trial {
                         rec.set_time_sequence("trial", t as i64);
                     }
@@ -340,7 +343,7 @@ impl Recorder {
                         "log/sequencer",
                         &rerun::TextLog::new(format!("[{}] {} {}", s.job, s.state, s.detail)).with_level(level),
                     );
-                    if s.state == "failed" {
+                    if s.state == rfa_shared::msg::JobState::Failed {
                         let _ = rec.log(
                             "log/errors",
                             &rerun::TextLog::new(format!("job {}: {}", s.job, s.detail))

@@ -21,8 +21,8 @@ use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolve
 use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Verdict};
 use rfa_shared::ids::{PartId, RobotId, ServiceName};
 use rfa_shared::msg::{
-    AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, MeanMax, MoveOutcome,
-    MoveRequest, RunSummary, SolveReply, SolveRequest, TrialResult,
+    AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, JobState, MeanMax,
+    MoveOutcome, MoveRequest, RunSummary, SolveReply, SolveRequest, TrialResult,
 };
 use rfa_shared::part::PartModel;
 use rfa_shared::pose::{from_planar, planar, PoseError6};
@@ -47,7 +47,7 @@ pub trait CellPort: Sync {
     fn status(
         &self,
         job: &JobConfig,
-        state: &str,
+        state: JobState,
         trial: Option<u64>,
         detail: &str,
     ) -> impl Future<Output = ()> + Send {
@@ -56,7 +56,7 @@ pub trait CellPort: Sync {
     fn status_with_grasp(
         &self,
         job: &JobConfig,
-        state: &str,
+        state: JobState,
         trial: Option<u64>,
         detail: &str,
         grasp_rank: Option<usize>,
@@ -154,9 +154,9 @@ async fn fetch_and_solve<P: CellPort>(
     opts: &RunOptions,
 ) -> Result<(PartModel, Grasp), String> {
     let Target { part, robot, placement_error, solver } = target;
-    port.status(job, "fetching-part", None, part.as_str()).await;
+    port.status(job, JobState::FetchingPart, None, part.as_str()).await;
     let model = port.part(part).await?;
-    port.status(job, "solving", None, &format!("{} v{}", model.id, model.version)).await;
+    port.status(job, JobState::Solving, None, &format!("{} v{}", model.id, model.version)).await;
     let mut sreq = config.cell.gripper.solve_request(model.id.clone());
     sreq.mode = job.mode;
     sreq.ranking = solver.ranking;
@@ -180,7 +180,7 @@ async fn fetch_and_solve<P: CellPort>(
     };
     port.status_with_grasp(
         job,
-        "grasp-chosen",
+        JobState::GraspChosen,
         None,
         &format!(
             "{}: rank {} of {}, perimeter {:.1} mm",
@@ -195,9 +195,9 @@ async fn fetch_and_solve<P: CellPort>(
     if let Verdict::DoesNotLocate { .. } = verdict(&grasp, job.tolerance_mm) {
         let why = explain(&model, &grasp, &sreq, job.tolerance_mm);
         if opts.force {
-            port.status(job, "grasp-chosen", None, &format!("run anyway (--force): {why}")).await;
+            port.status(job, JobState::GraspChosen, None, &format!("run anyway (--force): {why}")).await;
         } else {
-            port.status(job, "checking-alternatives", None, &why).await;
+            port.status(job, JobState::CheckingAlternatives, None, &why).await;
             let mut checked = Vec::new();
             for alt in alternatives(&model, &sreq, Some(&grasp)) {
                 let result = match port.solve(&alt.request).await {
@@ -236,9 +236,9 @@ pub async fn run_job<P: CellPort>(
     stop: &AtomicBool,
 ) -> Result<RunSummary, String> {
     let started = Instant::now();
-    port.status(job, "checking-services", None, "waiting for geometry, grasp-solver, cell-sim").await;
+    port.status(job, JobState::CheckingServices, None, "waiting for geometry, grasp-solver, cell-sim").await;
     if let Err(e) = port.wait_for(&[ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim]).await {
-        port.status(job, "failed", None, &e).await;
+        port.status(job, JobState::Failed, None, &e).await;
         return Err(e);
     }
     // A run that was interrupted (the sequencer killed mid-trial) may have
@@ -247,7 +247,7 @@ pub async fn run_job<P: CellPort>(
     robots.extend(job.assembly.as_ref().map(|a| &a.robot));
     for robot in robots {
         if let Err(e) = port.release(robot).await {
-            port.status(job, "failed", None, &e).await;
+            port.status(job, JobState::Failed, None, &e).await;
             return Err(e);
         }
     }
@@ -257,11 +257,16 @@ pub async fn run_job<P: CellPort>(
     };
     match &result {
         Ok(s) => {
-            port.status(job, "done", None, &format!("{}/{} within {} mm", s.successes, s.trials, job.tolerance_mm))
-                .await
+            port.status(
+                job,
+                JobState::Done,
+                None,
+                &format!("{}/{} within {} mm", s.successes, s.trials, job.tolerance_mm),
+            )
+            .await
         }
-        Err(e) if e.starts_with("stopped") => port.status(job, "stopped", None, e).await,
-        Err(e) => port.status(job, "failed", None, e).await,
+        Err(e) if e.starts_with("stopped") => port.status(job, JobState::Stopped, None, e).await,
+        Err(e) => port.status(job, JobState::Failed, None, e).await,
     }
     result
 }
@@ -324,7 +329,7 @@ async fn grasp<P: CellPort>(
 ) -> Result<ExecuteOutcome, String> {
     port.status(
         job,
-        if attempt == 0 { "grasping" } else { "regrasping" },
+        if attempt == 0 { JobState::Grasping } else { JobState::Regrasping },
         Some(trial),
         &format!("robot {} takes {}", side.robot, side.part.id),
     )
@@ -377,11 +382,11 @@ async fn run_grasp_trials<P: CellPort>(
         }
         let out = grasp(port, job, trial, 0, seed, &side).await?;
         simulated += out.simulated_time_s;
-        port.status(job, "measuring", Some(trial), "").await;
+        port.status(job, JobState::Measuring, Some(trial), "").await;
         let result = grasp_result(job, trial, &side, &out);
         // Ungrasp: the next trial starts from a fresh placement.
         if result.held {
-            port.status(job, "releasing", Some(trial), "").await;
+            port.status(job, JobState::Releasing, Some(trial), "").await;
             port.release(side.robot).await?;
         }
         record(port, &mut journal, Line::Grasp(result.clone())).await?;
@@ -562,7 +567,7 @@ async fn assembly_trial<P: CellPort>(
                     let _ = release_all(port, job, trial, &sides).await;
                     let reason =
                         format!("grasp of {} by {} failed {} times", sides[k].part.id, sides[k].robot, attempt[k] + 1);
-                    port.status(job, "rejected", Some(trial), &reason).await;
+                    port.status(job, JobState::Rejected, Some(trial), &reason).await;
                     return Ok(reject(grasps, retries, simulated, reason));
                 }
                 retries += 1;
@@ -570,7 +575,7 @@ async fn assembly_trial<P: CellPort>(
                 outs[k] = grasp(port, job, trial, attempt[k], seed ^ if k == 0 { 0 } else { 0xB }, sides[k]).await?;
             }
         }
-        port.status(job, "estimating", Some(trial), "part poses from the fingers' lock positions").await;
+        port.status(job, JobState::Estimating, Some(trial), "part poses from the fingers' lock positions").await;
         let estimate = |k: usize| -> Result<Isometry3<f64>, String> {
             if !asm.compensate {
                 return Ok(sides[k].nominal_in_gripper());
@@ -581,7 +586,8 @@ async fn assembly_trial<P: CellPort>(
         };
         let (est_a, est_b) = (estimate(0)?, estimate(1)?);
         // One robot at a time in the joining zone: A presents, then B.
-        port.status(job, "presenting", Some(trial), &format!("robot {} enters the joining zone", a.robot)).await;
+        port.status(job, JobState::Presenting, Some(trial), &format!("robot {} enters the joining zone", a.robot))
+            .await;
         let move_a = port
             .move_tool(
                 a.robot,
@@ -595,7 +601,7 @@ async fn assembly_trial<P: CellPort>(
         let desired_b = joining * b_in_a;
         port.status(
             job,
-            "presenting",
+            JobState::Presenting,
             Some(trial),
             &format!("robot {} brings {} to {}", b.robot, b.part.id, a.part.id),
         )
@@ -620,7 +626,7 @@ async fn assembly_trial<P: CellPort>(
             }
             continue;
         };
-        port.status(job, "verifying", Some(trial), "").await;
+        port.status(job, JobState::Verifying, Some(trial), "").await;
         let error = assembly_error_mm(&b.part, b_in_a, &(meas_a.inverse() * meas_b));
         // Counterfactual: the same measurements had both robots assumed the
         // nominal grasp poses (equal move errors).
@@ -634,7 +640,7 @@ async fn assembly_trial<P: CellPort>(
             let k = if off_a >= off_b { 0 } else { 1 };
             port.status(
                 job,
-                "over-tolerance",
+                JobState::OverTolerance,
                 Some(trial),
                 &format!("assembly error {error:.4} mm > {} mm; {} at fault", job.tolerance_mm, sides[k].part.id),
             )
@@ -643,7 +649,7 @@ async fn assembly_trial<P: CellPort>(
                 let _ = release_all(port, job, trial, &sides).await;
                 let reason =
                     format!("assembly error {error:.4} mm over {} mm after {retries} re-grasps", job.tolerance_mm);
-                port.status(job, "rejected", Some(trial), &reason).await;
+                port.status(job, JobState::Rejected, Some(trial), &reason).await;
                 for (k, o) in outs.iter().enumerate() {
                     grasps.push(grasp_result(job, trial, sides[k], o));
                 }
@@ -660,7 +666,7 @@ async fn assembly_trial<P: CellPort>(
         }
         let joins: Vec<String> =
             asm.joins.iter().map(|j| format!("{} at ({:.1}, {:.1})", j.kind, j.at_mm[0], j.at_mm[1])).collect();
-        port.status(job, "joining", Some(trial), &joins.join(", ")).await;
+        port.status(job, JobState::Joining, Some(trial), &joins.join(", ")).await;
         release_all(port, job, trial, &sides).await?;
         for (k, o) in outs.iter().enumerate() {
             grasps.push(grasp_result(job, trial, sides[k], o));
@@ -682,7 +688,7 @@ async fn assembly_trial<P: CellPort>(
 }
 
 async fn release_all<P: CellPort>(port: &P, job: &JobConfig, trial: u64, sides: &[&Side<'_>; 2]) -> Result<(), String> {
-    port.status(job, "releasing", Some(trial), "").await;
+    port.status(job, JobState::Releasing, Some(trial), "").await;
     let (ra, rb) = tokio::join!(port.release(sides[0].robot), port.release(sides[1].robot));
     ra.and(rb)
 }

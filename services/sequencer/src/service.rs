@@ -12,8 +12,8 @@ use rfa_shared::config::{ConfigDir, JobConfig};
 use rfa_shared::ids::{JobId, PartId, RobotId, ServiceName};
 use rfa_shared::keys;
 use rfa_shared::msg::{
-    ErrorReply, ExecuteOutcome, ExecuteRequest, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest, RunRequest,
-    RunSummary, SolveReply, SolveRequest, StatusMsg,
+    ErrorReply, ExecuteOutcome, ExecuteRequest, JobState, MoveOutcome, MoveRequest, ReleaseOutcome, ReleaseRequest,
+    RunRequest, RunSummary, SolveReply, SolveRequest, StatusMsg,
 };
 use rfa_shared::part::PartModel;
 use serde::{de::DeserializeOwned, Serialize};
@@ -35,20 +35,20 @@ impl BusPort {
     async fn publish_status(
         &self,
         job: &JobId,
-        state: &str,
+        state: JobState,
         trial: Option<u64>,
         detail: &str,
         grasp_rank: Option<usize>,
     ) {
         let msg = StatusMsg {
             job: job.clone(),
-            state: state.to_string(),
+            state,
             trial,
             detail: detail.to_string(),
             grasp_rank,
             time_s: SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0),
         };
-        tracing::info!(job = %job, state, trial, "{detail}");
+        tracing::info!(job = %job, state = state.as_str(), trial, "{detail}");
         if let Err(e) = self.bus.put(&keys::sequencer_status(self.bus.cell()), &msg).await {
             tracing::warn!("status not published: {e}");
         }
@@ -69,7 +69,7 @@ impl BusPort {
                     if let Some(job) = &self.job {
                         self.publish_status(
                             job,
-                            "paused",
+                            JobState::Paused,
                             None,
                             &format!("waiting for {service}: its liveliness token is gone"),
                             None,
@@ -78,7 +78,7 @@ impl BusPort {
                     }
                     self.bus.wait_for(&[service], self.pause_timeout).await.map_err(|e| e.to_string())?;
                     if let Some(job) = &self.job {
-                        self.publish_status(job, "resumed", None, &format!("{service} is back"), None).await;
+                        self.publish_status(job, JobState::Resumed, None, &format!("{service} is back"), None).await;
                     }
                 }
                 other => return other.map_err(|e| e.to_string()),
@@ -117,7 +117,7 @@ impl CellPort for BusPort {
     async fn status_with_grasp(
         &self,
         job: &JobConfig,
-        state: &str,
+        state: JobState,
         trial: Option<u64>,
         detail: &str,
         grasp_rank: Option<usize>,
