@@ -179,12 +179,11 @@ pub struct GraspRun {
 pub struct PartEdges {
     segments: Vec<Segment>,
     heights: Vec<f64>,
-    /// Unit normal of each edge into the free space (away from material).
-    free_normals: Vec<Vector2<f64>>,
-    /// How far each edge's bottom corner lies further into the free space
-    /// than its top corner (mm): the cut face off square. The mid-plane
-    /// edge is the drawing's.
-    squareness_mm: Vec<f64>,
+    /// Where each edge's bottom corner lies from its mid-plane edge (mm, in
+    /// the plane; the top corner the opposite way): half the cut face's
+    /// offset off square, into the free space. The mid-plane edge is the
+    /// drawing's.
+    bevel_mm: Vec<Vector2<f64>>,
     half_thickness: f64,
 }
 
@@ -209,8 +208,7 @@ impl PartEdges {
     pub fn with_cut_faces(part: &PartModel, faces: CutFaces) -> Self {
         let mut segments = Vec::new();
         let mut heights = Vec::new();
-        let mut free_normals = Vec::new();
-        let mut squareness_mm = Vec::new();
+        let mut bevel_mm = Vec::new();
         for l in &part.loops {
             let n = l.vertices_mm.len();
             for (i, (a, b)) in l.edges().enumerate() {
@@ -219,8 +217,7 @@ impl PartEdges {
                 // travel (outline counter-clockwise, holes clockwise).
                 let d = b - a;
                 let free = Vector2::new(d.y, -d.x).try_normalize(1e-12).unwrap_or_else(Vector2::zeros);
-                free_normals.push(free);
-                squareness_mm.push(faces.taper_mm + faces.tilt_mm.dot(&free));
+                bevel_mm.push(free * (faces.taper_mm + faces.tilt_mm.dot(&free)) / 2.0);
                 heights.push(if l.sheet_height_mm.len() == n {
                     (l.sheet_height_mm[i] + l.sheet_height_mm[(i + 1) % n]) / 2.0
                 } else {
@@ -228,7 +225,7 @@ impl PartEdges {
                 });
             }
         }
-        PartEdges { segments, heights, free_normals, squareness_mm, half_thickness: part.thickness_mm / 2.0 }
+        PartEdges { segments, heights, bevel_mm, half_thickness: part.thickness_mm / 2.0 }
     }
 
     /// The sheet's thickness (mm).
@@ -280,7 +277,7 @@ impl PartEdges {
                 let z = h + side * self.half_thickness;
                 // The corner of a cut face off square: the bottom one
                 // further into the free space.
-                let shift = self.free_normals[j] * (-side * self.squareness_mm[j] / 2.0);
+                let shift = self.bevel_mm[j] * -side;
                 let (a, b) = (seg.a + shift, seg.b + shift);
                 let p0 = pose * Point3::new(a.x, a.y, z);
                 let p1 = pose * Point3::new(b.x, b.y, z);

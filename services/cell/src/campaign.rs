@@ -204,8 +204,8 @@ pub struct CaseResult {
 }
 
 impl CaseResult {
-    /// A case that ran no trial because there was no grasp to run: `why`.
-    fn without_grasp(file: &CampaignFile, case: &CaseConfig, part: &PartModel, why: String) -> CaseResult {
+    /// A case's row before any trial: what the paper reports for it.
+    fn before_trials(file: &CampaignFile, case: &CaseConfig, part: &PartModel) -> CaseResult {
         let lever = file.paper_rotation_lever_mm;
         CaseResult {
             case: case.case,
@@ -214,7 +214,7 @@ impl CaseResult {
             trials: 0,
             successes: 0,
             held: 0,
-            no_grasp: Some(why),
+            no_grasp: None,
             before_std: Std6::default(),
             after_std: Std6::default(),
             max_final_error_mm: 0.0,
@@ -229,6 +229,11 @@ impl CaseResult {
             predicted_planned_probability: 0.0,
             predicted_error_p99_mm: GraspPrediction::UNKNOWN_ERROR_MM,
         }
+    }
+
+    /// A case that ran no trial because there was no grasp to run: `why`.
+    fn without_grasp(file: &CampaignFile, case: &CaseConfig, part: &PartModel, why: String) -> CaseResult {
+        CaseResult { no_grasp: Some(why), ..Self::before_trials(file, case, part) }
     }
 }
 
@@ -400,26 +405,19 @@ pub fn run_case(
         })
         .collect();
     let result = CaseResult {
-        case: case.case,
-        mode: case.mode,
-        part: part.id.clone(),
         trials,
         successes: located.len() as u64,
         held: rows.iter().filter(|r| r.held).count() as u64,
-        no_grasp: None,
         before_std: Std6::of(&rows.iter().map(|r| r.before).collect::<Vec<_>>()),
         after_std: Std6::of(&located.iter().map(|r| r.after).collect::<Vec<_>>()),
         max_final_error_mm: located.iter().map(|r| r.final_error_mm).fold(0.0, f64::max),
         grasp_perimeter_mm: grasp.perimeter_mm,
-        paper_before_std: Std6::from_paper(&case.paper.before, lever),
-        paper_after_std: Std6::from_paper(&case.paper.after, lever),
-        paper_successes: case.paper.successes,
-        paper_trials: case.paper.trials,
         failures,
         predicted_after_std: Std6::of(&at_centroid),
         predicted_successes: prediction.fraction_within(file.located_within_mm) * trials as f64,
         predicted_planned_probability: prediction.planned_probability,
         predicted_error_p99_mm: prediction.error_p99_mm,
+        ..CaseResult::before_trials(file, case, &part)
     };
     Ok((result, rows))
 }

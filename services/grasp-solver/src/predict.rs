@@ -142,11 +142,14 @@ struct OutOfPlane {
     up: f64,
     thickness_mm: f64,
     tan_half: f64,
+    /// The cut faces of the one part every grasp takes, drawn once
+    /// (`ErrorSources::same_part_every_grasp`).
+    one_part_faces: Option<(f64, Vector2<f64>)>,
 }
 
 impl OutOfPlane {
     /// `None` when the seats lie on one line (the tilt about it is free).
-    fn new(part: &PartModel, grasp: &Grasp, statics: &Statics, half_groove: f64) -> Option<Self> {
+    fn new(part: &PartModel, grasp: &Grasp, statics: &Statics, half_groove: f64, e: &ErrorSources) -> Option<Self> {
         let m = statics.fingers.len();
         let mut normals = vec![Vec::new(); m];
         let mut seats = vec![Vector2::zeros(); m];
@@ -170,18 +173,30 @@ impl OutOfPlane {
         }
         let fit = a.pseudo_inverse(1e-12).ok()?;
         let up = if (grasp.gripper_in_part.rotation * nalgebra::Vector3::z()).z >= 0.0 { 1.0 } else { -1.0 };
-        Some(OutOfPlane { normals, fit, up, thickness_mm: part.thickness_mm, tan_half: half_groove.tan() })
+        let one_part_faces = e
+            .same_part_every_grasp
+            .then(|| Self::cut_faces(e, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0x6375_745f_6661_6365)));
+        Some(OutOfPlane {
+            normals,
+            fit,
+            up,
+            thickness_mm: part.thickness_mm,
+            tan_half: half_groove.tan(),
+            one_part_faces,
+        })
+    }
+
+    /// A part's cut faces: its kerf's taper and the beam's lean (mm).
+    fn cut_faces(e: &ErrorSources, rng: &mut rand_chacha::ChaCha8Rng) -> (f64, Vector2<f64>) {
+        let s = e.edge_squareness_std_mm;
+        let taper = normal(rng, s);
+        (taper, Vector2::new(normal(rng, s), normal(rng, s)))
     }
 
     /// One draw of the sources: the part's (z mm, rot x rad, rot y rad).
     fn sample(&self, e: &ErrorSources, rng: &mut rand_chacha::ChaCha8Rng) -> [f64; 3] {
-        // The part's kerf taper and the beam's lean: drawn for each grasp's
-        // part, or once for the one part every grasp takes.
-        let mut one_part = rand_chacha::ChaCha8Rng::seed_from_u64(0x6375_745f_6661_6365);
-        let part_rng = if e.same_part_every_grasp { &mut one_part } else { &mut *rng };
-        let s = e.edge_squareness_std_mm;
-        let taper = normal(part_rng, s);
-        let lean = Vector2::new(normal(part_rng, s), normal(part_rng, s));
+        // The cut faces of each grasp's part, or of the one part every grasp takes.
+        let (taper, lean) = self.one_part_faces.unwrap_or_else(|| Self::cut_faces(e, rng));
         let tilt_std = e.finger_tilt_std_mrad * 1e-3;
         let heights: Vec<f64> = self
             .normals
@@ -777,7 +792,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
                 .fold(e.start_clearance_mm, f64::max)
         })
         .collect();
-    let seats = OutOfPlane::new(part, grasp, &statics, half_groove);
+    let seats = OutOfPlane::new(part, grasp, &statics, half_groove, e);
     // Sampling the linear model.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x7072_6564_6963_74);
     // The out-of-plane sources draw from a stream of their own, so that
@@ -792,6 +807,29 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         loops.dedup();
         loops
     };
+    // Each contact's edge error for one part: its offset and its loop's wave.
+    let edge_errors = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
+        let offset = normal(rng, e.edge_offset_std_mm);
+        let phases: Vec<f64> = waves.iter().map(|_| rng.gen_range(0.0..std::f64::consts::TAU)).collect();
+        statics
+            .contacts
+            .iter()
+            .map(|c| {
+                let phase = phases[waves.iter().position(|l| *l == c.loop_index).unwrap_or(0)];
+                let wave = if e.edge_waviness_mm > 0.0 && e.edge_waviness_wavelength_mm > 0.0 {
+                    e.edge_waviness_mm
+                        * (std::f64::consts::TAU * c.along_mm / e.edge_waviness_wavelength_mm + phase).sin()
+                } else {
+                    0.0
+                };
+                offset + wave
+            })
+            .collect()
+    };
+    // One physical part for every grasp: its edges drawn once.
+    let one_part_edges = e
+        .same_part_every_grasp
+        .then(|| edge_errors(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0x6f6e_655f_7061_7274)));
     let mut axes: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     let mut errors_all = Vec::with_capacity(SAMPLES);
     let mut errors_planned = Vec::with_capacity(SAMPLES);
@@ -801,26 +839,9 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     for _ in 0..SAMPLES {
         let sample = Sampled {
             across: (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect(),
-            edge: {
-                // One physical part for every grasp: the same draws each time.
-                let mut one_part = rand_chacha::ChaCha8Rng::seed_from_u64(0x6f6e_655f_7061_7274);
-                let part_rng = if e.same_part_every_grasp { &mut one_part } else { &mut rng };
-                let offset = normal(part_rng, e.edge_offset_std_mm);
-                let phases: Vec<f64> = waves.iter().map(|_| part_rng.gen_range(0.0..std::f64::consts::TAU)).collect();
-                statics
-                    .contacts
-                    .iter()
-                    .map(|c| {
-                        let phase = phases[waves.iter().position(|l| *l == c.loop_index).unwrap_or(0)];
-                        let wave = if e.edge_waviness_mm > 0.0 && e.edge_waviness_wavelength_mm > 0.0 {
-                            e.edge_waviness_mm
-                                * (std::f64::consts::TAU * c.along_mm / e.edge_waviness_wavelength_mm + phase).sin()
-                        } else {
-                            0.0
-                        };
-                        offset + wave
-                    })
-                    .collect()
+            edge: match &one_part_edges {
+                Some(edges) => edges.clone(),
+                None => edge_errors(&mut rng),
             },
             lock: (0..m).map(|_| normal(&mut rng, e.lock_repeatability_mm)).collect(),
             start: [normal(&mut rng, s.x_mm), normal(&mut rng, s.y_mm), normal(&mut rng, s.rz_mrad * 1e-3)],
