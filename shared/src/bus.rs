@@ -27,8 +27,6 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::Session;
 
-pub use zenoh;
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Mode {
     #[default]
@@ -63,6 +61,43 @@ pub struct BusConfig {
     pub mode: Mode,
     pub listen: Vec<String>,
     pub connect: Vec<String>,
+}
+
+impl BusConfig {
+    /// The zenoh configuration [`Bus::open`] opens its session with.
+    ///
+    /// Behavior: multicast scouting is off, so nothing outside the given
+    /// endpoints is contacted. A peer or router without `listen` endpoints
+    /// listens on `tcp/127.0.0.1:0` (loopback, any free port), never on all
+    /// interfaces. With `connect` endpoints the session keeps retrying them
+    /// instead of failing at start.
+    ///
+    /// Returns the configuration, for tools that need a bare zenoh session
+    /// set up as the cell's are (the bus benchmark's baseline), or
+    /// [`BusError::Endpoint`] for an endpoint that is not a locator.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, BusError> {
+        let mut c = zenoh::Config::default();
+        let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(zerr);
+        set(&mut c, "mode", format!("\"{}\"", self.mode.as_str()))?;
+        set(&mut c, "scouting/multicast/enabled", "false".into())?;
+        for ep in self.listen.iter().chain(self.connect.iter()) {
+            check_endpoint(ep)?;
+        }
+        let listen = if self.listen.is_empty() && self.mode != Mode::Client {
+            vec!["tcp/127.0.0.1:0".to_string()]
+        } else {
+            self.listen.clone()
+        };
+        set(&mut c, "listen/endpoints", serde_json::to_string(&listen).unwrap())?;
+        set(&mut c, "connect/endpoints", serde_json::to_string(&self.connect).unwrap())?;
+        if !self.connect.is_empty() {
+            // Keep retrying the router instead of failing at start: services
+            // of a compose deployment come up in any order.
+            set(&mut c, "connect/timeout_ms", "-1".into())?;
+            set(&mut c, "connect/exit_on_failure", "false".into())?;
+        }
+        Ok(c)
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -172,44 +207,16 @@ impl RawSubscription {
 }
 
 impl Bus {
-    /// Opens a session.
-    ///
-    /// Behavior: multicast and gossip-autoconnect scouting are left to the
-    /// explicit endpoints: multicast is off, so nothing outside the given
-    /// endpoints is contacted. A peer or router without `listen` endpoints
-    /// listens on `tcp/127.0.0.1:0` (loopback, any free port), never on all
-    /// interfaces.
+    /// Opens a session configured by [`BusConfig::zenoh_config`] (which
+    /// says what is listened on and contacted).
     pub async fn open(cell: CellId, cfg: &BusConfig) -> Result<Bus, BusError> {
-        let mut c = zenoh::Config::default();
-        let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(zerr);
-        set(&mut c, "mode", format!("\"{}\"", cfg.mode.as_str()))?;
-        set(&mut c, "scouting/multicast/enabled", "false".into())?;
-        for ep in cfg.listen.iter().chain(cfg.connect.iter()) {
-            check_endpoint(ep)?;
-        }
-        let listen = if cfg.listen.is_empty() && cfg.mode != Mode::Client {
-            vec!["tcp/127.0.0.1:0".to_string()]
-        } else {
-            cfg.listen.clone()
-        };
-        set(&mut c, "listen/endpoints", serde_json::to_string(&listen).unwrap())?;
-        set(&mut c, "connect/endpoints", serde_json::to_string(&cfg.connect).unwrap())?;
-        if !cfg.connect.is_empty() {
-            // Keep retrying the router instead of failing at start: services
-            // of a compose deployment come up in any order.
-            set(&mut c, "connect/timeout_ms", "-1".into())?;
-            set(&mut c, "connect/exit_on_failure", "false".into())?;
-        }
+        let c = cfg.zenoh_config()?;
         let session = zenoh::open(c).await.map_err(zerr)?;
         Ok(Bus { session, cell })
     }
 
     pub fn cell(&self) -> &CellId {
         &self.cell
-    }
-
-    pub fn session(&self) -> &Session {
-        &self.session
     }
 
     pub async fn close(self) {

@@ -18,17 +18,20 @@
 //! - [`stats`]: sample spreads of pose errors, seed mixing for per-trial
 //!   streams.
 //! - [`keys`]: every Zenoh key expression, built in one place.
-//! - [`bus`]: the small layer over Zenoh: sessions, typed JSON publish /
-//!   subscribe, request / reply with timeout, liveliness.
+//! - `bus` (feature `bus`): the small layer over Zenoh: sessions, typed JSON
+//!   publish / subscribe, request / reply with timeout, liveliness.
 //!
-//! The domain modules (everything but [`bus`]) never touch Zenoh; only
-//! [`bus`] does (so the crate links zenoh even where only they are used).
+//! The domain modules (everything but `bus`) never touch Zenoh. The `bus`
+//! feature is off by default: the services' domain libraries build without
+//! zenoh, and only their adapters (each service's `service` feature, on by
+//! default) and the CLI turn it on.
 //!
 //! ## Units
 //! Lengths are millimetres, angles radians, forces newtons, times seconds,
 //! everywhere. Field names carry the unit (`_mm`, `_rad`, `_n`, `_s`) where a
 //! bare number could be misread.
 
+#[cfg(feature = "bus")]
 pub mod bus;
 pub mod config;
 pub mod diagnosis;

@@ -1,6 +1,7 @@
 //! Bus benchmark: round trip of a small request/reply between two processes
 //! over loopback, through the contract's typed layer and through a bare
-//! zenoh get of the same payload, side by side. Run with `cargo bench`;
+//! zenoh get of the same payload (a session of its own, set up as the bus's),
+//! side by side. Run with `cargo bench`;
 //! results go in docs/performance.md.
 
 use rfa_cell::bench::{Echo, BARE_KEY, TYPED_KEY};
@@ -17,10 +18,13 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn main() {
     // `cargo bench` passes --bench; `cargo test --benches` would pass nothing
     // useful: either way run the measurement once.
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let free_endpoint = || {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        format!("tcp/127.0.0.1:{port}")
+    };
+    let (ep, ep_bare) = (free_endpoint(), free_endpoint());
     let mut server = Command::new(env!("CARGO_BIN_EXE_rfa"))
-        .args(["bench-echo", "--listen", &ep])
+        .args(["bench-echo", "--listen", &ep, "--listen-bare", &ep_bare])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .spawn()
@@ -32,16 +36,23 @@ fn main() {
     rt.block_on(async {
         let bus = Bus::open(
             CellId::new("bench").unwrap(),
-            &BusConfig { mode: Mode::Peer, listen: vec!["tcp/127.0.0.1:0".into()], connect: vec![ep] },
+            &BusConfig { mode: Mode::Peer, listen: vec![], connect: vec![ep] },
         )
         .await
         .unwrap();
+        let bare_config =
+            BusConfig { mode: Mode::Peer, listen: vec![], connect: vec![ep_bare] }.zenoh_config().unwrap();
+        let bare_session = zenoh::open(bare_config).await.unwrap();
         let req = Echo { data: "x".repeat(64) };
         let payload = serde_json::to_vec(&req).unwrap();
         let t = Duration::from_secs(5);
         // Wait for the route, then warm up.
         for _ in 0..200 {
-            if bus.request::<_, Echo>(TYPED_KEY, &req, t).await.is_ok() {
+            let bare_routed = match bare_session.get(BARE_KEY).payload(payload.clone()).timeout(t).await {
+                Ok(replies) => replies.recv_async().await.is_ok_and(|r| r.result().is_ok()),
+                Err(_) => false,
+            };
+            if bare_routed && bus.request::<_, Echo>(TYPED_KEY, &req, t).await.is_ok() {
                 break;
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
@@ -61,7 +72,7 @@ fn main() {
                 }
             } else {
                 let s = Instant::now();
-                let replies = bus.session().get(BARE_KEY).payload(payload.clone()).timeout(t).await.unwrap();
+                let replies = bare_session.get(BARE_KEY).payload(payload.clone()).timeout(t).await.unwrap();
                 let reply = replies.recv_async().await.unwrap();
                 assert_eq!(reply.result().unwrap().payload().len(), payload.len());
                 if !warm {
@@ -88,6 +99,7 @@ fn main() {
         }
         println!("ratio typed / bare (p50): {:.3}", percentile(&typed, 0.5) / percentile(&bare, 0.5));
         bus.close().await;
+        let _ = bare_session.close().await;
     });
     drop(server.stdin.take());
     let _ = server.wait();

@@ -13,10 +13,12 @@
 //! - [`robot`]: the robot's error model and the execution of a grasp command.
 //! - [`world`]: what a robot holds between requests (grasp only with an
 //!   empty gripper, carry on moves, let go on release).
-//! - [`service`]: the Zenoh adapter (`robot/<robot>/execute`, state and
+//! - [`service`] (feature `service`, on by default; without it the crate
+//!   builds without zenoh): the Zenoh adapter (`robot/<robot>/execute`, state and
 //!   contact publications).
 
 pub mod mechanics;
 pub mod robot;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod world;

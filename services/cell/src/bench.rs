@@ -1,6 +1,7 @@
 //! Echo server of the bus benchmark: the same small request answered once
 //! through the contract's typed layer ([`rfa_shared::bus::Bus::serve`]) and
-//! once by a bare zenoh queryable, so the layer's own cost is visible.
+//! once by a bare zenoh queryable on a session of its own, configured as the
+//! bus's are ([`BusConfig::zenoh_config`]), so the layer's own cost is visible.
 
 use rfa_shared::bus::{Bus, BusConfig, Mode, ShutdownTrigger};
 use rfa_shared::CellId;
@@ -15,13 +16,16 @@ pub struct Echo {
     pub data: String,
 }
 
-/// Serves both echo keys until stdin closes.
-pub async fn echo_server(listen: String) -> anyhow::Result<()> {
+/// Serves the typed echo key on `listen` and the bare one on `listen_bare`
+/// until stdin closes.
+pub async fn echo_server(listen: String, listen_bare: String) -> anyhow::Result<()> {
     let bus = Bus::open(CellId::new("bench")?, &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![] })
         .await?;
+    let bare_config = BusConfig { mode: Mode::Peer, listen: vec![listen_bare], connect: vec![] }.zenoh_config()?;
+    let bare_session = zenoh::open(bare_config).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let (trigger, shutdown) = ShutdownTrigger::new();
     let typed = bus.serve(TYPED_KEY, |_k, req: Echo| async move { Ok(req) }, shutdown.clone()).await?;
-    let bare = bus.session().declare_queryable(BARE_KEY).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bare = bare_session.declare_queryable(BARE_KEY).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let bare_task = tokio::spawn(async move {
         while let Ok(q) = bare.recv_async().await {
             let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
@@ -36,5 +40,6 @@ pub async fn echo_server(listen: String) -> anyhow::Result<()> {
     let _ = typed.await;
     bare_task.abort();
     bus.close().await;
+    let _ = bare_session.close().await;
     Ok(())
 }

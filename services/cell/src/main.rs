@@ -260,8 +260,12 @@ enum Command {
     /// Echo server for the bus benchmark (tests/benches/bus.rs).
     #[command(hide = true)]
     BenchEcho {
+        /// Endpoint of the typed layer's session.
         #[arg(long)]
         listen: String,
+        /// Endpoint of the bare zenoh session.
+        #[arg(long)]
+        listen_bare: String,
     },
     /// Ask a running cell's sequencer to run a job; print its summary.
     Job {
@@ -339,8 +343,8 @@ fn main() -> ExitCode {
             Some(Command::Calibrate { common, trials, seeds, only, json }) => {
                 calibrate(common, trials, seeds, only, json)
             }
-            Some(Command::BenchEcho { listen }) => {
-                rfa_cell::bench::echo_server(listen).await.map(|_| ExitCode::SUCCESS)
+            Some(Command::BenchEcho { listen, listen_bare }) => {
+                rfa_cell::bench::echo_server(listen, listen_bare).await.map(|_| ExitCode::SUCCESS)
             }
             Some(Command::Job { common, connect, job }) => job_client(common, connect, job).await,
         }

@@ -15,12 +15,14 @@
 //!   kind, areas, inscribed circles, projection).
 //! - [`store`]: the set of loaded parts with versions; re-import on change,
 //!   keeping the last good version when an import fails.
-//! - [`service`]: the thin Zenoh adapter (`geometry/parts`, `geometry/part/<id>`,
+//! - [`service`] (feature `service`, on by default; without it the crate
+//!   builds without zenoh): the thin Zenoh adapter (`geometry/parts`, `geometry/part/<id>`,
 //!   both answering wildcard queries).
 
 pub mod descriptor;
 pub mod dxf_import;
 pub mod inspect;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod sheet3d;
 pub mod store;

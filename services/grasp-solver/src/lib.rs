@@ -22,7 +22,8 @@
 //! - [`predict`]: what a grasp will do: its end state, spread, other end
 //!   states and 99 % outline error under the cell's error sources.
 //! - [`reference`]: independent reference values for tests and benchmarks.
-//! - [`service`]: the Zenoh adapter (`grasp/solve`), which fetches parts from
+//! - [`service`] (feature `service`, on by default; without it the crate
+//!   builds without zenoh): the Zenoh adapter (`grasp/solve`), which fetches parts from
 //!   the geometry service and caches them per version.
 //!
 //! ## Entry points
@@ -37,6 +38,7 @@ pub mod exact;
 pub mod pipeline;
 pub mod predict;
 pub mod reference;
+#[cfg(feature = "service")]
 pub mod service;
 
 pub use algorithm1::solve;

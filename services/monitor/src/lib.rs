@@ -9,12 +9,14 @@
 //!   `docs/monitoring.md`); decodes every payload itself and logs a warning
 //!   entry, never a panic, for one it cannot read.
 //! - [`readback`]: which trials a saved recording holds (for tests).
-//! - [`service`]: the Zenoh adapter: subscribes to `rfa/v1/<cell>/**`,
+//! - [`service`] (feature `service`, on by default; without it the crate
+//!   builds without zenoh): the Zenoh adapter: subscribes to `rfa/v1/<cell>/**`,
 //!   fetches part geometry from the geometry service once per part version.
 
 pub mod campaign;
 pub mod readback;
 pub mod recorder;
+#[cfg(feature = "service")]
 pub mod service;
 
 pub use recorder::{Recorder, RerunMode};

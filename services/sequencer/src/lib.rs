@@ -10,10 +10,12 @@
 //!   cell's services as async calls), testable without a network.
 //! - [`journal`]: the results journal (JSON lines, synced per trial) and resume.
 //! - [`report`]: trial errors and the run summary.
-//! - [`service`]: the Zenoh adapter: [`job::CellPort`] over the bus, and the
+//! - [`service`] (feature `service`, on by default; without it the crate
+//!   builds without zenoh): the Zenoh adapter: [`job::CellPort`] over the bus, and the
 //!   `sequencer/run` queryable.
 
 pub mod job;
 pub mod journal;
 pub mod report;
+#[cfg(feature = "service")]
 pub mod service;
