@@ -8,8 +8,9 @@
 //! Every error names the file, the line where the TOML parser has one, and
 //! the setting to change.
 
+use crate::grasp_settings::{default_fraction, default_groove_angle, default_spacing};
+use crate::grasp_settings::{Algorithm, ErrorSources, GraspMode, GraspOrder, RankingWeights, SolutionCriterion};
 use crate::ids::{CellId, JobId, PartId, RobotId};
-use crate::msg::{GraspMode, SolutionCriterion};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -77,45 +78,6 @@ fn default_service_timeout() -> f64 {
 }
 fn default_request_timeout() -> f64 {
     60.0
-}
-
-/// Standard deviations of the robot's positioning error, per axis.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PoseErrorStd {
-    #[serde(default = "default_xy_std")]
-    pub x_mm: f64,
-    #[serde(default = "default_xy_std")]
-    pub y_mm: f64,
-    #[serde(default = "default_rz_std")]
-    pub rz_mrad: f64,
-    /// Out of the sheet's plane: along the finger axes (mm) and tilts (mrad).
-    #[serde(default)]
-    pub z_mm: f64,
-    #[serde(default)]
-    pub rx_mrad: f64,
-    #[serde(default)]
-    pub ry_mrad: f64,
-}
-
-fn default_xy_std() -> f64 {
-    0.45
-}
-fn default_rz_std() -> f64 {
-    1.0
-}
-
-impl Default for PoseErrorStd {
-    fn default() -> Self {
-        PoseErrorStd {
-            x_mm: default_xy_std(),
-            y_mm: default_xy_std(),
-            rz_mrad: default_rz_std(),
-            z_mm: 0.0,
-            rx_mrad: 0.0,
-            ry_mrad: 0.0,
-        }
-    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -197,6 +159,9 @@ pub struct GripperConfig {
     pub finger_tilt_std_mrad: f64,
 }
 
+/// The gripper's settings in `cell.toml`, defined in [`crate::grasp_settings`].
+pub use crate::grasp_settings::{GripperKinematics, PoseErrorStd};
+
 fn default_groove_height() -> f64 {
     4.0
 }
@@ -213,18 +178,6 @@ impl GripperConfig {
         req.groove_height_mm = self.groove_height_mm;
         req
     }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum GripperKinematics {
-    ParallelJaw,
-    #[default]
-    Independent,
-}
-
-fn default_groove_angle() -> f64 {
-    std::f64::consts::FRAC_PI_2
 }
 
 /// The quasi-static contact simulator.
@@ -363,13 +316,13 @@ impl CellConfig {
     /// robot's positioning error and the station's `placement` error
     /// (independent, so their variances add per axis), the gripper's and
     /// the simulated part's sources as configured.
-    pub fn error_sources(&self, robot: &RobotId, placement: Option<&PoseErrorStd>) -> crate::msg::ErrorSources {
+    pub fn error_sources(&self, robot: &RobotId, placement: Option<&PoseErrorStd>) -> ErrorSources {
         let zero = PoseErrorStd { x_mm: 0.0, y_mm: 0.0, rz_mrad: 0.0, z_mm: 0.0, rx_mrad: 0.0, ry_mrad: 0.0 };
         let r = self.robots.iter().find(|r| &r.id == robot).map(|r| r.pose_error).unwrap_or(zero);
         let p = placement.copied().unwrap_or(zero);
         let rss = |a: f64, b: f64| (a * a + b * b).sqrt();
         let g = &self.gripper;
-        crate::msg::ErrorSources {
+        ErrorSources {
             start_std: PoseErrorStd {
                 x_mm: rss(r.x_mm, p.x_mm),
                 y_mm: rss(r.y_mm, p.y_mm),
@@ -424,10 +377,10 @@ pub struct JobSolver {
     pub rank: usize,
     /// Weights of the ranking score (default: perimeter alone).
     #[serde(default)]
-    pub ranking: crate::msg::RankingWeights,
+    pub ranking: RankingWeights,
     /// `exact` (default) or `brute` (Algorithm 1 at `spacing_mm`).
     #[serde(default)]
-    pub algorithm: crate::msg::Algorithm,
+    pub algorithm: Algorithm,
     /// Reject grasps whose convergent region is smaller (mm); 0 = off.
     #[serde(default)]
     pub min_convergent_region_mm: f64,
@@ -436,19 +389,13 @@ pub struct JobSolver {
     /// error) or `score` (the ranking weights alone; by default perimeter,
     /// Algorithm 1's order).
     #[serde(default = "predicted_order")]
-    pub order: crate::msg::GraspOrder,
+    pub order: GraspOrder,
 }
 
-fn predicted_order() -> crate::msg::GraspOrder {
-    crate::msg::GraspOrder::Prediction
+fn predicted_order() -> GraspOrder {
+    GraspOrder::Prediction
 }
 
-fn default_spacing() -> f64 {
-    1.0
-}
-fn default_fraction() -> f64 {
-    0.8
-}
 fn default_rank() -> usize {
     1
 }

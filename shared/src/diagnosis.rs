@@ -175,15 +175,15 @@ pub fn alternatives(part: &PartModel, req: &SolveRequest, grasp: Option<&Grasp>)
     });
     let mut other_gripper = req.clone();
     other_gripper.gripper = match req.gripper {
-        crate::config::GripperKinematics::Independent => crate::config::GripperKinematics::ParallelJaw,
-        crate::config::GripperKinematics::ParallelJaw => crate::config::GripperKinematics::Independent,
+        crate::grasp_settings::GripperKinematics::Independent => crate::grasp_settings::GripperKinematics::ParallelJaw,
+        crate::grasp_settings::GripperKinematics::ParallelJaw => crate::grasp_settings::GripperKinematics::Independent,
     };
     out.push(Alternative {
         setting: format!(
             "gripper.kinematics = \"{}\"",
             match other_gripper.gripper {
-                crate::config::GripperKinematics::Independent => "independent",
-                crate::config::GripperKinematics::ParallelJaw => "parallel-jaw",
+                crate::grasp_settings::GripperKinematics::Independent => "independent",
+                crate::grasp_settings::GripperKinematics::ParallelJaw => "parallel-jaw",
             }
         ),
         request: other_gripper,

@@ -9,6 +9,9 @@
 //!   with their JSON wire form.
 //! - [`part`]: sheet-metal part models (2-D loops in mm) and their validation.
 //! - [`msg`]: every message that crosses the bus (serde, JSON).
+//! - [`grasp_settings`]: what a grasp is planned, ranked and predicted with
+//!   (modes, criteria, the gripper's kinematics, error sources) and their
+//!   defaults, used by both the messages and the config files.
 //! - [`config`]: `cell-config/` (cell.toml, parts/, jobs/) loading with errors
 //!   that name the file and the setting to change.
 //! - [`diagnosis`]: whether a grasp locates its part within a tolerance,
@@ -35,6 +38,7 @@
 pub mod bus;
 pub mod config;
 pub mod diagnosis;
+pub mod grasp_settings;
 pub mod gripper;
 pub mod ids;
 pub mod keys;

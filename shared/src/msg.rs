@@ -3,6 +3,10 @@
 //! Poses use the wire form of [`crate::pose`]. `docs/protocol.md` documents
 //! each message with the key it travels on.
 
+use crate::grasp_settings::{
+    default_finger_radius, default_fingers, default_fraction, default_groove_angle, default_max_results,
+    default_spacing,
+};
 use crate::ids::{JobId, PartId, RobotId, ServiceName};
 use crate::part::PartModel;
 use crate::pose::{self, PoseError6};
@@ -56,51 +60,11 @@ pub type PartReply = PartModel;
 
 // ------------------------------------------------------------------- grasp
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum GraspMode {
-    /// Fingers inside holes, moving apart (lengths maximal).
-    #[default]
-    InsideOut,
-    /// Fingers outside the outline, moving together (lengths minimal).
-    OutsideIn,
-}
-
-impl GraspMode {
-    /// +1 inside-out (the fingers open, the sides should lengthen), −1
-    /// outside-in (they close): the sign that turns one mode's tests into
-    /// the other's.
-    pub fn sign(self) -> f64 {
-        match self {
-            GraspMode::InsideOut => 1.0,
-            GraspMode::OutsideIn => -1.0,
-        }
-    }
-}
-
-/// Acceptance criterion of Algorithm 1 step 3.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum SolutionCriterion {
-    /// Every move of one point to an adjacent sample strictly shortens at
-    /// least one of the two sides touching it (inside-out).
-    #[default]
-    MaximalLengths,
-    /// Every such move strictly shortens the perimeter.
-    Perimeter,
-}
-
-/// Which solver answers a `grasp/solve` request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Algorithm {
-    /// The seed's Algorithm 1 by brute force on samples (the reference).
-    Brute,
-    /// The exact solver on the curves of finger centres (corners, lines,
-    /// arcs): both modes, both criteria, no spacing.
-    #[default]
-    Exact,
-}
+/// The grasp settings a [`SolveRequest`] carries, defined in
+/// [`crate::grasp_settings`].
+pub use crate::grasp_settings::{
+    Algorithm, ErrorSources, GraspMode, GraspOrder, GripperKinematics, PoseErrorStd, RankingWeights, SolutionCriterion,
+};
 
 /// Request of `grasp/solve`. Every field but `part` has a default.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -131,7 +95,7 @@ pub struct SolveRequest {
     /// directions are fixed by the jaws; grasps it cannot reach are
     /// rejected with that reason.
     #[serde(default)]
-    pub gripper: crate::config::GripperKinematics,
+    pub gripper: GripperKinematics,
     /// Included angle of the fingers' V grooves (rad), for the 3-D
     /// certification of the grasp.
     #[serde(default = "default_groove_angle")]
@@ -161,94 +125,6 @@ pub struct SolveRequest {
     /// for by default).
     #[serde(default)]
     pub order: GraspOrder,
-}
-
-/// The order of the grasps of a [`SolveReply`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum GraspOrder {
-    /// Most likely to end in the planned contact set first; among equally
-    /// likely ones (within 1 %), the smaller predicted 99 % outline error
-    /// (in steps of 5 %, the 600-sample estimate's resolution), then the
-    /// larger convergent region, then the higher score.
-    Prediction,
-    /// The ranking score alone ([`RankingWeights`]; by default perimeter,
-    /// the seed paper's order).
-    #[default]
-    Score,
-}
-
-/// The error sources a grasp prediction propagates, as the cell configures
-/// them (mm, mrad, N). See `docs/prediction.md`.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct ErrorSources {
-    /// Where the gripper starts relative to the part: the robot's
-    /// positioning error and the station's placement error together
-    /// (standard deviations per axis).
-    pub start_std: crate::config::PoseErrorStd,
-    /// Fingers start this far (mm) from the planned part's edges.
-    pub start_clearance_mm: f64,
-    /// Each finger off its planned line, across it (standard deviation, mm).
-    pub finger_position_std_mm: f64,
-    /// Each finger's lock position along its approach (standard deviation, mm).
-    pub lock_repeatability_mm: f64,
-    /// Each finger's groove height off the plan (standard deviation, mm).
-    #[serde(default)]
-    pub finger_height_std_mm: f64,
-    /// Each finger axis's lean off the gripper's z axis, per direction
-    /// (standard deviation, mrad).
-    #[serde(default)]
-    pub finger_tilt_std_mrad: f64,
-    /// The part's cut faces off square: the taper and the beam's lean, each
-    /// with this standard deviation (mm over the thickness), one per part.
-    #[serde(default)]
-    pub edge_squareness_std_mm: f64,
-    /// Every grasp takes the same physical part (a campaign's bench), not a
-    /// new one: the per-part sources (edge offset, waviness, cut faces) are
-    /// then drawn once and move the part's mean pose, not its spread.
-    #[serde(default)]
-    pub same_part_every_grasp: bool,
-    /// The real part's edges off the drawing, one offset per part
-    /// (standard deviation, mm).
-    pub edge_offset_std_mm: f64,
-    /// Edge waviness: amplitude (mm) and wavelength (mm).
-    pub edge_waviness_mm: f64,
-    pub edge_waviness_wavelength_mm: f64,
-    /// Coulomb friction between fingers and part.
-    pub friction_coefficient: f64,
-    /// Each finger's force when it locks (N).
-    pub lock_force_n: f64,
-    /// Servo stiffness of a finger (N/mm); a locked finger is 50 times stiffer.
-    pub finger_stiffness_n_per_mm: f64,
-}
-
-impl Default for ErrorSources {
-    fn default() -> Self {
-        ErrorSources {
-            start_std: crate::config::PoseErrorStd {
-                x_mm: 0.45,
-                y_mm: 0.45,
-                rz_mrad: 1.0,
-                z_mm: 0.26,
-                rx_mrad: 1.4,
-                ry_mrad: 1.4,
-            },
-            start_clearance_mm: 2.0,
-            finger_position_std_mm: 0.015,
-            lock_repeatability_mm: 0.002,
-            finger_height_std_mm: 0.008,
-            finger_tilt_std_mrad: 0.5,
-            edge_squareness_std_mm: 0.013,
-            same_part_every_grasp: false,
-            edge_offset_std_mm: 0.01,
-            edge_waviness_mm: 0.005,
-            edge_waviness_wavelength_mm: 20.0,
-            friction_coefficient: 0.1,
-            lock_force_n: 20.0,
-            finger_stiffness_n_per_mm: 200.0,
-        }
-    }
 }
 
 /// What a grasp is predicted to do, before any robot moves: the solver's
@@ -336,57 +212,6 @@ pub struct EndState {
     pub error_mm: f64,
 }
 
-fn default_groove_angle() -> f64 {
-    std::f64::consts::FRAC_PI_2
-}
-
-/// Weights of the ranking score of certified grasps:
-/// `perimeter × perimeter / best perimeter + lp_margin × margin + epsilon ×
-/// Ferrari-Canny ε − sensitivity × sensitivity (mm/mm) + convergent_region ×
-/// convergent region (mm)`. The default ranks by perimeter alone, as
-/// Algorithm 1 does.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct RankingWeights {
-    #[serde(default = "one_f")]
-    pub perimeter: f64,
-    #[serde(default)]
-    pub lp_margin: f64,
-    #[serde(default)]
-    pub epsilon: f64,
-    #[serde(default)]
-    pub sensitivity: f64,
-    /// Per mm of convergent region (`GraspQuality::convergent_region_mm`).
-    #[serde(default)]
-    pub convergent_region: f64,
-}
-
-fn one_f() -> f64 {
-    1.0
-}
-
-impl Default for RankingWeights {
-    fn default() -> Self {
-        RankingWeights { perimeter: 1.0, lp_margin: 0.0, epsilon: 0.0, sensitivity: 0.0, convergent_region: 0.0 }
-    }
-}
-
-fn default_fingers() -> usize {
-    3
-}
-fn default_finger_radius() -> f64 {
-    3.0
-}
-fn default_spacing() -> f64 {
-    1.0
-}
-fn default_fraction() -> f64 {
-    0.8
-}
-fn default_max_results() -> usize {
-    20
-}
-
 impl SolveRequest {
     pub fn new(part: PartId) -> Self {
         SolveRequest {
@@ -399,7 +224,7 @@ impl SolveRequest {
             criterion: SolutionCriterion::MaximalLengths,
             max_results: default_max_results(),
             algorithm: Algorithm::Exact,
-            gripper: crate::config::GripperKinematics::Independent,
+            gripper: GripperKinematics::Independent,
             groove_included_angle_rad: default_groove_angle(),
             ranking: RankingWeights::default(),
             min_convergent_region_mm: 0.0,
@@ -570,7 +395,7 @@ pub struct ExecuteRequest {
     /// The station's placement error: where the part really lies is
     /// `part_pose_world` composed with an error drawn from this (seeded).
     #[serde(default)]
-    pub placement_error: Option<crate::config::PoseErrorStd>,
+    pub placement_error: Option<PoseErrorStd>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
