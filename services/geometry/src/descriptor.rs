@@ -21,15 +21,13 @@
 //! ```
 //! Orientation is free (it is normalised); see `docs/parts.md`.
 
+use crate::loops::circle_polygon;
 use nalgebra::Point2;
 use rfa_shared::config::{parse_toml, ConfigError};
 use rfa_shared::ids::PartId;
 use rfa_shared::part::{LoopArc, LoopKind, PartError, PartLoop, PartModel};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-
-/// Largest distance between a circle and its polygon (mm).
-pub const CIRCLE_CHORD_ERROR_MM: f64 = 0.005;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -186,7 +184,7 @@ pub fn parse_descriptor(
                     );
                 }
                 let layers: Vec<Vec<String>> = raw.iter().map(|l| l.layers.clone()).collect();
-                loops = crate::dxf_import::classify_loops(raw, d.round_holes_graspable)
+                loops = crate::loops::classify_loops(raw, d.round_holes_graspable)
                     .map_err(|m| invalid(format!("{}: {m}", file.display())))?;
                 if !d.grasp_layers.is_empty() {
                     for (l, on) in loops.iter_mut().zip(&layers) {
@@ -264,10 +262,10 @@ pub fn parse_descriptor(
         // Holes on faces seen edge-on are not in this view's model.
         let (projected, edges): (Vec<_>, Vec<_>) =
             projected.into_iter().zip(&sheet.edges).filter(|(p, _)| !p.is_hidden()).unzip();
-        let raw: Vec<crate::dxf_import::ImportedLoop> = projected
+        let raw: Vec<crate::loops::ImportedLoop> = projected
             .iter()
             .zip(&edges)
-            .map(|(p, e)| crate::dxf_import::ImportedLoop {
+            .map(|(p, e)| crate::loops::ImportedLoop {
                 vertices_mm: p.vertices_mm.clone(),
                 arcs: Vec::new(),
                 // Graspability is decided already (round DXF holes included).
@@ -276,7 +274,7 @@ pub fn parse_descriptor(
                 layers: Vec::new(),
             })
             .collect();
-        let mut classified = crate::dxf_import::classify_loops(raw, true).map_err(&invalid)?;
+        let mut classified = crate::loops::classify_loops(raw, true).map_err(&invalid)?;
         for ((l, p), e) in classified.iter_mut().zip(projected).zip(&edges) {
             l.sheet_height_mm = p.sheet_height_mm;
             l.sheet_angle_rad = p.sheet_angle_rad;
@@ -298,18 +296,6 @@ pub fn parse_descriptor(
     };
     part.validate().map_err(|source| DescriptorError::Geometry { path: path.to_path_buf(), source })?;
     Ok(part)
-}
-
-/// A circle as a polygon whose chords stay within [`CIRCLE_CHORD_ERROR_MM`].
-pub fn circle_polygon(c: Point2<f64>, r: f64) -> Vec<Point2<f64>> {
-    let half_angle = (1.0 - (CIRCLE_CHORD_ERROR_MM / r).min(1.0)).acos();
-    let n = ((std::f64::consts::PI / half_angle).ceil() as usize).max(12);
-    (0..n)
-        .map(|k| {
-            let a = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
-            Point2::new(c.x + r * a.cos(), c.y + r * a.sin())
-        })
-        .collect()
 }
 
 #[cfg(test)]

@@ -310,7 +310,7 @@ mod tests {
     #[test]
     fn exact_circle_area_and_inscribed_circle_of_a_square() {
         let c = Point2::new(10.0, 5.0);
-        let v = crate::descriptor::circle_polygon(c, 3.0);
+        let v = crate::loops::circle_polygon(c, 3.0);
         let mut hole = PartLoop::new(LoopKind::Hole, true, v.clone());
         hole.arcs.push(LoopArc { first_vertex: 0, edge_count: v.len(), centre_mm: c, radius_mm: 3.0 });
         let exact = std::f64::consts::PI * 9.0;

@@ -9,6 +9,8 @@
 //!   [`rfa_shared::part::PartModel`] (domain logic, no network).
 //! - [`dxf_import`]: DXF flat patterns into loops with exact arcs (every
 //!   entity kind CAD exports for a cut contour; bend lines skipped by layer).
+//! - [`loops`]: imported loops into the outline and its holes (DXF and
+//!   meshes alike), circles as polygons.
 //! - [`sheet3d`]: bent parts: meshes and folded flat patterns, the view
 //!   along a face's normal, and their projection with sheet heights.
 //! - [`inspect`]: a loaded part summarised for `rfa parts check` (holes by
@@ -22,6 +24,7 @@
 pub mod descriptor;
 pub mod dxf_import;
 pub mod inspect;
+pub mod loops;
 #[cfg(feature = "service")]
 pub mod service;
 pub mod sheet3d;
