@@ -9,9 +9,18 @@
 //! - [`bench`]: the echo server of the bus benchmark.
 //! - [`campaign`]: the seed paper's experiment, in process on every core.
 //! - [`calibrate`]: the grasp prediction against the simulator, in process.
-//! - `main.rs`: the command line (thin).
+//! - [`cli`]: the command line's arguments (clap).
+//! - [`commands`]: one module per command, each returning the exit code.
+//! - [`stdout`]: printing that a closed pipe (`rfa solve | head`) does not
+//!   turn into a panic.
+//! - `main.rs`: logging, parsing, the runtime, the dispatch (thin).
+
+#[macro_use]
+pub mod stdout;
 
 pub mod bench;
 pub mod calibrate;
 pub mod campaign;
+pub mod cli;
+pub mod commands;
 pub mod start;

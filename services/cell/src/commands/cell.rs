@@ -1,0 +1,219 @@
+//! The cell in one process (`rfa`, `rfa run`, `rfa up`), one service as
+//! its own process (`rfa serve`), a Zenoh router (`rfa router`), and a job
+//! sent to a running cell (`rfa job`), which resumes it when the sequencer
+//! comes back after going away.
+
+use super::report::finish_job;
+use super::{load_config, rerun_mode};
+use crate::cli::{CommonArgs, JobArgs, RunArgs, DEFAULT_LISTEN};
+use crate::start::{join_all, spawn_service};
+use anyhow::{bail, Context};
+use rfa_monitor::RerunMode;
+use rfa_shared::bus::{Bus, BusConfig, Mode, ShutdownTrigger};
+use rfa_shared::config::ConfigDir;
+use rfa_shared::ids::ServiceName;
+use rfa_shared::keys;
+use rfa_shared::msg::RunSummary;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+fn ctrl_c(trigger: ShutdownTrigger) -> std::sync::Arc<ShutdownTrigger> {
+    let trigger = std::sync::Arc::new(trigger);
+    let t = trigger.clone();
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            tracing::info!("Ctrl-C: shutting down");
+            t.trigger();
+        }
+    });
+    trigger
+}
+
+pub async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> {
+    let config = load_config(&common.config)?;
+    let rerun = rerun_mode(&common.rerun)?;
+    let bus = open_listening(&config, listen.clone()).await?;
+    let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
+    let seq_trigger = ctrl_c(seq_trigger);
+    let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
+    eprintln!("cell {} up on {listen}; Ctrl-C to stop", config.cell.cell.id);
+    let mut wait = cell.sequencer_stopping.clone();
+    wait.wait().await;
+    let r = cell.stop(&seq_trigger).await;
+    bus.close().await;
+    r.map_err(anyhow::Error::msg)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Every service of the cell in this process. The sequencer stops first
+/// (it finishes its step and releases its parts, which needs the other
+/// services), then the rest.
+struct CellServices {
+    sequencer: Vec<(ServiceName, tokio::task::JoinHandle<Result<(), rfa_shared::bus::BusError>>)>,
+    others: Vec<(ServiceName, tokio::task::JoinHandle<Result<(), rfa_shared::bus::BusError>>)>,
+    others_trigger: ShutdownTrigger,
+    sequencer_stopping: rfa_shared::bus::Shutdown,
+}
+
+impl CellServices {
+    fn start(
+        bus: &Bus,
+        config: &ConfigDir,
+        rerun: &RerunMode,
+        sequencer_shutdown: rfa_shared::bus::Shutdown,
+    ) -> CellServices {
+        let (others_trigger, others_shutdown) = ShutdownTrigger::new();
+        let mut sequencer = Vec::new();
+        let mut others = Vec::new();
+        for s in ServiceName::ALL {
+            if s == ServiceName::Sequencer {
+                sequencer.push((s, spawn_service(s, bus.clone(), config, rerun, sequencer_shutdown.clone())));
+            } else {
+                others.push((s, spawn_service(s, bus.clone(), config, rerun, others_shutdown.clone())));
+            }
+        }
+        CellServices { sequencer, others, others_trigger, sequencer_stopping: sequencer_shutdown }
+    }
+
+    async fn stop(self, sequencer_trigger: &ShutdownTrigger) -> Result<(), String> {
+        sequencer_trigger.trigger();
+        let a = join_all(self.sequencer).await;
+        self.others_trigger.trigger();
+        let b = join_all(self.others).await;
+        a.and(b)
+    }
+}
+
+pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let mut config = load_config(&args.common.config)?;
+    let rerun = rerun_mode(&args.common.rerun)?;
+    let mut request = args.job.request()?;
+    // This process runs the sequencer itself, so the operator's --journal
+    // PATH is where the journal goes: its directory becomes the journal
+    // directory (a request over the network may only name a file in it).
+    if let Some(path) = request.journal.take() {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            config.cell.cell.journal_dir =
+                std::path::absolute(dir).with_context(|| format!("--journal {}", path.display()))?;
+        }
+        request.journal = path.file_name().map(PathBuf::from);
+    }
+    let job = request.job.clone().unwrap_or_else(|| config.cell.cell.default_job.clone());
+    // Refuse a bad job file before anything starts.
+    config.job(&job)?;
+    request.job = Some(job);
+    let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_string());
+    let bus = open_listening(&config, listen).await?;
+    let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
+    // Ctrl-C asks the sequencer to finish its step and release the parts;
+    // its reply then ends the run.
+    let seq_trigger = ctrl_c(seq_trigger);
+    let interrupted = seq_shutdown.clone();
+    let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
+    let timeout = Duration::from_secs(24 * 3600);
+    bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
+    let outcome = bus.request::<_, RunSummary>(&keys::sequencer_run(bus.cell()), &request, timeout).await;
+    let was_interrupted = interrupted.is_triggered();
+    let joined = cell.stop(&seq_trigger).await;
+    bus.close().await;
+    if was_interrupted {
+        eprintln!("interrupted: {}", outcome.err().map(|e| e.to_string()).unwrap_or_default());
+        return Ok(ExitCode::from(130));
+    }
+    joined.map_err(anyhow::Error::msg)?;
+    finish_job(outcome, request.job.as_ref(), args.job.json)
+}
+
+/// Opens the one-process cell's session, explaining a busy port.
+async fn open_listening(config: &ConfigDir, listen: String) -> anyhow::Result<Bus> {
+    Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen.clone()], connect: vec![] })
+        .await
+        .with_context(|| format!("cannot listen on {listen} (is another cell running there? choose another with --listen tcp/127.0.0.1:PORT)"))
+}
+
+pub async fn serve(
+    service: String,
+    common: CommonArgs,
+    connect: Vec<String>,
+    listen: Vec<String>,
+) -> anyhow::Result<ExitCode> {
+    let Some(name) = ServiceName::parse(&service) else {
+        bail!("unknown service {service:?}: use one of geometry, grasp-solver, cell-sim, sequencer, monitor");
+    };
+    let config = load_config(&common.config)?;
+    let rerun = rerun_mode(&common.rerun)?;
+    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen, connect }).await?;
+    let (trigger, shutdown) = ShutdownTrigger::new();
+    let _trigger = ctrl_c(trigger);
+    let handle = spawn_service(name, bus.clone(), &config, &rerun, shutdown);
+    let r = join_all(vec![(name, handle)]).await;
+    bus.close().await;
+    r.map_err(anyhow::Error::msg)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub async fn router(listen: Vec<String>) -> anyhow::Result<ExitCode> {
+    // The router is cell-agnostic; the cell id only scopes our key helpers.
+    let bus = Bus::open(
+        rfa_shared::CellId::new("router")?,
+        &BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![] },
+    )
+    .await?;
+    eprintln!("zenoh router listening on {}", listen.join(", "));
+    tokio::signal::ctrl_c().await.ok();
+    bus.close().await;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> anyhow::Result<ExitCode> {
+    let config = load_config(&common.config)?;
+    let bus =
+        Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
+    let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
+    bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
+    let mut request = job.request()?;
+    // The sequencer journals every trial before it publishes it: when it
+    // goes away mid-job (killed, restarted, its host rebooted), wait for it
+    // to come back and ask it to resume that journal, so no trial is lost or
+    // repeated; say how to do it by hand when it does not return in time.
+    let back_within = Duration::from_secs_f64(config.cell.cell.pause_timeout_s);
+    const MAX_RESUMES: u32 = 5;
+    let mut resumes = 0;
+    let outcome: Result<RunSummary, _> = loop {
+        match bus.request(&keys::sequencer_run(bus.cell()), &request, Duration::from_secs(24 * 3600)).await {
+            Err(rfa_shared::bus::BusError::Gone { after_s, .. }) => {
+                eprintln!(
+                    "the sequencer went away {after_s:.1} s into the job (it stopped, or the network to it did); waiting up to {:.0} s (cell.pause_timeout_s) for it to answer again, then resuming its journal",
+                    back_within.as_secs_f64()
+                );
+                // Its old liveliness token may linger a moment: wait until it
+                // is gone, then for a new one.
+                let deadline = std::time::Instant::now() + back_within;
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                let left = deadline.saturating_duration_since(std::time::Instant::now());
+                if let Err(e) = bus.wait_for(&[ServiceName::Sequencer], left).await {
+                    let job_arg = request.job.as_ref().map(|j| format!(" --job {j}")).unwrap_or_default();
+                    let journal_arg =
+                        request.journal.as_ref().map(|j| format!(" --journal {}", j.display())).unwrap_or_default();
+                    bus.close().await;
+                    bail!(
+                        "{e}; the sequencer did not return: start it again (rfa serve sequencer ...) and run `rfa job --resume{job_arg}{journal_arg}` to finish the job; every trial it finished is in its journal"
+                    );
+                }
+                resumes += 1;
+                if resumes > MAX_RESUMES {
+                    bus.close().await;
+                    bail!("the sequencer went away {resumes} times; run `rfa job --resume` once it runs steadily");
+                }
+                eprintln!(
+                    "the sequencer is back: resuming the job from its journal (a job it still runs finishes first)"
+                );
+                request.resume = true;
+            }
+            other => break other,
+        }
+    };
+    bus.close().await;
+    finish_job(outcome, request.job.as_ref(), job.json)
+}
