@@ -178,7 +178,7 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
         let e = bus.request_bytes::<SolveReply>(&keys::grasp_solve(&cell), garbage.to_vec(), t).await.unwrap_err();
         match e {
             BusError::Remote { reply, .. } => {
-                assert_eq!(reply.kind, "bad-request", "{reply:?}");
+                assert_eq!(reply.kind, rfa_shared::msg::ErrorKind::BadRequest, "{reply:?}");
                 assert!(reply.message.contains("SolveRequest"), "{}", reply.message);
             }
             other => panic!("expected an error reply, got {other}"),

@@ -123,6 +123,48 @@ pub fn parse_alive(key: &str) -> Option<(ServiceName, String)> {
     Some((ServiceName::parse(service)?, instance.to_string()))
 }
 
+/// What a publication's key says it carries: the inverse of the builders
+/// above, for subscribers that take many keys at once (the monitor's
+/// `rfa/v1/<cell>/**`). Ids are borrowed from the key as they are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic<'k> {
+    /// [`robot_state`].
+    RobotState { robot: &'k str },
+    /// [`gripper_contacts`].
+    GripperContacts { robot: &'k str },
+    /// [`result`].
+    Result { job: &'k str, trial: &'k str },
+    /// [`grasp_plans`].
+    GraspPlans { part: &'k str },
+    /// [`sequencer_status`].
+    SequencerStatus,
+    /// [`geometry_events`].
+    GeometryEvents,
+    /// A key of the cell that carries no publication a subscriber reads
+    /// (a queryable's, a liveliness token's) or one this version does not know.
+    Other,
+}
+
+/// Splits a key of this protocol into its cell and [`Topic`].
+///
+/// Returns `None` for a key outside `rfa/v1/<cell>/...`.
+pub fn parse(key: &str) -> Option<(&str, Topic<'_>)> {
+    let rest = key.strip_prefix(ROOT)?.strip_prefix('/')?;
+    let mut chunks = rest.split('/');
+    let cell = chunks.next().filter(|c| !c.is_empty())?;
+    let tail: Vec<&str> = chunks.collect();
+    let topic = match tail.as_slice() {
+        ["robot", robot, "state"] => Topic::RobotState { robot },
+        ["gripper", robot, "contacts"] => Topic::GripperContacts { robot },
+        ["results", job, trial] => Topic::Result { job, trial },
+        ["grasp", "plans", part] => Topic::GraspPlans { part },
+        ["sequencer", "status"] => Topic::SequencerStatus,
+        ["geometry", "events"] => Topic::GeometryEvents,
+        _ => Topic::Other,
+    };
+    Some((cell, topic))
+}
+
 /// The trailing chunk of a key (the part id of `geometry/part/<part>`).
 pub fn last_chunk(key: &str) -> &str {
     key.rsplit('/').next().unwrap_or("")
@@ -131,6 +173,27 @@ pub fn last_chunk(key: &str) -> &str {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parse_inverts_the_publication_builders() {
+        let cell = CellId::new("lab").unwrap();
+        let robot = RobotId::new("robot-a").unwrap();
+        let job = JobId::new("plate-inside-out").unwrap();
+        let part = PartId::new("plate").unwrap();
+        assert_eq!(parse(&robot_state(&cell, &robot)), Some(("lab", Topic::RobotState { robot: "robot-a" })));
+        assert_eq!(parse(&gripper_contacts(&cell, &robot)), Some(("lab", Topic::GripperContacts { robot: "robot-a" })));
+        assert_eq!(
+            parse(&result(&cell, &job, 7)),
+            Some(("lab", Topic::Result { job: "plate-inside-out", trial: "7" }))
+        );
+        assert_eq!(parse(&grasp_plans(&cell, &part)), Some(("lab", Topic::GraspPlans { part: "plate" })));
+        assert_eq!(parse(&sequencer_status(&cell)), Some(("lab", Topic::SequencerStatus)));
+        assert_eq!(parse(&geometry_events(&cell)), Some(("lab", Topic::GeometryEvents)));
+        assert_eq!(parse(&grasp_solve(&cell)), Some(("lab", Topic::Other)));
+        assert_eq!(parse(&alive(&cell, ServiceName::Monitor, "x")), Some(("lab", Topic::Other)));
+        assert_eq!(parse("other/v1/lab/robot/a/state"), None);
+        assert_eq!(parse("rfa/v1"), None);
+    }
 
     #[test]
     fn keys_have_the_documented_shape() {

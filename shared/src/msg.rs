@@ -16,21 +16,55 @@ use serde::{Deserialize, Serialize};
 /// Error reply of any queryable: what was wrong with the request.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ErrorReply {
-    /// Machine-readable kind: `bad-request`, `not-found`, `failed`, `unavailable`.
-    pub kind: String,
+    /// Machine-readable kind (kebab-case on the wire).
+    pub kind: ErrorKind,
     /// Human-readable explanation, naming the field or setting at fault.
     pub message: String,
 }
 
+/// What kind of error an [`ErrorReply`] is: whether asking again can help.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ErrorKind {
+    /// The request is wrong (a field out of range, unknown, malformed):
+    /// the same request will fail again.
+    BadRequest,
+    /// What the request names (a part, a job) does not exist.
+    NotFound,
+    /// The work failed (no grasp, a job's trial); the message says why.
+    Failed,
+    /// A service this one needs is not answering, or this one is busy:
+    /// the same request may succeed later.
+    Unavailable,
+    /// A kind this build does not know (a newer peer's).
+    #[serde(other)]
+    Other,
+}
+
+impl std::fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ErrorKind::BadRequest => "bad-request",
+            ErrorKind::NotFound => "not-found",
+            ErrorKind::Failed => "failed",
+            ErrorKind::Unavailable => "unavailable",
+            ErrorKind::Other => "other",
+        })
+    }
+}
+
 impl ErrorReply {
     pub fn bad_request(message: impl Into<String>) -> Self {
-        Self { kind: "bad-request".into(), message: message.into() }
+        Self { kind: ErrorKind::BadRequest, message: message.into() }
     }
     pub fn not_found(message: impl Into<String>) -> Self {
-        Self { kind: "not-found".into(), message: message.into() }
+        Self { kind: ErrorKind::NotFound, message: message.into() }
     }
     pub fn failed(message: impl Into<String>) -> Self {
-        Self { kind: "failed".into(), message: message.into() }
+        Self { kind: ErrorKind::Failed, message: message.into() }
+    }
+    pub fn unavailable(message: impl Into<String>) -> Self {
+        Self { kind: ErrorKind::Unavailable, message: message.into() }
     }
 }
 

@@ -135,7 +135,7 @@ pub async fn run(
                     .await
                     .map_err(|e| match e {
                         BusError::Remote { reply, .. } => reply,
-                        other => ErrorReply { kind: "unavailable".into(), message: format!("geometry service: {other}") },
+                        other => ErrorReply::unavailable(format!("geometry service: {other}")),
                     })?;
                 let cache_key = format!("{}@{}:{}", part.id, part.version, serde_json::to_string(&req).unwrap_or_default());
                 if let Some(hit) = cache.lock().unwrap().get(&cache_key) {
@@ -146,13 +146,10 @@ pub async fn run(
                 let ahead = in_flight.fetch_add(1, Ordering::SeqCst);
                 let _counted = InFlight(in_flight.clone());
                 if ahead >= waiting_room {
-                    return Err(ErrorReply {
-                        kind: "unavailable".into(),
-                        message: format!(
-                            "the solver is busy: {} solves running and {} waiting, its limit (cell.toml [solver_service]); retry later",
-                            concurrent, limits.queued_solves
-                        ),
-                    });
+                    return Err(ErrorReply::unavailable(format!(
+                        "the solver is busy: {} solves running and {} waiting, its limit (cell.toml [solver_service]); retry later",
+                        concurrent, limits.queued_solves
+                    )));
                 }
                 let _permit = solving.acquire().await.map_err(|_| ErrorReply::failed("the solver is shutting down"))?;
                 let solved = tokio::task::spawn_blocking(move || {
@@ -221,7 +218,7 @@ mod tests {
         assert!(admit(&part, &req, &limits).is_ok());
         req.max_results = 101;
         let e = admit(&part, &req, &limits).unwrap_err();
-        assert!(e.kind == "bad-request" && e.message.contains("max_results = 101"), "{e:?}");
+        assert!(e.kind == rfa_shared::msg::ErrorKind::BadRequest && e.message.contains("max_results = 101"), "{e:?}");
         req.max_results = 20;
         req.algorithm = Algorithm::Brute;
         req.spacing_mm = 1.0;

@@ -15,6 +15,7 @@
 //!
 //! Timelines: `trial` (sequence) and `sim_time` (seconds of simulated motion).
 
+use rfa_shared::keys;
 use rfa_shared::msg::{AssemblyTrialResult, ContactsMsg, RobotState, SolveReply, StatusMsg, TrialResult};
 use rfa_shared::part::PartModel;
 use std::collections::{HashMap, HashSet};
@@ -259,10 +260,7 @@ impl Recorder {
     /// state message names, so the adapter can fetch the part's outline.
     pub fn handle(&mut self, key: &str, payload: &[u8]) -> Option<(String, String)> {
         let rec = self.rec.clone()?;
-        let chunks: Vec<&str> = key.split('/').collect();
-        // rfa / v1 / <cell> / <area> / ...
-        let area = chunks.get(3).copied().unwrap_or("");
-        let sub = chunks.get(4).copied();
+        let topic = keys::parse(key).map(|(_, t)| t).unwrap_or(keys::Topic::Other);
         let bad = |this: &mut Self, what: &str, e: String| {
             this.rejected += 1;
             let _ = rec.log(
@@ -270,19 +268,19 @@ impl Recorder {
                 &rerun::TextLog::new(format!("unreadable {what} on {key}: {e}")).with_level(rerun::TextLogLevel::WARN),
             );
         };
-        match (area, chunks.get(5).copied()) {
-            ("robot", Some("state")) => match serde_json::from_slice::<RobotState>(payload) {
+        match topic {
+            keys::Topic::RobotState { .. } => match serde_json::from_slice::<RobotState>(payload) {
                 Ok(s) => {
                     self.log_state(&rec, &s);
                     return s.part.map(|p| (s.robot.to_string(), p.to_string()));
                 }
                 Err(e) => bad(self, "robot state", e.to_string()),
             },
-            ("gripper", Some("contacts")) => match serde_json::from_slice::<ContactsMsg>(payload) {
+            keys::Topic::GripperContacts { .. } => match serde_json::from_slice::<ContactsMsg>(payload) {
                 Ok(c) => self.log_contacts(&rec, &c),
                 Err(e) => bad(self, "contacts", e.to_string()),
             },
-            ("results", _) => {
+            keys::Topic::Result { .. } => {
                 let grasps = match serde_json::from_slice::<TrialResult>(payload) {
                     Ok(r) => vec![r],
                     Err(e) => match serde_json::from_slice::<AssemblyTrialResult>(payload) {
@@ -322,14 +320,14 @@ impl Recorder {
                     s.log(&rec);
                 }
             }
-            ("grasp", _) if sub == Some("plans") => match serde_json::from_slice::<SolveReply>(payload) {
+            keys::Topic::GraspPlans { .. } => match serde_json::from_slice::<SolveReply>(payload) {
                 Ok(p) => {
                     self.log_plans(&rec, &p, None);
                     self.plans.insert(p.part.to_string(), p);
                 }
                 Err(e) => bad(self, "grasp plans", e.to_string()),
             },
-            ("sequencer", _) if sub == Some("status") => match serde_json::from_slice::<StatusMsg>(payload) {
+            keys::Topic::SequencerStatus => match serde_json::from_slice::<StatusMsg>(payload) {
                 Ok(s) => {
                     let level = if s.state == rfa_shared::msg::JobState::Failed {
                         rerun::TextLogLevel::ERROR
@@ -359,7 +357,7 @@ impl Recorder {
                 }
                 Err(e) => bad(self, "status", e.to_string()),
             },
-            ("geometry", _) if sub == Some("events") => {
+            keys::Topic::GeometryEvents => {
                 let text = String::from_utf8_lossy(payload).into_owned();
                 // A re-imported part is drawn again at its next state message.
                 if let Ok(v) = serde_json::from_slice::<serde_json::Value>(payload) {

@@ -224,22 +224,47 @@ async fn fetch_and_solve<P: CellPort>(
     Ok((model, grasp))
 }
 
+/// Why a job ended without its summary.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum JobError {
+    /// `stop` was set (the sequencer shutting down): the job stopped between
+    /// trials, every finished trial journaled.
+    #[error("stopped before trial {before_trial}; continue with --resume")]
+    Stopped { before_trial: u64 },
+    /// A service missing, a part unknown, no grasp, a request failing, a
+    /// journal that cannot be written: the message says which.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl From<String> for JobError {
+    fn from(message: String) -> Self {
+        JobError::Failed(message)
+    }
+}
+
+impl From<&str> for JobError {
+    fn from(message: &str) -> Self {
+        JobError::Failed(message.to_string())
+    }
+}
+
 /// Runs `job` to the end (or until `stop` is set between steps).
 ///
-/// Errors: a service missing, a part unknown, no grasp, a request failing,
-/// or the job stopped; each message says which.
+/// Errors: [`JobError::Stopped`] when `stop` was set, else
+/// [`JobError::Failed`] saying what failed.
 pub async fn run_job<P: CellPort>(
     port: &P,
     config: &ConfigDir,
     job: &JobConfig,
     opts: &RunOptions,
     stop: &AtomicBool,
-) -> Result<RunSummary, String> {
+) -> Result<RunSummary, JobError> {
     let started = Instant::now();
     port.status(job, JobState::CheckingServices, None, "waiting for geometry, grasp-solver, cell-sim").await;
     if let Err(e) = port.wait_for(&[ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim]).await {
         port.status(job, JobState::Failed, None, &e).await;
-        return Err(e);
+        return Err(e.into());
     }
     // A run that was interrupted (the sequencer killed mid-trial) may have
     // left parts in the grippers: start from empty grippers.
@@ -248,7 +273,7 @@ pub async fn run_job<P: CellPort>(
     for robot in robots {
         if let Err(e) = port.release(robot).await {
             port.status(job, JobState::Failed, None, &e).await;
-            return Err(e);
+            return Err(e.into());
         }
     }
     let result = match job.kind {
@@ -265,8 +290,8 @@ pub async fn run_job<P: CellPort>(
             )
             .await
         }
-        Err(e) if e.starts_with("stopped") => port.status(job, JobState::Stopped, None, e).await,
-        Err(e) => port.status(job, JobState::Failed, None, e).await,
+        Err(e @ JobError::Stopped { .. }) => port.status(job, JobState::Stopped, None, &e.to_string()).await,
+        Err(e @ JobError::Failed(_)) => port.status(job, JobState::Failed, None, &e.to_string()).await,
     }
     result
 }
@@ -354,7 +379,7 @@ async fn run_grasp_trials<P: CellPort>(
     opts: &RunOptions,
     stop: &AtomicBool,
     started: Instant,
-) -> Result<RunSummary, String> {
+) -> Result<RunSummary, JobError> {
     let target = Target {
         part: &job.part,
         robot: &job.robot,
@@ -378,7 +403,7 @@ async fn run_grasp_trials<P: CellPort>(
             continue;
         }
         if stop.load(Ordering::SeqCst) {
-            return Err(format!("stopped before trial {trial}; continue with --resume"));
+            return Err(JobError::Stopped { before_trial: trial });
         }
         let out = grasp(port, job, trial, 0, seed, &side).await?;
         simulated += out.simulated_time_s;
@@ -437,7 +462,7 @@ async fn run_assembly<P: CellPort>(
     opts: &RunOptions,
     stop: &AtomicBool,
     started: Instant,
-) -> Result<RunSummary, String> {
+) -> Result<RunSummary, JobError> {
     let asm = job.assembly.as_ref().ok_or("assembly job without [assembly]")?;
     let target_a = Target {
         part: &job.part,
@@ -478,7 +503,7 @@ async fn run_assembly<P: CellPort>(
             continue;
         }
         if stop.load(Ordering::SeqCst) {
-            return Err(format!("stopped before trial {trial}; continue with --resume"));
+            return Err(JobError::Stopped { before_trial: trial });
         }
         let t0 = Instant::now();
         let r = assembly_trial(port, job, asm, trial, seed, &a, &b, &joining, &b_in_a).await?;

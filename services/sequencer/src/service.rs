@@ -229,10 +229,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                     }
                     let _one_job = lock.lock().await;
                     if stop.load(Ordering::SeqCst) {
-                        return Err(ErrorReply {
-                            kind: "unavailable".into(),
-                            message: "the sequencer is shutting down".into(),
-                        });
+                        return Err(ErrorReply::unavailable("the sequencer is shutting down"));
                     }
                     let port = BusPort {
                         bus,
@@ -248,7 +245,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                         journal: Some(journal),
                         force: req.force,
                     };
-                    run_job(&port, &config, &job, &opts, &stop).await.map_err(ErrorReply::failed).map(|s: RunSummary| s)
+                    run_job(&port, &config, &job, &opts, &stop).await.map_err(|e| ErrorReply::failed(e.to_string())).map(|s: RunSummary| s)
                 }
             },
             shutdown.clone(),
@@ -294,7 +291,7 @@ mod tests {
             "..",
         ] {
             let e = resolve(Some(hostile)).expect_err(hostile);
-            assert_eq!(e.kind, "bad-request", "{hostile}: {e:?}");
+            assert_eq!(e.kind, rfa_shared::msg::ErrorKind::BadRequest, "{hostile}: {e:?}");
             assert!(e.message.contains(hostile) && e.message.contains("cell.journal_dir"), "{}", e.message);
         }
         std::fs::remove_dir_all(&dir).ok();
