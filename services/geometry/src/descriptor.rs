@@ -111,8 +111,10 @@ pub enum DescriptorError {
     Config(#[from] ConfigError),
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
-    #[error("{path}: {source}")]
-    Geometry { path: PathBuf, source: PartError },
+    // Not a `source` field: the message carries the cause, and an error
+    // chain would print it twice.
+    #[error("{path}: {cause}")]
+    Geometry { path: PathBuf, cause: PartError },
 }
 
 /// Reads and validates one descriptor.
@@ -242,7 +244,7 @@ pub fn parse_descriptor(
             source: path.display().to_string(),
             projection: None,
         };
-        flat.validate().map_err(|source| DescriptorError::Geometry { path: path.to_path_buf(), source })?;
+        flat.validate().map_err(|cause| DescriptorError::Geometry { path: path.to_path_buf(), cause })?;
         sheet = Some(
             crate::sheet3d::fold(&flat.loops, &d.bends, thickness_mm, &path.display().to_string()).map_err(&invalid)?,
         );
@@ -294,7 +296,7 @@ pub fn parse_descriptor(
         source: path.display().to_string(),
         projection,
     };
-    part.validate().map_err(|source| DescriptorError::Geometry { path: path.to_path_buf(), source })?;
+    part.validate().map_err(|cause| DescriptorError::Geometry { path: path.to_path_buf(), cause })?;
     Ok(part)
 }
 

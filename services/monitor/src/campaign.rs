@@ -62,7 +62,7 @@ pub struct CampaignRecording {
 impl CampaignRecording {
     /// # Errors
     /// The recording cannot be opened where `mode` says (file, viewer).
-    pub fn new(mode: &RerunMode) -> Result<CampaignRecording, String> {
+    pub fn new(mode: &RerunMode) -> Result<CampaignRecording, crate::recorder::RecorderError> {
         Ok(CampaignRecording { recorder: Recorder::open(mode, "campaign", campaign_blueprint())? })
     }
 

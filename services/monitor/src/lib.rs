@@ -19,4 +19,4 @@ pub mod recorder;
 #[cfg(feature = "service")]
 pub mod service;
 
-pub use recorder::{Recorder, RerunMode};
+pub use recorder::{Recorder, RecorderError, RerunMode, RerunModeError};

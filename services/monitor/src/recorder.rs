@@ -35,23 +35,48 @@ pub enum RerunMode {
     Serve(Option<u16>),
 }
 
+/// A `--rerun` value [`RerunMode::parse`] refuses.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RerunModeError {
+    #[error("--rerun save needs a file: --rerun save out.rrd")]
+    SaveWithoutFile,
+    #[error("--rerun serve PORT: {0:?} is not a port")]
+    NotAPort(String),
+    #[error("unknown --rerun mode {0:?}: use off, save FILE, spawn, connect [URL] or serve [PORT]")]
+    Unknown(String),
+}
+
+/// Why a recording could not be opened where its [`RerunMode`] says.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The `.rrd` file cannot be created.
+    #[error("cannot save to {}: {message}", .path.display())]
+    Save { path: std::path::PathBuf, message: String },
+    /// The native viewer could not be started.
+    #[error("cannot spawn the Rerun viewer (is `rerun` on the PATH? see README): {0}")]
+    Spawn(String),
+    /// `rerun --serve-web` could not be started.
+    #[error("cannot start `rerun --serve-web` (install the viewer: pip install rerun-sdk==0.36.3): {0}")]
+    Serve(std::io::Error),
+    /// The viewer's address is not usable.
+    #[error("cannot connect to the Rerun viewer: {0}")]
+    Connect(String),
+}
+
 impl RerunMode {
     /// Parses `off`, `save FILE`, `spawn`, `connect [URL]`, `serve [PORT]`.
-    pub fn parse(mode: &str, arg: Option<&str>) -> Result<RerunMode, String> {
+    pub fn parse(mode: &str, arg: Option<&str>) -> Result<RerunMode, RerunModeError> {
         match (mode, arg) {
             ("off", _) => Ok(RerunMode::Off),
             ("save", Some(p)) => Ok(RerunMode::Save(p.into())),
-            ("save", None) => Err("--rerun save needs a file: --rerun save out.rrd".into()),
+            ("save", None) => Err(RerunModeError::SaveWithoutFile),
             ("spawn", _) => Ok(RerunMode::Spawn),
             ("connect", url) => Ok(RerunMode::Connect(url.map(str::to_string))),
             ("serve", None) => Ok(RerunMode::Serve(None)),
-            ("serve", Some(p)) => p
-                .parse()
-                .map(|p| RerunMode::Serve(Some(p)))
-                .map_err(|_| format!("--rerun serve PORT: {p:?} is not a port")),
-            (other, _) => {
-                Err(format!("unknown --rerun mode {other:?}: use off, save FILE, spawn, connect [URL] or serve [PORT]"))
+            ("serve", Some(p)) => {
+                p.parse().map(|p| RerunMode::Serve(Some(p))).map_err(|_| RerunModeError::NotAPort(p.to_string()))
             }
+            (other, _) => Err(RerunModeError::Unknown(other.to_string())),
         }
     }
 }
@@ -136,33 +161,37 @@ pub fn solve_blueprint() -> rerun::blueprint::Blueprint {
 impl Recorder {
     /// A recording of one solve (`rfa solve --rerun`), laid out by
     /// [`solve_blueprint`]; log it with [`Recorder::log_solve`].
-    pub fn for_solve(mode: &RerunMode, part: &str) -> Result<Recorder, String> {
+    pub fn for_solve(mode: &RerunMode, part: &str) -> Result<Recorder, RecorderError> {
         Self::open(mode, &format!("solve {part}"), solve_blueprint())
     }
 
-    pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, String> {
+    pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, RecorderError> {
         Self::open(mode, &format!("cell {cell}"), blueprint())
     }
 
     /// A recording named `name` laid out by `layout`, sent where `mode` says.
-    pub(crate) fn open(mode: &RerunMode, name: &str, layout: rerun::blueprint::Blueprint) -> Result<Recorder, String> {
+    pub(crate) fn open(
+        mode: &RerunMode,
+        name: &str,
+        layout: rerun::blueprint::Blueprint,
+    ) -> Result<Recorder, RecorderError> {
         let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(name).with_blueprint(layout);
         let mut web_server = None;
         let rec = match mode {
             RerunMode::Off => None,
-            RerunMode::Save(path) => {
-                Some(builder.save(path).map_err(|e| format!("cannot save to {}: {e}", path.display()))?)
-            }
+            RerunMode::Save(path) => Some(
+                builder.save(path).map_err(|e| RecorderError::Save { path: path.clone(), message: e.to_string() })?,
+            ),
             RerunMode::Spawn => {
                 let opts = rerun::SpawnOptions { memory_limit: VIEWER_MEMORY_LIMIT.into(), ..Default::default() };
-                Some(
-                    builder.spawn_opts(&opts).map_err(|e| {
-                        format!("cannot spawn the Rerun viewer (is `rerun` on the PATH? see README): {e}")
-                    })?,
-                )
+                Some(builder.spawn_opts(&opts).map_err(|e| RecorderError::Spawn(e.to_string()))?)
             }
-            RerunMode::Connect(None) => Some(builder.connect_grpc().map_err(|e| e.to_string())?),
-            RerunMode::Connect(Some(url)) => Some(builder.connect_grpc_opts(url.clone()).map_err(|e| e.to_string())?),
+            RerunMode::Connect(None) => {
+                Some(builder.connect_grpc().map_err(|e| RecorderError::Connect(e.to_string()))?)
+            }
+            RerunMode::Connect(Some(url)) => {
+                Some(builder.connect_grpc_opts(url.clone()).map_err(|e| RecorderError::Connect(e.to_string()))?)
+            }
             RerunMode::Serve(web_port) => {
                 let grpc = free_port();
                 let web = web_port.unwrap_or(9090);
@@ -183,17 +212,13 @@ impl Recorder {
                     .args(["--server-memory-limit", "1GiB"])
                     .stdin(std::process::Stdio::null())
                     .spawn()
-                    .map_err(|e| {
-                        format!(
-                            "cannot start `rerun --serve-web` (install the viewer: pip install rerun-sdk==0.36.3): {e}"
-                        )
-                    })?;
+                    .map_err(RecorderError::Serve)?;
                 let url = format!("rerun+http://127.0.0.1:{grpc}/proxy");
                 // The server needs a moment to bind; the SDK retries the
                 // connection on its own, so no sleep here.
                 eprintln!("Rerun web viewer: http://127.0.0.1:{web}/?url={}", url.replace('+', "%2B"));
                 web_server = Some(child);
-                Some(builder.connect_grpc_opts(url).map_err(|e| e.to_string())?)
+                Some(builder.connect_grpc_opts(url).map_err(|e| RecorderError::Connect(e.to_string()))?)
             }
         };
         let r = Recorder {
@@ -611,9 +636,9 @@ mod tests {
     #[test]
     fn modes_parse_with_clear_errors() {
         assert_eq!(RerunMode::parse("save", Some("a.rrd")), Ok(RerunMode::Save("a.rrd".into())));
-        assert!(RerunMode::parse("save", None).unwrap_err().contains("needs a file"));
+        assert!(RerunMode::parse("save", None).unwrap_err().to_string().contains("needs a file"));
         assert_eq!(RerunMode::parse("serve", Some("9091")), Ok(RerunMode::Serve(Some(9091))));
-        assert!(RerunMode::parse("bogus", None).unwrap_err().contains("unknown"));
+        assert!(RerunMode::parse("bogus", None).unwrap_err().to_string().contains("unknown"));
     }
 
     #[test]

@@ -12,7 +12,7 @@ use std::time::Duration;
 pub const DRAIN_QUIET: Duration = Duration::from_millis(300);
 
 pub async fn run(bus: Bus, mode: RerunMode, instance: String, mut shutdown: Shutdown) -> Result<(), BusError> {
-    let mut recorder = Recorder::new(&mode, bus.cell().as_str()).map_err(BusError::Zenoh)?;
+    let mut recorder = Recorder::new(&mode, bus.cell().as_str()).map_err(|e| BusError::Zenoh(e.to_string()))?;
     let sub = bus.subscribe_raw(&keys::cell_all(bus.cell())).await?;
     let _alive = bus.declare_alive(ServiceName::Monitor, &instance).await?;
     tracing::info!(?mode, "monitor up");

@@ -302,7 +302,8 @@ fn open_journal(job: &JobConfig, opts: &RunOptions) -> Result<(Option<Journal>, 
     let seed = opts.seed.unwrap_or(job.seed);
     let trials = opts.trials.unwrap_or(job.trials);
     let Some(path) = &opts.journal else { return Ok((None, seed, trials, Vec::new())) };
-    let opened = Journal::open(path, Header { job: job.id.clone(), seed, trials }, opts.resume)?;
+    let opened =
+        Journal::open(path, Header { job: job.id.clone(), seed, trials }, opts.resume).map_err(|e| e.to_string())?;
     // A resumed run keeps the journal's seed (so trials stay reproducible)
     // and trial count unless overridden.
     let seed = if opts.resume { opts.seed.unwrap_or(opened.header.seed) } else { seed };
@@ -312,7 +313,7 @@ fn open_journal(job: &JobConfig, opts: &RunOptions) -> Result<(Option<Journal>, 
 
 async fn record<P: CellPort>(port: &P, journal: &mut Option<Journal>, line: Line) -> Result<(), String> {
     if let Some(j) = journal {
-        j.append(&line)?;
+        j.append(&line).map_err(|e| e.to_string())?;
     }
     port.result(&line).await;
     Ok(())

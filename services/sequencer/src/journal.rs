@@ -43,6 +43,31 @@ pub struct Journal {
     pub path: PathBuf,
 }
 
+/// Why a journal could not be opened, read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    /// A file operation failed: creating the journal's directory or file,
+    /// opening, reading or repairing it, keeping the previous journal, or
+    /// writing and syncing a line (a full disk, a read-only mount, ...).
+    // Not a `source` field: the message carries the cause, and an error
+    // chain would print it twice.
+    #[error("cannot {action} {}: {cause}", .path.display())]
+    Io { action: &'static str, path: PathBuf, cause: std::io::Error },
+    /// `--resume` of a file whose first line is not a journal header.
+    #[error("{}: not a journal (no header line); remove it or run without --resume", .path.display())]
+    NoHeader { path: PathBuf },
+    /// A line that serde_json cannot encode (nothing the cell writes today).
+    #[error("journal {}: cannot encode a line: {message}", .path.display())]
+    Encode { path: PathBuf, message: String },
+    /// `--resume` of another job's journal.
+    #[error("{}: journal of job {found}, not {wanted}", .path.display())]
+    OtherJob { path: PathBuf, found: JobId, wanted: JobId },
+}
+
+fn io<'p>(action: &'static str, path: &'p Path) -> impl FnOnce(std::io::Error) -> JournalError + 'p {
+    move |cause| JournalError::Io { action, path: path.to_path_buf(), cause }
+}
+
 /// What was in the journal when it was opened.
 pub struct Opened {
     pub journal: Journal,
@@ -54,55 +79,46 @@ impl Journal {
     /// Opens `path`. With `resume`, reads the existing journal (its header
     /// decides seed and trials) and appends; without, starts a new one (an
     /// existing journal is kept as `<path>.prev`).
-    pub fn open(path: &Path, header: Header, resume: bool) -> Result<Opened, String> {
+    pub fn open(path: &Path, header: Header, resume: bool) -> Result<Opened, JournalError> {
         if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+            std::fs::create_dir_all(dir).map_err(io("create", dir))?;
         }
         if resume && path.exists() {
             let Contents { header: found, records, good_len, .. } = read(path)?;
             let Some(found) = found else {
-                return Err(format!(
-                    "{}: not a journal (no header line); remove it or run without --resume",
-                    path.display()
-                ));
+                return Err(JournalError::NoHeader { path: path.to_path_buf() });
             };
             if found.job != header.job {
-                return Err(format!("{}: journal of job {}, not {}", path.display(), found.job, header.job));
+                return Err(JournalError::OtherJob { path: path.to_path_buf(), found: found.job, wanted: header.job });
             }
-            let file = std::fs::OpenOptions::new()
-                .write(true)
-                .open(path)
-                .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
-            file.set_len(good_len as u64).map_err(|e| format!("cannot repair {}: {e}", path.display()))?;
+            let file = std::fs::OpenOptions::new().write(true).open(path).map_err(io("open", path))?;
+            file.set_len(good_len as u64).map_err(io("repair", path))?;
             let mut file = file;
             use std::io::Seek;
-            file.seek(std::io::SeekFrom::End(0)).map_err(|e| e.to_string())?;
+            file.seek(std::io::SeekFrom::End(0)).map_err(io("repair", path))?;
             return Ok(Opened { journal: Journal { file, path: path.to_path_buf() }, header: found, records });
         }
         if path.exists() {
             let prev = path.with_extension("jsonl.prev");
-            std::fs::rename(path, &prev)
-                .map_err(|e| format!("cannot keep the old journal as {}: {e}", prev.display()))?;
+            std::fs::rename(path, &prev).map_err(io("keep the old journal as", &prev))?;
         }
         let file = std::fs::OpenOptions::new()
             .create(true)
             .write(true)
             .truncate(true)
             .open(path)
-            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+            .map_err(io("create", path))?;
         let mut journal = Journal { file, path: path.to_path_buf() };
         journal.append(&Line::Header(header.clone()))?;
         Ok(Opened { journal, header, records: Vec::new() })
     }
 
     /// Appends one line and syncs it to disk.
-    pub fn append(&mut self, line: &Line) -> Result<(), String> {
-        let mut bytes = serde_json::to_vec(line).map_err(|e| e.to_string())?;
+    pub fn append(&mut self, line: &Line) -> Result<(), JournalError> {
+        let mut bytes = serde_json::to_vec(line)
+            .map_err(|e| JournalError::Encode { path: self.path.clone(), message: e.to_string() })?;
         bytes.push(b'\n');
-        self.file
-            .write_all(&bytes)
-            .and_then(|_| self.file.sync_data())
-            .map_err(|e| format!("journal {}: {e}", self.path.display()))
+        self.file.write_all(&bytes).and_then(|_| self.file.sync_data()).map_err(io("write a line to", &self.path))
     }
 }
 
@@ -127,9 +143,9 @@ pub struct Stopped {
 
 /// Reads the journal at `path` (see [`Contents`]).
 ///
-/// Errors: the file cannot be read.
-pub fn read(path: &Path) -> Result<Contents, String> {
-    let text = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+/// Errors: [`JournalError::Io`] when the file cannot be read.
+pub fn read(path: &Path) -> Result<Contents, JournalError> {
+    let text = std::fs::read(path).map_err(io("read", path))?;
     let raw: Vec<&[u8]> = text.split_inclusive(|b| *b == b'\n').collect();
     let (mut good_len, mut lines, mut stopped) = (0usize, Vec::new(), None);
     for (n, line) in raw.iter().enumerate() {

@@ -18,8 +18,7 @@ pub fn campaign(args: CampaignArgs) -> anyhow::Result<ExitCode> {
     }
     let file = CampaignFile::load(&common.config)?;
     // Opened before the first case, so a bad --rerun fails before any work.
-    let recording =
-        rfa_monitor::campaign::CampaignRecording::new(&rerun_mode(&common.rerun)?).map_err(anyhow::Error::msg)?;
+    let recording = rfa_monitor::campaign::CampaignRecording::new(&rerun_mode(&common.rerun)?)?;
     let mut table = Vec::new();
     for c in &cases {
         if !file.cases.iter().any(|k| k.case == *c) {

@@ -30,8 +30,8 @@ pub mod solve;
 pub fn rerun_mode(args: &[String]) -> anyhow::Result<RerunMode> {
     match args {
         [] => Ok(RerunMode::Off),
-        [m] => RerunMode::parse(m, None).map_err(anyhow::Error::msg),
-        [m, a, ..] => RerunMode::parse(m, Some(a)).map_err(anyhow::Error::msg),
+        [m] => Ok(RerunMode::parse(m, None)?),
+        [m, a, ..] => Ok(RerunMode::parse(m, Some(a))?),
     }
 }
 

@@ -17,7 +17,7 @@ pub fn replay(journal: PathBuf, common: CommonArgs) -> anyhow::Result<ExitCode> 
         bail!("rfa replay draws a journal in Rerun: give --rerun save FILE.rrd, spawn, connect [URL] or serve [PORT]");
     }
     // Read as a resumed run would read it (rfa_sequencer::journal::read).
-    let contents = rfa_sequencer::journal::read(&journal).map_err(anyhow::Error::msg)?;
+    let contents = rfa_sequencer::journal::read(&journal)?;
     match &contents.stopped {
         // A run killed mid-write leaves a torn last line: the rest stands.
         Some(s) if s.lines_after == 0 => eprintln!("{}:{}: torn last line skipped", journal.display(), s.line),
@@ -30,7 +30,7 @@ pub fn replay(journal: PathBuf, common: CommonArgs) -> anyhow::Result<ExitCode> 
     let job = header.job.clone();
     let config = load_config(&common.config)?;
     let cell = config.cell.cell.id.clone();
-    let mut recorder = rfa_monitor::Recorder::new(&mode, cell.as_str()).map_err(anyhow::Error::msg)?;
+    let mut recorder = rfa_monitor::Recorder::new(&mode, cell.as_str())?;
     let (mut trials, mut drawn) = (0u64, std::collections::HashSet::new());
     for line in &contents.records {
         let (grasps, payload) = match line {

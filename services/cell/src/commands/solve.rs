@@ -79,8 +79,7 @@ pub fn solve_offline(args: SolveArgs) -> anyhow::Result<ExitCode> {
     req.algorithm = algorithm.into();
     req.gripper = gripper.into();
     // Opened first, so a bad --rerun fails before the solve.
-    let mut recorder =
-        rfa_monitor::Recorder::for_solve(&rerun_mode(&common.rerun)?, model.id.as_str()).map_err(anyhow::Error::msg)?;
+    let mut recorder = rfa_monitor::Recorder::for_solve(&rerun_mode(&common.rerun)?, model.id.as_str())?;
     let started = std::time::Instant::now();
     let (grasps, stats) = rfa_grasp_solver::solve_with(&model, &req)?;
     let solve_ms = started.elapsed().as_secs_f64() * 1e3;
