@@ -4,7 +4,7 @@
 
 use rfa_shared::bus::{Bus, BusConfig, BusError, Mode, ShutdownTrigger};
 use rfa_shared::config::ConfigDir;
-use rfa_shared::ids::{PartId, ServiceName};
+use rfa_shared::ids::{JobId, PartId, ServiceName};
 use rfa_shared::keys;
 use rfa_shared::msg::{PartList, RunRequest, SolveReply, SolveRequest};
 use rfa_shared::part::PartModel;
@@ -251,6 +251,60 @@ async fn the_sequencer_names_the_services_it_is_missing() {
         h.await.unwrap().unwrap();
     }
     bus.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_second_job_sent_while_one_runs_is_refused_at_once_naming_the_running_one() {
+    let journals = std::env::temp_dir().join(format!("rfa-two-jobs-{}", std::process::id()));
+    let dir = journals.clone();
+    let (bus, trigger, handles) = in_process_cell(
+        &[ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim, ServiceName::Sequencer],
+        move |c| c.cell.cell.journal_dir = dir,
+    )
+    .await;
+    let key = keys::sequencer_run(bus.cell());
+    let run = |job: &str, trials: u64, journal: &str| RunRequest {
+        job: Some(JobId::new(job).unwrap()),
+        trials: Some(trials),
+        seed: Some(3),
+        resume: false,
+        journal: Some(journal.into()),
+        force: false,
+    };
+    let first = {
+        let (bus, key, req) = (bus.clone(), key.clone(), run("plate-inside-out", 30, "first.jsonl"));
+        tokio::spawn(async move { bus.request::<_, Value>(&key, &req, Duration::from_secs(900)).await })
+    };
+    // The journal appears once the job has its grasp, before its first trial.
+    let started = std::time::Instant::now();
+    while !journals.join("first.jsonl").exists() {
+        assert!(started.elapsed() < Duration::from_secs(120), "the first job never started");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let e = bus
+        .request::<_, Value>(&key, &run("bracket-inside-out", 1, "second.jsonl"), Duration::from_secs(900))
+        .await
+        .unwrap_err();
+    // Refused while the first still runs, not queued behind it.
+    assert!(!first.is_finished(), "the second job's answer came only after the first job ended: {e}");
+    match &e {
+        BusError::Remote { reply, .. } => {
+            assert_eq!(reply.kind, rfa_shared::msg::ErrorKind::Unavailable, "{reply:?}");
+            for named in ["plate-inside-out", "first.jsonl", "bracket-inside-out"] {
+                assert!(reply.message.contains(named), "{named} not in: {}", reply.message);
+            }
+        }
+        other => panic!("expected an error reply, got {other}"),
+    }
+    assert!(!journals.join("second.jsonl").exists(), "the refused job wrote a journal");
+    let summary = first.await.unwrap().expect("the first job completes");
+    assert_eq!(summary["trials"], 30, "{summary}");
+    trigger.trigger();
+    for h in handles {
+        h.await.unwrap().unwrap();
+    }
+    bus.close().await;
+    std::fs::remove_dir_all(&journals).ok();
 }
 
 #[test]
