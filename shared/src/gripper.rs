@@ -40,44 +40,73 @@ pub fn jaw_layout(c: &[Point2<f64>], mode: GraspMode) -> Option<(Vec<Vector2<f64
     Some((dirs, [a1, a2]))
 }
 
+/// Why a finger cannot reach its planned contacts the way the gripper
+/// moves it (Section 2.4 of the seed). The message names the finger and the
+/// direction, in mm.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Unreachable {
+    /// Moving along `approach` the finger at `centre_mm` moves away from no
+    /// other finger (inside-out; towards none, outside-in).
+    #[error(
+        "unreachable: moving along ({:.3}, {:.3}) the finger at ({:.2}, {:.2}) mm {} no other finger (Section 2.4)",
+        .approach.x, .approach.y, .centre_mm.x, .centre_mm.y,
+        direction_word(.mode)
+    )]
+    NoSideChanges { centre_mm: Point2<f64>, approach: Vector2<f64>, mode: GraspMode },
+    /// Moving along `approach` the finger at `centre_mm` slides past its
+    /// contact at `contact_mm` (`cos` below [`MIN_PUSH_COS`]).
+    #[error(
+        "unreachable: moving along ({:.3}, {:.3}) the finger at ({:.2}, {:.2}) mm does not press into its contact at ({:.2}, {:.2}) mm (cos {:.2} < {MIN_PUSH_COS})",
+        .approach.x, .approach.y, .centre_mm.x, .centre_mm.y, .contact_mm.x, .contact_mm.y, .cos
+    )]
+    SlidesPastContact { centre_mm: Point2<f64>, contact_mm: Point2<f64>, approach: Vector2<f64>, cos: f64 },
+}
+
+fn direction_word(mode: &GraspMode) -> &'static str {
+    match mode {
+        GraspMode::InsideOut => "moves away from",
+        GraspMode::OutsideIn => "moves towards",
+    }
+}
+
 /// Section 2.4 of the seed: moving along its approach vector, each finger
 /// must move away from at least one other finger (inside-out; towards one,
 /// outside-in), so that the lengths it maximises (minimises) grow (shrink)
-/// as it goes. The error names the finger that does not.
+/// as it goes.
+///
+/// # Errors
+/// [`Unreachable::NoSideChanges`] for the first finger that does not.
 pub fn approaches_converge(
     centres: &[Point2<f64>],
     approaches: &[Vector2<f64>],
     mode: GraspMode,
-) -> Result<(), String> {
+) -> Result<(), Unreachable> {
     let sign = mode.sign();
     for (i, (c, a)) in centres.iter().zip(approaches).enumerate() {
         let grows = centres.iter().enumerate().any(|(j, q)| j != i && sign * a.dot(&(c - q)) > 1e-9);
         if !grows {
-            return Err(format!(
-                "unreachable: moving along ({:.3}, {:.3}) the finger at ({:.2}, {:.2}) mm {} no other finger (Section 2.4)",
-                a.x,
-                a.y,
-                c.x,
-                c.y,
-                if sign > 0.0 { "moves away from" } else { "moves towards" }
-            ));
+            return Err(Unreachable::NoSideChanges { centre_mm: *c, approach: *a, mode });
         }
     }
     Ok(())
 }
 
 /// Whether a finger moving along `approach` presses into each of its
-/// planned contacts (by at least [`MIN_PUSH_COS`]); the error names the
-/// contact it slides past.
-pub fn pushes_into_contacts(f: &FingerPlan, approach: &Vector2<f64>) -> Result<(), String> {
+/// planned contacts (by at least [`MIN_PUSH_COS`]).
+///
+/// # Errors
+/// [`Unreachable::SlidesPastContact`] for the first contact it slides past.
+pub fn pushes_into_contacts(f: &FingerPlan, approach: &Vector2<f64>) -> Result<(), Unreachable> {
     for q in &f.contacts_mm {
         let to_contact = (q - f.centre_mm).try_normalize(1e-12).unwrap_or(Vector2::zeros());
         let push = to_contact.dot(approach);
         if push < MIN_PUSH_COS {
-            return Err(format!(
-                "unreachable: moving along ({:.3}, {:.3}) the finger at ({:.2}, {:.2}) mm does not press into its contact at ({:.2}, {:.2}) mm (cos {:.2} < {MIN_PUSH_COS})",
-                approach.x, approach.y, f.centre_mm.x, f.centre_mm.y, q.x, q.y, push
-            ));
+            return Err(Unreachable::SlidesPastContact {
+                centre_mm: f.centre_mm,
+                contact_mm: *q,
+                approach: *approach,
+                cos: push,
+            });
         }
     }
     Ok(())
@@ -101,7 +130,7 @@ mod tests {
         // A finger moving towards both others, inside-out, is named.
         let mut bad = out.clone();
         bad[2] = Vector2::new(0.0, -1.0);
-        let e = approaches_converge(&c, &bad, GraspMode::InsideOut).unwrap_err();
+        let e = approaches_converge(&c, &bad, GraspMode::InsideOut).unwrap_err().to_string();
         assert!(e.contains("(5.00, 8.00)") && e.contains("Section 2.4"), "{e}");
     }
 }

@@ -284,7 +284,8 @@ pub(crate) fn finish(
                     .iter()
                     .zip(&dirs)
                     .try_for_each(|(f, a)| rfa_shared::gripper::pushes_into_contacts(f, a))
-                    .map(|()| dirs),
+                    .map(|()| dirs)
+                    .map_err(|e| e.to_string()),
             };
             match reach {
                 Ok(dirs) => {
@@ -304,8 +305,9 @@ pub(crate) fn finish(
         // shorten (outside-in) one of its sides.
         let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
         let approaches: Vec<Vector2<f64>> = g.fingers.iter().map(|f| f.approach).collect();
-        if let Err(reason) = rfa_shared::gripper::approaches_converge(&centres, &approaches, req.mode) {
+        if let Err(unreachable) = rfa_shared::gripper::approaches_converge(&centres, &approaches, req.mode) {
             if not_closed.len() < REJECTED_KEPT {
+                let reason = unreachable.to_string();
                 not_closed.push(RejectedGrasp { centres_mm: centres, perimeter_mm: *perimeter, reason });
             }
             continue;
