@@ -701,8 +701,8 @@ pub struct RunSummary {
     pub after_std_mrad: StdMrad,
     pub max_final_error_mm: f64,
     pub mean_final_error_mm: f64,
-    /// Degrees of freedom the simulator models: "6-dof".
-    pub mechanics: String,
+    /// Degrees of freedom the simulator models.
+    pub mechanics: Mechanics,
     pub grasp_perimeter_mm: f64,
     pub compute_time_s: f64,
     pub simulated_motion_s: f64,
@@ -802,6 +802,24 @@ pub struct RunRequest {
     /// trial, saying why and what to change).
     #[serde(default)]
     pub force: bool,
+}
+
+/// What the simulator that produced a [`RunSummary`] models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mechanics {
+    /// All six directions: the V grooves' flanks centre the sheet across
+    /// its plane, so z, rot x and rot y after a grasp are the mechanics'
+    /// result.
+    #[serde(rename = "6-dof")]
+    SixDof,
+}
+
+impl std::fmt::Display for Mechanics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Mechanics::SixDof => "6-dof",
+        })
+    }
 }
 
 /// A liveliness token, decoded from its key.

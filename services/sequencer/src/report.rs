@@ -54,7 +54,7 @@ pub fn summarize(
         // Over held trials; failed grasps show as trials - successes.
         max_final_error_mm: finals.iter().copied().fold(0.0, f64::max),
         mean_final_error_mm: mean(&finals),
-        mechanics: "6-dof".into(),
+        mechanics: rfa_shared::msg::Mechanics::SixDof,
         grasp_perimeter_mm: ctx.grasp_perimeter_mm,
         compute_time_s: ctx.compute_time_s,
         simulated_motion_s: ctx.simulated_motion_s,
