@@ -45,23 +45,32 @@ pub fn spawn_service(
     })
 }
 
-/// Waits for every service task; reports the first error.
-pub async fn join_all(handles: Vec<(ServiceName, JoinHandle<Result<(), BusError>>)>) -> Result<(), String> {
+/// A service of this process that did not stop cleanly.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceStopped {
+    /// It returned an error.
+    #[error("{service}: {error}")]
+    Failed { service: ServiceName, error: BusError },
+    /// Its task panicked or was cancelled.
+    #[error("{service} task: {error}")]
+    Aborted { service: ServiceName, error: tokio::task::JoinError },
+}
+
+/// Waits for every service task.
+///
+/// # Errors
+/// The first service that did not stop cleanly (every error is logged).
+pub async fn join_all(handles: Vec<(ServiceName, JoinHandle<Result<(), BusError>>)>) -> Result<(), ServiceStopped> {
     let mut first = Ok(());
-    for (name, h) in handles {
-        match h.await {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => {
-                tracing::error!("{name} stopped with an error: {e}");
-                if first.is_ok() {
-                    first = Err(format!("{name}: {e}"));
-                }
-            }
-            Err(e) => {
-                if first.is_ok() {
-                    first = Err(format!("{name} task: {e}"));
-                }
-            }
+    for (service, h) in handles {
+        let stopped = match h.await {
+            Ok(Ok(())) => continue,
+            Ok(Err(error)) => ServiceStopped::Failed { service, error },
+            Err(error) => ServiceStopped::Aborted { service, error },
+        };
+        tracing::error!("{stopped}");
+        if first.is_ok() {
+            first = Err(stopped);
         }
     }
     first

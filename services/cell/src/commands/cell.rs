@@ -42,7 +42,7 @@ pub async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> 
     wait.wait().await;
     let r = cell.stop(&seq_trigger).await;
     bus.close().await;
-    r.map_err(anyhow::Error::msg)?;
+    r?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -76,7 +76,7 @@ impl CellServices {
         CellServices { sequencer, others, others_trigger, sequencer_stopping: sequencer_shutdown }
     }
 
-    async fn stop(self, sequencer_trigger: &ShutdownTrigger) -> Result<(), String> {
+    async fn stop(self, sequencer_trigger: &ShutdownTrigger) -> Result<(), crate::start::ServiceStopped> {
         sequencer_trigger.trigger();
         let a = join_all(self.sequencer).await;
         self.others_trigger.trigger();
@@ -121,7 +121,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         eprintln!("interrupted: {}", outcome.err().map(|e| e.to_string()).unwrap_or_default());
         return Ok(ExitCode::from(130));
     }
-    joined.map_err(anyhow::Error::msg)?;
+    joined?;
     finish_job(outcome, request.job.as_ref(), args.job.json)
 }
 
@@ -149,7 +149,7 @@ pub async fn serve(
     let handle = spawn_service(name, bus.clone(), &config, &rerun, shutdown);
     let r = join_all(vec![(name, handle)]).await;
     bus.close().await;
-    r.map_err(anyhow::Error::msg)?;
+    r?;
     Ok(ExitCode::SUCCESS)
 }
 
