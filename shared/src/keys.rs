@@ -114,18 +114,16 @@ pub fn alive_all(cell: &CellId) -> String {
 
 /// Decodes a liveliness key back into the service it announces.
 pub fn parse_alive(key: &str) -> Option<(ServiceName, String)> {
-    let mut it = key.split('/');
-    let (r, v, _cell, area, service, instance) =
-        (it.next()?, it.next()?, it.next()?, it.next()?, it.next()?, it.next()?);
-    if r != "rfa" || v != "v1" || area != "alive" || it.next().is_some() {
-        return None;
+    match parse(key)? {
+        (_, Topic::Alive { service, instance }) => Some((ServiceName::parse(service)?, instance.to_string())),
+        _ => None,
     }
-    Some((ServiceName::parse(service)?, instance.to_string()))
 }
 
-/// What a publication's key says it carries: the inverse of the builders
-/// above, for subscribers that take many keys at once (the monitor's
-/// `rfa/v1/<cell>/**`). Ids are borrowed from the key as they are.
+/// What a key says it carries: the inverse of the builders above, for
+/// subscribers that take many keys at once (the monitor's
+/// `rfa/v1/<cell>/**`, the liveliness tokens). Ids are borrowed from the key
+/// as they are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic<'k> {
     /// [`robot_state`].
@@ -140,8 +138,10 @@ pub enum Topic<'k> {
     SequencerStatus,
     /// [`geometry_events`].
     GeometryEvents,
+    /// [`alive`]: a liveliness token (the service's name unchecked).
+    Alive { service: &'k str, instance: &'k str },
     /// A key of the cell that carries no publication a subscriber reads
-    /// (a queryable's, a liveliness token's) or one this version does not know.
+    /// (a queryable's) or one this version does not know.
     Other,
 }
 
@@ -160,6 +160,7 @@ pub fn parse(key: &str) -> Option<(&str, Topic<'_>)> {
         ["grasp", "plans", part] => Topic::GraspPlans { part },
         ["sequencer", "status"] => Topic::SequencerStatus,
         ["geometry", "events"] => Topic::GeometryEvents,
+        ["alive", service, instance] => Topic::Alive { service, instance },
         _ => Topic::Other,
     };
     Some((cell, topic))
@@ -190,7 +191,10 @@ mod tests {
         assert_eq!(parse(&sequencer_status(&cell)), Some(("lab", Topic::SequencerStatus)));
         assert_eq!(parse(&geometry_events(&cell)), Some(("lab", Topic::GeometryEvents)));
         assert_eq!(parse(&grasp_solve(&cell)), Some(("lab", Topic::Other)));
-        assert_eq!(parse(&alive(&cell, ServiceName::Monitor, "x")), Some(("lab", Topic::Other)));
+        assert_eq!(
+            parse(&alive(&cell, ServiceName::Monitor, "x")),
+            Some(("lab", Topic::Alive { service: "monitor", instance: "x" }))
+        );
         assert_eq!(parse("other/v1/lab/robot/a/state"), None);
         assert_eq!(parse("rfa/v1"), None);
     }

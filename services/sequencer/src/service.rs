@@ -218,7 +218,8 @@ impl RunningJob {
         job: &JobId,
         journal: &std::path::Path,
     ) -> impl Drop + 'a {
-        *slot.lock().unwrap() = Some(RunningJob { job: job.clone(), journal: journal.to_path_buf() });
+        *slot.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) =
+            Some(RunningJob { job: job.clone(), journal: journal.to_path_buf() });
         ClearOnDrop(slot)
     }
 }
