@@ -6,39 +6,16 @@ use rfa_shared::bus::{Bus, BusConfig, Mode};
 use rfa_shared::msg::StatusMsg;
 use rfa_shared::CellId;
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, json_stdout, rfa, rfa_run, OutputWithin, Procs, COMMAND_LIMIT};
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rfa-asm-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A copy of cell-config/ with text replacements applied to cell.toml.
-fn config_copy(name: &str, cell_edits: &[(&str, &str)]) -> PathBuf {
-    let dir = temp_dir(name).join("cell-config");
-    for sub in ["parts", "jobs"] {
-        std::fs::create_dir_all(dir.join(sub)).unwrap();
-        for e in std::fs::read_dir(config_dir().join(sub)).unwrap() {
-            let p = e.unwrap().path();
-            std::fs::copy(&p, dir.join(sub).join(p.file_name().unwrap())).unwrap();
-        }
-    }
-    let mut cell = std::fs::read_to_string(config_dir().join("cell.toml")).unwrap();
-    for (from, to) in cell_edits {
-        assert!(cell.contains(from), "cell.toml has no {from:?}");
-        cell = cell.replace(from, to);
-    }
-    std::fs::write(dir.join("cell.toml"), cell).unwrap();
-    dir
-}
+use support::{
+    config_copy, config_dir, free_port, json_stdout, rfa, rfa_run, temp_dir, wait_until, OutputWithin, Procs,
+    COMMAND_LIMIT,
+};
 
 fn journal_trials(path: &Path) -> Vec<u64> {
     std::fs::read_to_string(path)
@@ -93,14 +70,6 @@ fn job_output(job: &mut std::process::Child, log: &Path, since: &str) -> (String
     (stdout, said)
 }
 
-fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
-    let end = Instant::now() + timeout;
-    while !f() {
-        assert!(Instant::now() < end, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
     let port = free_port();
@@ -121,7 +90,7 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
         Procs(vec![rfa().args(["up", "--listen", &ep, "--config"]).arg(&cfg).stderr(Stdio::null()).spawn().unwrap()]);
     let bus = Bus::open(
         CellId::new("rfa-lab").unwrap(),
-        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()] },
+        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], file: None, connect_timeout: None },
     )
     .await
     .unwrap();
@@ -252,7 +221,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     rt.spawn(async move {
         let bus = Bus::open(
             CellId::new("rfa-lab").unwrap(),
-            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2] },
+            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2], file: None, connect_timeout: None },
         )
         .await
         .unwrap();

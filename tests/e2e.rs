@@ -152,7 +152,13 @@ async fn in_process_cell(
     tweak(&mut config);
     let bus = Bus::open(
         config.cell.cell.id.clone(),
-        &BusConfig { mode: Mode::Peer, listen: vec![format!("tcp/127.0.0.1:{}", free_port())], connect: vec![] },
+        &BusConfig {
+            mode: Mode::Peer,
+            listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
+            connect: vec![],
+            file: None,
+            connect_timeout: None,
+        },
     )
     .await
     .unwrap();

@@ -19,6 +19,7 @@ use crate::msg::{decode, ErrorReply};
 use serde::{de::DeserializeOwned, Serialize};
 use std::collections::BTreeSet;
 use std::future::Future;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -55,49 +56,130 @@ const NO_ROUTE_RETRY: Duration = Duration::from_millis(50);
 const GONE_MARGIN: Duration = Duration::from_secs(1);
 
 /// How to open a session. Endpoints are zenoh locators such as
-/// `tcp/127.0.0.1:7447`.
+/// `tcp/127.0.0.1:7447` or `tls/router.plant:7447`.
 #[derive(Debug, Clone, Default)]
 pub struct BusConfig {
+    /// The mode when no [`BusConfig::file`] is given; a file's own `mode`
+    /// wins over it (a service may run as a router's client).
     pub mode: Mode,
+    /// Endpoints to listen on; when given, they replace the file's.
     pub listen: Vec<String>,
+    /// Endpoints to connect to; when given, they replace the file's.
     pub connect: Vec<String>,
+    /// How long opening waits for a first link to a `connect` endpoint
+    /// before it fails with [`BusError::NotConnected`]; `None`: forever,
+    /// retrying (a service of a compose deployment waits for its router).
+    pub connect_timeout: Option<Duration>,
+    /// A zenoh configuration file (JSON5 or YAML, such as those of
+    /// `cell-config/zenoh/`) the session starts from: its mode, credentials
+    /// (`transport/auth/usrpwd`), TLS (`transport/link/tls`) and access
+    /// control. Relative paths in it are taken from the file's directory.
+    pub file: Option<PathBuf>,
 }
+
+/// The settings of a zenoh configuration that name files: relative ones
+/// are resolved against the configuration file's directory, so that a
+/// config directory can be copied or mounted anywhere.
+const FILE_SETTINGS: [&str; 6] = [
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/link/tls/connect_certificate",
+];
 
 impl BusConfig {
     /// The zenoh configuration [`Bus::open`] opens its session with.
     ///
-    /// Behavior: multicast scouting is off, so nothing outside the given
-    /// endpoints is contacted. A peer or router without `listen` endpoints
-    /// listens on `tcp/127.0.0.1:0` (loopback, any free port), never on all
-    /// interfaces. With `connect` endpoints the session keeps retrying them
-    /// instead of failing at start.
+    /// Behavior: starts from [`BusConfig::file`] when given (else zenoh's
+    /// defaults in [`BusConfig::mode`]); multicast scouting is always off,
+    /// so nothing outside the given endpoints is contacted. A peer or router
+    /// without `listen` endpoints listens on `tcp/127.0.0.1:0` (loopback,
+    /// any free port), never on all interfaces. With `connect` endpoints the
+    /// session keeps retrying them instead of failing at start.
     ///
     /// Returns the configuration, for tools that need a bare zenoh session
     /// set up as the cell's are (the bus benchmark's baseline), or
-    /// [`BusError::Endpoint`] for an endpoint that is not a locator.
+    /// [`BusError::Endpoint`] for an endpoint that is not a locator, or
+    /// [`BusError::ConfigFile`] for a file zenoh cannot read.
     pub fn zenoh_config(&self) -> Result<zenoh::Config, BusError> {
-        let mut c = zenoh::Config::default();
+        let (mut c, mode) = match &self.file {
+            Some(path) => load_config_file(path)?,
+            None => {
+                let mut c = zenoh::Config::default();
+                c.insert_json5("mode", &format!("\"{}\"", self.mode.as_str())).map_err(zerr)?;
+                (c, self.mode)
+            }
+        };
         let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(zerr);
-        set(&mut c, "mode", format!("\"{}\"", self.mode.as_str()))?;
         set(&mut c, "scouting/multicast/enabled", "false".into())?;
         for ep in self.listen.iter().chain(self.connect.iter()) {
             check_endpoint(ep)?;
         }
-        let listen = if self.listen.is_empty() && self.mode != Mode::Client {
+        let file_listen = endpoints_of(&c, "listen/endpoints", mode);
+        let listen = if !self.listen.is_empty() {
+            self.listen.clone()
+        } else if file_listen.is_empty() && mode != Mode::Client {
             vec!["tcp/127.0.0.1:0".to_string()]
         } else {
-            self.listen.clone()
+            file_listen
         };
         set(&mut c, "listen/endpoints", serde_json::to_string(&listen).unwrap())?;
-        set(&mut c, "connect/endpoints", serde_json::to_string(&self.connect).unwrap())?;
-        if !self.connect.is_empty() {
-            // Keep retrying the router instead of failing at start: services
-            // of a compose deployment come up in any order.
-            set(&mut c, "connect/timeout_ms", "-1".into())?;
-            set(&mut c, "connect/exit_on_failure", "false".into())?;
+        let connect =
+            if self.connect.is_empty() { endpoints_of(&c, "connect/endpoints", mode) } else { self.connect.clone() };
+        set(&mut c, "connect/endpoints", serde_json::to_string(&connect).unwrap())?;
+        if !connect.is_empty() {
+            // Without a bound, keep retrying the router instead of failing at
+            // start: services of a compose deployment come up in any order.
+            let timeout_ms = self.connect_timeout.map(|t| t.as_millis() as i64).unwrap_or(-1);
+            set(&mut c, "connect/timeout_ms", timeout_ms.to_string())?;
+            set(&mut c, "connect/exit_on_failure", self.connect_timeout.is_some().to_string())?;
         }
         Ok(c)
     }
+}
+
+/// Reads a zenoh configuration file and resolves its relative file paths.
+fn load_config_file(path: &Path) -> Result<(zenoh::Config, Mode), BusError> {
+    let bad = |message: String| BusError::ConfigFile { path: path.to_path_buf(), message };
+    if !path.is_file() {
+        return Err(bad("no such file".into()));
+    }
+    let mut c = zenoh::Config::from_file(path).map_err(|e| bad(e.to_string()))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    for key in FILE_SETTINGS {
+        let Ok(value) = c.get_json(key) else { continue };
+        let Ok(serde_json::Value::String(file)) = serde_json::from_str::<serde_json::Value>(&value) else { continue };
+        let file = Path::new(&file);
+        if file.is_relative() {
+            let resolved = dir.join(file);
+            if !resolved.is_file() {
+                return Err(bad(format!("{key} names {}, which does not exist", resolved.display())));
+            }
+            c.insert_json5(key, &serde_json::to_string(&resolved.to_string_lossy()).unwrap())
+                .map_err(|e| bad(format!("{key}: {e}")))?;
+        }
+    }
+    let mode = match c.get_json("mode").ok().as_deref().map(|m| m.trim_matches('"').to_string()).as_deref() {
+        Some("client") => Mode::Client,
+        Some("router") => Mode::Router,
+        _ => Mode::Peer,
+    };
+    Ok((c, mode))
+}
+
+/// The endpoints a configuration lists under `key` for `mode` (zenoh lets
+/// a file give one list, or one per mode).
+fn endpoints_of(c: &zenoh::Config, key: &str, mode: Mode) -> Vec<String> {
+    let Some(value) = c.get_json(key).ok().and_then(|v| serde_json::from_str::<serde_json::Value>(&v).ok()) else {
+        return Vec::new();
+    };
+    let list = match &value {
+        serde_json::Value::Object(per_mode) => per_mode.get(mode.as_str()).cloned().unwrap_or_default(),
+        other => other.clone(),
+    };
+    serde_json::from_value(list).unwrap_or_default()
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -121,6 +203,13 @@ pub enum BusError {
     MissingServices { missing: Vec<String>, timeout_s: f64 },
     #[error("cannot encode message: {0}")]
     Encode(String),
+    /// A session with a [`BusConfig::connect_timeout`] made no link in time.
+    #[error("not connected to the cell after {timeout_s:.1} s: its router (or `rfa up`) is not running or not reachable at the --connect endpoint, or it refused this client's credentials (transport/auth/usrpwd of the --zenoh-config file; the router's log names the refusal) [zenoh: {cause}]")]
+    NotConnected { timeout_s: f64, cause: String },
+    /// A zenoh configuration file ([`BusConfig::file`]) is missing, not
+    /// JSON5/YAML, or names a file that is not there.
+    #[error("zenoh configuration {}: {message} (the files of cell-config/zenoh/ are the examples; docs/deployment.md)", .path.display())]
+    ConfigFile { path: PathBuf, message: String },
 }
 
 /// An error reply's payload: the service's [`ErrorReply`], or zenoh's own
@@ -211,7 +300,12 @@ impl Bus {
     /// says what is listened on and contacted).
     pub async fn open(cell: CellId, cfg: &BusConfig) -> Result<Bus, BusError> {
         let c = cfg.zenoh_config()?;
-        let session = zenoh::open(c).await.map_err(zerr)?;
+        let session = zenoh::open(c).await.map_err(|e| match cfg.connect_timeout {
+            Some(t) if !cfg.connect.is_empty() || cfg.file.is_some() => {
+                BusError::NotConnected { timeout_s: t.as_secs_f64(), cause: e.to_string() }
+            }
+            _ => zerr(e),
+        })?;
         Ok(Bus { session, cell })
     }
 
@@ -559,8 +653,8 @@ impl Bus {
 pub fn check_endpoint(ep: &str) -> Result<(), BusError> {
     let bad = |m: &str| BusError::Endpoint { endpoint: ep.to_string(), message: m.to_string() };
     let (proto, addr) = ep.split_once('/').ok_or_else(|| bad("missing protocol prefix"))?;
-    if proto != "tcp" {
-        return Err(bad("only tcp endpoints are built into this binary"));
+    if proto != "tcp" && proto != "tls" {
+        return Err(bad("only tcp and tls endpoints are built into this binary"));
     }
     let (_, port) = addr.rsplit_once(':').ok_or_else(|| bad("missing :port"))?;
     port.parse::<u16>().map_err(|_| bad("port is not a number"))?;

@@ -100,3 +100,41 @@ pub fn json_stdout(out: &Output) -> serde_json::Value {
     serde_json::from_str(stdout.trim())
         .unwrap_or_else(|e| panic!("not one JSON object ({e}): {stdout}\n{}", String::from_utf8_lossy(&out.stderr)))
 }
+
+/// A fresh directory of this test process under the system's temp dir.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rfa-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A copy of cell-config/ (parts, jobs, zenoh configurations, cell.toml)
+/// with text replacements applied to cell.toml. Journals of a sequencer
+/// started on it go to the copy's `out/journal/`.
+pub fn config_copy(name: &str, cell_edits: &[(&str, &str)]) -> PathBuf {
+    let dir = temp_dir(name).join("cell-config");
+    for sub in ["parts", "jobs", "zenoh"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+        for e in std::fs::read_dir(config_dir().join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            std::fs::copy(&p, dir.join(sub).join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    let mut cell = std::fs::read_to_string(config_dir().join("cell.toml")).unwrap();
+    for (from, to) in cell_edits {
+        assert!(cell.contains(from), "cell.toml has no {from:?}");
+        cell = cell.replace(from, to);
+    }
+    std::fs::write(dir.join("cell.toml"), cell).unwrap();
+    dir
+}
+
+/// Polls `f` every 50 ms until it holds; fails the test after `timeout`.
+pub fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + timeout;
+    while !f() {
+        assert!(Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

@@ -36,6 +36,11 @@ pub struct RunArgs {
     /// Endpoint this process listens on.
     #[arg(long)]
     pub listen: Option<String>,
+    /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
+    /// access control, client of a router); --listen/--connect replace its
+    /// endpoints. See docs/deployment.md.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
     #[command(flatten)]
     pub job: JobArgs,
 }
@@ -104,8 +109,15 @@ pub enum Command {
     Up {
         #[command(flatten)]
         common: CommonArgs,
-        #[arg(long, default_value = DEFAULT_LISTEN)]
-        listen: String,
+        /// Endpoint outside clients join (default: the --zenoh-config
+        /// file's, else tcp/127.0.0.1:7447).
+        #[arg(long)]
+        listen: Option<String>,
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
+        /// access control, client of a router); --listen/--connect replace its
+        /// endpoints. See docs/deployment.md.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
     /// Run one service as its own process.
     Serve {
@@ -117,6 +129,11 @@ pub enum Command {
         connect: Vec<String>,
         #[arg(long)]
         listen: Vec<String>,
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
+        /// access control, client of a router); --listen/--connect replace its
+        /// endpoints. See docs/deployment.md.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
     /// A results journal (out/journal/JOB.jsonl) turned into a Rerun
     /// recording after the fact: every trial's end state (final part pose,
@@ -129,8 +146,14 @@ pub enum Command {
     },
     /// A Zenoh router for multi-process and multi-host setups.
     Router {
-        #[arg(long, default_value = DEFAULT_LISTEN)]
+        /// Endpoints (default: the file's, else tcp/127.0.0.1:7447).
+        #[arg(long)]
         listen: Vec<String>,
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
+        /// access control, client of a router); --listen/--connect replace its
+        /// endpoints. See docs/deployment.md.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
     /// The seed paper's experiment (Tables 1-4) in the simulator, offline:
     /// the cases of cell-config/campaign.toml, trials on every core.
@@ -160,8 +183,14 @@ pub enum Command {
     Job {
         #[command(flatten)]
         common: CommonArgs,
-        #[arg(long, required = true)]
+        /// The router or cell to reach (default: the --zenoh-config file's).
+        #[arg(long)]
         connect: Vec<String>,
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
+        /// access control, client of a router); --listen/--connect replace its
+        /// endpoints. See docs/deployment.md.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
         #[command(flatten)]
         job: JobArgs,
     },

@@ -6,6 +6,7 @@
 use clap::Parser;
 use rfa_cell::cli::{Cli, Command, PartsAction};
 use rfa_cell::commands::{calibrate, campaign, cell, parts, replay, solve};
+use rfa_shared::bus::{BusConfig, Mode};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -22,12 +23,30 @@ fn main() -> ExitCode {
         match cli.command {
             None => cell::run(cli.run).await,
             Some(Command::Run(args)) => cell::run(args).await,
-            Some(Command::Up { common, listen }) => cell::up(common, listen).await,
-            Some(Command::Serve { service, common, connect, listen }) => {
-                cell::serve(service, common, connect, listen).await
+            Some(Command::Up { common, listen, zenoh_config }) => cell::up(common, listen, zenoh_config).await,
+            Some(Command::Serve { service, common, connect, listen, zenoh_config }) => {
+                cell::serve(
+                    service,
+                    common,
+                    BusConfig { mode: Mode::Peer, listen, connect, file: zenoh_config, connect_timeout: None },
+                )
+                .await
             }
-            Some(Command::Router { listen }) => cell::router(listen).await,
-            Some(Command::Job { common, connect, job }) => cell::job_client(common, connect, job).await,
+            Some(Command::Router { listen, zenoh_config }) => cell::router(listen, zenoh_config).await,
+            Some(Command::Job { common, connect, zenoh_config, job }) => {
+                cell::job_client(
+                    common,
+                    BusConfig {
+                        mode: Mode::Client,
+                        listen: vec![],
+                        connect,
+                        file: zenoh_config,
+                        connect_timeout: None,
+                    },
+                    job,
+                )
+                .await
+            }
             Some(Command::Solve(args)) => solve::solve_offline(args),
             Some(Command::Parts { action: PartsAction::Check { file, units, json } }) => {
                 parts::parts_check(file, units, json)

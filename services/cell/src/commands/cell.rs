@@ -30,10 +30,10 @@ fn ctrl_c(trigger: ShutdownTrigger) -> std::sync::Arc<ShutdownTrigger> {
     trigger
 }
 
-pub async fn up(common: CommonArgs, listen: String) -> anyhow::Result<ExitCode> {
+pub async fn up(common: CommonArgs, listen: Option<String>, zenoh_config: Option<PathBuf>) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
-    let bus = open_listening(&config, listen.clone()).await?;
+    let (bus, listen) = open_listening(&config, listen, zenoh_config).await?;
     let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
     let seq_trigger = ctrl_c(seq_trigger);
     let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
@@ -103,8 +103,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     // Refuse a bad job file before anything starts.
     config.job(&job)?;
     request.job = Some(job);
-    let listen = args.listen.clone().unwrap_or_else(|| DEFAULT_LISTEN.to_string());
-    let bus = open_listening(&config, listen).await?;
+    let (bus, _) = open_listening(&config, args.listen.clone(), args.zenoh_config.clone()).await?;
     let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
     // Ctrl-C asks the sequencer to finish its step and release the parts;
     // its reply then ends the run.
@@ -125,25 +124,42 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     finish_job(outcome, request.job.as_ref(), args.job.json)
 }
 
-/// Opens the one-process cell's session, explaining a busy port.
-async fn open_listening(config: &ConfigDir, listen: String) -> anyhow::Result<Bus> {
-    Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen: vec![listen.clone()], connect: vec![] })
-        .await
-        .with_context(|| format!("cannot listen on {listen} (is another cell running there? choose another with --listen tcp/127.0.0.1:PORT)"))
+/// Opens the one-process cell's session, explaining a busy port. Listens
+/// on `listen`, else on the zenoh file's endpoints, else on
+/// [`DEFAULT_LISTEN`]; returns the bus and what it listens on, in words.
+async fn open_listening(
+    config: &ConfigDir,
+    listen: Option<String>,
+    file: Option<PathBuf>,
+) -> anyhow::Result<(Bus, String)> {
+    let listen = match (listen, &file) {
+        (Some(l), _) => vec![l],
+        (None, Some(_)) => vec![],
+        (None, None) => vec![DEFAULT_LISTEN.to_string()],
+    };
+    let shown =
+        if listen.is_empty() { "the endpoints of the zenoh configuration".to_string() } else { listen.join(", ") };
+    let bus = Bus::open(
+        config.cell.cell.id.clone(),
+        &BusConfig { mode: Mode::Peer, listen, connect: vec![], file, connect_timeout: None },
+    )
+    .await
+    .with_context(|| {
+        format!(
+            "cannot listen on {shown} (is another cell running there? choose another with --listen tcp/127.0.0.1:PORT)"
+        )
+    })?;
+    Ok((bus, shown))
 }
 
-pub async fn serve(
-    service: String,
-    common: CommonArgs,
-    connect: Vec<String>,
-    listen: Vec<String>,
-) -> anyhow::Result<ExitCode> {
+/// `rfa serve SERVICE`: one service on a session of its own.
+pub async fn serve(service: String, common: CommonArgs, bus_config: BusConfig) -> anyhow::Result<ExitCode> {
     let Some(name) = ServiceName::parse(&service) else {
         bail!("unknown service {service:?}: use one of geometry, grasp-solver, cell-sim, sequencer, monitor");
     };
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
-    let bus = Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Peer, listen, connect }).await?;
+    let bus = Bus::open(config.cell.cell.id.clone(), &bus_config).await?;
     let (trigger, shutdown) = ShutdownTrigger::new();
     let _trigger = ctrl_c(trigger);
     let handle = spawn_service(name, bus.clone(), &config, &rerun, shutdown);
@@ -153,24 +169,39 @@ pub async fn serve(
     Ok(ExitCode::SUCCESS)
 }
 
-pub async fn router(listen: Vec<String>) -> anyhow::Result<ExitCode> {
+/// `rfa router`: a zenoh router, with the access control and credentials
+/// of its configuration file when given.
+pub async fn router(listen: Vec<String>, file: Option<PathBuf>) -> anyhow::Result<ExitCode> {
+    let listen = if listen.is_empty() && file.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let bus_config =
+        BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![], file, connect_timeout: None };
+    let zenoh_config = bus_config.zenoh_config()?;
+    if zenoh_config.get_json("mode").ok().as_deref() != Some("\"router\"") {
+        bail!(
+            "{} is not a router's configuration (its mode is {}): give `rfa router` a file with mode: \"router\", such as cell-config/zenoh/router.json5",
+            bus_config.file.as_ref().map(|f| f.display().to_string()).unwrap_or_default(),
+            zenoh_config.get_json("mode").unwrap_or_default()
+        );
+    }
+    let endpoints = zenoh_config.get_json("listen/endpoints").unwrap_or_default();
     // The router is cell-agnostic; the cell id only scopes our key helpers.
-    let bus = Bus::open(
-        rfa_shared::CellId::new("router")?,
-        &BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![] },
-    )
-    .await?;
-    eprintln!("zenoh router listening on {}", listen.join(", "));
+    let bus = Bus::open(rfa_shared::CellId::new("router")?, &bus_config).await?;
+    eprintln!("zenoh router listening on {endpoints}");
     tokio::signal::ctrl_c().await.ok();
     bus.close().await;
     Ok(ExitCode::SUCCESS)
 }
 
-pub async fn job_client(common: CommonArgs, connect: Vec<String>, job: JobArgs) -> anyhow::Result<ExitCode> {
+/// `rfa job`: a job sent to a running cell's sequencer.
+pub async fn job_client(common: CommonArgs, bus_config: BusConfig, job: JobArgs) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
-    let bus =
-        Bus::open(config.cell.cell.id.clone(), &BusConfig { mode: Mode::Client, listen: vec![], connect }).await?;
+    if bus_config.connect.is_empty() && bus_config.file.is_none() {
+        bail!("rfa job needs the cell to reach: --connect tcp/HOST:PORT (its router, or `rfa up`'s endpoint), or a --zenoh-config file that connects to it");
+    }
     let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
+    // A client that cannot reach the cell (or is refused) says so in time.
+    let bus_config = BusConfig { connect_timeout: Some(timeout), ..bus_config };
+    let bus = Bus::open(config.cell.cell.id.clone(), &bus_config).await?;
     bus.wait_for(&[ServiceName::Sequencer], timeout).await?;
     let mut request = job.request()?;
     // The sequencer journals every trial before it publishes it: when it

@@ -1,0 +1,263 @@
+//! The cell as a network engineer would deploy it: every service a client of
+//! one router that authenticates each by user and password and lets each do
+//! only what its role needs (`cell-config/zenoh/`, docs/deployment.md).
+//!
+//! - On loopback: a job runs through the router's access control; a client
+//!   without credentials is refused; clients with credentials outside the
+//!   robots' policy (the monitor's, the operator's) cannot command a robot,
+//!   where the sequencer's credentials reach it; the cell keeps working.
+//! - Across network namespaces (hosts of their own, joined by veth pairs;
+//!   needs root, skipped with a message otherwise): the router on one host,
+//!   the services on a second, the operator on a third that can reach the
+//!   router only, and a job completes.
+
+use rfa_shared::bus::{Bus, BusConfig, BusError, Mode, ShutdownTrigger};
+use rfa_shared::ids::RobotId;
+use rfa_shared::msg::ErrorReply;
+use rfa_shared::{keys, CellId};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[path = "support/mod.rs"]
+mod support;
+use support::{config_copy, free_port, json_stdout, rfa, OutputWithin, Procs, COMMAND_LIMIT};
+
+const SERVICES: [&str; 5] = ["geometry", "grasp-solver", "cell-sim", "sequencer", "monitor"];
+
+fn zenoh_file(cfg: &Path, role: &str) -> PathBuf {
+    cfg.join("zenoh").join(format!("{role}.json5"))
+}
+
+/// `rfa serve SERVICE` with its own credentials, a client of the router at `ep`.
+fn serve(prefix: &[&str], cfg: &Path, service: &str, ep: &str, log: &Path) -> std::process::Child {
+    let mut c = command(prefix);
+    c.args(["serve", service, "--connect", ep, "--config"])
+        .arg(cfg)
+        .arg("--zenoh-config")
+        .arg(zenoh_file(cfg, service))
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log.join(format!("{service}.err"))).unwrap());
+    c.spawn().unwrap()
+}
+
+/// The `rfa` binary, run through `prefix` (say `ip netns exec HOST`).
+fn command(prefix: &[&str]) -> Command {
+    match prefix.split_first() {
+        None => rfa(),
+        Some((program, args)) => {
+            let mut c = Command::new(program);
+            c.args(args).arg(env!("CARGO_BIN_EXE_rfa"));
+            c
+        }
+    }
+}
+
+/// The router (on `listen`, else as its file says) and the five services,
+/// each with its own credentials, on the hosts that the prefixes name; their
+/// logs beside `cfg`.
+fn start_cell(cfg: &Path, router_host: &[&str], listen: Option<&str>, services_host: &[&str], connect: &str) -> Procs {
+    let log = cfg.parent().unwrap();
+    let mut router = command(router_host);
+    router.arg("router").args(listen.map(|l| vec!["--listen", l]).unwrap_or_default());
+    let router = router
+        .arg("--zenoh-config")
+        .arg(cfg.join("zenoh/router.json5"))
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log.join("router.err")).unwrap())
+        .spawn()
+        .unwrap();
+    let mut procs = Procs(vec![router]);
+    for s in SERVICES {
+        procs.0.push(serve(services_host, cfg, s, connect, log));
+    }
+    procs
+}
+
+/// `rfa job` of `trials` bracket-on-plate trials as the operator.
+fn job(prefix: &[&str], cfg: &Path, ep: &str, trials: u32) -> Command {
+    let mut c = command(prefix);
+    c.args(["job", "--connect", ep, "--job", "bracket-on-plate", "--trials", &trials.to_string(), "--json"])
+        .arg("--config")
+        .arg(cfg)
+        .arg("--zenoh-config")
+        .arg(zenoh_file(cfg, "operator"));
+    c
+}
+
+/// A session of our own with `role`'s credentials (None: none at all),
+/// given 5 s to be let in.
+async fn client(cfg: &Path, role: Option<&str>, ep: &str) -> Result<Bus, BusError> {
+    let file = role.map(|r| zenoh_file(cfg, r));
+    Bus::open(
+        CellId::new("rfa-lab").unwrap(),
+        &BusConfig {
+            mode: Mode::Client,
+            listen: vec![],
+            connect: vec![ep.to_string()],
+            file,
+            connect_timeout: Some(Duration::from_secs(5)),
+        },
+    )
+    .await
+}
+
+/// What a query for robot-a's `execute` gets back with a payload that is
+/// not a request: the robot's own refusal when the query reaches it.
+async fn ask_robot(bus: &Bus) -> Result<serde_json::Value, BusError> {
+    let key = keys::robot_execute(bus.cell(), &RobotId::new("robot-a").unwrap());
+    bus.request_bytes::<serde_json::Value>(&key, b"{\"not\": \"a request\"}".to_vec(), Duration::from_secs(8)).await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_job_runs_through_the_routers_access_control_and_outsiders_cannot_move_a_robot() {
+    let cfg = config_copy("acl", &[]);
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let _procs = start_cell(&cfg, &[], Some(&ep), &[], &ep);
+    let out = job(&[], &cfg, &ep, 2).output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "the job failed through the router:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(json_stdout(&out)["trials"], 2);
+
+    // The sequencer's credentials reach the robot (which refuses the
+    // payload): the route exists, so the refusals below are the ACL's.
+    let sequencer = client(&cfg, Some("sequencer"), &ep).await.unwrap();
+    match ask_robot(&sequencer).await {
+        Err(BusError::Remote { reply, .. }) => assert!(reply.message.contains("malformed"), "{reply:?}"),
+        other => panic!("the sequencer's credentials should reach robot-a's execute: {other:?}"),
+    }
+    for role in ["monitor", "operator"] {
+        let outsider = client(&cfg, Some(role), &ep).await.unwrap();
+        let started = Instant::now();
+        match ask_robot(&outsider).await {
+            Err(BusError::Gone { .. } | BusError::Timeout { .. }) => {}
+            other => panic!("{role}'s credentials reached robot-a's execute: {other:?}"),
+        }
+        assert!(started.elapsed() < Duration::from_secs(10));
+        // A robot of its own under the real one's key is not routed either.
+        let key = keys::robot_execute(outsider.cell(), &RobotId::new("robot-a").unwrap());
+        let (stop_fake, shutdown) = ShutdownTrigger::new();
+        let _fake = outsider
+            .serve(
+                &key,
+                |_key, _req: serde_json::Value| async move { Ok::<_, ErrorReply>(serde_json::json!("spoofed")) },
+                shutdown,
+            )
+            .await
+            .unwrap();
+        if role == "monitor" {
+            // It may read what monitors read.
+            let parts: serde_json::Value = outsider
+                .request(&keys::geometry_parts(outsider.cell()), &serde_json::json!({}), Duration::from_secs(10))
+                .await
+                .unwrap();
+            assert!(parts.to_string().contains("bracket"), "{parts}");
+        }
+        let out = job(&[], &cfg, &ep, 1).output_within(COMMAND_LIMIT);
+        assert!(
+            out.status.success(),
+            "the cell stopped working beside {role}'s session:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        stop_fake.trigger();
+        outsider.close().await;
+    }
+    sequencer.close().await;
+
+    // No credentials: the router refuses the link, and `rfa job` says so.
+    let started = Instant::now();
+    let out = rfa().args(["job", "--connect", &ep, "--trials", "1", "--config"]).arg(&cfg).output_within(COMMAND_LIMIT);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("refused this client's credentials"), "{err}");
+    // Refused within cell.service_timeout_s (15 s), not left retrying.
+    assert!(started.elapsed() < Duration::from_secs(30), "took {:?}", started.elapsed());
+    assert!(matches!(client(&cfg, None, &ep).await, Err(BusError::NotConnected { .. })));
+    // A client whose password is wrong is refused alike.
+    let wrong = cfg.join("zenoh/intruder.json5");
+    let operator = std::fs::read_to_string(zenoh_file(&cfg, "operator")).unwrap();
+    let password = operator.split("password: \"").nth(1).unwrap().split('"').next().unwrap().to_string();
+    std::fs::write(&wrong, operator.replace(&password, "guessed")).unwrap();
+    assert!(matches!(client(&cfg, Some("intruder"), &ep).await, Err(BusError::NotConnected { .. })));
+    // And the cell still serves its operator.
+    let out = job(&[], &cfg, &ep, 1).output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// Network namespaces of this test, deleted on drop (their veths with them).
+struct Hosts(Vec<String>);
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for h in &self.0 {
+            let _ = Command::new("ip").args(["netns", "del", h]).status();
+        }
+    }
+}
+
+/// The command prefix that runs a program on `host`.
+fn on_host(host: &str) -> [&str; 4] {
+    ["ip", "netns", "exec", host]
+}
+
+fn ip(args: &[&str]) {
+    let out = Command::new("ip").args(args).output().unwrap();
+    assert!(out.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn a_job_completes_across_network_namespaces_through_the_router() {
+    let id = std::process::id() % 100_000;
+    let name = |h: &str| format!("rfa{id}{h}");
+    let probe = Command::new("ip").args(["netns", "add", &name("probe")]).output();
+    match probe {
+        Ok(o) if o.status.success() => {
+            let _ = Command::new("ip").args(["netns", "del", &name("probe")]).status();
+        }
+        other => {
+            eprintln!(
+                "SKIPPED: network namespaces are not available here (`ip netns add` needs root and iproute2): {:?}",
+                other.map(|o| String::from_utf8_lossy(&o.stderr).into_owned())
+            );
+            return;
+        }
+    }
+    // router <-> services on 10.77.1.0/30, router <-> operator on 10.77.2.0/30:
+    // the operator's host has no route to the services' host.
+    let hosts = Hosts(vec![name("r"), name("s"), name("o")]);
+    for h in &hosts.0 {
+        ip(&["netns", "add", h]);
+        ip(&["-n", h, "link", "set", "lo", "up"]);
+    }
+    let (router, services, operator) = (&hosts.0[0], &hosts.0[1], &hosts.0[2]);
+    for (k, other) in [(1, services), (2, operator)] {
+        let (a, b) = (format!("rfa{id}a{k}"), format!("rfa{id}b{k}"));
+        ip(&["link", "add", &a, "netns", router, "type", "veth", "peer", "name", &b, "netns", other]);
+        ip(&["-n", router, "addr", "add", &format!("10.77.{k}.1/30"), "dev", &a]);
+        ip(&["-n", other, "addr", "add", &format!("10.77.{k}.2/30"), "dev", &b]);
+        ip(&["-n", router, "link", "set", &a, "up"]);
+        ip(&["-n", other, "link", "set", &b, "up"]);
+    }
+    let cfg = config_copy("netns", &[]);
+    let log = cfg.parent().unwrap().to_path_buf();
+    let (pr, ps, po) = (on_host(router), on_host(services), on_host(operator));
+    // The router listens as its file says (all of its host's interfaces).
+    let procs = start_cell(&cfg, &pr, None, &ps, "tcp/10.77.1.1:7447");
+    let out = job(&po, &cfg, "tcp/10.77.2.1:7447", 2).output_within(COMMAND_LIMIT);
+    assert!(
+        out.status.success(),
+        "the job failed across hosts:\n{}\nrouter: {}",
+        String::from_utf8_lossy(&out.stderr),
+        std::fs::read_to_string(log.join("router.err")).unwrap_or_default()
+    );
+    assert_eq!(json_stdout(&out)["trials"], 2);
+    // The operator's host reaches the router only.
+    let direct = Command::new("ip")
+        .args(["netns", "exec", operator, "ping", "-c", "1", "-W", "1", "10.77.1.2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+    if let Ok(status) = direct {
+        assert!(!status.success(), "the operator's host reaches the services' host directly");
+    }
+    drop(procs);
+}
