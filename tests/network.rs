@@ -29,13 +29,24 @@ fn zenoh_file(cfg: &Path, role: &str) -> PathBuf {
     cfg.join("zenoh").join(format!("{role}.json5"))
 }
 
+/// The `--zenoh-config` arguments of `role`: its file, then the TLS
+/// overlay (`tls/router.json5` or `tls/client.json5`) when `tls`.
+fn zenoh_args(cfg: &Path, role: &str, tls: bool) -> Vec<std::ffi::OsString> {
+    let mut args = vec!["--zenoh-config".into(), zenoh_file(cfg, role).into_os_string()];
+    if tls {
+        let overlay = if role == "router" { "router" } else { "client" };
+        args.extend(["--zenoh-config".into(), cfg.join(format!("zenoh/tls/{overlay}.json5")).into_os_string()]);
+    }
+    args
+}
+
 /// `rfa serve SERVICE` with its own credentials, a client of the router at `ep`.
-fn serve(prefix: &[&str], cfg: &Path, service: &str, ep: &str, log: &Path) -> std::process::Child {
+fn serve(prefix: &[&str], cfg: &Path, service: &str, ep: &str, tls: bool) -> std::process::Child {
+    let log = cfg.parent().unwrap();
     let mut c = command(prefix);
     c.args(["serve", service, "--connect", ep, "--config"])
         .arg(cfg)
-        .arg("--zenoh-config")
-        .arg(zenoh_file(cfg, service))
+        .args(zenoh_args(cfg, service, tls))
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log.join(format!("{service}.err"))).unwrap());
     c.spawn().unwrap()
@@ -56,46 +67,55 @@ fn command(prefix: &[&str]) -> Command {
 /// The router (on `listen`, else as its file says) and the five services,
 /// each with its own credentials, on the hosts that the prefixes name; their
 /// logs beside `cfg`.
-fn start_cell(cfg: &Path, router_host: &[&str], listen: Option<&str>, services_host: &[&str], connect: &str) -> Procs {
+fn start_cell(
+    cfg: &Path,
+    router_host: &[&str],
+    listen: Option<&str>,
+    services_host: &[&str],
+    connect: &str,
+    tls: bool,
+) -> Procs {
     let log = cfg.parent().unwrap();
     let mut router = command(router_host);
     router.arg("router").args(listen.map(|l| vec!["--listen", l]).unwrap_or_default());
     let router = router
-        .arg("--zenoh-config")
-        .arg(cfg.join("zenoh/router.json5"))
+        .args(zenoh_args(cfg, "router", tls))
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log.join("router.err")).unwrap())
         .spawn()
         .unwrap();
     let mut procs = Procs(vec![router]);
     for s in SERVICES {
-        procs.0.push(serve(services_host, cfg, s, connect, log));
+        procs.0.push(serve(services_host, cfg, s, connect, tls));
     }
     procs
 }
 
 /// `rfa job` of `trials` bracket-on-plate trials as the operator.
-fn job(prefix: &[&str], cfg: &Path, ep: &str, trials: u32) -> Command {
+fn job(prefix: &[&str], cfg: &Path, ep: &str, trials: u32, tls: bool) -> Command {
     let mut c = command(prefix);
     c.args(["job", "--connect", ep, "--job", "bracket-on-plate", "--trials", &trials.to_string(), "--json"])
         .arg("--config")
         .arg(cfg)
-        .arg("--zenoh-config")
-        .arg(zenoh_file(cfg, "operator"));
+        .args(zenoh_args(cfg, "operator", tls));
     c
 }
 
 /// A session of our own with `role`'s credentials (None: none at all),
 /// given 5 s to be let in.
 async fn client(cfg: &Path, role: Option<&str>, ep: &str) -> Result<Bus, BusError> {
-    let file = role.map(|r| zenoh_file(cfg, r));
+    client_with(role.map(|r| vec![zenoh_file(cfg, r)]).unwrap_or_default(), ep).await
+}
+
+/// A session of our own from zenoh configuration `files`, given 5 s to be let in.
+async fn client_with(files: Vec<PathBuf>, ep: &str) -> Result<Bus, BusError> {
     Bus::open(
         CellId::new("rfa-lab").unwrap(),
         &BusConfig {
             mode: Mode::Client,
             listen: vec![],
             connect: vec![ep.to_string()],
-            file,
+            files,
             connect_timeout: Some(Duration::from_secs(5)),
         },
     )
@@ -113,8 +133,8 @@ async fn ask_robot(bus: &Bus) -> Result<serde_json::Value, BusError> {
 async fn a_job_runs_through_the_routers_access_control_and_outsiders_cannot_move_a_robot() {
     let cfg = config_copy("acl", &[]);
     let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let _procs = start_cell(&cfg, &[], Some(&ep), &[], &ep);
-    let out = job(&[], &cfg, &ep, 2).output_within(COMMAND_LIMIT);
+    let _procs = start_cell(&cfg, &[], Some(&ep), &[], &ep, false);
+    let out = job(&[], &cfg, &ep, 2, false).output_within(COMMAND_LIMIT);
     assert!(out.status.success(), "the job failed through the router:\n{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(json_stdout(&out)["trials"], 2);
 
@@ -152,7 +172,7 @@ async fn a_job_runs_through_the_routers_access_control_and_outsiders_cannot_move
                 .unwrap();
             assert!(parts.to_string().contains("bracket"), "{parts}");
         }
-        let out = job(&[], &cfg, &ep, 1).output_within(COMMAND_LIMIT);
+        let out = job(&[], &cfg, &ep, 1, false).output_within(COMMAND_LIMIT);
         assert!(
             out.status.success(),
             "the cell stopped working beside {role}'s session:\n{}",
@@ -179,8 +199,129 @@ async fn a_job_runs_through_the_routers_access_control_and_outsiders_cannot_move
     std::fs::write(&wrong, operator.replace(&password, "guessed")).unwrap();
     assert!(matches!(client(&cfg, Some("intruder"), &ep).await, Err(BusError::NotConnected { .. })));
     // And the cell still serves its operator.
-    let out = job(&[], &cfg, &ep, 1).output_within(COMMAND_LIMIT);
+    let out = job(&[], &cfg, &ep, 1, false).output_within(COMMAND_LIMIT);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// Cell `rfa-lab`'s router configuration made to carry a second cell, as
+/// docs/deployment.md says to: each rule, subject and policy copied with
+/// the cell id and the user names replaced, and the second cell's users
+/// (passwords of their own) added to the credentials.
+fn add_second_cell(cfg_a: &Path, cfg_b: &Path, cell: &str) {
+    let router = cfg_a.join("zenoh/router.json5");
+    let mut v: serde_json::Value = json5::from_str(&std::fs::read_to_string(&router).unwrap()).unwrap();
+    let acl = &mut v["access_control"];
+    let renamed = |x: &serde_json::Value| -> serde_json::Value {
+        let text = serde_json::to_string(x).unwrap();
+        serde_json::from_str(
+            &text.replace("rfa/v1/rfa-lab/", &format!("rfa/v1/{cell}/")).replace("rfa-lab-", &format!("{cell}-")),
+        )
+        .unwrap()
+    };
+    for list in ["rules", "subjects", "policies"] {
+        let items = acl[list].as_array().unwrap().clone();
+        for item in &items {
+            let mut copy = renamed(item);
+            // Ids name rules and subjects from the policies: keep them apart.
+            let prefix = |x: &serde_json::Value| serde_json::json!(format!("{cell}: {}", x.as_str().unwrap()));
+            copy["id"] = prefix(&item["id"]);
+            for field in ["rules", "subjects"] {
+                if let Some(names) = item.get(field).and_then(|n| n.as_array()) {
+                    copy[field] = names.iter().map(prefix).collect();
+                }
+            }
+            acl[list].as_array_mut().unwrap().push(copy);
+        }
+    }
+    std::fs::write(&router, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let mut credentials = std::fs::read_to_string(cfg_a.join("zenoh/credentials.txt")).unwrap();
+    for role in SERVICES.iter().chain(["operator"].iter()) {
+        let file = zenoh_file(cfg_b, role);
+        let text = std::fs::read_to_string(&file).unwrap();
+        let password = format!("{cell}-{role}-secret");
+        let old = text.split("password: \"").nth(1).unwrap().split('"').next().unwrap().to_string();
+        std::fs::write(&file, text.replace("rfa-lab-", &format!("{cell}-")).replace(&old, &password)).unwrap();
+        credentials.push_str(&format!("{cell}-{role}:{password}\n"));
+    }
+    std::fs::write(cfg_a.join("zenoh/credentials.txt"), credentials).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn two_cells_share_one_router_and_neither_reaches_the_others_robots() {
+    let cfg_a = config_copy("cell-a", &[]);
+    let cfg_b = config_copy("cell-b", &[("id = \"rfa-lab\"", "id = \"lab-b\"")]);
+    add_second_cell(&cfg_a, &cfg_b, "lab-b");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let _cell_a = start_cell(&cfg_a, &[], Some(&ep), &[], &ep, false);
+    let mut _cell_b = Procs(Vec::new());
+    for s in SERVICES {
+        _cell_b.0.push(serve(&[], &cfg_b, s, &ep, false));
+    }
+    for cfg in [&cfg_a, &cfg_b] {
+        let out = job(&[], cfg, &ep, 1, false).output_within(COMMAND_LIMIT);
+        assert!(out.status.success(), "{}: {}", cfg.display(), String::from_utf8_lossy(&out.stderr));
+    }
+    // Cell B's sequencer reaches cell B's robot, never cell A's.
+    let b = Bus::open(
+        CellId::new("lab-b").unwrap(),
+        &BusConfig {
+            mode: Mode::Client,
+            listen: vec![],
+            connect: vec![ep.clone()],
+            files: vec![zenoh_file(&cfg_b, "sequencer")],
+            connect_timeout: Some(Duration::from_secs(5)),
+        },
+    )
+    .await
+    .unwrap();
+    assert!(
+        matches!(ask_robot(&b).await, Err(BusError::Remote { .. })),
+        "cell B's sequencer cannot reach its own robot"
+    );
+    let robot_of_a = keys::robot_execute(&CellId::new("rfa-lab").unwrap(), &RobotId::new("robot-a").unwrap());
+    match b.request_bytes::<serde_json::Value>(&robot_of_a, b"{}".to_vec(), Duration::from_secs(8)).await {
+        Err(BusError::Gone { .. } | BusError::Timeout { .. }) => {}
+        other => panic!("cell B's sequencer reached cell A's robot: {other:?}"),
+    }
+    b.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn over_mutual_tls_a_job_runs_and_hosts_without_the_cells_certificate_are_refused() {
+    let cfg = config_copy("tls", &[]);
+    let tls_dir = cfg.join("zenoh/tls");
+    let made =
+        Command::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/make-cell-tls.sh")).arg(&tls_dir).output();
+    match made {
+        Ok(o) if o.status.success() => {}
+        other => {
+            eprintln!("SKIPPED: no test CA (scripts/make-cell-tls.sh needs openssl): {other:?}");
+            return;
+        }
+    }
+    let ep = format!("tls/127.0.0.1:{}", free_port());
+    let _procs = start_cell(&cfg, &[], Some(&ep), &[], &ep, true);
+    let out = job(&[], &cfg, &ep, 1, true).output_within(COMMAND_LIMIT);
+    assert!(
+        out.status.success(),
+        "the job failed over TLS:\n{}\nrouter: {}",
+        String::from_utf8_lossy(&out.stderr),
+        std::fs::read_to_string(cfg.parent().unwrap().join("router.err")).unwrap_or_default()
+    );
+    let operator = zenoh_file(&cfg, "operator");
+    // The right password over plain TCP to the TLS port: no link.
+    let plain = ep.replacen("tls/", "tcp/", 1);
+    assert!(matches!(client_with(vec![operator.clone()], &plain).await, Err(BusError::NotConnected { .. })));
+    // TLS that trusts the router but shows no certificate of the cell's CA: refused.
+    let no_cert = cfg.join("zenoh/tls/no-client-cert.json5");
+    std::fs::write(&no_cert, r#"{ transport: { link: { tls: { root_ca_certificate: "ca.pem" } } } }"#).unwrap();
+    assert!(matches!(client_with(vec![operator.clone(), no_cert], &ep).await, Err(BusError::NotConnected { .. })));
+    // With both, the operator is let in and reads the parts.
+    let bus = client_with(vec![operator, tls_dir.join("client.json5")], &ep).await.unwrap();
+    let parts: serde_json::Value =
+        bus.request(&keys::geometry_parts(bus.cell()), &serde_json::json!({}), Duration::from_secs(10)).await.unwrap();
+    assert!(parts.to_string().contains("plate"), "{parts}");
+    bus.close().await;
 }
 
 /// Network namespaces of this test, deleted on drop (their veths with them).
@@ -241,8 +382,8 @@ fn a_job_completes_across_network_namespaces_through_the_router() {
     let log = cfg.parent().unwrap().to_path_buf();
     let (pr, ps, po) = (on_host(router), on_host(services), on_host(operator));
     // The router listens as its file says (all of its host's interfaces).
-    let procs = start_cell(&cfg, &pr, None, &ps, "tcp/10.77.1.1:7447");
-    let out = job(&po, &cfg, "tcp/10.77.2.1:7447", 2).output_within(COMMAND_LIMIT);
+    let procs = start_cell(&cfg, &pr, None, &ps, "tcp/10.77.1.1:7447", false);
+    let out = job(&po, &cfg, "tcp/10.77.2.1:7447", 2, false).output_within(COMMAND_LIMIT);
     assert!(
         out.status.success(),
         "the job failed across hosts:\n{}\nrouter: {}",

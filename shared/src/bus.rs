@@ -70,11 +70,14 @@ pub struct BusConfig {
     /// before it fails with [`BusError::NotConnected`]; `None`: forever,
     /// retrying (a service of a compose deployment waits for its router).
     pub connect_timeout: Option<Duration>,
-    /// A zenoh configuration file (JSON5 or YAML, such as those of
-    /// `cell-config/zenoh/`) the session starts from: its mode, credentials
+    /// Zenoh configuration files (such as those of `cell-config/zenoh/`)
+    /// the session starts from: its mode, credentials
     /// (`transport/auth/usrpwd`), TLS (`transport/link/tls`) and access
-    /// control. Relative paths in it are taken from the file's directory.
-    pub file: Option<PathBuf>,
+    /// control. The first is a whole configuration (JSON5 or YAML); each
+    /// further one (JSON5) overlays the settings it names, so that TLS can
+    /// be added to any role's file (`cell-config/zenoh/tls/`). Relative
+    /// paths in a file are taken from that file's directory.
+    pub files: Vec<PathBuf>,
 }
 
 /// The settings of a zenoh configuration that name files: relative ones
@@ -104,8 +107,15 @@ impl BusConfig {
     /// [`BusError::Endpoint`] for an endpoint that is not a locator, or
     /// [`BusError::ConfigFile`] for a file zenoh cannot read.
     pub fn zenoh_config(&self) -> Result<zenoh::Config, BusError> {
-        let (mut c, mode) = match &self.file {
-            Some(path) => load_config_file(path)?,
+        let (mut c, mode) = match self.files.split_first() {
+            Some((path, overlays)) => {
+                let (mut c, mode) = load_config_file(path)?;
+                for overlay in overlays {
+                    apply_overlay(&mut c, overlay)?;
+                }
+                let mode = mode_of(&c).unwrap_or(mode);
+                (c, mode)
+            }
             None => {
                 let mut c = zenoh::Config::default();
                 c.insert_json5("mode", &format!("\"{}\"", self.mode.as_str())).map_err(zerr)?;
@@ -132,6 +142,8 @@ impl BusConfig {
         if !connect.is_empty() {
             // Without a bound, keep retrying the router instead of failing at
             // start: services of a compose deployment come up in any order.
+            // The bound is for the first link only: zenoh reconnects a
+            // session that lost its router without one.
             let timeout_ms = self.connect_timeout.map(|t| t.as_millis() as i64).unwrap_or(-1);
             set(&mut c, "connect/timeout_ms", timeout_ms.to_string())?;
             set(&mut c, "connect/exit_on_failure", self.connect_timeout.is_some().to_string())?;
@@ -161,12 +173,51 @@ fn load_config_file(path: &Path) -> Result<(zenoh::Config, Mode), BusError> {
                 .map_err(|e| bad(format!("{key}: {e}")))?;
         }
     }
-    let mode = match c.get_json("mode").ok().as_deref().map(|m| m.trim_matches('"').to_string()).as_deref() {
-        Some("client") => Mode::Client,
-        Some("router") => Mode::Router,
-        _ => Mode::Peer,
-    };
+    let mode = mode_of(&c).unwrap_or(Mode::Peer);
     Ok((c, mode))
+}
+
+fn mode_of(c: &zenoh::Config) -> Option<Mode> {
+    match c.get_json("mode").ok()?.trim_matches('"') {
+        "client" => Some(Mode::Client),
+        "router" => Some(Mode::Router),
+        "peer" => Some(Mode::Peer),
+        _ => None,
+    }
+}
+
+/// Sets every leaf setting of the JSON5 file `path` on `c` (objects are
+/// merged, anything else replaces), its relative file names resolved
+/// against its directory.
+fn apply_overlay(c: &mut zenoh::Config, path: &Path) -> Result<(), BusError> {
+    let bad = |message: String| BusError::ConfigFile { path: path.to_path_buf(), message };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    let value: serde_json::Value = json5::from_str(&text).map_err(|e| bad(format!("not JSON5: {e}")))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut leaves = Vec::new();
+    fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, serde_json::Value)>) {
+        match v {
+            serde_json::Value::Object(fields) => {
+                for (k, v) in fields {
+                    let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}/{k}") };
+                    walk(&key, v, out);
+                }
+            }
+            other => out.push((prefix.to_string(), other.clone())),
+        }
+    }
+    walk("", &value, &mut leaves);
+    for (key, mut v) in leaves {
+        if let (true, serde_json::Value::String(file)) = (FILE_SETTINGS.contains(&key.as_str()), &v) {
+            let resolved = dir.join(file);
+            if !resolved.is_file() {
+                return Err(bad(format!("{key} names {}, which does not exist", resolved.display())));
+            }
+            v = serde_json::Value::String(resolved.to_string_lossy().into_owned());
+        }
+        c.insert_json5(&key, &v.to_string()).map_err(|e| bad(format!("{key}: {e}")))?;
+    }
+    Ok(())
 }
 
 /// The endpoints a configuration lists under `key` for `mode` (zenoh lets
@@ -204,8 +255,8 @@ pub enum BusError {
     #[error("cannot encode message: {0}")]
     Encode(String),
     /// A session with a [`BusConfig::connect_timeout`] made no link in time.
-    #[error("not connected to the cell after {timeout_s:.1} s: its router (or `rfa up`) is not running or not reachable at the --connect endpoint, or it refused this client's credentials (transport/auth/usrpwd of the --zenoh-config file; the router's log names the refusal) [zenoh: {cause}]")]
-    NotConnected { timeout_s: f64, cause: String },
+    #[error("not connected to the cell after {timeout_s:.1} s: its router (or `rfa up`) is not running or not reachable at the --connect endpoint, or it refused this client's credentials (transport/auth/usrpwd, or the TLS certificates, of the --zenoh-config files; the router's log names the refusal)")]
+    NotConnected { timeout_s: f64 },
     /// A zenoh configuration file ([`BusConfig::file`]) is missing, not
     /// JSON5/YAML, or names a file that is not there.
     #[error("zenoh configuration {}: {message} (the files of cell-config/zenoh/ are the examples; docs/deployment.md)", .path.display())]
@@ -301,8 +352,10 @@ impl Bus {
     pub async fn open(cell: CellId, cfg: &BusConfig) -> Result<Bus, BusError> {
         let c = cfg.zenoh_config()?;
         let session = zenoh::open(c).await.map_err(|e| match cfg.connect_timeout {
-            Some(t) if !cfg.connect.is_empty() || cfg.file.is_some() => {
-                BusError::NotConnected { timeout_s: t.as_secs_f64(), cause: e.to_string() }
+            // With a bound, a failed open is a first link that did not come up.
+            Some(t) if !cfg.connect.is_empty() || !cfg.files.is_empty() => {
+                tracing::debug!("zenoh open: {e}");
+                BusError::NotConnected { timeout_s: t.as_secs_f64() }
             }
             _ => zerr(e),
         })?;

@@ -114,11 +114,13 @@ pub fn temp_dir(name: &str) -> PathBuf {
 /// started on it go to the copy's `out/journal/`.
 pub fn config_copy(name: &str, cell_edits: &[(&str, &str)]) -> PathBuf {
     let dir = temp_dir(name).join("cell-config");
-    for sub in ["parts", "jobs", "zenoh"] {
+    for sub in ["parts", "jobs", "zenoh", "zenoh/tls"] {
         std::fs::create_dir_all(dir.join(sub)).unwrap();
         for e in std::fs::read_dir(config_dir().join(sub)).unwrap() {
             let p = e.unwrap().path();
-            std::fs::copy(&p, dir.join(sub).join(p.file_name().unwrap())).unwrap();
+            if p.is_file() {
+                std::fs::copy(&p, dir.join(sub).join(p.file_name().unwrap())).unwrap();
+            }
         }
     }
     let mut cell = std::fs::read_to_string(config_dir().join("cell.toml")).unwrap();

@@ -36,11 +36,12 @@ pub struct RunArgs {
     /// Endpoint this process listens on.
     #[arg(long)]
     pub listen: Option<String>,
-    /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
-    /// access control, client of a router); --listen/--connect replace its
-    /// endpoints. See docs/deployment.md.
+    /// A zenoh configuration file (cell-config/zenoh/: credentials, access
+    /// control, client of a router); repeated, each further file overlays
+    /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
+    /// replace their endpoints. See docs/deployment.md.
     #[arg(long, value_name = "FILE")]
-    pub zenoh_config: Option<PathBuf>,
+    pub zenoh_config: Vec<PathBuf>,
     #[command(flatten)]
     pub job: JobArgs,
 }
@@ -113,11 +114,12 @@ pub enum Command {
         /// file's, else tcp/127.0.0.1:7447).
         #[arg(long)]
         listen: Option<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
-        /// access control, client of a router); --listen/--connect replace its
-        /// endpoints. See docs/deployment.md.
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
+        /// control, client of a router); repeated, each further file overlays
+        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
+        /// replace their endpoints. See docs/deployment.md.
         #[arg(long, value_name = "FILE")]
-        zenoh_config: Option<PathBuf>,
+        zenoh_config: Vec<PathBuf>,
     },
     /// Run one service as its own process.
     Serve {
@@ -129,11 +131,12 @@ pub enum Command {
         connect: Vec<String>,
         #[arg(long)]
         listen: Vec<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
-        /// access control, client of a router); --listen/--connect replace its
-        /// endpoints. See docs/deployment.md.
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
+        /// control, client of a router); repeated, each further file overlays
+        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
+        /// replace their endpoints. See docs/deployment.md.
         #[arg(long, value_name = "FILE")]
-        zenoh_config: Option<PathBuf>,
+        zenoh_config: Vec<PathBuf>,
     },
     /// A results journal (out/journal/JOB.jsonl) turned into a Rerun
     /// recording after the fact: every trial's end state (final part pose,
@@ -149,11 +152,12 @@ pub enum Command {
         /// Endpoints (default: the file's, else tcp/127.0.0.1:7447).
         #[arg(long)]
         listen: Vec<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
-        /// access control, client of a router); --listen/--connect replace its
-        /// endpoints. See docs/deployment.md.
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
+        /// control, client of a router); repeated, each further file overlays
+        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
+        /// replace their endpoints. See docs/deployment.md.
         #[arg(long, value_name = "FILE")]
-        zenoh_config: Option<PathBuf>,
+        zenoh_config: Vec<PathBuf>,
     },
     /// The seed paper's experiment (Tables 1-4) in the simulator, offline:
     /// the cases of cell-config/campaign.toml, trials on every core.
@@ -186,11 +190,12 @@ pub enum Command {
         /// The router or cell to reach (default: the --zenoh-config file's).
         #[arg(long)]
         connect: Vec<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, TLS,
-        /// access control, client of a router); --listen/--connect replace its
-        /// endpoints. See docs/deployment.md.
+        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
+        /// control, client of a router); repeated, each further file overlays
+        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
+        /// replace their endpoints. See docs/deployment.md.
         #[arg(long, value_name = "FILE")]
-        zenoh_config: Option<PathBuf>,
+        zenoh_config: Vec<PathBuf>,
         #[command(flatten)]
         job: JobArgs,
     },

@@ -28,7 +28,7 @@ fn main() -> ExitCode {
                 cell::serve(
                     service,
                     common,
-                    BusConfig { mode: Mode::Peer, listen, connect, file: zenoh_config, connect_timeout: None },
+                    BusConfig { mode: Mode::Peer, listen, connect, files: zenoh_config, connect_timeout: None },
                 )
                 .await
             }
@@ -40,7 +40,7 @@ fn main() -> ExitCode {
                         mode: Mode::Client,
                         listen: vec![],
                         connect,
-                        file: zenoh_config,
+                        files: zenoh_config,
                         connect_timeout: None,
                     },
                     job,

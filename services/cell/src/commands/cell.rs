@@ -30,7 +30,7 @@ fn ctrl_c(trigger: ShutdownTrigger) -> std::sync::Arc<ShutdownTrigger> {
     trigger
 }
 
-pub async fn up(common: CommonArgs, listen: Option<String>, zenoh_config: Option<PathBuf>) -> anyhow::Result<ExitCode> {
+pub async fn up(common: CommonArgs, listen: Option<String>, zenoh_config: Vec<PathBuf>) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
     let (bus, listen) = open_listening(&config, listen, zenoh_config).await?;
@@ -130,18 +130,18 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
 async fn open_listening(
     config: &ConfigDir,
     listen: Option<String>,
-    file: Option<PathBuf>,
+    files: Vec<PathBuf>,
 ) -> anyhow::Result<(Bus, String)> {
-    let listen = match (listen, &file) {
-        (Some(l), _) => vec![l],
-        (None, Some(_)) => vec![],
-        (None, None) => vec![DEFAULT_LISTEN.to_string()],
+    let listen = match listen {
+        Some(l) => vec![l],
+        None if !files.is_empty() => vec![],
+        None => vec![DEFAULT_LISTEN.to_string()],
     };
     let shown =
         if listen.is_empty() { "the endpoints of the zenoh configuration".to_string() } else { listen.join(", ") };
     let bus = Bus::open(
         config.cell.cell.id.clone(),
-        &BusConfig { mode: Mode::Peer, listen, connect: vec![], file, connect_timeout: None },
+        &BusConfig { mode: Mode::Peer, listen, connect: vec![], files, connect_timeout: None },
     )
     .await
     .with_context(|| {
@@ -171,15 +171,15 @@ pub async fn serve(service: String, common: CommonArgs, bus_config: BusConfig) -
 
 /// `rfa router`: a zenoh router, with the access control and credentials
 /// of its configuration file when given.
-pub async fn router(listen: Vec<String>, file: Option<PathBuf>) -> anyhow::Result<ExitCode> {
-    let listen = if listen.is_empty() && file.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+pub async fn router(listen: Vec<String>, files: Vec<PathBuf>) -> anyhow::Result<ExitCode> {
+    let listen = if listen.is_empty() && files.is_empty() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
     let bus_config =
-        BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![], file, connect_timeout: None };
+        BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![], files, connect_timeout: None };
     let zenoh_config = bus_config.zenoh_config()?;
     if zenoh_config.get_json("mode").ok().as_deref() != Some("\"router\"") {
         bail!(
             "{} is not a router's configuration (its mode is {}): give `rfa router` a file with mode: \"router\", such as cell-config/zenoh/router.json5",
-            bus_config.file.as_ref().map(|f| f.display().to_string()).unwrap_or_default(),
+            bus_config.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(" + "),
             zenoh_config.get_json("mode").unwrap_or_default()
         );
     }
@@ -195,7 +195,7 @@ pub async fn router(listen: Vec<String>, file: Option<PathBuf>) -> anyhow::Resul
 /// `rfa job`: a job sent to a running cell's sequencer.
 pub async fn job_client(common: CommonArgs, bus_config: BusConfig, job: JobArgs) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
-    if bus_config.connect.is_empty() && bus_config.file.is_none() {
+    if bus_config.connect.is_empty() && bus_config.files.is_empty() {
         bail!("rfa job needs the cell to reach: --connect tcp/HOST:PORT (its router, or `rfa up`'s endpoint), or a --zenoh-config file that connects to it");
     }
     let timeout = Duration::from_secs_f64(config.cell.cell.service_timeout_s);
