@@ -174,6 +174,34 @@ async fn in_process_cell(
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn the_cell_describes_itself_to_a_wildcard_query() {
+    let (bus, trigger, handles) = in_process_cell(&[ServiceName::Geometry, ServiceName::Sequencer], |_| {}).await;
+    let found = bus
+        .request_all::<_, rfa_shared::msg::CellDescription>(
+            "rfa/v1/*/sequencer/cell",
+            &serde_json::json!({}),
+            Duration::from_secs(5),
+        )
+        .await
+        .unwrap();
+    let [(key, Ok(d))] = found.as_slice() else { panic!("one description expected: {found:?}") };
+    assert_eq!(key, &keys::cell_description(bus.cell()));
+    assert_eq!(&d.cell, bus.cell());
+    let robots: Vec<&str> = d.robots.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(robots, ["robot-a", "robot-b"]);
+    assert!(d.jobs.iter().any(|j| j.as_str() == "bracket-on-plate") && d.jobs.contains(&d.default_job), "{:?}", d.jobs);
+    for s in [ServiceName::Geometry, ServiceName::Sequencer] {
+        assert!(d.services_alive.contains(&s), "{:?}", d.services_alive);
+    }
+    assert!(!d.services_alive.contains(&ServiceName::CellSim), "{:?}", d.services_alive);
+    trigger.trigger();
+    for h in handles {
+        h.await.unwrap().unwrap();
+    }
+    bus.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
     let (bus, trigger, handles) = in_process_cell(&[ServiceName::Geometry, ServiceName::GraspSolver], |_| {}).await;
     let cell = bus.cell().clone();

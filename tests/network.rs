@@ -164,6 +164,12 @@ async fn a_job_runs_through_the_routers_access_control_and_outsiders_cannot_move
             )
             .await
             .unwrap();
+        // Both may read the cell's description.
+        let d: rfa_shared::msg::CellDescription = outsider
+            .request(&keys::cell_description(outsider.cell()), &serde_json::json!({}), Duration::from_secs(10))
+            .await
+            .unwrap();
+        assert_eq!(d.robots.len(), 2, "{d:?}");
         if role == "monitor" {
             // It may read what monitors read.
             let parts: serde_json::Value = outsider

@@ -594,6 +594,22 @@ impl ConfigDir {
         self.root.join("jobs")
     }
 
+    /// The ids of the job files in [`ConfigDir::jobs_dir`] (`<id>.toml`,
+    /// sorted); a file whose name is not an id is left out.
+    pub fn job_ids(&self) -> Vec<JobId> {
+        let mut ids: Vec<JobId> = std::fs::read_dir(self.jobs_dir())
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let path = e.path();
+                (path.extension()? == "toml").then(|| JobId::new(path.file_stem()?.to_str()?).ok()).flatten()
+            })
+            .collect();
+        ids.sort();
+        ids
+    }
+
     pub fn robot(&self, id: &RobotId) -> Option<&RobotConfig> {
         self.cell.robots.iter().find(|r| &r.id == id)
     }

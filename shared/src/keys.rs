@@ -95,6 +95,14 @@ pub fn sequencer_run(cell: &CellId) -> String {
     format!("{ROOT}/{cell}/sequencer/run")
 }
 
+/// Queryable: the cell's description (robots, jobs, services alive;
+/// [`crate::msg::CellDescription`]). Served by the sequencer, which reads the
+/// jobs; read-only, so it answers wildcard queries (`rfa/v1/*/sequencer/cell`
+/// finds every cell on a router that allows it).
+pub fn cell_description(cell: &CellId) -> String {
+    format!("{ROOT}/{cell}/sequencer/cell")
+}
+
 /// Publication: one trial's result. Trial is a chunk of its own so a client
 /// can take one job with `results/<job>/*`.
 pub fn result(cell: &CellId, job: &JobId, trial: u64) -> String {

@@ -562,6 +562,33 @@ mod opt_pose {
 
 // --------------------------------------------------------------- sequencer
 
+/// Request payload of `sequencer/cell` (may be empty).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct CellDescriptionRequest {}
+
+/// Reply of `sequencer/cell`: what the cell is, for a client that joins it
+/// knowing only its id (read-only; answers wildcard queries).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CellDescription {
+    pub cell: crate::ids::CellId,
+    pub name: String,
+    /// The robots of `cell.toml`, with their bases in the cell frame.
+    pub robots: Vec<RobotSummary>,
+    /// The jobs of `cell-config/jobs/` that `sequencer/run` accepts.
+    pub jobs: Vec<JobId>,
+    pub default_job: JobId,
+    /// The services with a liveliness token when the query was answered.
+    pub services_alive: Vec<ServiceName>,
+}
+
+/// One robot of a [`CellDescription`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RobotSummary {
+    pub id: RobotId,
+    pub base_xyz_mm: [f64; 3],
+    pub base_rz_rad: f64,
+}
+
 /// Where a job is, as `sequencer/status` reports it (kebab-case on the wire:
 /// `"checking-services"`, `"grasp-chosen"`, ...).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -10,10 +10,13 @@
 //!   cell's services as async calls), testable without a network.
 //! - [`journal`]: the results journal (JSON lines, synced per trial) and resume.
 //! - [`report`]: trial errors and the run summary.
+//! - [`describe`]: the cell's description (robots, jobs, services alive)
+//!   that `sequencer/cell` answers.
 //! - [`service`] (feature `service`, on by default; without it the crate
 //!   builds without zenoh): the Zenoh adapter: [`job::CellPort`] over the bus, and the
-//!   `sequencer/run` queryable.
+//!   `sequencer/run` and `sequencer/cell` queryables.
 
+pub mod describe;
 pub mod job;
 pub mod journal;
 pub mod report;

@@ -244,6 +244,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
     let running: Arc<std::sync::Mutex<Option<RunningJob>>> = Arc::default();
     let stop = Arc::new(AtomicBool::new(false));
     let b = bus.clone();
+    let described = config.clone();
     let (l, s, r) = (lock.clone(), stop.clone(), running.clone());
     let task = bus
         .serve(
@@ -304,6 +305,25 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
             shutdown.clone(),
         )
         .await?;
+    let description_key = keys::cell_description(bus.cell());
+    let (b, c) = (bus.clone(), described);
+    let description = bus
+        .serve_read(
+            &description_key,
+            {
+                let k = description_key.clone();
+                move || vec![k.clone()]
+            },
+            move |_key, _req: rfa_shared::msg::CellDescriptionRequest| {
+                let (bus, config) = (b.clone(), c.clone());
+                async move {
+                    let alive = bus.alive_services().await.unwrap_or_default();
+                    Ok(crate::describe::describe(&config, alive))
+                }
+            },
+            shutdown.clone(),
+        )
+        .await?;
     let _alive = bus.declare_alive(ServiceName::Sequencer, &instance).await?;
     tracing::info!("sequencer up");
     shutdown.wait().await;
@@ -311,6 +331,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
     stop.store(true, Ordering::SeqCst);
     let _done = lock.lock().await;
     task.abort();
+    description.abort();
     Ok(())
 }
 
