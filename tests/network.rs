@@ -397,6 +397,13 @@ fn a_job_completes_across_network_namespaces_through_the_router() {
         std::fs::read_to_string(log.join("router.err")).unwrap_or_default()
     );
     assert_eq!(json_stdout(&out)["trials"], 2);
+    // From the same host without credentials: refused, and said so.
+    let out = command(&po)
+        .args(["job", "--connect", "tcp/10.77.2.1:7447", "--trials", "1", "--config"])
+        .arg(&cfg)
+        .output_within(COMMAND_LIMIT);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("refused this client's credentials"), "{err}");
     // The operator's host reaches the router only.
     let direct = Command::new("ip")
         .args(["netns", "exec", operator, "ping", "-c", "1", "-W", "1", "10.77.1.2"])
