@@ -454,3 +454,45 @@ fn an_offline_solve_streamed_to_rerun_shows_the_part_its_centre_curves_and_the_g
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The trials of a journal's `grasp` lines, in file order; panics on a
+/// line that is not JSON (a torn line left in the file).
+fn grasp_trials(journal: &std::path::Path) -> Vec<u64> {
+    std::fs::read_to_string(journal)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("unreadable journal line ({e}): {l}")))
+        .filter_map(|v| v.get("grasp").and_then(|g| g["trial"].as_u64()))
+        .collect()
+}
+
+#[test]
+fn a_torn_last_journal_line_is_cut_off_on_resume_and_no_trial_is_lost_or_repeated() {
+    let dir = support::temp_dir("torn");
+    let journal = dir.join("plate.jsonl");
+    let run = |trials: &str, resume: bool| {
+        let mut c = rfa_run(&config_dir(), &["--job", "plate-inside-out", "--trials", trials, "--json"]);
+        c.arg("--journal").arg(&journal);
+        if resume {
+            c.arg("--resume");
+        }
+        let out = c.output_within(COMMAND_LIMIT);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        json_stdout(&out)
+    };
+    run("3", false);
+    assert_eq!(grasp_trials(&journal), [0, 1, 2]);
+    // A kill in the middle of writing trial 2's line leaves its first half,
+    // without a newline.
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let last_start = text.trim_end().rfind('\n').unwrap() + 1;
+    let torn = &text[..last_start + (text.len() - last_start) / 2];
+    assert!(!torn.ends_with('\n'));
+    std::fs::write(&journal, torn).unwrap();
+    let summary = run("5", true);
+    assert_eq!(summary["trials"], 5, "{summary}");
+    // Trial 2 run again (its line was lost), then 3 and 4; each once, and
+    // every line whole.
+    assert_eq!(grasp_trials(&journal), [0, 1, 2, 3, 4]);
+    std::fs::remove_dir_all(&dir).ok();
+}
