@@ -14,7 +14,7 @@
 //!
 //! Every trial's result is journaled (flushed to disk) before it is published.
 
-use crate::journal::{Header, Journal, Line};
+use crate::journal::{Header, Journal, JournalError, Line};
 use crate::report::{max_vertex_error_mm, predicted_beside, summarize, RunContext};
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
 use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd, StationPose};
@@ -225,16 +225,20 @@ async fn fetch_and_solve<P: CellPort>(
 }
 
 /// Why a job ended without its summary.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum JobError {
     /// `stop` was set (the sequencer shutting down): the job stopped between
     /// trials, every finished trial journaled.
     #[error("stopped before trial {before_trial}; continue with --resume")]
     Stopped { before_trial: u64 },
-    /// A service missing, a part unknown, no grasp, a request failing, a
-    /// journal that cannot be written: the message says which.
+    /// A service missing, a part unknown, no grasp, a request failing: the
+    /// message says which.
     #[error("{0}")]
     Failed(String),
+    /// The results journal cannot be opened, read or written (a full disk,
+    /// a read-only mount, another job's journal given to `--resume`).
+    #[error(transparent)]
+    Journal(#[from] JournalError),
 }
 
 impl From<String> for JobError {
@@ -251,7 +255,8 @@ impl From<&str> for JobError {
 
 /// Runs `job` to the end (or until `stop` is set between steps).
 ///
-/// Errors: [`JobError::Stopped`] when `stop` was set, else
+/// Errors: [`JobError::Stopped`] when `stop` was set,
+/// [`JobError::Journal`] when the journal cannot be opened or written, else
 /// [`JobError::Failed`] saying what failed.
 pub async fn run_job<P: CellPort>(
     port: &P,
@@ -291,19 +296,20 @@ pub async fn run_job<P: CellPort>(
             .await
         }
         Err(e @ JobError::Stopped { .. }) => port.status(job, JobState::Stopped, None, &e.to_string()).await,
-        Err(e @ JobError::Failed(_)) => port.status(job, JobState::Failed, None, &e.to_string()).await,
+        Err(e @ (JobError::Failed(_) | JobError::Journal(_))) => {
+            port.status(job, JobState::Failed, None, &e.to_string()).await
+        }
     }
     result
 }
 
 /// Opens the journal if one is configured; returns it and the records of
 /// trials already done.
-fn open_journal(job: &JobConfig, opts: &RunOptions) -> Result<(Option<Journal>, u64, u64, Vec<Line>), String> {
+fn open_journal(job: &JobConfig, opts: &RunOptions) -> Result<(Option<Journal>, u64, u64, Vec<Line>), JournalError> {
     let seed = opts.seed.unwrap_or(job.seed);
     let trials = opts.trials.unwrap_or(job.trials);
     let Some(path) = &opts.journal else { return Ok((None, seed, trials, Vec::new())) };
-    let opened =
-        Journal::open(path, Header { job: job.id.clone(), seed, trials }, opts.resume).map_err(|e| e.to_string())?;
+    let opened = Journal::open(path, Header { job: job.id.clone(), seed, trials }, opts.resume)?;
     // A resumed run keeps the journal's seed (so trials stay reproducible)
     // and trial count unless overridden.
     let seed = if opts.resume { opts.seed.unwrap_or(opened.header.seed) } else { seed };
@@ -311,9 +317,9 @@ fn open_journal(job: &JobConfig, opts: &RunOptions) -> Result<(Option<Journal>, 
     Ok((Some(opened.journal), seed, trials, opened.records))
 }
 
-async fn record<P: CellPort>(port: &P, journal: &mut Option<Journal>, line: Line) -> Result<(), String> {
+async fn record<P: CellPort>(port: &P, journal: &mut Option<Journal>, line: Line) -> Result<(), JournalError> {
     if let Some(j) = journal {
-        j.append(&line).map_err(|e| e.to_string())?;
+        j.append(&line)?;
     }
     port.result(&line).await;
     Ok(())
