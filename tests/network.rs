@@ -355,14 +355,24 @@ fn ip(args: &[&str]) {
 fn a_job_completes_across_network_namespaces_through_the_router() {
     let id = std::process::id() % 100_000;
     let name = |h: &str| format!("rfa{id}{h}");
-    let probe = Command::new("ip").args(["netns", "add", &name("probe")]).output();
-    match probe {
-        Ok(o) if o.status.success() => {
-            let _ = Command::new("ip").args(["netns", "del", &name("probe")]).status();
+    // A namespace with a veth pair in it, made and removed: what the test needs.
+    let probe_host = name("probe");
+    let probe = Command::new("ip").args(["netns", "add", &probe_host]).output().and_then(|added| {
+        let veth = Command::new("ip")
+            .args(["-n", &probe_host, "link", "add", "rfaprobe0", "type", "veth", "peer", "name", "rfaprobe1"])
+            .output();
+        let _ = Command::new("ip").args(["netns", "del", &probe_host]).status();
+        if added.status.success() {
+            veth
+        } else {
+            Ok(added)
         }
+    });
+    match probe {
+        Ok(o) if o.status.success() => {}
         other => {
             eprintln!(
-                "SKIPPED: network namespaces are not available here (`ip netns add` needs root and iproute2): {:?}",
+                "SKIPPED: network namespaces with veth pairs are not available here (`ip netns add`, `ip link add ... type veth` need root and iproute2): {:?}",
                 other.map(|o| String::from_utf8_lossy(&o.stderr).into_owned())
             );
             return;
