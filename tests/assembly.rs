@@ -90,13 +90,7 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
         Procs(vec![rfa().args(["up", "--listen", &ep, "--config"]).arg(&cfg).stderr(Stdio::null()).spawn().unwrap()]);
     let bus = Bus::open(
         CellId::new("rfa-lab").unwrap(),
-        &BusConfig {
-            mode: Mode::Client,
-            listen: vec![],
-            connect: vec![ep.clone()],
-            files: vec![],
-            connect_timeout: None,
-        },
+        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
     )
     .await
     .unwrap();
@@ -227,7 +221,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     rt.spawn(async move {
         let bus = Bus::open(
             CellId::new("rfa-lab").unwrap(),
-            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2], files: vec![], connect_timeout: None },
+            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2], ..Default::default() },
         )
         .await
         .unwrap();

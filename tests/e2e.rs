@@ -156,8 +156,7 @@ async fn in_process_cell(
             mode: Mode::Peer,
             listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
             connect: vec![],
-            files: vec![],
-            connect_timeout: None,
+            ..Default::default()
         },
     )
     .await

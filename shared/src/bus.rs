@@ -59,7 +59,7 @@ const GONE_MARGIN: Duration = Duration::from_secs(1);
 /// `tcp/127.0.0.1:7447` or `tls/router.plant:7447`.
 #[derive(Debug, Clone, Default)]
 pub struct BusConfig {
-    /// The mode when no [`BusConfig::file`] is given; a file's own `mode`
+    /// The mode when no [`BusConfig::files`] are given; a file's own `mode`
     /// wins over it (a service may run as a router's client).
     pub mode: Mode,
     /// Endpoints to listen on; when given, they replace the file's.
@@ -95,7 +95,7 @@ const FILE_SETTINGS: [&str; 6] = [
 impl BusConfig {
     /// The zenoh configuration [`Bus::open`] opens its session with.
     ///
-    /// Behavior: starts from [`BusConfig::file`] when given (else zenoh's
+    /// Behavior: starts from [`BusConfig::files`] when given (else zenoh's
     /// defaults in [`BusConfig::mode`]); multicast scouting is always off,
     /// so nothing outside the given endpoints is contacted. A peer or router
     /// without `listen` endpoints listens on `tcp/127.0.0.1:0` (loopback,
@@ -109,11 +109,11 @@ impl BusConfig {
     pub fn zenoh_config(&self) -> Result<zenoh::Config, BusError> {
         let (mut c, mode) = match self.files.split_first() {
             Some((path, overlays)) => {
-                let (mut c, mode) = load_config_file(path)?;
+                let mut c = load_config_file(path)?;
                 for overlay in overlays {
                     apply_overlay(&mut c, overlay)?;
                 }
-                let mode = mode_of(&c).unwrap_or(mode);
+                let mode = mode_of(&c).unwrap_or(Mode::Peer);
                 (c, mode)
             }
             None => {
@@ -153,28 +153,32 @@ impl BusConfig {
 }
 
 /// Reads a zenoh configuration file and resolves its relative file paths.
-fn load_config_file(path: &Path) -> Result<(zenoh::Config, Mode), BusError> {
+fn load_config_file(path: &Path) -> Result<zenoh::Config, BusError> {
     let bad = |message: String| BusError::ConfigFile { path: path.to_path_buf(), message };
     if !path.is_file() {
         return Err(bad("no such file".into()));
     }
     let mut c = zenoh::Config::from_file(path).map_err(|e| bad(e.to_string()))?;
-    let dir = path.parent().unwrap_or(Path::new("."));
     for key in FILE_SETTINGS {
         let Ok(value) = c.get_json(key) else { continue };
         let Ok(serde_json::Value::String(file)) = serde_json::from_str::<serde_json::Value>(&value) else { continue };
-        let file = Path::new(&file);
-        if file.is_relative() {
-            let resolved = dir.join(file);
-            if !resolved.is_file() {
-                return Err(bad(format!("{key} names {}, which does not exist", resolved.display())));
-            }
-            c.insert_json5(key, &serde_json::to_string(&resolved.to_string_lossy()).unwrap())
-                .map_err(|e| bad(format!("{key}: {e}")))?;
-        }
+        let resolved = resolve_file_setting(path, key, &file)?;
+        c.insert_json5(key, &serde_json::to_string(&resolved).unwrap()).map_err(|e| bad(format!("{key}: {e}")))?;
     }
-    let mode = mode_of(&c).unwrap_or(Mode::Peer);
-    Ok((c, mode))
+    Ok(c)
+}
+
+/// The file that setting `key` of the configuration file `config_file`
+/// names: a relative name taken from that file's directory; it must exist.
+fn resolve_file_setting(config_file: &Path, key: &str, file: &str) -> Result<String, BusError> {
+    let resolved = config_file.parent().unwrap_or(Path::new(".")).join(file);
+    if !resolved.is_file() {
+        return Err(BusError::ConfigFile {
+            path: config_file.to_path_buf(),
+            message: format!("{key} names {}, which does not exist", resolved.display()),
+        });
+    }
+    Ok(resolved.to_string_lossy().into_owned())
 }
 
 fn mode_of(c: &zenoh::Config) -> Option<Mode> {
@@ -193,7 +197,6 @@ fn apply_overlay(c: &mut zenoh::Config, path: &Path) -> Result<(), BusError> {
     let bad = |message: String| BusError::ConfigFile { path: path.to_path_buf(), message };
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
     let value: serde_json::Value = json5::from_str(&text).map_err(|e| bad(format!("not JSON5: {e}")))?;
-    let dir = path.parent().unwrap_or(Path::new("."));
     let mut leaves = Vec::new();
     fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, serde_json::Value)>) {
         match v {
@@ -209,11 +212,7 @@ fn apply_overlay(c: &mut zenoh::Config, path: &Path) -> Result<(), BusError> {
     walk("", &value, &mut leaves);
     for (key, mut v) in leaves {
         if let (true, serde_json::Value::String(file)) = (FILE_SETTINGS.contains(&key.as_str()), &v) {
-            let resolved = dir.join(file);
-            if !resolved.is_file() {
-                return Err(bad(format!("{key} names {}, which does not exist", resolved.display())));
-            }
-            v = serde_json::Value::String(resolved.to_string_lossy().into_owned());
+            v = serde_json::Value::String(resolve_file_setting(path, &key, file)?);
         }
         c.insert_json5(&key, &v.to_string()).map_err(|e| bad(format!("{key}: {e}")))?;
     }
@@ -257,7 +256,7 @@ pub enum BusError {
     /// A session with a [`BusConfig::connect_timeout`] made no link in time.
     #[error("not connected to the cell after {timeout_s:.1} s: its router (or `rfa up`) is not running or not reachable at the --connect endpoint, or it refused this client's credentials (transport/auth/usrpwd, or the TLS certificates, of the --zenoh-config files; the router's log names the refusal)")]
     NotConnected { timeout_s: f64 },
-    /// A zenoh configuration file ([`BusConfig::file`]) is missing, not
+    /// A zenoh configuration file ([`BusConfig::files`]) is missing, not
     /// JSON5/YAML, or names a file that is not there.
     #[error("zenoh configuration {}: {message} (the files of cell-config/zenoh/ are the examples; docs/deployment.md)", .path.display())]
     ConfigFile { path: PathBuf, message: String },

@@ -36,19 +36,13 @@ fn main() {
     rt.block_on(async {
         let bus = Bus::open(
             CellId::new("bench").unwrap(),
-            &BusConfig { mode: Mode::Peer, listen: vec![], connect: vec![ep], files: vec![], connect_timeout: None },
+            &BusConfig { mode: Mode::Peer, listen: vec![], connect: vec![ep], ..Default::default() },
         )
         .await
         .unwrap();
-        let bare_config = BusConfig {
-            mode: Mode::Peer,
-            listen: vec![],
-            connect: vec![ep_bare],
-            files: vec![],
-            connect_timeout: None,
-        }
-        .zenoh_config()
-        .unwrap();
+        let bare_config = BusConfig { mode: Mode::Peer, listen: vec![], connect: vec![ep_bare], ..Default::default() }
+            .zenoh_config()
+            .unwrap();
         let bare_session = zenoh::open(bare_config).await.unwrap();
         let req = Echo { data: "x".repeat(64) };
         let payload = serde_json::to_vec(&req).unwrap();

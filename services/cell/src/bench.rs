@@ -21,17 +21,11 @@ pub struct Echo {
 pub async fn echo_server(listen: String, listen_bare: String) -> anyhow::Result<()> {
     let bus = Bus::open(
         CellId::new("bench")?,
-        &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![], files: vec![], connect_timeout: None },
+        &BusConfig { mode: Mode::Peer, listen: vec![listen], connect: vec![], ..Default::default() },
     )
     .await?;
-    let bare_config = BusConfig {
-        mode: Mode::Peer,
-        listen: vec![listen_bare],
-        connect: vec![],
-        files: vec![],
-        connect_timeout: None,
-    }
-    .zenoh_config()?;
+    let bare_config = BusConfig { mode: Mode::Peer, listen: vec![listen_bare], connect: vec![], ..Default::default() }
+        .zenoh_config()?;
     let bare_session = zenoh::open(bare_config).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let (trigger, shutdown) = ShutdownTrigger::new();
     let typed = bus.serve(TYPED_KEY, |_k, req: Echo| async move { Ok(req) }, shutdown.clone()).await?;

@@ -28,7 +28,7 @@ fn main() -> ExitCode {
                 cell::serve(
                     service,
                     common,
-                    BusConfig { mode: Mode::Peer, listen, connect, files: zenoh_config, connect_timeout: None },
+                    BusConfig { mode: Mode::Peer, listen, connect, files: zenoh_config, ..Default::default() },
                 )
                 .await
             }
@@ -41,7 +41,7 @@ fn main() -> ExitCode {
                         listen: vec![],
                         connect,
                         files: zenoh_config,
-                        connect_timeout: None,
+                        ..Default::default()
                     },
                     job,
                 )

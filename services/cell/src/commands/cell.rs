@@ -141,7 +141,7 @@ async fn open_listening(
         if listen.is_empty() { "the endpoints of the zenoh configuration".to_string() } else { listen.join(", ") };
     let bus = Bus::open(
         config.cell.cell.id.clone(),
-        &BusConfig { mode: Mode::Peer, listen, connect: vec![], files, connect_timeout: None },
+        &BusConfig { mode: Mode::Peer, listen, connect: vec![], files, ..Default::default() },
     )
     .await
     .with_context(|| {
@@ -174,7 +174,7 @@ pub async fn serve(service: String, common: CommonArgs, bus_config: BusConfig) -
 pub async fn router(listen: Vec<String>, files: Vec<PathBuf>) -> anyhow::Result<ExitCode> {
     let listen = if listen.is_empty() && files.is_empty() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
     let bus_config =
-        BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![], files, connect_timeout: None };
+        BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![], files, ..Default::default() };
     let zenoh_config = bus_config.zenoh_config()?;
     if zenoh_config.get_json("mode").ok().as_deref() != Some("\"router\"") {
         bail!(
