@@ -36,14 +36,21 @@ pub struct RunArgs {
     /// Endpoint this process listens on.
     #[arg(long)]
     pub listen: Option<String>,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    #[command(flatten)]
+    pub job: JobArgs,
+}
+
+/// The zenoh configuration files of a command that opens a session.
+#[derive(clap::Args, Clone)]
+pub struct ZenohArgs {
     /// A zenoh configuration file (cell-config/zenoh/: credentials, access
     /// control, client of a router); repeated, each further file overlays
     /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
     /// replace their endpoints. See docs/deployment.md.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Vec<PathBuf>,
-    #[command(flatten)]
-    pub job: JobArgs,
 }
 
 /// Which job to run and how to report it.
@@ -114,12 +121,8 @@ pub enum Command {
         /// file's, else tcp/127.0.0.1:7447).
         #[arg(long)]
         listen: Option<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
-        /// control, client of a router); repeated, each further file overlays
-        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
-        /// replace their endpoints. See docs/deployment.md.
-        #[arg(long, value_name = "FILE")]
-        zenoh_config: Vec<PathBuf>,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
     },
     /// Run one service as its own process.
     Serve {
@@ -131,12 +134,8 @@ pub enum Command {
         connect: Vec<String>,
         #[arg(long)]
         listen: Vec<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
-        /// control, client of a router); repeated, each further file overlays
-        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
-        /// replace their endpoints. See docs/deployment.md.
-        #[arg(long, value_name = "FILE")]
-        zenoh_config: Vec<PathBuf>,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
     },
     /// A results journal (out/journal/JOB.jsonl) turned into a Rerun
     /// recording after the fact: every trial's end state (final part pose,
@@ -152,12 +151,8 @@ pub enum Command {
         /// Endpoints (default: the file's, else tcp/127.0.0.1:7447).
         #[arg(long)]
         listen: Vec<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
-        /// control, client of a router); repeated, each further file overlays
-        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
-        /// replace their endpoints. See docs/deployment.md.
-        #[arg(long, value_name = "FILE")]
-        zenoh_config: Vec<PathBuf>,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
     },
     /// The seed paper's experiment (Tables 1-4) in the simulator, offline:
     /// the cases of cell-config/campaign.toml, trials on every core.
@@ -190,12 +185,8 @@ pub enum Command {
         /// The router or cell to reach (default: the --zenoh-config file's).
         #[arg(long)]
         connect: Vec<String>,
-        /// A zenoh configuration file (cell-config/zenoh/: credentials, access
-        /// control, client of a router); repeated, each further file overlays
-        /// the settings it names (cell-config/zenoh/tls/). --listen/--connect
-        /// replace their endpoints. See docs/deployment.md.
-        #[arg(long, value_name = "FILE")]
-        zenoh_config: Vec<PathBuf>,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
         #[command(flatten)]
         job: JobArgs,
     },

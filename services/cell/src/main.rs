@@ -23,24 +23,24 @@ fn main() -> ExitCode {
         match cli.command {
             None => cell::run(cli.run).await,
             Some(Command::Run(args)) => cell::run(args).await,
-            Some(Command::Up { common, listen, zenoh_config }) => cell::up(common, listen, zenoh_config).await,
-            Some(Command::Serve { service, common, connect, listen, zenoh_config }) => {
+            Some(Command::Up { common, listen, zenoh }) => cell::up(common, listen, zenoh.zenoh_config).await,
+            Some(Command::Serve { service, common, connect, listen, zenoh }) => {
                 cell::serve(
                     service,
                     common,
-                    BusConfig { mode: Mode::Peer, listen, connect, files: zenoh_config, ..Default::default() },
+                    BusConfig { mode: Mode::Peer, listen, connect, files: zenoh.zenoh_config, ..Default::default() },
                 )
                 .await
             }
-            Some(Command::Router { listen, zenoh_config }) => cell::router(listen, zenoh_config).await,
-            Some(Command::Job { common, connect, zenoh_config, job }) => {
+            Some(Command::Router { listen, zenoh }) => cell::router(listen, zenoh.zenoh_config).await,
+            Some(Command::Job { common, connect, zenoh, job }) => {
                 cell::job_client(
                     common,
                     BusConfig {
                         mode: Mode::Client,
                         listen: vec![],
                         connect,
-                        files: zenoh_config,
+                        files: zenoh.zenoh_config,
                         ..Default::default()
                     },
                     job,

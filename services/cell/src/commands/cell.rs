@@ -103,7 +103,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     // Refuse a bad job file before anything starts.
     config.job(&job)?;
     request.job = Some(job);
-    let (bus, _) = open_listening(&config, args.listen.clone(), args.zenoh_config.clone()).await?;
+    let (bus, _) = open_listening(&config, args.listen.clone(), args.zenoh.zenoh_config.clone()).await?;
     let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
     // Ctrl-C asks the sequencer to finish its step and release the parts;
     // its reply then ends the run.
