@@ -58,7 +58,7 @@ mod statics;
 mod stuck;
 
 use out_of_plane::OutOfPlane;
-use statics::{along_loop, cross, edge_at, perp, Contact, Finger, Inputs, Pin, Statics};
+use statics::{cross, perp, Inputs, Pin, Statics};
 use stuck::Stuck;
 
 /// A locked finger holds its position this many times stiffer than its
@@ -142,23 +142,7 @@ pub fn predict(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> GraspPred
 /// about another point.
 pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> (GraspPrediction, Vec<PoseError6>) {
     let e: &ErrorSources = &req.errors;
-    let r = grasp.finger_radius_mm;
-    let fingers: Vec<Finger> =
-        grasp.fingers.iter().map(|f| Finger { centre: f.centre_mm, approach: f.approach }).collect();
-    let mut contacts = Vec::new();
-    for (i, f) in grasp.fingers.iter().enumerate() {
-        for q in &f.contacts_mm {
-            let (piece, along_mm) = along_loop(part, f.loop_index, q);
-            contacts.push(Contact {
-                finger: i,
-                edge: edge_at(piece, *q, f.centre_mm),
-                piece,
-                along_mm,
-                loop_index: f.loop_index,
-            });
-        }
-    }
-    let statics = Statics { fingers, contacts, radius: r, force: e.lock_force_n.max(1e-3) };
+    let statics = Statics::of_grasp(part, grasp, e.lock_force_n.max(1e-3));
     let (m, k) = (statics.fingers.len(), statics.contacts.len());
     let mut limits: Vec<(f64, String)> = Vec::new();
     let wedged: Vec<bool> = (0..m).map(|i| statics.contacts.iter().filter(|c| c.finger == i).count() >= 2).collect();
@@ -289,77 +273,8 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         })
         .collect();
     // Wedged fingers: can friction hold one on a single edge?
-    let mut stuck: Vec<Stuck> = Vec::new();
-    for i in (0..m).filter(|&i| wedged[i]) {
-        let own: Vec<usize> = (0..k).filter(|&c| statics.contacts[c].finger == i).collect();
-        for &kept in &own {
-            let mut single = statics.clone();
-            let dropped: Vec<usize> = own.iter().copied().filter(|&c| c != kept).collect();
-            let keep_index: Vec<usize> = (0..k).filter(|c| !dropped.contains(c)).collect();
-            single.contacts = keep_index.iter().map(|&c| statics.contacts[c].clone()).collect();
-            let kept_new = keep_index.iter().position(|&c| c == kept).unwrap_or(0);
-            let (_, n) = statics.contacts[kept].edge.distance(&statics.fingers[i].centre);
-            // Along the kept edge, away from the corner: away from the dropped edge (along its normal).
-            let mut tangent = perp(n);
-            if let Some(&d) = dropped.first() {
-                let (_, nd) = statics.contacts[d].edge.distance(&statics.fingers[i].centre);
-                if tangent.dot(&nd) < 0.0 {
-                    tangent = -tangent;
-                }
-            }
-            let a = statics.fingers[i].approach;
-            let lateral_to_u = cross(a, tangent).abs().max(1e-6);
-            let side = cross(a, tangent).signum();
-            let ks = single.contacts.len();
-            let at = statics.fingers[i].centre - n * r;
-            // The pin's force acts along perp(n); count it away from the corner.
-            let away = perp(n).dot(&tangent).signum();
-            let piece = crate::curve::Element::from(statics.contacts[kept].piece);
-            let (s_at, _) = piece.closest(&at);
-            let forward = piece.tangent(s_at.clamp(0.0, piece.len())).dot(&tangent) > 0.0;
-            let edge_mm = if forward { piece.len() - s_at } else { s_at }.clamp(0.0, 10.0);
-            let zero_single = Inputs::zero(m, ks);
-            let mut profile = Vec::new();
-            let mut warm: Option<Vec<f64>> = None;
-            for u in [0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0] {
-                let u = f64::min(u, edge_mm);
-                let pin = Pin { finger: i, contact: kept_new, tangent, u };
-                let solved = match warm.take() {
-                    Some(x) => single.solve_from(x, &zero_single, Some(&pin)),
-                    None => single.solve(&zero_single, Some(&pin)),
-                };
-                let Some((xs, _)) = solved else { break };
-                profile.push((u, away * xs[3 + m + ks], xs[3 + m + kept_new], [xs[0], xs[1], xs[2]]));
-                warm = Some(xs);
-                if u >= edge_mm {
-                    break;
-                }
-            }
-            if profile.len() < 2 || profile[0].2 <= 0.0 {
-                continue;
-            }
-            // Pushing the free part alone, the finger slips along the edge
-            // where its approach leaves the friction cone.
-            let (along, into) = (a.dot(&tangent), -a.dot(&n));
-            let slip_per_mm = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
-            stuck.push(Stuck { finger: i, lateral_to_u, side, slip_per_mm, profile, mu, at });
-        }
-    }
-    // How far each finger starts back along its approach: the start
-    // clearance from the edges it will touch.
-    let back: Vec<f64> = (0..m)
-        .map(|i| {
-            statics
-                .contacts
-                .iter()
-                .filter(|c| c.finger == i)
-                .map(|c| {
-                    let (_, n) = c.edge.distance(&statics.fingers[i].centre);
-                    e.start_clearance_mm / (-n.dot(&statics.fingers[i].approach)).max(0.05)
-                })
-                .fold(e.start_clearance_mm, f64::max)
-        })
-        .collect();
+    let stuck = Stuck::profiles(&statics, &wedged, mu);
+    let back = statics.start_back_mm(e.start_clearance_mm);
     let seats = OutOfPlane::new(part, grasp, &statics, half_groove, e);
     // Sampling the linear model.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x7072_6564_6963_74);

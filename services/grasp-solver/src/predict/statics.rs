@@ -99,6 +99,44 @@ pub(super) fn rotate(v: Vector2<f64>, t: f64) -> Vector2<f64> {
 }
 
 impl Statics {
+    /// The planned contact set of `grasp`: its fingers, and each contact's
+    /// edge as the part model has it near the contact; every finger pushes
+    /// with `force_n`.
+    pub(super) fn of_grasp(part: &PartModel, grasp: &Grasp, force_n: f64) -> Self {
+        let fingers = grasp.fingers.iter().map(|f| Finger { centre: f.centre_mm, approach: f.approach }).collect();
+        let mut contacts = Vec::new();
+        for (i, f) in grasp.fingers.iter().enumerate() {
+            for q in &f.contacts_mm {
+                let (piece, along_mm) = along_loop(part, f.loop_index, q);
+                contacts.push(Contact {
+                    finger: i,
+                    edge: edge_at(piece, *q, f.centre_mm),
+                    piece,
+                    along_mm,
+                    loop_index: f.loop_index,
+                });
+            }
+        }
+        Statics { fingers, contacts, radius: grasp.finger_radius_mm, force: force_n }
+    }
+
+    /// How far each finger starts back along its approach (mm): the start
+    /// clearance from the edges it will touch.
+    pub(super) fn start_back_mm(&self, clearance_mm: f64) -> Vec<f64> {
+        (0..self.fingers.len())
+            .map(|i| {
+                self.contacts
+                    .iter()
+                    .filter(|c| c.finger == i)
+                    .map(|c| {
+                        let (_, n) = c.edge.distance(&self.fingers[i].centre);
+                        clearance_mm / (-n.dot(&self.fingers[i].approach)).max(0.05)
+                    })
+                    .fold(clearance_mm, f64::max)
+            })
+            .collect()
+    }
+
     pub(super) fn unknowns(&self, pin: Option<&Pin>) -> usize {
         3 + self.fingers.len() + self.contacts.len() + usize::from(pin.is_some())
     }

@@ -72,3 +72,71 @@ impl Stuck {
         }
     }
 }
+
+impl Stuck {
+    /// For every wedged finger and each edge of its corner, the finger held
+    /// on that edge alone: its profile along the edge (see [`Stuck`]).
+    /// `mu`: the friction coefficient in the plane (the groove's wedging
+    /// included). An edge whose single-edge balance has no solution, or
+    /// whose normal force vanishes at the corner, is left out.
+    pub(super) fn profiles(statics: &Statics, wedged: &[bool], mu: f64) -> Vec<Stuck> {
+        let (m, k, r) = (statics.fingers.len(), statics.contacts.len(), statics.radius);
+        let mut stuck: Vec<Stuck> = Vec::new();
+        for i in (0..m).filter(|&i| wedged[i]) {
+            let own: Vec<usize> = (0..k).filter(|&c| statics.contacts[c].finger == i).collect();
+            for &kept in &own {
+                let mut single = statics.clone();
+                let dropped: Vec<usize> = own.iter().copied().filter(|&c| c != kept).collect();
+                let keep_index: Vec<usize> = (0..k).filter(|c| !dropped.contains(c)).collect();
+                single.contacts = keep_index.iter().map(|&c| statics.contacts[c].clone()).collect();
+                let kept_new = keep_index.iter().position(|&c| c == kept).unwrap_or(0);
+                let (_, n) = statics.contacts[kept].edge.distance(&statics.fingers[i].centre);
+                // Along the kept edge, away from the corner: away from the dropped edge (along its normal).
+                let mut tangent = perp(n);
+                if let Some(&d) = dropped.first() {
+                    let (_, nd) = statics.contacts[d].edge.distance(&statics.fingers[i].centre);
+                    if tangent.dot(&nd) < 0.0 {
+                        tangent = -tangent;
+                    }
+                }
+                let a = statics.fingers[i].approach;
+                let lateral_to_u = cross(a, tangent).abs().max(1e-6);
+                let side = cross(a, tangent).signum();
+                let ks = single.contacts.len();
+                let at = statics.fingers[i].centre - n * r;
+                // The pin's force acts along perp(n); count it away from the corner.
+                let away = perp(n).dot(&tangent).signum();
+                let piece = crate::curve::Element::from(statics.contacts[kept].piece);
+                let (s_at, _) = piece.closest(&at);
+                let forward = piece.tangent(s_at.clamp(0.0, piece.len())).dot(&tangent) > 0.0;
+                let edge_mm = if forward { piece.len() - s_at } else { s_at }.clamp(0.0, 10.0);
+                let zero_single = Inputs::zero(m, ks);
+                let mut profile = Vec::new();
+                let mut warm: Option<Vec<f64>> = None;
+                for u in [0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 4.5, 6.0, 8.0, 10.0] {
+                    let u = f64::min(u, edge_mm);
+                    let pin = Pin { finger: i, contact: kept_new, tangent, u };
+                    let solved = match warm.take() {
+                        Some(x) => single.solve_from(x, &zero_single, Some(&pin)),
+                        None => single.solve(&zero_single, Some(&pin)),
+                    };
+                    let Some((xs, _)) = solved else { break };
+                    profile.push((u, away * xs[3 + m + ks], xs[3 + m + kept_new], [xs[0], xs[1], xs[2]]));
+                    warm = Some(xs);
+                    if u >= edge_mm {
+                        break;
+                    }
+                }
+                if profile.len() < 2 || profile[0].2 <= 0.0 {
+                    continue;
+                }
+                // Pushing the free part alone, the finger slips along the edge
+                // where its approach leaves the friction cone.
+                let (along, into) = (a.dot(&tangent), -a.dot(&n));
+                let slip_per_mm = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
+                stuck.push(Stuck { finger: i, lateral_to_u, side, slip_per_mm, profile, mu, at });
+            }
+        }
+        stuck
+    }
+}
