@@ -3,9 +3,12 @@
 //! shipped job's parts, as their jobs grasp them, at two seeds: the
 //! simulated count of planned end states inside the binomial band of the
 //! predicted probability, and the predicted spreads within a factor of 2
-//! of the simulated ones (within 0.005 mm where both are smaller). The
-//! unseen cut-outs of the study (a turned sharp rectangle, 5 and 10 mm
-//! fillets) do not meet these yet and are left to `rfa calibrate`.
+//! of the simulated ones (within 0.005 mm where both are smaller), and no
+//! simulated end state the prediction gave no probability. Of the unseen
+//! cut-outs of the study, the turned sharp rectangle (where two fingers
+//! swing the part before the third lands, far along its edge) is held to
+//! the same; the 5 and 10 mm fillets do not meet the spreads yet and are
+//! left to `rfa calibrate`.
 
 use rfa_cell::calibrate::{run_case, study_cases};
 use rfa_shared::config::ConfigDir;
@@ -13,7 +16,7 @@ use rfa_shared::config::ConfigDir;
 mod support;
 
 #[test]
-fn predicted_end_states_and_spreads_agree_with_the_simulator_on_the_shipped_parts() {
+fn predicted_end_states_and_spreads_agree_with_the_simulator_on_the_shipped_parts_and_a_sharp_cut_out() {
     let config = ConfigDir::load(support::config_dir()).unwrap();
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let trials: u64 = std::env::var("RFA_CALIBRATION_TRIALS").ok().and_then(|t| t.parse().ok()).unwrap_or(12);
@@ -24,22 +27,13 @@ fn predicted_end_states_and_spreads_agree_with_the_simulator_on_the_shipped_part
         if !seen.insert((case.part.id.clone(), case.robot.clone(), format!("{:?}", case.placement_error))) {
             continue;
         }
-        if case.name.starts_with("sharp") || case.name.starts_with("fillet") {
-            // Unseen cut-outs: `rfa calibrate` runs them; see the issue notes.
+        if case.name.starts_with("fillet") {
+            // Their spreads: `rfa calibrate` runs them; see the issue notes.
             continue;
         }
         for seed in [11, 12] {
             let r = run_case(&config, &case, trials, seed, threads).unwrap();
             assert_eq!(r.trials, trials);
-            // End states the prediction gave no probability are a known gap
-            // (issue notes); shown, and held to the binomial band below.
-            let other = r.trials - r.simulated_planned;
-            if other > 0 && r.predicted_planned_probability >= 1.0 {
-                eprintln!(
-                    "{} seed {seed}: {other} trials ended outside the planned contact set (edges per finger, count: {:?}), predicted none",
-                    r.name, r.simulated_states
-                );
-            }
             failures.extend(r.check().into_iter().map(|f| format!("seed {seed}: {f}")));
         }
     }

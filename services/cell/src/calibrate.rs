@@ -62,10 +62,13 @@ pub struct Calibration {
     pub simulated_within_0_1: u64,
     /// The end states the prediction gave a probability, in words.
     pub predicted_states: Vec<(String, f64)>,
+    /// The fingers those end states leave off their planned contacts.
+    pub predicted_state_fingers: Vec<usize>,
     /// The planned grasp: finger centres (mm) and edges touched per finger.
     pub centres_mm: Vec<[f64; 2]>,
     pub planned_edges: Vec<usize>,
-    /// Simulated end states other than planned: edges touched per finger, with counts.
+    /// Simulated held end states other than planned: edges touched per
+    /// finger, with counts (trials not held count in `simulated_held`).
     pub simulated_states: Vec<(Vec<usize>, u64)>,
     pub limits: Vec<String>,
 }
@@ -75,6 +78,9 @@ impl Calibration {
     ///
     /// - The simulated count of planned end states lies in the binomial
     ///   band of the predicted probability: within 3 σ + 1 trial.
+    /// - Every simulated end state other than planned is one the prediction
+    ///   gave a probability: each finger off its planned contacts there is
+    ///   a finger of a predicted end state.
     /// - Where the planned state has at least 5 simulated trials, each
     ///   axis's predicted spread, in the plane and out of it, is within a
     ///   factor of 2 of the simulated one where either exceeds 0.005 mm
@@ -92,6 +98,18 @@ impl Calibration {
                 self.trials,
                 n * p
             ));
+        }
+        for (edges, count) in &self.simulated_states {
+            let unforeseen: Vec<usize> = (0..edges.len())
+                .filter(|&f| self.planned_edges.get(f) != Some(&edges[f]))
+                .filter(|f| !self.predicted_state_fingers.contains(f))
+                .collect();
+            if !unforeseen.is_empty() {
+                out.push(format!(
+                    "{}: {count} trials ended with finger(s) {unforeseen:?} off their planned contacts (edges per finger {edges:?}, planned {:?}), an end state the prediction gave no probability",
+                    self.name, self.planned_edges
+                ));
+            }
         }
         if self.simulated_planned >= 5 {
             let pairs = [
@@ -210,11 +228,12 @@ pub fn run_case(
         predicted_within_0_1: prediction.fraction_within(0.1),
         simulated_within_0_1: rows.iter().filter(|r| r.0 && r.2 <= 0.1).count() as u64,
         predicted_states: prediction.other_end_states.iter().map(|s| (s.description.clone(), s.probability)).collect(),
+        predicted_state_fingers: prediction.other_end_states.iter().map(|s| s.finger).collect(),
         centres_mm: grasp.fingers.iter().map(|f| [f.centre_mm.x, f.centre_mm.y]).collect(),
         planned_edges: planned_edges.clone(),
         simulated_states: {
             let mut states: Vec<(Vec<usize>, u64)> = Vec::new();
-            for r in rows.iter().filter(|r| !r.1) {
+            for r in rows.iter().filter(|r| r.0 && !r.1) {
                 match states.iter_mut().find(|s| s.0 == r.4) {
                     Some(s) => s.1 += 1,
                     None => states.push((r.4.clone(), 1)),

@@ -25,12 +25,14 @@
 //! system's response to those forces.
 //!
 //! Other end states: a wedged finger lands on one of its corner's two
-//! edges first (which one depends on the start error; the first finger to
-//! arrive also slips along its edge while it pushes the part alone) and
-//! must slide along it into the corner. The single-edge balance is solved
-//! along the edge; where the friction at that contact can hold the finger
-//! there (the force that would slide it is within μ times its normal
-//! force), the grasp ends there, short of the corner.
+//! edges first and must slide along it into the corner. Where it lands
+//! follows from the approach (`approach`): the fingers advance together,
+//! the first to touch carries the part, and two that hold points of the
+//! part (their corners) swing it as a mechanism before the next arrives.
+//! The single-edge balance is solved along the edge; where the friction at
+//! that contact can hold the finger there (the force that would slide it
+//! is within μ times its normal force), the grasp ends there, short of the
+//! corner.
 //!
 //! The probabilities and the 99 % error come from the start error's normal
 //! distribution, evaluated on this linear model with a fixed seed.
@@ -38,8 +40,8 @@
 //! ## Layout
 //! This module: the prediction's pipeline and its sampling; `statics`: the
 //! balance of one contact set and its responses; `out_of_plane`: the
-//! sheet's seat across its plane; `stuck`: a wedged finger held short of
-//! its corner.
+//! sheet's seat across its plane; `approach`: where each finger lands;
+//! `stuck`: a wedged finger held short of its corner.
 //!
 //! ## Entry point
 //! [`predict`]`(part, grasp, request) -> GraspPrediction`. Cost: a few
@@ -53,12 +55,14 @@ use rfa_shared::msg::{EndState, ErrorSources, Grasp, GraspPrediction, SolveReque
 use rfa_shared::part::{LoopPiece, PartModel};
 use rfa_shared::pose::PoseError6;
 
+mod approach;
 mod out_of_plane;
 mod statics;
 mod stuck;
 
+use approach::Approach;
 use out_of_plane::OutOfPlane;
-use statics::{cross, perp, Inputs, Pin, Statics};
+use statics::{perp, Inputs, Pin, Statics};
 use stuck::Stuck;
 
 /// A locked finger holds its position this many times stiffer than its
@@ -275,6 +279,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     // Wedged fingers: can friction hold one on a single edge?
     let stuck = Stuck::profiles(&statics, &wedged, mu);
     let back = statics.start_back_mm(e.start_clearance_mm);
+    let approach = Approach::new(&statics, &wedged, &back, mu);
     let seats = OutOfPlane::new(part, grasp, &statics, half_groove, e);
     // Sampling the linear model.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x7072_6564_6963_74);
@@ -318,6 +323,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let mut errors_planned = Vec::with_capacity(SAMPLES);
     let mut state_errors: Vec<Vec<f64>> = vec![Vec::new(); stuck.len()];
     let mut state_counts = vec![0usize; stuck.len()];
+    let mut state_short_mm: Vec<Vec<f64>> = vec![Vec::new(); stuck.len()];
     let mut elsewhere = 0usize;
     for _ in 0..SAMPLES {
         let sample = Sampled {
@@ -361,35 +367,16 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         for a in 0..3 {
             axes[a].push(-g[a]);
         }
-        // Which fingers arrive first: each closes its start gap at the
-        // finger speed; once the first touches, it carries the part along
-        // its approach, and the others close theirs at 1 - a1·aj that speed.
-        let offsets: Vec<Vector2<f64>> =
-            (0..m).map(|f| start_t + perp(statics.fingers[f].centre.coords) * dt).collect();
-        let gap: Vec<f64> = (0..m).map(|f| back[f] - statics.fingers[f].approach.dot(&offsets[f])).collect();
-        let first = (0..m).min_by(|&a, &b| gap[a].total_cmp(&gap[b])).unwrap_or(0);
-        let a1 = statics.fingers[first].approach;
-        let closing = |f: usize| (1.0 - a1.dot(&statics.fingers[f].approach)).max(0.05);
-        let t = |f: usize| (gap[f] - gap[first]) / closing(f);
-        // How far the first finger pushes the part alone (mm).
-        let alone_mm = (0..m).filter(|&f| f != first).map(t).fold(f64::INFINITY, f64::min).min(10.0);
-        // Other end states: where each wedged finger lands first.
+        // Other end states: where each wedged finger lands, and whether it
+        // then reaches its corner.
         let mut total = g;
         let mut here = false;
-        for (si, st) in stuck.iter().enumerate() {
-            let c = statics.fingers[st.finger].centre.coords;
-            let offset = start_t + perp(c) * dt;
-            let lateral = perp(statics.fingers[st.finger].approach).dot(&offset);
-            if lateral * st.side <= 0.0 {
+        for land in approach.landings(start_t, dt) {
+            let Some(si) = stuck.iter().position(|st| st.finger == land.finger && st.kept == land.contact) else {
                 continue;
-            }
-            let mut u_land = lateral.abs() / st.lateral_to_u;
-            if st.finger == first {
-                u_land += st.slip_per_mm * alone_mm;
-                if u_land <= 0.0 {
-                    continue;
-                }
-            }
+            };
+            let st = &stuck[si];
+            let u_land = land.u;
             let Some(u) = st.end_u(u_land) else { continue };
             let (_, _, pose) = st.at_u(u);
             let mut alone = g;
@@ -399,6 +386,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             }
             state_counts[si] += 1;
             state_errors[si].push(vertex_error_3d(alone, o));
+            state_short_mm[si].push(u);
             here = true;
         }
         elsewhere += usize::from(here);
@@ -412,13 +400,17 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     // Any end state other than planned in a sample counts once.
     let mut other_end_states: Vec<EndState> = stuck
         .iter()
-        .zip(state_counts.iter().zip(state_errors.iter_mut()))
+        .zip(state_counts.iter().zip(state_errors.iter_mut().zip(state_short_mm.iter_mut())))
         .filter(|(_, (n, _))| **n > 0)
-        .map(|(st, (n, errs))| EndState {
+        .map(|(st, (n, (errs, short)))| EndState {
             finger: st.finger,
             description: format!(
-                "finger {} stays on the edge at ({:.2}, {:.2}) mm alone, short of its corner (friction μ {} or the forces' balance hold it there)",
-                st.finger, st.at.x, st.at.y, st.mu
+                "finger {} stays on the edge at ({:.2}, {:.2}) mm alone, about {:.1} mm short of its corner (friction μ {:.3} or the forces' balance hold it there)",
+                st.finger,
+                st.at.x,
+                st.at.y,
+                quantile(short, 0.5),
+                st.mu
             ),
             probability: *n as f64 / SAMPLES as f64,
             error_mm: quantile(errs, 0.5),

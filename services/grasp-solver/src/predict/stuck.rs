@@ -6,13 +6,8 @@ use super::*;
 /// A wedged finger's other end state: held by friction on one edge.
 pub(super) struct Stuck {
     pub(super) finger: usize,
-    /// `|a⊥ · tangent|`: landing distance along the edge per mm of lateral offset.
-    pub(super) lateral_to_u: f64,
-    /// Sign of the lateral offset that lands on this edge.
-    pub(super) side: f64,
-    /// Slip along the edge (mm, away from the corner positive) per mm of
-    /// the finger's travel while it pushes the free part alone.
-    pub(super) slip_per_mm: f64,
+    /// The contact (index into `Statics::contacts`) whose edge it stays on.
+    pub(super) kept: usize,
     /// The finger held on the edge alone at distance u (mm) from the
     /// corner: `(u, φ, λ, pose)`, φ the tangential force that holds it there
     /// (N, positive away from the corner), λ its normal force (N), pose the
@@ -99,9 +94,6 @@ impl Stuck {
                         tangent = -tangent;
                     }
                 }
-                let a = statics.fingers[i].approach;
-                let lateral_to_u = cross(a, tangent).abs().max(1e-6);
-                let side = cross(a, tangent).signum();
                 let ks = single.contacts.len();
                 let at = statics.fingers[i].centre - n * r;
                 // The pin's force acts along perp(n); count it away from the corner.
@@ -130,11 +122,7 @@ impl Stuck {
                 if profile.len() < 2 || profile[0].2 <= 0.0 {
                     continue;
                 }
-                // Pushing the free part alone, the finger slips along the edge
-                // where its approach leaves the friction cone.
-                let (along, into) = (a.dot(&tangent), -a.dot(&n));
-                let slip_per_mm = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
-                stuck.push(Stuck { finger: i, lateral_to_u, side, slip_per_mm, profile, mu, at });
+                stuck.push(Stuck { finger: i, kept, profile, mu, at });
             }
         }
         stuck

@@ -1,0 +1,367 @@
+//! Where each finger lands: the approach of the force-limited fingers, from
+//! their start until every one touches the part, as a sequence of phases in
+//! each of which the part moves along one straight line or one mechanism.
+//!
+//! ## Model
+//! All fingers advance at the same speed from their start, `back` mm short
+//! of their planned position along their approach; the part is free in
+//! its plane and resists only with a small damping, so it moves only as
+//! the touching fingers make it, and the servos, which press hard only
+//! when they lag their command, keep up with it where they can:
+//!
+//! - **no finger touches**: the part stays;
+//! - **one finger touches**: it carries the part along its approach,
+//!   slipping along its edge where its approach leaves the edge's friction
+//!   cone, into its corner or away from it;
+//! - **one finger in its corner, one on an edge**: both keep their full
+//!   speed; the corner holds its point of the part, the other stays on its
+//!   edge and slides along it as the part turns about the corner (into its
+//!   own corner, or away from it);
+//! - **two fingers in their corners**: part and fingers are a mechanism of
+//!   one degree of freedom (each corner stays on its finger's line); the
+//!   servos drive it the way their travels add up (the potential of equal
+//!   forces), the faster finger at full speed. This is how two fingers
+//!   wedged in their corners swing the part before the third arrives, and
+//!   why that one can land far along its edge;
+//! - **otherwise** (three fingers, two on edges): the part stays until the
+//!   rest land.
+//!
+//! A phase's motion is linear; a moving phase is re-linearised every
+//! [`CHUNK_MM`]. Edges are the lines tangent at the planned contacts. The
+//! result is, for each wedged finger that ends the approach on one edge of
+//! its corner, that edge and its distance from the corner; where it then
+//! ends is [`Stuck::end_u`]'s (the balance of all the fingers with friction).
+
+use super::statics::rotate;
+use super::*;
+
+/// A moving phase is re-linearised after this much travel of the fastest
+/// finger (mm).
+pub(super) const CHUNK_MM: f64 = 0.5;
+/// How far the approach is followed before a finger is given up as not
+/// landing (mm of travel).
+const MAX_TRAVEL_MM: f64 = 25.0;
+/// A finger landing this close to its corner (mm) is in it.
+const IN_CORNER_MM: f64 = 0.02;
+
+/// A contact's edge near the plan: the line tangent to it at the planned
+/// contact (finger centre at the radius on the side of `normal`).
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    contact: usize,
+    point: Point2<f64>,
+    normal: Vector2<f64>,
+}
+
+/// How a finger that touches holds the part.
+#[derive(Debug, Clone, Copy)]
+enum Held {
+    /// In its corner (the planned centre, part frame): it holds that point
+    /// of the part.
+    Corner,
+    /// On one edge, `u` mm from its corner along it (infinite for a finger
+    /// planned on a smooth edge: no corner to reach).
+    Edge { contact: usize, u: f64 },
+    /// On one edge, `u` mm from its corner, friction holding its point of
+    /// the part.
+    Pinned { contact: usize, u: f64 },
+}
+
+/// Where a wedged finger lands on one edge of its corner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Landing {
+    pub(super) finger: usize,
+    /// The contact (index into `Statics::contacts`) whose edge it rests on.
+    pub(super) contact: usize,
+    /// Distance from the corner along that edge (mm).
+    pub(super) u: f64,
+}
+
+/// The approach of one grasp's fingers (see the module doc).
+pub(super) struct Approach<'a> {
+    statics: &'a Statics,
+    wedged: &'a [bool],
+    back: &'a [f64],
+    lines: Vec<Vec<Line>>,
+    /// Per finger and contact: the direction along the edge away from the
+    /// corner, and the slip while pushing alone (mm per mm of travel).
+    slide: Vec<Vec<(Vector2<f64>, f64)>>,
+    /// Friction in the plane (the groove's wedging included).
+    mu: f64,
+}
+
+impl<'a> Approach<'a> {
+    /// `mu`: the friction coefficient in the plane (the groove included).
+    pub(super) fn new(statics: &'a Statics, wedged: &'a [bool], back: &'a [f64], mu: f64) -> Self {
+        let m = statics.fingers.len();
+        let mut lines = vec![Vec::new(); m];
+        let mut slide = vec![Vec::new(); m];
+        for (ci, c) in statics.contacts.iter().enumerate() {
+            let f = &statics.fingers[c.finger];
+            let (_, n) = c.edge.distance(&f.centre);
+            lines[c.finger].push(Line { contact: ci, point: f.centre - n * statics.radius, normal: n });
+        }
+        for (i, own) in lines.iter().enumerate() {
+            let a = statics.fingers[i].approach;
+            for l in own {
+                // Away from the corner: away from the finger's other edge.
+                let mut t = perp(l.normal);
+                if let Some(other) = own.iter().find(|o| o.contact != l.contact) {
+                    if t.dot(&other.normal) < 0.0 {
+                        t = -t;
+                    }
+                }
+                let (along, into) = (a.dot(&t), -a.dot(&l.normal));
+                let slip = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
+                slide[i].push((t, slip));
+            }
+        }
+        Approach { statics, wedged, back, lines, slide, mu }
+    }
+
+    /// The motion of the part held by the `landed` fingers (see the module
+    /// doc): the gradient of their summed travel on the motions the corners
+    /// allow, in the metric of the part's damping (rotations weighed at
+    /// `ROTATION_SCALE_MM`), scaled so that the fastest finger advances at
+    /// full speed. Returns the gripper's twist in the part frame
+    /// (x mm, y mm, θ rad per mm) and each landed finger's travel and slide
+    /// rates; `None` where the fingers' pushes balance (the part stays).
+    fn flow(
+        &self,
+        held: &[Option<Held>],
+        landed: &[usize],
+        th: f64,
+        s: &[f64],
+    ) -> Option<(nalgebra::Vector3<f64>, Vec<(usize, f64, f64)>)> {
+        use nalgebra::{Matrix3, RowVector3, Vector3};
+        let st = self.statics;
+        let metric_inv = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / (ROTATION_SCALE_MM * ROTATION_SCALE_MM)));
+        // Finger i's centre moves by J_i ξ relative to the part, before its travel.
+        let row = |v: Vector2<f64>, w: Vector2<f64>| RowVector3::new(v.x, v.y, v.dot(&perp(w)));
+        let mut gradient = RowVector3::zeros();
+        let mut constraints: Vec<RowVector3<f64>> = Vec::new();
+        // Per finger: its travel rate as a row on ξ.
+        let mut travel_rows = Vec::new();
+        for &i in landed {
+            let w = rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
+            let a = rotate(st.fingers[i].approach, th);
+            let travel = match held[i]? {
+                Held::Corner | Held::Pinned { .. } => {
+                    constraints.push(row(perp(a), w));
+                    -row(a, w)
+                }
+                Held::Edge { contact, .. } => {
+                    let n = self.line_of(i, contact).normal;
+                    let into = n.dot(&a);
+                    if into > -1e-6 {
+                        return None;
+                    }
+                    -row(n, w) / into
+                }
+            };
+            gradient += travel;
+            travel_rows.push((i, travel, w, a));
+        }
+        let g = gradient.transpose();
+        let mut xi = metric_inv * g;
+        // Projected on the motions the held points allow (in the metric).
+        match constraints.as_slice() {
+            [] => {}
+            [c] => {
+                let along = metric_inv * c.transpose();
+                let denom = (c * along)[0];
+                if denom.abs() < 1e-15 {
+                    return None;
+                }
+                xi -= along * ((c * xi)[0] / denom);
+            }
+            [c0, c1, ..] => {
+                let c = nalgebra::Matrix2x3::from_rows(&[*c0, *c1]);
+                let inv = (c * metric_inv * c.transpose()).try_inverse()?;
+                xi -= metric_inv * c.transpose() * (inv * (c * xi));
+            }
+        }
+        let fastest = travel_rows.iter().map(|(_, t, _, _)| (t * xi)[0]).fold(0.0, f64::max);
+        if fastest < 1e-9 * xi.norm().max(1e-12) || fastest <= 1e-12 {
+            return None;
+        }
+        xi /= fastest;
+        let rates = travel_rows
+            .into_iter()
+            .map(|(i, travel, w, a)| {
+                let ds = (travel * xi)[0];
+                let du = match held[i] {
+                    Some(Held::Edge { contact, .. }) => {
+                        let moved = Vector2::new(xi[0], xi[1]) + perp(w) * xi[2] + a * ds;
+                        self.slide_of(i, contact).0.dot(&moved)
+                    }
+                    _ => 0.0,
+                };
+                (i, ds, du)
+            })
+            .collect();
+        Some((xi, rates))
+    }
+
+    fn line_of(&self, finger: usize, contact: usize) -> Line {
+        self.lines[finger].iter().copied().find(|l| l.contact == contact).unwrap_or(self.lines[finger][0])
+    }
+
+    fn slide_of(&self, finger: usize, contact: usize) -> (Vector2<f64>, f64) {
+        let k = self.lines[finger].iter().position(|l| l.contact == contact).unwrap_or(0);
+        self.slide[finger][k]
+    }
+
+    /// Follows the approach from the gripper's start offset in the part
+    /// frame (`start_mm`, `start_rad`: the gripper's pose error relative to
+    /// the plan, part frame, rotation about the part frame's origin) and
+    /// returns where the wedged fingers that end it on one edge rest.
+    pub(super) fn landings(&self, start_mm: Vector2<f64>, start_rad: f64) -> Vec<Landing> {
+        let st = self.statics;
+        let m = st.fingers.len();
+        let r = st.radius;
+        // The gripper's pose in the part frame (translation, rotation) and
+        // the fingers' travels from their planned positions.
+        let mut t = start_mm;
+        let mut th = start_rad;
+        let mut s: Vec<f64> = self.back.iter().map(|b| -b).collect();
+        let mut held: Vec<Option<Held>> = vec![None; m];
+        // Finger i's centre about the gripper's origin, part frame.
+        let arm =
+            |th: f64, s: &[f64], i: usize| rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
+        let mut travelled = 0.0;
+        while held.iter().any(|h| h.is_none()) && travelled < MAX_TRAVEL_MM {
+            let landed: Vec<usize> = (0..m).filter(|&i| held[i].is_some()).collect();
+            // The phase's rates per mm of the fastest finger's travel: the
+            // gripper's twist in the part frame, each finger's travel, and
+            // the slide of a finger on an edge (away from its corner).
+            let mut dt = Vector2::zeros();
+            let mut dth = 0.0;
+            let mut ds: Vec<f64> = held.iter().map(|h| if h.is_none() { 1.0 } else { 0.0 }).collect();
+            let mut du: Vec<f64> = vec![0.0; m];
+            let mut moving = false;
+            match *landed.as_slice() {
+                [] => {}
+                [i] => {
+                    // The finger carries the part; on an edge it slips where
+                    // its approach leaves the friction cone.
+                    ds[i] = 1.0;
+                    let rel = match held[i] {
+                        Some(Held::Edge { contact, .. }) => {
+                            let (tangent, slip) = self.slide_of(i, contact);
+                            du[i] = slip;
+                            tangent * slip
+                        }
+                        _ => Vector2::zeros(),
+                    };
+                    dt = rel - rotate(st.fingers[i].approach, th);
+                    moving = true;
+                }
+                [i, j] if [i, j].iter().all(|&f| matches!(held[f], Some(Held::Edge { .. }))) => {
+                    // Two on edges, neither holding a point: each presses and
+                    // slides into its corner where its push leans that way.
+                    let mut settled = false;
+                    for f in [i, j] {
+                        if let Some(Held::Edge { contact, u }) = held[f] {
+                            if u.is_finite() && self.slide_of(f, contact).1 < 0.0 {
+                                held[f] = Some(Held::Corner);
+                                settled = true;
+                            }
+                        }
+                    }
+                    if settled {
+                        continue;
+                    }
+                }
+                [i, j] => {
+                    // One holds a point p, the other e is on an edge. Friction
+                    // holds e too where the part, turning freely about p,
+                    // needs a force at e inside e's friction cone: the force
+                    // along the line from p to e (two forces balance).
+                    let holds = |f: usize| matches!(held[f], Some(Held::Corner) | Some(Held::Pinned { .. }));
+                    let (p, e) = if holds(i) { (i, j) } else { (j, i) };
+                    if let Some(Held::Edge { contact, u }) = held[e] {
+                        let n = self.line_of(e, contact).normal;
+                        let (wp, we) = (arm(th, &s, p), arm(th, &s, e));
+                        let d = (we - wp).normalize();
+                        let (tangential, normal) = (perp(n).dot(&d).abs(), n.dot(&d).abs());
+                        if u.is_finite() && tangential <= self.mu * normal {
+                            held[e] = Some(Held::Pinned { contact, u });
+                            continue;
+                        }
+                    }
+                    if let Some((twist, rates)) = self.flow(&held, &[i, j], th, &s) {
+                        dt = Vector2::new(twist[0], twist[1]);
+                        dth = twist[2];
+                        for (f, dsf, duf) in rates {
+                            ds[f] = dsf;
+                            du[f] = duf;
+                        }
+                        moving = true;
+                    }
+                }
+                _ => {}
+            }
+            // The next event: a finger landing, a finger on an edge reaching
+            // its corner, or the end of a chunk.
+            let chunk = if moving { CHUNK_MM } else { f64::INFINITY };
+            let mut next = chunk;
+            let mut event: Option<(usize, usize)> = None;
+            for i in 0..m {
+                match held[i] {
+                    None => {
+                        let x = Point2::from(arm(th, &s, i) + t);
+                        let v = dt + perp(arm(th, &s, i)) * dth + rotate(st.fingers[i].approach, th) * ds[i];
+                        for l in &self.lines[i] {
+                            let gap = l.normal.dot(&(x - l.point)) - r;
+                            let closing = -l.normal.dot(&v);
+                            if closing > 1e-12 {
+                                let tau = (gap / closing).max(0.0);
+                                if tau < next {
+                                    next = tau;
+                                    event = Some((i, l.contact));
+                                }
+                            }
+                        }
+                    }
+                    Some(Held::Edge { u, .. }) if du[i] < 0.0 && u.is_finite() && u / -du[i] < next => {
+                        next = u / -du[i];
+                        event = None;
+                    }
+                    _ => {}
+                }
+            }
+            if !next.is_finite() {
+                break;
+            }
+            t += dt * next;
+            th += dth * next;
+            for i in 0..m {
+                s[i] += ds[i] * next;
+                if let Some(Held::Edge { contact, u }) = held[i] {
+                    let u = u + du[i] * next;
+                    held[i] = Some(if u <= IN_CORNER_MM { Held::Corner } else { Held::Edge { contact, u } });
+                }
+            }
+            travelled += next;
+            let Some((i, contact)) = event else { continue };
+            // Finger i lands on `contact`'s edge: in its corner, or on the edge.
+            let x = Point2::from(arm(th, &s, i) + t);
+            let u = if self.wedged[i] {
+                (x - st.fingers[i].centre).dot(&self.slide_of(i, contact).0).max(0.0)
+            } else {
+                f64::INFINITY
+            };
+            held[i] = Some(if u <= IN_CORNER_MM { Held::Corner } else { Held::Edge { contact, u } });
+        }
+        (0..m)
+            .filter(|&i| self.wedged[i])
+            .filter_map(|i| match held[i] {
+                Some(Held::Edge { contact, u }) | Some(Held::Pinned { contact, u }) if u > 0.0 && u.is_finite() => {
+                    Some(Landing { finger: i, contact, u })
+                }
+                _ => None,
+            })
+            .collect()
+    }
+}
