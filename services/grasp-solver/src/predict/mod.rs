@@ -56,11 +56,13 @@ use rfa_shared::part::{LoopPiece, PartModel};
 use rfa_shared::pose::PoseError6;
 
 mod approach;
+mod limits;
 mod out_of_plane;
 mod statics;
 mod stuck;
 
 use approach::Approach;
+use limits::{Contributions, Outline};
 use out_of_plane::OutOfPlane;
 use statics::{perp, Inputs, Pin, Statics};
 use stuck::Stuck;
@@ -148,24 +150,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let e: &ErrorSources = &req.errors;
     let statics = Statics::of_grasp(part, grasp, e.lock_force_n.max(1e-3));
     let (m, k) = (statics.fingers.len(), statics.contacts.len());
-    let mut limits: Vec<(f64, String)> = Vec::new();
     let wedged: Vec<bool> = (0..m).map(|i| statics.contacts.iter().filter(|c| c.finger == i).count() >= 2).collect();
     let wedged_fingers = wedged.iter().filter(|w| **w).count();
     let zero = Inputs::zero(m, k);
-    let outline: Vec<Point2<f64>> = part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default();
-    // An outline vertex's displacement: in the plane from the gripper's
-    // planar offset `g`, across it from the sheet's (z, rot x, rot y) `o`.
-    let vertex_error_3d = |g: [f64; 3], o: [f64; 3]| -> f64 {
-        outline
-            .iter()
-            .map(|v| {
-                let planar = (Vector2::new(g[0], g[1]) + perp(v.coords) * g[2]).norm();
-                let across = o[0] + o[1] * v.y - o[2] * v.x;
-                planar.hypot(across)
-            })
-            .fold(0.0, f64::max)
-    };
-    let vertex_error = |g: [f64; 3]| vertex_error_3d(g, [0.0; 3]);
+    let outline = Outline(part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default());
+    let vertex_error_3d = |g: [f64; 3], o: [f64; 3]| outline.error_3d(g, o);
     let failed = |why: String| {
         let p = GraspPrediction {
             planned_probability: 0.0,
@@ -418,89 +407,23 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         .collect();
     other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
     let p_other = elsewhere as f64 / SAMPLES as f64;
-    // What limits the accuracy.
-    let rms = |resp: &[[f64; 3]], sigma: f64| -> f64 {
-        (resp.iter().map(|g| vertex_error(*g).powi(2)).sum::<f64>()).sqrt() * sigma
-    };
-    let bias_error = vertex_error(bias);
-    if bias_error > 0.005 {
-        limits.push((
-            bias_error,
-            format!(
-                "the fingers' forces balance {bias_error:.3} mm (largest outline displacement) away from the planned contacts: {} of {m} fingers rest on smooth edges, where the balance, not a corner, sets the position",
-                m - wedged_fingers
-            ),
-        ));
+    let limits = Contributions {
+        outline: &outline,
+        errors: e,
+        fingers: m,
+        wedged_fingers,
+        bias,
+        mu,
+        friction_generators: &generators,
+        across_resp: &across_resp,
+        edge_resp: &edge_resp,
+        other_end_states: &other_end_states,
+        out_of_plane: &out_of_plane,
+        seats_known: seats.is_some(),
+        softest_compliance,
+        force_n: statics.force,
     }
-    let fric: f64 = generators.iter().map(|g| vertex_error(*g)).sum();
-    if fric > 1e-4 {
-        limits.push((
-            fric,
-            format!(
-                "friction (μ {mu}) lets the part stop up to {fric:.3} mm from the balance, on the side it comes from"
-            ),
-        ));
-    }
-    let fp = rms(&across_resp, e.finger_position_std_mm);
-    if fp > 1e-4 {
-        limits.push((
-            fp,
-            format!(
-                "finger placement ({} mm across each line) moves the outline by {fp:.3} mm (1 σ)",
-                e.finger_position_std_mm
-            ),
-        ));
-    }
-    let edges = rms(&edge_resp, (e.edge_offset_std_mm.powi(2) + e.edge_waviness_mm.powi(2) / 2.0).sqrt());
-    if edges > 1e-4 {
-        limits.push((
-            edges,
-            format!(
-                "the part's edges (offset {} mm, waviness {} mm) move it by {edges:.3} mm (1 σ)",
-                e.edge_offset_std_mm, e.edge_waviness_mm
-            ),
-        ));
-    }
-    for st in &other_end_states {
-        limits.push((
-            st.error_mm * st.probability.sqrt(),
-            format!("{} in {:.0} % of grasps ({:.3} mm)", st.description, st.probability * 100.0, st.error_mm),
-        ));
-    }
-    let across_rms = {
-        let n = out_of_plane[0].len().max(1) as f64;
-        let at_outline = (0..out_of_plane[0].len())
-            .map(|j| vertex_error_3d([0.0; 3], [out_of_plane[0][j], out_of_plane[1][j], out_of_plane[2][j]]).powi(2))
-            .sum::<f64>();
-        (at_outline / n).sqrt()
-    };
-    match &seats {
-        Some(_) if across_rms > 1e-4 => limits.push((
-            across_rms,
-            format!(
-                "the grooves set the sheet's height under each finger: finger heights ({} mm), axis lean ({} mrad) and cut faces off square ({} mm) tilt it by {across_rms:.3} mm at the outline (RMS)",
-                e.finger_height_std_mm, e.finger_tilt_std_mrad, e.edge_squareness_std_mm
-            ),
-        )),
-        Some(_) => {}
-        None => limits.push((
-            0.0,
-            "the fingers' seats lie on one line: nothing but the support sets the sheet's tilt about it (out-of-plane spread not predicted)".into(),
-        )),
-    }
-    if softest_compliance > 0.0 {
-        let stiffness = 1.0 / softest_compliance;
-        if stiffness < 50.0 {
-            limits.push((
-                0.0,
-                format!(
-                    "held only by the curvature of its edges along one motion (stiffness {stiffness:.2} N/mm under the fingers' {:.0} N): every force on the part there moves it",
-                    statics.force
-                ),
-            ));
-        }
-    }
-    limits.sort_by(|a, b| b.0.total_cmp(&a.0));
+    .limits();
     let samples: Vec<PoseError6> = (0..axes[0].len())
         .map(|i| PoseError6 {
             x_mm: axes[0][i],
@@ -528,7 +451,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         planned_error_p99_mm: quantile(&mut errors_planned, 0.99),
         error_percentiles_mm,
         wedged_fingers,
-        limits: limits.into_iter().map(|(_, s)| s).collect(),
+        limits,
     };
     (prediction, samples)
 }
