@@ -13,18 +13,22 @@
 //! - **one finger touches**: it carries the part along its approach,
 //!   slipping along its edge where its approach leaves the edge's friction
 //!   cone, into its corner or away from it;
-//! - **one finger in its corner, one on an edge**: both keep their full
-//!   speed; the corner holds its point of the part, the other stays on its
-//!   edge and slides along it as the part turns about the corner (into its
-//!   own corner, or away from it);
-//! - **two fingers in their corners**: part and fingers are a mechanism of
-//!   one degree of freedom (each corner stays on its finger's line); the
-//!   servos drive it the way their travels add up (the potential of equal
-//!   forces), the faster finger at full speed. This is how two fingers
-//!   wedged in their corners swing the part before the third arrives, and
-//!   why that one can land far along its edge;
-//! - **otherwise** (three fingers, two on edges): the part stays until the
-//!   rest land.
+//! - **one finger holds a point of the part (its corner), another is on an
+//!   edge**: the part turns freely about the held point, so the two forces
+//!   lie on the line between the fingers. Where that line lies inside the
+//!   edge finger's friction cone, friction holds its point too (pinned);
+//!   otherwise it slides along its edge (into its own corner, or away from
+//!   it) as the part moves the way that raises the summed travel fastest
+//!   ([`Approach::flow`]);
+//! - **two fingers hold points** (corners, or pinned): part and fingers are
+//!   a mechanism of one degree of freedom (each point stays on its
+//!   finger's line); the servos drive it the way their travels add up (the
+//!   potential of equal forces), the faster finger at full speed. This is
+//!   how two fingers wedged in their corners swing the part before the
+//!   third arrives, and why that one can land far along its edge;
+//! - **two fingers on edges**: each slides into its corner where its push
+//!   leans that way; otherwise, and with three fingers, the part stays
+//!   until the rest land.
 //!
 //! A phase's motion is linear; a moving phase is re-linearised every
 //! [`CHUNK_MM`]. Edges are the lines tangent at the planned contacts. The
@@ -37,7 +41,7 @@ use super::*;
 
 /// A moving phase is re-linearised after this much travel of the fastest
 /// finger (mm).
-pub(super) const CHUNK_MM: f64 = 0.5;
+const CHUNK_MM: f64 = 0.5;
 /// How far the approach is followed before a finger is given up as not
 /// landing (mm of travel).
 const MAX_TRAVEL_MM: f64 = 25.0;
@@ -51,6 +55,12 @@ struct Line {
     contact: usize,
     point: Point2<f64>,
     normal: Vector2<f64>,
+    /// Along the edge, away from the finger's corner.
+    away: Vector2<f64>,
+    /// The finger's slip along it (mm per mm of travel, away from the
+    /// corner positive) while it pushes the free part alone: where its
+    /// approach leaves the edge's friction cone.
+    slip: f64,
 }
 
 /// How a finger that touches holds the part.
@@ -82,10 +92,8 @@ pub(super) struct Approach<'a> {
     statics: &'a Statics,
     wedged: &'a [bool],
     back: &'a [f64],
+    /// Per finger: the edges of its planned contacts.
     lines: Vec<Vec<Line>>,
-    /// Per finger and contact: the direction along the edge away from the
-    /// corner, and the slip while pushing alone (mm per mm of travel).
-    slide: Vec<Vec<(Vector2<f64>, f64)>>,
     /// Friction in the plane (the groove's wedging included).
     mu: f64,
 }
@@ -93,30 +101,16 @@ pub(super) struct Approach<'a> {
 impl<'a> Approach<'a> {
     /// `mu`: the friction coefficient in the plane (the groove included).
     pub(super) fn new(statics: &'a Statics, wedged: &'a [bool], back: &'a [f64], mu: f64) -> Self {
-        let m = statics.fingers.len();
-        let mut lines = vec![Vec::new(); m];
-        let mut slide = vec![Vec::new(); m];
+        let mut lines = vec![Vec::new(); statics.fingers.len()];
         for (ci, c) in statics.contacts.iter().enumerate() {
             let f = &statics.fingers[c.finger];
-            let (_, n) = c.edge.distance(&f.centre);
-            lines[c.finger].push(Line { contact: ci, point: f.centre - n * statics.radius, normal: n });
+            let n = statics.normal_of(ci);
+            let away = statics.away_from_corner(ci);
+            let (along, into) = (f.approach.dot(&away), -f.approach.dot(&n));
+            let slip = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
+            lines[c.finger].push(Line { contact: ci, point: f.centre - n * statics.radius, normal: n, away, slip });
         }
-        for (i, own) in lines.iter().enumerate() {
-            let a = statics.fingers[i].approach;
-            for l in own {
-                // Away from the corner: away from the finger's other edge.
-                let mut t = perp(l.normal);
-                if let Some(other) = own.iter().find(|o| o.contact != l.contact) {
-                    if t.dot(&other.normal) < 0.0 {
-                        t = -t;
-                    }
-                }
-                let (along, into) = (a.dot(&t), -a.dot(&l.normal));
-                let slip = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
-                slide[i].push((t, slip));
-            }
-        }
-        Approach { statics, wedged, back, lines, slide, mu }
+        Approach { statics, wedged, back, lines, mu }
     }
 
     /// The motion of the part held by the `landed` fingers (see the module
@@ -193,7 +187,7 @@ impl<'a> Approach<'a> {
                 let du = match held[i] {
                     Some(Held::Edge { contact, .. }) => {
                         let moved = Vector2::new(xi[0], xi[1]) + perp(w) * xi[2] + a * ds;
-                        self.slide_of(i, contact).0.dot(&moved)
+                        self.line_of(i, contact).away.dot(&moved)
                     }
                     _ => 0.0,
                 };
@@ -205,11 +199,6 @@ impl<'a> Approach<'a> {
 
     fn line_of(&self, finger: usize, contact: usize) -> Line {
         self.lines[finger].iter().copied().find(|l| l.contact == contact).unwrap_or(self.lines[finger][0])
-    }
-
-    fn slide_of(&self, finger: usize, contact: usize) -> (Vector2<f64>, f64) {
-        let k = self.lines[finger].iter().position(|l| l.contact == contact).unwrap_or(0);
-        self.slide[finger][k]
     }
 
     /// Follows the approach from the gripper's start offset in the part
@@ -248,9 +237,9 @@ impl<'a> Approach<'a> {
                     ds[i] = 1.0;
                     let rel = match held[i] {
                         Some(Held::Edge { contact, .. }) => {
-                            let (tangent, slip) = self.slide_of(i, contact);
-                            du[i] = slip;
-                            tangent * slip
+                            let line = self.line_of(i, contact);
+                            du[i] = line.slip;
+                            line.away * line.slip
                         }
                         _ => Vector2::zeros(),
                     };
@@ -263,7 +252,7 @@ impl<'a> Approach<'a> {
                     let mut settled = false;
                     for f in [i, j] {
                         if let Some(Held::Edge { contact, u }) = held[f] {
-                            if u.is_finite() && self.slide_of(f, contact).1 < 0.0 {
+                            if u.is_finite() && self.line_of(f, contact).slip < 0.0 {
                                 held[f] = Some(Held::Corner);
                                 settled = true;
                             }
@@ -348,7 +337,7 @@ impl<'a> Approach<'a> {
             // Finger i lands on `contact`'s edge: in its corner, or on the edge.
             let x = Point2::from(arm(th, &s, i) + t);
             let u = if self.wedged[i] {
-                (x - st.fingers[i].centre).dot(&self.slide_of(i, contact).0).max(0.0)
+                (x - st.fingers[i].centre).dot(&self.line_of(i, contact).away).max(0.0)
             } else {
                 f64::INFINITY
             };

@@ -154,7 +154,6 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let wedged_fingers = wedged.iter().filter(|w| **w).count();
     let zero = Inputs::zero(m, k);
     let outline = Outline(part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default());
-    let vertex_error_3d = |g: [f64; 3], o: [f64; 3]| outline.error_3d(g, o);
     let failed = |why: String| {
         let p = GraspPrediction {
             planned_probability: 0.0,
@@ -351,7 +350,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         for a in 0..3 {
             out_of_plane[a].push(o[a]);
         }
-        let planned = vertex_error_3d(g, o);
+        let planned = outline.error_3d(g, o);
         errors_planned.push(planned);
         for a in 0..3 {
             axes[a].push(-g[a]);
@@ -374,12 +373,12 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
                 total[a] += pose[a] - bias[a];
             }
             state_counts[si] += 1;
-            state_errors[si].push(vertex_error_3d(alone, o));
+            state_errors[si].push(outline.error_3d(alone, o));
             state_short_mm[si].push(u);
             here = true;
         }
         elsewhere += usize::from(here);
-        errors_all.push(vertex_error_3d(total, o));
+        errors_all.push(outline.error_3d(total, o));
     }
     let std = |v: &[f64]| {
         let n = v.len().max(1) as f64;

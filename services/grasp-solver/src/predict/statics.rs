@@ -120,6 +120,26 @@ impl Statics {
         Statics { fingers, contacts, radius: grasp.finger_radius_mm, force: force_n }
     }
 
+    /// The unit normal of contact `c`'s edge at its finger's planned centre
+    /// (from the edge towards the finger).
+    pub(super) fn normal_of(&self, c: usize) -> Vector2<f64> {
+        let contact = &self.contacts[c];
+        contact.edge.distance(&self.fingers[contact.finger].centre).1
+    }
+
+    /// Along contact `c`'s edge, away from its finger's corner: away from
+    /// the finger's other edge (along that edge's normal). A finger with one
+    /// edge has no corner: then either way along the edge.
+    pub(super) fn away_from_corner(&self, c: usize) -> Vector2<f64> {
+        let finger = self.contacts[c].finger;
+        let tangent = perp(self.normal_of(c));
+        let other = (0..self.contacts.len()).find(|&o| o != c && self.contacts[o].finger == finger);
+        match other {
+            Some(o) if tangent.dot(&self.normal_of(o)) < 0.0 => -tangent,
+            _ => tangent,
+        }
+    }
+
     /// How far each finger starts back along its approach (mm): the start
     /// clearance from the edges it will touch.
     pub(super) fn start_back_mm(&self, clearance_mm: f64) -> Vec<f64> {

@@ -85,15 +85,8 @@ impl Stuck {
                 let keep_index: Vec<usize> = (0..k).filter(|c| !dropped.contains(c)).collect();
                 single.contacts = keep_index.iter().map(|&c| statics.contacts[c].clone()).collect();
                 let kept_new = keep_index.iter().position(|&c| c == kept).unwrap_or(0);
-                let (_, n) = statics.contacts[kept].edge.distance(&statics.fingers[i].centre);
-                // Along the kept edge, away from the corner: away from the dropped edge (along its normal).
-                let mut tangent = perp(n);
-                if let Some(&d) = dropped.first() {
-                    let (_, nd) = statics.contacts[d].edge.distance(&statics.fingers[i].centre);
-                    if tangent.dot(&nd) < 0.0 {
-                        tangent = -tangent;
-                    }
-                }
+                let n = statics.normal_of(kept);
+                let tangent = statics.away_from_corner(kept);
                 let ks = single.contacts.len();
                 let at = statics.fingers[i].centre - n * r;
                 // The pin's force acts along perp(n); count it away from the corner.
