@@ -10,9 +10,11 @@
 //! when they lag their command, keep up with it where they can:
 //!
 //! - **no finger touches**: the part stays;
-//! - **one finger touches**: it carries the part along its approach,
-//!   slipping along its edge where its approach leaves the edge's friction
-//!   cone, into its corner or away from it;
+//! - **one finger touches**: it carries the part, which turns as well as
+//!   shifts where the push is far from the part frame's origin (the
+//!   damping's metric, [`Approach::carried`]), slipping along its edge where
+//!   that push leaves the edge's friction cone, into its corner or away
+//!   from it;
 //! - **one finger holds a point of the part (its corner), another is on an
 //!   edge**: the part turns freely about the held point, so the two forces
 //!   lie on the line between the fingers. Where that line lies inside the
@@ -27,14 +29,17 @@
 //!   how two fingers wedged in their corners swing the part before the
 //!   third arrives, and why that one can land far along its edge;
 //! - **two fingers on edges**: each slides into its corner where its push
-//!   leans that way; otherwise, and with three fingers, the part stays
-//!   until the rest land.
+//!   leans that way; otherwise both keep pace and the part slides between
+//!   them ([`Approach::squeezed`]) unless friction holds it; with three
+//!   fingers the part stays until the rest land.
 //!
 //! A phase's motion is linear; a moving phase is re-linearised every
 //! [`CHUNK_MM`]. Edges are the lines tangent at the planned contacts. The
 //! result is, for each wedged finger that ends the approach on one edge of
 //! its corner, that edge and its distance from the corner; where it then
-//! ends is [`Stuck::end_u`]'s (the balance of all the fingers with friction).
+//! ends is [`Stuck::end_u`]'s (the balance of all the fingers with friction),
+//! and where the part is when the last finger lands: where friction's dead
+//! zone is entered from.
 
 use super::statics::rotate;
 use super::*;
@@ -85,6 +90,18 @@ pub(super) struct Landing {
     pub(super) contact: usize,
     /// Distance from the corner along that edge (mm).
     pub(super) u: f64,
+}
+
+/// How the approach ends.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Ended {
+    /// The wedged fingers that rest on one edge of their corner.
+    pub(super) landings: Vec<Landing>,
+    /// The gripper's offset in the part frame from the plan when the last
+    /// finger lands (mm; rotation about the part frame's origin, rad):
+    /// where the part is when the forces start to build.
+    pub(super) gripper_mm: Vector2<f64>,
+    pub(super) gripper_rad: f64,
 }
 
 /// The approach of one grasp's fingers (see the module doc).
@@ -197,6 +214,85 @@ impl<'a> Approach<'a> {
         Some((xi, rates))
     }
 
+    /// One finger `i` carries the free part: the gripper's twist in the
+    /// part frame (x, y mm and θ rad per mm of the finger's travel) and the
+    /// finger's slide along its edge (away from its corner positive).
+    ///
+    /// The part resists only with its damping, rotations weighed at
+    /// `ROTATION_SCALE_MM` about the part frame's origin: pushed at `w` by
+    /// `f`, it moves relative to the gripper by `(f, perp(w)·f / l²)`, so
+    /// a push far from that origin turns it as well. The finger sticks
+    /// where the push that carries its point along with it lies inside the
+    /// friction cone; otherwise it pushes along the cone's edge and slides.
+    fn carried(&self, held: Option<Held>, i: usize, th: f64, s: &[f64]) -> (Vector2<f64>, f64, f64) {
+        let st = self.statics;
+        let w = rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
+        let a = rotate(st.fingers[i].approach, th);
+        let lever = perp(w);
+        let l2 = ROTATION_SCALE_MM * ROTATION_SCALE_MM;
+        // How the finger's point of the part moves per unit push (mm/N, up to the damping).
+        let mobility = nalgebra::Matrix2::identity() + lever * lever.transpose() / l2;
+        let sticking = -(mobility.try_inverse().unwrap_or_else(nalgebra::Matrix2::identity) * a);
+        let edge = match held {
+            Some(Held::Edge { contact, .. }) | Some(Held::Pinned { contact, .. }) => Some(self.line_of(i, contact)),
+            _ => None,
+        };
+        let push = match edge {
+            Some(line) => {
+                let n = line.normal;
+                let (normal, tangential) = (n.dot(&sticking), perp(n).dot(&sticking));
+                if tangential.abs() <= self.mu * normal {
+                    sticking
+                } else {
+                    n + perp(n) * (self.mu * tangential.signum())
+                }
+            }
+            None => sticking,
+        };
+        let (twist_t, twist_th) = (push, lever.dot(&push) / l2);
+        let point = twist_t + lever * twist_th;
+        // Per mm of travel: the finger stays on its edge.
+        let rate = match edge {
+            Some(line) => -line.normal.dot(&point) / line.normal.dot(&a),
+            None => 1.0,
+        };
+        if !(rate > 1e-9) {
+            return (-a, 0.0, 0.0);
+        }
+        let slide = edge.map(|line| line.away.dot(&(point / rate + a))).unwrap_or(0.0);
+        (twist_t / rate, twist_th / rate, slide)
+    }
+
+    /// Two fingers `i` and `j` on edges, neither holding a point: both keep
+    /// pace with their servos (the part resists with little more than its
+    /// damping) and the part takes the least motion, in the damping's
+    /// metric, that keeps both in contact. `None` where friction holds it:
+    /// two forces balance a free part only along the line between their
+    /// points, and that line lies inside both friction cones.
+    fn squeezed(&self, held: &[Option<Held>], i: usize, j: usize, th: f64, s: &[f64]) -> Option<(Vector2<f64>, f64)> {
+        use nalgebra::{Matrix2x3, Matrix3, RowVector3, Vector3};
+        let st = self.statics;
+        let arm = |f: usize| rotate(st.fingers[f].centre.coords + st.fingers[f].approach * s[f], th);
+        let line = |f: usize| match held[f] {
+            Some(Held::Edge { contact, .. }) => Some(self.line_of(f, contact)),
+            _ => None,
+        };
+        let (li, lj) = (line(i)?, line(j)?);
+        let between = (arm(j) - arm(i)).try_normalize(1e-12)?;
+        let holds = |l: &Line| perp(l.normal).dot(&between).abs() <= self.mu * l.normal.dot(&between).abs();
+        if holds(&li) && holds(&lj) {
+            return None;
+        }
+        let metric_inv = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / (ROTATION_SCALE_MM * ROTATION_SCALE_MM)));
+        // Each contact stays closed: n·(J ξ + a) = 0.
+        let row = |f: usize, l: &Line| RowVector3::new(l.normal.x, l.normal.y, l.normal.dot(&perp(arm(f))));
+        let closing = |f: usize, l: &Line| -l.normal.dot(&rotate(st.fingers[f].approach, th));
+        let c = Matrix2x3::from_rows(&[row(i, &li), row(j, &lj)]);
+        let inv = (c * metric_inv * c.transpose()).try_inverse()?;
+        let xi = metric_inv * c.transpose() * (inv * Vector2::new(closing(i, &li), closing(j, &lj)));
+        Some((Vector2::new(xi[0], xi[1]), xi[2]))
+    }
+
     fn line_of(&self, finger: usize, contact: usize) -> Line {
         self.lines[finger].iter().copied().find(|l| l.contact == contact).unwrap_or(self.lines[finger][0])
     }
@@ -205,7 +301,7 @@ impl<'a> Approach<'a> {
     /// frame (`start_mm`, `start_rad`: the gripper's pose error relative to
     /// the plan, part frame, rotation about the part frame's origin) and
     /// returns where the wedged fingers that end it on one edge rest.
-    pub(super) fn landings(&self, start_mm: Vector2<f64>, start_rad: f64) -> Vec<Landing> {
+    pub(super) fn landings(&self, start_mm: Vector2<f64>, start_rad: f64) -> Ended {
         let st = self.statics;
         let m = st.fingers.len();
         let r = st.radius;
@@ -233,17 +329,9 @@ impl<'a> Approach<'a> {
                 [] => {}
                 [i] => {
                     // The finger carries the part; on an edge it slips where
-                    // its approach leaves the friction cone.
+                    // the push leaves the friction cone.
                     ds[i] = 1.0;
-                    let rel = match held[i] {
-                        Some(Held::Edge { contact, .. }) => {
-                            let line = self.line_of(i, contact);
-                            du[i] = line.slip;
-                            line.away * line.slip
-                        }
-                        _ => Vector2::zeros(),
-                    };
-                    dt = rel - rotate(st.fingers[i].approach, th);
+                    (dt, dth, du[i]) = self.carried(held[i], i, th, &s);
                     moving = true;
                 }
                 [i, j] if [i, j].iter().all(|&f| matches!(held[f], Some(Held::Edge { .. }))) => {
@@ -260,6 +348,15 @@ impl<'a> Approach<'a> {
                     }
                     if settled {
                         continue;
+                    }
+                    // Otherwise both keep pace and the part slides between
+                    // them, unless friction holds it.
+                    if let Some((twist_t, twist_th)) = self.squeezed(&held, i, j, th, &s) {
+                        dt = twist_t;
+                        dth = twist_th;
+                        ds[i] = 1.0;
+                        ds[j] = 1.0;
+                        moving = true;
                     }
                 }
                 [i, j] => {
@@ -343,7 +440,7 @@ impl<'a> Approach<'a> {
             };
             held[i] = Some(if u <= IN_CORNER_MM { Held::Corner } else { Held::Edge { contact, u } });
         }
-        (0..m)
+        let landings = (0..m)
             .filter(|&i| self.wedged[i])
             .filter_map(|i| match held[i] {
                 Some(Held::Edge { contact, u }) | Some(Held::Pinned { contact, u }) if u > 0.0 && u.is_finite() => {
@@ -351,6 +448,7 @@ impl<'a> Approach<'a> {
                 }
                 _ => None,
             })
-            .collect()
+            .collect();
+        Ended { landings, gripper_mm: t, gripper_rad: th }
     }
 }

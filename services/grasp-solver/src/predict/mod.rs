@@ -21,8 +21,9 @@
 //! stiffer spring about its lock position), the part's edge offset and
 //! waviness. Coulomb friction makes the equilibrium a dead zone: the part
 //! stops where the friction forces (at most μ times each normal force) can
-//! balance what is left, on the side it came from; its size is the
-//! system's response to those forces.
+//! balance what is left, on the side it came from (where the approach
+//! left it as the last finger landed); its size is the system's response
+//! to those forces.
 //!
 //! Other end states: a wedged finger lands on one of its corner's two
 //! edges first and must slide along it into the corner. Where it lands
@@ -340,10 +341,12 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         // drawn about the gripper's centre).
         let (dx, dy, dt) = (sample.start[0], sample.start[1], sample.start[2]);
         let start_t = Vector2::new(dx, dy) - perp(Vector2::new(centroid.x, centroid.y)) * dt;
-        // Friction: the part stays where it is when friction can hold it
-        // there, else stops where it enters the dead zone: the zone's point
-        // nearest to its start.
-        for (gen, c) in generators.iter().zip(nearest_in_zonotope(&generators, [start_t.x, start_t.y, dt])) {
+        // Friction: the part stays where the approach left it when friction
+        // can hold it there (inside the dead zone about the balance), else
+        // stops where it enters the zone: the zone's point nearest to it.
+        let ended = approach.landings(start_t, dt);
+        let from_balance = [ended.gripper_mm.x - bias[0], ended.gripper_mm.y - bias[1], ended.gripper_rad - bias[2]];
+        for (gen, c) in generators.iter().zip(nearest_in_zonotope(&generators, from_balance)) {
             add(*gen, c, &mut g);
         }
         let o = seats.as_ref().map(|seats| seats.sample(e, &mut rng_across)).unwrap_or([0.0; 3]);
@@ -359,7 +362,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         // then reaches its corner.
         let mut total = g;
         let mut here = false;
-        for land in approach.landings(start_t, dt) {
+        for land in ended.landings {
             let Some(si) = stuck.iter().position(|st| st.finger == land.finger && st.kept == land.contact) else {
                 continue;
             };
