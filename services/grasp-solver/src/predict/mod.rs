@@ -42,12 +42,17 @@
 //! This module: the prediction's pipeline and its sampling; `statics`: the
 //! balance of one contact set and its responses; `out_of_plane`: the
 //! sheet's seat across its plane; `approach`: where each finger lands;
-//! `stuck`: a wedged finger held short of its corner.
+//! `stuck`: a wedged finger held short of its corner; `dead_zone`: where
+//! friction holds the part about the balance, and where a part outside it
+//! slides to.
 //!
 //! ## Entry point
 //! [`predict`]`(part, grasp, request) -> GraspPrediction`. Cost: a few
-//! Newton solves of at most 3 + 3n unknowns and a few hundred samples of
-//! the linear model, well under a millisecond for three fingers.
+//! Newton solves of at most 3 + 3n unknowns and 600 samples of the linear
+//! model, each following the approach and, outside friction's dead zone,
+//! the slide into it: about 1.5 ms per grasp where fingers rest on fillets
+//! (`cargo bench --bench solver`: 1.45 ms against 0.45 ms with the zone's
+//! nearest point instead of the slide), less where they are wedged.
 
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
 use rand::{Rng, SeedableRng};
@@ -57,12 +62,14 @@ use rfa_shared::part::{LoopPiece, PartModel};
 use rfa_shared::pose::PoseError6;
 
 mod approach;
+mod dead_zone;
 mod limits;
 mod out_of_plane;
 mod statics;
 mod stuck;
 
 use approach::Approach;
+use dead_zone::DeadZone;
 use limits::{Contributions, Outline};
 use out_of_plane::OutOfPlane;
 use statics::{perp, Inputs, Pin, Statics};
@@ -77,39 +84,6 @@ pub const SAMPLES: usize = 600;
 pub const UNKNOWN_ERROR_MM: f64 = GraspPrediction::UNKNOWN_ERROR_MM;
 /// Lever (mm) that turns rotations into lengths for the dead zone's metric.
 const ROTATION_SCALE_MM: f64 = 50.0;
-
-/// The coefficients `c` (each in [-1, 1]) of the point `Σ c_k G_k` of the
-/// zonotope spanned by `generators` nearest to `target` (x mm, y mm, θ rad;
-/// rotations weighed at `ROTATION_SCALE_MM`): coordinate descent on the
-/// box-constrained least squares, exact for the few generators met here.
-fn nearest_in_zonotope(generators: &[[f64; 3]], target: [f64; 3]) -> Vec<f64> {
-    let w = [1.0, 1.0, ROTATION_SCALE_MM * ROTATION_SCALE_MM];
-    let dot = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|i| w[i] * a[i] * b[i]).sum::<f64>();
-    let mut c = vec![0.0; generators.len()];
-    let mut residual = target;
-    for _ in 0..30 {
-        let mut moved = 0.0f64;
-        for (k, gen) in generators.iter().enumerate() {
-            let norm2 = dot(gen, gen);
-            if norm2 <= 1e-30 {
-                continue;
-            }
-            let next = (c[k] + dot(&residual, gen) / norm2).clamp(-1.0, 1.0);
-            let step = next - c[k];
-            if step != 0.0 {
-                for i in 0..3 {
-                    residual[i] -= step * gen[i];
-                }
-                c[k] = next;
-                moved = moved.max(step.abs());
-            }
-        }
-        if moved < 1e-9 {
-            break;
-        }
-    }
-    c
-}
 
 /// How the prediction's sources enter one sample.
 struct Sampled {
@@ -265,6 +239,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             [g[0] * b, g[1] * b, g[2] * b]
         })
         .collect();
+    let dead_zone = DeadZone::new(&generators, &nalgebra::Matrix3::from_fn(|r, c| compliance[(r, c)]));
     // Wedged fingers: can friction hold one on a single edge?
     let stuck = Stuck::profiles(&statics, &wedged, mu);
     let back = statics.start_back_mm(e.start_clearance_mm);
@@ -324,18 +299,19 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             lock: (0..m).map(|_| normal(&mut rng, e.lock_repeatability_mm)).collect(),
             start: [normal(&mut rng, s.x_mm), normal(&mut rng, s.y_mm), normal(&mut rng, s.rz_mrad * 1e-3)],
         };
-        let mut g = bias;
+        // The balance this part and these fingers have (the fingers' and
+        // edges' errors move it, and friction's dead zone with it).
+        let mut balance = bias;
         let add = |resp: [f64; 3], v: f64, g: &mut [f64; 3]| {
             for a in 0..3 {
                 g[a] += resp[a] * v;
             }
         };
         for i in 0..m {
-            add(across_resp[i], sample.across[i], &mut g);
-            add(lock_resp[i], sample.lock[i], &mut g);
+            add(across_resp[i], sample.across[i], &mut balance);
         }
         for c in 0..k {
-            add(edge_resp[c], sample.edge[c], &mut g);
+            add(edge_resp[c], sample.edge[c], &mut balance);
         }
         // The start offset of the gripper in the part frame (its error is
         // drawn about the gripper's centre).
@@ -343,11 +319,15 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         let start_t = Vector2::new(dx, dy) - perp(Vector2::new(centroid.x, centroid.y)) * dt;
         // Friction: the part stays where the approach left it when friction
         // can hold it there (inside the dead zone about the balance), else
-        // stops where it enters the zone: the zone's point nearest to it.
+        // slides until it enters the zone.
         let ended = approach.landings(start_t, dt);
-        let from_balance = [ended.gripper_mm.x - bias[0], ended.gripper_mm.y - bias[1], ended.gripper_rad - bias[2]];
-        for (gen, c) in generators.iter().zip(nearest_in_zonotope(&generators, from_balance)) {
-            add(*gen, c, &mut g);
+        let from_balance =
+            [ended.gripper_mm.x - balance[0], ended.gripper_mm.y - balance[1], ended.gripper_rad - balance[2]];
+        let rest = dead_zone.as_ref().map(|zone| zone.settle(from_balance)).unwrap_or([0.0; 3]);
+        let mut g: [f64; 3] = std::array::from_fn(|a| balance[a] + rest[a]);
+        // The locks then move the held part by their errors.
+        for i in 0..m {
+            add(lock_resp[i], sample.lock[i], &mut g);
         }
         let o = seats.as_ref().map(|seats| seats.sample(e, &mut rng_across)).unwrap_or([0.0; 3]);
         for a in 0..3 {

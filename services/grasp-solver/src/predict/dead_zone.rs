@@ -1,0 +1,219 @@
+//! Friction's dead zone: the poses about the balance where friction holds
+//! the part, and where a part that starts outside it comes to rest.
+//!
+//! ## Model
+//! About the balance the part's offset y (the gripper's pose in the part
+//! frame: x, y mm, θ rad) is pulled back by the fingers' forces with the
+//! stiffness H (the balance's compliance inverted), and each contact can
+//! resist with a tangential force of at most μ λ_k. The part is held where
+//! H y is a combination of those friction wrenches: y in the zonotope of
+//! their responses (the generators). Outside it the part slides as the
+//! cell's quasi-static stepping moves it: with a small damping M (rotations
+//! weighed at `ROTATION_SCALE_MM`) and the friction that dissipates the
+//! most, M ẏ = −(H y − f), with f the friction wrench nearest to H y in the
+//! metric of M⁻¹; it comes to rest where it enters the zone. That path,
+//! not the zone's point nearest to the start, is where it stops: sliding
+//! with some contacts stuck and others slipping carries it along the
+//! zone's face, often far from its nearest point.
+//!
+//! ## Entry point
+//! [`DeadZone::settle`]. Cost: a few hundred steps of a 3-by-3 drive and a
+//! warm-started projection on the zone's generators, a few microseconds.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::ROTATION_SCALE_MM;
+
+/// Where the slide enters the zone is found to this (mm, rotations at the
+/// rotation scale) ...
+const STEP_MM: f64 = 0.005;
+/// ... and it is followed in straight steps of at most this length.
+const LONG_STEP_MM: f64 = 0.02;
+/// A slide longer than this many steps is cut short (it is then far
+/// outside the model's linear range anyway).
+const MAX_STEPS: usize = 3000;
+
+/// The coefficients `c` (each in [-1, 1]) of the point `Σ c_k G_k` of the
+/// zonotope spanned by `generators` nearest to `target` in the metric
+/// `weights`: coordinate descent on the box-constrained least squares from
+/// `c` as given (a warm start), exact for the few generators met here.
+fn nearest_coefficients(generators: &[Vector3<f64>], weights: &Vector3<f64>, target: &Vector3<f64>, c: &mut [f64]) {
+    let dot = |a: &Vector3<f64>, b: &Vector3<f64>| a.component_mul(weights).dot(b);
+    let mut residual = target - generators.iter().zip(c.iter()).map(|(g, c)| g * *c).sum::<Vector3<f64>>();
+    for _ in 0..50 {
+        let mut moved = 0.0f64;
+        for (k, gen) in generators.iter().enumerate() {
+            let norm2 = dot(gen, gen);
+            if norm2 <= 1e-30 {
+                continue;
+            }
+            let next = (c[k] + dot(&residual, gen) / norm2).clamp(-1.0, 1.0);
+            let step = next - c[k];
+            if step != 0.0 {
+                residual -= gen * step;
+                c[k] = next;
+                moved = moved.max(step.abs());
+            }
+        }
+        if moved < 1e-10 {
+            break;
+        }
+    }
+}
+
+/// The dead zone of one grasp (see the module doc).
+pub(super) struct DeadZone {
+    /// The zone's generators in the pose (x mm, y mm, θ rad).
+    #[cfg(test)]
+    generators: Vec<Vector3<f64>>,
+    /// The stiffness in the damping's unit metric: M^-1/2 H M^-1/2.
+    drive: Matrix3<f64>,
+    /// The friction wrenches' generators in the same metric.
+    forces: Vec<Vector3<f64>>,
+    /// With three independent generators, the zone is a parallelepiped:
+    /// the inverse of their matrix says at once whether a drive is inside.
+    inverse: Option<Matrix3<f64>>,
+}
+
+impl DeadZone {
+    /// `generators`: the pose's responses to the largest friction force at
+    /// each contact; `compliance`: the pose's response to a force x, y (N)
+    /// and a torque (N mm) on the part, whose negative inverse is the
+    /// stiffness. `None` where that is singular (no zone to slide into).
+    pub(super) fn new(generators: &[[f64; 3]], compliance: &Matrix3<f64>) -> Option<Self> {
+        let stiffness = -compliance.try_inverse()?;
+        let half = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / ROTATION_SCALE_MM));
+        let generators: Vec<Vector3<f64>> = generators.iter().map(|g| Vector3::new(g[0], g[1], g[2])).collect();
+        let forces: Vec<Vector3<f64>> = generators.iter().map(|g| half * stiffness * g).collect();
+        let inverse = match forces.as_slice() {
+            [a, b, c] => Matrix3::from_columns(&[*a, *b, *c]).try_inverse(),
+            _ => None,
+        };
+        Some(DeadZone {
+            #[cfg(test)]
+            generators: generators.clone(),
+            drive: half * stiffness * half,
+            forces,
+            inverse,
+        })
+    }
+
+    /// Where a part that is `from` off the balance (x mm, y mm, θ rad)
+    /// comes to rest: `from` itself where friction holds it there, else
+    /// the end of its slide into the zone (see the module doc).
+    pub(super) fn settle(&self, from: [f64; 3]) -> [f64; 3] {
+        // u: the offset in the damping's unit metric (rotations at the scale).
+        let mut u = Vector3::new(from[0], from[1], from[2] * ROTATION_SCALE_MM);
+        let mut c = vec![0.0; self.forces.len()];
+        let mut trial = c.clone();
+        // Rest: what friction cannot balance is negligible beside the
+        // friction there is, or (without friction) beside the drive at the start.
+        let friction = self.forces.iter().map(|f| f.norm()).fold(0.0, f64::max);
+        let tolerance = 1e-7 * friction + 1e-6 * (self.drive * u).norm();
+        let mut r = self.unbalanced(&u, &mut c);
+        for _ in 0..MAX_STEPS {
+            let size = r.norm();
+            if size <= tolerance {
+                break;
+            }
+            // The slide's direction; no further along it than the drive
+            // keeps pointing that way (a stiff direction is not overshot).
+            let along = r.dot(&(self.drive * r));
+            let cauchy = if along > 0.0 { size * size / along } else { f64::INFINITY };
+            let step = cauchy.min(LONG_STEP_MM / size);
+            trial.copy_from_slice(&c);
+            let next_r = self.unbalanced(&(u - r * step), &mut trial);
+            if next_r.norm() <= tolerance {
+                // It enters the zone within this step: where, to STEP_MM.
+                let (mut outside, mut inside) = (0.0, step);
+                while (inside - outside) * size > STEP_MM {
+                    let mid = 0.5 * (outside + inside);
+                    trial.copy_from_slice(&c);
+                    if self.unbalanced(&(u - r * mid), &mut trial).norm() <= tolerance {
+                        inside = mid;
+                    } else {
+                        outside = mid;
+                    }
+                }
+                u -= r * inside;
+                break;
+            }
+            u -= r * step;
+            c.copy_from_slice(&trial);
+            r = next_r;
+        }
+        [u[0], u[1], u[2] / ROTATION_SCALE_MM]
+    }
+
+    /// What of the drive at `u` friction cannot balance (the drive less the
+    /// friction wrench nearest to it); `c`: that wrench's coefficients,
+    /// warm-started and updated.
+    fn unbalanced(&self, u: &Vector3<f64>, c: &mut [f64]) -> Vector3<f64> {
+        let q = self.drive * u;
+        if let Some(inverse) = &self.inverse {
+            let inside = inverse * q;
+            if inside.iter().all(|v| v.abs() <= 1.0) {
+                c.copy_from_slice(inside.as_slice());
+                return Vector3::zeros();
+            }
+        }
+        nearest_coefficients(&self.forces, &Vector3::new(1.0, 1.0, 1.0), &q, c);
+        q - self.forces.iter().zip(c.iter()).map(|(f, c)| f * *c).sum::<Vector3<f64>>()
+    }
+
+    /// The coefficients of the zone's point nearest to `target` (x mm, y
+    /// mm, θ rad; rotations weighed at the rotation scale).
+    #[cfg(test)]
+    fn nearest(&self, target: [f64; 3]) -> Vec<f64> {
+        let mut c = vec![0.0; self.generators.len()];
+        let w = Vector3::new(1.0, 1.0, ROTATION_SCALE_MM * ROTATION_SCALE_MM);
+        nearest_coefficients(&self.generators, &w, &Vector3::new(target[0], target[1], target[2]), &mut c);
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn zone() -> DeadZone {
+        // A stiffness and friction responses of the size a filleted grasp has.
+        let stiffness = Matrix3::new(60.0, 10.0, 200.0, 10.0, 40.0, -150.0, 200.0, -150.0, 90000.0);
+        let compliance = -stiffness.try_inverse().unwrap();
+        let gens = [[-0.12, 0.38, -0.0026], [0.05, 0.10, -0.0024], [-0.29, 0.07, -0.0020]];
+        DeadZone::new(&gens, &compliance).unwrap()
+    }
+
+    #[test]
+    fn a_part_inside_the_zone_stays_where_it_is() {
+        let z = zone();
+        let inside = [0.1 * -0.12 + 0.2 * 0.05, 0.1 * 0.38 + 0.2 * 0.10, 0.1 * -0.0026 + 0.2 * -0.0024];
+        let end = z.settle(inside);
+        for a in 0..3 {
+            assert!((end[a] - inside[a]).abs() < 1e-9, "{end:?} against {inside:?}");
+        }
+    }
+
+    #[test]
+    fn a_part_outside_slides_to_the_zone_and_no_further_than_its_boundary() {
+        let z = zone();
+        for from in [[0.8, -0.5, 0.004], [-0.9, 0.9, -0.01], [0.0, 1.5, 0.0]] {
+            let end = z.settle(from);
+            let c = z.nearest(end);
+            let worst = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            // On the boundary: some coefficient at its limit, the point in the zone.
+            assert!(worst > 0.95, "from {from:?} it stopped at {end:?}, deep inside the zone ({c:?})");
+            let back: Vec<f64> =
+                (0..3).map(|a| z.generators.iter().zip(&c).map(|(g, c)| g[a] * c).sum::<f64>()).collect();
+            let off = ((back[0] - end[0]).powi(2) + (back[1] - end[1]).powi(2)).sqrt()
+                + (back[2] - end[2]).abs() * ROTATION_SCALE_MM;
+            assert!(off < 4.0 * STEP_MM, "from {from:?} it stopped {off} mm outside the zone");
+            // It slid towards the balance: the stored energy fell.
+            let energy = |y: [f64; 3]| {
+                let u = Vector3::new(y[0], y[1], y[2] * ROTATION_SCALE_MM);
+                u.dot(&(z.drive * u))
+            };
+            assert!(energy(end) < energy(from), "from {from:?} to {end:?}");
+        }
+    }
+}
