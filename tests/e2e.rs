@@ -144,6 +144,18 @@ fn a_job_with_an_unknown_robot_is_refused_naming_it() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn a_router_given_a_clients_configuration_is_refused_naming_the_file_and_its_mode() {
+    let file = config_dir().join("zenoh/operator.json5");
+    let out = rfa().arg("router").arg("--zenoh-config").arg(&file).output_within(COMMAND_LIMIT);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("operator.json5") && stderr.contains("its mode is client") && stderr.contains("router.json5"),
+        "{stderr}"
+    );
+}
+
 async fn in_process_cell(
     services: &[ServiceName],
     tweak: impl FnOnce(&mut ConfigDir),

@@ -37,7 +37,8 @@ pub enum Mode {
 }
 
 impl Mode {
-    fn as_str(self) -> &'static str {
+    /// The name zenoh's configuration gives the mode.
+    pub fn as_str(self) -> &'static str {
         match self {
             Mode::Peer => "peer",
             Mode::Client => "client",
@@ -181,7 +182,9 @@ fn resolve_file_setting(config_file: &Path, key: &str, file: &str) -> Result<Str
     Ok(resolved.to_string_lossy().into_owned())
 }
 
-fn mode_of(c: &zenoh::Config) -> Option<Mode> {
+/// The mode a zenoh configuration sets, if any (`None`: unset or not one
+/// of ours).
+pub fn mode_of(c: &zenoh::Config) -> Option<Mode> {
     match c.get_json("mode").ok()?.trim_matches('"') {
         "client" => Some(Mode::Client),
         "router" => Some(Mode::Router),

@@ -176,11 +176,12 @@ pub async fn router(listen: Vec<String>, files: Vec<PathBuf>) -> anyhow::Result<
     let bus_config =
         BusConfig { mode: Mode::Router, listen: listen.clone(), connect: vec![], files, ..Default::default() };
     let zenoh_config = bus_config.zenoh_config()?;
-    if zenoh_config.get_json("mode").ok().as_deref() != Some("\"router\"") {
+    let mode = rfa_shared::bus::mode_of(&zenoh_config);
+    if mode != Some(Mode::Router) {
         bail!(
             "{} is not a router's configuration (its mode is {}): give `rfa router` a file with mode: \"router\", such as cell-config/zenoh/router.json5",
             bus_config.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(" + "),
-            zenoh_config.get_json("mode").unwrap_or_default()
+            mode.map(Mode::as_str).unwrap_or("not set")
         );
     }
     let endpoints = zenoh_config.get_json("listen/endpoints").unwrap_or_default();
