@@ -34,7 +34,9 @@
 //!   fingers the part stays until the rest land.
 //!
 //! A phase's motion is linear; a moving phase is re-linearised every
-//! [`CHUNK_MM`]. Edges are the lines tangent at the planned contacts. The
+//! [`CHUNK_MM`]. A finger lands where its distance to the part's edge (a
+//! line, an arc, a vertex) reaches its radius; a finger on an edge sees the
+//! line tangent to it where it is, re-taken at every phase and chunk. The
 //! result is, for each wedged finger that ends the approach on one edge of
 //! its corner, that edge and its distance from the corner; where it then
 //! ends is [`Stuck::end_u`]'s (the balance of all the fingers with friction),
@@ -109,8 +111,11 @@ pub(super) struct Approach<'a> {
     statics: &'a Statics,
     wedged: &'a [bool],
     back: &'a [f64],
-    /// Per finger: the edges of its planned contacts.
-    lines: Vec<Vec<Line>>,
+    /// Per finger: the edges of its planned contacts, each a line tangent
+    /// to the part's edge where the finger is (re-taken as it slides).
+    lines: std::cell::RefCell<Vec<Vec<Line>>>,
+    /// The lines at the planned contacts, where every approach starts.
+    planned_lines: Vec<Vec<Line>>,
     /// Friction in the plane (the groove's wedging included).
     mu: f64,
 }
@@ -127,7 +132,7 @@ impl<'a> Approach<'a> {
             let slip = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
             lines[c.finger].push(Line { contact: ci, point: f.centre - n * statics.radius, normal: n, away, slip });
         }
-        Approach { statics, wedged, back, lines, mu }
+        Approach { statics, wedged, back, lines: std::cell::RefCell::new(lines.clone()), planned_lines: lines, mu }
     }
 
     /// The motion of the part held by the `landed` fingers (see the module
@@ -294,7 +299,20 @@ impl<'a> Approach<'a> {
     }
 
     fn line_of(&self, finger: usize, contact: usize) -> Line {
-        self.lines[finger].iter().copied().find(|l| l.contact == contact).unwrap_or(self.lines[finger][0])
+        let lines = self.lines.borrow();
+        lines[finger].iter().copied().find(|l| l.contact == contact).unwrap_or(lines[finger][0])
+    }
+
+    /// Takes the line of each finger's contacts tangent to the part's edge
+    /// at the finger's centre `x` (part frame): on an arc the normal turns
+    /// as the finger moves along it.
+    fn retake_lines(&self, i: usize, x: Point2<f64>) {
+        let st = self.statics;
+        for l in self.lines.borrow_mut()[i].iter_mut() {
+            let (d, n) = st.contacts[l.contact].edge.distance(&x);
+            l.normal = n;
+            l.point = x - n * d;
+        }
     }
 
     /// Follows the approach from the gripper's start offset in the part
@@ -311,12 +329,21 @@ impl<'a> Approach<'a> {
         let mut th = start_rad;
         let mut s: Vec<f64> = self.back.iter().map(|b| -b).collect();
         let mut held: Vec<Option<Held>> = vec![None; m];
+        for (now, planned) in self.lines.borrow_mut().iter_mut().zip(&self.planned_lines) {
+            now.copy_from_slice(planned);
+        }
         // Finger i's centre about the gripper's origin, part frame.
         let arm =
             |th: f64, s: &[f64], i: usize| rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
         let mut travelled = 0.0;
         while held.iter().any(|h| h.is_none()) && travelled < MAX_TRAVEL_MM {
             let landed: Vec<usize> = (0..m).filter(|&i| held[i].is_some()).collect();
+            // A finger on an arc meets it at a normal that turns as it goes.
+            for &i in &landed {
+                if matches!(held[i], Some(Held::Edge { .. })) {
+                    self.retake_lines(i, Point2::from(arm(th, &s, i) + t));
+                }
+            }
             // The phase's rates per mm of the fastest finger's travel: the
             // gripper's twist in the part frame, each finger's travel, and
             // the slide of a finger on an edge (away from its corner).
@@ -398,9 +425,10 @@ impl<'a> Approach<'a> {
                     None => {
                         let x = Point2::from(arm(th, &s, i) + t);
                         let v = dt + perp(arm(th, &s, i)) * dth + rotate(st.fingers[i].approach, th) * ds[i];
-                        for l in &self.lines[i] {
-                            let gap = l.normal.dot(&(x - l.point)) - r;
-                            let closing = -l.normal.dot(&v);
+                        for l in self.lines.borrow()[i].iter() {
+                            let (d, n) = st.contacts[l.contact].edge.distance(&x);
+                            let gap = d - r;
+                            let closing = -n.dot(&v);
                             if closing > 1e-12 {
                                 let tau = (gap / closing).max(0.0);
                                 if tau < next {
