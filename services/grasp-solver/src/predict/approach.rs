@@ -480,3 +480,87 @@ impl<'a> Approach<'a> {
         Ended { landings, gripper_mm: t, gripper_rad: th }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::statics::{Contact, Edge, Finger};
+    use super::*;
+
+    /// Fingers of radius 3 at `centres`, each on the straight edge through
+    /// `points` with unit `normals` (towards the finger), pushing along
+    /// `approaches`.
+    fn statics(fingers: &[([f64; 2], [f64; 2], [f64; 2], [f64; 2])]) -> Statics {
+        let v = |a: [f64; 2]| Vector2::new(a[0], a[1]);
+        let p = |a: [f64; 2]| Point2::new(a[0], a[1]);
+        Statics {
+            fingers: fingers.iter().map(|f| Finger { centre: p(f.0), approach: v(f.3).normalize() }).collect(),
+            contacts: fingers
+                .iter()
+                .enumerate()
+                .map(|(i, f)| Contact {
+                    finger: i,
+                    edge: Edge::Line { point: p(f.1), normal: v(f.2).normalize() },
+                    piece: LoopPiece::Line(p(f.1) - perp(v(f.2)) * 10.0, p(f.1) + perp(v(f.2)) * 10.0),
+                    along_mm: 0.0,
+                    loop_index: 0,
+                })
+                .collect(),
+            radius: 3.0,
+            force: 20.0,
+        }
+    }
+
+    fn edge(contact: usize) -> Option<Held> {
+        Some(Held::Edge { contact, u: f64::INFINITY })
+    }
+
+    #[test]
+    fn two_fingers_pushing_apart_along_the_line_between_them_are_held_by_friction() {
+        // Inside-out across a slot: fingers at x = ±20 push outwards onto the walls at x = ±23.
+        let st = statics(&[
+            ([-20.0, 0.0], [-23.0, 0.0], [1.0, 0.0], [-1.0, 0.0]),
+            ([20.0, 0.0], [23.0, 0.0], [-1.0, 0.0], [1.0, 0.0]),
+        ]);
+        let (wedged, back) = ([false, false], [2.0, 2.0]);
+        let approach = Approach::new(&st, &wedged, &back, 0.14);
+        assert!(approach.squeezed(&[edge(0), edge(1)], 0, 1, 0.0, &[0.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn two_fingers_on_edges_at_an_angle_slide_the_part_and_both_stay_in_contact() {
+        // One finger pushes on a wall at x = -23, the other on a floor at y = -23.
+        let st = statics(&[
+            ([-20.0, 0.0], [-23.0, 0.0], [1.0, 0.0], [-1.0, 0.0]),
+            ([0.0, -20.0], [0.0, -23.0], [0.0, 1.0], [0.0, -1.0]),
+        ]);
+        let (wedged, back) = ([false, false], [2.0, 2.0]);
+        let approach = Approach::new(&st, &wedged, &back, 0.14);
+        let (t, th) = approach.squeezed(&[edge(0), edge(1)], 0, 1, 0.0, &[0.0, 0.0]).expect("the part slides");
+        for i in 0..2 {
+            let c = &st.contacts[i];
+            let Edge::Line { normal, .. } = c.edge else { unreachable!() };
+            // Each finger's centre relative to the part: the gripper's twist plus its own travel.
+            let w = st.fingers[i].centre.coords;
+            let moved = t + perp(w) * th + st.fingers[i].approach;
+            assert!(normal.dot(&moved).abs() < 1e-9, "finger {i} leaves or enters its edge: {moved:?}");
+        }
+    }
+
+    #[test]
+    fn a_finger_pushing_far_from_the_part_frames_origin_turns_the_part_and_slides_one_at_it_does_neither() {
+        for (x, far) in [(0.0, false), (120.0, true)] {
+            let st = statics(&[([x, 20.0], [x, 23.0], [0.0, -1.0], [0.0, 1.0])]);
+            let (wedged, back) = ([false], [2.0]);
+            let approach = Approach::new(&st, &wedged, &back, 0.14);
+            let (t, th, slide) = approach.carried(edge(0), 0, 0.0, &[0.0]);
+            assert_eq!(th.abs() > 1e-3, far, "pushed at x = {x}: turns {th} rad per mm, shifts {t:?}");
+            // Far out, the part gives way across the lever far more easily than along it, so
+            // carrying the finger's point straight would need more tangential force than
+            // friction has: the finger slides. At the origin's line it sticks.
+            assert_eq!(slide.abs() > 1e-3, far, "pushed at x = {x}: slides {slide}");
+            // Either way it stays on its edge.
+            let moved = t + perp(Vector2::new(x, 20.0)) * th + Vector2::new(0.0, 1.0);
+            assert!(moved.y.abs() < 1e-9, "pushed at x = {x}: leaves or enters its edge by {moved:?}");
+        }
+    }
+}
