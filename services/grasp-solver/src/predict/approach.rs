@@ -55,12 +55,11 @@ const MAX_TRAVEL_MM: f64 = 25.0;
 /// A finger landing this close to its corner (mm) is in it.
 const IN_CORNER_MM: f64 = 0.02;
 
-/// A contact's edge near the plan: the line tangent to it at the planned
-/// contact (finger centre at the radius on the side of `normal`).
+/// A contact's edge where the finger is: its normal there (towards the
+/// finger), first at the planned contact.
 #[derive(Debug, Clone, Copy)]
 struct Line {
     contact: usize,
-    point: Point2<f64>,
     normal: Vector2<f64>,
     /// Along the edge, away from the finger's corner.
     away: Vector2<f64>,
@@ -68,6 +67,12 @@ struct Line {
     /// corner positive) while it pushes the free part alone: where its
     /// approach leaves the edge's friction cone.
     slip: f64,
+}
+
+/// The inverse of the part's damping metric on the gripper's twist in the
+/// part frame (x, y mm, θ rad): rotations weighed at `ROTATION_SCALE_MM`.
+fn damping_metric_inv() -> nalgebra::Matrix3<f64> {
+    nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, 1.0 / (ROTATION_SCALE_MM * ROTATION_SCALE_MM)))
 }
 
 /// How a finger that touches holds the part.
@@ -130,7 +135,7 @@ impl<'a> Approach<'a> {
             let away = statics.away_from_corner(ci);
             let (along, into) = (f.approach.dot(&away), -f.approach.dot(&n));
             let slip = if along.abs() > mu * into { along - mu * into * along.signum() } else { 0.0 };
-            lines[c.finger].push(Line { contact: ci, point: f.centre - n * statics.radius, normal: n, away, slip });
+            lines[c.finger].push(Line { contact: ci, normal: n, away, slip });
         }
         Approach { statics, wedged, back, lines: std::cell::RefCell::new(lines.clone()), planned_lines: lines, mu }
     }
@@ -149,9 +154,9 @@ impl<'a> Approach<'a> {
         th: f64,
         s: &[f64],
     ) -> Option<(nalgebra::Vector3<f64>, Vec<(usize, f64, f64)>)> {
-        use nalgebra::{Matrix3, RowVector3, Vector3};
+        use nalgebra::RowVector3;
         let st = self.statics;
-        let metric_inv = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / (ROTATION_SCALE_MM * ROTATION_SCALE_MM)));
+        let metric_inv = damping_metric_inv();
         // Finger i's centre moves by J_i ξ relative to the part, before its travel.
         let row = |v: Vector2<f64>, w: Vector2<f64>| RowVector3::new(v.x, v.y, v.dot(&perp(w)));
         let mut gradient = RowVector3::zeros();
@@ -159,7 +164,7 @@ impl<'a> Approach<'a> {
         // Per finger: its travel rate as a row on ξ.
         let mut travel_rows = Vec::new();
         for &i in landed {
-            let w = rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
+            let w = self.arm(th, s, i);
             let a = rotate(st.fingers[i].approach, th);
             let travel = match held[i]? {
                 Held::Corner | Held::Pinned { .. } => {
@@ -231,7 +236,7 @@ impl<'a> Approach<'a> {
     /// friction cone; otherwise it pushes along the cone's edge and slides.
     fn carried(&self, held: Option<Held>, i: usize, th: f64, s: &[f64]) -> (Vector2<f64>, f64, f64) {
         let st = self.statics;
-        let w = rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
+        let w = self.arm(th, s, i);
         let a = rotate(st.fingers[i].approach, th);
         let lever = perp(w);
         let l2 = ROTATION_SCALE_MM * ROTATION_SCALE_MM;
@@ -275,9 +280,9 @@ impl<'a> Approach<'a> {
     /// two forces balance a free part only along the line between their
     /// points, and that line lies inside both friction cones.
     fn squeezed(&self, held: &[Option<Held>], i: usize, j: usize, th: f64, s: &[f64]) -> Option<(Vector2<f64>, f64)> {
-        use nalgebra::{Matrix2x3, Matrix3, RowVector3, Vector3};
+        use nalgebra::{Matrix2x3, RowVector3};
         let st = self.statics;
-        let arm = |f: usize| rotate(st.fingers[f].centre.coords + st.fingers[f].approach * s[f], th);
+        let arm = |f: usize| self.arm(th, s, f);
         let line = |f: usize| match held[f] {
             Some(Held::Edge { contact, .. }) => Some(self.line_of(f, contact)),
             _ => None,
@@ -288,7 +293,7 @@ impl<'a> Approach<'a> {
         if holds(&li) && holds(&lj) {
             return None;
         }
-        let metric_inv = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / (ROTATION_SCALE_MM * ROTATION_SCALE_MM)));
+        let metric_inv = damping_metric_inv();
         // Each contact stays closed: n·(J ξ + a) = 0.
         let row = |f: usize, l: &Line| RowVector3::new(l.normal.x, l.normal.y, l.normal.dot(&perp(arm(f))));
         let closing = |f: usize, l: &Line| -l.normal.dot(&rotate(st.fingers[f].approach, th));
@@ -303,16 +308,20 @@ impl<'a> Approach<'a> {
         lines[finger].iter().copied().find(|l| l.contact == contact).unwrap_or(lines[finger][0])
     }
 
-    /// Takes the line of each finger's contacts tangent to the part's edge
-    /// at the finger's centre `x` (part frame): on an arc the normal turns
-    /// as the finger moves along it.
+    /// Takes the normal of each of finger `i`'s contacts where its centre
+    /// `x` (part frame) is: on an arc the normal turns as the finger moves
+    /// along it.
     fn retake_lines(&self, i: usize, x: Point2<f64>) {
-        let st = self.statics;
         for l in self.lines.borrow_mut()[i].iter_mut() {
-            let (d, n) = st.contacts[l.contact].edge.distance(&x);
-            l.normal = n;
-            l.point = x - n * d;
+            l.normal = self.statics.contacts[l.contact].edge.distance(&x).1;
         }
+    }
+
+    /// Finger `i`'s centre about the gripper's origin, part frame, with the
+    /// gripper turned by `th` and the fingers at travels `s`.
+    fn arm(&self, th: f64, s: &[f64], i: usize) -> Vector2<f64> {
+        let f = &self.statics.fingers[i];
+        rotate(f.centre.coords + f.approach * s[i], th)
     }
 
     /// Follows the approach from the gripper's start offset in the part
@@ -333,8 +342,7 @@ impl<'a> Approach<'a> {
             now.copy_from_slice(planned);
         }
         // Finger i's centre about the gripper's origin, part frame.
-        let arm =
-            |th: f64, s: &[f64], i: usize| rotate(st.fingers[i].centre.coords + st.fingers[i].approach * s[i], th);
+        let arm = |th: f64, s: &[f64], i: usize| self.arm(th, s, i);
         let mut travelled = 0.0;
         while held.iter().any(|h| h.is_none()) && travelled < MAX_TRAVEL_MM {
             let landed: Vec<usize> = (0..m).filter(|&i| held[i].is_some()).collect();

@@ -73,6 +73,8 @@ pub(super) struct DeadZone {
     /// With three independent generators, the zone is a parallelepiped:
     /// the inverse of their matrix says at once whether a drive is inside.
     inverse: Option<Matrix3<f64>>,
+    /// The largest friction wrench's size, the scale of a slide's rest.
+    friction: f64,
 }
 
 impl DeadZone {
@@ -89,12 +91,14 @@ impl DeadZone {
             [a, b, c] => Matrix3::from_columns(&[*a, *b, *c]).try_inverse(),
             _ => None,
         };
+        let friction = forces.iter().map(|f| f.norm()).fold(0.0, f64::max);
         Some(DeadZone {
             #[cfg(test)]
             generators: generators.clone(),
             drive: half * stiffness * half,
             forces,
             inverse,
+            friction,
         })
     }
 
@@ -108,8 +112,7 @@ impl DeadZone {
         let mut trial = c.clone();
         // Rest: what friction cannot balance is negligible beside the
         // friction there is, or (without friction) beside the drive at the start.
-        let friction = self.forces.iter().map(|f| f.norm()).fold(0.0, f64::max);
-        let tolerance = 1e-7 * friction + 1e-6 * (self.drive * u).norm();
+        let tolerance = 1e-7 * self.friction + 1e-6 * (self.drive * u).norm();
         let mut r = self.unbalanced(&u, &mut c);
         for _ in 0..MAX_STEPS {
             let size = r.norm();
