@@ -326,6 +326,12 @@ pub struct PartModel {
     pub projection: Option<Projection>,
 }
 
+/// How far (mm) a part's vertex may lie from its frame's origin: 100 m,
+/// far beyond any sheet-metal part a gripper holds. A coordinate past it is
+/// a units mistake or a damaged file, and it would make the loaders and
+/// the solver sample edges without end.
+pub const MAX_COORDINATE_MM: f64 = 1.0e5;
+
 /// What is wrong with a part model, and where.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PartError {
@@ -335,6 +341,8 @@ pub enum PartError {
     TooFewVertices { loop_index: usize, count: usize },
     #[error("loop {loop_index} vertex {vertex} is not finite: ({x}, {y}) mm")]
     NotFinite { loop_index: usize, vertex: usize, x: f64, y: f64 },
+    #[error("loop {loop_index} vertex {vertex} at ({x:.3e}, {y:.3e}) mm lies more than {MAX_COORDINATE_MM} mm from the part's origin; check the file's units (`units` in the descriptor) and coordinates")]
+    TooFar { loop_index: usize, vertex: usize, x: f64, y: f64 },
     #[error("loop {loop_index} has zero area; check its vertices_mm")]
     Degenerate { loop_index: usize },
     #[error("loop {loop_index} has a repeated vertex at ({x:.3}, {y:.3}) mm (vertex {vertex})")]
@@ -456,6 +464,9 @@ impl PartModel {
             for (vi, v) in lp.vertices_mm.iter().enumerate() {
                 if !v.x.is_finite() || !v.y.is_finite() {
                     return Err(PartError::NotFinite { loop_index: li, vertex: vi, x: v.x, y: v.y });
+                }
+                if v.x.abs().max(v.y.abs()) > MAX_COORDINATE_MM {
+                    return Err(PartError::TooFar { loop_index: li, vertex: vi, x: v.x, y: v.y });
                 }
             }
             let n = lp.vertices_mm.len();

@@ -25,6 +25,8 @@ pub mod descriptor;
 pub mod dxf_import;
 pub mod inspect;
 pub mod loops;
+#[cfg(test)]
+mod property_tests;
 #[cfg(feature = "service")]
 pub mod service;
 pub mod sheet3d;

@@ -211,8 +211,25 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
             ));
         }
     }
-    let drawing = dxf::Drawing::load(&mut std::io::Cursor::new(&bytes))
-        .map_err(|e| format!("{file}: not a readable DXF file: {e} (line numbers count DXF lines)"))?;
+    // The dxf crate panics on some damaged values (a header date past the
+    // calendar's end): that is a bad file, reported as one, never a crash of
+    // the service that loads it.
+    let loaded = std::panic::catch_unwind(|| dxf::Drawing::load(&mut std::io::Cursor::new(&bytes)));
+    let drawing = match loaded {
+        Ok(loaded) => {
+            loaded.map_err(|e| format!("{file}: not a readable DXF file: {e} (line numbers count DXF lines)"))?
+        }
+        Err(panic) => {
+            let why = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("no message");
+            return Err(format!(
+                "{file}: not a readable DXF file: the DXF reader gave up on a damaged value ({why}); export the drawing again"
+            ));
+        }
+    };
     let mut report = DxfReport::default();
     use dxf::enums::Units;
     let (scale, unitless) = match drawing.header.default_drawing_units {

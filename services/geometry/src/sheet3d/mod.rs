@@ -137,6 +137,12 @@ pub fn load_mesh(path: &Path, scale: f64) -> Result<Mesh, String> {
         .map(|t| [remap[t[0] as usize], remap[t[1] as usize], remap[t[2] as usize]])
         .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
         .collect();
+    if triangles.is_empty() {
+        return Err(format!(
+            "{file}: every one of the mesh's {} triangles has two corners closer than 0.0001 mm: no surface left",
+            raw_t.len()
+        ));
+    }
     Ok(Mesh { vertices, triangles })
 }
 
