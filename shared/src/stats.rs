@@ -47,3 +47,13 @@ pub fn mix_seed(seed: u64, stream: u64) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
 }
+
+/// The budget of a property test (the services' `property_tests`):
+/// `default_cases` cases drawn from one fixed seed, so that every run, CI's
+/// included, tries the same cases; `PROPTEST_CASES` and `PROPTEST_RNG_SEED`
+/// choose others for a longer hunt. Returns (cases, seed).
+pub fn property_test_budget(default_cases: u32) -> (u32, u64) {
+    let var = |name: &str| std::env::var(name).ok().and_then(|v| v.parse::<u64>().ok());
+    let cases = var("PROPTEST_CASES").map_or(default_cases, |n| n.min(u32::MAX as u64) as u32);
+    (cases, var("PROPTEST_RNG_SEED").unwrap_or(0x5eed_2026))
+}

@@ -18,6 +18,8 @@
 //!   contact publications).
 
 pub mod mechanics;
+#[cfg(test)]
+mod property_tests;
 pub mod robot;
 #[cfg(feature = "service")]
 pub mod service;

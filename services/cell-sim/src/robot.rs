@@ -46,6 +46,15 @@ pub struct PartErrors {
     pub squareness_std_mm: f64,
 }
 
+/// The most fingers a grasp may have: the mechanics handle any number, but
+/// a gripper carries a few; more is a malformed request.
+pub const MAX_FINGERS: usize = 8;
+/// The largest finger radius (mm) a request may name.
+pub const MAX_FINGER_RADIUS_MM: f64 = 100.0;
+/// The largest placement error spread (mm or mrad per axis) a request may
+/// name: beyond it the part is not on the station at all.
+pub const MAX_PLACEMENT_STD: f64 = 1000.0;
+
 /// Distinct random streams drawn from one request seed.
 const FINGER_STREAM: u64 = 0x66_69_6e_67_65_72;
 const MOVE_STREAM: u64 = 0x6d_6f_76_65;
@@ -147,6 +156,63 @@ impl SimRobot {
         let reached = error * target;
         let distance = (target.translation.vector - from.translation.vector).norm();
         (reached, distance / self.robot.speed_mm_s.max(1e-9))
+    }
+
+    /// Refuses an execute request the gripper cannot carry out, before any
+    /// simulation: the part invalid, a grasp this gripper does not have
+    /// fingers for, or values no gripper reaches (a finger radius or
+    /// position past 100 m, an approach that is not a unit vector, a
+    /// negative error spread).
+    ///
+    /// Returns the reason, naming the field and its value (mm, rad).
+    pub fn check_request(&self, req: &ExecuteRequest) -> Result<(), String> {
+        use rfa_shared::part::MAX_COORDINATE_MM;
+        req.part.clone().validate().map_err(|e| format!("part in the request is invalid: {e}"))?;
+        let g = &req.grasp;
+        let n = g.fingers.len();
+        if !(2..=MAX_FINGERS).contains(&n) {
+            return Err(format!("grasp has {n} fingers; this gripper executes grasps of 2 to {MAX_FINGERS}"));
+        }
+        if !(g.finger_radius_mm > 0.0 && g.finger_radius_mm <= MAX_FINGER_RADIUS_MM) {
+            return Err(format!(
+                "grasp.finger_radius_mm = {}: a finger's radius lies in (0, {MAX_FINGER_RADIUS_MM}] mm",
+                g.finger_radius_mm
+            ));
+        }
+        let far = |v: f64| !(v.abs() <= MAX_COORDINATE_MM);
+        for (i, f) in g.fingers.iter().enumerate() {
+            let off = (f.approach.norm() - 1.0).abs();
+            if !(off <= 1e-6) {
+                return Err(format!(
+                    "grasp.fingers[{i}].approach = ({}, {}) is not a unit vector",
+                    f.approach.x, f.approach.y
+                ));
+            }
+            if far(f.centre_mm.x) || far(f.centre_mm.y) || far(f.height_mm) {
+                return Err(format!(
+                    "grasp.fingers[{i}] at ({:.3e}, {:.3e}) mm, height {:.3e} mm, lies more than {MAX_COORDINATE_MM} mm from the part's origin",
+                    f.centre_mm.x, f.centre_mm.y, f.height_mm
+                ));
+            }
+        }
+        for (what, pose) in [("grasp.gripper_in_part", &g.gripper_in_part), ("part_pose_world", &req.part_pose_world)] {
+            if pose.translation.vector.iter().any(|v| far(*v)) {
+                let t = pose.translation.vector;
+                return Err(format!(
+                    "{what} at ({:.3e}, {:.3e}, {:.3e}) mm lies more than {MAX_COORDINATE_MM} mm from its frame's origin",
+                    t.x, t.y, t.z
+                ));
+            }
+        }
+        if let Some(e) = &req.placement_error {
+            let spreads = [e.x_mm, e.y_mm, e.z_mm, e.rx_mrad, e.ry_mrad, e.rz_mrad];
+            if spreads.iter().any(|s| !(*s >= 0.0 && *s <= MAX_PLACEMENT_STD)) {
+                return Err(format!(
+                    "placement_error {spreads:?} (mm, mrad): each standard deviation lies in [0, {MAX_PLACEMENT_STD}]"
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Executes a grasp command.

@@ -40,12 +40,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                 let busy = busy.clone();
                 let bus = b.clone();
                 async move {
-                    if let Err(e) = req.part.clone().validate() {
-                        return Err(ErrorReply::bad_request(format!("part in the request is invalid: {e}")));
-                    }
-                    if req.grasp.fingers.len() < 2 {
-                        return Err(ErrorReply::bad_request("grasp has fewer than 2 fingers"));
-                    }
+                    robot.check_request(&req).map_err(ErrorReply::bad_request)?;
                     let mut world = busy.lock().await;
                     world.may_grasp().map_err(|e| ErrorReply::bad_request(e.to_string()))?;
                     // The mechanics run on a blocking thread; live messages

@@ -241,18 +241,12 @@ fn obj_from_stl(stl: &[u8]) -> String {
     s
 }
 
-/// `n` cases from a fixed seed, so that CI runs the same cases every time;
-/// `PROPTEST_CASES` and `PROPTEST_RNG_SEED` choose others for a longer hunt.
-/// No regression files are written into the source tree.
+/// `n` cases from a fixed seed (see `property_test_budget`); no regression
+/// files written into the source tree.
 fn cases(n: u32) -> ProptestConfig {
-    let mut config = ProptestConfig { failure_persistence: None, ..ProptestConfig::default() };
-    if std::env::var_os("PROPTEST_CASES").is_none() {
-        config.cases = n;
-    }
-    if config.rng_seed == proptest::test_runner::RngSeed::Random {
-        config.rng_seed = proptest::test_runner::RngSeed::Fixed(0x5eed_2026);
-    }
-    config
+    let (cases, seed) = rfa_shared::stats::property_test_budget(n);
+    let rng_seed = proptest::test_runner::RngSeed::Fixed(seed);
+    ProptestConfig { cases, rng_seed, failure_persistence: None, ..ProptestConfig::default() }
 }
 
 proptest! {

@@ -62,6 +62,20 @@ pub fn sample_count(part: &PartModel, req: &SolveRequest) -> Result<usize, Solve
 
 /// Samples the centre curves (step 1).
 fn discretize(curves: &[CentreCurve], req: &SolveRequest) -> Result<Vec<Sample>, SolveError> {
+    if !(req.spacing_mm >= 0.01) {
+        return Err(SolveError::Spacing(req.spacing_mm));
+    }
+    // Counted before any is taken: a request's spacing must not make the
+    // solver allocate without bound before it can refuse.
+    let planned: f64 =
+        curves.iter().flat_map(|c| &c.elements).map(|e| (e.len() / req.spacing_mm).ceil().max(1.0)).sum();
+    if planned > MAX_SAMPLES as f64 {
+        return Err(SolveError::TooManySamples {
+            samples: planned.min(usize::MAX as f64) as usize,
+            spacing_mm: req.spacing_mm,
+            limit: MAX_SAMPLES,
+        });
+    }
     let mut samples = Vec::new();
     for curve in curves {
         let first = samples.len();

@@ -37,6 +37,8 @@ pub mod curve;
 pub mod exact;
 pub mod pipeline;
 pub mod predict;
+#[cfg(all(test, feature = "service"))]
+mod property_tests;
 pub mod reference;
 #[cfg(feature = "service")]
 pub mod service;

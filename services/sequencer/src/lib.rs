@@ -19,6 +19,8 @@
 pub mod describe;
 pub mod job;
 pub mod journal;
+#[cfg(all(test, feature = "service"))]
+mod property_tests;
 pub mod report;
 #[cfg(feature = "service")]
 pub mod service;

@@ -169,7 +169,21 @@ pub fn resolve_journal(
 ) -> Result<std::path::PathBuf, ErrorReply> {
     use std::path::Component;
     let dir = config.journal_dir();
-    let Some(p) = requested else { return Ok(journal_path(config, job)) };
+    let never_through_a_link = |path: std::path::PathBuf, refuse: &dyn Fn(&str) -> ErrorReply| {
+        if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Err(refuse("a symbolic link is never written through"));
+        }
+        Ok(path)
+    };
+    let Some(p) = requested else {
+        let path = journal_path(config, job);
+        let shown = path.display().to_string();
+        return never_through_a_link(path, &|why| {
+            ErrorReply::bad_request(format!(
+                "the journal of job {job}, {shown}: {why}; remove the link or give the job another journal (journal = \"my-run.jsonl\")"
+            ))
+        });
+    };
     let refuse = |why: &str| {
         ErrorReply::bad_request(format!(
             "journal = {:?}: {why}; a journal is a .jsonl file in the sequencer's journal directory {} (cell.journal_dir): give a file name such as \"my-run.jsonl\"",
@@ -197,11 +211,7 @@ pub fn resolve_journal(
     if !name_ok {
         return Err(refuse("a journal's name is letters, digits, '.', '-' and '_', ending in .jsonl"));
     }
-    let path = dir.join(name);
-    if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
-        return Err(refuse("a symbolic link is never written through"));
-    }
-    Ok(path)
+    never_through_a_link(dir.join(name), &refuse)
 }
 
 /// The job the sequencer runs now.
