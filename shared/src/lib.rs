@@ -45,6 +45,8 @@ pub mod keys;
 pub mod msg;
 pub mod part;
 pub mod pose;
+#[cfg(test)]
+mod property_tests;
 pub mod stats;
 
 pub use ids::{CellId, JobId, PartId, RobotId, ServiceName};

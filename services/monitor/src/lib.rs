@@ -14,6 +14,8 @@
 //!   fetches part geometry from the geometry service once per part version.
 
 pub mod campaign;
+#[cfg(test)]
+mod property_tests;
 pub mod readback;
 pub mod recorder;
 #[cfg(feature = "service")]
