@@ -277,6 +277,73 @@ async fn malformed_requests_get_an_error_and_the_services_keep_serving() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn every_queryable_refuses_garbage_and_hostile_values_and_keeps_serving() {
+    use rfa_shared::msg::{ErrorKind, ExecuteOutcome, ExecuteRequest, GraspStatus};
+    let services = [ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim, ServiceName::Sequencer];
+    let (bus, trigger, handles) = in_process_cell(&services, |_| {}).await;
+    let cell = bus.cell().clone();
+    let t = Duration::from_secs(30);
+    let robot = rfa_shared::ids::RobotId::new("robot-a").unwrap();
+    let plate = PartId::new("plate").unwrap();
+    let queryables = [
+        keys::geometry_parts(&cell),
+        keys::geometry_part(&cell, &plate),
+        keys::grasp_solve(&cell),
+        keys::robot_execute(&cell, &robot),
+        keys::robot_move(&cell, &robot),
+        keys::robot_release(&cell, &robot),
+        keys::sequencer_run(&cell),
+        keys::cell_description(&cell),
+    ];
+    // The read-only keys take an empty request and ignore fields they do not
+    // know; every key that acts refuses them.
+    let read_only = [&queryables[0], &queryables[1], &queryables[7]];
+    for key in &queryables {
+        let mut garbage = vec![&b"{not json"[..], b"[1,2,3]", b"\xff\xfe"];
+        if !read_only.contains(&key) {
+            garbage.push(b"{\"trial\": -1}");
+        }
+        for bytes in garbage {
+            match bus.request_bytes::<Value>(key, bytes.to_vec(), t).await {
+                Err(BusError::Remote { reply, .. }) => {
+                    assert_eq!(reply.kind, ErrorKind::BadRequest, "{key}: {reply:?}")
+                }
+                other => panic!(
+                    "{key} given {:?}: expected a bad-request reply, got {other:?}",
+                    String::from_utf8_lossy(bytes)
+                ),
+            }
+        }
+    }
+    // Well-formed but hostile: refused before any simulation, naming the field.
+    let fixture = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/messages/execute-plate.json"),
+    )
+    .unwrap();
+    let good: ExecuteRequest = serde_json::from_str(&fixture).unwrap();
+    let mut hostile = good.clone();
+    hostile.grasp.finger_radius_mm = 1e300;
+    let e = bus.request::<_, ExecuteOutcome>(&keys::robot_execute(&cell, &robot), &hostile, t).await.unwrap_err();
+    assert!(e.to_string().contains("finger_radius_mm"), "{e}");
+    // Every service still serves.
+    let parts: PartList = bus.request(&keys::geometry_parts(&cell), &serde_json::json!({}), t).await.unwrap();
+    assert!(parts.parts.iter().any(|p| p.id == plate));
+    let solved: SolveReply =
+        bus.request(&keys::grasp_solve(&cell), &SolveRequest::new(plate.clone()), t).await.unwrap();
+    assert!(!solved.grasps.is_empty());
+    let held: ExecuteOutcome = bus.request(&keys::robot_execute(&cell, &robot), &good, t).await.unwrap();
+    assert_eq!(held.status, GraspStatus::Held, "{:?}", held.status);
+    let d: rfa_shared::msg::CellDescription =
+        bus.request(&keys::cell_description(&cell), &serde_json::json!({}), t).await.unwrap();
+    assert_eq!(d.cell, cell);
+    trigger.trigger();
+    for h in handles {
+        h.await.unwrap().unwrap();
+    }
+    bus.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn the_sequencer_names_the_services_it_is_missing() {
     let (bus, trigger, handles) =
         in_process_cell(&[ServiceName::Sequencer, ServiceName::Geometry], |c| c.cell.cell.service_timeout_s = 1.0)
