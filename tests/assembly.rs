@@ -189,9 +189,21 @@ fn a_run_killed_with_sigkill_resumes_without_losing_or_repeating_trials() {
     assert_eq!(trials, (0..12).collect::<Vec<_>>());
 }
 
-#[test]
-fn a_killed_robot_service_pauses_the_job_until_it_returns() {
-    let cfg = config_copy("pause", &[("request_timeout_s = 120", "request_timeout_s = 5")]);
+/// What a robot service suffers mid-job in [`robot_service_fault`].
+#[derive(Clone, Copy, PartialEq)]
+enum RobotFault {
+    /// SIGKILL, then a fresh `rfa serve cell-sim`.
+    Killed,
+    /// SIGSTOP (the process hangs, its connections stay open), then SIGCONT.
+    Stopped,
+}
+
+/// A job of 60 trials whose cell-sim suffers `fault` after 3 trials: the job
+/// pauses with a status naming cell-sim, runs no trial while it is gone,
+/// and completes once it is back with every trial journaled once.
+fn robot_service_fault(fault: RobotFault) {
+    let name = if fault == RobotFault::Killed { "pause" } else { "stop" };
+    let cfg = config_copy(name, &[("request_timeout_s = 120", "request_timeout_s = 5")]);
     // The sequencer's journal directory (cell.journal_dir, relative to the
     // config's parent): a remote client names only the file.
     let journal = cfg.parent().unwrap().join("out/journal/j.jsonl");
@@ -202,9 +214,11 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     for s in ["geometry", "grasp-solver", "sequencer"] {
         procs.0.push(serve(s));
     }
-    let mut sim = serve("cell-sim");
+    // In Procs from the start: a failing test leaves no process behind, a
+    // stopped one included (SIGKILL ends it).
+    let mut sim = Procs(vec![serve("cell-sim")]);
     let status_log = cfg.parent().unwrap().join("job.err");
-    let job = rfa()
+    let mut job = Procs(vec![rfa()
         .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "60", "--json", "--config"])
         .arg(&cfg)
         .arg("--journal")
@@ -212,7 +226,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
         .stdout(Stdio::piped())
         .stderr(std::fs::File::create(&status_log).unwrap())
         .spawn()
-        .unwrap();
+        .unwrap()]);
     // Watch the status channel from a client of our own.
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let statuses = std::sync::Arc::new(std::sync::Mutex::new(Vec::<StatusMsg>::new()));
@@ -233,8 +247,17 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
         }
     });
     wait_until("3 journaled trials", Duration::from_secs(60), || journal_trials(&journal).len() >= 3);
-    sim.kill().unwrap();
-    sim.wait().unwrap();
+    let signal = |sig: &str, pid: u32| {
+        let ok = std::process::Command::new("kill").args([sig, &pid.to_string()]).status().unwrap().success();
+        assert!(ok, "kill {sig} {pid}");
+    };
+    match fault {
+        RobotFault::Killed => {
+            sim.0[0].kill().unwrap();
+            sim.0[0].wait().unwrap();
+        }
+        RobotFault::Stopped => signal("-STOP", sim.0[0].id()),
+    }
     wait_until("a paused status naming cell-sim", Duration::from_secs(30), || {
         statuses
             .lock()
@@ -246,13 +269,14 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     assert!(paused_at < 60, "the job ended before cell-sim was killed");
     std::thread::sleep(Duration::from_millis(500));
     assert_eq!(journal_trials(&journal).len(), paused_at, "trials went on while cell-sim was gone");
-    procs.0.push(serve("cell-sim"));
+    match fault {
+        RobotFault::Killed => sim.0.push(serve("cell-sim")),
+        RobotFault::Stopped => signal("-CONT", sim.0[0].id()),
+    }
     // A hang is a failure with the job's log, not a stuck test run.
-    let mut job = job;
     let deadline = std::time::Instant::now() + Duration::from_secs(300);
-    while job.try_wait().unwrap().is_none() {
+    while job.0[0].try_wait().unwrap().is_none() {
         if std::time::Instant::now() > deadline {
-            let _ = job.kill();
             panic!(
                 "the job did not end within 300 s of cell-sim's return: {}",
                 std::fs::read_to_string(&status_log).unwrap_or_default()
@@ -260,7 +284,7 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
         }
         std::thread::sleep(Duration::from_millis(200));
     }
-    let out = job.wait_with_output().unwrap();
+    let out = job.0.pop().unwrap().wait_with_output().unwrap();
     assert!(out.status.success(), "{}", std::fs::read_to_string(&status_log).unwrap_or_default());
     let v = json_stdout(&out);
     assert_eq!(v["trials"], 60, "{v}");
@@ -268,6 +292,16 @@ fn a_killed_robot_service_pauses_the_job_until_it_returns() {
     let mut trials = journal_trials(&journal);
     trials.sort();
     assert_eq!(trials, (0..60).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_killed_robot_service_pauses_the_job_until_it_returns() {
+    robot_service_fault(RobotFault::Killed);
+}
+
+#[test]
+fn a_stopped_robot_service_pauses_the_job_naming_it_and_the_job_completes_when_it_continues() {
+    robot_service_fault(RobotFault::Stopped);
 }
 
 #[test]

@@ -25,6 +25,15 @@ enum Live {
     Contacts(ContactsMsg),
 }
 
+/// Identifies an execute request by its content (JSON), so that the same
+/// request asked again is recognised (see [`RobotWorld::repeated`]).
+fn request_fingerprint(req: &ExecuteRequest) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    serde_json::to_string(req).unwrap_or_default().hash(&mut h);
+    h.finish()
+}
+
 pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shutdown) -> Result<(), BusError> {
     let mut tasks = Vec::new();
     for rc in &cell.robots {
@@ -41,7 +50,12 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                 let bus = b.clone();
                 async move {
                     robot.check_request(&req).map_err(ErrorReply::bad_request)?;
+                    let fingerprint = request_fingerprint(&req);
                     let mut world = busy.lock().await;
+                    if let Some(done) = world.repeated(fingerprint) {
+                        tracing::info!(robot = %done.robot, trial = done.trial, "grasp request repeated: answered with the grasp already made");
+                        return Ok(done);
+                    }
                     world.may_grasp().map_err(|e| ErrorReply::bad_request(e.to_string()))?;
                     // The mechanics run on a blocking thread; live messages
                     // flow back through a bounded channel and are published
@@ -88,7 +102,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         };
                     }
                     let outcome = worker.await.map_err(|e| ErrorReply::failed(format!("simulation task failed: {e}")))?;
-                    world.grasped(part_of_request, &outcome);
+                    world.grasped(part_of_request, &outcome, fingerprint);
                     tracing::info!(robot = %outcome.robot, trial = outcome.trial, steps = outcome.steps, status = ?outcome.status, "grasp executed");
                     Ok(outcome)
                 }

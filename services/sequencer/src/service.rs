@@ -61,11 +61,47 @@ impl BusPort {
         key: &str,
         req: &Req,
     ) -> Result<Rep, String> {
+        // Since when an alive service has not answered (a hung process keeps
+        // its liveliness token until its session's lease runs out).
+        let mut unanswered_since: Option<std::time::Instant> = None;
         loop {
-            match self.bus.request::<Req, Rep>(key, req, self.request_timeout).await {
+            let result = self.bus.request::<Req, Rep>(key, req, self.request_timeout).await;
+            if result.is_ok() && unanswered_since.is_some() {
+                if let Some(job) = &self.job {
+                    self.publish_status(job, JobState::Resumed, None, &format!("{service} answers again"), None).await;
+                }
+            }
+            match result {
                 Err(BusError::Timeout { .. } | BusError::Gone { .. })
-                    if !self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) =>
+                    if self.bus.alive_services().await.map(|s| s.contains(&service)).unwrap_or(false) =>
                 {
+                    // Asked again: every request the sequencer sends may be
+                    // repeated (reads, a move to a taught pose with its seed,
+                    // a release, a grasp that cell-sim answers from the grasp
+                    // already made).
+                    let since = *unanswered_since.get_or_insert_with(std::time::Instant::now);
+                    let waited = since.elapsed() + self.request_timeout;
+                    if waited > self.pause_timeout {
+                        return Err(format!(
+                            "{service} has not answered {key} for {:.0} s although its liveliness token is there: the process is hung or overloaded; restart it (rfa serve {service}) and resume the job (rfa job --resume), or raise cell.pause_timeout_s",
+                            waited.as_secs_f64()
+                        ));
+                    }
+                    if let Some(job) = &self.job {
+                        self.publish_status(
+                            job,
+                            JobState::Paused,
+                            None,
+                            &format!(
+                                "waiting for {service}: no answer on {key} within {:.0} s (request_timeout_s) although it is alive; asking again",
+                                self.request_timeout.as_secs_f64()
+                            ),
+                            None,
+                        )
+                        .await;
+                    }
+                }
+                Err(BusError::Timeout { .. } | BusError::Gone { .. }) => {
                     if let Some(job) = &self.job {
                         self.publish_status(
                             job,
