@@ -76,6 +76,67 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
     check_summary(&v, 25);
 }
 
+#[tokio::test(flavor = "multi_thread")]
+async fn one_of_two_instances_of_a_service_leaving_leaves_the_other_alive_and_serving() {
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cfg = config_dir();
+    let serve = |s: &str| {
+        rfa()
+            .args(["serve", s, "--connect", &ep, "--config"])
+            .arg(&cfg)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut first = Procs(vec![serve("geometry")]);
+    procs.0.push(serve("geometry"));
+    let config = ConfigDir::load(&cfg).unwrap();
+    let bus = Bus::open(
+        config.cell.cell.id.clone(),
+        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
+    )
+    .await
+    .unwrap();
+    let t = Duration::from_secs(30);
+    // Both instances up: two tokens, one per process.
+    let tokens = |bus: &Bus| {
+        let bus = bus.clone();
+        async move {
+            let mut n = 0;
+            for _ in 0..100 {
+                n = bus.alive_instances(ServiceName::Geometry).await.unwrap().len();
+                if n == 2 {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            n
+        }
+    };
+    assert_eq!(tokens(&bus).await, 2, "two geometry instances expected");
+    first.0[0].kill().unwrap();
+    first.0[0].wait().unwrap();
+    // The survivor's token stays, and it answers.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    loop {
+        let left = bus.alive_instances(ServiceName::Geometry).await.unwrap();
+        if left.len() == 1 {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "the killed instance's token did not go: {left:?}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    assert!(bus.alive_services().await.unwrap().contains(&ServiceName::Geometry));
+    bus.wait_for(&[ServiceName::Geometry], Duration::from_secs(5)).await.unwrap();
+    let parts: PartList = bus.request(&keys::geometry_parts(bus.cell()), &serde_json::json!({}), t).await.unwrap();
+    assert!(parts.parts.iter().any(|p| p.id.as_str() == "plate"));
+    bus.close().await;
+}
+
 #[test]
 fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
     let dir = std::env::temp_dir().join(format!("rfa-e2e-{}", std::process::id()));

@@ -642,6 +642,18 @@ impl Bus {
 
     /// The services alive right now.
     pub async fn alive_services(&self) -> Result<BTreeSet<ServiceName>, BusError> {
+        Ok(self.alive_tokens().await?.into_iter().map(|(s, _)| s).collect())
+    }
+
+    /// The instances of `service` with a liveliness token now (their
+    /// instance ids, e.g. `pid1234`): two copies of a service on one router
+    /// are two entries, and one leaving removes only its own.
+    pub async fn alive_instances(&self, service: ServiceName) -> Result<BTreeSet<String>, BusError> {
+        Ok(self.alive_tokens().await?.into_iter().filter(|(s, _)| *s == service).map(|(_, i)| i).collect())
+    }
+
+    /// Every (service, instance) liveliness token of the cell now.
+    async fn alive_tokens(&self) -> Result<BTreeSet<(ServiceName, String)>, BusError> {
         let replies = self
             .session
             .liveliness()
@@ -652,9 +664,7 @@ impl Bus {
         let mut alive = BTreeSet::new();
         while let Ok(reply) = replies.recv_async().await {
             if let Ok(sample) = reply.result() {
-                if let Some((s, _)) = keys::parse_alive(sample.key_expr().as_str()) {
-                    alive.insert(s);
-                }
+                alive.extend(keys::parse_alive(sample.key_expr().as_str()));
             }
         }
         Ok(alive)
