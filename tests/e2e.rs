@@ -405,6 +405,81 @@ async fn every_queryable_refuses_garbage_and_hostile_values_and_keeps_serving() 
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn a_part_edited_while_a_job_runs_leaves_that_job_on_its_version_and_the_next_job_gets_the_new_one() {
+    use rfa_shared::msg::StatusMsg;
+    let cfg = support::config_copy("part-edit", &[]);
+    let journals = cfg.parent().unwrap().join("journals");
+    let (root, dir) = (cfg.clone(), journals.clone());
+    let (bus, trigger, handles) = in_process_cell(
+        &[ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim, ServiceName::Sequencer],
+        move |c| {
+            c.root = root;
+            c.cell.cell.journal_dir = dir;
+        },
+    )
+    .await;
+    let statuses = bus.subscribe::<StatusMsg>(&keys::sequencer_status(bus.cell())).await.unwrap();
+    let key = keys::sequencer_run(bus.cell());
+    let run = |journal: &str, trials: u64| RunRequest {
+        job: Some(JobId::new("plate-inside-out").unwrap()),
+        trials: Some(trials),
+        seed: Some(5),
+        resume: false,
+        journal: Some(journal.into()),
+        force: false,
+    };
+    let t = Duration::from_secs(900);
+    let first = {
+        let (bus, key, req) = (bus.clone(), key.clone(), run("first.jsonl", 40));
+        tokio::spawn(async move { bus.request::<_, Value>(&key, &req, t).await })
+    };
+    let part = |bus: Bus| async move {
+        bus.request::<_, PartModel>(
+            &keys::geometry_part(bus.cell(), &PartId::new("plate").unwrap()),
+            &serde_json::json!({}),
+            Duration::from_secs(30),
+        )
+        .await
+        .unwrap()
+        .version
+    };
+    let started = std::time::Instant::now();
+    while !journals.join("first.jsonl").exists() {
+        assert!(started.elapsed() < Duration::from_secs(120), "the first job never started");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // Edited mid-job (a comment: the store re-imports on any change).
+    let descriptor = cfg.join("parts/plate.toml");
+    let text = std::fs::read_to_string(&descriptor).unwrap();
+    std::fs::write(&descriptor, format!("{text}\n# edited while a job runs\n")).unwrap();
+    let edited_at = std::time::Instant::now();
+    while part(bus.clone()).await < 2 {
+        assert!(edited_at.elapsed() < Duration::from_secs(30), "geometry never re-imported the edited part");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(!first.is_finished(), "the first job ended before the part was re-imported: make it longer");
+    let summary = first.await.unwrap().expect("the first job completes");
+    assert_eq!(summary["trials"], 40, "{summary}");
+    let second: Value = bus.request(&key, &run("second.jsonl", 3), t).await.unwrap();
+    assert_eq!(second["trials"], 3, "{second}");
+    // What each job solved, as its status said.
+    let mut solved = Vec::new();
+    while let Ok(Some(m)) = tokio::time::timeout(Duration::from_millis(200), statuses.recv()).await {
+        if let Ok(m) = m.value {
+            if m.state == rfa_shared::msg::JobState::Solving {
+                solved.push(m.detail);
+            }
+        }
+    }
+    assert_eq!(solved, ["plate v1", "plate v2"], "one solve per job, each on the version it started with");
+    trigger.trigger();
+    for h in handles {
+        h.await.unwrap().unwrap();
+    }
+    bus.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn the_sequencer_names_the_services_it_is_missing() {
     let (bus, trigger, handles) =
         in_process_cell(&[ServiceName::Sequencer, ServiceName::Geometry], |c| c.cell.cell.service_timeout_s = 1.0)

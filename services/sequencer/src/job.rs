@@ -155,7 +155,7 @@ async fn fetch_and_solve<P: CellPort>(
 ) -> Result<(PartModel, Grasp), String> {
     let Target { part, robot, placement_error, solver } = target;
     port.status(job, JobState::FetchingPart, None, part.as_str()).await;
-    let model = port.part(part).await?;
+    let mut model = port.part(part).await?;
     port.status(job, JobState::Solving, None, &format!("{} v{}", model.id, model.version)).await;
     let mut sreq = config.cell.gripper.solve_request(model.id.clone());
     sreq.mode = job.mode;
@@ -168,7 +168,33 @@ async fn fetch_and_solve<P: CellPort>(
     sreq.max_results = solver.rank.max(sreq.max_results);
     sreq.order = solver.order;
     sreq.errors = config.cell.error_sources(robot, placement_error);
-    let solved = port.solve(&sreq).await?;
+    // The solver reads the part from geometry itself: an edit landing
+    // between the two reads would pair a grasp of one version with the
+    // model of another. The job runs on one version, the one it solved.
+    let mut solved = port.solve(&sreq).await?;
+    for _ in 0..3 {
+        if solved.part_version == model.version {
+            break;
+        }
+        port.status(
+            job,
+            JobState::Solving,
+            None,
+            &format!(
+                "{} changed while it was solved (v{} → v{}): solving again",
+                model.id, model.version, solved.part_version
+            ),
+        )
+        .await;
+        model = port.part(part).await?;
+        solved = port.solve(&sreq).await?;
+    }
+    if solved.part_version != model.version {
+        return Err(format!(
+            "job {}: part {} keeps changing (version {} fetched, {} solved); run the job once its files are saved",
+            job.id, model.id, model.version, solved.part_version
+        ));
+    }
     let Some(grasp) = solved.grasps.iter().find(|g| g.rank == solver.rank).cloned() else {
         return Err(format!(
             "job {}: solver returned {} grasps for {}, none of rank {} (lower solver.rank)",
