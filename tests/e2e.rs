@@ -681,6 +681,61 @@ fn grasp_trials(journal: &std::path::Path) -> Vec<u64> {
 }
 
 #[test]
+fn a_journal_write_that_fails_stops_the_job_with_a_clear_error_and_loses_no_recorded_trial() {
+    // The journal on a 24 KiB tmpfs in a mount namespace of the test's own:
+    // the disk fills after a few trials. The tmpfs goes with the namespace,
+    // so the script copies out what the job left.
+    let dir = support::temp_dir("journal-full");
+    let (mnt, out) = (dir.join("full"), dir.join("out"));
+    std::fs::create_dir_all(&mnt).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    let script = format!(
+        r#"mount -t tmpfs -o size=24k tmpfs "$1" || exit 90
+"$2" run --listen tcp/127.0.0.1:{} --config "$3" --job plate-inside-out --trials 200 --journal "$1/j.jsonl" --json >"$4/stdout" 2>"$4/stderr"
+echo $? >"$4/rc"
+cp "$1/j.jsonl" "$4/j.jsonl""#,
+        free_port()
+    );
+    let ran = std::process::Command::new("unshare")
+        .args(["-m", "sh", "-c", &script, "sh"])
+        .arg(&mnt)
+        .arg(env!("CARGO_BIN_EXE_rfa"))
+        .arg(config_dir())
+        .arg(&out)
+        .output_within(COMMAND_LIMIT);
+    assert!(ran.status.success(), "the mount namespace could not be set up: {}", String::from_utf8_lossy(&ran.stderr));
+    let rc: i32 = std::fs::read_to_string(out.join("rc")).unwrap().trim().parse().unwrap();
+    let said =
+        std::fs::read_to_string(out.join("stderr")).unwrap() + &std::fs::read_to_string(out.join("stdout")).unwrap();
+    assert_ne!(rc, 0, "the job went on with a full disk: {said}");
+    for named in ["j.jsonl", "No space left on device", "--resume"] {
+        assert!(said.contains(named), "{named} not in: {said}");
+    }
+    // Every whole line is a record; at most the last, cut short by the full
+    // disk, is not.
+    let text = std::fs::read_to_string(out.join("j.jsonl")).unwrap();
+    let recorded: Vec<u64> = text
+        .split_inclusive('\n')
+        .filter(|l| l.ends_with('\n'))
+        .map(|l| serde_json::from_str::<Value>(l).unwrap_or_else(|e| panic!("a whole line does not parse ({e}): {l}")))
+        .filter_map(|v| v.get("grasp").and_then(|g| g["trial"].as_u64()))
+        .collect();
+    assert!(recorded.len() >= 2 && recorded.len() < 200, "{recorded:?}");
+    assert_eq!(recorded, (0..recorded.len() as u64).collect::<Vec<_>>());
+    // Resumed on a disk with room: the recorded trials are kept, not run again.
+    let journal = dir.join("j.jsonl");
+    std::fs::copy(out.join("j.jsonl"), &journal).unwrap();
+    let more = (recorded.len() + 2).to_string();
+    let resumed = rfa_run(&config_dir(), &["--job", "plate-inside-out", "--trials", &more, "--json", "--resume"])
+        .arg("--journal")
+        .arg(&journal)
+        .output_within(COMMAND_LIMIT);
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    assert_eq!(grasp_trials(&journal), (0..recorded.len() as u64 + 2).collect::<Vec<_>>());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn a_torn_last_journal_line_is_cut_off_on_resume_and_no_trial_is_lost_or_repeated() {
     let dir = support::temp_dir("torn");
     let journal = dir.join("plate.jsonl");

@@ -48,11 +48,16 @@ pub struct Journal {
 pub enum JournalError {
     /// A file operation failed: creating the journal's directory or file,
     /// opening, reading or repairing it, keeping the previous journal, or
-    /// writing and syncing a line (a full disk, a read-only mount, ...).
+    /// writing its header (a full disk, a read-only mount, ...).
     // Not a `source` field: the message carries the cause, and an error
     // chain would print it twice.
     #[error("cannot {action} {}: {cause}", .path.display())]
     Io { action: &'static str, path: PathBuf, cause: std::io::Error },
+    /// A trial's line could not be written (a full disk, a read-only
+    /// mount): the job stops; the lines before it are whole and kept, and a
+    /// resume cuts off a line the failure left half-written.
+    #[error("cannot write trial {trial}'s line to {}: {cause}; the trials before it are kept in the journal: make room on that disk (or move the journal) and continue with --resume", .path.display())]
+    Write { trial: u64, path: PathBuf, cause: std::io::Error },
     /// `--resume` of a file whose first line is not a journal header.
     #[error("{}: not a journal (no header line); remove it or run without --resume", .path.display())]
     NoHeader { path: PathBuf },
@@ -118,7 +123,10 @@ impl Journal {
         let mut bytes = serde_json::to_vec(line)
             .map_err(|e| JournalError::Encode { path: self.path.clone(), message: e.to_string() })?;
         bytes.push(b'\n');
-        self.file.write_all(&bytes).and_then(|_| self.file.sync_data()).map_err(io("write a line to", &self.path))
+        self.file.write_all(&bytes).and_then(|_| self.file.sync_data()).map_err(|cause| match line.trial() {
+            Some(trial) => JournalError::Write { trial, path: self.path.clone(), cause },
+            None => JournalError::Io { action: "write the header line to", path: self.path.clone(), cause },
+        })
     }
 }
 
