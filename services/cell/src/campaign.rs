@@ -110,9 +110,57 @@ impl CampaignFile {
         if file.cases.is_empty() {
             bail!("{}: no [[cases]]", path.display());
         }
+        file.check().map_err(|why| anyhow::anyhow!("{}: {why}", path.display()))?;
         Ok(file)
     }
+
+    /// The values a campaign cannot run with: a spread that is not a finite
+    /// number ≥ 0 (NaN or 1e308 in a hand edit would reach the simulator as
+    /// a pose error), a lever or tolerance that is not positive, a start
+    /// clearance or spacing out of range.
+    fn check(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 && v <= MAX_SETTING {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} must be a positive number of at most {MAX_SETTING}"))
+            }
+        };
+        positive("paper_rotation_lever_mm", self.paper_rotation_lever_mm)?;
+        positive("located_within_mm", self.located_within_mm)?;
+        for (i, c) in self.cases.iter().enumerate() {
+            let at = |field: &str| format!("cases[{i}] (case {}) {field}", c.case);
+            let e = c.before_std;
+            for (axis, v) in [
+                ("x_mm", e.x_mm),
+                ("y_mm", e.y_mm),
+                ("z_mm", e.z_mm),
+                ("rx_mrad", e.rx_mrad),
+                ("ry_mrad", e.ry_mrad),
+                ("rz_mrad", e.rz_mrad),
+            ] {
+                if !(v.is_finite() && (0.0..=MAX_SETTING).contains(&v)) {
+                    return Err(format!(
+                        "{} = {v} must be a spread between 0 and {MAX_SETTING} (mm or mrad)",
+                        at(&format!("before_std.{axis}"))
+                    ));
+                }
+            }
+            if let Some(clearance) = c.start_clearance_mm {
+                positive(&at("start_clearance_mm"), clearance)?;
+            }
+            positive(&at("spacing_mm"), c.spacing_mm)?;
+            if c.rank == 0 {
+                return Err(format!("{} = 0: ranks count from 1 (the best grasp)", at("rank")));
+            }
+        }
+        Ok(())
+    }
 }
+
+/// The largest spread, lever, tolerance or clearance (mm or mrad) a
+/// campaign may name: far beyond any bench, finite enough to simulate.
+const MAX_SETTING: f64 = 1000.0;
 
 /// Standard deviations in the six directions (mm, mrad).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, Default)]
@@ -567,4 +615,63 @@ pub fn write_outputs(dir: &Path, results: &[CaseResult], rows: &[TrialRow]) -> a
     std::fs::write(dir.join("trials.csv"), csv)?;
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({ "cases": results }))?)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod property_tests {
+    //! `campaign.toml` hand-edited: one setting replaced by a hostile value.
+    //! The property: the load fails naming the file, or every spread,
+    //! lever and tolerance it returns is a finite, non-negative number.
+    use super::CampaignFile;
+    use proptest::prelude::*;
+
+    const HOSTILE: &[&str] = &["nan", "inf", "-inf", "1e308", "-1", "0", "-0.0", "\"\"", "[]", "{}", "true"];
+
+    fn cases(n: u32) -> ProptestConfig {
+        let (cases, seed) = rfa_shared::stats::property_test_budget(n);
+        let rng_seed = proptest::test_runner::RngSeed::Fixed(seed);
+        ProptestConfig { cases, rng_seed, failure_persistence: None, ..ProptestConfig::default() }
+    }
+
+    proptest! {
+        #![proptest_config(cases(128))]
+
+        #[test]
+        fn a_hand_edited_campaign_loads_runnable_values_or_is_refused_naming_the_file(
+            pick in any::<prop::sample::Index>(),
+            value in prop::sample::select(HOSTILE),
+            inline in any::<prop::sample::Index>(),
+        ) {
+            let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cell-config/campaign.toml");
+            let text = std::fs::read_to_string(&shipped).unwrap();
+            let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+            let settings: Vec<usize> =
+                (0..lines.len()).filter(|&i| lines[i].contains(" = ") && !lines[i].trim_start().starts_with('#')).collect();
+            let at = settings[pick.index(settings.len())];
+            // A top-level setting, or one value of an inline table (before_std).
+            let line = lines[at].clone();
+            let fields: Vec<(usize, &str)> = line.match_indices(" = ").collect();
+            let (start, _) = fields[inline.index(fields.len())];
+            let end = line[start + 3..].find([',', '}']).map_or(line.len(), |e| start + 3 + e);
+            lines[at] = format!("{} = {value}{}", &line[..start], &line[end..]);
+            let dir = std::env::temp_dir().join(format!("rfa-campaign-prop-{}-{}", std::process::id(), at));
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(dir.join("campaign.toml"), lines.join("\n")).unwrap();
+            let loaded = CampaignFile::load(&dir);
+            let _ = std::fs::remove_dir_all(&dir);
+            match loaded {
+                Err(e) => prop_assert!(format!("{e:#}").contains("campaign.toml"), "{e:#}"),
+                Ok(f) => {
+                    prop_assert!(f.paper_rotation_lever_mm.is_finite() && f.paper_rotation_lever_mm > 0.0);
+                    prop_assert!(f.located_within_mm.is_finite() && f.located_within_mm > 0.0);
+                    for c in &f.cases {
+                        let e = c.before_std;
+                        for v in [e.x_mm, e.y_mm, e.z_mm, e.rx_mrad, e.ry_mrad, e.rz_mrad] {
+                            prop_assert!(v.is_finite() && v >= 0.0, "case {}: a spread of {}", c.case, v);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
