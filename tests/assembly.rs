@@ -458,6 +458,40 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
 }
 
 #[test]
+fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
+    let cfg = config_copy("seqstop", &[]);
+    let journal = cfg.parent().unwrap().join("out/journal/s.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let serve = |s: &str| serve_quietly(&ep, &cfg, s);
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
+        procs.0.push(serve(s));
+    }
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "s.jsonl", &client_log)]);
+    wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
+    let sequencer = procs.0[4].id().to_string();
+    let signal =
+        |sig: &str| assert!(std::process::Command::new("kill").args([sig, &sequencer]).status().unwrap().success());
+    signal("-STOP");
+    // Signals land asynchronously: let a line being written finish.
+    std::thread::sleep(Duration::from_millis(300));
+    let at_stop = journal_trials(&journal).len();
+    // Longer than the session lease: the router drops the stopped process.
+    std::thread::sleep(Duration::from_secs(15));
+    assert_eq!(journal_trials(&journal).len(), at_stop, "trials went on while the sequencer was stopped");
+    assert!(job.0[0].try_wait().unwrap().is_none(), "rfa job gave up on a stopped sequencer");
+    signal("-CONT");
+    let (stdout, _) = job_output(&mut job.0[0], &client_log, "the sequencer's continuing");
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["trials"], 20, "{v}");
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the stop at {at_stop} trials");
+}
+
+#[test]
 fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
     let cfg = config_copy("routerkill", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/r.jsonl");
