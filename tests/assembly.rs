@@ -492,6 +492,45 @@ fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
 }
 
 #[test]
+fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
+    // A request lost in the stalled links is asked again only at its
+    // timeout: 10 s here instead of the shipped 120 s.
+    let cfg = config_copy("routerstop", &[("request_timeout_s = 120", "request_timeout_s = 10")]);
+    let journal = cfg.parent().unwrap().join("out/journal/q.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let mut procs = Procs(vec![rfa()
+        .args(["router", "--listen", &ep])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()]);
+    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
+        procs.0.push(serve_quietly(&ep, &cfg, s));
+    }
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "q.jsonl", &client_log)]);
+    wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
+    let router = procs.0[0].id().to_string();
+    let signal =
+        |sig: &str| assert!(std::process::Command::new("kill").args([sig, &router]).status().unwrap().success());
+    // Every link of the cell stalls, longer than a session's lease.
+    signal("-STOP");
+    std::thread::sleep(Duration::from_secs(15));
+    assert!(job.0[0].try_wait().unwrap().is_none(), "rfa job gave up while the router was stopped");
+    signal("-CONT");
+    let (stdout, said) = job_output(&mut job.0[0], &client_log, "the router's continuing");
+    for c in &mut procs.0 {
+        assert!(c.try_wait().unwrap().is_none(), "a process (pid {}) exited while the router was stopped", c.id());
+    }
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["trials"], 20, "{v}");
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the router's stop: {said}");
+}
+
+#[test]
 fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
     let cfg = config_copy("routerkill", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/r.jsonl");
