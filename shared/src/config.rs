@@ -546,8 +546,7 @@ impl ConfigDir {
             if cell.robots[..i].iter().any(|o| o.id == r.id) {
                 return Err(invalid(format!("robot id {:?} appears twice in [[robots]]", r.id.as_str())));
             }
-            let e = r.pose_error;
-            if [e.x_mm, e.y_mm, e.rz_mrad, e.z_mm, e.rx_mrad, e.ry_mrad].iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            if r.pose_error.first_outside(f64::MAX).is_some() {
                 return Err(invalid(format!("robots.pose_error of {:?} must be finite and >= 0", r.id.as_str())));
             }
         }

@@ -236,6 +236,24 @@ pub struct PoseErrorStd {
     pub ry_mrad: f64,
 }
 
+impl PoseErrorStd {
+    /// The first spread (its field name and value, mm or mrad) that is not
+    /// a number in [0, `max`]: what a configuration or a request names when
+    /// it refuses the spreads.
+    pub fn first_outside(&self, max: f64) -> Option<(&'static str, f64)> {
+        [
+            ("x_mm", self.x_mm),
+            ("y_mm", self.y_mm),
+            ("rz_mrad", self.rz_mrad),
+            ("z_mm", self.z_mm),
+            ("rx_mrad", self.rx_mrad),
+            ("ry_mrad", self.ry_mrad),
+        ]
+        .into_iter()
+        .find(|(_, v)| !(*v >= 0.0 && *v <= max))
+    }
+}
+
 fn default_xy_std() -> f64 {
     0.45
 }

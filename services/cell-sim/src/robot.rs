@@ -204,13 +204,10 @@ impl SimRobot {
                 ));
             }
         }
-        if let Some(e) = &req.placement_error {
-            let spreads = [e.x_mm, e.y_mm, e.z_mm, e.rx_mrad, e.ry_mrad, e.rz_mrad];
-            if spreads.iter().any(|s| !(*s >= 0.0 && *s <= MAX_PLACEMENT_STD)) {
-                return Err(format!(
-                    "placement_error {spreads:?} (mm, mrad): each standard deviation lies in [0, {MAX_PLACEMENT_STD}]"
-                ));
-            }
+        if let Some((axis, v)) = req.placement_error.and_then(|e| e.first_outside(MAX_PLACEMENT_STD)) {
+            return Err(format!(
+                "placement_error.{axis} = {v}: each standard deviation lies in [0, {MAX_PLACEMENT_STD}] (mm or mrad)"
+            ));
         }
         Ok(())
     }

@@ -130,21 +130,11 @@ impl CampaignFile {
         positive("located_within_mm", self.located_within_mm)?;
         for (i, c) in self.cases.iter().enumerate() {
             let at = |field: &str| format!("cases[{i}] (case {}) {field}", c.case);
-            let e = c.before_std;
-            for (axis, v) in [
-                ("x_mm", e.x_mm),
-                ("y_mm", e.y_mm),
-                ("z_mm", e.z_mm),
-                ("rx_mrad", e.rx_mrad),
-                ("ry_mrad", e.ry_mrad),
-                ("rz_mrad", e.rz_mrad),
-            ] {
-                if !(v.is_finite() && (0.0..=MAX_SETTING).contains(&v)) {
-                    return Err(format!(
-                        "{} = {v} must be a spread between 0 and {MAX_SETTING} (mm or mrad)",
-                        at(&format!("before_std.{axis}"))
-                    ));
-                }
+            if let Some((axis, v)) = c.before_std.first_outside(MAX_SETTING) {
+                return Err(format!(
+                    "{} = {v} must be a spread between 0 and {MAX_SETTING} (mm or mrad)",
+                    at(&format!("before_std.{axis}"))
+                ));
             }
             if let Some(clearance) = c.start_clearance_mm {
                 positive(&at("start_clearance_mm"), clearance)?;
