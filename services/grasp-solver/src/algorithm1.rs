@@ -68,7 +68,7 @@ fn discretize(curves: &[CentreCurve], req: &SolveRequest) -> Result<Vec<Sample>,
     // Counted before any is taken: a request's spacing must not make the
     // solver allocate without bound before it can refuse.
     let planned: f64 =
-        curves.iter().flat_map(|c| &c.elements).map(|e| (e.len() / req.spacing_mm).ceil().max(1.0)).sum();
+        curves.iter().flat_map(|c| &c.elements).map(|e| crate::curve::element_pieces(e.len(), req.spacing_mm)).sum();
     if planned > MAX_SAMPLES as f64 {
         return Err(SolveError::TooManySamples {
             samples: planned.min(usize::MAX as f64) as usize,

@@ -450,6 +450,12 @@ fn merge_collinear(elements: Vec<Element>) -> Vec<Element> {
     out
 }
 
+/// How many samples [`sample`] takes on an element of length `len_mm` (a
+/// float, so that a hostile spacing counts without overflow).
+pub fn element_pieces(len_mm: f64, spacing_mm: f64) -> f64 {
+    (len_mm / spacing_mm).ceil().max(1.0)
+}
+
 /// Algorithm 1 step 1 on a centre curve: every element's ends and points
 /// equally spaced at most `spacing_mm` apart along it (arcs followed
 /// exactly). Returns the points in curve order (a closed chain).
@@ -457,7 +463,7 @@ pub fn sample(curve: &CentreCurve, spacing_mm: f64) -> Vec<Point2<f64>> {
     let mut out = Vec::new();
     for e in &curve.elements {
         let l = e.len();
-        let pieces = ((l / spacing_mm).ceil() as usize).max(1);
+        let pieces = element_pieces(l, spacing_mm) as usize;
         for j in 0..pieces {
             out.push(e.point(l * j as f64 / pieces as f64));
         }
