@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 #[path = "support/mod.rs"]
 mod support;
 use support::{
-    config_copy, config_dir, free_port, json_stdout, rfa, rfa_run, temp_dir, wait_until, OutputWithin, Procs,
+    config_copy, config_dir, free_port, json_stdout, rfa, rfa_run, signal, temp_dir, wait_until, OutputWithin, Procs,
     COMMAND_LIMIT,
 };
 
@@ -247,16 +247,12 @@ fn robot_service_fault(fault: RobotFault) {
         }
     });
     wait_until("3 journaled trials", Duration::from_secs(60), || journal_trials(&journal).len() >= 3);
-    let signal = |sig: &str, pid: u32| {
-        let ok = std::process::Command::new("kill").args([sig, &pid.to_string()]).status().unwrap().success();
-        assert!(ok, "kill {sig} {pid}");
-    };
     match fault {
         RobotFault::Killed => {
             sim.0[0].kill().unwrap();
             sim.0[0].wait().unwrap();
         }
-        RobotFault::Stopped => signal("-STOP", sim.0[0].id()),
+        RobotFault::Stopped => signal(&sim.0[0], "-STOP"),
     }
     wait_until("a paused status naming cell-sim", Duration::from_secs(30), || {
         statuses
@@ -271,7 +267,7 @@ fn robot_service_fault(fault: RobotFault) {
     assert_eq!(journal_trials(&journal).len(), paused_at, "trials went on while cell-sim was gone");
     match fault {
         RobotFault::Killed => sim.0.push(serve("cell-sim")),
-        RobotFault::Stopped => signal("-CONT", sim.0[0].id()),
+        RobotFault::Stopped => signal(&sim.0[0], "-CONT"),
     }
     // A hang is a failure with the job's log, not a stuck test run.
     let deadline = std::time::Instant::now() + Duration::from_secs(300);
@@ -471,10 +467,7 @@ fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "s.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
-    let sequencer = procs.0[4].id().to_string();
-    let signal =
-        |sig: &str| assert!(std::process::Command::new("kill").args([sig, &sequencer]).status().unwrap().success());
-    signal("-STOP");
+    signal(&procs.0[4], "-STOP");
     // Signals land asynchronously: let a line being written finish.
     std::thread::sleep(Duration::from_millis(300));
     let at_stop = journal_trials(&journal).len();
@@ -482,7 +475,7 @@ fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
     std::thread::sleep(Duration::from_secs(15));
     assert_eq!(journal_trials(&journal).len(), at_stop, "trials went on while the sequencer was stopped");
     assert!(job.0[0].try_wait().unwrap().is_none(), "rfa job gave up on a stopped sequencer");
-    signal("-CONT");
+    signal(&procs.0[4], "-CONT");
     let (stdout, _) = job_output(&mut job.0[0], &client_log, "the sequencer's continuing");
     let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
     assert_eq!(v["trials"], 20, "{v}");
@@ -511,14 +504,11 @@ fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "q.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
-    let router = procs.0[0].id().to_string();
-    let signal =
-        |sig: &str| assert!(std::process::Command::new("kill").args([sig, &router]).status().unwrap().success());
     // Every link of the cell stalls, longer than a session's lease.
-    signal("-STOP");
+    signal(&procs.0[0], "-STOP");
     std::thread::sleep(Duration::from_secs(15));
     assert!(job.0[0].try_wait().unwrap().is_none(), "rfa job gave up while the router was stopped");
-    signal("-CONT");
+    signal(&procs.0[0], "-CONT");
     let (stdout, said) = job_output(&mut job.0[0], &client_log, "the router's continuing");
     for c in &mut procs.0 {
         assert!(c.try_wait().unwrap().is_none(), "a process (pid {}) exited while the router was stopped", c.id());

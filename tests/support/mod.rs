@@ -132,6 +132,12 @@ pub fn config_copy(name: &str, cell_edits: &[(&str, &str)]) -> PathBuf {
     dir
 }
 
+/// Sends `sig` (`-STOP`, `-CONT`, ...) to the process of `child`.
+pub fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill").args([sig, &child.id().to_string()]).status().unwrap().success();
+    assert!(ok, "kill {sig} {}", child.id());
+}
+
 /// Polls `f` every 50 ms until it holds; fails the test after `timeout`.
 pub fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
     let end = Instant::now() + timeout;
