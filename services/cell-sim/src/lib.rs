@@ -17,6 +17,7 @@
 //!   builds without zenoh): the Zenoh adapter (`robot/<robot>/execute`, state and
 //!   contact publications).
 
+pub mod conic;
 pub mod mechanics;
 #[cfg(test)]
 mod property_tests;

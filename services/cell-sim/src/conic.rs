@@ -1,0 +1,820 @@
+//! A small dense interior-point solver for one step's cone program.
+//!
+//! The contact program of a step is tiny: 6 + actuators variables (at most
+//! 14) and a few dozen rows. A general sparse solver (clarabel) spends most
+//! of its time on such a problem in sparse bookkeeping: ordering,
+//! symbolic factorisation, equilibration, allocation. This module solves
+//! the same program,
+//!
+//! ```text
+//! min ½ xᵀ diag(p) x + qᵀ x   s.t.   s = b − A x ∈ K
+//! ```
+//!
+//! K a product of non-negative orthants and second-order cones, with a
+//! primal-dual interior-point method: Nesterov-Todd scaling and Mehrotra's
+//! predictor-corrector, as in Vandenberghe's notes on CVXOPT's cone
+//! solvers ("The CVXOPT linear and quadratic cone program solvers", 2010).
+//! Each Newton system is reduced to the normal equations in x
+//! (`diag(p) + Aᵀ W⁻² A`, n × n) and solved by a dense Cholesky
+//! factorisation: a few hundred flops per row and iteration.
+//!
+//! The solution is the program's: x is unique (diag(p) > 0), z (the cone
+//! multipliers, the contact forces) is a solution of the dual, which is
+//! unique when the active contacts are independent. The caller falls back
+//! to clarabel whenever this returns an error, so it refuses rather than
+//! guesses: no convergence within its iteration budget, a Newton system
+//! that is not positive definite, a non-finite iterate.
+//!
+//! ## Entry points
+//! - [`solve`]: one program to its [`Solution`], or a [`DenseFailure`].
+
+/// One cone of K, over consecutive rows of `b − A x`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cone {
+    /// `k` rows, each ≥ 0.
+    NonNegative(usize),
+    /// `k` rows (s₀, s₁): s₀ ≥ ‖s₁‖.
+    SecondOrder(usize),
+}
+
+impl Cone {
+    fn dim(&self) -> usize {
+        match *self {
+            Cone::NonNegative(k) | Cone::SecondOrder(k) => k,
+        }
+    }
+}
+
+/// A program `min ½ xᵀ diag(p) x + qᵀ x  s.t.  b − A x ∈ K`.
+#[derive(Debug, Clone, Copy)]
+pub struct Program<'a> {
+    /// The quadratic's diagonal (n entries, each > 0).
+    pub p_diag: &'a [f64],
+    pub q: &'a [f64],
+    /// A, m × n, row-major.
+    pub a: &'a [f64],
+    pub b: &'a [f64],
+    /// The cones over rows 0..m, in order; their dimensions sum to m.
+    pub cones: &'a [Cone],
+}
+
+/// The primal and dual solution.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub x: Vec<f64>,
+    /// The slack b − A x, in K.
+    pub s: Vec<f64>,
+    /// The multipliers, in K (self-dual): P x + q + Aᵀ z = 0, sᵀ z = 0.
+    pub z: Vec<f64>,
+    pub iterations: u32,
+    /// Within [`EPS_REDUCED`] only: the tight tolerances were out of reach.
+    pub reduced_accuracy: bool,
+}
+
+/// Why [`solve`] gave up (the caller then uses the general solver).
+#[derive(Debug, Clone, PartialEq)]
+pub enum DenseFailure {
+    /// The program's dimensions do not agree (rows, cones, variables).
+    Malformed,
+    /// Not within the tolerances after this many iterations (an infeasible
+    /// or badly conditioned program).
+    NotConverged { iterations: u32 },
+    /// A Newton system lost positive definiteness (rank-deficient scaling).
+    NotPositiveDefinite { iteration: u32 },
+    /// An iterate became NaN or infinite.
+    NonFinite { iteration: u32 },
+}
+
+impl std::fmt::Display for DenseFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DenseFailure::Malformed => write!(f, "the program's dimensions do not agree"),
+            DenseFailure::NotConverged { iterations } => write!(f, "not converged after {iterations} iterations"),
+            DenseFailure::NotPositiveDefinite { iteration } => {
+                write!(f, "Newton system not positive definite at iteration {iteration}")
+            }
+            DenseFailure::NonFinite { iteration } => write!(f, "non-finite iterate at iteration {iteration}"),
+        }
+    }
+}
+
+impl std::error::Error for DenseFailure {}
+
+/// Iteration budget: a well-posed step program converges in 10-25.
+pub const MAX_ITERATIONS: u32 = 60;
+/// Absolute and relative tolerances of the residuals and the duality gap
+/// (tighter than clarabel's defaults, 1e-8, so that the two agree to
+/// clarabel's accuracy).
+pub const EPS_ABS: f64 = 1e-14;
+pub const EPS_REL: f64 = 1e-12;
+/// Where the tight tolerances cannot be reached (the scaling's digits run
+/// out near the optimum), an iterate within these (clarabel's defaults) is
+/// the answer.
+pub const EPS_REDUCED: f64 = 1e-8;
+/// Iterations allowed from the first iterate within [`EPS_REDUCED`] to
+/// reach the tight tolerances (beyond, the digits have run out).
+const REDUCED_GRACE: u32 = 8;
+/// The fraction of the way to the cone's boundary that a step may go.
+const STEP_FRACTION: f64 = 0.99;
+
+/// Nesterov-Todd scaling of one cone at (s, z).
+enum Scaling {
+    /// W = diag(w), w = √(s ∘ z⁻¹).
+    NonNegative(Vec<f64>),
+    /// W = β (2 v vᵀ − J), J = diag(1, −1, …, −1).
+    SecondOrder { beta: f64, v: Vec<f64> },
+}
+
+impl Scaling {
+    fn new(cone: Cone, s: &[f64], z: &[f64]) -> Option<Scaling> {
+        match cone {
+            Cone::NonNegative(_) => {
+                let w: Vec<f64> = s.iter().zip(z).map(|(s, z)| (s / z).sqrt()).collect();
+                w.iter().all(|w| w.is_finite() && *w > 0.0).then_some(Scaling::NonNegative(w))
+            }
+            Cone::SecondOrder(k) => {
+                let s_norm = j_square(s).sqrt();
+                let z_norm = j_square(z).sqrt();
+                if !(s_norm > 0.0 && z_norm > 0.0 && s_norm.is_finite() && z_norm.is_finite()) {
+                    return None;
+                }
+                let sb: Vec<f64> = s.iter().map(|v| v / s_norm).collect();
+                let zb: Vec<f64> = z.iter().map(|v| v / z_norm).collect();
+                let gamma2 = 2.0 * (1.0 + dot(&sb, &zb));
+                // The scaling point w̄ (w̄ᵀ J w̄ = 1), then v = (w̄ + e)/√(2(w̄₀ + 1)).
+                let w: Vec<f64> = (0..k).map(|i| (sb[i] + j_sign(i) * zb[i]) / gamma2.sqrt()).collect();
+                let h = (2.0 * (w[0] + 1.0)).sqrt();
+                let mut v = w;
+                v[0] += 1.0;
+                for x in v.iter_mut() {
+                    *x /= h;
+                }
+                let beta = (s_norm / z_norm).sqrt();
+                (beta.is_finite() && v.iter().all(|x| x.is_finite())).then_some(Scaling::SecondOrder { beta, v })
+            }
+        }
+    }
+
+    /// out = W x (or W⁻¹ x).
+    fn apply(&self, x: &[f64], inverse: bool, out: &mut [f64]) {
+        match self {
+            Scaling::NonNegative(w) => {
+                for i in 0..x.len() {
+                    out[i] = if inverse { x[i] / w[i] } else { x[i] * w[i] };
+                }
+            }
+            Scaling::SecondOrder { beta, v } => {
+                // W = β(2vvᵀ − J); W⁻¹ = (2 Jv (Jv)ᵀ − J)/β.
+                let vx = if inverse { (0..x.len()).map(|i| j_sign(i) * v[i] * x[i]).sum::<f64>() } else { dot(v, x) };
+                for i in 0..x.len() {
+                    let vi = if inverse { j_sign(i) * v[i] } else { v[i] };
+                    let y = 2.0 * vi * vx - j_sign(i) * x[i];
+                    out[i] = if inverse { y / beta } else { y * beta };
+                }
+            }
+        }
+    }
+}
+
+fn j_sign(i: usize) -> f64 {
+    if i == 0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
+}
+
+/// xᵀ J y.
+fn j_dot(a: &[f64], b: &[f64]) -> f64 {
+    a[0] * b[0] - dot(&a[1..], &b[1..])
+}
+
+/// xᵀ J x, factored so that a point near the cone's boundary keeps its
+/// digits: (x₀ − ‖x₁‖)(x₀ + ‖x₁‖).
+fn j_square(x: &[f64]) -> f64 {
+    let r = dot(&x[1..], &x[1..]).sqrt();
+    (x[0] - r) * (x[0] + r)
+}
+
+/// u ∘ v (Jordan product) over one cone.
+fn jordan(cone: Cone, u: &[f64], v: &[f64], out: &mut [f64]) {
+    match cone {
+        Cone::NonNegative(_) => {
+            for i in 0..u.len() {
+                out[i] = u[i] * v[i];
+            }
+        }
+        Cone::SecondOrder(_) => {
+            out[0] = dot(u, v);
+            for i in 1..u.len() {
+                out[i] = u[0] * v[i] + v[0] * u[i];
+            }
+        }
+    }
+}
+
+/// y with λ ∘ y = d over one cone (λ in the cone's interior).
+fn jordan_divide(cone: Cone, lambda: &[f64], d: &[f64], out: &mut [f64]) {
+    match cone {
+        Cone::NonNegative(_) => {
+            for i in 0..d.len() {
+                out[i] = d[i] / lambda[i];
+            }
+        }
+        Cone::SecondOrder(_) => {
+            let a = lambda[0];
+            let det = j_square(lambda);
+            let y0 = (a * d[0] - dot(&lambda[1..], &d[1..])) / det;
+            out[0] = y0;
+            for i in 1..d.len() {
+                out[i] = (d[i] - y0 * lambda[i]) / a;
+            }
+        }
+    }
+}
+
+/// The largest α ≥ 0 (∞ if none) with x + α dx in the cone (x inside).
+fn max_step(cone: Cone, x: &[f64], dx: &[f64]) -> f64 {
+    match cone {
+        Cone::NonNegative(_) => {
+            x.iter().zip(dx).filter(|(_, d)| **d < 0.0).map(|(x, d)| -x / d).fold(f64::INFINITY, f64::min)
+        }
+        Cone::SecondOrder(_) => {
+            // f(α) = (x₀ + α d₀)² − ‖x₁ + α d₁‖² = a α² + b α + c, c > 0: the
+            // first positive root leaves the cone.
+            let a = j_dot(dx, dx);
+            let b = 2.0 * j_dot(x, dx);
+            let c = j_square(x).max(0.0);
+            let root = if a.abs() < 1e-300 {
+                if b < 0.0 {
+                    -c / b
+                } else {
+                    f64::INFINITY
+                }
+            } else {
+                let disc = b * b - 4.0 * a * c;
+                if a < 0.0 {
+                    // One positive root.
+                    (-b - disc.max(0.0).sqrt()) / (2.0 * a)
+                } else if b < 0.0 && disc >= 0.0 {
+                    // Both roots positive: the smaller (stable form).
+                    (2.0 * c) / (-b + disc.sqrt())
+                } else {
+                    f64::INFINITY
+                }
+            };
+            // The cone's axis must also stay non-negative (f ≥ 0 holds on −K too).
+            let axis = if dx[0] < 0.0 { -x[0] / dx[0] } else { f64::INFINITY };
+            root.min(axis).max(0.0)
+        }
+    }
+}
+
+/// Moves v into the interior of K where it is not: v + (1 + t) e, t the
+/// least shift that reaches the boundary.
+fn into_interior(cones: &[Cone], v: &mut [f64]) {
+    let mut t = f64::NEG_INFINITY;
+    let mut at = 0;
+    for cone in cones {
+        let k = cone.dim();
+        let block = &v[at..at + k];
+        t = t.max(match cone {
+            Cone::NonNegative(_) => block.iter().map(|x| -x).fold(f64::NEG_INFINITY, f64::max),
+            Cone::SecondOrder(_) => block[1..].iter().map(|x| x * x).sum::<f64>().sqrt() - block[0],
+        });
+        at += k;
+    }
+    if t >= -1e-8 {
+        let mut at = 0;
+        for cone in cones {
+            match cone {
+                Cone::NonNegative(k) => v[at..at + k].iter_mut().for_each(|x| *x += 1.0 + t),
+                Cone::SecondOrder(_) => v[at] += 1.0 + t,
+            }
+            at += cone.dim();
+        }
+    }
+}
+
+/// Dense Cholesky factorisation in place (lower triangle of `h`, n × n,
+/// row-major). False if `h` is not positive definite.
+fn cholesky(h: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = h[j * n + j];
+        for k in 0..j {
+            d -= h[j * n + k] * h[j * n + k];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        h[j * n + j] = d;
+        for i in j + 1..n {
+            let mut v = h[i * n + j];
+            for k in 0..j {
+                v -= h[i * n + k] * h[j * n + k];
+            }
+            h[i * n + j] = v / d;
+        }
+    }
+    true
+}
+
+/// Solves L Lᵀ x = r in place (L from [`cholesky`]).
+fn cholesky_solve(l: &[f64], n: usize, r: &mut [f64]) {
+    for i in 0..n {
+        let mut v = r[i];
+        for k in 0..i {
+            v -= l[i * n + k] * r[k];
+        }
+        r[i] = v / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = r[i];
+        for k in i + 1..n {
+            v -= l[k * n + i] * r[k];
+        }
+        r[i] = v / l[i * n + i];
+    }
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+/// Solves `program` (see the module doc).
+///
+/// Behavior: starts from the least-squares point pushed into the cones'
+/// interior, then takes predictor-corrector steps until the primal and
+/// dual residuals and the duality gap are within [`EPS_ABS`] +
+/// [`EPS_REL`] × their scale.
+///
+/// Returns the solution, or why it gave up (the caller's cue to use a
+/// general solver): see [`DenseFailure`].
+///
+/// Performance: O(m n²) per iteration (m rows, n variables), no
+/// allocation inside the iterations beyond the scalings.
+pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
+    let n = program.p_diag.len();
+    let m = program.b.len();
+    let cones = program.cones;
+    if program.q.len() != n || program.a.len() != m * n || cones.iter().map(Cone::dim).sum::<usize>() != m {
+        return Err(DenseFailure::Malformed);
+    }
+    if cones.iter().any(|c| matches!(c, Cone::SecondOrder(k) if *k < 2)) {
+        return Err(DenseFailure::Malformed);
+    }
+    let (a, b, q, p) = (program.a, program.b, program.q, program.p_diag);
+    let degree: f64 = cones
+        .iter()
+        .map(|c| match c {
+            Cone::NonNegative(k) => *k as f64,
+            Cone::SecondOrder(_) => 1.0,
+        })
+        .sum();
+    let mul_a = |x: &[f64], out: &mut [f64]| {
+        for r in 0..m {
+            out[r] = dot(&a[r * n..(r + 1) * n], x);
+        }
+    };
+    let mul_at = |y: &[f64], out: &mut [f64]| {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        for r in 0..m {
+            let row = &a[r * n..(r + 1) * n];
+            for j in 0..n {
+                out[j] += row[j] * y[r];
+            }
+        }
+    };
+
+    // Start: x minimises ½xᵀPx + qᵀx + ½‖Ax − b‖²; s = b − Ax, z = −s,
+    // both pushed into the interior.
+    let mut h = vec![0.0; n * n];
+    for r in 0..m {
+        let row = &a[r * n..(r + 1) * n];
+        for i in 0..n {
+            for j in 0..=i {
+                h[i * n + j] += row[i] * row[j];
+            }
+        }
+    }
+    for i in 0..n {
+        h[i * n + i] += p[i];
+    }
+    if !cholesky(&mut h, n) {
+        return Err(DenseFailure::NotPositiveDefinite { iteration: 0 });
+    }
+    let mut x = vec![0.0; n];
+    mul_at(b, &mut x);
+    for j in 0..n {
+        x[j] -= q[j];
+    }
+    cholesky_solve(&h, n, &mut x);
+    let mut ax = vec![0.0; m];
+    mul_a(&x, &mut ax);
+    let mut s: Vec<f64> = (0..m).map(|r| b[r] - ax[r]).collect();
+    let mut z: Vec<f64> = s.iter().map(|v| -v).collect();
+    into_interior(cones, &mut s);
+    into_interior(cones, &mut z);
+
+    let mut rx = vec![0.0; n];
+    let mut rz = vec![0.0; m];
+    let mut atz = vec![0.0; n];
+    let mut lambda = vec![0.0; m];
+    let mut lambda_sq = vec![0.0; m];
+    let mut wa = vec![0.0; m * n];
+    let mut col_in = vec![0.0; m];
+    let mut col_out = vec![0.0; m];
+    let (mut dx, mut ds, mut dz) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+    let (mut dx_aff, mut ds_aff, mut dz_aff) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+    let mut target = vec![0.0; m];
+    let mut tmp = vec![0.0; m];
+    let mut tmp2 = vec![0.0; m];
+    let mut y = vec![0.0; m];
+    let mut wi_rz = vec![0.0; m];
+
+    // The last iterate within the reduced tolerances: the answer if the
+    // tight ones cannot be reached.
+    struct Reduced {
+        solution: Solution,
+        first_reduced: u32,
+    }
+    let mut reduced: Option<Reduced> = None;
+    let give_up = |failure: DenseFailure, reduced: Option<Reduced>| reduced.map(|r| r.solution).ok_or(failure);
+    for iteration in 0..=MAX_ITERATIONS {
+        // Residuals and the convergence test.
+        mul_a(&x, &mut ax);
+        mul_at(&z, &mut atz);
+        let mut px_norm: f64 = 0.0;
+        for j in 0..n {
+            rx[j] = p[j] * x[j] + q[j] + atz[j];
+            px_norm = px_norm.max((p[j] * x[j]).abs());
+        }
+        for r in 0..m {
+            rz[r] = ax[r] + s[r] - b[r];
+        }
+        let gap = dot(&s, &z);
+        let pobj = 0.5 * (0..n).map(|j| p[j] * x[j] * x[j]).sum::<f64>() + dot(q, &x);
+        if !(gap.is_finite() && pobj.is_finite()) {
+            return give_up(DenseFailure::NonFinite { iteration }, reduced);
+        }
+        let primal_scale = inf_norm(b).max(inf_norm(&ax)).max(inf_norm(&s));
+        // Not ‖Aᵀz‖: a degenerate contact set can carry large opposed
+        // multipliers, and a residual relative to them leaves x loose.
+        let dual_scale = px_norm.max(inf_norm(q));
+        let within = |abs: f64, rel: f64| {
+            inf_norm(&rz) <= abs + rel * primal_scale
+                && inf_norm(&rx) <= abs + rel * dual_scale
+                && gap.abs() <= abs + rel * pobj.abs()
+        };
+        if within(EPS_ABS, EPS_REL) {
+            return Ok(Solution { x, s, z, iterations: iteration, reduced_accuracy: false });
+        }
+        if within(EPS_REDUCED, EPS_REDUCED) {
+            let first = reduced.as_ref().map_or(iteration, |r| r.first_reduced);
+            if iteration >= first + REDUCED_GRACE {
+                return give_up(DenseFailure::NotConverged { iterations: iteration }, reduced);
+            }
+            reduced = Some(Reduced {
+                solution: Solution {
+                    x: x.clone(),
+                    s: s.clone(),
+                    z: z.clone(),
+                    iterations: iteration,
+                    reduced_accuracy: true,
+                },
+                first_reduced: first,
+            });
+        }
+        if iteration == MAX_ITERATIONS {
+            break;
+        }
+        let mu = gap / degree;
+
+        // Scalings, λ = W z = W⁻¹ s, and W⁻¹A.
+        let mut scalings = Vec::with_capacity(cones.len());
+        let mut at = 0;
+        for &cone in cones {
+            let k = cone.dim();
+            let Some(sc) = Scaling::new(cone, &s[at..at + k], &z[at..at + k]) else {
+                return give_up(DenseFailure::NonFinite { iteration }, reduced);
+            };
+            sc.apply(&z[at..at + k], false, &mut lambda[at..at + k]);
+            jordan(cone, &lambda[at..at + k], &lambda[at..at + k], &mut lambda_sq[at..at + k]);
+            for j in 0..n {
+                for i in 0..k {
+                    col_in[i] = a[(at + i) * n + j];
+                }
+                sc.apply(&col_in[..k], true, &mut col_out[..k]);
+                for i in 0..k {
+                    wa[(at + i) * n + j] = col_out[i];
+                }
+            }
+            sc.apply(&rz[at..at + k], true, &mut wi_rz[at..at + k]);
+            scalings.push(sc);
+            at += k;
+        }
+        // H = P + (W⁻¹A)ᵀ(W⁻¹A).
+        h.iter_mut().for_each(|v| *v = 0.0);
+        for r in 0..m {
+            let row = &wa[r * n..(r + 1) * n];
+            for i in 0..n {
+                for j in 0..=i {
+                    h[i * n + j] += row[i] * row[j];
+                }
+            }
+        }
+        for i in 0..n {
+            h[i * n + i] += p[i];
+        }
+        if !cholesky(&mut h, n) {
+            return give_up(DenseFailure::NotPositiveDefinite { iteration }, reduced);
+        }
+
+        // One Newton direction for the complementarity target `target`
+        // (λ ∘ (W Δz + W⁻¹ Δs) = target), the residuals in full.
+        let newton = |target: &[f64],
+                      y: &mut [f64],
+                      dx: &mut [f64],
+                      ds: &mut [f64],
+                      dz: &mut [f64],
+                      tmp: &mut [f64],
+                      tmp2: &mut [f64]| {
+            let mut at = 0;
+            for &cone in cones {
+                let k = cone.dim();
+                jordan_divide(cone, &lambda[at..at + k], &target[at..at + k], &mut y[at..at + k]);
+                at += k;
+            }
+            // (P + AᵀW⁻²A) Δx = −r_x − (W⁻¹A)ᵀ (W⁻¹ r_z + y).
+            for r in 0..m {
+                tmp[r] = wi_rz[r] + y[r];
+            }
+            for j in 0..n {
+                dx[j] = -rx[j];
+            }
+            for r in 0..m {
+                let row = &wa[r * n..(r + 1) * n];
+                for j in 0..n {
+                    dx[j] -= row[j] * tmp[r];
+                }
+            }
+            cholesky_solve(&h, n, dx);
+            // W Δz = W⁻¹A Δx + W⁻¹ r_z + y; Δs = W (y − W Δz).
+            for r in 0..m {
+                tmp[r] += dot(&wa[r * n..(r + 1) * n], dx);
+            }
+            let mut at = 0;
+            for (sc, &cone) in scalings.iter().zip(cones) {
+                let k = cone.dim();
+                sc.apply(&tmp[at..at + k], true, &mut dz[at..at + k]);
+                for i in 0..k {
+                    tmp2[at + i] = y[at + i] - tmp[at + i];
+                }
+                sc.apply(&tmp2[at..at + k], false, &mut ds[at..at + k]);
+                at += k;
+            }
+        };
+        let step_length = |ds: &[f64], dz: &[f64]| {
+            let mut alpha = f64::INFINITY;
+            let mut at = 0;
+            for &cone in cones {
+                let k = cone.dim();
+                alpha = alpha.min(max_step(cone, &s[at..at + k], &ds[at..at + k]));
+                alpha = alpha.min(max_step(cone, &z[at..at + k], &dz[at..at + k]));
+                at += k;
+            }
+            alpha
+        };
+
+        // Predictor: the affine direction (target −λ∘λ).
+        for r in 0..m {
+            target[r] = -lambda_sq[r];
+        }
+        newton(&target, &mut y, &mut dx_aff, &mut ds_aff, &mut dz_aff, &mut tmp, &mut tmp2);
+        let alpha_aff = step_length(&ds_aff, &dz_aff).min(1.0);
+        let gap_aff: f64 = (0..m).map(|r| (s[r] + alpha_aff * ds_aff[r]) * (z[r] + alpha_aff * dz_aff[r])).sum();
+        let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
+
+        // Corrector: target −λ∘λ − (W⁻¹Δs_aff)∘(WΔz_aff) + σμe.
+        let mut at = 0;
+        for (sc, &cone) in scalings.iter().zip(cones) {
+            let k = cone.dim();
+            sc.apply(&ds_aff[at..at + k], true, &mut tmp[at..at + k]);
+            sc.apply(&dz_aff[at..at + k], false, &mut tmp2[at..at + k]);
+            jordan(cone, &tmp[at..at + k], &tmp2[at..at + k], &mut target[at..at + k]);
+            for i in 0..k {
+                target[at + i] = -lambda_sq[at + i] - target[at + i];
+            }
+            match cone {
+                Cone::NonNegative(_) => (0..k).for_each(|i| target[at + i] += sigma * mu),
+                Cone::SecondOrder(_) => target[at] += sigma * mu,
+            }
+            at += k;
+        }
+        newton(&target, &mut y, &mut dx, &mut ds, &mut dz, &mut tmp, &mut tmp2);
+        let alpha = (STEP_FRACTION * step_length(&ds, &dz)).min(1.0);
+        for j in 0..n {
+            x[j] += alpha * dx[j];
+        }
+        for r in 0..m {
+            s[r] += alpha * ds[r];
+            z[r] += alpha * dz[r];
+        }
+        if !(x.iter().chain(&s).chain(&z).all(|v| v.is_finite())) {
+            return give_up(DenseFailure::NonFinite { iteration }, reduced);
+        }
+    }
+    give_up(DenseFailure::NotConverged { iterations: MAX_ITERATIONS }, reduced)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A seeded generator (the tests' programs are random but fixed).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// The same program through clarabel.
+    fn clarabel_solve(prog: &Program) -> Option<(Vec<f64>, Vec<f64>)> {
+        use clarabel::algebra::CscMatrix;
+        use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+        let n = prog.p_diag.len();
+        let m = prog.b.len();
+        let pm = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), prog.p_diag.to_vec());
+        let (mut ti, mut tj, mut tv) = (vec![], vec![], vec![]);
+        for r in 0..m {
+            for j in 0..n {
+                if prog.a[r * n + j] != 0.0 {
+                    ti.push(r);
+                    tj.push(j);
+                    tv.push(prog.a[r * n + j]);
+                }
+            }
+        }
+        let am = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
+        let cones: Vec<SupportedConeT<f64>> = prog
+            .cones
+            .iter()
+            .map(|c| match c {
+                Cone::NonNegative(k) => SupportedConeT::NonnegativeConeT(*k),
+                Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(*k),
+            })
+            .collect();
+        // Tighter than its defaults: the reference must be the more accurate.
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .tol_ktratio(1e-10)
+            .max_iter(500)
+            .build()
+            .unwrap();
+        let mut solver = DefaultSolver::new(&pm, prog.q, &am, prog.b, &cones, settings).unwrap();
+        solver.solve();
+        matches!(solver.solution.status, SolverStatus::Solved)
+            .then(|| (solver.solution.x.clone(), solver.solution.z.clone()))
+    }
+
+    /// Random programs shaped like a step's: n variables, `contacts` cones
+    /// of three rows (or one), then ±bounds on every variable.
+    fn random_program(
+        rng: &mut Lcg,
+        n: usize,
+        contacts: usize,
+        friction: bool,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<Cone>) {
+        let p: Vec<f64> = (0..n).map(|j| if j < 6 { 0.2 + 0.1 * rng.next().abs() } else { 200.0 }).collect();
+        let q: Vec<f64> = (0..n).map(|_| 20.0 * rng.next()).collect();
+        let (mut a, mut b, mut cones) = (vec![], vec![], vec![]);
+        for _ in 0..contacts {
+            let rows = if friction { 3 } else { 1 };
+            for r in 0..rows {
+                for _ in 0..n {
+                    a.push(rng.next() * if r == 0 { 1.0 } else { 0.1 });
+                }
+                b.push(if r == 0 { 0.015 + 0.02 * rng.next() } else { 0.0 });
+            }
+            cones.push(if friction { Cone::SecondOrder(3) } else { Cone::NonNegative(1) });
+        }
+        for j in 0..n {
+            for sign in [1.0, -1.0] {
+                for i in 0..n {
+                    a.push(if i == j { sign } else { 0.0 });
+                }
+                b.push(0.005);
+            }
+        }
+        cones.push(Cone::NonNegative(2 * n));
+        (p, q, a, b, cones)
+    }
+
+    #[test]
+    fn agrees_with_clarabel_on_step_shaped_programs() {
+        let mut rng = Lcg(0x5eed);
+        let (mut infeasible, mut reduced) = (0, 0);
+        for case in 0..300 {
+            let n = 6 + case % 5;
+            let contacts = case % 13;
+            let friction = case % 3 != 0;
+            let (p, q, a, b, cones) = random_program(&mut rng, n, contacts, friction);
+            let prog = Program { p_diag: &p, q: &q, a: &a, b: &b, cones: &cones };
+            let reference = clarabel_solve(&prog);
+            let ours = solve(&prog);
+            // Random contacts with a negative gap can make a program
+            // infeasible: then both must refuse.
+            let (Some((xc, _)), Ok(ours)) = (&reference, &ours) else {
+                assert!(
+                    reference.is_none() && ours.is_err(),
+                    "case {case}: clarabel {:?}, ours {:?}",
+                    reference.map(|r| r.0),
+                    ours.map(|o| o.x)
+                );
+                infeasible += 1;
+                continue;
+            };
+            let violation = |x: &[f64]| {
+                let sl: Vec<f64> = (0..b.len()).map(|r| b[r] - dot(&a[r * n..(r + 1) * n], x)).collect();
+                let mut worst: f64 = 0.0;
+                let mut at = 0;
+                for c in &cones {
+                    let k = c.dim();
+                    let blk = &sl[at..at + k];
+                    worst = worst.max(match c {
+                        Cone::NonNegative(_) => blk.iter().map(|v| -v).fold(0.0, f64::max),
+                        Cone::SecondOrder(_) => (blk[1..].iter().map(|v| v * v).sum::<f64>().sqrt() - blk[0]).max(0.0),
+                    });
+                    at += k;
+                }
+                worst
+            };
+            assert!(violation(&ours.x) < 1e-12, "case {case}: ours leaves the cones by {}", violation(&ours.x));
+            // 0.1 nm: clarabel at its default tolerances differs from its
+            // own tight answer by as much (1 nm at the reduced ones).
+            let tolerance = if ours.reduced_accuracy { 1e-6 } else { 1e-7 };
+            reduced += ours.reduced_accuracy as usize;
+            for j in 0..n {
+                assert!(
+                    (ours.x[j] - xc[j]).abs() < tolerance,
+                    "case {case} (reduced {}): x {:?} vs clarabel {xc:?}",
+                    ours.reduced_accuracy,
+                    ours.x
+                );
+            }
+            // Forces: where the active contacts are independent the duals
+            // agree; always, ours satisfy stationarity.
+            let mut atz = vec![0.0; n];
+            for r in 0..b.len() {
+                for j in 0..n {
+                    atz[j] += a[r * n + j] * ours.z[r];
+                }
+            }
+            for j in 0..n {
+                let rx = p[j] * ours.x[j] + q[j] + atz[j];
+                assert!(rx.abs() < 1e-6, "case {case}: stationarity {rx}");
+            }
+            assert!(ours.iterations <= 40, "case {case}: {} iterations", ours.iterations);
+        }
+        assert!(infeasible < 30, "{infeasible} of 300 random programs infeasible: the test checks little");
+        assert!(reduced < 30, "{reduced} of 300 programs solved only to the reduced tolerances");
+    }
+
+    #[test]
+    fn scaling_maps_z_and_s_to_one_point() {
+        let mut rng = Lcg(7);
+        for _ in 0..100 {
+            let mut s: Vec<f64> = (0..3).map(|_| rng.next()).collect();
+            let mut z: Vec<f64> = (0..3).map(|_| rng.next()).collect();
+            s[0] = (s[1] * s[1] + s[2] * s[2]).sqrt() + 0.1 + rng.next().abs();
+            z[0] = (z[1] * z[1] + z[2] * z[2]).sqrt() + 0.1 + rng.next().abs();
+            let sc = Scaling::new(Cone::SecondOrder(3), &s, &z).unwrap();
+            let (mut wz, mut wis, mut back) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+            sc.apply(&z, false, &mut wz);
+            sc.apply(&s, true, &mut wis);
+            sc.apply(&wz, true, &mut back);
+            for i in 0..3 {
+                assert!((wz[i] - wis[i]).abs() < 1e-12, "{wz:?} vs {wis:?}");
+                assert!((back[i] - z[i]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn an_infeasible_program_is_refused_not_answered() {
+        // x ≤ -1 and x ≥ 1.
+        let (p, q, a, b) = (vec![1.0], vec![0.0], vec![1.0, -1.0], vec![-1.0, -1.0]);
+        let cones = [Cone::NonNegative(2)];
+        assert!(solve(&Program { p_diag: &p, q: &q, a: &a, b: &b, cones: &cones }).is_err());
+    }
+}
