@@ -113,3 +113,38 @@ fn a_campaign_streamed_to_rerun_holds_every_trial_and_the_table() {
     assert!(table.contains_key("/campaign/table"), "{:?}", table.keys());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The dense step solver (`sim.step_solver = "dense"`) against clarabel for
+/// every step, on every case of the shipped campaign: each grasp ends the
+/// same. Tolerances: 0.1 µm for the inside-out cases (a hundredth of the
+/// gauges' resolution); 5 µm for outside-in, where two fingers in opposite
+/// notches leave the part's place along their line to the solvers'
+/// accuracy in a direction only the small damping resists.
+#[test]
+fn the_dense_step_solver_ends_every_shipped_case_where_clarabel_does() {
+    use rfa_shared::config::{ConfigDir, StepSolver};
+    let root = config_dir();
+    let config = ConfigDir::load(&root).unwrap();
+    let file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
+    assert!(file.cases.len() >= 4);
+    for case in &file.cases {
+        let [reference, dense] = [StepSolver::Clarabel, StepSolver::Dense].map(|solver| {
+            let mut cfg = config.clone();
+            cfg.cell.sim.step_solver = solver;
+            rfa_cell::campaign::run_case(&cfg, &file, case, 4, 3, 2, &|_| {}).unwrap().1
+        });
+        let tolerance_mm = if case.mode == rfa_shared::msg::GraspMode::OutsideIn { 5e-3 } else { 1e-4 };
+        assert_eq!(reference.len(), 4, "case {}", case.case);
+        for (r, d) in reference.iter().zip(&dense) {
+            let at = format!("case {} trial {}", case.case, r.trial);
+            assert_eq!((r.held, r.located), (d.held, d.located), "{at}: {:?} vs {:?}", r.reason, d.reason);
+            assert!(
+                (r.final_error_mm - d.final_error_mm).abs() < tolerance_mm,
+                "{at}: ended {} mm from the solution with clarabel, {} mm with the dense solver",
+                r.final_error_mm,
+                d.final_error_mm
+            );
+            assert!(r.steps.abs_diff(d.steps) * 50 <= r.steps, "{at}: {} steps vs {}", r.steps, d.steps);
+        }
+    }
+}

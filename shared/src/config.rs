@@ -231,6 +231,20 @@ pub struct SimConfig {
     /// 0: readings are not rounded.
     #[serde(default)]
     pub gauge_resolution_mm: f64,
+    /// Which solver answers each step's cone program: `dense` (a small
+    /// dense interior-point solver, clarabel where it cannot reach its
+    /// tolerances) or `clarabel` for every step (slower; the reference).
+    #[serde(default)]
+    pub step_solver: StepSolver,
+}
+
+/// The solver of the simulator's step programs (`sim.step_solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum StepSolver {
+    #[default]
+    Dense,
+    Clarabel,
 }
 
 fn default_support_stiffness() -> f64 {

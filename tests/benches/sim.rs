@@ -1,9 +1,11 @@
 //! Simulator benchmark: grasps simulated per second, campaign case 1 (the
-//! plate, inside-out, the paper's Table 1 spread), side by side:
-//! frictionless (one linear cone per contact) against the cell's Coulomb
-//! friction (a second-order cone per contact), on one thread, and the
+//! plate, inside-out, the paper's Table 1 spread), side by side and
+//! interleaved: the reference (clarabel for every step's cone program)
+//! against the cell's dense step solver, with friction (a second-order
+//! cone per contact) and without (one linear cone), on one thread, and the
 //! campaign's spread over every core. Run with `cargo bench --bench sim`.
 
+use rfa_shared::config::StepSolver;
 use std::time::Instant;
 
 fn main() {
@@ -13,21 +15,28 @@ fn main() {
     let case = file.cases.iter().find(|c| c.case == 1).unwrap().clone();
     let trials = 24;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let run = |friction: f64, threads: usize| {
+    let mu = config.cell.sim.friction_coefficient;
+    let variants = [
+        (format!("clarabel every step, friction {mu}, 1 thread (baseline)"), StepSolver::Clarabel, mu, 1),
+        (format!("dense, friction {mu}, 1 thread"), StepSolver::Dense, mu, 1),
+        ("dense, frictionless, 1 thread".to_string(), StepSolver::Dense, 0.0, 1),
+        (format!("dense, friction {mu}, {cores} threads"), StepSolver::Dense, mu, cores),
+    ];
+    let run = |solver: StepSolver, friction: f64, threads: usize| {
         let mut cfg = config.clone();
         cfg.cell.sim.friction_coefficient = friction;
+        cfg.cell.sim.step_solver = solver;
         let start = Instant::now();
         let (r, rows) = rfa_cell::campaign::run_case(&cfg, &file, &case, trials, 11, threads, &|_| {}).unwrap();
         let secs = start.elapsed().as_secs_f64();
         let steps: u64 = rows.iter().map(|r| r.steps).sum();
         (trials as f64 / secs, steps as f64 / trials as f64, r.successes)
     };
-    let mu = config.cell.sim.friction_coefficient;
-    // Interleaved, twice, best of two: drift affects both alike.
-    let mut best = [(0.0, 0.0, 0), (0.0, 0.0, 0), (0.0, 0.0, 0)];
+    // Interleaved, twice, best of two: drift affects every variant alike.
+    let mut best = vec![(0.0, 0.0, 0); variants.len()];
     for _ in 0..2 {
-        for (slot, (friction, threads)) in [(0.0, 1), (mu, 1), (mu, cores)].into_iter().enumerate() {
-            let r = run(friction, threads);
+        for (slot, (_, solver, friction, threads)) in variants.iter().enumerate() {
+            let r = run(*solver, *friction, *threads);
             if r.0 > best[slot].0 {
                 best[slot] = r;
             }
@@ -36,10 +45,11 @@ fn main() {
     println!("Grasps simulated per second, campaign case 1, {trials} trials (best of 2)");
     println!("| variant | grasps/s | steps/grasp | held |");
     println!("|---|---|---|---|");
-    println!("| frictionless, 1 thread (baseline) | {:.1} | {:.0} | {} |", best[0].0, best[0].1, best[0].2);
-    println!("| friction {mu}, 1 thread | {:.1} | {:.0} | {} |", best[1].0, best[1].1, best[1].2);
-    println!("| friction {mu}, {cores} threads | {:.1} | {:.0} | {} |", best[2].0, best[2].1, best[2].2);
-    println!("ratio friction / frictionless (1 thread): {:.2}", best[1].0 / best[0].0);
-    println!("ratio {cores} threads / 1 thread: {:.2}", best[2].0 / best[1].0);
-    println!("a 100-trial campaign of one case: {:.1} s on {cores} cores", 100.0 / best[2].0);
+    for ((name, ..), (rate, steps, held)) in variants.iter().zip(&best) {
+        println!("| {name} | {rate:.1} | {steps:.0} | {held} |");
+    }
+    println!("ratio dense / clarabel (friction, 1 thread): {:.2}", best[1].0 / best[0].0);
+    println!("ratio friction / frictionless (dense, 1 thread): {:.2}", best[1].0 / best[2].0);
+    println!("ratio {cores} threads / 1 thread: {:.2}", best[3].0 / best[1].0);
+    println!("a 100-trial campaign of one case: {:.1} s on {cores} cores", 100.0 / best[3].0);
 }

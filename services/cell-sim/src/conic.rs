@@ -117,57 +117,116 @@ const REDUCED_GRACE: u32 = 8;
 /// The fraction of the way to the cone's boundary that a step may go.
 const STEP_FRACTION: f64 = 0.99;
 
-/// Nesterov-Todd scaling of one cone at (s, z).
-enum Scaling {
-    /// W = diag(w), w = √(s ∘ z⁻¹).
-    NonNegative(Vec<f64>),
-    /// W = β (2 v vᵀ − J), J = diag(1, −1, …, −1).
-    SecondOrder { beta: f64, v: Vec<f64> },
+/// Nesterov-Todd scalings of every cone at (s, z), in flat buffers (no
+/// allocation per iteration): a non-negative row's W = w = √(s/z); a
+/// second-order cone's W = β (2 v vᵀ − J), J = diag(1, −1, …, −1), its v in
+/// the cone's rows of `w`.
+struct Scalings {
+    w: Vec<f64>,
+    beta: Vec<f64>,
 }
 
-impl Scaling {
-    fn new(cone: Cone, s: &[f64], z: &[f64]) -> Option<Scaling> {
+impl Scalings {
+    fn new(cones: &[Cone], m: usize) -> Scalings {
+        Scalings { w: vec![0.0; m], beta: vec![0.0; cones.len()] }
+    }
+
+    /// The scalings at (s, z); false where a point has left its cone's interior.
+    fn update(&mut self, cones: &[Cone], s: &[f64], z: &[f64]) -> bool {
+        let mut at = 0;
+        for (c, &cone) in cones.iter().enumerate() {
+            let k = cone.dim();
+            let (s, z) = (&s[at..at + k], &z[at..at + k]);
+            let w = &mut self.w[at..at + k];
+            match cone {
+                Cone::NonNegative(_) => {
+                    for i in 0..k {
+                        w[i] = (s[i] / z[i]).sqrt();
+                        if !(w[i].is_finite() && w[i] > 0.0) {
+                            return false;
+                        }
+                    }
+                }
+                Cone::SecondOrder(_) => {
+                    let s_norm = j_square(s).sqrt();
+                    let z_norm = j_square(z).sqrt();
+                    if !(s_norm > 0.0 && z_norm > 0.0 && s_norm.is_finite() && z_norm.is_finite()) {
+                        return false;
+                    }
+                    // The scaling point w̄ = (s̄ + J z̄)/√(2(1 + s̄ᵀz̄)) of the
+                    // normalised s̄, z̄ (w̄ᵀ J w̄ = 1), then v = (w̄ + e)/√(2(w̄₀ + 1)).
+                    let gamma = (2.0 * (1.0 + dot(s, z) / (s_norm * z_norm))).sqrt();
+                    for i in 0..k {
+                        w[i] = (s[i] / s_norm + j_sign(i) * z[i] / z_norm) / gamma;
+                    }
+                    let h = (2.0 * (w[0] + 1.0)).sqrt();
+                    w[0] += 1.0;
+                    for x in w.iter_mut() {
+                        *x /= h;
+                    }
+                    self.beta[c] = (s_norm / z_norm).sqrt();
+                    if !(self.beta[c].is_finite() && w.iter().all(|x| x.is_finite())) {
+                        return false;
+                    }
+                }
+            }
+            at += k;
+        }
+        true
+    }
+
+    /// W⁻¹ times the rows of A over cone `c` (rows from `at`, n columns),
+    /// row-major in and out; `t` is scratch of n entries.
+    fn inverse_rows(&self, c: usize, cone: Cone, at: usize, rows: &[f64], out: &mut [f64], t: &mut [f64]) {
+        let n = t.len();
+        let k = cone.dim();
+        let w = &self.w[at..at + k];
         match cone {
             Cone::NonNegative(_) => {
-                let w: Vec<f64> = s.iter().zip(z).map(|(s, z)| (s / z).sqrt()).collect();
-                w.iter().all(|w| w.is_finite() && *w > 0.0).then_some(Scaling::NonNegative(w))
+                for i in 0..k {
+                    let inv = 1.0 / w[i];
+                    for (o, a) in out[i * n..(i + 1) * n].iter_mut().zip(&rows[i * n..(i + 1) * n]) {
+                        *o = a * inv;
+                    }
+                }
             }
-            Cone::SecondOrder(k) => {
-                let s_norm = j_square(s).sqrt();
-                let z_norm = j_square(z).sqrt();
-                if !(s_norm > 0.0 && z_norm > 0.0 && s_norm.is_finite() && z_norm.is_finite()) {
-                    return None;
+            Cone::SecondOrder(_) => {
+                // W⁻¹ = (2 Jv (Jv)ᵀ − J)/β: t = (Jv)ᵀ rows, then row i is
+                // (2 (Jv)ᵢ t − Jᵢ rowᵢ)/β.
+                let inv_beta = 1.0 / self.beta[c];
+                t.iter_mut().for_each(|v| *v = 0.0);
+                for i in 0..k {
+                    let jv = j_sign(i) * w[i];
+                    for (t, a) in t.iter_mut().zip(&rows[i * n..(i + 1) * n]) {
+                        *t += jv * a;
+                    }
                 }
-                let sb: Vec<f64> = s.iter().map(|v| v / s_norm).collect();
-                let zb: Vec<f64> = z.iter().map(|v| v / z_norm).collect();
-                let gamma2 = 2.0 * (1.0 + dot(&sb, &zb));
-                // The scaling point w̄ (w̄ᵀ J w̄ = 1), then v = (w̄ + e)/√(2(w̄₀ + 1)).
-                let w: Vec<f64> = (0..k).map(|i| (sb[i] + j_sign(i) * zb[i]) / gamma2.sqrt()).collect();
-                let h = (2.0 * (w[0] + 1.0)).sqrt();
-                let mut v = w;
-                v[0] += 1.0;
-                for x in v.iter_mut() {
-                    *x /= h;
+                for i in 0..k {
+                    let (jv2, ji) = (2.0 * j_sign(i) * w[i], j_sign(i));
+                    for ((o, a), t) in out[i * n..(i + 1) * n].iter_mut().zip(&rows[i * n..(i + 1) * n]).zip(t.iter()) {
+                        *o = (jv2 * t - ji * a) * inv_beta;
+                    }
                 }
-                let beta = (s_norm / z_norm).sqrt();
-                (beta.is_finite() && v.iter().all(|x| x.is_finite())).then_some(Scaling::SecondOrder { beta, v })
             }
         }
     }
 
-    /// out = W x (or W⁻¹ x).
-    fn apply(&self, x: &[f64], inverse: bool, out: &mut [f64]) {
-        match self {
-            Scaling::NonNegative(w) => {
-                for i in 0..x.len() {
+    /// out = W x (or W⁻¹ x) over cone `c`, whose rows start at `at`.
+    fn apply(&self, c: usize, cone: Cone, at: usize, x: &[f64], inverse: bool, out: &mut [f64]) {
+        let k = x.len();
+        let w = &self.w[at..at + k];
+        match cone {
+            Cone::NonNegative(_) => {
+                for i in 0..k {
                     out[i] = if inverse { x[i] / w[i] } else { x[i] * w[i] };
                 }
             }
-            Scaling::SecondOrder { beta, v } => {
+            Cone::SecondOrder(_) => {
                 // W = β(2vvᵀ − J); W⁻¹ = (2 Jv (Jv)ᵀ − J)/β.
-                let vx = if inverse { (0..x.len()).map(|i| j_sign(i) * v[i] * x[i]).sum::<f64>() } else { dot(v, x) };
-                for i in 0..x.len() {
-                    let vi = if inverse { j_sign(i) * v[i] } else { v[i] };
+                let beta = self.beta[c];
+                let vx = if inverse { j_dot(w, x) } else { dot(w, x) };
+                for i in 0..k {
+                    let vi = if inverse { j_sign(i) * w[i] } else { w[i] };
                     let y = 2.0 * vi * vx - j_sign(i) * x[i];
                     out[i] = if inverse { y / beta } else { y * beta };
                 }
@@ -427,8 +486,7 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
     let mut lambda = vec![0.0; m];
     let mut lambda_sq = vec![0.0; m];
     let mut wa = vec![0.0; m * n];
-    let mut col_in = vec![0.0; m];
-    let mut col_out = vec![0.0; m];
+    let mut col_in = vec![0.0; n];
     let (mut dx, mut ds, mut dz) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
     let (mut dx_aff, mut ds_aff, mut dz_aff) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
     let mut target = vec![0.0; m];
@@ -436,6 +494,7 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
     let mut tmp2 = vec![0.0; m];
     let mut y = vec![0.0; m];
     let mut wi_rz = vec![0.0; m];
+    let mut scalings = Scalings::new(cones, m);
 
     // The last iterate within the reduced tolerances: the answer if the
     // tight ones cannot be reached.
@@ -496,26 +555,16 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
         let mu = gap / degree;
 
         // Scalings, λ = W z = W⁻¹ s, and W⁻¹A.
-        let mut scalings = Vec::with_capacity(cones.len());
+        if !scalings.update(cones, &s, &z) {
+            return give_up(DenseFailure::NonFinite { iteration }, reduced);
+        }
         let mut at = 0;
-        for &cone in cones {
+        for (c, &cone) in cones.iter().enumerate() {
             let k = cone.dim();
-            let Some(sc) = Scaling::new(cone, &s[at..at + k], &z[at..at + k]) else {
-                return give_up(DenseFailure::NonFinite { iteration }, reduced);
-            };
-            sc.apply(&z[at..at + k], false, &mut lambda[at..at + k]);
+            scalings.apply(c, cone, at, &z[at..at + k], false, &mut lambda[at..at + k]);
             jordan(cone, &lambda[at..at + k], &lambda[at..at + k], &mut lambda_sq[at..at + k]);
-            for j in 0..n {
-                for i in 0..k {
-                    col_in[i] = a[(at + i) * n + j];
-                }
-                sc.apply(&col_in[..k], true, &mut col_out[..k]);
-                for i in 0..k {
-                    wa[(at + i) * n + j] = col_out[i];
-                }
-            }
-            sc.apply(&rz[at..at + k], true, &mut wi_rz[at..at + k]);
-            scalings.push(sc);
+            scalings.inverse_rows(c, cone, at, &a[at * n..(at + k) * n], &mut wa[at * n..(at + k) * n], &mut col_in);
+            scalings.apply(c, cone, at, &rz[at..at + k], true, &mut wi_rz[at..at + k]);
             at += k;
         }
         // H = P + (W⁻¹A)ᵀ(W⁻¹A).
@@ -523,6 +572,10 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
         for r in 0..m {
             let row = &wa[r * n..(r + 1) * n];
             for i in 0..n {
+                // Bound rows have one entry, contact rows seven of n.
+                if row[i] == 0.0 {
+                    continue;
+                }
                 for j in 0..=i {
                     h[i * n + j] += row[i] * row[j];
                 }
@@ -569,13 +622,13 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
                 tmp[r] += dot(&wa[r * n..(r + 1) * n], dx);
             }
             let mut at = 0;
-            for (sc, &cone) in scalings.iter().zip(cones) {
+            for (c, &cone) in cones.iter().enumerate() {
                 let k = cone.dim();
-                sc.apply(&tmp[at..at + k], true, &mut dz[at..at + k]);
+                scalings.apply(c, cone, at, &tmp[at..at + k], true, &mut dz[at..at + k]);
                 for i in 0..k {
                     tmp2[at + i] = y[at + i] - tmp[at + i];
                 }
-                sc.apply(&tmp2[at..at + k], false, &mut ds[at..at + k]);
+                scalings.apply(c, cone, at, &tmp2[at..at + k], false, &mut ds[at..at + k]);
                 at += k;
             }
         };
@@ -602,10 +655,10 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
 
         // Corrector: target −λ∘λ − (W⁻¹Δs_aff)∘(WΔz_aff) + σμe.
         let mut at = 0;
-        for (sc, &cone) in scalings.iter().zip(cones) {
+        for (c, &cone) in cones.iter().enumerate() {
             let k = cone.dim();
-            sc.apply(&ds_aff[at..at + k], true, &mut tmp[at..at + k]);
-            sc.apply(&dz_aff[at..at + k], false, &mut tmp2[at..at + k]);
+            scalings.apply(c, cone, at, &ds_aff[at..at + k], true, &mut tmp[at..at + k]);
+            scalings.apply(c, cone, at, &dz_aff[at..at + k], false, &mut tmp2[at..at + k]);
             jordan(cone, &tmp[at..at + k], &tmp2[at..at + k], &mut target[at..at + k]);
             for i in 0..k {
                 target[at + i] = -lambda_sq[at + i] - target[at + i];
@@ -798,11 +851,13 @@ mod tests {
             let mut z: Vec<f64> = (0..3).map(|_| rng.next()).collect();
             s[0] = (s[1] * s[1] + s[2] * s[2]).sqrt() + 0.1 + rng.next().abs();
             z[0] = (z[1] * z[1] + z[2] * z[2]).sqrt() + 0.1 + rng.next().abs();
-            let sc = Scaling::new(Cone::SecondOrder(3), &s, &z).unwrap();
+            let cones = [Cone::SecondOrder(3)];
+            let mut sc = Scalings::new(&cones, 3);
+            assert!(sc.update(&cones, &s, &z));
             let (mut wz, mut wis, mut back) = ([0.0; 3], [0.0; 3], [0.0; 3]);
-            sc.apply(&z, false, &mut wz);
-            sc.apply(&s, true, &mut wis);
-            sc.apply(&wz, true, &mut back);
+            sc.apply(0, cones[0], 0, &z, false, &mut wz);
+            sc.apply(0, cones[0], 0, &s, true, &mut wis);
+            sc.apply(0, cones[0], 0, &wz, true, &mut back);
             for i in 0..3 {
                 assert!((wz[i] - wis[i]).abs() < 1e-12, "{wz:?} vs {wis:?}");
                 assert!((back[i] - z[i]).abs() < 1e-12);

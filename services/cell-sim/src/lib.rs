@@ -9,7 +9,10 @@
 //! ## Layout
 //! - [`mechanics`]: 6-DOF quasi-static contact stepping of the sheet
 //!   between the V grooves' flanks, a second-order cone program per step
-//!   (clarabel, friction cones), contact detection with parry.
+//!   (friction cones), contact detection with parry.
+//! - [`conic`]: the small dense interior-point solver of those step
+//!   programs (clarabel answers where it refuses, and every step with
+//!   `sim.step_solver = "clarabel"`).
 //! - [`robot`]: the robot's error model and the execution of a grasp command.
 //! - [`world`]: what a robot holds between requests (grasp only with an
 //!   empty gripper, carry on moves, let go on release).

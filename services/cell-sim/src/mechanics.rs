@@ -30,8 +30,11 @@
 //! stiffer spring about its lock position), D a small damping in the plane
 //! plus the support's stiffness out of it, f the support's restoring force
 //! or gravity. The cone's multipliers are the contact forces (N), normal
-//! and friction, inside the Coulomb cone. Contacts are re-detected every
-//! step (parry segment queries in the plane, exact groove profile across).
+//! and friction, inside the Coulomb cone. The program is solved by the
+//! dense interior-point solver of [`crate::conic`] (clarabel where that
+//! refuses, or for every step: [`StepSolver`]). Contacts are re-detected
+//! every step (parry segment queries in the plane against the edges near
+//! each finger, exact groove profile across).
 //!
 //! Each finger's servo force saturates at the lock force (a force-limited
 //! position servo, like the pneumatic jaw of the seed's gripper); the locks
@@ -92,6 +95,8 @@ pub struct MechanicsParams {
     /// The part's weight (N), along −z of the gripper frame, when there is
     /// no support.
     pub weight_n: f64,
+    /// Which solver answers each step's cone program.
+    pub step_solver: StepSolver,
 }
 
 /// A finger's start, direction of travel and groove height, gripper frame.
@@ -264,13 +269,18 @@ impl PartEdges {
         tilt: Vector2<f64>,
         g: &Groove,
         margin: f64,
+        near: &mut NearbyEdges,
         out: &mut Vec<Contact>,
     ) {
         let first = out.len();
         let local_c = pose.inverse_transform_point(&Point3::new(c.x, c.y, gz));
-        for (j, (seg, h)) in self.segments.iter().zip(&self.heights).enumerate() {
+        let local_xy = Point2::new(local_c.x, local_c.y);
+        let reach = g.body_radius + margin + 1.0;
+        let nearby = near.nearby(self, local_xy, reach);
+        for &j in nearby {
+            let (seg, h) = (&self.segments[j], &self.heights[j]);
             // Cheap in-plane rejection before the 3-D corners.
-            if seg.distance_to_local_point(&Point2::new(local_c.x, local_c.y), true) > g.body_radius + margin + 1.0 {
+            if seg.distance_to_local_point(&local_xy, true) > reach {
                 continue;
             }
             for side in [1.0, -1.0] {
@@ -319,6 +329,39 @@ impl PartEdges {
                 });
             }
         }
+    }
+}
+
+/// The edges near one finger, kept between steps: every edge within the
+/// query's reach plus [`NearbyEdges::SLACK_MM`] of the point where the list
+/// was made, so that while the finger stays within the slack of that point
+/// every edge within reach is in the list (in the edges' order, so that
+/// detection finds the same contacts in the same order as a full scan).
+#[derive(Debug, Default)]
+struct NearbyEdges {
+    centre: Option<(Point2<f64>, f64)>,
+    edges: Vec<usize>,
+}
+
+impl NearbyEdges {
+    /// How far (mm, part frame) a finger may move before its list is made again.
+    const SLACK_MM: f64 = 2.0;
+
+    fn nearby(&mut self, part: &PartEdges, at: Point2<f64>, reach: f64) -> &[usize] {
+        let fresh = self.centre.is_some_and(|(c, r)| r >= reach && (at - c).norm() <= Self::SLACK_MM);
+        if !fresh {
+            let within = reach + Self::SLACK_MM;
+            self.edges.clear();
+            self.edges.extend(
+                part.segments
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| s.distance_to_local_point(&at, true) <= within)
+                    .map(|(j, _)| j),
+            );
+            self.centre = Some((at, reach));
+        }
+        &self.edges
     }
 }
 
@@ -379,7 +422,14 @@ fn solve_step(
     solve_step_with(pose, fingers, terms, contacts, force, stiff, p, finger_step, 200)
 }
 
-/// [`solve_step`] with an interior-point iteration budget.
+/// Which solver answers a step's cone program: [`StepSolver::Dense`] is
+/// [`crate::conic`], clarabel where it refuses; [`StepSolver::Clarabel`]
+/// is clarabel for every step (the reference the dense solver is checked
+/// against).
+pub use rfa_shared::config::StepSolver;
+
+/// [`solve_step`] with an interior-point iteration budget (clarabel's;
+/// above the default it is a retry and goes to clarabel directly).
 #[allow(clippy::too_many_arguments)]
 fn solve_step_with(
     pose: &Isometry3<f64>,
@@ -392,84 +442,64 @@ fn solve_step_with(
     finger_step: f64,
     max_iter: u32,
 ) -> Result<StepSolution, String> {
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    use crate::conic::{Cone, Program};
     let nf = terms.len();
     let n = 6 + nf;
     let l = p.rotation_scale_mm;
     let mut pdiag: Vec<f64> = stiff.to_vec();
     pdiag.extend(terms.iter().map(|t| t.stiffness));
-    let pm = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), pdiag);
     let mut q: Vec<f64> = force.iter().map(|f| -f).collect();
     q.extend(terms.iter().map(|t| -t.stiffness * t.pull_mm));
     let origin = pose.translation.vector;
     let mu = p.friction_coefficient;
-    let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
+    // A, dense and row-major: one row per cone coordinate.
+    let mut a: Vec<f64> = Vec::with_capacity((3 * contacts.len() + 2 * n) * n);
     let mut b: Vec<f64> = Vec::new();
     let mut cones = Vec::new();
-    // J·z: the change of a contact's separation along `dir`.
-    let jac = |c: &Contact, dir: &Vector3<f64>, scale: f64| -> Vec<(usize, f64)> {
+    // A row: minus the change of a contact's separation along `dir` per unit z.
+    let push_row = |a: &mut Vec<f64>, c: &Contact, dir: &Vector3<f64>, scale: f64| {
         let r = c.point_mm.coords - origin;
         let m = r.cross(dir) / l;
-        let mut row = vec![
-            (0, -scale * dir.x),
-            (1, -scale * dir.y),
-            (2, -scale * dir.z),
-            (3, -scale * m.x),
-            (4, -scale * m.y),
-            (5, -scale * m.z),
-        ];
+        let at = a.len();
+        a.extend([-scale * dir.x, -scale * dir.y, -scale * dir.z, -scale * m.x, -scale * m.y, -scale * m.z]);
+        a.resize(at + n, 0.0);
         if let Some(col) = terms.iter().position(|t| t.actuator == fingers[c.finger].actuator) {
-            let a = fingers[c.finger].approach;
-            row.push((6 + col, scale * dir.dot(&Vector3::new(a.x, a.y, 0.0))));
+            let ap = fingers[c.finger].approach;
+            a[at + 6 + col] = scale * dir.dot(&Vector3::new(ap.x, ap.y, 0.0));
         }
-        row
     };
     for c in contacts {
-        rows.push(jac(c, &c.normal, 1.0));
+        push_row(&mut a, c, &c.normal, 1.0);
         b.push(c.gap_mm);
         if mu > 0.0 {
             let t1 = c.normal.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
             let t2 = c.normal.cross(&t1);
-            rows.push(jac(c, &t1, mu));
+            push_row(&mut a, c, &t1, mu);
             b.push(0.0);
-            rows.push(jac(c, &t2, mu));
+            push_row(&mut a, c, &t2, mu);
             b.push(0.0);
-            cones.push(SupportedConeT::SecondOrderConeT(3));
+            cones.push(Cone::SecondOrder(3));
         } else {
-            cones.push(SupportedConeT::NonnegativeConeT(1));
+            cones.push(Cone::NonNegative(1));
         }
     }
     for j in 0..n {
         let bound = if j < 6 { p.trust_region_mm } else { finger_step };
-        rows.push(vec![(j, 1.0)]);
-        b.push(bound);
-        rows.push(vec![(j, -1.0)]);
-        b.push(bound);
-    }
-    cones.push(SupportedConeT::NonnegativeConeT(2 * n));
-    let m = rows.len();
-    let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
-    for (ri, row) in rows.iter().enumerate() {
-        for &(cj, v) in row {
-            if v != 0.0 {
-                ti.push(ri);
-                tj.push(cj);
-                tv.push(v);
-            }
+        for sign in [1.0, -1.0] {
+            let at = a.len();
+            a.resize(at + n, 0.0);
+            a[at + j] = sign;
+            b.push(bound);
         }
     }
-    let am = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
-    let settings =
-        DefaultSettingsBuilder::default().verbose(false).max_iter(max_iter).build().map_err(|e| e.to_string())?;
-    let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).map_err(|e| format!("{e:?}"))?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        other => return Err(format!("{other:?}")),
-    }
-    let x = &solver.solution.x;
-    let z = &solver.solution.z;
+    cones.push(Cone::NonNegative(2 * n));
+    let program = Program { p_diag: &pdiag, q: &q, a: &a, b: &b, cones: &cones };
+    let dense =
+        (p.step_solver == StepSolver::Dense && max_iter <= 200).then(|| crate::conic::solve(&program).ok()).flatten();
+    let (x, z) = match dense {
+        Some(sol) => (sol.x, sol.z),
+        None => solve_with_clarabel(&program, max_iter)?,
+    };
     let per = if mu > 0.0 { 3 } else { 1 };
     Ok(StepSolution {
         dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
@@ -479,6 +509,46 @@ fn solve_step_with(
             .map(|i| if per == 3 { (z[i * 3 + 1].powi(2) + z[i * 3 + 2].powi(2)).sqrt() } else { 0.0 })
             .collect(),
     })
+}
+
+/// One step program through clarabel: (x, z).
+fn solve_with_clarabel(program: &crate::conic::Program, max_iter: u32) -> Result<(Vec<f64>, Vec<f64>), String> {
+    use crate::conic::Cone;
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    let n = program.p_diag.len();
+    let m = program.b.len();
+    let pm = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), program.p_diag.to_vec());
+    let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..m {
+        for j in 0..n {
+            let v = program.a[r * n + j];
+            if v != 0.0 {
+                ti.push(r);
+                tj.push(j);
+                tv.push(v);
+            }
+        }
+    }
+    let am = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
+    let cones: Vec<SupportedConeT<f64>> = program
+        .cones
+        .iter()
+        .map(|c| match *c {
+            Cone::NonNegative(k) => SupportedConeT::NonnegativeConeT(k),
+            Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(k),
+        })
+        .collect();
+    let settings =
+        DefaultSettingsBuilder::default().verbose(false).max_iter(max_iter).build().map_err(|e| e.to_string())?;
+    let mut solver =
+        DefaultSolver::new(&pm, program.q, &am, program.b, &cones, settings).map_err(|e| format!("{e:?}"))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        other => return Err(format!("{other:?}")),
+    }
+    Ok((solver.solution.x.clone(), solver.solution.z.clone()))
 }
 
 /// How far a twist moves the part (mm): translation plus rotation at the
@@ -556,10 +626,14 @@ pub fn run_grasp(
         Ok(g) => g,
         Err(f) => return finish(pose, &s, vec![], 0, Err(f)),
     };
+    let near: std::cell::RefCell<Vec<NearbyEdges>> = Default::default();
+    near.borrow_mut().resize_with(nf, Default::default);
     let detect_all = |pose: &Isometry3<f64>, s: &[f64], margin: f64, out: &mut Vec<Contact>| {
         out.clear();
+        let mut near = near.borrow_mut();
         for i in 0..nf {
-            edges.detect(pose, i, centre(s, i), fingers[i].groove_z_mm, fingers[i].tilt_rad, &groove, margin, out);
+            let f = &fingers[i];
+            edges.detect(pose, i, centre(s, i), f.groove_z_mm, f.tilt_rad, &groove, margin, &mut near[i], out);
         }
     };
     // Fingers must start in free space.
@@ -805,6 +879,7 @@ mod tests {
             friction_coefficient: 0.0,
             support_stiffness_n_per_mm: 0.5,
             weight_n: 0.0,
+            step_solver: StepSolver::Dense,
         }
     }
 
