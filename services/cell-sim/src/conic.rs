@@ -359,6 +359,40 @@ fn into_interior(cones: &[Cone], v: &mut [f64]) {
     }
 }
 
+/// The nonzero columns of each row of A, flat: row r's are
+/// `cols[start[r]..start[r + 1]]`, ascending.
+struct Pattern {
+    start: Vec<usize>,
+    cols: Vec<usize>,
+}
+
+impl Pattern {
+    fn new(a: &[f64], m: usize, n: usize, cones: &[Cone]) -> Pattern {
+        let mut start = Vec::with_capacity(m + 1);
+        let mut cols = Vec::new();
+        start.push(0);
+        let mut at = 0;
+        for cone in cones {
+            let k = cone.dim();
+            let rows = match cone {
+                Cone::NonNegative(_) => (at..at + k).map(|r| (r, r + 1)).collect::<Vec<_>>(),
+                Cone::SecondOrder(_) => (at..at + k).map(|_| (at, at + k)).collect(),
+            };
+            for (from, to) in rows {
+                cols.extend((0..n).filter(|&j| (from..to).any(|r| a[r * n + j] != 0.0)));
+                start.push(cols.len());
+            }
+            at += k;
+        }
+        debug_assert_eq!(start.len(), m + 1);
+        Pattern { start, cols }
+    }
+
+    fn cols(&self, r: usize) -> &[usize] {
+        &self.cols[self.start[r]..self.start[r + 1]]
+    }
+}
+
 /// Dense Cholesky factorisation in place (lower triangle of `h`, n × n,
 /// row-major). False if `h` is not positive definite.
 fn cholesky(h: &mut [f64], n: usize) -> bool {
@@ -435,17 +469,32 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             Cone::SecondOrder(_) => 1.0,
         })
         .sum();
+    // The nonzero columns of each row (a second-order cone's rows share
+    // the union of theirs: W⁻¹ mixes them). A step's bound rows have one,
+    // its contact rows seven of n: every product below runs over them only.
+    let pattern = Pattern::new(a, m, n, cones);
     let mul_a = |x: &[f64], out: &mut [f64]| {
         for r in 0..m {
-            out[r] = dot(&a[r * n..(r + 1) * n], x);
+            out[r] = pattern.cols(r).iter().map(|&j| a[r * n + j] * x[j]).sum();
         }
     };
     let mul_at = |y: &[f64], out: &mut [f64]| {
         out.iter_mut().for_each(|v| *v = 0.0);
         for r in 0..m {
-            let row = &a[r * n..(r + 1) * n];
-            for j in 0..n {
-                out[j] += row[j] * y[r];
+            for &j in pattern.cols(r) {
+                out[j] += a[r * n + j] * y[r];
+            }
+        }
+    };
+    // h's lower triangle += MᵀM over the rows' patterns.
+    let add_gram = |mat: &[f64], h: &mut [f64]| {
+        for r in 0..m {
+            let cols = pattern.cols(r);
+            for (ii, &i) in cols.iter().enumerate() {
+                let v = mat[r * n + i];
+                for &j in &cols[..=ii] {
+                    h[i * n + j] += v * mat[r * n + j];
+                }
             }
         }
     };
@@ -453,14 +502,7 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
     // Start: x minimises ½xᵀPx + qᵀx + ½‖Ax − b‖²; s = b − Ax, z = −s,
     // both pushed into the interior.
     let mut h = vec![0.0; n * n];
-    for r in 0..m {
-        let row = &a[r * n..(r + 1) * n];
-        for i in 0..n {
-            for j in 0..=i {
-                h[i * n + j] += row[i] * row[j];
-            }
-        }
-    }
+    add_gram(a, &mut h);
     for i in 0..n {
         h[i * n + i] += p[i];
     }
@@ -569,18 +611,7 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
         }
         // H = P + (W⁻¹A)ᵀ(W⁻¹A).
         h.iter_mut().for_each(|v| *v = 0.0);
-        for r in 0..m {
-            let row = &wa[r * n..(r + 1) * n];
-            for i in 0..n {
-                // Bound rows have one entry, contact rows seven of n.
-                if row[i] == 0.0 {
-                    continue;
-                }
-                for j in 0..=i {
-                    h[i * n + j] += row[i] * row[j];
-                }
-            }
-        }
+        add_gram(&wa, &mut h);
         for i in 0..n {
             h[i * n + i] += p[i];
         }
@@ -611,15 +642,14 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
                 dx[j] = -rx[j];
             }
             for r in 0..m {
-                let row = &wa[r * n..(r + 1) * n];
-                for j in 0..n {
-                    dx[j] -= row[j] * tmp[r];
+                for &j in pattern.cols(r) {
+                    dx[j] -= wa[r * n + j] * tmp[r];
                 }
             }
             cholesky_solve(&h, n, dx);
             // W Δz = W⁻¹A Δx + W⁻¹ r_z + y; Δs = W (y − W Δz).
             for r in 0..m {
-                tmp[r] += dot(&wa[r * n..(r + 1) * n], dx);
+                tmp[r] += pattern.cols(r).iter().map(|&j| wa[r * n + j] * dx[j]).sum::<f64>();
             }
             let mut at = 0;
             for (c, &cone) in cones.iter().enumerate() {
