@@ -148,3 +148,38 @@ fn the_dense_step_solver_ends_every_shipped_case_where_clarabel_does() {
         }
     }
 }
+
+/// Steps of up to four trust regions while the fingers' contacts stay as
+/// they are (`sim.max_step_scale = 4`), against every step the trust
+/// region, on the shipped inside-out cases: the same grasps held and
+/// located, each ending within the gauges' resolution (0.01 mm) of where
+/// the fixed step ends it, in fewer steps. (Outside-in is left out: there
+/// the part's place along the two notched fingers' line is decided by the
+/// damping, and halving the fixed step already moves it by 0.25 mm.)
+#[test]
+fn longer_steps_end_inside_out_grasps_within_the_gauges_resolution_of_the_fixed_step() {
+    use rfa_shared::config::ConfigDir;
+    let root = config_dir();
+    let config = ConfigDir::load(&root).unwrap();
+    let file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
+    let inside_out: Vec<_> = file.cases.iter().filter(|c| c.mode == rfa_shared::msg::GraspMode::InsideOut).collect();
+    assert!(inside_out.len() >= 3);
+    for case in inside_out {
+        let [fixed, long] = [1, 4].map(|scale| {
+            let mut cfg = config.clone();
+            cfg.cell.sim.max_step_scale = scale;
+            rfa_cell::campaign::run_case(&cfg, &file, case, 4, 3, 2, &|_| {}).unwrap().1
+        });
+        for (f, l) in fixed.iter().zip(&long) {
+            let at = format!("case {} trial {}", case.case, f.trial);
+            assert_eq!((f.held, f.located), (l.held, l.located), "{at}: {:?} vs {:?}", f.reason, l.reason);
+            assert!(
+                (f.final_error_mm - l.final_error_mm).abs() < 0.01,
+                "{at}: ended {} mm from the solution with fixed steps, {} mm with longer ones",
+                f.final_error_mm,
+                l.final_error_mm
+            );
+            assert!(l.steps * 10 < f.steps * 6, "{at}: {} steps against {} fixed", l.steps, f.steps);
+        }
+    }
+}

@@ -236,6 +236,15 @@ pub struct SimConfig {
     /// tolerances) or `clarabel` for every step (slower; the reference).
     #[serde(default)]
     pub step_solver: StepSolver,
+    /// The longest step as a multiple of `trust_region_mm` while the
+    /// fingers' contacts stay as they are and no servo nears its stall
+    /// force (1: every step is the trust region).
+    #[serde(default = "default_max_step_scale")]
+    pub max_step_scale: u32,
+}
+
+fn default_max_step_scale() -> u32 {
+    1
 }
 
 /// The solver of the simulator's step programs (`sim.step_solver`).
@@ -578,6 +587,12 @@ impl ConfigDir {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(format!("{name} = {v} must be a positive number")));
             }
+        }
+        if !(1..=64).contains(&cell.sim.max_step_scale) {
+            return Err(invalid(format!(
+                "sim.max_step_scale = {} must be between 1 (every step the trust region) and 64",
+                cell.sim.max_step_scale
+            )));
         }
         if g.travel_limit_mm <= g.start_clearance_mm {
             return Err(invalid(format!(

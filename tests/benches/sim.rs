@@ -1,9 +1,11 @@
 //! Simulator benchmark: grasps simulated per second, campaign case 1 (the
 //! plate, inside-out, the paper's Table 1 spread), side by side and
-//! interleaved: the reference (clarabel for every step's cone program)
-//! against the cell's dense step solver, with friction (a second-order
-//! cone per contact) and without (one linear cone), on one thread, and the
-//! campaign's spread over every core. Run with `cargo bench --bench sim`.
+//! interleaved: the reference (clarabel for every step's cone program,
+//! every step the trust region) against the cell's dense step solver, with
+//! friction (a second-order cone per contact) and without (one linear
+//! cone), with steps up to 4 and 8 trust regions (`sim.max_step_scale`),
+//! on one thread, and the campaign's spread over every core. Run with
+//! `cargo bench --bench sim`.
 
 use rfa_shared::config::StepSolver;
 use std::time::Instant;
@@ -17,15 +19,24 @@ fn main() {
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let mu = config.cell.sim.friction_coefficient;
     let variants = [
-        (format!("clarabel every step, friction {mu}, 1 thread (baseline)"), StepSolver::Clarabel, mu, 1),
-        (format!("dense, friction {mu}, 1 thread"), StepSolver::Dense, mu, 1),
-        ("dense, frictionless, 1 thread".to_string(), StepSolver::Dense, 0.0, 1),
-        (format!("dense, friction {mu}, {cores} threads"), StepSolver::Dense, mu, cores),
+        (
+            format!("clarabel every step, fixed step, friction {mu}, 1 thread (baseline)"),
+            StepSolver::Clarabel,
+            1,
+            mu,
+            1,
+        ),
+        (format!("dense, fixed step, friction {mu}, 1 thread"), StepSolver::Dense, 1, mu, 1),
+        ("dense, fixed step, frictionless, 1 thread".to_string(), StepSolver::Dense, 1, 0.0, 1),
+        (format!("dense, steps up to 4x, friction {mu}, 1 thread"), StepSolver::Dense, 4, mu, 1),
+        (format!("dense, steps up to 8x, friction {mu}, 1 thread"), StepSolver::Dense, 8, mu, 1),
+        (format!("dense, fixed step, friction {mu}, {cores} threads"), StepSolver::Dense, 1, mu, cores),
     ];
-    let run = |solver: StepSolver, friction: f64, threads: usize| {
+    let run = |solver: StepSolver, scale: u32, friction: f64, threads: usize| {
         let mut cfg = config.clone();
         cfg.cell.sim.friction_coefficient = friction;
         cfg.cell.sim.step_solver = solver;
+        cfg.cell.sim.max_step_scale = scale;
         let start = Instant::now();
         let (r, rows) = rfa_cell::campaign::run_case(&cfg, &file, &case, trials, 11, threads, &|_| {}).unwrap();
         let secs = start.elapsed().as_secs_f64();
@@ -35,8 +46,8 @@ fn main() {
     // Interleaved, twice, best of two: drift affects every variant alike.
     let mut best = vec![(0.0, 0.0, 0); variants.len()];
     for _ in 0..2 {
-        for (slot, (_, solver, friction, threads)) in variants.iter().enumerate() {
-            let r = run(*solver, *friction, *threads);
+        for (slot, (_, solver, scale, friction, threads)) in variants.iter().enumerate() {
+            let r = run(*solver, *scale, *friction, *threads);
             if r.0 > best[slot].0 {
                 best[slot] = r;
             }
@@ -50,6 +61,8 @@ fn main() {
     }
     println!("ratio dense / clarabel (friction, 1 thread): {:.2}", best[1].0 / best[0].0);
     println!("ratio friction / frictionless (dense, 1 thread): {:.2}", best[1].0 / best[2].0);
-    println!("ratio {cores} threads / 1 thread: {:.2}", best[3].0 / best[1].0);
-    println!("a 100-trial campaign of one case: {:.1} s on {cores} cores", 100.0 / best[3].0);
+    println!("ratio dense, steps up to 4x / clarabel: {:.2}", best[3].0 / best[0].0);
+    println!("ratio dense, steps up to 8x / clarabel: {:.2}", best[4].0 / best[0].0);
+    println!("ratio {cores} threads / 1 thread: {:.2}", best[5].0 / best[1].0);
+    println!("a 100-trial campaign of one case: {:.1} s on {cores} cores", 100.0 / best[5].0);
 }

@@ -64,6 +64,12 @@ pub const STALL_SPEED_FRACTION: f64 = 0.01;
 pub const STALL_STEPS: u32 = 10;
 /// A locked finger holds its position this many times stiffer than its servo.
 pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
+/// Steps with the same fingers in contact and no servo stalling before the
+/// step scale doubles.
+pub const CALM_STEPS: u32 = 3;
+/// A long step after which a corner lies deeper than this in a flank
+/// (mm) is taken again at the trust region.
+pub const LONG_STEP_PENETRATION_MM: f64 = 2e-4;
 
 /// Parameters of one grasp simulation (mm, rad, N, s).
 #[derive(Debug, Clone)]
@@ -97,6 +103,9 @@ pub struct MechanicsParams {
     pub weight_n: f64,
     /// Which solver answers each step's cone program.
     pub step_solver: StepSolver,
+    /// The largest step as a multiple of the trust region (1: every step
+    /// is `trust_region_mm`): see [`run_grasp`].
+    pub max_step_scale: u32,
 }
 
 /// A finger's start, direction of travel and groove height, gripper frame.
@@ -590,6 +599,16 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) ->
 /// drawn by the caller; zeros for an ideal lock). When all fingers are locked and
 /// the part is at rest, the part is probed (see the module doc).
 ///
+/// Longer steps (`max_step_scale` > 1): after [`CALM_STEPS`] steps with
+/// the same fingers in contact and no servo stalling, the step doubles, up
+/// to `max_step_scale` trust regions (the fingers' command, the part's
+/// trust region and the simulated time alike; the damping, viscous, scaled
+/// down by as much); it falls back to one trust region at any change of
+/// the fingers in contact, at a stall and once locked, so that the locks
+/// engage as with fixed steps. A long step after which any corner lies
+/// deeper than [`LONG_STEP_PENETRATION_MM`] in a flank (a contact the
+/// step's program did not hold) is taken again at one trust region.
+///
 /// Performance: one small conic program (6 + fingers variables, one cone
 /// per contact) per step in contact; steps without contact cost a few
 /// distance queries.
@@ -605,21 +624,23 @@ pub fn run_grasp(
     let nf = fingers.len();
     // Actuators: what the servos move (a finger, or a jaw).
     let na = fingers.iter().map(|f| f.actuator + 1).max().unwrap_or(0);
-    let delta = p.trust_region_mm;
-    let dt = delta / p.finger_speed_mm_s;
+    let delta_1 = p.trust_region_mm;
+    let dt = delta_1 / p.finger_speed_mm_s;
     let mut pose = part_in_gripper_before;
     let mut s = vec![0.0f64; na];
     let mut cmd = vec![0.0f64; na];
     let mut locked = vec![false; na];
     let mut contacts: Vec<Contact> = Vec::new();
     let centre = |s: &[f64], i: usize| fingers[i].start_mm + fingers[i].approach * s[fingers[i].actuator];
+    // Simulated time (s): steps of h trust regions last h dt.
+    let time_s = std::cell::Cell::new(0.0f64);
     let finish = |pose: Isometry3<f64>, s: &[f64], contacts: Vec<Contact>, steps: u64, result| GraspRun {
         part_in_gripper_before,
         part_in_gripper_final: pose,
         finger_travel_mm: fingers.iter().map(|f| s[f.actuator]).collect(),
         contacts,
         steps,
-        time_s: steps as f64 * dt,
+        time_s: time_s.get(),
         result,
     };
     let groove = match Groove::new(p, edges.thickness_mm()) {
@@ -650,11 +671,25 @@ pub fn run_grasp(
     let k = p.finger_stiffness_n_per_mm;
     let max_lag = p.lock_force_n / k;
     let mut step = 0u64;
+    // The step scale h (see the doc above) and how many steps in a row
+    // have kept the fingers in contact unchanged.
+    let max_scale = p.max_step_scale.max(1);
+    let mut scale = 1u32;
+    let mut calm = 0u32;
+    let mut touching = vec![false; nf];
+    let mut found = Vec::new();
+    let mut scaled = p.clone();
     while locked.iter().any(|l| !l) || at_rest < STALL_STEPS {
         if step >= p.max_steps {
             return finish(pose, &s, contacts, step, Err(Failure::StepBudget { steps: step }));
         }
         step += 1;
+        let (pose_was, s_was, cmd_was) = (pose, s.clone(), cmd.clone());
+        let delta = delta_1 * scale as f64;
+        scaled.trust_region_mm = delta;
+        // The damping is viscous: over h times the time a step moves the
+        // part h times as far at the same speed, against the same force.
+        scaled.part_damping_n_per_mm = p.part_damping_n_per_mm / scale as f64;
         for i in 0..na {
             if !locked[i] {
                 // The servo force saturates at the lock force.
@@ -673,14 +708,14 @@ pub fn run_grasp(
             })
             .collect();
         let s_before = s.clone();
-        let (force, stiff) = support(&pose, &part_in_gripper_before, p);
+        let (force, stiff) = support(&pose, &part_in_gripper_before, &scaled);
         let mut moved = 0.0;
         if contacts.is_empty() && force.iter().all(|f| *f == 0.0) {
             for t in &terms {
                 s[t.actuator] += t.pull_mm.clamp(-2.0 * delta, 2.0 * delta);
             }
         } else {
-            let sol = match solve_step(&pose, fingers, &terms, &contacts, force, stiff, p, 2.0 * delta) {
+            let sol = match solve_step(&pose, fingers, &terms, &contacts, force, stiff, &scaled, 2.0 * delta) {
                 Ok(sol) => sol,
                 Err(message) => return finish(pose, &s, contacts, step, Err(Failure::Solver { step, message })),
             };
@@ -694,6 +729,20 @@ pub fn run_grasp(
                 s[t.actuator] += sol.ds[col];
             }
         }
+        if scale > 1 {
+            // A long step is kept only if it ran into nothing the program
+            // did not hold: no corner deeper in a flank than a fixed step
+            // leaves it. Otherwise it is taken again at the trust region.
+            detect_all(&pose, &s, 0.0, &mut found);
+            if found.iter().any(|c| c.gap_mm < -LONG_STEP_PENETRATION_MM) {
+                (pose, s, cmd) = (pose_was, s_was, cmd_was);
+                step -= 1;
+                scale = 1;
+                calm = 0;
+                continue;
+            }
+        }
+        time_s.set(time_s.get() + dt * scale as f64);
         for i in 0..na {
             if locked[i] {
                 continue;
@@ -706,6 +755,22 @@ pub fn run_grasp(
             let still = (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta;
             stalled[i] = if at_force && still { stalled[i] + 1 } else { 0 };
         }
+        // The next step's scale: doubled after a few steps with the same
+        // fingers in contact and no servo stalling (at its force and still),
+        // back to one at any change, at a stall and once locked.
+        let now_touching: Vec<bool> = (0..nf).map(|i| contacts.iter().any(|c| c.finger == i)).collect();
+        let none_stalling = (0..na).all(|i| !locked[i] && stalled[i] == 0);
+        if now_touching == touching && none_stalling {
+            calm += 1;
+            if calm >= CALM_STEPS && scale < max_scale {
+                scale = (scale * 2).min(max_scale);
+                calm = 0;
+            }
+        } else {
+            scale = 1;
+            calm = 0;
+        }
+        touching = now_touching;
         // The grasp is complete when every servo has stalled at its force
         // together: only then do the locks engage, all at once. A finger
         // that stalls while the others still move keeps pushing with its
@@ -729,7 +794,7 @@ pub fn run_grasp(
         if observe_every > 0 && (step % observe_every == 0 || at_rest >= STALL_STEPS) {
             observer(&Snapshot {
                 step,
-                time_s: step as f64 * dt,
+                time_s: time_s.get(),
                 part_in_gripper: pose,
                 finger_centres_mm: (0..nf).map(|i| centre(&s, i)).collect(),
                 locked: fingers.iter().map(|f| locked[f.actuator]).collect(),
@@ -880,6 +945,7 @@ mod tests {
             support_stiffness_n_per_mm: 0.5,
             weight_n: 0.0,
             step_solver: StepSolver::Dense,
+            max_step_scale: 1,
         }
     }
 

@@ -102,6 +102,7 @@ impl SimRobot {
                 part_damping_n_per_mm: g.finger_stiffness_n_per_mm * 1e-3,
                 rotation_scale_mm: 50.0,
                 step_solver: cell.sim.step_solver,
+                max_step_scale: cell.sim.max_step_scale,
             },
             start_clearance_mm: g.start_clearance_mm,
             groove_height_mm: g.groove_height_mm,
