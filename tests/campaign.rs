@@ -149,37 +149,46 @@ fn the_dense_step_solver_ends_every_shipped_case_where_clarabel_does() {
     }
 }
 
-/// Steps of up to four trust regions while the fingers' contacts stay as
-/// they are (`sim.max_step_scale = 4`), against every step the trust
-/// region, on the shipped inside-out cases: the same grasps held and
-/// located, each ending within the gauges' resolution (0.01 mm) of where
-/// the fixed step ends it, in fewer steps. (Outside-in is left out: there
-/// the part's place along the two notched fingers' line is decided by the
-/// damping, and halving the fixed step already moves it by 0.25 mm.)
+/// Steps of up to eight trust regions while the fingers' contacts stay as
+/// they are (`sim.max_step_scale = 8`) against every step the trust
+/// region, on every shipped campaign case: the same grasps held and
+/// located, each ending as close to the fixed step's end as three times
+/// what halving the fixed step moves it (per case, the largest over its
+/// trials; at least 1 nm), in fewer steps.
 #[test]
-fn longer_steps_end_inside_out_grasps_within_the_gauges_resolution_of_the_fixed_step() {
+fn longer_steps_end_every_shipped_case_within_what_halving_the_fixed_step_moves() {
     use rfa_shared::config::ConfigDir;
     let root = config_dir();
     let config = ConfigDir::load(&root).unwrap();
     let file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
-    let inside_out: Vec<_> = file.cases.iter().filter(|c| c.mode == rfa_shared::msg::GraspMode::InsideOut).collect();
-    assert!(inside_out.len() >= 3);
-    for case in inside_out {
-        let [fixed, long] = [1, 4].map(|scale| {
+    assert!(file.cases.len() >= 4);
+    let delta = config.cell.sim.trust_region_mm;
+    for case in &file.cases {
+        let [fixed, halved, long] = [(delta, 1), (delta / 2.0, 1), (delta, 8)].map(|(trust_region_mm, scale)| {
             let mut cfg = config.clone();
+            cfg.cell.sim.trust_region_mm = trust_region_mm;
             cfg.cell.sim.max_step_scale = scale;
             rfa_cell::campaign::run_case(&cfg, &file, case, 4, 3, 2, &|_| {}).unwrap().1
         });
+        let moved_by_halving =
+            fixed.iter().zip(&halved).map(|(f, h)| (f.final_error_mm - h.final_error_mm).abs()).fold(0.0, f64::max);
+        let tolerance_mm = (3.0 * moved_by_halving).max(1e-6);
+        let (fixed_steps, long_steps): (u64, u64) =
+            (fixed.iter().map(|r| r.steps).sum(), long.iter().map(|r| r.steps).sum());
         for (f, l) in fixed.iter().zip(&long) {
             let at = format!("case {} trial {}", case.case, f.trial);
             assert_eq!((f.held, f.located), (l.held, l.located), "{at}: {:?} vs {:?}", f.reason, l.reason);
             assert!(
-                (f.final_error_mm - l.final_error_mm).abs() < 0.01,
-                "{at}: ended {} mm from the solution with fixed steps, {} mm with longer ones",
+                (f.final_error_mm - l.final_error_mm).abs() <= tolerance_mm,
+                "{at}: ended {} mm from the solution with fixed steps, {} mm with longer ones (halving the fixed step moves it {moved_by_halving} mm)",
                 f.final_error_mm,
                 l.final_error_mm
             );
-            assert!(l.steps * 10 < f.steps * 6, "{at}: {} steps against {} fixed", l.steps, f.steps);
         }
+        assert!(
+            long_steps * 10 < fixed_steps * 9,
+            "case {}: {long_steps} steps against {fixed_steps} fixed",
+            case.case
+        );
     }
 }

@@ -237,14 +237,14 @@ pub struct SimConfig {
     #[serde(default)]
     pub step_solver: StepSolver,
     /// The longest step as a multiple of `trust_region_mm` while the
-    /// fingers' contacts stay as they are and no servo nears its stall
-    /// force (1: every step is the trust region).
+    /// fingers' contacts stay as they are, no servo stalls and no contact
+    /// slides (1: every step is the trust region).
     #[serde(default = "default_max_step_scale")]
     pub max_step_scale: u32,
 }
 
 fn default_max_step_scale() -> u32 {
-    1
+    8
 }
 
 /// The solver of the simulator's step programs (`sim.step_solver`).

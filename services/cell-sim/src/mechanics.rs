@@ -67,6 +67,10 @@ pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
 /// Steps with the same fingers in contact and no servo stalling before the
 /// step scale doubles.
 pub const CALM_STEPS: u32 = 3;
+/// A contact pressed with at least this force (N) ...
+pub const SLIDING_MIN_FORCE_N: f64 = 0.01;
+/// ... whose friction reaches this fraction of the Coulomb bound slides.
+pub const SLIDING_CONE_FRACTION: f64 = 0.99;
 /// A long step after which a corner lies deeper than this in a flank
 /// (mm) is taken again at the trust region.
 pub const LONG_STEP_PENETRATION_MM: f64 = 2e-4;
@@ -600,11 +604,13 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) ->
 /// the part is at rest, the part is probed (see the module doc).
 ///
 /// Longer steps (`max_step_scale` > 1): after [`CALM_STEPS`] steps with
-/// the same fingers in contact and no servo stalling, the step doubles, up
+/// the same fingers in contact, no servo stalling and no contact sliding
+/// (with friction), the step doubles, up
 /// to `max_step_scale` trust regions (the fingers' command, the part's
 /// trust region and the simulated time alike; the damping, viscous, scaled
 /// down by as much); it falls back to one trust region at any change of
-/// the fingers in contact, at a stall and once locked, so that the locks
+/// the fingers in contact, at a stall, while a contact slides and once
+/// locked, so that the locks
 /// engage as with fixed steps. A long step after which any corner lies
 /// deeper than [`LONG_STEP_PENETRATION_MM`] in a flank (a contact the
 /// step's program did not hold) is taken again at one trust region.
@@ -756,11 +762,18 @@ pub fn run_grasp(
             stalled[i] = if at_force && still { stalled[i] + 1 } else { 0 };
         }
         // The next step's scale: doubled after a few steps with the same
-        // fingers in contact and no servo stalling (at its force and still),
-        // back to one at any change, at a stall and once locked.
+        // fingers in contact, no servo stalling (at its force and still) and
+        // no contact sliding (its friction on the cone's edge: the convex
+        // friction model lifts a sliding contact off by μ times its slide
+        // per step, so a long step would change the path); back to one at
+        // any change, at a stall, while sliding and once locked.
         let now_touching: Vec<bool> = (0..nf).map(|i| contacts.iter().any(|c| c.finger == i)).collect();
         let none_stalling = (0..na).all(|i| !locked[i] && stalled[i] == 0);
-        if now_touching == touching && none_stalling {
+        let mu = p.friction_coefficient;
+        let none_sliding = contacts
+            .iter()
+            .all(|c| c.force_n < SLIDING_MIN_FORCE_N || c.friction_n < SLIDING_CONE_FRACTION * mu * c.force_n);
+        if now_touching == touching && none_stalling && (mu == 0.0 || none_sliding) {
             calm += 1;
             if calm >= CALM_STEPS && scale < max_scale {
                 scale = (scale * 2).min(max_scale);
