@@ -64,8 +64,8 @@ pub const STALL_SPEED_FRACTION: f64 = 0.01;
 pub const STALL_STEPS: u32 = 10;
 /// A locked finger holds its position this many times stiffer than its servo.
 pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
-/// Steps with the same fingers in contact and no servo stalling before the
-/// step scale doubles.
+/// Steps with the same fingers in contact, no servo stalling and no
+/// contact sliding before the step scale doubles.
 pub const CALM_STEPS: u32 = 3;
 /// A contact pressed with at least this force (N) ...
 pub const SLIDING_MIN_FORCE_N: f64 = 0.01;
@@ -605,14 +605,13 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) ->
 ///
 /// Longer steps (`max_step_scale` > 1): after [`CALM_STEPS`] steps with
 /// the same fingers in contact, no servo stalling and no contact sliding
-/// (with friction), the step doubles, up
-/// to `max_step_scale` trust regions (the fingers' command, the part's
-/// trust region and the simulated time alike; the damping, viscous, scaled
-/// down by as much); it falls back to one trust region at any change of
-/// the fingers in contact, at a stall, while a contact slides and once
-/// locked, so that the locks
-/// engage as with fixed steps. A long step after which any corner lies
-/// deeper than [`LONG_STEP_PENETRATION_MM`] in a flank (a contact the
+/// (with friction), the step doubles, up to `max_step_scale` trust regions
+/// (the fingers' command, the part's trust region and the simulated time
+/// alike; the damping, viscous, scaled down by as much); it falls back to
+/// one trust region at any change of the fingers in contact, at a stall,
+/// while a contact slides and once locked, so that the locks engage as
+/// with fixed steps. A long step after which any corner lies deeper than
+/// [`LONG_STEP_PENETRATION_MM`] in a flank (a contact the
 /// step's program did not hold) is taken again at one trust region.
 ///
 /// Performance: one small conic program (6 + fingers variables, one cone
@@ -678,7 +677,7 @@ pub fn run_grasp(
     let max_lag = p.lock_force_n / k;
     let mut step = 0u64;
     // The step scale h (see the doc above) and how many steps in a row
-    // have kept the fingers in contact unchanged.
+    // have been calm.
     let max_scale = p.max_step_scale.max(1);
     let mut scale = 1u32;
     let mut calm = 0u32;
