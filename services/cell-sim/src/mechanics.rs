@@ -65,16 +65,12 @@ pub const STALL_STEPS: u32 = 10;
 /// A locked finger holds its position this many times stiffer than its servo.
 pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
 /// Steps with the same fingers in contact, no servo stalling and no
-/// contact starting or stopping to slide before the step scale doubles.
+/// contact sliding before the step scale doubles.
 pub const CALM_STEPS: u32 = 3;
 /// A contact pressed with at least this force (N) ...
 pub const SLIDING_MIN_FORCE_N: f64 = 0.01;
 /// ... whose friction reaches this fraction of the Coulomb bound slides.
 pub const SLIDING_CONE_FRACTION: f64 = 0.99;
-/// While a contact slides steps are at most this many trust regions: the
-/// convex friction model lifts a sliding contact off its flank by μ times
-/// its slide per step, so a longer step is a coarser path.
-pub const SLIDING_MAX_SCALE: u32 = 2;
 /// A long step after which a corner lies deeper than this in a flank
 /// (mm) is taken again at the trust region.
 pub const LONG_STEP_PENETRATION_MM: f64 = 2e-4;
@@ -608,14 +604,14 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, p: &MechanicsParams) ->
 /// the part is at rest, the part is probed (see the module doc).
 ///
 /// Longer steps (`max_step_scale` > 1): after [`CALM_STEPS`] steps with
-/// the same fingers in contact, no servo stalling and no contact starting
-/// or stopping to slide, the step doubles, up to `max_step_scale` trust
-/// regions, [`SLIDING_MAX_SCALE`] while a contact slides with friction
+/// the same fingers in contact, no servo stalling and no contact sliding
+/// (with friction), the step doubles, up to `max_step_scale` trust regions
 /// (the fingers' command, the part's trust region and the simulated time
 /// alike; the damping, viscous, scaled down by as much); it falls back to
-/// one trust region at any such change and once locked, so that the locks
-/// engage as with fixed steps. A long step after which any corner lies
-/// deeper than [`LONG_STEP_PENETRATION_MM`] in a flank (a contact the
+/// one trust region at any change of the fingers in contact, at a stall,
+/// while a contact slides and once locked, so that the locks engage as
+/// with fixed steps. A long step after which any corner lies deeper than
+/// [`LONG_STEP_PENETRATION_MM`] in a flank (a contact the
 /// step's program did not hold) is taken again at one trust region.
 ///
 /// Performance: one small conic program (6 + fingers variables, one cone
@@ -686,7 +682,6 @@ pub fn run_grasp(
     let mut scale = 1u32;
     let mut calm = 0u32;
     let mut touching = vec![false; nf];
-    let mut was_sliding = false;
     let mut found = Vec::new();
     let mut scaled = p.clone();
     while locked.iter().any(|l| !l) || at_rest < STALL_STEPS {
@@ -767,21 +762,20 @@ pub fn run_grasp(
         }
         // The next step's scale: doubled after a few steps with the same
         // fingers in contact, no servo stalling (at its force and still) and
-        // no contact starting or stopping to slide (its friction on the
-        // cone's edge), capped while one slides; back to one at any change
-        // and once locked.
+        // no contact sliding (its friction on the cone's edge: the convex
+        // friction model lifts a sliding contact off by μ times its slide
+        // per step, so a long step would change the path); back to one at
+        // any change, at a stall, while sliding and once locked.
         let now_touching: Vec<bool> = (0..nf).map(|i| contacts.iter().any(|c| c.finger == i)).collect();
         let none_stalling = (0..na).all(|i| !locked[i] && stalled[i] == 0);
         let mu = p.friction_coefficient;
         let none_sliding = contacts
             .iter()
             .all(|c| c.force_n < SLIDING_MIN_FORCE_N || c.friction_n < SLIDING_CONE_FRACTION * mu * c.force_n);
-        let sliding = mu > 0.0 && !none_sliding;
-        let cap = if sliding { max_scale.min(SLIDING_MAX_SCALE) } else { max_scale };
-        if now_touching == touching && none_stalling && sliding == was_sliding {
+        if now_touching == touching && none_stalling && (mu == 0.0 || none_sliding) {
             calm += 1;
-            if calm >= CALM_STEPS && scale < cap {
-                scale = (scale * 2).min(cap);
+            if calm >= CALM_STEPS && scale < max_scale {
+                scale = (scale * 2).min(max_scale);
                 calm = 0;
             }
         } else {
@@ -789,7 +783,6 @@ pub fn run_grasp(
             calm = 0;
         }
         touching = now_touching;
-        was_sliding = sliding;
         // The grasp is complete when every servo has stalled at its force
         // together: only then do the locks engage, all at once. A finger
         // that stalls while the others still move keeps pushing with its
