@@ -450,7 +450,8 @@ fn inf_norm(v: &[f64]) -> f64 {
 /// general solver): see [`DenseFailure`].
 ///
 /// Performance: O(m n²) per iteration (m rows, n variables), no
-/// allocation inside the iterations beyond the scalings.
+/// allocation inside the iterations beyond a copy of the last iterate
+/// within the reduced tolerances.
 pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
     let n = program.p_diag.len();
     let m = program.b.len();

@@ -432,7 +432,7 @@ fn solve_step(
     p: &MechanicsParams,
     finger_step: f64,
 ) -> Result<StepSolution, String> {
-    solve_step_with(pose, fingers, terms, contacts, force, stiff, p, finger_step, 200)
+    solve_step_with(pose, fingers, terms, contacts, force, stiff, p, finger_step, STEP_ITERATIONS)
 }
 
 /// Which solver answers a step's cone program: [`StepSolver::Dense`] is
@@ -440,6 +440,9 @@ fn solve_step(
 /// is clarabel for every step (the reference the dense solver is checked
 /// against).
 pub use rfa_shared::config::StepSolver;
+
+/// clarabel's interior-point iteration budget for a step program.
+const STEP_ITERATIONS: u32 = 200;
 
 /// [`solve_step`] with an interior-point iteration budget (clarabel's;
 /// above the default it is a retry and goes to clarabel directly).
@@ -507,8 +510,9 @@ fn solve_step_with(
     }
     cones.push(Cone::NonNegative(2 * n));
     let program = Program { p_diag: &pdiag, q: &q, a: &a, b: &b, cones: &cones };
-    let dense =
-        (p.step_solver == StepSolver::Dense && max_iter <= 200).then(|| crate::conic::solve(&program).ok()).flatten();
+    let dense = (p.step_solver == StepSolver::Dense && max_iter <= STEP_ITERATIONS)
+        .then(|| crate::conic::solve(&program).ok())
+        .flatten();
     let (x, z) = match dense {
         Some(sol) => (sol.x, sol.z),
         None => solve_with_clarabel(&program, max_iter)?,
@@ -689,7 +693,7 @@ pub fn run_grasp(
             return finish(pose, &s, contacts, step, Err(Failure::StepBudget { steps: step }));
         }
         step += 1;
-        let (pose_was, s_was, cmd_was) = (pose, s.clone(), cmd.clone());
+        let (pose_before, s_before, cmd_before) = (pose, s.clone(), cmd.clone());
         let delta = delta_1 * scale as f64;
         scaled.trust_region_mm = delta;
         // The damping is viscous: over h times the time a step moves the
@@ -712,7 +716,6 @@ pub fn run_grasp(
                 }
             })
             .collect();
-        let s_before = s.clone();
         let (force, stiff) = support(&pose, &part_in_gripper_before, &scaled);
         let mut moved = 0.0;
         if contacts.is_empty() && force.iter().all(|f| *f == 0.0) {
@@ -740,7 +743,7 @@ pub fn run_grasp(
             // leaves it. Otherwise it is taken again at the trust region.
             detect_all(&pose, &s, 0.0, &mut found);
             if found.iter().any(|c| c.gap_mm < -LONG_STEP_PENETRATION_MM) {
-                (pose, s, cmd) = (pose_was, s_was, cmd_was);
+                (pose, s, cmd) = (pose_before, s_before, cmd_before);
                 step -= 1;
                 scale = 1;
                 calm = 0;
