@@ -114,6 +114,19 @@ fn a_campaign_streamed_to_rerun_holds_every_trial_and_the_table() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Four trials (seed 3) of `case` with the shipped configuration as `edit`
+/// changes it.
+fn four_trials_with(
+    config: &rfa_shared::config::ConfigDir,
+    file: &rfa_cell::campaign::CampaignFile,
+    case: &rfa_cell::campaign::CaseConfig,
+    edit: impl FnOnce(&mut rfa_shared::config::ConfigDir),
+) -> Vec<rfa_cell::campaign::TrialRow> {
+    let mut cfg = config.clone();
+    edit(&mut cfg);
+    rfa_cell::campaign::run_case(&cfg, file, case, 4, 3, 2, &|_| {}).unwrap().1
+}
+
 /// The dense step solver (`sim.step_solver = "dense"`) against clarabel for
 /// every step, on every case of the shipped campaign: each grasp ends the
 /// same. Tolerances: 0.1 µm for the inside-out cases (a hundredth of the
@@ -128,11 +141,8 @@ fn the_dense_step_solver_ends_every_shipped_case_where_clarabel_does() {
     let file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
     assert!(file.cases.len() >= 4);
     for case in &file.cases {
-        let [reference, dense] = [StepSolver::Clarabel, StepSolver::Dense].map(|solver| {
-            let mut cfg = config.clone();
-            cfg.cell.sim.step_solver = solver;
-            rfa_cell::campaign::run_case(&cfg, &file, case, 4, 3, 2, &|_| {}).unwrap().1
-        });
+        let [reference, dense] = [StepSolver::Clarabel, StepSolver::Dense]
+            .map(|solver| four_trials_with(&config, &file, case, |cfg| cfg.cell.sim.step_solver = solver));
         let tolerance_mm = if case.mode == rfa_shared::msg::GraspMode::OutsideIn { 5e-3 } else { 1e-4 };
         assert_eq!(reference.len(), 4, "case {}", case.case);
         for (r, d) in reference.iter().zip(&dense) {
@@ -165,10 +175,10 @@ fn longer_steps_end_every_shipped_case_within_what_halving_the_fixed_step_moves(
     let delta = config.cell.sim.trust_region_mm;
     for case in &file.cases {
         let [fixed, halved, long] = [(delta, 1), (delta / 2.0, 1), (delta, 8)].map(|(trust_region_mm, scale)| {
-            let mut cfg = config.clone();
-            cfg.cell.sim.trust_region_mm = trust_region_mm;
-            cfg.cell.sim.max_step_scale = scale;
-            rfa_cell::campaign::run_case(&cfg, &file, case, 4, 3, 2, &|_| {}).unwrap().1
+            four_trials_with(&config, &file, case, |cfg| {
+                cfg.cell.sim.trust_region_mm = trust_region_mm;
+                cfg.cell.sim.max_step_scale = scale;
+            })
         });
         let moved_by_halving =
             fixed.iter().zip(&halved).map(|(f, h)| (f.final_error_mm - h.final_error_mm).abs()).fold(0.0, f64::max);
