@@ -26,6 +26,16 @@ fn journal_trials(path: &Path) -> Vec<u64> {
         .collect()
 }
 
+/// The job's summary (stdout) reports 20 trials and `journal` holds each of
+/// them exactly once; `after` says what the job went through.
+fn assert_twenty_trials_once(stdout: &str, journal: &Path, after: &str) {
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["trials"], 20, "{v}");
+    let mut trials = journal_trials(journal);
+    trials.sort();
+    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after {after}");
+}
+
 /// `rfa serve SERVICE` on the cell at `ep`, its output discarded.
 fn serve_quietly(ep: &str, cfg: &Path, service: &str) -> std::process::Child {
     rfa()
@@ -445,12 +455,8 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
     procs.0.push(serve("sequencer"));
     let (stdout, said) = job_output(&mut job.0[0], &client_log, "the sequencer's return");
     assert!(said.contains("the sequencer went away") && said.contains("resuming"), "{said}");
-    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
-    assert_eq!(v["trials"], 20, "{v}");
     // Every trial journaled exactly once, across the kill.
-    let mut trials = journal_trials(&journal);
-    trials.sort();
-    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the kill at {at_kill} trials");
+    assert_twenty_trials_once(&stdout, &journal, &format!("the kill at {at_kill} trials"));
 }
 
 #[test]
@@ -477,11 +483,7 @@ fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
     assert!(job.0[0].try_wait().unwrap().is_none(), "rfa job gave up on a stopped sequencer");
     signal(&procs.0[4], "-CONT");
     let (stdout, _) = job_output(&mut job.0[0], &client_log, "the sequencer's continuing");
-    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
-    assert_eq!(v["trials"], 20, "{v}");
-    let mut trials = journal_trials(&journal);
-    trials.sort();
-    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the stop at {at_stop} trials");
+    assert_twenty_trials_once(&stdout, &journal, &format!("the stop at {at_stop} trials"));
 }
 
 #[test]
@@ -513,11 +515,7 @@ fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
     for c in &mut procs.0 {
         assert!(c.try_wait().unwrap().is_none(), "a process (pid {}) exited while the router was stopped", c.id());
     }
-    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
-    assert_eq!(v["trials"], 20, "{v}");
-    let mut trials = journal_trials(&journal);
-    trials.sort();
-    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the router's stop: {said}");
+    assert_twenty_trials_once(&stdout, &journal, &format!("the router's stop: {said}"));
 }
 
 #[test]
@@ -546,11 +544,7 @@ fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
     for c in &mut procs.0 {
         assert!(c.try_wait().unwrap().is_none(), "a service (pid {}) exited when the router went away", c.id());
     }
-    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
-    assert_eq!(v["trials"], 20, "{v}");
-    let mut trials = journal_trials(&journal);
-    trials.sort();
-    assert_eq!(trials, (0..20).collect::<Vec<u64>>(), "journal after the kill at {at_kill} trials: {said}");
+    assert_twenty_trials_once(&stdout, &journal, &format!("the kill at {at_kill} trials: {said}"));
 }
 
 /// Geometry, the grasp solver and the monitor each SIGKILLed and restarted
