@@ -1,0 +1,172 @@
+//! One step's cone program (the module doc's program): built from the
+//! contacts, solved by [`crate::conic`] or clarabel.
+
+use super::{Contact, FingerSetup, MechanicsParams};
+use nalgebra::{Isometry3, Vector3};
+
+/// A step program's answer.
+pub(super) struct StepSolution {
+    /// The part's twist: translation (mm), rotation (rad), gripper frame.
+    pub(super) dq: [f64; 6],
+    /// Each actuator variable's travel (mm), in the terms' order.
+    pub(super) ds: Vec<f64>,
+    /// Each contact's normal force (N).
+    pub(super) normal: Vec<f64>,
+    /// Each contact's friction force magnitude (N).
+    pub(super) friction: Vec<f64>,
+}
+
+/// The spring of each actuator variable: (stiffness, pull in mm).
+pub(super) struct FingerTerm {
+    pub(super) actuator: usize,
+    pub(super) stiffness: f64,
+    pub(super) pull_mm: f64,
+}
+
+/// One conic program: the motion of the part and of the fingers.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn solve_step(
+    pose: &Isometry3<f64>,
+    fingers: &[FingerSetup],
+    terms: &[FingerTerm],
+    contacts: &[Contact],
+    force: [f64; 6],
+    stiff: [f64; 6],
+    p: &MechanicsParams,
+    finger_step: f64,
+) -> Result<StepSolution, String> {
+    solve_step_with(pose, fingers, terms, contacts, force, stiff, p, finger_step, STEP_ITERATIONS)
+}
+
+/// Which solver answers a step's cone program: [`StepSolver::Dense`] is
+/// [`crate::conic`], clarabel where it refuses; [`StepSolver::Clarabel`]
+/// is clarabel for every step (the reference the dense solver is checked
+/// against).
+pub use rfa_shared::config::StepSolver;
+
+/// clarabel's interior-point iteration budget for a step program.
+pub(super) const STEP_ITERATIONS: u32 = 200;
+
+/// [`solve_step`] with an interior-point iteration budget (clarabel's;
+/// above the default it is a retry and goes to clarabel directly).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn solve_step_with(
+    pose: &Isometry3<f64>,
+    fingers: &[FingerSetup],
+    terms: &[FingerTerm],
+    contacts: &[Contact],
+    force: [f64; 6],
+    stiff: [f64; 6],
+    p: &MechanicsParams,
+    finger_step: f64,
+    max_iter: u32,
+) -> Result<StepSolution, String> {
+    use crate::conic::{Cone, Program};
+    let nf = terms.len();
+    let n = 6 + nf;
+    let l = p.rotation_scale_mm;
+    let mut pdiag: Vec<f64> = stiff.to_vec();
+    pdiag.extend(terms.iter().map(|t| t.stiffness));
+    let mut q: Vec<f64> = force.iter().map(|f| -f).collect();
+    q.extend(terms.iter().map(|t| -t.stiffness * t.pull_mm));
+    let origin = pose.translation.vector;
+    let mu = p.friction_coefficient;
+    // A, dense and row-major: one row per cone coordinate.
+    let mut a: Vec<f64> = Vec::with_capacity((3 * contacts.len() + 2 * n) * n);
+    let mut b: Vec<f64> = Vec::new();
+    let mut cones = Vec::new();
+    // A row: minus the change of a contact's separation along `dir` per unit z.
+    let push_row = |a: &mut Vec<f64>, c: &Contact, dir: &Vector3<f64>, scale: f64| {
+        let r = c.point_mm.coords - origin;
+        let m = r.cross(dir) / l;
+        let at = a.len();
+        a.extend([-scale * dir.x, -scale * dir.y, -scale * dir.z, -scale * m.x, -scale * m.y, -scale * m.z]);
+        a.resize(at + n, 0.0);
+        if let Some(col) = terms.iter().position(|t| t.actuator == fingers[c.finger].actuator) {
+            let ap = fingers[c.finger].approach;
+            a[at + 6 + col] = scale * dir.dot(&Vector3::new(ap.x, ap.y, 0.0));
+        }
+    };
+    for c in contacts {
+        push_row(&mut a, c, &c.normal, 1.0);
+        b.push(c.gap_mm);
+        if mu > 0.0 {
+            let t1 = c.normal.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
+            let t2 = c.normal.cross(&t1);
+            push_row(&mut a, c, &t1, mu);
+            b.push(0.0);
+            push_row(&mut a, c, &t2, mu);
+            b.push(0.0);
+            cones.push(Cone::SecondOrder(3));
+        } else {
+            cones.push(Cone::NonNegative(1));
+        }
+    }
+    for j in 0..n {
+        let bound = if j < 6 { p.trust_region_mm } else { finger_step };
+        for sign in [1.0, -1.0] {
+            let at = a.len();
+            a.resize(at + n, 0.0);
+            a[at + j] = sign;
+            b.push(bound);
+        }
+    }
+    cones.push(Cone::NonNegative(2 * n));
+    let program = Program { p_diag: &pdiag, q: &q, a: &a, b: &b, cones: &cones };
+    let dense = (p.step_solver == StepSolver::Dense && max_iter <= STEP_ITERATIONS)
+        .then(|| crate::conic::solve(&program).ok())
+        .flatten();
+    let (x, z) = match dense {
+        Some(sol) => (sol.x, sol.z),
+        None => solve_with_clarabel(&program, max_iter)?,
+    };
+    let per = if mu > 0.0 { 3 } else { 1 };
+    Ok(StepSolution {
+        dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
+        ds: x[6..].to_vec(),
+        normal: (0..contacts.len()).map(|i| z[i * per]).collect(),
+        friction: (0..contacts.len())
+            .map(|i| if per == 3 { (z[i * 3 + 1].powi(2) + z[i * 3 + 2].powi(2)).sqrt() } else { 0.0 })
+            .collect(),
+    })
+}
+
+/// One step program through clarabel: (x, z).
+fn solve_with_clarabel(program: &crate::conic::Program, max_iter: u32) -> Result<(Vec<f64>, Vec<f64>), String> {
+    use crate::conic::Cone;
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    let n = program.p_diag.len();
+    let m = program.b.len();
+    let pm = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), program.p_diag.to_vec());
+    let (mut ti, mut tj, mut tv) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..m {
+        for j in 0..n {
+            let v = program.a[r * n + j];
+            if v != 0.0 {
+                ti.push(r);
+                tj.push(j);
+                tv.push(v);
+            }
+        }
+    }
+    let am = CscMatrix::new_from_triplets(m, n, ti, tj, tv);
+    let cones: Vec<SupportedConeT<f64>> = program
+        .cones
+        .iter()
+        .map(|c| match *c {
+            Cone::NonNegative(k) => SupportedConeT::NonnegativeConeT(k),
+            Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(k),
+        })
+        .collect();
+    let settings =
+        DefaultSettingsBuilder::default().verbose(false).max_iter(max_iter).build().map_err(|e| e.to_string())?;
+    let mut solver =
+        DefaultSolver::new(&pm, program.q, &am, program.b, &cones, settings).map_err(|e| format!("{e:?}"))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        other => return Err(format!("{other:?}")),
+    }
+    Ok((solver.solution.x.clone(), solver.solution.z.clone()))
+}

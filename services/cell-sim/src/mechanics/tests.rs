@@ -1,0 +1,324 @@
+use super::*;
+use rfa_shared::part::{LoopKind, PartLoop, PartModel};
+
+/// A plate with a triangular hole, and three fingers planned in the
+/// hole's corners (centres on the corner bisectors at the finger radius
+/// from both edges), approaching along the bisectors.
+pub(crate) fn setup() -> (PartModel, Vec<(Point2<f64>, Vector2<f64>)>) {
+    let tri = [Point2::new(20.0, 20.0), Point2::new(80.0, 20.0), Point2::new(40.0, 70.0)];
+    let part = PartModel::from_loops(
+        "t",
+        1.5,
+        vec![
+            PartLoop::new(
+                LoopKind::Outer,
+                false,
+                vec![
+                    Point2::new(0.0, 0.0),
+                    Point2::new(100.0, 0.0),
+                    Point2::new(100.0, 100.0),
+                    Point2::new(0.0, 100.0),
+                ],
+            ),
+            PartLoop::new(LoopKind::Hole, true, tri.to_vec()),
+        ],
+    )
+    .unwrap();
+    let r = 3.0;
+    let fingers = (0..3)
+        .map(|i| {
+            let v = tri[i];
+            let u1 = (tri[(i + 1) % 3] - v).normalize();
+            let u2 = (tri[(i + 2) % 3] - v).normalize();
+            let bis = (u1 + u2).normalize();
+            let half = u1.angle(&u2) / 2.0;
+            let centre = v + bis * (r / half.sin());
+            (centre, -bis)
+        })
+        .collect();
+    (part, fingers)
+}
+
+pub(crate) fn params() -> MechanicsParams {
+    MechanicsParams {
+        finger_radius_mm: 3.0,
+        groove_included_angle_rad: std::f64::consts::FRAC_PI_2,
+        groove_height_mm: 4.0,
+        finger_stiffness_n_per_mm: 200.0,
+        lock_force_n: 20.0,
+        finger_speed_mm_s: 10.0,
+        travel_limit_mm: 8.0,
+        trust_region_mm: 0.005,
+        contact_margin_mm: 0.05,
+        max_steps: 20000,
+        part_damping_n_per_mm: 0.2,
+        rotation_scale_mm: 50.0,
+        friction_coefficient: 0.0,
+        support_stiffness_n_per_mm: 0.5,
+        weight_n: 0.0,
+        step_solver: StepSolver::Dense,
+        max_step_scale: 1,
+    }
+}
+
+pub(crate) fn fingers_from(plan: &[(Point2<f64>, Vector2<f64>)], clearance: f64) -> Vec<FingerSetup> {
+    plan.iter()
+        .enumerate()
+        .map(|(i, (c, a))| FingerSetup {
+            start_mm: c - a * clearance,
+            approach: *a,
+            groove_z_mm: 0.0,
+            actuator: i,
+            tilt_rad: Vector2::zeros(),
+        })
+        .collect()
+}
+
+pub(crate) fn pose6(e: [f64; 6]) -> Isometry3<f64> {
+    Isometry3::new(Vector3::new(e[0], e[1], e[2]), Vector3::new(e[3], e[4], e[5]))
+}
+
+fn error6(run: &GraspRun) -> [f64; 6] {
+    let t = run.part_in_gripper_final.translation.vector;
+    let r = run.part_in_gripper_final.rotation.scaled_axis();
+    [t.x, t.y, t.z, r.x, r.y, r.z]
+}
+
+/// The sheet's mid-plane height (gripper frame) under finger `i`'s contacts.
+fn height_at(run: &GraspRun, i: usize) -> f64 {
+    let own: Vec<&Contact> = run.contacts.iter().filter(|k| k.finger == i).collect();
+    let mean = own.iter().map(|k| k.point_mm.coords).sum::<Vector3<f64>>() / own.len() as f64;
+    let q = run.part_in_gripper_final.inverse_transform_point(&Point3::from(mean));
+    (run.part_in_gripper_final * Point3::new(q.x, q.y, 0.0)).z
+}
+
+#[test]
+fn the_grooves_set_the_sheet_out_of_its_plane_as_the_fingers_and_cut_faces_are() {
+    // In a groove of half angle β, a sheet whose bottom corner lies δ
+    // nearer the finger axis than its top corner sits δ tan β / 2 higher
+    // (docs/prediction.md); a finger set h higher lifts the sheet there by h.
+    let (part, plan) = setup();
+    let start = pose6([0.3, -0.2, 0.1, 0.001, -0.002, 0.001]);
+    let fingers = fingers_from(&plan, 3.0);
+    let tan_half = (params().groove_included_angle_rad / 2.0).tan();
+    let taper = 0.04;
+    let faces = CutFaces { taper_mm: taper, tilt_mm: Vector2::zeros() };
+    let run = run_grasp(&PartEdges::with_cut_faces(&part, faces), &fingers, start, &params(), &[], &mut |_| {}, 0);
+    assert_eq!(run.result, Ok(()));
+    let f = error6(&run);
+    assert!((f[2] - taper * tan_half / 2.0).abs() < 2e-3, "taper {taper} mm: ended at {f:?}");
+    assert!(f[0].abs() < 1e-3 && f[1].abs() < 1e-3, "a taper moves the sheet in its plane: {f:?}");
+    assert!((f[3].abs() + f[4].abs()) * 50.0 < 2e-3, "an even taper tilts the sheet: {f:?}");
+
+    // One finger 0.06 mm higher: the sheet tilts up towards it (the
+    // tilted sheet's corners shift a few µm in the other grooves).
+    let mut raised = fingers.clone();
+    raised[0].groove_z_mm = 0.06;
+    let run = run_grasp(&PartEdges::new(&part), &raised, start, &params(), &[], &mut |_| {}, 0);
+    assert_eq!(run.result, Ok(()));
+    let at = |i: usize| height_at(&run, i);
+    assert!((at(0) - 0.06).abs() < 5e-3 && at(1).abs() < 5e-3 && at(2).abs() < 5e-3, "{}, {}, {}", at(0), at(1), at(2));
+
+    // Every finger leaning 20 mrad towards its corner: each top flank
+    // nearer its edges, so the sheet sinks.
+    let mut leaning = fingers.clone();
+    for (f, (_, a)) in leaning.iter_mut().zip(&plan) {
+        f.tilt_rad = a * 0.02;
+    }
+    let run = run_grasp(&PartEdges::new(&part), &leaning, start, &params(), &[], &mut |_| {}, 0);
+    assert_eq!(run.result, Ok(()));
+    // Expected at each finger: -(tilt · u) t tan β / 2, u from its axis to each contact.
+    for (i, (_, a)) in plan.iter().enumerate() {
+        let own: Vec<&Contact> = run.contacts.iter().filter(|k| k.finger == i).collect();
+        let lean: f64 =
+            own.iter().map(|k| (a * 0.02).dot(&Vector2::new(k.normal.x, k.normal.y).normalize())).sum::<f64>()
+                / own.len() as f64;
+        let expected = -lean * part.thickness_mm * tan_half / 2.0;
+        let got = height_at(&run, i);
+        assert!(expected < -0.005 && (got - expected).abs() < 0.3 * expected.abs(), "finger {i}: {got} vs {expected}");
+    }
+}
+
+#[test]
+fn deterministic_positioning_with_every_source_off() {
+    let (part, plan) = setup();
+    let fingers = fingers_from(&plan, 3.0);
+    // The gripper frame is the part frame here: nominal pose = identity.
+    // Starts of 0.45 mm and a few mrad in all six directions.
+    for e in [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.45, -0.3, 0.3, 0.002, -0.003, 0.0],
+        [-0.5, 0.45, -0.4, -0.003, 0.002, 0.003],
+        [0.2, 0.7, 0.45, 0.004, 0.004, -0.004],
+        [-0.8, -0.2, -0.45, -0.004, -0.002, 0.002],
+    ] {
+        let run = run_grasp(&PartEdges::new(&part), &fingers, pose6(e), &params(), &[], &mut |_| {}, 0);
+        assert_eq!(run.result, Ok(()), "start {e:?}");
+        let f = error6(&run);
+        let trans = (f[0].powi(2) + f[1].powi(2) + f[2].powi(2)).sqrt();
+        let rot = (f[3].powi(2) + f[4].powi(2) + f[5].powi(2)).sqrt() * 50.0;
+        assert!(trans < 1e-3 && rot < 1e-3, "start {e:?} ended at {f:?}");
+        // Each finger wedges in its corner: two edges, two flanks each.
+        for i in 0..3 {
+            assert_eq!(run.contacts.iter().filter(|c| c.finger == i).count(), 4, "{:?}", run.contacts);
+        }
+        // Contacts lie on the flanks (and, by construction, on the edges).
+        for c in &run.contacts {
+            assert!(c.gap_mm.abs() < 1e-3, "{c:?}");
+        }
+    }
+}
+
+#[test]
+fn friction_leaves_a_dead_zone_that_grows_with_the_coefficient() {
+    // Fingers approaching 15° off their corners' bisectors, as a jaw
+    // does: each lands on one edge and must slide along it into the
+    // corner, which friction resists.
+    let (part, plan) = setup();
+    let turn = nalgebra::Rotation2::new(15f64.to_radians());
+    let edges = PartEdges::new(&part);
+    let fingers: Vec<FingerSetup> = plan
+        .iter()
+        .enumerate()
+        .map(|(i, (c, a))| {
+            let a = turn * a;
+            let back = edges.back_off_mm(c, &a, 3.0, 1.0);
+            FingerSetup {
+                start_mm: c - a * back,
+                approach: a,
+                groove_z_mm: 0.0,
+                actuator: i,
+                tilt_rad: Vector2::zeros(),
+            }
+        })
+        .collect();
+    let starts = [[0.45, -0.3, 0.3, 0.002, -0.003, 0.001], [-0.4, 0.35, -0.3, -0.002, 0.002, -0.002]];
+    let mean_error = |mu: f64| {
+        let mut p = params();
+        p.friction_coefficient = mu;
+        starts
+            .iter()
+            .map(|e| {
+                let run = run_grasp(&PartEdges::new(&part), &fingers, pose6(*e), &p, &[], &mut |_| {}, 0);
+                assert_eq!(run.result, Ok(()), "mu {mu} start {e:?}");
+                let f = error6(&run);
+                (f[0].powi(2) + f[1].powi(2) + f[2].powi(2)).sqrt()
+            })
+            .sum::<f64>()
+            / starts.len() as f64
+    };
+    let (e0, e1, e2) = (mean_error(0.0), mean_error(0.8), mean_error(0.9));
+    assert!(e0 < 1e-3, "{e0}");
+    assert!(e1 > e0 + 1e-3 && e2 > e1, "dead zone: mu 0 {e0}, 0.8 {e1}, 0.9 {e2}");
+}
+
+#[test]
+fn without_the_part_the_fingers_run_to_their_travel_limit() {
+    let (part, plan) = setup();
+    let fingers = fingers_from(&plan, 3.0);
+    let far = run_grasp(
+        &PartEdges::new(&part),
+        &fingers,
+        pose6([500.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        &params(),
+        &[],
+        &mut |_| {},
+        0,
+    );
+    assert!(matches!(far.result, Err(Failure::TravelLimit { .. })), "{:?}", far.result);
+}
+
+#[test]
+fn a_finger_starting_inside_the_material_is_reported() {
+    let (part, plan) = setup();
+    let fingers = fingers_from(&plan, 0.5);
+    let run = run_grasp(
+        &PartEdges::new(&part),
+        &fingers,
+        pose6([0.0, 2.0, 0.0, 0.0, 0.0, 0.0]),
+        &params(),
+        &[],
+        &mut |_| {},
+        0,
+    );
+    assert!(matches!(run.result, Err(Failure::StartsInCollision { .. })), "{:?}", run.result);
+    assert!(run.result.unwrap_err().to_string().contains("start_clearance_mm"));
+}
+
+#[test]
+fn a_sheet_outside_the_groove_is_not_centred() {
+    // 2.5 mm too high: the sheet's corners miss the V (groove height 4,
+    // sheet 1.5): the body pushes it in the plane only, and z is left.
+    let (part, plan) = setup();
+    let fingers = fingers_from(&plan, 3.0);
+    let run = run_grasp(
+        &PartEdges::new(&part),
+        &fingers,
+        pose6([0.2, 0.1, 2.5, 0.0, 0.0, 0.0]),
+        &params(),
+        &[],
+        &mut |_| {},
+        0,
+    );
+    let f = error6(&run);
+    assert!(run.result.is_err() || f[2].abs() > 0.5, "{:?} {f:?}", run.result);
+}
+
+#[test]
+fn a_part_free_along_a_slot_fails_the_probe() {
+    // Two fingers on the long sides of a rectangular hole, pushing
+    // apart along one line: balanced, but nothing resists a slide
+    // along the sides, at any order.
+    let part = PartModel::from_loops(
+        "slot",
+        1.5,
+        vec![
+            PartLoop::new(
+                LoopKind::Outer,
+                false,
+                vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 60.0), Point2::new(0.0, 60.0)],
+            ),
+            PartLoop::new(
+                LoopKind::Hole,
+                true,
+                vec![
+                    Point2::new(20.0, 20.0),
+                    Point2::new(20.0, 40.0),
+                    Point2::new(80.0, 40.0),
+                    Point2::new(80.0, 20.0),
+                ],
+            ),
+        ],
+    )
+    .unwrap();
+    let plan =
+        vec![(Point2::new(50.0, 23.0), Vector2::new(0.0, -1.0)), (Point2::new(50.0, 37.0), Vector2::new(0.0, 1.0))];
+    let run = run_grasp(
+        &PartEdges::new(&part),
+        &fingers_from(&plan, 2.0),
+        Isometry3::identity(),
+        &params(),
+        &[],
+        &mut |_| {},
+        0,
+    );
+    match run.result {
+        Err(Failure::NotHeld { probe, .. }) => assert!(probe.contains('x'), "freed along {probe}"),
+        other => panic!("a slot must fail the held check: {other:?}"),
+    }
+}
+
+#[test]
+fn one_finger_pushes_the_free_part_away() {
+    let (part, plan) = setup();
+    let run = run_grasp(
+        &PartEdges::new(&part),
+        &fingers_from(&plan[..1], 3.0),
+        Isometry3::identity(),
+        &params(),
+        &[],
+        &mut |_| {},
+        0,
+    );
+    assert!(matches!(run.result, Err(Failure::TravelLimit { .. })), "{:?}", run.result);
+}
