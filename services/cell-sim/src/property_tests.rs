@@ -153,7 +153,7 @@ proptest! {
             apply(&mut req, e);
         }
         match robot.check_request(&req) {
-            Err(reason) => prop_assert!(!reason.trim().is_empty()),
+            Err(reason) => prop_assert!(!reason.to_string().trim().is_empty()),
             Ok(()) => {
                 let started = Instant::now();
                 let out = robot.execute(&req, &mut |_, _| {});

@@ -12,6 +12,33 @@ use rfa_shared::part::PartModel;
 use rfa_shared::pose::to_planar;
 use std::time::Instant;
 
+/// Why [`SimRobot::check_request`] refuses an execute request: the field at
+/// fault and its value (mm, rad), before anything is simulated.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    /// The request's part model is not a valid part.
+    #[error("part in the request is invalid: {0}")]
+    Part(rfa_shared::part::PartError),
+    /// Fewer than 2 or more than [`MAX_FINGERS`] fingers.
+    #[error("grasp has {fingers} fingers; this gripper executes grasps of 2 to {MAX_FINGERS}")]
+    FingerCount { fingers: usize },
+    /// A radius outside (0, [`MAX_FINGER_RADIUS_MM`]] (or not a number).
+    #[error("grasp.finger_radius_mm = {radius_mm}: a finger's radius lies in (0, {MAX_FINGER_RADIUS_MM}] mm")]
+    FingerRadius { radius_mm: f64 },
+    /// A finger's approach that is not a unit vector.
+    #[error("grasp.fingers[{finger}].approach = ({}, {}) is not a unit vector", .approach.x, .approach.y)]
+    Approach { finger: usize, approach: Vector2<f64> },
+    /// A finger further than [`rfa_shared::part::MAX_COORDINATE_MM`] from the part's origin.
+    #[error("grasp.fingers[{finger}] at ({:.3e}, {:.3e}) mm, height {height_mm:.3e} mm, lies more than {} mm from the part's origin", .centre_mm.x, .centre_mm.y, rfa_shared::part::MAX_COORDINATE_MM)]
+    FingerTooFar { finger: usize, centre_mm: Point2<f64>, height_mm: f64 },
+    /// A pose (`field`) further than [`rfa_shared::part::MAX_COORDINATE_MM`] from its frame's origin.
+    #[error("{field} at ({:.3e}, {:.3e}, {:.3e}) mm lies more than {} mm from its frame's origin", .translation_mm.x, .translation_mm.y, .translation_mm.z, rfa_shared::part::MAX_COORDINATE_MM)]
+    PoseTooFar { field: &'static str, translation_mm: Vector3<f64> },
+    /// A placement error's standard deviation outside [0, [`MAX_PLACEMENT_STD`]].
+    #[error("placement_error.{axis} = {std}: each standard deviation lies in [0, {MAX_PLACEMENT_STD}] (mm or mrad)")]
+    PlacementError { axis: &'static str, std: f64 },
+}
+
 /// Everything the simulator needs to know about one robot and its gripper.
 #[derive(Debug, Clone)]
 pub struct SimRobot {
@@ -166,50 +193,37 @@ impl SimRobot {
     /// position past 100 m, an approach that is not a unit vector, a
     /// negative error spread).
     ///
-    /// Returns the reason, naming the field and its value (mm, rad).
-    pub fn check_request(&self, req: &ExecuteRequest) -> Result<(), String> {
+    /// Errors: the first [`RequestError`] found, naming the field and its
+    /// value (mm, rad).
+    pub fn check_request(&self, req: &ExecuteRequest) -> Result<(), RequestError> {
         use rfa_shared::part::MAX_COORDINATE_MM;
-        req.part.clone().validate().map_err(|e| format!("part in the request is invalid: {e}"))?;
+        req.part.clone().validate().map_err(RequestError::Part)?;
         let g = &req.grasp;
         let n = g.fingers.len();
         if !(2..=MAX_FINGERS).contains(&n) {
-            return Err(format!("grasp has {n} fingers; this gripper executes grasps of 2 to {MAX_FINGERS}"));
+            return Err(RequestError::FingerCount { fingers: n });
         }
         if !(g.finger_radius_mm > 0.0 && g.finger_radius_mm <= MAX_FINGER_RADIUS_MM) {
-            return Err(format!(
-                "grasp.finger_radius_mm = {}: a finger's radius lies in (0, {MAX_FINGER_RADIUS_MM}] mm",
-                g.finger_radius_mm
-            ));
+            return Err(RequestError::FingerRadius { radius_mm: g.finger_radius_mm });
         }
         let far = |v: f64| !(v.abs() <= MAX_COORDINATE_MM);
         for (i, f) in g.fingers.iter().enumerate() {
             let off = (f.approach.norm() - 1.0).abs();
             if !(off <= 1e-6) {
-                return Err(format!(
-                    "grasp.fingers[{i}].approach = ({}, {}) is not a unit vector",
-                    f.approach.x, f.approach.y
-                ));
+                return Err(RequestError::Approach { finger: i, approach: f.approach });
             }
             if far(f.centre_mm.x) || far(f.centre_mm.y) || far(f.height_mm) {
-                return Err(format!(
-                    "grasp.fingers[{i}] at ({:.3e}, {:.3e}) mm, height {:.3e} mm, lies more than {MAX_COORDINATE_MM} mm from the part's origin",
-                    f.centre_mm.x, f.centre_mm.y, f.height_mm
-                ));
+                return Err(RequestError::FingerTooFar { finger: i, centre_mm: f.centre_mm, height_mm: f.height_mm });
             }
         }
-        for (what, pose) in [("grasp.gripper_in_part", &g.gripper_in_part), ("part_pose_world", &req.part_pose_world)] {
+        for (field, pose) in [("grasp.gripper_in_part", &g.gripper_in_part), ("part_pose_world", &req.part_pose_world)]
+        {
             if pose.translation.vector.iter().any(|v| far(*v)) {
-                let t = pose.translation.vector;
-                return Err(format!(
-                    "{what} at ({:.3e}, {:.3e}, {:.3e}) mm lies more than {MAX_COORDINATE_MM} mm from its frame's origin",
-                    t.x, t.y, t.z
-                ));
+                return Err(RequestError::PoseTooFar { field, translation_mm: pose.translation.vector });
             }
         }
-        if let Some((axis, v)) = req.placement_error.and_then(|e| e.first_outside(MAX_PLACEMENT_STD)) {
-            return Err(format!(
-                "placement_error.{axis} = {v}: each standard deviation lies in [0, {MAX_PLACEMENT_STD}] (mm or mrad)"
-            ));
+        if let Some((axis, std)) = req.placement_error.and_then(|e| e.first_outside(MAX_PLACEMENT_STD)) {
+            return Err(RequestError::PlacementError { axis, std });
         }
         Ok(())
     }

@@ -49,7 +49,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                 let busy = busy.clone();
                 let bus = b.clone();
                 async move {
-                    robot.check_request(&req).map_err(ErrorReply::bad_request)?;
+                    robot.check_request(&req).map_err(|e| ErrorReply::bad_request(e.to_string()))?;
                     let fingerprint = request_fingerprint(&req);
                     let mut world = busy.lock().await;
                     if let Some(done) = world.repeated(fingerprint) {
