@@ -191,26 +191,52 @@ pub fn alternatives(part: &PartModel, req: &SolveRequest, grasp: Option<&Grasp>)
     out
 }
 
-/// One alternative, solved: its best grasp's predicted 99 % error, or why
-/// it found none.
-pub type Checked = (Alternative, Result<f64, String>);
+/// What solving an alternative gave: its best grasp's predicted 99 %
+/// error (mm), no grasp, or the solve's error `E` (whatever the caller's
+/// solve returns: the solver's own, or a request's over the bus).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Solved<E> {
+    Predicted { error_p99_mm: f64 },
+    NoGrasp,
+    Failed(E),
+}
+
+impl<E> Solved<E> {
+    /// The outcome of a solve that returned `grasps`, best first.
+    pub fn best_of(grasps: &[Grasp]) -> Self {
+        match grasps.first().and_then(|g| g.prediction.as_ref()) {
+            Some(p) => Solved::Predicted { error_p99_mm: p.error_p99_mm },
+            None => Solved::NoGrasp,
+        }
+    }
+}
+
+/// One alternative, solved.
+pub type Checked<E> = (Alternative, Solved<E>);
 
 /// The checked alternatives in a sentence: which would work (predicted 99 %
-/// error within `tolerance_mm`), which were tried without success.
-pub fn summarize_checks(checked: &[Checked], tolerance_mm: f64) -> String {
+/// error within `tolerance_mm`), which were tried without success (a
+/// failed solve by the first clause of its error's text).
+pub fn summarize_checks<E: std::fmt::Display>(checked: &[Checked<E>], tolerance_mm: f64) -> String {
     let works: Vec<String> = checked
         .iter()
         .filter_map(|(a, r)| match r {
-            Ok(e) if *e <= tolerance_mm => Some(format!("{} (predicted 99 % error {e:.3} mm)", a.setting)),
+            Solved::Predicted { error_p99_mm: e } if *e <= tolerance_mm => {
+                Some(format!("{} (predicted 99 % error {e:.3} mm)", a.setting))
+            }
             _ => None,
         })
         .collect();
     let fails: Vec<String> = checked
         .iter()
         .filter_map(|(a, r)| match r {
-            Ok(e) if *e <= tolerance_mm => None,
-            Ok(e) => Some(format!("{} ({e:.3} mm)", a.setting)),
-            Err(why) => Some(format!("{} (no grasp: {})", a.setting, why.split(';').next().unwrap_or(why))),
+            Solved::Predicted { error_p99_mm: e } if *e <= tolerance_mm => None,
+            Solved::Predicted { error_p99_mm: e } => Some(format!("{} ({e:.3} mm)", a.setting)),
+            Solved::NoGrasp => Some(format!("{} (no grasp)", a.setting)),
+            Solved::Failed(why) => {
+                let why = why.to_string();
+                Some(format!("{} (no grasp: {})", a.setting, why.split(';').next().unwrap_or(&why)))
+            }
         })
         .collect();
     let mut s = if works.is_empty() {

@@ -18,11 +18,11 @@ use crate::journal::{Header, Journal, JournalError, Line};
 use crate::report::{max_vertex_error_mm, predicted_beside, summarize, RunContext};
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
 use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd, StationPose};
-use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Verdict};
+use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Solved, Verdict};
 use rfa_shared::ids::{PartId, RobotId, ServiceName};
 use rfa_shared::msg::{
-    AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, JobState, MeanMax,
-    MoveOutcome, MoveRequest, RunSummary, SolveReply, SolveRequest, TrialResult,
+    AssemblyStats, AssemblyTrialResult, ErrorKind, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, JobState,
+    MeanMax, MoveOutcome, MoveRequest, RunSummary, SolveReply, SolveRequest, TrialResult,
 };
 use rfa_shared::part::PartModel;
 use rfa_shared::pose::{from_planar, planar, PoseError6};
@@ -31,19 +31,44 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+/// Why a request to one of the cell's services failed, as [`CellPort`]
+/// reports it.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum PortError {
+    /// The service answered with an error reply: the request was wrong
+    /// (`bad-request`), names nothing known (`not-found`), or failed.
+    #[error("{key} answered with an error ({kind}): {message}")]
+    Refused { key: String, kind: ErrorKind, message: String },
+    /// The service keeps its liveliness token but has not answered for
+    /// `waited_s`, longer than `cell.pause_timeout_s`.
+    #[error("{service} has not answered {key} for {waited_s:.0} s although its liveliness token is there: the process is hung or overloaded; restart it (rfa serve {service}) and resume the job (rfa job --resume), or raise cell.pause_timeout_s")]
+    Hung { service: ServiceName, key: String, waited_s: f64 },
+    /// The request did not reach a service or its reply did not come back
+    /// (services missing, a timeout, a reply that cannot be read): the
+    /// transport's own words.
+    #[error("{0}")]
+    Transport(String),
+    /// A part's request failed: which part, and why.
+    #[error("part {:?}: {source}", .part.as_str())]
+    Part { part: PartId, source: Box<PortError> },
+}
+
 /// The cell's services as the sequencer sees them.
 pub trait CellPort: Sync {
-    fn wait_for(&self, services: &[ServiceName]) -> impl Future<Output = Result<(), String>> + Send;
-    fn part(&self, part: &PartId) -> impl Future<Output = Result<PartModel, String>> + Send;
-    fn solve(&self, req: &SolveRequest) -> impl Future<Output = Result<SolveReply, String>> + Send;
+    fn wait_for(&self, services: &[ServiceName]) -> impl Future<Output = Result<(), PortError>> + Send;
+    fn part(&self, part: &PartId) -> impl Future<Output = Result<PartModel, PortError>> + Send;
+    fn solve(&self, req: &SolveRequest) -> impl Future<Output = Result<SolveReply, PortError>> + Send;
     fn execute(
         &self,
         robot: &RobotId,
         req: &ExecuteRequest,
-    ) -> impl Future<Output = Result<ExecuteOutcome, String>> + Send;
-    fn move_tool(&self, robot: &RobotId, req: &MoveRequest)
-        -> impl Future<Output = Result<MoveOutcome, String>> + Send;
-    fn release(&self, robot: &RobotId) -> impl Future<Output = Result<(), String>> + Send;
+    ) -> impl Future<Output = Result<ExecuteOutcome, PortError>> + Send;
+    fn move_tool(
+        &self,
+        robot: &RobotId,
+        req: &MoveRequest,
+    ) -> impl Future<Output = Result<MoveOutcome, PortError>> + Send;
+    fn release(&self, robot: &RobotId) -> impl Future<Output = Result<(), PortError>> + Send;
     fn status(
         &self,
         job: &JobConfig,
@@ -152,7 +177,7 @@ async fn fetch_and_solve<P: CellPort>(
     job: &JobConfig,
     target: Target<'_>,
     opts: &RunOptions,
-) -> Result<(PartModel, Grasp), String> {
+) -> Result<(PartModel, Grasp), JobError> {
     let Target { part, robot, placement_error, solver } = target;
     port.status(job, JobState::FetchingPart, None, part.as_str()).await;
     let mut model = port.part(part).await?;
@@ -190,19 +215,19 @@ async fn fetch_and_solve<P: CellPort>(
         solved = port.solve(&sreq).await?;
     }
     if solved.part_version != model.version {
-        return Err(format!(
+        return Err(JobError::Failed(format!(
             "job {}: part {} keeps changing (version {} fetched, {} solved); run the job once its files are saved",
             job.id, model.id, model.version, solved.part_version
-        ));
+        )));
     }
     let Some(grasp) = solved.grasps.iter().find(|g| g.rank == solver.rank).cloned() else {
-        return Err(format!(
+        return Err(JobError::Failed(format!(
             "job {}: solver returned {} grasps for {}, none of rank {} (lower solver.rank)",
             job.id,
             solved.grasps.len(),
             model.id,
             solver.rank
-        ));
+        )));
     };
     port.status_with_grasp(
         job,
@@ -227,24 +252,19 @@ async fn fetch_and_solve<P: CellPort>(
             let mut checked = Vec::new();
             for alt in alternatives(&model, &sreq, Some(&grasp)) {
                 let result = match port.solve(&alt.request).await {
-                    Ok(reply) => reply
-                        .grasps
-                        .first()
-                        .and_then(|g| g.prediction.as_ref())
-                        .map(|p| p.error_p99_mm)
-                        .ok_or_else(|| "no grasp".to_string()),
-                    Err(e) => Err(e),
+                    Ok(reply) => Solved::best_of(&reply.grasps),
+                    Err(e) => Solved::Failed(e),
                 };
                 checked.push((alt, result));
             }
-            return Err(format!(
+            return Err(JobError::Failed(format!(
                 "job {}: the cell cannot locate {} within {} mm, so no trial was run: {}. {}. Change the setting that locates it, or run anyway with --force",
                 job.id,
                 model.id,
                 job.tolerance_mm,
                 why,
                 summarize_checks(&checked, job.tolerance_mm)
-            ));
+            )));
         }
     }
     Ok((model, grasp))
@@ -257,8 +277,11 @@ pub enum JobError {
     /// trials, every finished trial journaled.
     #[error("stopped before trial {before_trial}; continue with --resume")]
     Stopped { before_trial: u64 },
-    /// A service missing, a part unknown, no grasp, a request failing: the
-    /// message says which.
+    /// A request to a service failed (a service missing, hung, or refusing).
+    #[error(transparent)]
+    Port(#[from] PortError),
+    /// A part that cannot be used (no grasp, joins off the part, a part
+    /// that keeps changing): the message says which.
     #[error("{0}")]
     Failed(String),
     /// The results journal cannot be opened, read or written (a full disk,
@@ -294,7 +317,7 @@ pub async fn run_job<P: CellPort>(
     let started = Instant::now();
     port.status(job, JobState::CheckingServices, None, "waiting for geometry, grasp-solver, cell-sim").await;
     if let Err(e) = port.wait_for(&[ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim]).await {
-        port.status(job, JobState::Failed, None, &e).await;
+        port.status(job, JobState::Failed, None, &e.to_string()).await;
         return Err(e.into());
     }
     // A run that was interrupted (the sequencer killed mid-trial) may have
@@ -303,7 +326,7 @@ pub async fn run_job<P: CellPort>(
     robots.extend(job.assembly.as_ref().map(|a| &a.robot));
     for robot in robots {
         if let Err(e) = port.release(robot).await {
-            port.status(job, JobState::Failed, None, &e).await;
+            port.status(job, JobState::Failed, None, &e.to_string()).await;
             return Err(e.into());
         }
     }
@@ -322,7 +345,7 @@ pub async fn run_job<P: CellPort>(
             .await
         }
         Err(e @ JobError::Stopped { .. }) => port.status(job, JobState::Stopped, None, &e.to_string()).await,
-        Err(e @ (JobError::Failed(_) | JobError::Journal(_))) => {
+        Err(e @ (JobError::Port(_) | JobError::Failed(_) | JobError::Journal(_))) => {
             port.status(job, JobState::Failed, None, &e.to_string()).await
         }
     }
@@ -384,7 +407,7 @@ async fn grasp<P: CellPort>(
     attempt: u32,
     seed: u64,
     side: &Side<'_>,
-) -> Result<ExecuteOutcome, String> {
+) -> Result<ExecuteOutcome, PortError> {
     port.status(
         job,
         if attempt == 0 { JobState::Grasping } else { JobState::Regrasping },
@@ -589,7 +612,7 @@ async fn assembly_trial<P: CellPort>(
     b: &Side<'_>,
     joining: &Isometry3<f64>,
     b_in_a: &Isometry3<f64>,
-) -> Result<AssemblyTrialResult, String> {
+) -> Result<AssemblyTrialResult, JobError> {
     let mut grasps = Vec::new();
     let mut retries = 0u32;
     let mut simulated = 0.0;
@@ -634,12 +657,15 @@ async fn assembly_trial<P: CellPort>(
             }
         }
         port.status(job, JobState::Estimating, Some(trial), "part poses from the fingers' lock positions").await;
-        let estimate = |k: usize| -> Result<Isometry3<f64>, String> {
+        let estimate = |k: usize| -> Result<Isometry3<f64>, JobError> {
             if !asm.compensate {
                 return Ok(sides[k].nominal_in_gripper());
             }
             estimate_part_in_gripper(&sides[k].planned_centres(), &outs[k].finger_centres_mm).ok_or_else(|| {
-                format!("robot {} reported no finger positions; cannot estimate its part", sides[k].robot)
+                JobError::Failed(format!(
+                    "robot {} reported no finger positions; cannot estimate its part",
+                    sides[k].robot
+                ))
             })
         };
         let (est_a, est_b) = (estimate(0)?, estimate(1)?);
@@ -745,7 +771,12 @@ async fn assembly_trial<P: CellPort>(
     }
 }
 
-async fn release_all<P: CellPort>(port: &P, job: &JobConfig, trial: u64, sides: &[&Side<'_>; 2]) -> Result<(), String> {
+async fn release_all<P: CellPort>(
+    port: &P,
+    job: &JobConfig,
+    trial: u64,
+    sides: &[&Side<'_>; 2],
+) -> Result<(), PortError> {
     port.status(job, JobState::Releasing, Some(trial), "").await;
     let (ra, rb) = tokio::join!(port.release(sides[0].robot), port.release(sides[1].robot));
     ra.and(rb)

@@ -5,7 +5,7 @@
 //! status `paused` names the service, and the step is retried when the
 //! service is back (up to `cell.pause_timeout_s`).
 
-use crate::job::{run_job, CellPort, RunOptions};
+use crate::job::{run_job, CellPort, PortError, RunOptions};
 use crate::journal::Line;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::{ConfigDir, JobConfig};
@@ -60,7 +60,7 @@ impl BusPort {
         service: ServiceName,
         key: &str,
         req: &Req,
-    ) -> Result<Rep, String> {
+    ) -> Result<Rep, PortError> {
         // Since when an alive service has not answered (a hung process keeps
         // its liveliness token until its session's lease runs out).
         let mut unanswered_since: Option<std::time::Instant> = None;
@@ -82,10 +82,7 @@ impl BusPort {
                     let since = *unanswered_since.get_or_insert_with(std::time::Instant::now);
                     let waited = since.elapsed() + self.request_timeout;
                     if waited > self.pause_timeout {
-                        return Err(format!(
-                            "{service} has not answered {key} for {:.0} s although its liveliness token is there: the process is hung or overloaded; restart it (rfa serve {service}) and resume the job (rfa job --resume), or raise cell.pause_timeout_s",
-                            waited.as_secs_f64()
-                        ));
+                        return Err(PortError::Hung { service, key: key.to_string(), waited_s: waited.as_secs_f64() });
                     }
                     if let Some(job) = &self.job {
                         self.publish_status(
@@ -112,36 +109,45 @@ impl BusPort {
                         )
                         .await;
                     }
-                    self.bus.wait_for(&[service], self.pause_timeout).await.map_err(|e| e.to_string())?;
+                    self.bus.wait_for(&[service], self.pause_timeout).await.map_err(port_error)?;
                     if let Some(job) = &self.job {
                         self.publish_status(job, JobState::Resumed, None, &format!("{service} is back"), None).await;
                     }
                 }
-                other => return other.map_err(|e| e.to_string()),
+                other => return other.map_err(port_error),
             }
         }
     }
 }
 
-impl CellPort for BusPort {
-    async fn wait_for(&self, services: &[ServiceName]) -> Result<(), String> {
-        self.bus.wait_for(services, self.service_timeout).await.map_err(|e| e.to_string())
+/// A bus error as the sequencer reports it: a service's error reply kept
+/// typed, the transport's failures in its words.
+fn port_error(e: BusError) -> PortError {
+    match e {
+        BusError::Remote { key, reply } => PortError::Refused { key, kind: reply.kind, message: reply.message },
+        other => PortError::Transport(other.to_string()),
     }
-    async fn part(&self, part: &PartId) -> Result<PartModel, String> {
+}
+
+impl CellPort for BusPort {
+    async fn wait_for(&self, services: &[ServiceName]) -> Result<(), PortError> {
+        self.bus.wait_for(services, self.service_timeout).await.map_err(port_error)
+    }
+    async fn part(&self, part: &PartId) -> Result<PartModel, PortError> {
         self.call(ServiceName::Geometry, &keys::geometry_part(self.bus.cell(), part), &serde_json::json!({}))
             .await
-            .map_err(|e| format!("part {:?}: {e}", part.as_str()))
+            .map_err(|e| PortError::Part { part: part.clone(), source: Box::new(e) })
     }
-    async fn solve(&self, req: &SolveRequest) -> Result<SolveReply, String> {
+    async fn solve(&self, req: &SolveRequest) -> Result<SolveReply, PortError> {
         self.call(ServiceName::GraspSolver, &keys::grasp_solve(self.bus.cell()), req).await
     }
-    async fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> Result<ExecuteOutcome, String> {
+    async fn execute(&self, robot: &RobotId, req: &ExecuteRequest) -> Result<ExecuteOutcome, PortError> {
         self.call(ServiceName::CellSim, &keys::robot_execute(self.bus.cell(), robot), req).await
     }
-    async fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> Result<MoveOutcome, String> {
+    async fn move_tool(&self, robot: &RobotId, req: &MoveRequest) -> Result<MoveOutcome, PortError> {
         self.call(ServiceName::CellSim, &keys::robot_move(self.bus.cell(), robot), req).await
     }
-    async fn release(&self, robot: &RobotId) -> Result<(), String> {
+    async fn release(&self, robot: &RobotId) -> Result<(), PortError> {
         self.call::<_, ReleaseOutcome>(
             ServiceName::CellSim,
             &keys::robot_release(self.bus.cell(), robot),

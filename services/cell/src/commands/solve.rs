@@ -172,7 +172,7 @@ pub fn solve_diagnosis(
     best: Option<&rfa_shared::msg::Grasp>,
     tolerance_mm: f64,
 ) -> Option<String> {
-    use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Verdict};
+    use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Solved, Verdict};
     let best = best?;
     if !matches!(verdict(best, tolerance_mm), Verdict::DoesNotLocate { .. }) {
         return None;
@@ -180,10 +180,11 @@ pub fn solve_diagnosis(
     let checked: Vec<_> = alternatives(model, req, Some(best))
         .into_iter()
         .map(|alt| {
-            let r = rfa_grasp_solver::solve_with(model, &alt.request).map_err(|e| e.to_string()).and_then(|(g, _)| {
-                g.first().and_then(|g| g.prediction.as_ref()).map(|p| p.error_p99_mm).ok_or_else(|| "no grasp".into())
-            });
-            (alt, r)
+            let solved = match rfa_grasp_solver::solve_with(model, &alt.request) {
+                Ok((grasps, _)) => Solved::best_of(&grasps),
+                Err(e) => Solved::Failed(e),
+            };
+            (alt, solved)
         })
         .collect();
     Some(format!(
