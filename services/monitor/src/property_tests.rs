@@ -139,7 +139,7 @@ proptest! {
         let recorded = crate::readback::trials_with(&rrd, "Transform3D:translation");
         let _ = std::fs::remove_dir_all(&dir);
         prop_assert_eq!(rejected, garbage, "undecodable messages counted");
-        let recorded = recorded.map_err(TestCaseError::fail)?;
+        let recorded = recorded.map_err(|e| TestCaseError::fail(e.to_string()))?;
         let trials: BTreeSet<i64> = recorded.values().flatten().copied().collect();
         for t in &expected {
             prop_assert!(trials.contains(t), "trial {} lost; recorded {:?}", t, trials);

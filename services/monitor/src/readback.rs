@@ -6,17 +6,34 @@ use rerun::external::arrow::array::Array as _;
 use rerun::external::re_log_encoding::rrd::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a recording could not be read back.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadbackError {
+    /// The file cannot be opened.
+    #[error("{}: {source}", .path.display())]
+    Open { path: PathBuf, source: std::io::Error },
+    /// The file is not an `.rrd` recording, or one cut short (a stream
+    /// that was never dropped has no footer).
+    #[error("{}: {message}", .path.display())]
+    Decode { path: PathBuf, message: String },
+    /// A message of the recording holds no valid chunk.
+    #[error("{}: {message}", .path.display())]
+    Chunk { path: PathBuf, message: String },
+}
 
 /// Calls `visit` on every chunk of the recording at `path`.
-fn each_chunk(path: &Path, mut visit: impl FnMut(&Chunk)) -> Result<(), String> {
-    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let decoder =
-        DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| format!("{}: {e}", path.display()))?;
+fn each_chunk(path: &Path, mut visit: impl FnMut(&Chunk)) -> Result<(), ReadbackError> {
+    let decode = |e: &dyn std::fmt::Display| ReadbackError::Decode { path: path.to_path_buf(), message: e.to_string() };
+    let file = std::fs::File::open(path).map_err(|source| ReadbackError::Open { path: path.to_path_buf(), source })?;
+    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| decode(&e))?;
     for msg in decoder {
-        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
+        let msg = msg.map_err(|e| decode(&e))?;
         let LogMsg::ArrowMsg(_, arrow) = msg else { continue };
-        visit(&Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?);
+        let chunk = Chunk::from_arrow_msg(&arrow)
+            .map_err(|e| ReadbackError::Chunk { path: path.to_path_buf(), message: e.to_string() })?;
+        visit(&chunk);
     }
     Ok(())
 }
@@ -25,8 +42,9 @@ fn each_chunk(path: &Path, mut visit: impl FnMut(&Chunk)) -> Result<(), String> 
 /// `trial` values at which a non-empty `component` (e.g.
 /// `Points3D:positions`) was logged.
 ///
-/// Errors: the file cannot be read or is not a valid recording.
-pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTreeSet<i64>>, String> {
+/// Errors: [`ReadbackError`]: the file cannot be opened, is not a
+/// recording or is cut short.
+pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTreeSet<i64>>, ReadbackError> {
     let mut out: BTreeMap<String, BTreeSet<i64>> = BTreeMap::new();
     each_chunk(path, |chunk| {
         let Some(trial) = chunk.timelines().iter().find(|(name, _)| name.as_str() == "trial").map(|(_, t)| t) else {
@@ -50,8 +68,9 @@ pub fn trials_with(path: &Path, component: &str) -> Result<BTreeMap<String, BTre
 /// The entity paths that hold a non-empty `component` anywhere in the
 /// recording (static data included).
 ///
-/// Errors: the file cannot be read or is not a valid recording.
-pub fn entities_with(path: &Path, component: &str) -> Result<BTreeSet<String>, String> {
+/// Errors: [`ReadbackError`]: the file cannot be opened, is not a
+/// recording or is cut short.
+pub fn entities_with(path: &Path, component: &str) -> Result<BTreeSet<String>, ReadbackError> {
     let mut out = BTreeSet::new();
     each_chunk(path, |chunk| {
         for (id, column) in chunk.components().iter() {
