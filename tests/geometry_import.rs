@@ -207,7 +207,7 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<dxf::entities::Entity> {
 fn err(path: &Path) -> String {
     match load_any(path, "mm") {
         Ok(_) => panic!("{} imported, but it is bad", path.display()),
-        Err(e) => e,
+        Err(e) => e.to_string(),
     }
 }
 

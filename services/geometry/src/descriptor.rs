@@ -175,7 +175,7 @@ pub fn parse_descriptor(
                     ignore_layers: d.ignore_layers.clone(),
                     chain_tolerance_mm: d.chain_tolerance_mm,
                 };
-                let (raw, report) = crate::dxf_import::import_dxf(&file, &opts).map_err(&invalid)?;
+                let (raw, report) = crate::dxf_import::import_dxf(&file, &opts).map_err(|e| invalid(e.to_string()))?;
                 warnings.extend(report.warnings.iter().cloned());
                 if report.skipped_annotation + report.skipped_paper_space > 0 {
                     tracing::info!(
@@ -200,9 +200,9 @@ pub fn parse_descriptor(
                         "bends apply to flat patterns; a mesh is already bent: remove [[bends]]".into(),
                     ));
                 }
-                let mesh = crate::sheet3d::load_mesh(&file, mesh_scale()?).map_err(&invalid)?;
+                let mesh = crate::sheet3d::load_mesh(&file, mesh_scale()?).map_err(|e| invalid(e.to_string()))?;
                 let s = crate::sheet3d::analyse_mesh(&mesh, d.thickness_mm, &file.display().to_string())
-                    .map_err(&invalid)?;
+                    .map_err(|e| invalid(e.to_string()))?;
                 thickness = Some(s.thickness_mm);
                 sheet = Some(s);
             }
@@ -246,7 +246,8 @@ pub fn parse_descriptor(
         };
         flat.validate().map_err(|cause| DescriptorError::Geometry { path: path.to_path_buf(), cause })?;
         sheet = Some(
-            crate::sheet3d::fold(&flat.loops, &d.bends, thickness_mm, &path.display().to_string()).map_err(&invalid)?,
+            crate::sheet3d::fold(&flat.loops, &d.bends, thickness_mm, &path.display().to_string())
+                .map_err(|e| invalid(e.to_string()))?,
         );
     }
     let mut projection = None;
@@ -258,7 +259,8 @@ pub fn parse_descriptor(
                 (view.direction, true, view.notes)
             }
         };
-        let (projected, proj) = crate::sheet3d::project(&sheet, direction, automatic).map_err(&invalid)?;
+        let (projected, proj) =
+            crate::sheet3d::project(&sheet, direction, automatic).map_err(|e| invalid(e.to_string()))?;
         notes.extend(crate::sheet3d::hidden_notes(&sheet, &projected));
         warnings.extend(notes);
         // Holes on faces seen edge-on are not in this view's model.
@@ -276,7 +278,7 @@ pub fn parse_descriptor(
                 layers: Vec::new(),
             })
             .collect();
-        let mut classified = crate::loops::classify_loops(raw, true).map_err(&invalid)?;
+        let mut classified = crate::loops::classify_loops(raw, true).map_err(|e| invalid(e.to_string()))?;
         for ((l, p), e) in classified.iter_mut().zip(projected).zip(&edges) {
             l.sheet_height_mm = p.sheet_height_mm;
             l.sheet_angle_rad = p.sheet_angle_rad;

@@ -7,6 +7,7 @@
 //! - [`summarize`]: the [`PartSummary`] of a part.
 //! - [`largest_inscribed_circle`]: the widest circle that fits in a hole.
 
+use crate::descriptor::DescriptorError;
 use nalgebra::{Point2, Vector2};
 use rfa_shared::part::{LoopKind, PartLoop, PartModel};
 use serde::Serialize;
@@ -17,11 +18,15 @@ use std::path::Path;
 /// A bare DXF or mesh gets the descriptor defaults (`units` for a DXF
 /// without `$INSUNITS`; a mesh's thickness is measured, its projection
 /// chosen automatically); its id is the file stem.
-pub fn load_any(path: &Path, units: &str) -> Result<(PartModel, Vec<String>), String> {
+///
+/// # Errors
+/// [`DescriptorError`]: the file's own (a descriptor's, its source's), or a
+/// file of another kind.
+pub fn load_any(path: &Path, units: &str) -> Result<(PartModel, Vec<String>), DescriptorError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
     if ext == "toml" {
         let mut warnings = Vec::new();
-        let part = crate::descriptor::load_descriptor_with_warnings(path, &mut warnings).map_err(|e| e.to_string())?;
+        let part = crate::descriptor::load_descriptor_with_warnings(path, &mut warnings)?;
         return Ok((part, warnings));
     }
     let stem: String = path
@@ -36,11 +41,15 @@ pub fn load_any(path: &Path, units: &str) -> Result<(PartModel, Vec<String>), St
             format!("id = {stem:?}\nthickness_mm = 1.0\nsource = {:?}\nunits = {units:?}\n", path.display().to_string())
         }
         "stl" | "obj" => format!("id = {stem:?}\nsource = {:?}\n", path.display().to_string()),
-        _ => return Err(format!("{}: give a part descriptor (.toml), a DXF, an STL or an OBJ file", path.display())),
+        _ => {
+            return Err(DescriptorError::Invalid {
+                path: path.to_path_buf(),
+                message: "give a part descriptor (.toml), a DXF, an STL or an OBJ file".into(),
+            })
+        }
     };
     let mut warnings = Vec::new();
-    let part =
-        crate::descriptor::parse_descriptor(path, &text, Path::new("."), &mut warnings).map_err(|e| e.to_string())?;
+    let part = crate::descriptor::parse_descriptor(path, &text, Path::new("."), &mut warnings)?;
     Ok((part, warnings))
 }
 

@@ -27,21 +27,36 @@ pub struct ImportedLoop {
     pub layers: Vec<String>,
 }
 
+/// Why imported loops do not make one part.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LoopError {
+    /// No closed loop at all.
+    #[error("no closed contour on the geometry layers; check layers / ignore_layers in the descriptor")]
+    NoContour,
+    /// More than one loop lies outside every other: each outline's box (mm)
+    /// and where it came from.
+    #[error("{} outer contours, a part has one: {}; put the other parts on a layer in ignore_layers, or in their own file", .outlines.len(), .outlines.join("; "))]
+    SeveralOutlines { outlines: Vec<String> },
+    /// A loop inside a hole: a point of it (mm) and where it came from.
+    #[error("an island: the contour through ({:.4}, {:.4}) mm ({origin}) lies inside a hole; islands are separate parts, remove it or ignore its layer", .through_mm.x, .through_mm.y)]
+    Island { through_mm: Point2<f64>, origin: String },
+}
+
 /// Turns imported loops into part loops by containment: the one loop that
 /// no other contains is the outline, loops directly inside it are holes.
 /// The outline is graspable (for outside-in grasps), and holes unless they
 /// came from a CIRCLE and `round_holes_graspable` is off.
 ///
 /// # Errors
-/// No loop; two or more outlines (with their boxes in mm); a loop inside a
-/// hole (an island).
+/// [`LoopError`]: no loop; two or more outlines (with their boxes in mm); a
+/// loop inside a hole (an island).
 pub fn classify_loops(
     raw: Vec<ImportedLoop>,
     round_holes_graspable: bool,
-) -> Result<Vec<rfa_shared::part::PartLoop>, String> {
+) -> Result<Vec<rfa_shared::part::PartLoop>, LoopError> {
     use rfa_shared::part::{point_in_loop, LoopKind, PartLoop};
     if raw.is_empty() {
-        return Err("no closed contour on the geometry layers; check layers / ignore_layers in the descriptor".into());
+        return Err(LoopError::NoContour);
     }
     let loops: Vec<PartLoop> = raw
         .iter()
@@ -78,18 +93,11 @@ pub fn classify_loops(
                 format!("[{:.3}, {:.3}] to [{:.3}, {:.3}] mm ({})", lo.x, lo.y, hi.x, hi.y, raw[i].origin)
             })
             .collect();
-        return Err(format!(
-            "{} outer contours, a part has one: {}; put the other parts on a layer in ignore_layers, or in their own file",
-            outers.len(),
-            boxes.join("; ")
-        ));
+        return Err(LoopError::SeveralOutlines { outlines: boxes });
     }
     if let Some(i) = (0..loops.len()).find(|&i| depth[i] > 1) {
         let v = loops[i].vertices_mm[0];
-        return Err(format!(
-            "an island: the contour through ({:.4}, {:.4}) mm ({}) lies inside a hole; islands are separate parts, remove it or ignore its layer",
-            v.x, v.y, raw[i].origin
-        ));
+        return Err(LoopError::Island { through_mm: v, origin: raw[i].origin.clone() });
     }
     Ok(loops
         .into_iter()

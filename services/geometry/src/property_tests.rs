@@ -94,7 +94,7 @@ fn check_load(files: &[(&str, Vec<u8>)]) -> Result<(), TestCaseError> {
         Err(e) => {
             // The message names the file it is about: the one given, or the
             // source file its descriptor names.
-            let named = files.iter().any(|(n, _)| e.contains(n));
+            let named = files.iter().any(|(n, _)| e.to_string().contains(n));
             prop_assert!(named, "error names no file: {e}");
         }
     }

@@ -190,25 +190,59 @@ pub fn is_bend_line_layer(layer: &str) -> bool {
     letters.contains("BEND") || letters.contains("FOLD")
 }
 
+/// Why a DXF file cannot be imported. Every message names the file, and
+/// where it can the entity (kind, handle, layer, block path) or the point
+/// (mm), and the setting or the edit that fixes it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DxfError {
+    /// The file cannot be read from disk.
+    #[error("{file}: cannot read: {message}")]
+    Read { file: String, message: String },
+    /// Not a complete DXF file the reader can parse: cut short (no EOF
+    /// marker), a syntax error (with its DXF line), a damaged value.
+    #[error("{file}: {message}")]
+    Unreadable { file: String, message: String },
+    /// The drawing's `$INSUNITS` is not supported, or the descriptor's
+    /// fallback `units` is unknown.
+    #[error("{file}: {message}")]
+    Units { file: String, message: String },
+    /// One entity cannot be used (off the XY plane, a zero radius or
+    /// scale, a damaged spline, a mesh, an unknown block): the message
+    /// starts with the file and the entity.
+    #[error("{0}")]
+    Entity(String),
+    /// Entities of kinds this importer does not read, by kind with the
+    /// first of each.
+    #[error("{file}: {count} entities this importer does not read: {}; the readable kinds are LINE, ARC, CIRCLE, ELLIPSE, LWPOLYLINE, POLYLINE, SPLINE and INSERT: explode or convert them, or move them to a layer in ignore_layers", .kinds.join(", "))]
+    Unsupported { file: String, count: usize, kinds: Vec<String> },
+    /// The pieces do not chain into closed loops: an open end (with the
+    /// gap to the nearest end, mm) or three or more ends at one point.
+    #[error("{0}")]
+    Contour(String),
+    /// The only geometry is on layers taken for bend lines by their names.
+    #[error("{file}: no closed contour: the only geometry is on layers {layers} that were taken for bend lines by their names and skipped; list the part's layers in layers")]
+    OnlyBendLines { file: String, layers: String },
+}
+
 /// Imports the closed loops of a DXF file (mm).
 ///
 /// # Errors
-/// A message naming the file, the entity (handle, layer, block) or the
-/// coordinates in mm, and the setting to change: unreadable or truncated
-/// file (with the line), unsupported units or entities, curves off the XY
-/// plane, open contours with the gap, three or more ends at one point.
-pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, DxfReport), String> {
+/// [`DxfError`]: unreadable or truncated file (with the line), unsupported
+/// units or entities, curves off the XY plane, open contours with the gap,
+/// three or more ends at one point.
+pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, DxfReport), DxfError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
+    let bytes = std::fs::read(path).map_err(|e| DxfError::Read { file: file.clone(), message: e.to_string() })?;
+    let unreadable = |message: String| DxfError::Unreadable { file: file.clone(), message };
     let text = String::from_utf8_lossy(&bytes);
     // The dxf crate accepts a file cut short; a complete ASCII DXF ends with EOF.
     let is_binary = bytes.starts_with(b"AutoCAD Binary DXF");
     if !is_binary {
         let lines = text.lines().count();
         if text.lines().rev().find(|l| !l.trim().is_empty()).map(str::trim) != Some("EOF") {
-            return Err(format!(
-                "{file}: truncated: the file ends at line {lines} without the EOF marker; save or copy it again"
-            ));
+            return Err(unreadable(format!(
+                "truncated: the file ends at line {lines} without the EOF marker; save or copy it again"
+            )));
         }
     }
     // The dxf crate panics on some damaged values (a header date past the
@@ -217,7 +251,7 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
     let loaded = std::panic::catch_unwind(|| dxf::Drawing::load(&mut std::io::Cursor::new(&bytes)));
     let drawing = match loaded {
         Ok(loaded) => {
-            loaded.map_err(|e| format!("{file}: not a readable DXF file: {e} (line numbers count DXF lines)"))?
+            loaded.map_err(|e| unreadable(format!("not a readable DXF file: {e} (line numbers count DXF lines)")))?
         }
         Err(panic) => {
             let why = panic
@@ -225,9 +259,9 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
                 .map(String::as_str)
                 .or_else(|| panic.downcast_ref::<&str>().copied())
                 .unwrap_or("no message");
-            return Err(format!(
-                "{file}: not a readable DXF file: the DXF reader gave up on a damaged value ({why}); export the drawing again"
-            ));
+            return Err(unreadable(format!(
+                "not a readable DXF file: the DXF reader gave up on a damaged value ({why}); export the drawing again"
+            )));
         }
     };
     let mut report = DxfReport::default();
@@ -239,15 +273,21 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
         Units::Inches => (25.4, false),
         Units::Feet => (304.8, false),
         Units::Unitless => (
-            units_scale(&opts.fallback_units).ok_or_else(|| {
-                format!(
-                    "{file}: units = {:?} is not one of mm, cm, m, inch, foot; fix units in the descriptor",
+            units_scale(&opts.fallback_units).ok_or_else(|| DxfError::Units {
+                file: file.clone(),
+                message: format!(
+                    "units = {:?} is not one of mm, cm, m, inch, foot; fix units in the descriptor",
                     opts.fallback_units
-                )
+                ),
             })?,
             true,
         ),
-        other => return Err(format!("{file}: $INSUNITS = {other:?} is not supported; save the drawing in mm or inch")),
+        other => {
+            return Err(DxfError::Units {
+                file,
+                message: format!("$INSUNITS = {other:?} is not supported; save the drawing in mm or inch"),
+            })
+        }
     };
     let mut reader = Reader {
         blocks: drawing.blocks().map(|b| (b.name.as_str(), b)).collect(),
@@ -258,16 +298,13 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
         unsupported: Default::default(),
     };
     let top: Vec<&dxf::entities::Entity> = drawing.entities().collect();
-    reader.entities(&top, &Affine::scale(scale), None, "", 0)?;
+    reader.entities(&top, &Affine::scale(scale), None, "", 0).map_err(DxfError::Entity)?;
     let Reader { mut pieces, report: r, unsupported, .. } = reader;
     report = r;
     if !unsupported.is_empty() {
-        let list: Vec<String> = unsupported.iter().map(|(k, (n, first))| format!("{n} {k} (first: {first})")).collect();
-        return Err(format!(
-            "{file}: {} entities this importer does not read: {}; the readable kinds are LINE, ARC, CIRCLE, ELLIPSE, LWPOLYLINE, POLYLINE, SPLINE and INSERT: explode or convert them, or move them to a layer in ignore_layers",
-            unsupported.values().map(|v| v.0).sum::<usize>(),
-            list.join(", ")
-        ));
+        let kinds: Vec<String> =
+            unsupported.iter().map(|(k, (n, first))| format!("{n} {k} (first: {first})")).collect();
+        return Err(DxfError::Unsupported { file, count: unsupported.values().map(|v| v.0).sum::<usize>(), kinds });
     }
     if unitless {
         let (lo, hi) = rfa_shared::part::bounds_mm(pieces.iter().flat_map(|p| p.pts.iter().copied()));
@@ -294,12 +331,12 @@ pub fn import_dxf(path: &Path, opts: &DxfOptions) -> Result<(Vec<ImportedLoop>, 
     }
     let tol = opts.chain_tolerance_mm;
     chain::remove_duplicates(&mut pieces, tol, &mut report);
-    let loops = chain::chain(pieces, tol)?;
+    let loops = chain::chain(pieces, tol).map_err(DxfError::Contour)?;
     if loops.is_empty() && report.skipped_bend_lines > 0 {
-        return Err(format!(
-            "{file}: no closed contour: the only geometry is on layers {} that were taken for bend lines by their names and skipped; list the part's layers in layers",
-            quoted(report.bend_line_layers.iter().map(String::as_str))
-        ));
+        return Err(DxfError::OnlyBendLines {
+            file,
+            layers: quoted(report.bend_line_layers.iter().map(String::as_str)),
+        });
     }
     Ok((loops, report))
 }

@@ -48,6 +48,8 @@ fn an_open_contour_is_an_error_with_coordinates() {
         dxf::enums::Units::Millimeters,
     );
     let e = import_dxf(&p, &DxfOptions::default()).unwrap_err();
+    assert!(matches!(e, DxfError::Contour(_)), "{e}");
+    let e = e.to_string();
     assert!(e.contains("open contour") && e.contains("mm"), "{e}");
 }
 

@@ -87,14 +87,38 @@ fn default_k() -> f64 {
     0.44
 }
 
+/// Why a mesh, or a flat pattern's bends, do not make a sheet: each
+/// message names the file and, where it can, the faces or points (mm).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SheetError {
+    /// The mesh file cannot be read ([`load_mesh`]): missing, not STL or
+    /// OBJ, damaged, or with no triangles left once welded.
+    #[error("{0}")]
+    Mesh(String),
+    /// The mesh is not one sheet of even thickness ([`analyse_mesh`]).
+    #[error("{0}")]
+    NotASheet(String),
+    /// A bend the flat pattern cannot take ([`fold`]).
+    #[error("{0}")]
+    Bend(String),
+    /// The sheet cannot be seen along the projection direction ([`project`]).
+    #[error("{0}")]
+    View(String),
+}
+
 /// Reads an STL (binary or ASCII) or OBJ mesh; `scale` turns file units into mm.
-pub fn load_mesh(path: &Path, scale: f64) -> Result<Mesh, String> {
+///
+/// # Errors
+/// [`SheetError::Mesh`]: the file unreadable, not STL or OBJ, or without
+/// triangles.
+pub fn load_mesh(path: &Path, scale: f64) -> Result<Mesh, SheetError> {
     let file = path.display().to_string();
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
     let (raw_v, raw_t): (Vec<Point3<f64>>, Vec<[u32; 3]>) = match ext.as_str() {
         "stl" => {
-            let mut f = std::fs::File::open(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-            let m = stl_io::read_stl(&mut f).map_err(|e| format!("{file}: not a readable STL file: {e}"))?;
+            let mut f = std::fs::File::open(path).map_err(|e| SheetError::Mesh(format!("{file}: cannot read: {e}")))?;
+            let m = stl_io::read_stl(&mut f)
+                .map_err(|e| SheetError::Mesh(format!("{file}: not a readable STL file: {e}")))?;
             (
                 m.vertices.iter().map(|v| Point3::new(v.0[0] as f64, v.0[1] as f64, v.0[2] as f64) * scale).collect(),
                 m.faces.iter().map(|f| [f.vertices[0] as u32, f.vertices[1] as u32, f.vertices[2] as u32]).collect(),
@@ -102,8 +126,8 @@ pub fn load_mesh(path: &Path, scale: f64) -> Result<Mesh, String> {
         }
         "obj" => {
             let opts = tobj::LoadOptions { triangulate: true, single_index: false, ..Default::default() };
-            let (models, _) =
-                tobj::load_obj(path, &opts).map_err(|e| format!("{file}: not a readable OBJ file: {e}"))?;
+            let (models, _) = tobj::load_obj(path, &opts)
+                .map_err(|e| SheetError::Mesh(format!("{file}: not a readable OBJ file: {e}")))?;
             let (mut v, mut t) = (Vec::new(), Vec::new());
             for m in models {
                 let base = v.len() as u32;
@@ -114,10 +138,10 @@ pub fn load_mesh(path: &Path, scale: f64) -> Result<Mesh, String> {
             }
             (v, t)
         }
-        _ => return Err(format!("{file}: meshes are read from .stl or .obj files")),
+        _ => return Err(SheetError::Mesh(format!("{file}: meshes are read from .stl or .obj files"))),
     };
     if raw_t.is_empty() {
-        return Err(format!("{file}: the mesh has no triangles"));
+        return Err(SheetError::Mesh(format!("{file}: the mesh has no triangles")));
     }
     // Weld: files repeat each vertex per triangle (STL) or per object.
     let q = |x: f64| (x * 1e4).round() as i64;
@@ -138,10 +162,10 @@ pub fn load_mesh(path: &Path, scale: f64) -> Result<Mesh, String> {
         .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
         .collect();
     if triangles.is_empty() {
-        return Err(format!(
+        return Err(SheetError::Mesh(format!(
             "{file}: every one of the mesh's {} triangles has two corners closer than 0.0001 mm: no surface left",
             raw_t.len()
-        ));
+        )));
     }
     Ok(Mesh { vertices, triangles })
 }
@@ -156,7 +180,7 @@ fn fmt3(p: &Point3<f64>) -> String {
 /// The mesh is not closed (an edge with other than two faces), its faces
 /// are inconsistently oriented, it is not one sheet of uniform thickness,
 /// or the measured thickness differs from `thickness_mm` by more than 5%.
-pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Result<Sheet, String> {
+pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Result<Sheet, SheetError> {
     use parry3d_f64::query::{Ray, RayCast};
     let v = &mesh.vertices;
     let mut tris = mesh.triangles.clone();
@@ -170,12 +194,12 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
     }
     if let Some(((a, b), faces)) = edge_faces.iter().find(|(_, f)| f.len() != 2) {
         let bad = edge_faces.values().filter(|f| f.len() != 2).count();
-        return Err(format!(
+        return Err(SheetError::NotASheet(format!(
             "{file}: the mesh is not a closed solid: the edge from {} to {} has {} face(s) ({bad} such edges); export the part as a watertight solid",
             fmt3(&v[*a as usize]),
             fmt3(&v[*b as usize]),
             faces.len()
-        ));
+        )));
     }
     let volume: f64 = tris
         .iter()
@@ -192,11 +216,11 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
             (0..3).any(|k| t[k] == *a && t[(k + 1) % 3] == *b)
         };
         if dir(faces[0]) == dir(faces[1]) {
-            return Err(format!(
+            return Err(SheetError::NotASheet(format!(
                 "{file}: faces meeting at the edge from {} to {} are oriented inconsistently; repair the mesh (its normals)",
                 fmt3(&v[*a as usize]),
                 fmt3(&v[*b as usize])
-            ));
+            )));
         }
     }
     let normal = |t: &[u32; 3]| {
@@ -228,12 +252,14 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
             acc >= total / 2.0
         })
         .map(|x| x.0)
-        .ok_or_else(|| format!("{file}: no face of the mesh has material behind it; is it a closed solid?"))?;
+        .ok_or_else(|| {
+            SheetError::NotASheet(format!("{file}: no face of the mesh has material behind it; is it a closed solid?"))
+        })?;
     if let Some(given) = thickness_mm {
         if (given - t).abs() > 0.05 * given {
-            return Err(format!(
+            return Err(SheetError::NotASheet(format!(
                 "{file}: thickness_mm = {given} in the descriptor, but the mesh's sheet is {t:.4} mm thick; fix thickness_mm or the mesh's units"
-            ));
+            )));
         }
     }
     let is_sheet: Vec<bool> = depth.iter().map(|d| d.is_some_and(|d| (d - t).abs() <= 0.2 * t)).collect();
@@ -277,10 +303,10 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
         area(b).total_cmp(&area(a))
     });
     if sides.len() < 2 {
-        return Err(format!(
+        return Err(SheetError::NotASheet(format!(
             "{file}: the mesh is not a sheet of uniform thickness: found {} side(s) at {t:.4} mm apart; grasping needs a sheet part",
             sides.len()
-        ));
+        )));
     }
     // The top side is the one that faces +z more (deterministic, arbitrary).
     let up = |c: &Vec<usize>| c.iter().map(|&f| areas[f] * normals[f].z).sum::<f64>();
@@ -311,10 +337,10 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
                 let (a, b) = (tr[k], tr[(k + 1) % 3]);
                 if edge_faces[&(a.min(b), a.max(b))].iter().any(|g| in_wall.contains(g)) {
                     if next.insert(a, b).is_some() {
-                        return Err(format!(
+                        return Err(SheetError::NotASheet(format!(
                             "{file}: the sheet's edge passes twice through {}; the part touches itself there",
                             fmt3(&v[a as usize])
-                        ));
+                        )));
                     }
                 }
             }
@@ -327,10 +353,10 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
         let mut cur = start;
         loop {
             let Some(&n) = next.get(&cur) else {
-                return Err(format!(
+                return Err(SheetError::NotASheet(format!(
                     "{file}: the edge of the sheet stops at {}; repair the mesh",
                     fmt3(&v[cur as usize])
-                ));
+                )));
             };
             if n == start {
                 break;
@@ -342,11 +368,11 @@ pub fn analyse_mesh(mesh: &Mesh, thickness_mm: Option<f64>, file: &str) -> Resul
             }
         }
         if ring.len() != next.len() {
-            return Err(format!(
+            return Err(SheetError::NotASheet(format!(
                 "{file}: the wall through {} meets the top side in {} separate curves; each hole must go through the sheet",
                 fmt3(&v[start as usize]),
                 1 + (next.len() > ring.len()) as usize
-            ));
+            )));
         }
         let normals_here: Vec<Vector3<f64>> = ring.iter().map(|&i| vnormal[i as usize].normalize()).collect();
         let points: Vec<Point3<f64>> =
@@ -381,10 +407,12 @@ pub fn fold(
     bends: &[Bend],
     thickness_mm: f64,
     file: &str,
-) -> Result<Sheet, String> {
+) -> Result<Sheet, SheetError> {
     use rfa_shared::part::LoopKind;
-    let outer =
-        loops.iter().find(|l| l.kind == LoopKind::Outer).ok_or_else(|| format!("{file}: no outline to fold"))?;
+    let outer = loops
+        .iter()
+        .find(|l| l.kind == LoopKind::Outer)
+        .ok_or_else(|| SheetError::Bend(format!("{file}: no outline to fold")))?;
     // The outline's area centroid stays in place.
     let (a, m) = outer.polygon_moments();
     let base = Point2::from(m / a);
@@ -403,14 +431,14 @@ pub fn fold(
             (Point2::new(bend.line_mm[0][0], bend.line_mm[0][1]), Point2::new(bend.line_mm[1][0], bend.line_mm[1][1]));
         let where_ = format!("{file}: bends[{i}] ({:.3}, {:.3})-({:.3}, {:.3}) mm", p0.x, p0.y, p1.x, p1.y);
         if (p1 - p0).norm() < 1e-6 {
-            return Err(format!("{where_}: line_mm needs two distinct points"));
+            return Err(SheetError::Bend(format!("{where_}: line_mm needs two distinct points")));
         }
         if !(bend.inner_radius_mm >= 0.0) || bend.angle_rad.abs() < 1e-9 || bend.angle_rad.abs() > std::f64::consts::PI
         {
-            return Err(format!("{where_}: inner_radius_mm must be ≥ 0 and 0 < |angle_rad| ≤ π"));
+            return Err(SheetError::Bend(format!("{where_}: inner_radius_mm must be ≥ 0 and 0 < |angle_rad| ≤ π")));
         }
         if !(0.0..=1.0).contains(&bend.k_factor) {
-            return Err(format!("{where_}: k_factor = {} must lie in [0, 1]", bend.k_factor));
+            return Err(SheetError::Bend(format!("{where_}: k_factor = {} must lie in [0, 1]", bend.k_factor)));
         }
         let e = (p1 - p0).normalize();
         let mut m = Vector2::new(-e.y, e.x);
@@ -421,14 +449,14 @@ pub fn fold(
         let rho = bend.inner_radius_mm + bend.k_factor * thickness_mm;
         let ba = bend.angle_rad.abs() * rho;
         if s_base.abs() <= ba / 2.0 {
-            return Err(format!(
+            return Err(SheetError::Bend(format!(
                 "{where_}: the outline's centroid lies in this bend's zone; the fixed side must be flat"
-            ));
+            )));
         }
         // The line must cross the outline: outline vertices on both sides.
         let sides: Vec<f64> = outer.vertices_mm.iter().map(|v| (v - p0).dot(&m)).collect();
         if !(sides.iter().any(|s| *s > ba / 2.0) && sides.iter().any(|s| *s < -ba / 2.0)) {
-            return Err(format!("{where_}: the bend line does not cross the outline; check line_mm"));
+            return Err(SheetError::Bend(format!("{where_}: the bend line does not cross the outline; check line_mm")));
         }
         bs.push(B { b: p0, e, m, theta: bend.angle_rad, rho, ba, dist: s_base.abs() });
     }
@@ -441,10 +469,10 @@ pub fn fold(
                 let s = (d.x * bj.e.y - d.y * bj.e.x) / det;
                 let x = bi.b + bi.e * s;
                 if rfa_shared::part::point_in_loop(&x, outer) {
-                    return Err(format!(
+                    return Err(SheetError::Bend(format!(
                         "{file}: bends[{i}] and bends[{j}] cross inside the part at ({:.3}, {:.3}) mm; folding needs bends that do not cross",
                         x.x, x.y
-                    ));
+                    )));
                 }
             }
         }

@@ -99,8 +99,10 @@ pub fn project(
     sheet: &Sheet,
     direction: Vector3<f64>,
     automatic: bool,
-) -> Result<(Vec<ProjectedEdge>, Projection), String> {
-    let d = direction.try_normalize(1e-12).ok_or("projection_direction must not be zero")?;
+) -> Result<(Vec<ProjectedEdge>, Projection), SheetError> {
+    let d = direction
+        .try_normalize(1e-12)
+        .ok_or_else(|| SheetError::View("projection_direction must not be zero".into()))?;
     let w = -d;
     let seed = if w.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     let u = (seed - w * seed.dot(&w)).normalize();
@@ -139,10 +141,10 @@ pub fn project(
             pe.sheet_angle_rad.pop();
         }
         if e.is_outline && pe.is_hidden() {
-            return Err(format!(
+            return Err(SheetError::View(format!(
                 "{}: the part's outline is seen edge-on or from behind all round along the projection direction ({:.3}, {:.3}, {:.3}); set projection_direction in the descriptor to the normal of the face to grasp",
                 e.origin, d.x, d.y, d.z
-            ));
+            )));
         }
         out.push(pe);
     }
