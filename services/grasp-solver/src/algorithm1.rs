@@ -98,10 +98,6 @@ fn discretize(curves: &[CentreCurve], req: &SolveRequest) -> Result<Vec<Sample>,
     Ok(samples)
 }
 
-/// Why a candidate on a too steep sheet is rejected.
-pub(crate) const UNREACHABLE_STEEP: &str =
-    "unreachable: the sheet meets the fingers there at half the groove's included angle or more";
-
 /// Solves for ranked grasps of `part`.
 ///
 /// Returns the grasps, best first (rank 1), with statistics.

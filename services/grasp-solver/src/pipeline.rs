@@ -77,6 +77,11 @@ pub const CONVERGENCE_STEP_MM: f64 = 0.05;
 
 /// How many rejected candidates are kept for display.
 pub const REJECTED_KEPT: usize = 10;
+
+/// Why a candidate on a too steep sheet is rejected.
+const UNREACHABLE_STEEP: &str =
+    "unreachable: the sheet meets the fingers there at half the groove's included angle or more";
+
 /// How many candidates (best perimeter first) are certified at most.
 pub const MAX_CERTIFIED: usize = 5000;
 
@@ -173,7 +178,7 @@ impl<'a> CandidateFilter<'a> {
             })
             .fold(0.0, f64::max);
         let reason = if steep {
-            Some(crate::algorithm1::UNREACHABLE_STEEP)
+            Some(UNREACHABLE_STEEP)
         } else if closest <= self.min_sep {
             Some("fingers-collide")
         } else if height < self.min_height {
