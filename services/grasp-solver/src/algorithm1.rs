@@ -170,7 +170,12 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
         subsets(n, req.fingers, 0, &mut tuple, &mut visit);
     }
     let (found, rejected) = filter.into_parts();
-    finish(part, req, &curves, Search { started, searched: n, points: &points, found, rejected })
+    finish(
+        part,
+        req,
+        &curves,
+        Search { started, searched: rfa_shared::msg::Searched::Samples(n), points: &points, found, rejected },
+    )
 }
 
 #[cfg(test)]
@@ -204,7 +209,7 @@ mod tests {
         req.finger_radius_mm = 2.0;
         req.spacing_mm = 1.0;
         let (grasps, stats) = solve(&part, &req).unwrap();
-        assert!(stats.samples > 100);
+        assert!(matches!(stats.searched, rfa_shared::msg::Searched::Samples(n) if n > 100), "{:?}", stats.searched);
         let best = &grasps[0];
         // Every finger of the best grasp wedges in a corner: two contacts each.
         for f in &best.fingers {

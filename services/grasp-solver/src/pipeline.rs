@@ -16,7 +16,7 @@
 
 use crate::curve::{CentreCurve, OffsetError};
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
-use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, GraspOrder, RejectedGrasp, SolveRequest};
+use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, GraspOrder, RejectedGrasp, Searched, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
 
@@ -48,9 +48,10 @@ pub enum SolveError {
     SheetTooThick { part: String, thickness_mm: f64, groove_height_mm: f64 },
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SolveStats {
-    pub samples: usize,
+    /// What the search ran over (samples, or corners and curve elements).
+    pub searched: Searched,
     pub solutions_found: usize,
     pub compute_time_s: f64,
     /// Largest-perimeter candidates discarded by step 4, with reasons.
@@ -65,7 +66,7 @@ impl SolveStats {
             part_version: part.version,
             grasps,
             rejected: self.rejected,
-            samples: self.samples,
+            searched: self.searched,
             solutions_found: self.solutions_found,
             compute_time_s: self.compute_time_s,
         }
@@ -208,7 +209,7 @@ impl<'a> CandidateFilter<'a> {
 pub(crate) struct Search<'a> {
     pub started: Instant,
     /// Samples (Algorithm 1) or corners and curve elements (exact) searched.
-    pub searched: usize,
+    pub searched: Searched,
     /// Finger centres and their loops; the tuples below index into it.
     pub points: &'a [(Point2<f64>, usize)],
     /// Candidate tuples with their perimeters (mm).
@@ -226,7 +227,7 @@ pub(crate) fn finish(
     curves: &[CentreCurve],
     search: Search,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
-    let Search { started, searched: n, points, mut found, mut rejected } = search;
+    let Search { started, searched, points, mut found, mut rejected } = search;
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
     let rejected: Vec<RejectedGrasp> = rejected
@@ -433,7 +434,7 @@ pub(crate) fn finish(
             best_perimeter_mm: found[0].0,
         });
     }
-    let stats = SolveStats { samples: n, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
+    let stats = SolveStats { searched, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
     Ok((grasps, stats))
 }
 

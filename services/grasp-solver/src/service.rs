@@ -160,7 +160,7 @@ pub async fn run(
                 .map_err(|e| ErrorReply::failed(format!("solver task failed: {e}")))?;
                 let (part, result) = solved;
                 let (grasps, stats) = result.map_err(|e| ErrorReply::failed(e.to_string()))?;
-                tracing::info!(part = %part.id, samples = stats.samples, solutions = stats.solutions_found, t_s = stats.compute_time_s, "solved");
+                tracing::info!(part = %part.id, searched = %stats.searched, solutions = stats.solutions_found, t_s = stats.compute_time_s, "solved");
                 let reply = stats.into_reply(&part, grasps);
                 cache.lock().unwrap().insert(cache_key, reply.clone());
                 if let Err(e) = bus.put(&keys::grasp_plans(bus.cell(), &reply.part), &reply).await {
@@ -241,7 +241,7 @@ mod tests {
             part_version: n as u64,
             grasps: vec![],
             rejected: vec![],
-            samples: 0,
+            searched: rfa_shared::msg::Searched::Features(0),
             solutions_found: 0,
             compute_time_s: 0.0,
         };

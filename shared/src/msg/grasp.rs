@@ -309,6 +309,26 @@ pub struct RejectedGrasp {
     pub reason: String,
 }
 
+/// What a solve searched over: its size in the algorithm's own terms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Searched {
+    /// Algorithm 1: the N samples on the grasped loops at `spacing_mm`.
+    Samples(usize),
+    /// The exact solver: the corners and curve elements (lines, arcs) of
+    /// the grasped loops' centre curves.
+    Features(usize),
+}
+
+impl std::fmt::Display for Searched {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Searched::Samples(n) => write!(f, "{n} samples"),
+            Searched::Features(n) => write!(f, "{n} corners and curve elements"),
+        }
+    }
+}
+
 /// Reply of `grasp/solve`, also published on `grasp/plans/<part>`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SolveReply {
@@ -318,8 +338,8 @@ pub struct SolveReply {
     /// The largest-perimeter rejected candidates (at most 10), with reasons.
     #[serde(default)]
     pub rejected: Vec<RejectedGrasp>,
-    /// Number of samples N on the grasped loops.
-    pub samples: usize,
+    /// What the solve searched over.
+    pub searched: Searched,
     /// Tuples that passed steps 3-4 before the perimeter cut.
     pub solutions_found: usize,
     pub compute_time_s: f64,

@@ -99,7 +99,7 @@ pub fn solve_offline(args: SolveArgs) -> anyhow::Result<ExitCode> {
             "part": model.id,
             "spacing_mm": spacing,
             "finger_radius_mm": radius,
-            "samples": stats.samples,
+            "searched": stats.searched,
             "solutions_found": stats.solutions_found,
             "max_perimeter_mm": grasps.iter().map(|g| g.perimeter_mm).reduce(f64::max),
             "solve_ms": solve_ms,
@@ -119,12 +119,12 @@ pub fn solve_offline(args: SolveArgs) -> anyhow::Result<ExitCode> {
     } else {
         match req.algorithm {
             rfa_shared::msg::Algorithm::Brute => println!(
-                "part {} — Algorithm 1: {} samples at {spacing} mm, {} solutions, {:.1} ms",
-                model.id, stats.samples, stats.solutions_found, solve_ms
+                "part {} — Algorithm 1: {} at {spacing} mm, {} solutions, {:.1} ms",
+                model.id, stats.searched, stats.solutions_found, solve_ms
             ),
             rfa_shared::msg::Algorithm::Exact => println!(
-                "part {} — exact: {} corners and curve elements, {} solutions, {:.1} ms",
-                model.id, stats.samples, stats.solutions_found, solve_ms
+                "part {} — exact: {}, {} solutions, {:.1} ms",
+                model.id, stats.searched, stats.solutions_found, solve_ms
             ),
         }
         println!(

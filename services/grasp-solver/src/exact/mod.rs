@@ -165,7 +165,13 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             }
             found.push((c.perimeter, vec![base, base + 1, base + 2]));
         }
-        let search = Search { started, searched: set.feats.len(), points: &points, found, rejected };
+        let search = Search {
+            started,
+            searched: rfa_shared::msg::Searched::Features(set.feats.len()),
+            points: &points,
+            found,
+            rejected,
+        };
         let result = finish(part, req, &curves, search);
         // The bound pruned below the fraction of the best *candidate*; when
         // the best certified grasp is worse, search on down to its fraction.
