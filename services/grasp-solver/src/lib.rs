@@ -11,6 +11,7 @@
 //! second-order closure, 3-D V-groove closure, quality, convergent region).
 //!
 //! ## Layout
+//! - [`admission`]: what a request may cost, checked before any work.
 //! - [`curve`]: the exact curve of finger centres of a loop (lines, arcs,
 //!   wedge corners), and its sampling for Algorithm 1.
 //! - [`algorithm1`]: sampling, the distance table and the brute-force search.
@@ -31,13 +32,14 @@
 //!   the algorithm the request names.
 //! - [`solve_exact`] (the default) and [`solve`] (Algorithm 1) directly.
 
+pub mod admission;
 pub mod algorithm1;
 pub mod certify;
 pub mod curve;
 pub mod exact;
 pub mod pipeline;
 pub mod predict;
-#[cfg(all(test, feature = "service"))]
+#[cfg(test)]
 mod property_tests;
 pub mod reference;
 #[cfg(feature = "service")]

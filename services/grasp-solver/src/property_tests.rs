@@ -5,7 +5,7 @@
 //! of zero or 1e300, fractions outside [0, 1], error spreads of any size,
 //! weights of any sign, either algorithm and criterion).
 //!
-//! The property: [`crate::service::admit`] with the shipped limits refuses
+//! The property: [`crate::admission::admit`] with the shipped limits refuses
 //! it, or [`crate::solve_with`] answers (grasps or an error naming the
 //! problem) within a bounded time, never panics, and every grasp it
 //! returns is well formed (one finger plan per finger, unit approaches,
@@ -30,7 +30,7 @@ fn part() -> PartModel {
     fixture::<ExecuteRequest>("execute-plate.json").part
 }
 
-fn limits() -> crate::service::Limits {
+fn limits() -> crate::admission::Limits {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cell-config");
     rfa_shared::config::ConfigDir::load(&root).unwrap().cell.solver_service
 }
@@ -113,8 +113,8 @@ proptest! {
         for e in &edits {
             apply(&mut req, e);
         }
-        if let Err(refused) = crate::service::admit(&part, &req, &limits()) {
-            prop_assert!(!refused.message.trim().is_empty());
+        if let Err(refused) = crate::admission::admit(&part, &req, &limits()) {
+            prop_assert!(!refused.to_string().trim().is_empty());
             return Ok(());
         }
         let started = Instant::now();
@@ -144,7 +144,7 @@ fn the_fixture_request_is_admitted_and_solved() {
     // The property above starts from a request that works.
     let part = part();
     let req: SolveRequest = fixture("solve-plate.json");
-    crate::service::admit(&part, &req, &limits()).unwrap();
+    crate::admission::admit(&part, &req, &limits()).unwrap();
     let (grasps, _) = crate::solve_with(&part, &req).unwrap();
     assert!(!grasps.is_empty());
 }

@@ -6,7 +6,8 @@
 //! `cache_entries` of them.
 //!
 //! Requests come off the network, so what one may cost is bounded before
-//! any work (cell.toml's `[solver_service]`, [`Limits`], and [`admit`]):
+//! any work (cell.toml's `[solver_service]`, [`Limits`], and
+//! [`crate::admission::admit`]):
 //! Algorithm 1's tuples, the results asked for, and how many solves run or
 //! wait at once. Each refusal names the bound and the setting to change.
 
@@ -21,49 +22,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-/// What one solver instance accepts from the network: cell.toml's
-/// `[solver_service]` (`concurrent_solves = 0` is one per core).
-pub use rfa_shared::config::SolverServiceConfig as Limits;
-
-/// C(n, k) as a float (no overflow for the sizes met).
-fn binomial(n: usize, k: usize) -> f64 {
-    if k > n {
-        return 0.0;
-    }
-    (0..k).map(|i| (n - i) as f64 / (i + 1) as f64).product()
-}
-
-/// Checks a request against `limits` before any work.
-///
-/// # Errors
-/// `bad-request` naming the bound and the field to change: more results
-/// than `max_results`, or Algorithm 1 on more tuples than
-/// `max_brute_tuples` (with the spacing that would fit).
-pub fn admit(part: &PartModel, req: &SolveRequest, limits: &Limits) -> Result<(), ErrorReply> {
-    if req.max_results > limits.max_results {
-        return Err(ErrorReply::bad_request(format!(
-            "max_results = {}: this solver returns at most {} grasps per request (cell.toml [solver_service] max_results); ask for fewer",
-            req.max_results, limits.max_results
-        )));
-    }
-    if req.algorithm == rfa_shared::msg::Algorithm::Brute {
-        // A bad request (spacing, fingers) is left for the solve to explain.
-        if let Ok(n) = crate::algorithm1::sample_count(part, req) {
-            let tuples = binomial(n, req.fingers);
-            if tuples > limits.max_brute_tuples {
-                // Tuples grow as (length / spacing)^fingers.
-                let fits = req.spacing_mm * (tuples / limits.max_brute_tuples).powf(1.0 / req.fingers as f64);
-                return Err(ErrorReply::bad_request(format!(
-                    "algorithm = \"brute\": {n} samples at spacing_mm = {} make {tuples:.3e} finger tuples, over this solver's budget of {:.0e} per request (cell.toml [solver_service] max_brute_tuples); raise spacing_mm to {:.2} or more, or use algorithm = \"exact\"",
-                    req.spacing_mm,
-                    limits.max_brute_tuples,
-                    (fits * 100.0).ceil() / 100.0
-                )));
-            }
-        }
-    }
-    Ok(())
-}
+pub use crate::admission::{admit, Limits};
 
 /// The last `capacity` replies, by request.
 struct ReplyCache {
@@ -141,7 +100,7 @@ pub async fn run(
                 if let Some(hit) = cache.lock().unwrap().get(&cache_key) {
                     return Ok(hit);
                 }
-                admit(&part, &req, &limits)?;
+                admit(&part, &req, &limits).map_err(|e| ErrorReply::bad_request(e.to_string()))?;
                 let waiting_room = concurrent + limits.queued_solves;
                 let ahead = in_flight.fetch_add(1, Ordering::SeqCst);
                 let _counted = InFlight(in_flight.clone());
@@ -190,48 +149,6 @@ impl Drop for InFlight {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Point2;
-    use rfa_shared::msg::Algorithm;
-    use rfa_shared::part::{LoopKind, PartLoop};
-
-    fn plate() -> PartModel {
-        let poly = |v: &[[f64; 2]]| v.iter().map(|p| Point2::new(p[0], p[1])).collect();
-        PartModel::from_loops(
-            "t",
-            1.5,
-            vec![
-                PartLoop::new(LoopKind::Outer, false, poly(&[[0.0, 0.0], [200.0, 0.0], [200.0, 150.0], [0.0, 150.0]])),
-                PartLoop::new(
-                    LoopKind::Hole,
-                    true,
-                    poly(&[[60.0, 40.0], [140.0, 40.0], [140.0, 100.0], [60.0, 100.0]]),
-                ),
-            ],
-        )
-        .unwrap()
-    }
-
-    #[test]
-    fn costly_requests_are_refused_before_any_work_naming_the_field_to_change() {
-        let (part, limits) = (plate(), Limits::default());
-        let mut req = SolveRequest::new(part.id.clone());
-        assert!(admit(&part, &req, &limits).is_ok());
-        req.max_results = 101;
-        let e = admit(&part, &req, &limits).unwrap_err();
-        assert!(e.kind == rfa_shared::msg::ErrorKind::BadRequest && e.message.contains("max_results = 101"), "{e:?}");
-        req.max_results = 20;
-        req.algorithm = Algorithm::Brute;
-        req.spacing_mm = 1.0;
-        assert!(admit(&part, &req, &limits).is_ok(), "about 260 samples are cheap");
-        req.spacing_mm = 0.2;
-        let e = admit(&part, &req, &limits).unwrap_err();
-        assert!(e.message.contains("raise spacing_mm to") && e.message.contains("budget"), "{}", e.message);
-        // The spacing it suggests fits the budget.
-        let at: f64 =
-            e.message.split("raise spacing_mm to ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-        req.spacing_mm = at;
-        assert!(admit(&part, &req, &limits).is_ok(), "spacing {at} suggested but refused");
-    }
 
     #[test]
     fn the_reply_cache_keeps_only_the_latest_replies() {
