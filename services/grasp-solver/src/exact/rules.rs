@@ -213,29 +213,17 @@ impl Side {
 /// Behavior: a foot point is an explicit function of the point it is the
 /// foot of ([`foot_on`], two branches on arcs), so only the stationary and
 /// "apart" points (or one point of a cycle of feet) are unknowns of
-/// Newton's method; the feet follow.
+/// Newton's method ([`newton`]); the feet follow. Every possible choice of
+/// the followers' branches is solved from every start ([`starts`]).
 ///
 /// Returns every distinct root found from the starts, as arc lengths
 /// (0 for corners).
 pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 3]> {
     let lens: [f64; 3] = std::array::from_fn(|i| features[i].element().map_or(0.0, |e| e.len()));
     let element = |i: usize| features[i].element();
-    let foot_of = |i: usize| match rules[i] {
-        Some(Rule::Foot(j)) => Some(j),
-        _ => None,
-    };
+    let foot_of = |i: usize| foot_of(rules, i);
     // Three feet in a cycle: the first is solved for, the others follow.
     let cycle = (0..3).all(|i| foot_of(i).is_some());
-    // Index sets of at most three points, without allocating (this runs
-    // thousands of times per solve).
-    let pick = |keep: &dyn Fn(usize) -> bool| {
-        let (mut set, mut n) = ([0usize; 3], 0);
-        for i in (0..3).filter(|&i| keep(i)) {
-            set[n] = i;
-            n += 1;
-        }
-        (set, n)
-    };
     let is_axis = |i: usize| matches!(rules[i], Some(Rule::Axis { .. }));
     let (unknowns, nu) = pick(&|i| rules[i].is_some() && !is_axis(i) && (foot_of(i).is_none() || (cycle && i == 0)));
     let unknowns = &unknowns[..nu];
@@ -244,7 +232,6 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
     // Branches of the followers on arcs (near or far side).
     let (branchy, nb) = pick(&|i| followers.contains(&i) && element(i).is_some_and(|e| e.is_arc()));
     let branchy = &branchy[..nb];
-    let d = unknowns.len();
     // Corners and axis points stay where they are: located once.
     let mut base = [0.0; 3];
     for i in 0..3 {
@@ -266,159 +253,14 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
         overlaps(angles, if far { negate(towards) } else { towards })
     };
     for branches in 0..(1usize << branchy.len()) {
-        let far = |i: usize| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0);
-        if branchy.iter().any(|&i| !branch_possible(i, far(i))) {
+        let far: [bool; 3] =
+            std::array::from_fn(|i| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0));
+        if branchy.iter().any(|&i| !branch_possible(i, far[i])) {
             continue;
         }
-        // All three arc lengths from the unknowns' values, with their
-        // derivatives by the unknowns (`dx[m][slot]`): a follower's is its
-        // foot's rate along the point it follows (chain rule).
-        let complete = |s: &[f64; 3]| -> ([f64; 3], [[f64; 3]; 3], [Located; 3]) {
-            let mut x = *s;
-            let mut dx = [[0.0; 3]; 3];
-            for (slot, &i) in unknowns.iter().enumerate() {
-                dx[i][slot] = 1.0;
-            }
-            let mut known: [bool; 3] = std::array::from_fn(|i| !followers.contains(&i));
-            let mut pts: [Located; 3] =
-                std::array::from_fn(|i| if unknowns.contains(&i) { locate(&features[i], x[i]) } else { placed[i] });
-            for _ in 0..3 {
-                for &i in followers {
-                    let j = foot_of(i).unwrap_or(i);
-                    if !known[i] && known[j] {
-                        if let Some(e) = element(i) {
-                            x[i] = foot_on(&e, pts[j].p, far(i));
-                            let rate = foot_rate(&e, pts[j].p, pts[j].leave[0].0);
-                            dx[i] = dx[j].map(|v| v * rate);
-                            pts[i] = locate(&features[i], x[i]);
-                        }
-                        known[i] = true;
-                    }
-                }
-            }
-            (x, dx, pts)
-        };
-        // The rules' residuals at `s` and their Jacobian by the unknowns.
-        let evaluate = |s: &[f64; 3]| -> ([f64; 3], Matrix3<f64>, [f64; 3]) {
-            let (x, dx, pts) = complete(s);
-            let (mut r, mut jac) = ([0.0; 3], Matrix3::zeros());
-            for (slot, &i) in unknowns.iter().enumerate() {
-                // Partial derivatives by the three points' arc lengths.
-                let mut by_x = [0.0; 3];
-                r[slot] = match rules[i].unwrap() {
-                    Rule::Stationary => {
-                        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-                        let (sj, sk) = (Side::new(&pts[i], &pts[j]), Side::new(&pts[i], &pts[k]));
-                        by_x[i] = sj.by_own() + sk.by_own();
-                        by_x[j] = sj.by_other();
-                        by_x[k] = sk.by_other();
-                        sj.rate + sk.rate
-                    }
-                    Rule::Foot(j) => {
-                        let sj = Side::new(&pts[i], &pts[j]);
-                        by_x[i] = sj.by_own();
-                        by_x[j] = sj.by_other();
-                        sj.rate
-                    }
-                    Rule::Apart(j, len) => {
-                        let sj = Side::new(&pts[i], &pts[j]);
-                        let scale = len.max(1.0);
-                        by_x[i] = sj.rate / scale;
-                        by_x[j] = -sj.u.dot(&sj.t_other) / scale;
-                        (sj.len - len) / scale
-                    }
-                    Rule::End(_) | Rule::Axis { .. } => unreachable!("placed, not solved for"),
-                };
-                for col in 0..unknowns.len() {
-                    jac[(slot, col)] = (0..3).map(|m| by_x[m] * dx[m][col]).sum();
-                }
-            }
-            (r, jac, x)
-        };
-        let starts_of = |i: usize| -> Vec<f64> {
-            match features[i] {
-                Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
-                    if sweep_rad.abs() > std::f64::consts::PI =>
-                {
-                    vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
-                }
-                // Beyond a quarter turn a foot or an extremum can have two roots.
-                Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
-                    if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
-                {
-                    vec![lens[i] * 0.25, lens[i] * 0.75]
-                }
-                _ => vec![lens[i] * 0.5],
-            }
-        };
-        let mut starts: Vec<[f64; 3]> = vec![base];
-        for &i in unknowns {
-            starts = starts
-                .into_iter()
-                .flat_map(|s| {
-                    starts_of(i).into_iter().map(move |v| {
-                        let mut x = s;
-                        x[i] = v;
-                        x
-                    })
-                })
-                .collect();
-        }
-        for mut s in starts {
-            let mut converged = d == 0;
-            // Unknowns held at their clamp by the last step (a root beyond the element).
-            let mut pinned = [false; 3];
-            for iteration in 0..30 {
-                if d == 0 {
-                    break;
-                }
-                let (r, jac, _) = evaluate(&s);
-                let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
-                if norm < 1e-11 {
-                    converged = true;
-                    break;
-                }
-                // Newton converges fast or not at all: give up on a start
-                // that is still far from a root.
-                if (iteration >= 8 && norm > 1e-4) || (iteration >= 16 && norm > 1e-8) {
-                    break;
-                }
-                // Newton's step (unused unknowns padded with the
-                // identity); where the Jacobian is singular, the
-                // regularised least-squares step.
-                let mut square = jac;
-                for slot in d..3 {
-                    square[(slot, slot)] = 1.0;
-                }
-                let r3 = Vector3::new(r[0], r[1], r[2]);
-                let step = match square.try_inverse() {
-                    Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
-                    _ => {
-                        let lhs = square.transpose() * square + Matrix3::identity() * 1e-14;
-                        let Some(step) = lhs.cholesky().map(|c| c.solve(&-(square.transpose() * r3))) else { break };
-                        step
-                    }
-                };
-                let mut stuck = false;
-                for (slot, &i) in unknowns.iter().enumerate() {
-                    let cap = 0.25 * lens[i].max(1e-9);
-                    let (lo, hi) = (-0.05 * lens[i], 1.05 * lens[i]);
-                    let want = s[i] + step[slot].clamp(-cap, cap);
-                    let clamped = !(lo..=hi).contains(&want);
-                    stuck |= clamped && pinned[slot];
-                    pinned[slot] = clamped;
-                    s[i] = want.clamp(lo, hi);
-                }
-                // Pushed out of its element twice running: the root, if
-                // any, lies beyond it.
-                if stuck {
-                    break;
-                }
-            }
-            if !converged {
-                continue;
-            }
-            let (_, _, mut x) = evaluate(&s);
+        let system = RuleSystem { features, rules, unknowns, followers, placed, far };
+        for start in starts(features, &lens, base, unknowns) {
+            let Some(mut x) = newton(&system, &lens, start) else { continue };
             let tol = 1e-9;
             if (0..3).any(|i| rules[i].is_some() && (x[i] < -tol || x[i] > lens[i] + tol)) {
                 continue;
@@ -434,4 +276,212 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
         }
     }
     roots
+}
+
+/// The point whose foot the `i`-th point is, if its rule is a foot.
+fn foot_of(rules: &[Option<Rule>; 3], i: usize) -> Option<usize> {
+    match rules[i] {
+        Some(Rule::Foot(j)) => Some(j),
+        _ => None,
+    }
+}
+
+/// The indices (of three) that `keep` keeps, and how many: a set of at most
+/// three points without allocating (this runs thousands of times per solve).
+fn pick(keep: &dyn Fn(usize) -> bool) -> ([usize; 3], usize) {
+    let (mut set, mut n) = ([0usize; 3], 0);
+    for i in (0..3).filter(|&i| keep(i)) {
+        set[n] = i;
+        n += 1;
+    }
+    (set, n)
+}
+
+/// One feature triple's rules for one choice of the followers' branches:
+/// the unknowns Newton's method solves for, the feet that follow them, the
+/// points placed once (corners, axis points).
+struct RuleSystem<'a> {
+    features: &'a [Feature; 3],
+    rules: &'a [Option<Rule>; 3],
+    unknowns: &'a [usize],
+    followers: &'a [usize],
+    placed: [Located; 3],
+    /// Each follower's branch on its arc (`true`: the far side).
+    far: [bool; 3],
+}
+
+impl RuleSystem<'_> {
+    /// All three arc lengths from the unknowns' values `s`, with their
+    /// derivatives by the unknowns (`dx[m][slot]`: a follower's is its
+    /// foot's rate along the point it follows, by the chain rule), and the
+    /// points they locate.
+    fn complete(&self, s: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3], [Located; 3]) {
+        let features = self.features;
+        let mut x = *s;
+        let mut dx = [[0.0; 3]; 3];
+        for (slot, &i) in self.unknowns.iter().enumerate() {
+            dx[i][slot] = 1.0;
+        }
+        let mut known: [bool; 3] = std::array::from_fn(|i| !self.followers.contains(&i));
+        let mut pts: [Located; 3] =
+            std::array::from_fn(
+                |i| {
+                    if self.unknowns.contains(&i) {
+                        locate(&features[i], x[i])
+                    } else {
+                        self.placed[i]
+                    }
+                },
+            );
+        for _ in 0..3 {
+            for &i in self.followers {
+                let j = foot_of(self.rules, i).unwrap_or(i);
+                if !known[i] && known[j] {
+                    if let Some(e) = features[i].element() {
+                        x[i] = foot_on(&e, pts[j].p, self.far[i]);
+                        let rate = foot_rate(&e, pts[j].p, pts[j].leave[0].0);
+                        dx[i] = dx[j].map(|v| v * rate);
+                        pts[i] = locate(&features[i], x[i]);
+                    }
+                    known[i] = true;
+                }
+            }
+        }
+        (x, dx, pts)
+    }
+
+    /// The rules' residuals at `s` and their Jacobian by the unknowns, and
+    /// the three arc lengths.
+    fn evaluate(&self, s: &[f64; 3]) -> ([f64; 3], Matrix3<f64>, [f64; 3]) {
+        let (x, dx, pts) = self.complete(s);
+        let (mut r, mut jac) = ([0.0; 3], Matrix3::zeros());
+        for (slot, &i) in self.unknowns.iter().enumerate() {
+            // Partial derivatives by the three points' arc lengths.
+            let mut by_x = [0.0; 3];
+            r[slot] = match self.rules[i].unwrap() {
+                Rule::Stationary => {
+                    let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+                    let (sj, sk) = (Side::new(&pts[i], &pts[j]), Side::new(&pts[i], &pts[k]));
+                    by_x[i] = sj.by_own() + sk.by_own();
+                    by_x[j] = sj.by_other();
+                    by_x[k] = sk.by_other();
+                    sj.rate + sk.rate
+                }
+                Rule::Foot(j) => {
+                    let sj = Side::new(&pts[i], &pts[j]);
+                    by_x[i] = sj.by_own();
+                    by_x[j] = sj.by_other();
+                    sj.rate
+                }
+                Rule::Apart(j, len) => {
+                    let sj = Side::new(&pts[i], &pts[j]);
+                    let scale = len.max(1.0);
+                    by_x[i] = sj.rate / scale;
+                    by_x[j] = -sj.u.dot(&sj.t_other) / scale;
+                    (sj.len - len) / scale
+                }
+                Rule::End(_) | Rule::Axis { .. } => unreachable!("placed, not solved for"),
+            };
+            for col in 0..self.unknowns.len() {
+                jac[(slot, col)] = (0..3).map(|m| by_x[m] * dx[m][col]).sum();
+            }
+        }
+        (r, jac, x)
+    }
+}
+
+/// Newton's starts: `base` with each unknown at one, two or three points of
+/// its element (arcs beyond a quarter turn can hold two roots of a foot or
+/// an extremum, beyond a half turn three).
+fn starts(features: &[Feature; 3], lens: &[f64; 3], base: [f64; 3], unknowns: &[usize]) -> Vec<[f64; 3]> {
+    let starts_of = |i: usize| -> Vec<f64> {
+        match features[i] {
+            Feature::Element { e: Element::Arc { sweep_rad, .. }, .. } if sweep_rad.abs() > std::f64::consts::PI => {
+                vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
+            }
+            Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
+                if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
+            {
+                vec![lens[i] * 0.25, lens[i] * 0.75]
+            }
+            _ => vec![lens[i] * 0.5],
+        }
+    };
+    let mut starts: Vec<[f64; 3]> = vec![base];
+    for &i in unknowns {
+        starts = starts
+            .into_iter()
+            .flat_map(|s| {
+                starts_of(i).into_iter().map(move |v| {
+                    let mut x = s;
+                    x[i] = v;
+                    x
+                })
+            })
+            .collect();
+    }
+    starts
+}
+
+/// Newton's method on `system` from `start`: the three arc lengths at the
+/// root, or `None` when the start does not converge (still far from a root
+/// after 8 or 16 iterations, pushed out of its element twice running, or
+/// 30 iterations).
+///
+/// Behavior: each step is Newton's (unused unknowns padded with the
+/// identity), the regularised least-squares step where the Jacobian is
+/// singular; a step moves an unknown at most a quarter of its element and
+/// keeps it within 5 % beyond its ends.
+fn newton(system: &RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[f64; 3]> {
+    let unknowns = system.unknowns;
+    let d = unknowns.len();
+    let mut s = start;
+    let mut converged = d == 0;
+    // Unknowns held at their clamp by the last step (a root beyond the element).
+    let mut pinned = [false; 3];
+    for iteration in 0..30 {
+        if d == 0 {
+            break;
+        }
+        let (r, jac, _) = system.evaluate(&s);
+        let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
+        if norm < 1e-11 {
+            converged = true;
+            break;
+        }
+        // Newton converges fast or not at all: give up on a start that is
+        // still far from a root.
+        if (iteration >= 8 && norm > 1e-4) || (iteration >= 16 && norm > 1e-8) {
+            break;
+        }
+        let mut square = jac;
+        for slot in d..3 {
+            square[(slot, slot)] = 1.0;
+        }
+        let r3 = Vector3::new(r[0], r[1], r[2]);
+        let step = match square.try_inverse() {
+            Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
+            _ => {
+                let lhs = square.transpose() * square + Matrix3::identity() * 1e-14;
+                let Some(step) = lhs.cholesky().map(|c| c.solve(&-(square.transpose() * r3))) else { break };
+                step
+            }
+        };
+        let mut stuck = false;
+        for (slot, &i) in unknowns.iter().enumerate() {
+            let cap = 0.25 * lens[i].max(1e-9);
+            let (lo, hi) = (-0.05 * lens[i], 1.05 * lens[i]);
+            let want = s[i] + step[slot].clamp(-cap, cap);
+            let clamped = !(lo..=hi).contains(&want);
+            stuck |= clamped && pinned[slot];
+            pinned[slot] = clamped;
+            s[i] = want.clamp(lo, hi);
+        }
+        // Pushed out of its element twice running: the root, if any, lies
+        // beyond it.
+        if stuck {
+            break;
+        }
+    }
+    converged.then(|| system.evaluate(&s).2)
 }
