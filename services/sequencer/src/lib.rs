@@ -1,8 +1,9 @@
 //! # rfa-sequencer: runs the cell's jobs
 //!
-//! A job is a series of grasp trials: check that the services it needs are
-//! alive, fetch the part, solve its grasps, then for every trial have the
-//! robot grasp the part and measure where the part ended up in the gripper
+//! A job is a series of grasp trials or assemblies: check that the
+//! services it needs are alive, fetch the parts, solve their grasps, then
+//! for every trial have the robots grasp (and for an assembly present,
+//! verify and join) and measure where each part ended up in its gripper
 //! against the grasp's nominal pose.
 //!
 //! ## Layout
@@ -10,6 +11,8 @@
 //!   cell's services as async calls), testable without a network.
 //! - [`journal`]: the results journal (JSON lines, synced per trial) and resume.
 //! - [`report`]: trial errors and the run summary.
+//! - [`slot`]: one job at a time: another job refused while one runs, the
+//!   running job's own journal resumed after it.
 //! - [`describe`]: the cell's description (robots, jobs, services alive)
 //!   that `sequencer/cell` answers.
 //! - [`service`] (feature `service`, on by default; without it the crate
@@ -24,3 +27,4 @@ mod property_tests;
 pub mod report;
 #[cfg(feature = "service")]
 pub mod service;
+pub mod slot;

@@ -7,6 +7,7 @@
 
 use crate::job::{run_job, CellPort, PortError, RunOptions};
 use crate::journal::Line;
+use crate::slot::JobSlot;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::{ConfigDir, JobConfig};
 use rfa_shared::ids::{JobId, PartId, RobotId, ServiceName};
@@ -256,34 +257,6 @@ pub fn resolve_journal(
     never_through_a_link(dir.join(name), &refuse)
 }
 
-/// The job the sequencer runs now.
-#[derive(Debug, Clone)]
-struct RunningJob {
-    job: JobId,
-    journal: std::path::PathBuf,
-}
-
-impl RunningJob {
-    /// Marks `job` as running until the returned guard drops.
-    fn mark<'a>(
-        slot: &'a std::sync::Mutex<Option<RunningJob>>,
-        job: &JobId,
-        journal: &std::path::Path,
-    ) -> impl Drop + 'a {
-        *slot.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) =
-            Some(RunningJob { job: job.clone(), journal: journal.to_path_buf() });
-        ClearOnDrop(slot)
-    }
-}
-
-struct ClearOnDrop<'a>(&'a std::sync::Mutex<Option<RunningJob>>);
-
-impl Drop for ClearOnDrop<'_> {
-    fn drop(&mut self) {
-        *self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) = None;
-    }
-}
-
 /// Serves `sequencer/run` until `shutdown`. Runs one job at a time: a
 /// request for another job while one runs is refused at once
 /// (`unavailable`, naming the running job); a request to resume the running
@@ -291,20 +264,18 @@ impl Drop for ClearOnDrop<'_> {
 /// shutdown, a running job finishes its current step, releases its parts
 /// and stops; the service exits once it has.
 pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Shutdown) -> Result<(), BusError> {
-    let lock = Arc::new(tokio::sync::Mutex::new(()));
-    // The job holding `lock`, readable without waiting for it.
-    let running: Arc<std::sync::Mutex<Option<RunningJob>>> = Arc::default();
+    let slot = Arc::new(JobSlot::default());
     let stop = Arc::new(AtomicBool::new(false));
     let b = bus.clone();
     let described = config.clone();
-    let (l, s, r) = (lock.clone(), stop.clone(), running.clone());
+    let (slot_for_runs, s) = (slot.clone(), stop.clone());
     let task = bus
         .serve(
             &keys::sequencer_run(bus.cell()),
             move |_key, req: RunRequest| {
                 let bus = b.clone();
                 let config = config.clone();
-                let (lock, stop, running) = (l.clone(), s.clone(), r.clone());
+                let (slot, stop) = (slot_for_runs.clone(), s.clone());
                 async move {
                     let job = load_job(&config, &req)?;
                     let journal = resolve_journal(&config, &job.id, req.journal.as_deref())?;
@@ -313,27 +284,12 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                             "trials = {n}: a job runs at most {MAX_TRIALS} trials per request; split it into several runs (--resume continues a journal)"
                         )));
                     }
-                    let _one_job = match lock.try_lock() {
-                        Ok(free) => free,
-                        Err(_) => {
-                            let busy = running.lock().unwrap_or_else(|p| p.into_inner()).clone();
-                            match busy {
-                                Some(busy) if !(req.resume && busy.journal == journal) => {
-                                    return Err(ErrorReply::unavailable(format!(
-                                        "the sequencer is running job {} (journal {}) and runs one job at a time: send job {} again when that one has ended (sequencer/status shows its progress)",
-                                        busy.job,
-                                        busy.journal.display(),
-                                        job.id
-                                    )));
-                                }
-                                // The same journal resumed (a client that lost
-                                // the sequencer's answer asks again), or a job
-                                // just ending: wait for it, then run.
-                                _ => lock.lock().await,
-                            }
-                        }
-                    };
-                    let _running = RunningJob::mark(&running, &job.id, &journal);
+                    let _one_job = slot.enter(&job.id, &journal, req.resume).await.map_err(|busy| {
+                        ErrorReply::unavailable(format!(
+                            "{busy}: send job {} again when that one has ended (sequencer/status shows its progress)",
+                            job.id
+                        ))
+                    })?;
                     if stop.load(Ordering::SeqCst) {
                         return Err(ErrorReply::unavailable("the sequencer is shutting down"));
                     }
@@ -381,7 +337,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
     shutdown.wait().await;
     // Finish the current step of a running job, then leave.
     stop.store(true, Ordering::SeqCst);
-    let _done = lock.lock().await;
+    let _done = slot.drain().await;
     task.abort();
     description.abort();
     Ok(())

@@ -1,0 +1,128 @@
+//! One job at a time: the sequencer's rule for a run request that arrives
+//! while a job runs.
+//!
+//! A request for another job is refused at once ([`Busy`], naming the job
+//! that runs and its journal); a request to resume the running job's own
+//! journal (a client that lost the sequencer's answer asks again) waits for
+//! it to end, then runs.
+//!
+//! ## Entry points
+//! - [`JobSlot::enter`]`(job, journal, resume)`: the slot while the returned
+//!   [`Entered`] lives, or [`Busy`].
+//! - [`JobSlot::drain`]: waits for the running job to end (shutdown).
+
+use rfa_shared::ids::JobId;
+use std::path::{Path, PathBuf};
+
+/// The job a sequencer runs now, if any.
+#[derive(Debug, Default)]
+pub struct JobSlot {
+    /// Held by the running job for as long as it runs.
+    turn: tokio::sync::Mutex<()>,
+    /// Which job holds `turn`, readable without waiting for it.
+    running: std::sync::Mutex<Option<Running>>,
+}
+
+#[derive(Debug, Clone)]
+struct Running {
+    job: JobId,
+    journal: PathBuf,
+}
+
+/// Why [`JobSlot::enter`] refuses: another job runs (or the same job on
+/// another journal, or not resuming).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the sequencer is running job {job} (journal {}) and runs one job at a time", .journal.display())]
+pub struct Busy {
+    pub job: JobId,
+    pub journal: PathBuf,
+}
+
+/// The slot, held until dropped.
+#[must_use = "the slot is free again when this drops"]
+pub struct Entered<'a> {
+    slot: &'a JobSlot,
+    _turn: tokio::sync::MutexGuard<'a, ()>,
+}
+
+impl Drop for Entered<'_> {
+    fn drop(&mut self) {
+        // Cleared before the turn is released (fields drop after this).
+        *self.slot.running.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) = None;
+    }
+}
+
+impl JobSlot {
+    /// Takes the slot for `job` writing `journal`.
+    ///
+    /// Behavior: free: taken at once. Held by a job writing the same
+    /// `journal` and `resume` asked: waits until that job ends (or for a
+    /// job just ending). Otherwise refused at once.
+    ///
+    /// Errors: [`Busy`] with the running job and its journal.
+    pub async fn enter(&self, job: &JobId, journal: &Path, resume: bool) -> Result<Entered<'_>, Busy> {
+        let turn = match self.turn.try_lock() {
+            Ok(free) => free,
+            Err(_) => {
+                let running = self.running.lock().unwrap_or_else(|p| p.into_inner()).clone();
+                match running {
+                    Some(r) if !(resume && r.journal == journal) => {
+                        return Err(Busy { job: r.job, journal: r.journal });
+                    }
+                    _ => self.turn.lock().await,
+                }
+            }
+        };
+        *self.running.lock().unwrap_or_else(|p| p.into_inner()) =
+            Some(Running { job: job.clone(), journal: journal.to_path_buf() });
+        Ok(Entered { slot: self, _turn: turn })
+    }
+
+    /// Waits until no job runs and keeps the slot until the returned guard
+    /// drops: a sequencer shutting down lets its running job finish.
+    pub async fn drain(&self) -> tokio::sync::MutexGuard<'_, ()> {
+        self.turn.lock().await
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    fn id(s: &str) -> JobId {
+        JobId::new(s).unwrap()
+    }
+
+    #[tokio::test]
+    async fn another_job_is_refused_while_one_runs_and_admitted_after() {
+        let slot = JobSlot::default();
+        let a = slot.enter(&id("a"), Path::new("out/a.jsonl"), false).await.unwrap();
+        let refused = slot.enter(&id("b"), Path::new("out/b.jsonl"), false).await.err();
+        assert_eq!(refused, Some(Busy { job: id("a"), journal: "out/a.jsonl".into() }));
+        // The same journal without --resume is a new run: refused too.
+        assert!(slot.enter(&id("a"), Path::new("out/a.jsonl"), false).await.is_err());
+        drop(a);
+        assert!(slot.enter(&id("b"), Path::new("out/b.jsonl"), false).await.is_ok());
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn resuming_the_running_journal_waits_for_the_job_to_end() {
+        let slot = Arc::new(JobSlot::default());
+        let first = slot.enter(&id("a"), Path::new("out/a.jsonl"), false).await.unwrap();
+        let again = {
+            let slot = slot.clone();
+            tokio::spawn(async move {
+                let entered = slot.enter(&id("a"), Path::new("out/a.jsonl"), true).await.is_ok();
+                entered
+            })
+        };
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert!(!again.is_finished(), "entered while the first run held the slot");
+        drop(first);
+        assert!(again.await.unwrap(), "refused once the first run had ended");
+        // The resumed run has ended too: the slot is free.
+        assert!(slot.enter(&id("b"), Path::new("out/b.jsonl"), false).await.is_ok());
+    }
+}
