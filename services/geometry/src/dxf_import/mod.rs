@@ -42,8 +42,9 @@
 //! arcs, ellipses and splines; `chain`: duplicates removed, pieces chained
 //! into loops.
 //!
-//! Performance: O(E log E) in the number of entities (hashed end points); a
-//! 10 000-entity drawing imports in a few milliseconds (`cargo bench --bench geometry`).
+//! Performance: O(E log E) in the number of entities (hashed end points,
+//! boxes pruning the containment and no-touching checks); `cargo bench
+//! --bench geometry` measures a 10 000-entity drawing against its parse.
 
 use nalgebra::{Matrix2, Point2, Vector2};
 use std::collections::HashMap;

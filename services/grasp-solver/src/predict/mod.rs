@@ -50,9 +50,9 @@
 //! [`predict`]`(part, grasp, request) -> GraspPrediction`. Cost: a few
 //! Newton solves of at most 3 + 3n unknowns and 600 samples of the linear
 //! model, each following the approach and, outside friction's dead zone,
-//! the slide into it: about 1.5 ms per grasp where fingers rest on fillets
-//! (`cargo bench --bench solver`: 1.45 ms against 0.45 ms with the zone's
-//! nearest point instead of the slide), less where they are wedged.
+//! the slide into it; a wedged finger adds its single-edge balances along
+//! both edges of its corner (`cargo bench --bench solver` measures it per
+//! grasp).
 
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
 use rand::{Rng, SeedableRng};
