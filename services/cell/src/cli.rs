@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use rfa_shared::grasp_settings::{Algorithm, GraspMode, GraspOrder, GripperKinematics, SolutionCriterion};
-use rfa_shared::ids::JobId;
+use rfa_shared::ids::{JobId, ServiceName};
 use rfa_shared::msg::RunRequest;
 use std::path::PathBuf;
 
@@ -126,8 +126,8 @@ pub enum Command {
     },
     /// Run one service as its own process.
     Serve {
-        /// geometry | grasp-solver | cell-sim | sequencer | monitor
-        service: String,
+        #[arg(value_parser = service_name())]
+        service: ServiceName,
         #[command(flatten)]
         common: CommonArgs,
         #[arg(long)]
@@ -336,3 +336,11 @@ value_enum!(
         Score,
     }
 );
+
+/// The value parser of a service's name: clap lists the names in the help
+/// and in its error for an unknown one.
+fn service_name() -> impl clap::builder::TypedValueParser<Value = ServiceName> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(ServiceName::ALL.map(|s| s.as_str()))
+        .map(|name| ServiceName::parse(&name).expect("one of the possible values"))
+}

@@ -153,10 +153,7 @@ async fn open_listening(
 }
 
 /// `rfa serve SERVICE`: one service on a session of its own.
-pub async fn serve(service: String, common: CommonArgs, bus_config: BusConfig) -> anyhow::Result<ExitCode> {
-    let Some(name) = ServiceName::parse(&service) else {
-        bail!("unknown service {service:?}: use one of geometry, grasp-solver, cell-sim, sequencer, monitor");
-    };
+pub async fn serve(name: ServiceName, common: CommonArgs, bus_config: BusConfig) -> anyhow::Result<ExitCode> {
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
     let bus = Bus::open(config.cell.cell.id.clone(), &bus_config).await?;
