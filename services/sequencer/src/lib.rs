@@ -7,8 +7,10 @@
 //! against the grasp's nominal pose.
 //!
 //! ## Layout
-//! - [`job`]: the sequence as domain logic over a [`job::CellPort`] (the
-//!   cell's services as async calls), testable without a network.
+//! - [`job`]: the sequence as domain logic over a [`port::CellPort`],
+//!   testable without a network.
+//! - [`port`]: the cell's services as async calls ([`port::CellPort`]) and
+//!   why a call fails ([`port::PortError`]).
 //! - [`journal`]: the results journal (JSON lines, synced per trial) and resume.
 //! - [`report`]: trial errors and the run summary.
 //! - [`slot`]: one job at a time: another job refused while one runs, the
@@ -16,12 +18,13 @@
 //! - [`describe`]: the cell's description (robots, jobs, services alive)
 //!   that `sequencer/cell` answers.
 //! - [`service`] (feature `service`, on by default; without it the crate
-//!   builds without zenoh): the Zenoh adapter: [`job::CellPort`] over the bus, and the
+//!   builds without zenoh): the Zenoh adapter: [`port::CellPort`] over the bus, and the
 //!   `sequencer/run` and `sequencer/cell` queryables.
 
 pub mod describe;
 pub mod job;
 pub mod journal;
+pub mod port;
 #[cfg(all(test, feature = "service"))]
 mod property_tests;
 pub mod report;

@@ -5,8 +5,9 @@
 //! status `paused` names the service, and the step is retried when the
 //! service is back (up to `cell.pause_timeout_s`).
 
-use crate::job::{run_job, CellPort, PortError, RunOptions};
+use crate::job::{run_job, RunOptions};
 use crate::journal::Line;
+use crate::port::{CellPort, PortError};
 use crate::slot::JobSlot;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::config::{ConfigDir, JobConfig};
