@@ -35,9 +35,127 @@ const MAX_STEPS: usize = 3000;
 
 /// The coefficients `c` (each in [-1, 1]) of the point `Σ c_k G_k` of the
 /// zonotope spanned by `generators` nearest to `target` in the metric
-/// `weights`: coordinate descent on the box-constrained least squares from
-/// `c` as given (a warm start), exact for the few generators met here.
+/// `weights`, from `c` as given (a warm start).
+///
+/// Behavior: first the active set the warm start has (the coefficients at
+/// ±1 held there, the others solved for exactly, [`active_set_step`]),
+/// corrected a few times, and where its optimality conditions hold that is
+/// the answer; where it does not settle (more than three free
+/// coefficients, a singular set, a set still changing), coordinate descent
+/// on the box-constrained least squares from the warm start (at most 50
+/// sweeps: on ill-conditioned zones it may stop short of the nearest
+/// point).
+///
+/// Performance: along a slide the active set rarely changes, so most
+/// calls are one 3-by-3 solve instead of tens of descent sweeps.
 fn nearest_coefficients(generators: &[Vector3<f64>], weights: &Vector3<f64>, target: &Vector3<f64>, c: &mut [f64]) {
+    let mut warm = [0.0; MAX_ACTIVE_SET_GENERATORS];
+    if let Some(saved) = warm.get_mut(..c.len()) {
+        saved.copy_from_slice(c);
+        for _ in 0..ACTIVE_SET_ROUNDS {
+            match active_set_step(generators, weights, target, c) {
+                Step::Optimal => return,
+                Step::Changed => {}
+                Step::GiveUp => break,
+            }
+        }
+        // Descent from the warm start, not from where the steps left it.
+        c.copy_from_slice(saved);
+    }
+    coordinate_descent(generators, weights, target, c);
+}
+
+/// Zones with more generators than this go to coordinate descent directly.
+const MAX_ACTIVE_SET_GENERATORS: usize = 16;
+
+/// How many active-set corrections before coordinate descent takes over.
+const ACTIVE_SET_ROUNDS: usize = 4;
+
+/// What one active-set step found.
+enum Step {
+    /// `c` is the nearest point's coefficients (the optimality conditions hold).
+    Optimal,
+    /// The active set changed: step again.
+    Changed,
+    /// More than three free coefficients, or a singular set.
+    GiveUp,
+}
+
+/// One step of the active-set method: the coefficients at ±1 stay there,
+/// the others are the least-squares solution with them fixed; a free one
+/// beyond its bound is clamped (the furthest first), a bound one whose
+/// gradient pulls it inside is freed.
+fn active_set_step(generators: &[Vector3<f64>], weights: &Vector3<f64>, target: &Vector3<f64>, c: &mut [f64]) -> Step {
+    let dot = |a: &Vector3<f64>, b: &Vector3<f64>| a.component_mul(weights).dot(b);
+    let (mut free, mut nf) = ([0usize; 3], 0);
+    let mut fixed = *target;
+    for (k, g) in generators.iter().enumerate() {
+        if c[k].abs() < 1.0 {
+            if nf == 3 {
+                return Step::GiveUp;
+            }
+            free[nf] = k;
+            nf += 1;
+        } else {
+            fixed -= g * c[k];
+        }
+    }
+    let free = &free[..nf];
+    // The free coefficients: (G_F' W G_F) x = G_F' W (target − G_A c_A).
+    let mut x = [0.0; 3];
+    if nf > 0 {
+        let mut gram = Matrix3::identity();
+        let mut rhs = Vector3::zeros();
+        for (a, &ka) in free.iter().enumerate() {
+            rhs[a] = dot(&generators[ka], &fixed);
+            for (b, &kb) in free.iter().enumerate() {
+                gram[(a, b)] = dot(&generators[ka], &generators[kb]);
+            }
+        }
+        let Some(solved) = gram.cholesky().map(|ch| ch.solve(&rhs)) else { return Step::GiveUp };
+        if solved.iter().any(|v| !v.is_finite()) {
+            return Step::GiveUp;
+        }
+        x[..nf].copy_from_slice(&solved.as_slice()[..nf]);
+    }
+    // A free coefficient beyond its bound: clamp the furthest, step again.
+    if let Some((a, _)) =
+        x[..nf].iter().enumerate().filter(|(_, v)| v.abs() > 1.0).max_by(|p, q| p.1.abs().total_cmp(&q.1.abs()))
+    {
+        for (b, &k) in free.iter().enumerate() {
+            c[k] = if b == a { x[b].signum() } else { x[b].clamp(-1.0, 1.0) };
+        }
+        return Step::Changed;
+    }
+    for (b, &k) in free.iter().enumerate() {
+        c[k] = x[b];
+    }
+    // A bound coefficient whose gradient points inside: free it.
+    let residual = target - generators.iter().zip(c.iter()).map(|(g, c)| g * *c).sum::<Vector3<f64>>();
+    let scale = target.norm().max(1e-300);
+    let mut worst: Option<(usize, f64)> = None;
+    for (k, g) in generators.iter().enumerate() {
+        if c[k].abs() < 1.0 {
+            continue;
+        }
+        // Moving c_k inward (against its sign) lowers the distance when
+        // the residual's component along g_k has the opposite sign.
+        let pull = -c[k].signum() * dot(&residual, g);
+        if pull > 1e-12 * scale * g.norm() && worst.is_none_or(|(_, w)| pull > w) {
+            worst = Some((k, pull));
+        }
+    }
+    match worst {
+        None => Step::Optimal,
+        Some((k, _)) => {
+            c[k] = c[k].signum() * (1.0 - 1e-12);
+            Step::Changed
+        }
+    }
+}
+
+/// Coordinate descent on the box-constrained least squares from `c`.
+fn coordinate_descent(generators: &[Vector3<f64>], weights: &Vector3<f64>, target: &Vector3<f64>, c: &mut [f64]) {
     let dot = |a: &Vector3<f64>, b: &Vector3<f64>| a.component_mul(weights).dot(b);
     let mut residual = target - generators.iter().zip(c.iter()).map(|(g, c)| g * *c).sum::<Vector3<f64>>();
     for _ in 0..50 {
@@ -185,6 +303,58 @@ mod tests {
         let compliance = -stiffness.try_inverse().unwrap();
         let gens = [[-0.12, 0.38, -0.0026], [0.05, 0.10, -0.0024], [-0.29, 0.07, -0.0020]];
         DeadZone::new(&gens, &compliance).unwrap()
+    }
+
+    #[test]
+    fn the_active_set_finds_the_nearest_point_and_is_never_farther_than_descent_alone() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut settled = 0usize;
+        for case in 0..2000 {
+            let k = 2 + case % 5;
+            let gens: Vec<Vector3<f64>> = (0..k)
+                .map(|_| Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)))
+                .collect();
+            let weights = Vector3::new(1.0, 1.0, if case % 2 == 0 { 1.0 } else { 2500.0 });
+            let target = Vector3::new(rng.gen_range(-3.0..3.0), rng.gen_range(-3.0..3.0), rng.gen_range(-3.0..3.0));
+            // A warm start from a nearby target, as along a slide.
+            let mut warm = vec![0.0; k];
+            coordinate_descent(&gens, &weights, &(target * 0.97), &mut warm);
+            let mut c = warm.clone();
+            nearest_coefficients(&gens, &weights, &target, &mut c);
+            // Descent alone from the same start, and descent run far longer.
+            let mut descent = warm.clone();
+            coordinate_descent(&gens, &weights, &target, &mut descent);
+            let mut reference = descent.clone();
+            for _ in 0..200 {
+                coordinate_descent(&gens, &weights, &target, &mut reference);
+            }
+            let point = |c: &[f64]| gens.iter().zip(c).map(|(g, c)| g * *c).sum::<Vector3<f64>>();
+            let dist = |c: &[f64]| (target - point(c)).component_mul(&weights.map(f64::sqrt)).norm();
+            assert!(c.iter().all(|v| v.abs() <= 1.0), "case {case}: coefficients {c:?} outside [-1, 1]");
+            assert!(
+                dist(&c) <= dist(&descent) + 1e-9,
+                "case {case}: {} farther than descent's {}",
+                dist(&c),
+                dist(&descent)
+            );
+            let mut probe = warm.clone();
+            let optimal = (0..ACTIVE_SET_ROUNDS)
+                .map(|_| active_set_step(&gens, &weights, &target, &mut probe))
+                .find(|s| !matches!(s, Step::Changed))
+                .is_some_and(|s| matches!(s, Step::Optimal));
+            if optimal {
+                settled += 1;
+                assert!(
+                    dist(&probe) <= dist(&reference) + 1e-9,
+                    "case {case}: the active set's {} is farther than long descent's {}",
+                    dist(&probe),
+                    dist(&reference)
+                );
+            }
+        }
+        // Most warm-started calls end in the active-set steps, not in descent.
+        assert!(settled > 1000, "only {settled} of 2000 settled by the active set");
     }
 
     #[test]
