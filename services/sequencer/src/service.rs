@@ -115,6 +115,8 @@ impl BusPort {
                     if let Some(job) = &self.job {
                         self.publish_status(job, JobState::Resumed, None, &format!("{service} is back"), None).await;
                     }
+                    // Said once: the answer that follows is not news again.
+                    unanswered_since = None;
                 }
                 other => return other.map_err(port_error),
             }
