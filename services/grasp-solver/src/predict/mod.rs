@@ -151,80 +151,15 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     }
     // One factorisation of the balance's Jacobian serves every response.
     let lu0 = j0.clone().lu();
-    // Stability: pushed, the part must give way along the push.
-    let compliance = {
-        // dx/dW: the part's balance rows carry W on their right-hand side.
-        let mut c = DMatrix::zeros(3, 3);
-        let lu = &lu0;
-        let mut ok = true;
-        for axis in 0..3 {
-            let mut rhs = DVector::zeros(x0.len());
-            rhs[k + m + axis] = if axis == 2 { 1.0 / ROTATION_SCALE_MM } else { 1.0 };
-            match lu.solve(&rhs) {
-                Some(dx) => {
-                    for row in 0..3 {
-                        c[(row, axis)] = dx[row];
-                    }
-                }
-                None => ok = false,
-            }
-        }
-        ok.then_some(c)
+    let (compliance, softest_compliance) = match stability(&lu0, x0.len(), k, m) {
+        Ok(found) => found,
+        Err(why) => return failed(why),
     };
-    let Some(compliance) = compliance else {
-        return failed("the balance is singular: a motion of the part changes no finger's travel (it is free at first and second order)".into());
-    };
-    // The gripper moves by dx when the part is pushed by W: the part moves
-    // by -dx; stable when that motion follows the push.
-    let sym = -(&compliance + compliance.transpose()) / 2.0;
-    let scaled = {
-        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1.0, ROTATION_SCALE_MM]));
-        &s * sym * &s
-    };
-    let eig = scaled.symmetric_eigenvalues();
-    let least = eig.iter().cloned().fold(f64::INFINITY, f64::min);
-    if least < -1e-9 {
-        return failed(format!(
-            "the balance is unstable (stiffness {:.3} N/mm along one motion): the part turns away from the plan",
-            -1.0 / least
-        ));
-    }
-    let softest_compliance = eig.iter().cloned().fold(0.0, f64::max);
     let bias = [x0[0], x0[1], x0[2]];
     let lambda: Vec<f64> = (0..k).map(|c| x0[3 + m + c]).collect();
-    // Linear responses of the pose to each source at the equilibrium.
-    let pose_of = |dx: &DVector<f64>| [dx[0], dx[1], dx[2]];
-    let mut across_resp = Vec::new();
-    for i in 0..m {
-        let d = statics.response(&x0, &lu0, &|inp, h| inp.across_mm[i] += h);
-        across_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
-    }
-    let mut edge_resp = Vec::new();
-    let mut friction_resp = Vec::new();
-    for c in 0..k {
-        let d = statics.response(&x0, &lu0, &|inp, h| inp.edge_mm[c] += h);
-        edge_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
-        let d = statics.response(&x0, &lu0, &|inp, h| inp.friction_n[c] += h);
-        friction_resp.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
-    }
-    // The lock: each finger a stiff spring about its lock position, moved
-    // by the lock's error. Its response: the same system with the fingers'
-    // rows stiffened.
     let k_lock = e.finger_stiffness_n_per_mm.max(1e-6) * LOCK_STIFFNESS_FACTOR;
-    let lock_resp: Vec<[f64; 3]> = {
-        let mut jl = j0.clone();
-        for i in 0..m {
-            jl[(k + i, 3 + i)] -= k_lock;
-        }
-        let lu = jl.lu();
-        (0..m)
-            .map(|i| {
-                let mut rhs = DVector::zeros(x0.len());
-                rhs[k + i] = -k_lock;
-                lu.solve(&rhs).map(|d| pose_of(&d)).unwrap_or([0.0; 3])
-            })
-            .collect()
-    };
+    let Responses { across: across_resp, edge: edge_resp, friction: friction_resp, lock: lock_resp } =
+        responses(&statics, &x0, &j0, &lu0, k_lock);
     // Friction's dead zone: the generators of the pose it can hold.
     // Each planar contact is two flank contacts of the V groove, tilted by
     // its half angle β: the normal force on each flank is λ / (2 sin β)
@@ -368,26 +303,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         let mean = v.iter().sum::<f64>() / n;
         (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
     };
-    // Any end state other than planned in a sample counts once.
-    let mut other_end_states: Vec<EndState> = stuck
-        .iter()
-        .zip(state_counts.iter().zip(state_errors.iter_mut().zip(state_short_mm.iter_mut())))
-        .filter(|(_, (n, _))| **n > 0)
-        .map(|(st, (n, (errs, short)))| EndState {
-            finger: st.finger,
-            description: format!(
-                "finger {} stays on the edge at ({:.2}, {:.2}) mm alone, about {:.1} mm short of its corner (friction μ {:.3} or the forces' balance hold it there)",
-                st.finger,
-                st.at.x,
-                st.at.y,
-                quantile(short, 0.5),
-                st.mu
-            ),
-            probability: *n as f64 / SAMPLES as f64,
-            error_mm: quantile(errs, 0.5),
-        })
-        .collect();
-    other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+    let other_end_states = end_states(&stuck, &state_counts, &mut state_errors, &mut state_short_mm);
     let p_other = elsewhere as f64 / SAMPLES as f64;
     let limits = Contributions {
         outline: &outline,
@@ -436,4 +352,123 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         limits,
     };
     (prediction, samples)
+}
+
+/// The part's stiffness about the balance: its compliance to a force x, y
+/// (N) and a torque (N mm), and the largest compliance (mm/N, rotations at
+/// [`ROTATION_SCALE_MM`]).
+///
+/// Errors: the balance singular (a motion of the part changes no finger's
+/// travel) or unstable (pushed, the part turns away), in words.
+fn stability(
+    lu0: &nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    unknowns: usize,
+    k: usize,
+    m: usize,
+) -> Result<(DMatrix<f64>, f64), String> {
+    // dx/dW: the part's balance rows carry W on their right-hand side.
+    let mut compliance = DMatrix::zeros(3, 3);
+    for axis in 0..3 {
+        let mut rhs = DVector::zeros(unknowns);
+        rhs[k + m + axis] = if axis == 2 { 1.0 / ROTATION_SCALE_MM } else { 1.0 };
+        let Some(dx) = lu0.solve(&rhs) else {
+            return Err("the balance is singular: a motion of the part changes no finger's travel (it is free at first and second order)".into());
+        };
+        for row in 0..3 {
+            compliance[(row, axis)] = dx[row];
+        }
+    }
+    // The gripper moves by dx when the part is pushed by W: the part moves
+    // by -dx; stable when that motion follows the push.
+    let sym = -(&compliance + compliance.transpose()) / 2.0;
+    let scaled = {
+        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1.0, ROTATION_SCALE_MM]));
+        &s * sym * &s
+    };
+    let eig = scaled.symmetric_eigenvalues();
+    let least = eig.iter().cloned().fold(f64::INFINITY, f64::min);
+    if least < -1e-9 {
+        return Err(format!(
+            "the balance is unstable (stiffness {:.3} N/mm along one motion): the part turns away from the plan",
+            -1.0 / least
+        ));
+    }
+    Ok((compliance, eig.iter().cloned().fold(0.0, f64::max)))
+}
+
+/// The pose's linear responses (x, y mm, θ rad) at the balance to each
+/// source, per unit: each finger's placement across its line, each
+/// contact's edge offset and friction force, each finger's lock error.
+struct Responses {
+    across: Vec<[f64; 3]>,
+    edge: Vec<[f64; 3]>,
+    friction: Vec<[f64; 3]>,
+    lock: Vec<[f64; 3]>,
+}
+
+/// [`Responses`] at the balance `x0` (Jacobian `j0`, factorised as `lu0`);
+/// a locked finger is a spring of stiffness `k_lock` (N/mm) about its
+/// lock position.
+fn responses(
+    statics: &Statics,
+    x0: &[f64],
+    j0: &DMatrix<f64>,
+    lu0: &nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    k_lock: f64,
+) -> Responses {
+    let (m, k) = (statics.fingers.len(), statics.contacts.len());
+    let pose_of = |dx: &DVector<f64>| [dx[0], dx[1], dx[2]];
+    let across = (0..m)
+        .map(|i| statics.response(x0, lu0, &|inp, h| inp.across_mm[i] += h).map(|d| pose_of(&d)).unwrap_or([0.0; 3]))
+        .collect();
+    let mut edge = Vec::new();
+    let mut friction = Vec::new();
+    for c in 0..k {
+        let d = statics.response(x0, lu0, &|inp, h| inp.edge_mm[c] += h);
+        edge.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
+        let d = statics.response(x0, lu0, &|inp, h| inp.friction_n[c] += h);
+        friction.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
+    }
+    // The lock: the same system with the fingers' rows stiffened, moved by
+    // the lock's error.
+    let mut jl = j0.clone();
+    for i in 0..m {
+        jl[(k + i, 3 + i)] -= k_lock;
+    }
+    let lu = jl.lu();
+    let lock = (0..m)
+        .map(|i| {
+            let mut rhs = DVector::zeros(x0.len());
+            rhs[k + i] = -k_lock;
+            lu.solve(&rhs).map(|d| pose_of(&d)).unwrap_or([0.0; 3])
+        })
+        .collect();
+    Responses { across, edge, friction, lock }
+}
+
+/// The other end states the samples reached, most likely first: each
+/// wedged finger held short of its corner (`stuck[i]`) in `counts[i]` of
+/// the samples, with the median outline error (mm) and median distance
+/// short of the corner (mm) of those samples.
+fn end_states(stuck: &[Stuck], counts: &[usize], errors: &mut [Vec<f64>], short_mm: &mut [Vec<f64>]) -> Vec<EndState> {
+    let mut states: Vec<EndState> = stuck
+        .iter()
+        .zip(counts.iter().zip(errors.iter_mut().zip(short_mm.iter_mut())))
+        .filter(|(_, (n, _))| **n > 0)
+        .map(|(st, (n, (errs, short)))| EndState {
+            finger: st.finger,
+            description: format!(
+                "finger {} stays on the edge at ({:.2}, {:.2}) mm alone, about {:.1} mm short of its corner (friction μ {:.3} or the forces' balance hold it there)",
+                st.finger,
+                st.at.x,
+                st.at.y,
+                quantile(short, 0.5),
+                st.mu
+            ),
+            probability: *n as f64 / SAMPLES as f64,
+            error_mm: quantile(errs, 0.5),
+        })
+        .collect();
+    states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+    states
 }
