@@ -20,7 +20,7 @@ use crate::report::{max_vertex_error_mm, predicted_beside, summarize, RunContext
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
 use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd, StationPose};
 use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Solved, Verdict};
-use rfa_shared::ids::{PartId, RobotId, ServiceName};
+use rfa_shared::ids::{JobId, PartId, RobotId, ServiceName};
 use rfa_shared::msg::{
     AssemblyStats, AssemblyTrialResult, ExecuteOutcome, ExecuteRequest, Grasp, GraspStatus, JobState, MeanMax,
     MoveRequest, RunSummary, TrialResult,
@@ -157,19 +157,20 @@ async fn fetch_and_solve<P: CellPort>(
         solved = port.solve(&sreq).await?;
     }
     if solved.part_version != model.version {
-        return Err(JobError::Failed(format!(
-            "job {}: part {} keeps changing (version {} fetched, {} solved); run the job once its files are saved",
-            job.id, model.id, model.version, solved.part_version
-        )));
+        return Err(JobError::PartKeepsChanging {
+            job: job.id.clone(),
+            part: model.id.clone(),
+            fetched: model.version,
+            solved: solved.part_version,
+        });
     }
     let Some(grasp) = solved.grasps.iter().find(|g| g.rank == solver.rank).cloned() else {
-        return Err(JobError::Failed(format!(
-            "job {}: solver returned {} grasps for {}, none of rank {} (lower solver.rank)",
-            job.id,
-            solved.grasps.len(),
-            model.id,
-            solver.rank
-        )));
+        return Err(JobError::NoGraspOfRank {
+            job: job.id.clone(),
+            part: model.id.clone(),
+            grasps: solved.grasps.len(),
+            rank: solver.rank,
+        });
     };
     port.status_with_grasp(
         job,
@@ -199,14 +200,13 @@ async fn fetch_and_solve<P: CellPort>(
                 };
                 checked.push((alt, result));
             }
-            return Err(JobError::Failed(format!(
-                "job {}: the cell cannot locate {} within {} mm, so no trial was run: {}. {}. Change the setting that locates it, or run anyway with --force",
-                job.id,
-                model.id,
-                job.tolerance_mm,
+            return Err(JobError::CannotLocate {
+                job: job.id.clone(),
+                part: model.id.clone(),
+                tolerance_mm: job.tolerance_mm,
                 why,
-                summarize_checks(&checked, job.tolerance_mm)
-            )));
+                checked: summarize_checks(&checked, job.tolerance_mm),
+            });
         }
     }
     Ok((model, grasp))
@@ -222,33 +222,37 @@ pub enum JobError {
     /// A request to a service failed (a service missing, hung, or refusing).
     #[error(transparent)]
     Port(#[from] PortError),
-    /// A part that cannot be used (no grasp, joins off the part, a part
-    /// that keeps changing): the message says which.
+    /// The part changed between its fetch and its solve, three times running.
+    #[error("job {job}: part {part} keeps changing (version {fetched} fetched, {solved} solved); run the job once its files are saved")]
+    PartKeepsChanging { job: JobId, part: PartId, fetched: u64, solved: u64 },
+    /// The solver returned no grasp of the rank the job asks for.
+    #[error("job {job}: solver returned {grasps} grasps for {part}, none of rank {rank} (lower solver.rank)")]
+    NoGraspOfRank { job: JobId, part: PartId, grasps: usize, rank: usize },
+    /// The chosen grasp is predicted not to locate the part within the
+    /// job's tolerance (`why`), and the alternatives solved (`checked`);
+    /// `--force` runs anyway. Said before any trial.
+    #[error("job {job}: the cell cannot locate {part} within {tolerance_mm} mm, so no trial was run: {why}. {checked}. Change the setting that locates it, or run anyway with --force")]
+    CannotLocate { job: JobId, part: PartId, tolerance_mm: f64, why: String, checked: String },
+    /// A robot reported no finger positions, so its part's pose in the
+    /// gripper cannot be estimated (assembly with compensation).
+    #[error("robot {robot} reported no finger positions; cannot estimate its part")]
+    NoFingerPositions { robot: RobotId },
+    /// The job's assembly does not fit its parts (a join off the material
+    /// of either, no `[assembly]`): the message names the setting.
     #[error("{0}")]
-    Failed(String),
+    Assembly(String),
     /// The results journal cannot be opened, read or written (a full disk,
     /// a read-only mount, another job's journal given to `--resume`).
     #[error(transparent)]
     Journal(#[from] JournalError),
 }
 
-impl From<String> for JobError {
-    fn from(message: String) -> Self {
-        JobError::Failed(message)
-    }
-}
-
-impl From<&str> for JobError {
-    fn from(message: &str) -> Self {
-        JobError::Failed(message.to_string())
-    }
-}
-
 /// Runs `job` to the end (or until `stop` is set between steps).
 ///
 /// Errors: [`JobError::Stopped`] when `stop` was set,
-/// [`JobError::Journal`] when the journal cannot be opened or written, else
-/// [`JobError::Failed`] saying what failed.
+/// [`JobError::Journal`] when the journal cannot be opened or written,
+/// [`JobError::Port`] when a request to a service fails, else the variant
+/// saying why the job's parts cannot be run.
 pub async fn run_job<P: CellPort>(
     port: &P,
     config: &ConfigDir,
@@ -287,9 +291,7 @@ pub async fn run_job<P: CellPort>(
             .await
         }
         Err(e @ JobError::Stopped { .. }) => port.status(job, JobState::Stopped, None, &e.to_string()).await,
-        Err(e @ (JobError::Port(_) | JobError::Failed(_) | JobError::Journal(_))) => {
-            port.status(job, JobState::Failed, None, &e.to_string()).await
-        }
+        Err(e) => port.status(job, JobState::Failed, None, &e.to_string()).await,
     }
     result
 }
@@ -461,7 +463,7 @@ async fn run_assembly<P: CellPort>(
     stop: &AtomicBool,
     started: Instant,
 ) -> Result<RunSummary, JobError> {
-    let asm = job.assembly.as_ref().ok_or("assembly job without [assembly]")?;
+    let asm = job.assembly.as_ref().ok_or_else(|| JobError::Assembly("assembly job without [assembly]".into()))?;
     let target_a = Target {
         part: &job.part,
         robot: &job.robot,
@@ -476,7 +478,7 @@ async fn run_assembly<P: CellPort>(
         solver: &asm.solver,
     };
     let (part_b, grasp_b) = fetch_and_solve(port, config, job, target_b, opts).await?;
-    check_joins(job, asm, &part_a, &part_b)?;
+    check_joins(job, asm, &part_a, &part_b).map_err(JobError::Assembly)?;
     let a = Side {
         robot: &job.robot,
         part: part_a,
@@ -603,12 +605,8 @@ async fn assembly_trial<P: CellPort>(
             if !asm.compensate {
                 return Ok(sides[k].nominal_in_gripper());
             }
-            estimate_part_in_gripper(&sides[k].planned_centres(), &outs[k].finger_centres_mm).ok_or_else(|| {
-                JobError::Failed(format!(
-                    "robot {} reported no finger positions; cannot estimate its part",
-                    sides[k].robot
-                ))
-            })
+            estimate_part_in_gripper(&sides[k].planned_centres(), &outs[k].finger_centres_mm)
+                .ok_or_else(|| JobError::NoFingerPositions { robot: sides[k].robot.clone() })
         };
         let (est_a, est_b) = (estimate(0)?, estimate(1)?);
         // One robot at a time in the joining zone: A presents, then B.
