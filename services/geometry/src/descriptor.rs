@@ -115,6 +115,16 @@ pub enum DescriptorError {
     // chain would print it twice.
     #[error("{path}: {cause}")]
     Geometry { path: PathBuf, cause: PartError },
+    /// The DXF flat pattern the descriptor names cannot be imported.
+    #[error("{path}: {cause}")]
+    Dxf { path: PathBuf, cause: crate::dxf_import::DxfError },
+    /// The imported loops do not make one part (no contour, several
+    /// outlines, an island).
+    #[error("{path}: {cause}")]
+    Loops { path: PathBuf, cause: crate::loops::LoopError },
+    /// The mesh, the bends or the view do not make a sheet.
+    #[error("{path}: {cause}")]
+    Sheet { path: PathBuf, cause: crate::sheet3d::SheetError },
 }
 
 /// Reads and validates one descriptor.
@@ -154,6 +164,7 @@ pub fn parse_descriptor(
 ) -> Result<PartModel, DescriptorError> {
     let d: Descriptor = parse_toml(path, text)?;
     let invalid = |message: String| DescriptorError::Invalid { path: path.to_path_buf(), message };
+    let sheet_error = |cause| DescriptorError::Sheet { path: path.to_path_buf(), cause };
     let mut loops = Vec::new();
     let mut sheet = None;
     let mut thickness = d.thickness_mm;
@@ -175,7 +186,8 @@ pub fn parse_descriptor(
                     ignore_layers: d.ignore_layers.clone(),
                     chain_tolerance_mm: d.chain_tolerance_mm,
                 };
-                let (raw, report) = crate::dxf_import::import_dxf(&file, &opts).map_err(|e| invalid(e.to_string()))?;
+                let (raw, report) = crate::dxf_import::import_dxf(&file, &opts)
+                    .map_err(|cause| DescriptorError::Dxf { path: path.to_path_buf(), cause })?;
                 warnings.extend(report.warnings.iter().cloned());
                 if report.skipped_annotation + report.skipped_paper_space > 0 {
                     tracing::info!(
@@ -200,9 +212,9 @@ pub fn parse_descriptor(
                         "bends apply to flat patterns; a mesh is already bent: remove [[bends]]".into(),
                     ));
                 }
-                let mesh = crate::sheet3d::load_mesh(&file, mesh_scale()?).map_err(|e| invalid(e.to_string()))?;
+                let mesh = crate::sheet3d::load_mesh(&file, mesh_scale()?).map_err(sheet_error)?;
                 let s = crate::sheet3d::analyse_mesh(&mesh, d.thickness_mm, &file.display().to_string())
-                    .map_err(|e| invalid(e.to_string()))?;
+                    .map_err(sheet_error)?;
                 thickness = Some(s.thickness_mm);
                 sheet = Some(s);
             }
@@ -247,7 +259,7 @@ pub fn parse_descriptor(
         flat.validate().map_err(|cause| DescriptorError::Geometry { path: path.to_path_buf(), cause })?;
         sheet = Some(
             crate::sheet3d::fold(&flat.loops, &d.bends, thickness_mm, &path.display().to_string())
-                .map_err(|e| invalid(e.to_string()))?,
+                .map_err(sheet_error)?,
         );
     }
     let mut projection = None;
@@ -259,8 +271,7 @@ pub fn parse_descriptor(
                 (view.direction, true, view.notes)
             }
         };
-        let (projected, proj) =
-            crate::sheet3d::project(&sheet, direction, automatic).map_err(|e| invalid(e.to_string()))?;
+        let (projected, proj) = crate::sheet3d::project(&sheet, direction, automatic).map_err(sheet_error)?;
         notes.extend(crate::sheet3d::hidden_notes(&sheet, &projected));
         warnings.extend(notes);
         // Holes on faces seen edge-on are not in this view's model.
@@ -278,7 +289,8 @@ pub fn parse_descriptor(
                 layers: Vec::new(),
             })
             .collect();
-        let mut classified = crate::loops::classify_loops(raw, true).map_err(|e| invalid(e.to_string()))?;
+        let mut classified = crate::loops::classify_loops(raw, true)
+            .map_err(|cause| DescriptorError::Loops { path: path.to_path_buf(), cause })?;
         for ((l, p), e) in classified.iter_mut().zip(projected).zip(&edges) {
             l.sheet_height_mm = p.sheet_height_mm;
             l.sheet_angle_rad = p.sheet_angle_rad;
