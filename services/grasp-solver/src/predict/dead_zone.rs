@@ -52,17 +52,26 @@ fn nearest_coefficients(generators: &[Vector3<f64>], weights: &Vector3<f64>, tar
     let mut warm = [0.0; MAX_ACTIVE_SET_GENERATORS];
     if let Some(saved) = warm.get_mut(..c.len()) {
         saved.copy_from_slice(c);
-        for _ in 0..ACTIVE_SET_ROUNDS {
-            match active_set_step(generators, weights, target, c) {
-                Step::Optimal => return,
-                Step::Changed => {}
-                Step::GiveUp => break,
-            }
+        if active_set(generators, weights, target, c) {
+            return;
         }
         // Descent from the warm start, not from where the steps left it.
         c.copy_from_slice(saved);
     }
     coordinate_descent(generators, weights, target, c);
+}
+
+/// Up to [`ACTIVE_SET_ROUNDS`] active-set steps from `c`: whether they
+/// reached the nearest point (`c` then holds its coefficients).
+fn active_set(generators: &[Vector3<f64>], weights: &Vector3<f64>, target: &Vector3<f64>, c: &mut [f64]) -> bool {
+    for _ in 0..ACTIVE_SET_ROUNDS {
+        match active_set_step(generators, weights, target, c) {
+            Step::Optimal => return true,
+            Step::Changed => {}
+            Step::GiveUp => return false,
+        }
+    }
+    false
 }
 
 /// Zones with more generators than this go to coordinate descent directly.
@@ -339,11 +348,7 @@ mod tests {
                 dist(&descent)
             );
             let mut probe = warm.clone();
-            let optimal = (0..ACTIVE_SET_ROUNDS)
-                .map(|_| active_set_step(&gens, &weights, &target, &mut probe))
-                .find(|s| !matches!(s, Step::Changed))
-                .is_some_and(|s| matches!(s, Step::Optimal));
-            if optimal {
+            if active_set(&gens, &weights, &target, &mut probe) {
                 settled += 1;
                 assert!(
                     dist(&probe) <= dist(&reference) + 1e-9,

@@ -417,18 +417,11 @@ fn responses(
     k_lock: f64,
 ) -> Responses {
     let (m, k) = (statics.fingers.len(), statics.contacts.len());
-    let pose_of = |dx: &DVector<f64>| [dx[0], dx[1], dx[2]];
-    let across = (0..m)
-        .map(|i| statics.response(x0, lu0, &|inp, h| inp.across_mm[i] += h).map(|d| pose_of(&d)).unwrap_or([0.0; 3]))
-        .collect();
-    let mut edge = Vec::new();
-    let mut friction = Vec::new();
-    for c in 0..k {
-        let d = statics.response(x0, lu0, &|inp, h| inp.edge_mm[c] += h);
-        edge.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
-        let d = statics.response(x0, lu0, &|inp, h| inp.friction_n[c] += h);
-        friction.push(d.map(|d| pose_of(&d)).unwrap_or([0.0; 3]));
-    }
+    // The pose's part of a response; none (a singular system): no motion.
+    let pose_of = |dx: Option<DVector<f64>>| dx.map_or([0.0; 3], |d| [d[0], d[1], d[2]]);
+    let across = (0..m).map(|i| pose_of(statics.response(x0, lu0, &|inp, h| inp.across_mm[i] += h))).collect();
+    let edge = (0..k).map(|c| pose_of(statics.response(x0, lu0, &|inp, h| inp.edge_mm[c] += h))).collect();
+    let friction = (0..k).map(|c| pose_of(statics.response(x0, lu0, &|inp, h| inp.friction_n[c] += h))).collect();
     // The lock: the same system with the fingers' rows stiffened, moved by
     // the lock's error.
     let mut jl = j0.clone();
@@ -440,7 +433,7 @@ fn responses(
         .map(|i| {
             let mut rhs = DVector::zeros(x0.len());
             rhs[k + i] = -k_lock;
-            lu.solve(&rhs).map(|d| pose_of(&d)).unwrap_or([0.0; 3])
+            pose_of(lu.solve(&rhs))
         })
         .collect();
     Responses { across, edge, friction, lock }
