@@ -25,4 +25,4 @@ trap 'kill -- -$VIEWER 2>/dev/null || true' EXIT
 URL_GRPC="rerun+http://127.0.0.1:$GRPC/proxy"
 for _ in $(seq 1 100); do (exec 3<>/dev/tcp/127.0.0.1/$WEB) 2>/dev/null && break; sleep 0.1; done
 "$RFA" run --trials 3 --listen tcp/127.0.0.1:0 --rerun connect "$URL_GRPC" --config cell-config >/dev/null 2>"$TARGET/screenshot-run.log"
-PLAYWRIGHT_DIR=$(cd "$PW" && pwd) node scripts/screenshot.mjs "http://127.0.0.1:$WEB/?url=${URL_GRPC/+/%2B}" "$OUT" 25000
+PLAYWRIGHT_DIR=$(cd "$PW" && pwd) node scripts/screenshot.mjs "http://127.0.0.1:$WEB/?url=${URL_GRPC/+/%2B}" "$OUT" "${WAIT_MS:-25000}"

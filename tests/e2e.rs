@@ -164,6 +164,7 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
         poses.contains_key("/cell/robot-a/gripper") && poses.contains_key("/cell/robot-a/gripper/part"),
         "{poses:?}"
     );
+    check_layout(&rrd);
     // The journal of the same run, replayed into a recording after the
     // fact, holds every trial's end state of both robots and its assembly error.
     let replayed = dir.join("replay.rrd");
@@ -185,6 +186,45 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
     }
     assert_eq!(scalars.get("/errors/assembly_mm"), Some(&all), "{:?}", scalars.keys());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The layout a saved job recording carries (docs/monitoring.md): the cell
+/// and a close-up per robot with their own cameras, the error per grasp and
+/// the job's state in view; every view shows entities that hold data, and
+/// the rejected grasps are hidden until switched on.
+fn check_layout(rrd: &std::path::Path) {
+    let views = rfa_monitor::readback::views(rrd).unwrap();
+    let data = rfa_monitor::readback::entities_with_data(rrd).unwrap();
+    let named = |prefix: &str| {
+        views.iter().find(|v| v.name.starts_with(prefix)).unwrap_or_else(|| {
+            panic!("no view named {prefix:?}: {:?}", views.iter().map(|v| &v.name).collect::<Vec<_>>())
+        })
+    };
+    let shown = |v: &rfa_monitor::readback::ViewRecord, e: &str| {
+        assert!(v.shows(e), "view {:?} does not show {e} ({:?})", v.name, v.contents);
+        assert!(data.contains(e), "{e} holds no data");
+    };
+    let cell = named("Cell");
+    assert!(cell.class == "3D" && cell.has_eye, "{cell:?}");
+    shown(cell, "/cell/scene/robot-a/base");
+    shown(cell, "/cell/robot-b/arm");
+    for robot in ["robot-a", "robot-b"] {
+        let close = named(&format!("{robot}: the grasp"));
+        assert!(close.class == "3D" && close.has_eye, "{close:?}");
+        for e in ["fingers", "contacts/normals", "part/edges", "nominal/edges", "magnified/edges"] {
+            shown(close, &format!("/cell/{robot}/gripper/{e}"));
+        }
+        assert!(!cell.shows(&format!("/cell/{robot}/gripper/magnified/edges")), "{cell:?}");
+        shown(named("Outline error after each grasp"), &format!("/errors/{robot}/final_mm"));
+    }
+    shown(named("Job status"), "/status/job");
+    shown(named("Assembly error"), "/errors/assembly_mm");
+    let plans = named("Grasp plans: plate");
+    assert!(plans.hidden.contains(&"/plans/plate/rejected".to_string()), "{plans:?}");
+    shown(plans, "/plans/plate/chosen");
+    for v in &views {
+        assert!(data.iter().any(|e| v.shows(e)), "view {:?} shows no entity with data ({:?})", v.name, v.contents);
+    }
 }
 
 #[test]

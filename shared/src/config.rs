@@ -101,6 +101,17 @@ pub struct RobotConfig {
     pub repeatability_mm: f64,
 }
 
+impl RobotConfig {
+    /// The robot's base pose in the world (mm, rad).
+    pub fn base_pose_world(&self) -> nalgebra::Isometry3<f64> {
+        let b = self.base_xyz_mm;
+        nalgebra::Isometry3::new(
+            nalgebra::Vector3::new(b[0], b[1], b[2]),
+            nalgebra::Vector3::new(0.0, 0.0, self.base_rz_rad),
+        )
+    }
+}
+
 fn default_repeatability() -> f64 {
     0.01
 }
@@ -383,6 +394,13 @@ pub struct StationPose {
     pub z_mm: f64,
     #[serde(default)]
     pub rz_rad: f64,
+}
+
+impl StationPose {
+    /// The pose it names: turned by `rz_rad` about z, then raised by `z_mm` (mm, rad).
+    pub fn pose(&self) -> nalgebra::Isometry3<f64> {
+        crate::pose::planar(self.x_mm, self.y_mm, self.rz_rad) * nalgebra::Translation3::new(0.0, 0.0, self.z_mm)
+    }
 }
 
 /// Which grasp of the solver's ranking to use.

@@ -49,6 +49,22 @@ pub mod wire {
     }
 }
 
+/// `#[serde(default, with = "rfa_shared::pose::wire_option")]` for
+/// `Option<Isometry3<f64>>` fields: `null` or absent is `None`.
+pub mod wire_option {
+    use super::*;
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(p: &Option<Isometry3<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        p.as_ref().map(PoseWire::from).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Isometry3<f64>>, D::Error> {
+        #[derive(Deserialize)]
+        struct Checked(#[serde(with = "super::wire")] Isometry3<f64>);
+        Ok(Option::<Checked>::deserialize(d)?.map(|c| c.0))
+    }
+}
+
 /// A planar pose (x, y in mm, rotation about z in rad) lifted into 3-D at z = 0.
 pub fn planar(x_mm: f64, y_mm: f64, rz_rad: f64) -> Isometry3<f64> {
     Isometry3::new(Vector3::new(x_mm, y_mm, 0.0), Vector3::new(0.0, 0.0, rz_rad))

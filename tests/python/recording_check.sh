@@ -29,15 +29,24 @@ for want in \
   "/cell/robot-a/gripper/part/sheet - .*Mesh3D:vertex_positions" \
   "/cell/robot-a/gripper/contacts/points - .*Points3D:positions" \
   "/cell/robot-a/gripper/contacts/normals - .*Arrows3D:vectors" \
-  "/plans/plate/candidates - .*LineStrips3D:labels" \
+  "/plans/plate/candidates - .*LineStrips3D:strips" \
+  "/plans/plate/chosen - .*LineStrips3D:labels" \
   "/plans/plate/chosen - .*LineStrips3D:strips" \
   "/trials/robot-a/final_part_pose - .*Transform3D:translation" \
   "/trials/robot-a/final_contacts - .*Points3D:positions" \
-  "/errors/after/x_mm - .*Scalars:scalars" \
-  "/errors/final_mm - .*Scalars:scalars" \
+  "/errors/robot-a/after/x_mm - .*Scalars:scalars" \
+  "/errors/robot-b/final_mm - .*Scalars:scalars" \
+  "/errors/robot-a/final_mm - .*SeriesPoints:colors" \
+  "/errors/assembly_mm - .*Scalars:scalars" \
+  "/cell/scene/robot-a/base - .*Boxes3D:half_sizes" \
+  "/cell/robot-a/arm - .*LineStrips3D:strips" \
+  "/cell/robot-a/gripper/nominal - .*Transform3D:translation" \
+  "/cell/robot-a/gripper/magnified/edges - .*LineStrips3D:strips" \
+  "/status/job - .*TextDocument:text" \
+  "/view/.*/EyeControls3D - .*EyeControls3D:position" \
   "/log/sequencer - .*TextLog:text" \
   "/cell/robot-a/gripper/finger_0/body - .*Cylinders3D:radii" \
-  "/errors/spread/after_x_mm - .*Scalars:scalars" \
+  "/errors/robot-a/spread/after_x_mm - .*Scalars:scalars" \
   "/viewport - .*ViewportBlueprint"; do
   if ! grep -Eq -- "$want" <<<"$PRINTED"; then
     echo "recording lacks: $want" >&2

@@ -153,8 +153,7 @@ impl SimRobot {
 
     /// The robot's base pose in the world (mm, rad).
     pub fn base_pose_world(&self) -> nalgebra::Isometry3<f64> {
-        let b = self.robot.base_xyz_mm;
-        nalgebra::Isometry3::new(Vector3::new(b[0], b[1], b[2]), Vector3::new(0.0, 0.0, self.robot.base_rz_rad))
+        self.robot.base_pose_world()
     }
 
     /// Samples the robot's positioning error for one placement: a pose

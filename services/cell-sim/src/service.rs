@@ -69,6 +69,8 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         let radius = req.grasp.finger_radius_mm;
                         let base = r.base_pose_world();
                         let groove = r.groove_height_mm;
+                        let planned = req.grasp.gripper_in_part.inverse();
+                        let rank = req.grasp.rank;
                         r.execute(&req, &mut |snap, gripper_world| {
                             let state = RobotState {
                                 robot: robot_id.clone(),
@@ -82,6 +84,8 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                                 fingers_locked: snap.locked.clone(),
                                 part: Some(part_id.clone()),
                                 part_in_gripper: snap.part_in_gripper,
+                                planned_part_in_gripper: Some(planned),
+                                grasp_rank: Some(rank),
                             };
                             let contacts = ContactsMsg {
                                 robot: robot_id.clone(),

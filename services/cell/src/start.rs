@@ -40,7 +40,10 @@ pub fn spawn_service(
             }
             ServiceName::CellSim => rfa_cell_sim::service::run(bus, config.cell.clone(), instance, shutdown).await,
             ServiceName::Sequencer => rfa_sequencer::service::run(bus, config, instance, shutdown).await,
-            ServiceName::Monitor => rfa_monitor::service::run(bus, rerun, instance, shutdown).await,
+            ServiceName::Monitor => {
+                let scene = rfa_monitor::CellScene::from_config(&config);
+                rfa_monitor::service::run(bus, rerun, scene, instance, shutdown).await
+            }
         }
     })
 }

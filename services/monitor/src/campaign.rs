@@ -13,6 +13,7 @@
 //!   (x_mm, y_mm, z_mm, rx_mrad, ry_mrad, rz_mrad);
 //! - `campaign/log`: TextLog, every trial that did not locate and hold.
 
+use crate::layout::{Layout, Node, View};
 use crate::recorder::{Recorder, RerunMode};
 use rfa_shared::pose::PoseError6;
 
@@ -28,29 +29,53 @@ pub struct CampaignTrial {
     pub final_error_mm: f64,
 }
 
-/// The layout of a campaign: the table, then the errors per trial.
-fn campaign_blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{Blueprint, Horizontal, TextDocumentView, TextLogView, TimeSeriesView, Vertical};
-    Blueprint::new(Horizontal::new([
-        Vertical::new([
-            TextDocumentView::new("The paper's table, as it fills").with_origin("campaign/table").into(),
-            TextLogView::new("Trials that did not locate").with_origin("campaign/log").into(),
-        ])
-        .into(),
-        Vertical::new([
-            TimeSeriesView::new("Final error per trial (mm): simulated, predicted 99 %, bound")
-                .with_contents([
-                    "campaign/final_error_mm/**",
-                    "campaign/predicted_p99_mm/**",
-                    "campaign/located_within_mm",
-                ])
-                .into(),
-            TimeSeriesView::new("After X per trial (mm)").with_origin("campaign/after/x_mm").into(),
-            TimeSeriesView::new("After Y per trial (mm)").with_origin("campaign/after/y_mm").into(),
-            TimeSeriesView::new("After Rot Z per trial (mrad)").with_origin("campaign/after/rz_mrad").into(),
-        ])
-        .into(),
-    ]))
+/// The layout of a campaign: the table and the trials that did not
+/// locate on the left, the errors per trial by quantity on the right.
+fn campaign_layout() -> Layout {
+    let after = |axis: &str, unit: &str| {
+        View::time_series(
+            &format!("After {axis} per trial ({unit})"),
+            &format!("campaign/after/{}", axis_entity(axis, unit)),
+        )
+    };
+    Layout {
+        root: Node::horizontal(
+            "Campaign",
+            &[0.45, 0.55],
+            vec![
+                Node::vertical(
+                    "Table",
+                    &[0.65, 0.35],
+                    vec![
+                        View::text_document("The paper's table, as it fills", "campaign/table").into(),
+                        View::text_log("Trials that did not locate", "campaign/log").into(),
+                    ],
+                ),
+                Node::vertical(
+                    "Errors",
+                    &[],
+                    vec![
+                        View::time_series("Final error per trial (mm): simulated, predicted 99 %, bound", "campaign")
+                            .with_contents([
+                                "+ /campaign/final_error_mm/**",
+                                "+ /campaign/predicted_p99_mm/**",
+                                "+ /campaign/located_within_mm",
+                            ])
+                            .into(),
+                        after("X", "mm").into(),
+                        after("Y", "mm").into(),
+                        after("Rot Z", "mrad").into(),
+                    ],
+                ),
+            ],
+        ),
+        timeline: "trial",
+    }
+}
+
+fn axis_entity(axis: &str, unit: &str) -> String {
+    let a = if axis == "Rot Z" { "rz".to_string() } else { axis.to_lowercase() };
+    format!("{a}_{unit}")
 }
 
 /// A campaign's recording; closed (an `.rrd` gets its footer) on drop
@@ -63,7 +88,7 @@ impl CampaignRecording {
     /// # Errors
     /// The recording cannot be opened where `mode` says (file, viewer).
     pub fn new(mode: &RerunMode) -> Result<CampaignRecording, crate::recorder::RecorderError> {
-        Ok(CampaignRecording { recorder: Recorder::open(mode, "campaign", campaign_blueprint())? })
+        Ok(CampaignRecording { recorder: Recorder::open(mode, "campaign", Some(&campaign_layout()))? })
     }
 
     pub fn is_on(&self) -> bool {

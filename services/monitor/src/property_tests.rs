@@ -109,7 +109,7 @@ proptest! {
         ));
         std::fs::create_dir_all(&dir).unwrap();
         let rrd = dir.join("run.rrd");
-        let mut recorder = Recorder::new(&RerunMode::Save(rrd.clone()), CELL).unwrap();
+        let mut recorder = Recorder::new(&RerunMode::Save(rrd.clone()), CELL, &crate::CellScene::default()).unwrap();
         let key = |topic: &str| format!("rfa/v1/{CELL}/{topic}");
         let (mut garbage, mut expected) = (0, BTreeSet::new());
         for (trial, hostiles) in between.iter().enumerate() {

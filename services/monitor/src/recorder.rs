@@ -15,6 +15,9 @@
 //!
 //! Timelines: `trial` (sequence) and `sim_time` (seconds of simulated motion).
 
+use crate::layout::{self, Framing, Layout};
+use crate::palette;
+use crate::scene::CellScene;
 use rfa_shared::keys;
 use rfa_shared::msg::{AssemblyTrialResult, ContactsMsg, RobotState, SolveReply, StatusMsg, TrialResult};
 use rfa_shared::part::PartModel;
@@ -85,13 +88,36 @@ impl RerunMode {
 /// beyond it, so a long shift cannot exhaust the machine.
 pub const VIEWER_MEMORY_LIMIT: &str = "25%";
 
+/// Height of the drawn arms' shoulders above their bases (mm).
+const SHOULDER_MM: f32 = 450.0;
+
+/// How far the close-ups magnify the part's error from the plan: 0.05 mm
+/// shows as 5 mm.
+pub const ERROR_MAGNIFICATION: f64 = 100.0;
+
+/// Which layout a recording carries, so it can be sent again as parts arrive.
+#[derive(Debug, Clone, PartialEq)]
+enum Kind {
+    Cell,
+    Solve { part: String },
+    Fixed,
+}
+
 pub struct Recorder {
     pub(crate) rec: Option<rerun::RecordingStream>,
+    kind: Kind,
+    scene: CellScene,
+    /// What the layout was last sent with: part boxes and who holds what.
+    framing: Framing,
     /// (robot, part) pairs whose outline is drawn; cleared for a part when
     /// the geometry service announces a new version.
     parts_logged: HashSet<(String, String)>,
     /// Latest plans per part, to highlight the chosen rank.
     plans: HashMap<String, SolveReply>,
+    /// Per robot: the (part, rank) of the planned fingers drawn in its close-up.
+    plan_drawn: HashMap<String, (String, usize)>,
+    /// Series entities whose style (colour, name, marker) is logged.
+    styled: HashSet<String>,
     web_server: Option<std::process::Child>,
     /// Running spreads per (job, robot): O(1) memory however long the run.
     spreads: HashMap<(String, String), Spreads>,
@@ -128,54 +154,31 @@ fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).unwrap_or(9876)
 }
 
-/// The layout sent on start: the cell in 3-D, grasp plans, error plots, log.
-pub fn blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
-    Blueprint::new(Horizontal::new([
-        Vertical::new([
-            Spatial3DView::new("Cell").with_origin("cell").into(),
-            Spatial3DView::new("Grasp plans (part frame)").with_origin("plans").into(),
-        ])
-        .into(),
-        Vertical::new([
-            TimeSeriesView::new("After-grasp error per trial").with_origin("errors/after").into(),
-            TimeSeriesView::new("Before / final error (mm)")
-                .with_contents(["errors/before_mm", "errors/final_mm"])
-                .into(),
-            TimeSeriesView::new("Spread over the run").with_origin("errors/spread").into(),
-            TimeSeriesView::new("Assembly error (mm)")
-                .with_contents(["errors/assembly_mm", "errors/assembly_uncompensated_mm"])
-                .into(),
-            TextLogView::new("Sequencer and errors").with_origin("log").into(),
-        ])
-        .into(),
-    ]))
-}
-
-/// The layout of an offline solve: the part frame from above.
-pub fn solve_blueprint() -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{Blueprint, Spatial3DView};
-    Blueprint::new(Spatial3DView::new("Grasps found (part frame, mm)").with_origin("plans"))
-}
-
 impl Recorder {
     /// A recording of one solve (`rfa solve --rerun`), laid out by
-    /// [`solve_blueprint`]; log it with [`Recorder::log_solve`].
+    /// [`layout::solve_layout`]; log it with [`Recorder::log_solve`].
     pub fn for_solve(mode: &RerunMode, part: &str) -> Result<Recorder, RecorderError> {
-        Self::open(mode, &format!("solve {part}"), solve_blueprint())
+        let mut r = Self::open(mode, &format!("solve {part}"), None)?;
+        r.kind = Kind::Solve { part: part.to_string() };
+        r.send_layout();
+        Ok(r)
     }
 
-    pub fn new(mode: &RerunMode, cell: &str) -> Result<Recorder, RecorderError> {
-        Self::open(mode, &format!("cell {cell}"), blueprint())
+    /// A job's recording (the monitor's, `rfa replay`'s), laid out by
+    /// [`layout::cell_layout`] around `scene`, which it draws first.
+    pub fn new(mode: &RerunMode, cell: &str, scene: &CellScene) -> Result<Recorder, RecorderError> {
+        let mut r = Self::open(mode, &format!("cell {cell}"), None)?;
+        r.kind = Kind::Cell;
+        r.scene = scene.clone();
+        r.log_scene();
+        r.send_layout();
+        Ok(r)
     }
 
-    /// A recording named `name` laid out by `layout`, sent where `mode` says.
-    pub(crate) fn open(
-        mode: &RerunMode,
-        name: &str,
-        layout: rerun::blueprint::Blueprint,
-    ) -> Result<Recorder, RecorderError> {
-        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(name).with_blueprint(layout);
+    /// A recording named `name`, sent where `mode` says, with a fixed
+    /// `layout` (none: the caller sends one).
+    pub(crate) fn open(mode: &RerunMode, name: &str, layout: Option<&Layout>) -> Result<Recorder, RecorderError> {
+        let builder = rerun::RecordingStreamBuilder::new("rfa").recording_name(name);
         let mut web_server = None;
         let rec = match mode {
             RerunMode::Off => None,
@@ -223,17 +226,87 @@ impl Recorder {
         };
         let r = Recorder {
             rec,
+            kind: Kind::Fixed,
+            scene: CellScene::default(),
+            framing: Framing::default(),
             parts_logged: HashSet::new(),
             plans: HashMap::new(),
+            plan_drawn: HashMap::new(),
+            styled: HashSet::new(),
             web_server,
             spreads: HashMap::new(),
             rejected: 0,
         };
         if let Some(rec) = &r.rec {
+            if let Some(layout) = layout {
+                let _ = layout.send(rec);
+            }
             let _ = rec.log_static("cell", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
             let _ = rec.log_static("plans", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
         }
         Ok(r)
+    }
+
+    /// Sends this recording's layout as it stands: the cell's, framed on
+    /// the parts known so far, or the solve's.
+    fn send_layout(&self) {
+        let Some(rec) = &self.rec else { return };
+        let layout = match &self.kind {
+            Kind::Cell => layout::cell_layout(&self.scene, &self.framing),
+            Kind::Solve { part } => layout::solve_layout(part, self.framing.part_boxes.get(part)),
+            Kind::Fixed => return,
+        };
+        if let Err(e) = layout.send(rec) {
+            tracing::warn!("monitor: the viewer layout was not sent: {e}");
+        }
+    }
+
+    /// The robot's colour index: its place in `cell.toml`.
+    fn robot_index(&self, robot: &str) -> usize {
+        self.scene.robots.iter().position(|(r, _)| r.as_str() == robot).unwrap_or_else(|| {
+            // A robot the configuration does not name: a colour of its own, stable per name.
+            self.scene.robots.len() + robot.bytes().map(|b| b as usize).sum::<usize>() % 2
+        })
+    }
+
+    /// The bases, stations and joining poses, static under `cell/scene/`.
+    fn log_scene(&self) {
+        let Some(rec) = &self.rec else { return };
+        for (i, (robot, base)) in self.scene.robots.iter().enumerate() {
+            let path = format!("cell/scene/{robot}");
+            let _ = rec.log_static(path.clone(), &transform(base));
+            let _ = rec.log_static(
+                format!("{path}/base"),
+                &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, 30.0]], [[110.0, 110.0, 30.0]])
+                    .with_colors([palette::robot(i)])
+                    .with_labels([robot.as_str()]),
+            );
+        }
+        for (k, s) in self.scene.stations.iter().enumerate() {
+            let colour =
+                s.robot.as_ref().map(|r| palette::robot(self.robot_index(r.as_str()))).unwrap_or(palette::nominal());
+            let path = format!("cell/scene/station_{k}");
+            let _ = rec.log_static(path.clone(), &transform(&s.pose_world));
+            let h = crate::scene::STATION_HALF_MM as f32;
+            let _ = rec.log_static(
+                format!("{path}/table"),
+                &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -4.0]], [[h, h, 2.0]])
+                    .with_colors([colour])
+                    .with_fill_mode(rerun::components::FillMode::MajorWireframe)
+                    .with_labels([s.label.as_str()]),
+            );
+        }
+        for (k, j) in self.scene.joining.iter().enumerate() {
+            let path = format!("cell/scene/joining_{k}");
+            let _ = rec.log_static(path.clone(), &transform(&j.pose_world));
+            let _ = rec.log_static(
+                format!("{path}/zone"),
+                &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, 0.0]], [[130.0, 130.0, 40.0]])
+                    .with_colors([palette::joining()])
+                    .with_fill_mode(rerun::components::FillMode::MajorWireframe)
+                    .with_labels([j.label.as_str()]),
+            );
+        }
     }
 
     pub fn is_on(&self) -> bool {
@@ -259,8 +332,14 @@ impl Recorder {
         self.rec.is_some() && !self.parts_logged.contains(&(robot.to_string(), part.to_string()))
     }
 
+    /// Draws `part` in `robot`'s gripper: its outline as it really lies
+    /// (`part/edges`, the robot's colour; `part/sheet`), where the plan puts
+    /// it (`nominal/edges`, grey) and its error magnified
+    /// (`magnified/edges`, magenta); and in the plans view (`plans/<part>/part`).
+    /// The close-ups' cameras are framed on it (the layout is sent again
+    /// when a part's box is new).
     pub fn log_part(&mut self, robot: &str, part: &PartModel) {
-        let Some(rec) = &self.rec else { return };
+        let Some(rec) = self.rec.clone() else { return };
         self.parts_logged.insert((robot.to_string(), part.id.to_string()));
         let strips: Vec<Vec<[f32; 3]>> = part
             .loops
@@ -274,10 +353,34 @@ impl Recorder {
                 s
             })
             .collect();
-        let base = format!("cell/{robot}/gripper/part");
-        let _ = rec.log_static(format!("{base}/edges"), &rerun::LineStrips3D::new(strips).with_radii([0.3f32]));
+        let colour = palette::robot(self.robot_index(robot));
+        let gripper = format!("cell/{robot}/gripper");
+        let _ = rec.log_static(
+            format!("{gripper}/part/edges"),
+            &rerun::LineStrips3D::new(strips.clone()).with_radii([0.3f32]).with_colors([colour]),
+        );
         if let Some(mesh) = sheet_mesh(part) {
-            let _ = rec.log_static(format!("{base}/sheet"), &mesh);
+            let _ = rec.log_static(format!("{gripper}/part/sheet"), &mesh);
+        }
+        let _ = rec.log_static(
+            format!("{gripper}/nominal/edges"),
+            &rerun::LineStrips3D::new(strips.clone()).with_radii([0.2f32]).with_colors([palette::nominal()]),
+        );
+        let _ = rec.log_static(
+            format!("{gripper}/magnified/edges"),
+            &rerun::LineStrips3D::new(strips.clone()).with_radii([0.25f32]).with_colors([palette::magnified_error()]),
+        );
+        let _ = rec.log_static(
+            format!("plans/{}/part", part.id),
+            &rerun::LineStrips3D::new(strips).with_colors([palette::nominal()]).with_radii([0.3f32]),
+        );
+        let Some(b) = outline_box(part) else { return };
+        let known = self.framing.part_boxes.get(part.id.as_str()) == Some(&b)
+            && self.framing.robot_parts.get(robot).map(String::as_str) == Some(part.id.as_str());
+        if !known {
+            self.framing.part_boxes.insert(part.id.to_string(), b);
+            self.framing.robot_parts.insert(robot.to_string(), part.id.to_string());
+            self.send_layout();
         }
     }
 
@@ -312,10 +415,21 @@ impl Recorder {
                         Ok(a) => {
                             rec.set_time_sequence("trial", a.trial as i64);
                             if a.accepted {
-                                let _ = rec.log("errors/assembly_mm", &rerun::Scalars::new([a.assembly_error_mm]));
-                                let _ = rec.log(
+                                self.point(
+                                    &rec,
+                                    "errors/assembly_mm",
+                                    "",
+                                    "B on A, compensated",
+                                    0,
+                                    a.assembly_error_mm,
+                                );
+                                self.point(
+                                    &rec,
                                     "errors/assembly_uncompensated_mm",
-                                    &rerun::Scalars::new([a.uncompensated_error_mm]),
+                                    "",
+                                    "B on A, uncompensated",
+                                    3,
+                                    a.uncompensated_error_mm,
                                 );
                             } else {
                                 let _ = rec.log(
@@ -342,7 +456,17 @@ impl Recorder {
                     self.log_result(&rec, &r);
                     let s = self.spreads.entry((r.job.to_string(), r.robot.to_string())).or_default();
                     s.add(&r);
-                    s.log(&rec);
+                    let robot = r.robot.as_str();
+                    for (i, (name, v)) in s.current().into_iter().flatten().enumerate() {
+                        self.point(
+                            &rec,
+                            &format!("errors/{robot}/spread/{name}"),
+                            robot,
+                            &format!("{robot} {name}"),
+                            i,
+                            v,
+                        );
+                    }
                 }
             }
             keys::Topic::GraspPlans { .. } => match serde_json::from_slice::<SolveReply>(payload) {
@@ -366,6 +490,7 @@ impl Recorder {
                         "log/sequencer",
                         &rerun::TextLog::new(format!("[{}] {} {}", s.job, s.state, s.detail)).with_level(level),
                     );
+                    let _ = rec.log("status/job", &rerun::TextDocument::from_markdown(status_markdown(&s)));
                     if s.state == rfa_shared::msg::JobState::Failed {
                         let _ = rec.log(
                             "log/errors",
@@ -415,46 +540,52 @@ impl Recorder {
             &rerun::LineStrips3D::new(curves).with_colors([rerun::Color::from_rgb(90, 170, 90)]).with_radii([0.12f32]),
         );
         self.log_plans(&rec, reply, reply.grasps.first().map(|g| g.rank));
+        if let Some(b) = outline_box(part) {
+            self.framing.part_boxes.insert(part.id.to_string(), b);
+            self.send_layout();
+        }
     }
 
     /// Plans are static: they belong to a part version, not to a trial, so
-    /// they show on every timeline; a new solve replaces them.
+    /// they show on every timeline; a new solve replaces them. The chosen
+    /// grasp is bold and labelled, the other candidates faint and
+    /// unlabelled (labels would overlap), the rejected ones labelled with
+    /// why, in an entity the layouts hide until a person switches it on.
     fn log_plans(&self, rec: &rerun::RecordingStream, p: &SolveReply, chosen: Option<usize>) {
-        let n = p.grasps.len().max(1) as f32;
         let strips: Vec<Vec<[f32; 3]>> = p
             .grasps
             .iter()
+            .filter(|g| Some(g.rank) != chosen)
             .map(|g| closed_strip(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>()))
             .collect();
-        // Best rank blue, fading to grey.
-        let colors: Vec<rerun::Color> = p
-            .grasps
-            .iter()
-            .map(|g| {
-                let t = (g.rank as f32 - 1.0) / n;
-                rerun::Color::from_rgb((60.0 + 140.0 * t) as u8, (120.0 + 80.0 * t) as u8, (230.0 - 30.0 * t) as u8)
-            })
-            .collect();
-        let labels: Vec<String> = p.grasps.iter().map(|g| format!("#{} {:.1} mm", g.rank, g.perimeter_mm)).collect();
         let base = format!("plans/{}", p.part);
         let _ = rec.log_static(
             format!("{base}/candidates"),
-            &rerun::LineStrips3D::new(strips).with_colors(colors).with_labels(labels).with_radii([0.25f32]),
+            &rerun::LineStrips3D::new(strips).with_colors([palette::candidate()]).with_radii([0.15f32]),
         );
         let contacts: Vec<[f32; 3]> = p
             .grasps
             .iter()
+            .filter(|g| Some(g.rank) == chosen)
             .flat_map(|g| g.fingers.iter().flat_map(|fp| fp.contacts_mm.iter().map(|c| [f(c.x), f(c.y), 0.0])))
             .collect();
-        let _ = rec.log_static(format!("{base}/contacts"), &rerun::Points3D::new(contacts).with_radii([0.5f32]));
+        let _ = rec.log_static(
+            format!("{base}/contacts"),
+            &rerun::Points3D::new(contacts).with_radii([0.6f32]).with_colors([palette::chosen()]),
+        );
         if let Some(g) = chosen.and_then(|r| p.grasps.iter().find(|g| g.rank == r)) {
             let s = closed_strip(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>());
-            let _ = rec.log(
+            let predicted = g
+                .prediction
+                .as_ref()
+                .map(|pr| format!(", predicted 99 % error {:.3} mm", pr.error_p99_mm))
+                .unwrap_or_default();
+            let _ = rec.log_static(
                 format!("{base}/chosen"),
                 &rerun::LineStrips3D::new([s])
-                    .with_colors([rerun::Color::from_rgb(255, 80, 40)])
+                    .with_colors([palette::chosen()])
                     .with_radii([0.6f32])
-                    .with_labels([format!("chosen #{}", g.rank)]),
+                    .with_labels([format!("chosen #{}: {:.1} mm{predicted}", g.rank, g.perimeter_mm)]),
             );
         }
         if !p.rejected.is_empty() {
@@ -464,25 +595,34 @@ impl Recorder {
             let _ = rec.log_static(
                 format!("{base}/rejected"),
                 &rerun::LineStrips3D::new(strips)
-                    .with_colors([rerun::Color::from_rgb(200, 60, 60)])
+                    .with_colors([palette::rejected()])
                     .with_labels(labels)
                     .with_radii([0.15f32]),
             );
         }
     }
 
-    fn log_state(&self, rec: &rerun::RecordingStream, s: &RobotState) {
+    fn log_state(&mut self, rec: &rerun::RecordingStream, s: &RobotState) {
         rec.set_time_sequence("trial", s.trial as i64);
         rec.set_duration_secs("sim_time", s.simulated_time_s);
         let robot = s.robot.as_str();
+        let colour = palette::robot(self.robot_index(robot));
         // Transform tree: base in the world, tool in the base, fingers and
         // part in the tool frame.
+        let tool_in_base = s.base_pose_world.inverse() * s.tool_pose_world;
         let _ = rec.log(format!("cell/{robot}"), &transform(&s.base_pose_world));
-        let _ =
-            rec.log(format!("cell/{robot}/gripper"), &transform(&(s.base_pose_world.inverse() * s.tool_pose_world)));
+        let _ = rec.log(format!("cell/{robot}/gripper"), &transform(&tool_in_base));
+        // The arm, as a line from the base's shoulder to the tool: enough to
+        // see which robot holds what and where.
+        let t = tool_in_base.translation.vector;
+        let _ = rec.log(
+            format!("cell/{robot}/arm"),
+            &rerun::LineStrips3D::new([[[0.0, 0.0, 60.0], [0.0, 0.0, SHOULDER_MM], [f(t.x), f(t.y), f(t.z) + 40.0]]])
+                .with_radii([6.0f32])
+                .with_colors([colour]),
+        );
         for (i, (c, locked)) in s.finger_centres_mm.iter().zip(&s.fingers_locked).enumerate() {
-            let color =
-                if *locked { rerun::Color::from_rgb(40, 200, 80) } else { rerun::Color::from_rgb(230, 160, 30) };
+            let state = if *locked { palette::finger_locked() } else { palette::finger_moving() };
             let path = format!("cell/{robot}/gripper/finger_{i}");
             let _ = rec.log(path.clone(), &rerun::Transform3D::from_translation([f(c.x), f(c.y), f(c.z)]));
             // The groove (at the sheet) and the finger body above it.
@@ -492,13 +632,13 @@ impl Recorder {
                 format!("{path}/body"),
                 &rerun::Cylinders3D::from_lengths_and_radii([g, 15.0], [r, r + 1.5])
                     .with_centers([[0.0, 0.0, 0.0], [0.0, 0.0, g / 2.0 + 7.5]])
-                    .with_colors([color, rerun::Color::from_rgb(120, 120, 130)]),
+                    .with_colors([state, palette::finger_body()]),
             );
         }
         let colors: Vec<rerun::Color> = s
             .fingers_locked
             .iter()
-            .map(|l| if *l { rerun::Color::from_rgb(40, 200, 80) } else { rerun::Color::from_rgb(230, 160, 30) })
+            .map(|l| if *l { palette::finger_locked() } else { palette::finger_moving() })
             .collect();
         let _ = rec.log(
             format!("cell/{robot}/gripper/fingers"),
@@ -507,6 +647,42 @@ impl Recorder {
                 .with_colors(colors),
         );
         let _ = rec.log(format!("cell/{robot}/gripper/part"), &transform(&s.part_in_gripper));
+        if let Some(nominal) = &s.planned_part_in_gripper {
+            let _ = rec.log(format!("cell/{robot}/gripper/nominal"), &transform(nominal));
+            // The error from the plan, in the plan's frame, scaled up.
+            let e = nominal.inverse() * s.part_in_gripper;
+            let k = ERROR_MAGNIFICATION;
+            let magnified = nalgebra::Isometry3::new(e.translation.vector * k, e.rotation.scaled_axis() * k);
+            let _ = rec.log(format!("cell/{robot}/gripper/magnified"), &transform(&(nominal * magnified)));
+        }
+        if let (Some(part), Some(rank)) = (&s.part, s.grasp_rank) {
+            let drawn = (part.to_string(), rank);
+            if self.plan_drawn.get(robot) != Some(&drawn) {
+                if let Some(plan) = self.plans.get(part.as_str()).cloned() {
+                    self.log_plans(rec, &plan, Some(rank));
+                    if let Some(g) = plan.grasps.iter().find(|g| g.rank == rank) {
+                        // The planned finger centres, in the planned part frame.
+                        let _ = rec.log_static(
+                            format!("cell/{robot}/gripper/nominal/planned_fingers"),
+                            &rerun::Points3D::new(
+                                g.fingers.iter().map(|fp| [f(fp.centre_mm.x), f(fp.centre_mm.y), 0.0]),
+                            )
+                            .with_radii([f(g.finger_radius_mm)])
+                            .with_colors([palette::nominal()]),
+                        );
+                    }
+                    self.plan_drawn.insert(robot.to_string(), drawn);
+                }
+            }
+        }
+        if let Some(part) = &s.part {
+            if self.framing.robot_parts.get(robot).map(String::as_str) != Some(part.as_str())
+                && self.framing.part_boxes.contains_key(part.as_str())
+            {
+                self.framing.robot_parts.insert(robot.to_string(), part.to_string());
+                self.send_layout();
+            }
+        }
     }
 
     fn log_contacts(&self, rec: &rerun::RecordingStream, c: &ContactsMsg) {
@@ -527,20 +703,67 @@ impl Recorder {
         );
         let _ = rec.log(
             format!("cell/{robot}/gripper/contacts/normals"),
-            &rerun::Arrows3D::from_vectors(vecs).with_origins(pts),
+            &rerun::Arrows3D::from_vectors(vecs)
+                .with_origins(pts)
+                .with_colors([palette::force()])
+                .with_radii([0.25f32]),
         );
     }
 
-    fn log_result(&self, rec: &rerun::RecordingStream, r: &TrialResult) {
+    /// Logs one per-trial value at `path`, styled once: points in the
+    /// robot's colour (a value per trial, not a curve), `marker` telling
+    /// apart the axes of one robot, `name` in the legend.
+    pub(crate) fn point(
+        &mut self,
+        rec: &rerun::RecordingStream,
+        path: &str,
+        robot: &str,
+        name: &str,
+        marker: usize,
+        v: f64,
+    ) {
+        if self.styled.insert(path.to_string()) {
+            const MARKERS: [rerun::components::MarkerShape; 4] = [
+                rerun::components::MarkerShape::Circle,
+                rerun::components::MarkerShape::Diamond,
+                rerun::components::MarkerShape::Square,
+                rerun::components::MarkerShape::Cross,
+            ];
+            let colour = match robot {
+                "" => palette::nominal(),
+                r => palette::robot(self.robot_index(r)),
+            };
+            let _ = rec.log_static(
+                path,
+                &rerun::SeriesPoints::new()
+                    .with_colors([colour])
+                    .with_names([name])
+                    .with_markers([MARKERS[marker % MARKERS.len()]])
+                    .with_marker_sizes([3.0]),
+            );
+        }
+        let _ = rec.log(path, &rerun::Scalars::new([v]));
+    }
+
+    fn log_result(&mut self, rec: &rerun::RecordingStream, r: &TrialResult) {
         rec.set_time_sequence("trial", r.trial as i64);
-        for (name, v) in axes(&r.after) {
-            let _ = rec.log(format!("errors/after/{name}"), &rerun::Scalars::new([v]));
+        let robot = r.robot.as_str();
+        for (i, (name, v)) in axes(&r.after).into_iter().enumerate() {
+            self.point(rec, &format!("errors/{robot}/after/{name}"), robot, &format!("{robot} {name}"), i % 3, v);
         }
         let b = r.before;
-        let _ = rec.log("errors/before_mm", &rerun::Scalars::new([(b.x_mm.powi(2) + b.y_mm.powi(2)).sqrt()]));
-        let _ = rec.log("errors/final_mm", &rerun::Scalars::new([r.final_error_mm]));
-        let _ = rec.log("cycle/simulated_motion_s", &rerun::Scalars::new([r.simulated_time_s]));
-        let _ = rec.log("cycle/compute_s", &rerun::Scalars::new([r.compute_time_s]));
+        let before = (b.x_mm.powi(2) + b.y_mm.powi(2)).sqrt();
+        self.point(rec, &format!("errors/{robot}/before_mm"), robot, &format!("{robot} in-plane"), 0, before);
+        self.point(
+            rec,
+            &format!("errors/{robot}/final_mm"),
+            robot,
+            &format!("{robot} largest outline error"),
+            0,
+            r.final_error_mm,
+        );
+        let _ = rec.log(format!("cycle/{robot}/simulated_motion_s"), &rerun::Scalars::new([r.simulated_time_s]));
+        let _ = rec.log(format!("cycle/{robot}/compute_s"), &rerun::Scalars::new([r.compute_time_s]));
         let pts: Vec<[f32; 3]> =
             r.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
         let _ = rec.log(format!("trials/{}/final_contacts", r.robot), &rerun::Points3D::new(pts).with_radii([0.4f32]));
@@ -548,22 +771,50 @@ impl Recorder {
         if !r.held {
             let _ = rec.log(
                 "log/errors",
-                &rerun::TextLog::new(format!("trial {}: {}", r.trial, r.reason.clone().unwrap_or_default()))
+                &rerun::TextLog::new(format!("trial {} ({robot}): {}", r.trial, r.reason.clone().unwrap_or_default()))
                     .with_level(rerun::TextLogLevel::ERROR),
             );
         }
     }
 }
 
+/// The job's state machine as a person reads it: where the job is now
+/// (bold) among the steps of a trial, and why.
+fn status_markdown(s: &StatusMsg) -> String {
+    use rfa_shared::msg::JobState as S;
+    const STEPS: [S; 12] = [
+        S::CheckingServices,
+        S::FetchingPart,
+        S::Solving,
+        S::GraspChosen,
+        S::Grasping,
+        S::Measuring,
+        S::Estimating,
+        S::Presenting,
+        S::Verifying,
+        S::Joining,
+        S::Releasing,
+        S::Done,
+    ];
+    let steps: Vec<String> =
+        STEPS.iter().map(|step| if *step == s.state { format!("**▶ {step}**") } else { step.to_string() }).collect();
+    let trial = s.trial.map(|t| format!(", trial {t}")).unwrap_or_default();
+    let aside = if STEPS.contains(&s.state) { String::new() } else { format!("\n\n**{}**", s.state) };
+    format!("### job {}{trial}\n\n{}{aside}\n\n{}", s.job, steps.join(" → "), s.detail)
+}
+
 /// Running standard deviations of the per-trial errors (Welford).
 #[derive(Default)]
-struct Spreads {
+pub(crate) struct Spreads {
     n: u64,
     stats: [(f64, f64); 5],
 }
 
 impl Spreads {
     const NAMES: [&'static str; 5] = ["before_x_mm", "before_y_mm", "after_x_mm", "after_y_mm", "after_rz_mrad"];
+    /// The names of the spreads in mm, and in mrad (one plot per unit).
+    pub(crate) const MM: [&'static str; 4] = ["before_x_mm", "before_y_mm", "after_x_mm", "after_y_mm"];
+    pub(crate) const MRAD: [&'static str; 1] = ["after_rz_mrad"];
 
     fn add(&mut self, r: &TrialResult) {
         self.n += 1;
@@ -575,14 +826,15 @@ impl Spreads {
         }
     }
 
-    fn log(&self, rec: &rerun::RecordingStream) {
-        if self.n < 2 {
-            return;
-        }
-        for (name, s) in Self::NAMES.iter().zip(self.stats) {
-            let _ =
-                rec.log(format!("errors/spread/{name}"), &rerun::Scalars::new([(s.1 / (self.n - 1) as f64).sqrt()]));
-        }
+    /// The sample standard deviations so far, by name; none before two trials.
+    fn current(&self) -> Option<[(&'static str, f64); 5]> {
+        (self.n >= 2).then(|| {
+            let mut out = [("", 0.0); 5];
+            for (o, (name, s)) in out.iter_mut().zip(Self::NAMES.iter().zip(self.stats)) {
+                *o = (*name, (s.1 / (self.n - 1) as f64).sqrt());
+            }
+            out
+        })
     }
 }
 
@@ -612,6 +864,14 @@ pub fn sheet_mesh(part: &PartModel) -> Option<rerun::Mesh3D> {
             .with_triangle_indices(triangles)
             .with_albedo_factor(rerun::Rgba32::from_unmultiplied_rgba(170, 180, 195, 200)),
     )
+}
+
+/// The box of a part's outer loop in its frame (mm).
+fn outline_box(part: &PartModel) -> Option<layout::PartBox> {
+    let outer = part.loops.first()?;
+    Some(outer.vertices_mm.iter().fold([f64::MAX, f64::MAX, f64::MIN, f64::MIN], |b, v| {
+        [b[0].min(v.x), b[1].min(v.y), b[2].max(v.x), b[3].max(v.y)]
+    }))
 }
 
 fn transform(p: &nalgebra::Isometry3<f64>) -> rerun::Transform3D {
@@ -645,7 +905,7 @@ mod tests {
     fn malformed_messages_are_counted_not_fatal() {
         let dir = std::env::temp_dir().join(format!("rfa-rec-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut r = Recorder::new(&RerunMode::Save(dir.join("t.rrd")), "t").unwrap();
+        let mut r = Recorder::new(&RerunMode::Save(dir.join("t.rrd")), "t", &CellScene::default()).unwrap();
         r.handle("rfa/v1/t/robot/robot-a/state", b"{garbage");
         r.handle("rfa/v1/t/results/j/0", b"[]");
         r.handle("rfa/v1/t/unknown/x", b"whatever");

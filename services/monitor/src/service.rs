@@ -1,6 +1,7 @@
 //! Zenoh adapter of the monitor.
 
 use crate::recorder::{Recorder, RerunMode};
+use crate::scene::CellScene;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
 use rfa_shared::ids::{PartId, ServiceName};
 use rfa_shared::keys;
@@ -11,8 +12,16 @@ use std::time::Duration;
 /// so the last results of a run make it into the recording.
 pub const DRAIN_QUIET: Duration = Duration::from_millis(300);
 
-pub async fn run(bus: Bus, mode: RerunMode, instance: String, mut shutdown: Shutdown) -> Result<(), BusError> {
-    let mut recorder = Recorder::new(&mode, bus.cell().as_str()).map_err(|e| BusError::Zenoh(e.to_string()))?;
+/// Records the cell's traffic where `mode` says, around `scene` (the cell's
+/// bases, stations and joining poses), until `shutdown`, then drains.
+pub async fn run(
+    bus: Bus,
+    mode: RerunMode,
+    scene: CellScene,
+    instance: String,
+    mut shutdown: Shutdown,
+) -> Result<(), BusError> {
+    let mut recorder = Recorder::new(&mode, bus.cell().as_str(), &scene).map_err(|e| BusError::Zenoh(e.to_string()))?;
     let sub = bus.subscribe_raw(&keys::cell_all(bus.cell())).await?;
     let _alive = bus.declare_alive(ServiceName::Monitor, &instance).await?;
     tracing::info!(?mode, "monitor up");

@@ -18,7 +18,7 @@ use crate::journal::{Header, Journal, JournalError, Line};
 pub use crate::port::{CellPort, PortError};
 use crate::report::{max_vertex_error_mm, predicted_beside, summarize, RunContext};
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
-use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd, StationPose};
+use rfa_shared::config::{AssemblyConfig, ConfigDir, JobConfig, JobKind, JobSolver, PoseErrorStd};
 use rfa_shared::diagnosis::{alternatives, explain, summarize_checks, verdict, Solved, Verdict};
 use rfa_shared::ids::{JobId, PartId, RobotId, ServiceName};
 use rfa_shared::msg::{
@@ -26,7 +26,7 @@ use rfa_shared::msg::{
     MoveRequest, RunSummary, TrialResult,
 };
 use rfa_shared::part::PartModel;
-use rfa_shared::pose::{from_planar, planar, PoseError6};
+use rfa_shared::pose::{from_planar, PoseError6};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -75,10 +75,6 @@ pub fn estimate_part_in_gripper(
     let rot = nalgebra::Rotation2::new(angle);
     let t = cm - rot * cp;
     Some(from_planar(&Isometry2::new(t, angle)))
-}
-
-fn station_pose(s: &StationPose) -> Isometry3<f64> {
-    planar(s.x_mm, s.y_mm, s.rz_rad) * nalgebra::Translation3::new(0.0, 0.0, s.z_mm)
 }
 
 /// What one side of a job (a robot and its part) needs to grasp.
@@ -391,7 +387,7 @@ async fn run_grasp_trials<P: CellPort>(
         robot: &job.robot,
         part,
         grasp: chosen,
-        station: station_pose(&job.station),
+        station: job.station.pose(),
         placement_error: job.placement_error,
     };
     let (mut journal, seed, trials, done) = open_journal(job, opts)?;
@@ -437,7 +433,7 @@ fn assembly_error_mm(part_b: &PartModel, nominal_b_in_a: &Isometry3<f64>, actual
 
 /// Checks that every join point lies on the material of both parts once mated.
 fn check_joins(job: &JobConfig, asm: &AssemblyConfig, a: &PartModel, b: &PartModel) -> Result<(), String> {
-    let b_in_a = station_pose(&asm.b_in_a);
+    let b_in_a = asm.b_in_a.pose();
     let on_material = |part: &PartModel, p: &Point2<f64>| {
         part.loops.iter().enumerate().all(|(i, l)| rfa_shared::part::point_in_loop(p, l) == (i == 0))
     };
@@ -483,18 +479,18 @@ async fn run_assembly<P: CellPort>(
         robot: &job.robot,
         part: part_a,
         grasp: grasp_a,
-        station: station_pose(&job.station),
+        station: job.station.pose(),
         placement_error: job.placement_error,
     };
     let b = Side {
         robot: &asm.robot,
         part: part_b,
         grasp: grasp_b,
-        station: station_pose(&asm.station),
+        station: asm.station.pose(),
         placement_error: asm.placement_error,
     };
-    let joining = station_pose(&asm.joining_pose);
-    let b_in_a = station_pose(&asm.b_in_a);
+    let joining = asm.joining_pose.pose();
+    let b_in_a = asm.b_in_a.pose();
     let (mut journal, seed, trials, done) = open_journal(job, opts)?;
     let mut records: Vec<AssemblyTrialResult> =
         done.into_iter().filter_map(|l| if let Line::Assembly(r) = l { Some(r) } else { None }).collect();

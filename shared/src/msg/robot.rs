@@ -95,6 +95,14 @@ pub struct RobotState {
     pub part: Option<PartId>,
     #[serde(with = "pose::wire")]
     pub part_in_gripper: Isometry3<f64>,
+    /// Where the plan puts the part in the gripper frame (the grasp's
+    /// `gripper_in_part` inverted): the nominal the part's error is measured
+    /// from. `None` (or absent) when no grasp is under way.
+    #[serde(default, with = "pose::wire_option")]
+    pub planned_part_in_gripper: Option<Isometry3<f64>>,
+    /// The solver's rank of the grasp being executed.
+    #[serde(default)]
+    pub grasp_rank: Option<usize>,
 }
 
 /// Published on `gripper/<robot>/contacts`.
