@@ -252,6 +252,19 @@ pub struct SimConfig {
     /// slides (1: every step is the trust region).
     #[serde(default = "default_max_step_scale")]
     pub max_step_scale: u32,
+    /// Live pacing: simulated seconds per wall-clock second of the grasps'
+    /// live states (0.25: a 0.5 s grasp plays over 2 s, slow enough to
+    /// watch the fingers close). 0: as fast as the simulation runs (what a
+    /// cell without a watching viewer wants; results never depend on it).
+    /// `rfa run` / `rfa up` with a live `--rerun` (spawn, connect, serve)
+    /// use [`SimConfig::WATCHED_PACE`] when this is 0.
+    #[serde(default)]
+    pub live_pace: f64,
+}
+
+impl SimConfig {
+    /// The pace of a grasp watched live when `live_pace` is not set.
+    pub const WATCHED_PACE: f64 = 0.25;
 }
 
 fn default_max_step_scale() -> u32 {
@@ -605,6 +618,12 @@ impl ConfigDir {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(format!("{name} = {v} must be a positive number")));
             }
+        }
+        if !(cell.sim.live_pace.is_finite() && (0.0..=100.0).contains(&cell.sim.live_pace)) {
+            return Err(invalid(format!(
+                "sim.live_pace = {} must be between 0 (as fast as it runs) and 100 (simulated seconds per second)",
+                cell.sim.live_pace
+            )));
         }
         if !(1..=64).contains(&cell.sim.max_step_scale) {
             return Err(invalid(format!(

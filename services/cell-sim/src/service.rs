@@ -20,6 +20,29 @@ use rfa_shared::msg::{
 use std::sync::Arc;
 use tokio::sync::Mutex;
 
+/// Holds a grasp's live states back to `pace` simulated seconds per
+/// wall-clock second, so a person watching sees the fingers close; 0
+/// never waits. Only the publishing waits: the mechanics and their result
+/// are the same at any pace.
+struct LivePacer {
+    pace: f64,
+    start: std::time::Instant,
+}
+
+impl LivePacer {
+    fn new(pace: f64) -> LivePacer {
+        LivePacer { pace, start: std::time::Instant::now() }
+    }
+
+    /// Sleeps until simulated time `t_s` is due.
+    fn wait_for(&self, t_s: f64) {
+        if self.pace > 0.0 {
+            let due = self.start + std::time::Duration::from_secs_f64(t_s / self.pace);
+            std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+        }
+    }
+}
+
 enum Live {
     State(RobotState),
     Contacts(ContactsMsg),
@@ -38,6 +61,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
     let mut tasks = Vec::new();
     for rc in &cell.robots {
         let robot = Arc::new(SimRobot::from_config(&cell, &rc.id).expect("robot from its own config"));
+        let pace = cell.sim.live_pace;
         let robot_for_moves = robot.clone();
         let world = Arc::new(Mutex::new(RobotWorld::new(rc.id.clone(), robot.base_pose_world())));
         let busy = world.clone();
@@ -71,6 +95,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                         let groove = r.groove_height_mm;
                         let planned = req.grasp.gripper_in_part.inverse();
                         let rank = req.grasp.rank;
+                        let pacer = LivePacer::new(pace);
                         r.execute(&req, &mut |snap, gripper_world| {
                             let state = RobotState {
                                 robot: robot_id.clone(),
@@ -95,6 +120,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                             };
                             let _ = tx.blocking_send(Live::State(state));
                             let _ = tx.blocking_send(Live::Contacts(contacts));
+                            pacer.wait_for(snap.time_s);
                         })
                     });
                     let state_key = keys::robot_state(bus.cell(), &robot.robot.id);

@@ -38,7 +38,16 @@ pub fn spawn_service(
                 let limits = config.cell.solver_service.clone();
                 rfa_grasp_solver::service::run(bus, instance, timeout, limits, shutdown).await
             }
-            ServiceName::CellSim => rfa_cell_sim::service::run(bus, config.cell.clone(), instance, shutdown).await,
+            ServiceName::CellSim => {
+                let mut cell = config.cell.clone();
+                // A viewer watching this process's run live: grasps at a
+                // pace a person can follow (unless cell.toml sets one).
+                let live = matches!(rerun, RerunMode::Spawn | RerunMode::Connect(_) | RerunMode::Serve(_));
+                if live && cell.sim.live_pace == 0.0 {
+                    cell.sim.live_pace = rfa_shared::config::SimConfig::WATCHED_PACE;
+                }
+                rfa_cell_sim::service::run(bus, cell, instance, shutdown).await
+            }
             ServiceName::Sequencer => rfa_sequencer::service::run(bus, config, instance, shutdown).await,
             ServiceName::Monitor => {
                 let scene = rfa_monitor::CellScene::from_config(&config);

@@ -88,6 +88,9 @@ impl RerunMode {
 /// beyond it, so a long shift cannot exhaust the machine.
 pub const VIEWER_MEMORY_LIMIT: &str = "25%";
 
+/// How long closing a live recording waits for its viewer.
+const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Height of the drawn arms' shoulders above their bases (mm).
 const SHOULDER_MM: f32 = 450.0;
 
@@ -105,6 +108,8 @@ enum Kind {
 
 pub struct Recorder {
     pub(crate) rec: Option<rerun::RecordingStream>,
+    /// Streamed to a viewer (spawn, connect, serve), not to a file.
+    live: bool,
     kind: Kind,
     scene: CellScene,
     /// What the layout was last sent with: part boxes and who holds what.
@@ -226,6 +231,7 @@ impl Recorder {
         };
         let r = Recorder {
             rec,
+            live: matches!(mode, RerunMode::Spawn | RerunMode::Connect(_) | RerunMode::Serve(_)),
             kind: Kind::Fixed,
             scene: CellScene::default(),
             framing: Framing::default(),
@@ -317,8 +323,21 @@ impl Recorder {
     /// A served web viewer keeps running until this process ends.
     pub fn close(&mut self) {
         if let Some(rec) = self.rec.take() {
-            let _ = rec.flush_blocking();
-            drop(rec);
+            if self.live {
+                // A viewer that is gone (or never came) must not keep the
+                // cell from exiting: the SDK would wait for it forever.
+                if let Err(e) = rec.flush_with_timeout(LIVE_FLUSH_TIMEOUT) {
+                    tracing::warn!(
+                        "the Rerun viewer did not take the end of the recording within {} s ({e}); \
+                         what it has not received is dropped",
+                        LIVE_FLUSH_TIMEOUT.as_secs()
+                    );
+                    std::mem::forget(rec);
+                }
+            } else {
+                let _ = rec.flush_blocking();
+                drop(rec);
+            }
         }
         if let Some(mut child) = self.web_server.take() {
             let _ = std::process::Command::new("kill").args(["-KILL", "--", &format!("-{}", child.id())]).status();
