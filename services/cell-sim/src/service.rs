@@ -65,6 +65,10 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
         let robot_for_moves = robot.clone();
         let world = Arc::new(Mutex::new(RobotWorld::new(rc.id.clone(), robot.base_pose_world())));
         let busy = world.clone();
+        // The last live state of this robot's grasp: a move publishes it
+        // again at the pose reached, so a watcher sees the part carried.
+        let last_state: Arc<std::sync::Mutex<Option<RobotState>>> = Arc::new(std::sync::Mutex::new(None));
+        let last_for_grasps = last_state.clone();
         let b = bus.clone();
         let key = keys::robot_execute(bus.cell(), &rc.id);
         let task = bus
@@ -72,6 +76,7 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                 let robot = robot.clone();
                 let busy = busy.clone();
                 let bus = b.clone();
+                let last_state = last_for_grasps.clone();
                 async move {
                     robot.check_request(&req).map_err(|e| ErrorReply::bad_request(e.to_string()))?;
                     let fingerprint = request_fingerprint(&req);
@@ -127,7 +132,11 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
                     let contacts_key = keys::gripper_contacts(bus.cell(), &robot.robot.id);
                     while let Some(msg) = rx.recv().await {
                         let _ = match msg {
-                            Live::State(s) => bus.put(&state_key, &s).await,
+                            Live::State(s) => {
+                                let published = bus.put(&state_key, &s).await;
+                                *last_state.lock().unwrap_or_else(|p| p.into_inner()) = Some(s);
+                                published
+                            }
                             Live::Contacts(c) => bus.put(&contacts_key, &c).await,
                         };
                     }
@@ -140,16 +149,24 @@ pub async fn run(bus: Bus, cell: CellConfig, instance: String, mut shutdown: Shu
             .await?;
         tasks.push(task);
 
-        let (r, w) = (robot_for_moves.clone(), world.clone());
+        let (r, w, b) = (robot_for_moves.clone(), world.clone(), bus.clone());
         tasks.push(
             bus.serve(
                 &keys::robot_move(bus.cell(), &rc.id),
                 move |_key, req: MoveRequest| {
-                    let (robot, world) = (r.clone(), w.clone());
+                    let (robot, world, bus, last_state) = (r.clone(), w.clone(), b.clone(), last_state.clone());
                     async move {
                         let mut world = world.lock().await;
                         let (reached, time) = robot.move_tool(&world.tool_pose_world, &req.tool_target_world, req.seed);
                         let carried = world.moved(reached);
+                        let moved_state = last_state.lock().unwrap_or_else(|p| p.into_inner()).clone().map(|mut s| {
+                            s.tool_pose_world = reached;
+                            s.trial = req.trial;
+                            s
+                        });
+                        if let (Some(state), Some(_)) = (moved_state, &carried) {
+                            let _ = bus.put(&keys::robot_state(bus.cell(), &robot.robot.id), &state).await;
+                        }
                         Ok(MoveOutcome {
                             robot: robot.robot.id.clone(),
                             tool_pose_world: reached,
