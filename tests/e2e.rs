@@ -185,6 +185,14 @@ fn one_process_run_json_prints_one_summary_and_saves_a_recording() {
         assert_eq!(poses.get(&format!("/trials/{robot}/final_part_pose")), Some(&all), "{poses:?}");
     }
     assert_eq!(scalars.get("/errors/assembly_mm"), Some(&all), "{:?}", scalars.keys());
+    // ... and draws every trial's end state in the close-ups: the part where
+    // it ended, where the plan put it, and the contact forces.
+    for robot in ["robot-a", "robot-b"] {
+        for e in ["nominal", "magnified", "part"] {
+            assert_eq!(poses.get(&format!("/cell/{robot}/gripper/{e}")), Some(&all), "{e}: {:?}", poses.keys());
+        }
+        assert_eq!(contacts.get(&format!("/cell/{robot}/gripper/contacts/points")), Some(&all));
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 

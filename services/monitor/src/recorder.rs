@@ -665,15 +665,7 @@ impl Recorder {
                 .with_radii([f(s.finger_radius_mm)])
                 .with_colors(colors),
         );
-        let _ = rec.log(format!("cell/{robot}/gripper/part"), &transform(&s.part_in_gripper));
-        if let Some(nominal) = &s.planned_part_in_gripper {
-            let _ = rec.log(format!("cell/{robot}/gripper/nominal"), &transform(nominal));
-            // The error from the plan, in the plan's frame, scaled up.
-            let e = nominal.inverse() * s.part_in_gripper;
-            let k = ERROR_MAGNIFICATION;
-            let magnified = nalgebra::Isometry3::new(e.translation.vector * k, e.rotation.scaled_axis() * k);
-            let _ = rec.log(format!("cell/{robot}/gripper/magnified"), &transform(&(nominal * magnified)));
-        }
+        log_part_in_gripper(rec, robot, &s.part_in_gripper, s.planned_part_in_gripper.as_ref());
         if let (Some(part), Some(rank)) = (&s.part, s.grasp_rank) {
             let drawn = (part.to_string(), rank);
             if self.plan_drawn.get(robot) != Some(&drawn) {
@@ -707,26 +699,7 @@ impl Recorder {
     fn log_contacts(&self, rec: &rerun::RecordingStream, c: &ContactsMsg) {
         rec.set_time_sequence("trial", c.trial as i64);
         rec.set_duration_secs("sim_time", c.simulated_time_s);
-        let robot = c.robot.as_str();
-        let pts: Vec<[f32; 3]> =
-            c.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
-        // 1 mm of arrow per newton, so forces read off the grid.
-        let vecs: Vec<[f32; 3]> = c
-            .contacts
-            .iter()
-            .map(|k| [f(k.normal.x * k.force_n), f(k.normal.y * k.force_n), f(k.normal.z * k.force_n)])
-            .collect();
-        let _ = rec.log(
-            format!("cell/{robot}/gripper/contacts/points"),
-            &rerun::Points3D::new(pts.clone()).with_radii([0.4f32]),
-        );
-        let _ = rec.log(
-            format!("cell/{robot}/gripper/contacts/normals"),
-            &rerun::Arrows3D::from_vectors(vecs)
-                .with_origins(pts)
-                .with_colors([palette::force()])
-                .with_radii([0.25f32]),
-        );
+        log_contact_set(rec, c.robot.as_str(), &c.contacts);
     }
 
     /// Logs one per-trial value at `path`, styled once: points in the
@@ -787,6 +760,17 @@ impl Recorder {
             r.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
         let _ = rec.log(format!("trials/{}/final_contacts", r.robot), &rerun::Points3D::new(pts).with_radii([0.4f32]));
         let _ = rec.log(format!("trials/{}/final_part_pose", r.robot), &transform(&r.part_in_gripper_final));
+        // The end state in the close-ups too (a replayed journal has no live
+        // states): the nominal is the final pose less the After error
+        // (`PoseError6::between`: actual = nominal * error).
+        let a = &r.after;
+        let error = nalgebra::Isometry3::new(
+            nalgebra::Vector3::new(a.x_mm, a.y_mm, a.z_mm),
+            nalgebra::Vector3::new(a.rx_rad, a.ry_rad, a.rz_rad),
+        );
+        let nominal = r.part_in_gripper_final * error.inverse();
+        log_part_in_gripper(rec, robot, &r.part_in_gripper_final, Some(&nominal));
+        log_contact_set(rec, robot, &r.contacts);
         if !r.held {
             let _ = rec.log(
                 "log/errors",
@@ -883,6 +867,41 @@ pub fn sheet_mesh(part: &PartModel) -> Option<rerun::Mesh3D> {
             .with_triangle_indices(triangles)
             .with_albedo_factor(rerun::Rgba32::from_unmultiplied_rgba(170, 180, 195, 200)),
     )
+}
+
+/// A robot's contacts in its gripper frame: points, and the normal forces
+/// as arrows, 1 mm per newton so they read off the grid.
+fn log_contact_set(rec: &rerun::RecordingStream, robot: &str, contacts: &[rfa_shared::msg::ContactReport]) {
+    let pts: Vec<[f32; 3]> = contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
+    let vecs: Vec<[f32; 3]> = contacts
+        .iter()
+        .map(|k| [f(k.normal.x * k.force_n), f(k.normal.y * k.force_n), f(k.normal.z * k.force_n)])
+        .collect();
+    let _ = rec
+        .log(format!("cell/{robot}/gripper/contacts/points"), &rerun::Points3D::new(pts.clone()).with_radii([0.4f32]));
+    let _ = rec.log(
+        format!("cell/{robot}/gripper/contacts/normals"),
+        &rerun::Arrows3D::from_vectors(vecs).with_origins(pts).with_colors([palette::force()]).with_radii([0.25f32]),
+    );
+}
+
+/// Where the part lies in `robot`'s gripper (`part`), where the plan puts
+/// it (`nominal`) and its error from the plan magnified (`magnified`).
+fn log_part_in_gripper(
+    rec: &rerun::RecordingStream,
+    robot: &str,
+    part_in_gripper: &nalgebra::Isometry3<f64>,
+    nominal: Option<&nalgebra::Isometry3<f64>>,
+) {
+    let _ = rec.log(format!("cell/{robot}/gripper/part"), &transform(part_in_gripper));
+    if let Some(nominal) = nominal {
+        let _ = rec.log(format!("cell/{robot}/gripper/nominal"), &transform(nominal));
+        // The error from the plan, in the plan's frame, scaled up.
+        let e = nominal.inverse() * part_in_gripper;
+        let k = ERROR_MAGNIFICATION;
+        let magnified = nalgebra::Isometry3::new(e.translation.vector * k, e.rotation.scaled_axis() * k);
+        let _ = rec.log(format!("cell/{robot}/gripper/magnified"), &transform(&(nominal * magnified)));
+    }
 }
 
 /// The box of a part's outer loop in its frame (mm).
