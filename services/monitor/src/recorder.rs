@@ -88,6 +88,9 @@ impl RerunMode {
 /// beyond it, so a long shift cannot exhaust the machine.
 pub const VIEWER_MEMORY_LIMIT: &str = "25%";
 
+/// How often a recording to a file cuts its chunks.
+const FILE_FLUSH_TICK: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// How long closing a live recording waits for its viewer.
 const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
@@ -188,7 +191,22 @@ impl Recorder {
         let rec = match mode {
             RerunMode::Off => None,
             RerunMode::Save(path) => Some(
-                builder.save(path).map_err(|e| RecorderError::Save { path: path.clone(), message: e.to_string() })?,
+                // A file keeps an index entry per chunk in memory until its
+                // footer is written: fewer, larger chunks keep a long run's
+                // memory small (nobody watches a file live). The
+                // RERUN_FLUSH_* variables still override.
+                builder
+                    .batcher_config(
+                        rerun::log::ChunkBatcherConfig {
+                            flush_tick: FILE_FLUSH_TICK,
+                            flush_num_bytes: 8 * 1024 * 1024,
+                            ..rerun::log::ChunkBatcherConfig::DEFAULT
+                        }
+                        .apply_env()
+                        .unwrap_or_default(),
+                    )
+                    .save(path)
+                    .map_err(|e| RecorderError::Save { path: path.clone(), message: e.to_string() })?,
             ),
             RerunMode::Spawn => {
                 let opts = rerun::SpawnOptions { memory_limit: VIEWER_MEMORY_LIMIT.into(), ..Default::default() };
