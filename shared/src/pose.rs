@@ -102,6 +102,15 @@ impl PoseError6 {
         let r = d.rotation.scaled_axis();
         PoseError6 { x_mm: t.x, y_mm: t.y, z_mm: t.z, rx_rad: r.x, ry_rad: r.y, rz_rad: r.z }
     }
+
+    /// The error as a pose in the nominal frame, undoing [`PoseError6::between`]:
+    /// `actual = nominal * error.as_pose()`.
+    pub fn as_pose(&self) -> Isometry3<f64> {
+        Isometry3::new(
+            Vector3::new(self.x_mm, self.y_mm, self.z_mm),
+            Vector3::new(self.rx_rad, self.ry_rad, self.rz_rad),
+        )
+    }
 }
 
 #[cfg(test)]
@@ -119,6 +128,9 @@ mod tests {
         assert!((back.0.to_homogeneous() - p.to_homogeneous()).norm() < 1e-12);
         let e = PoseError6::between(&p, &(p * planar(0.1, 0.0, 0.002)));
         assert!((e.x_mm - 0.1).abs() < 1e-12 && (e.rz_rad - 0.002).abs() < 1e-12);
+        let actual = p * Isometry3::new(Vector3::new(0.3, -0.1, 0.05), Vector3::new(0.004, -0.003, 0.02));
+        let undone = p * PoseError6::between(&p, &actual).as_pose();
+        assert!((undone.to_homogeneous() - actual.to_homogeneous()).norm() < 1e-12);
         assert!(serde_json::from_str::<W>(r#"{"translation_mm":[0,0,0],"rotation_xyzw":[0,0,0,0]}"#).is_err());
     }
 }

@@ -183,9 +183,7 @@ impl Layout {
         let (stream, storage) = rerun::RecordingStreamBuilder::new(app).blueprint().memory()?;
         // The viewer tells blueprint data by this timeline.
         stream.set_time_sequence("blueprint", 0);
-        let (_, root_id) = node_path(&self.root, "root");
-        log_node(&stream, &self.root, "root")?;
-        let root: [u8; 16] = root_id;
+        let (_, root) = log_node(&stream, &self.root, "root")?;
         let viewport = bp::ViewportBlueprint::new()
             .with_root_container(bpc::RootContainer(root.into()))
             .with_auto_layout(bpc::AutoLayout(false.into()))
@@ -210,8 +208,14 @@ impl Layout {
     }
 }
 
-fn log_node(stream: &rerun::RecordingStream, node: &Node, place: &str) -> rerun::RecordingStreamResult<()> {
-    let (path, _) = node_path(node, place);
+/// Logs `node` (at `place` in the tree) and its children; returns its
+/// blueprint path and id.
+fn log_node(
+    stream: &rerun::RecordingStream,
+    node: &Node,
+    place: &str,
+) -> rerun::RecordingStreamResult<(String, [u8; 16])> {
+    let (path, id) = node_path(node, place);
     match node {
         Node::View(v) => {
             stream.log(
@@ -246,10 +250,8 @@ fn log_node(stream: &rerun::RecordingStream, node: &Node, place: &str) -> rerun:
             let mut included = Vec::new();
             for (i, child) in children.iter().enumerate() {
                 let child_place = format!("{place}/{i}");
-                log_node(stream, child, &child_place)?;
-                included.push(bpc::IncludedContent(
-                    rerun::EntityPath::from(node_path(child, &child_place).0).to_string().into(),
-                ));
+                let (child_path, _) = log_node(stream, child, &child_place)?;
+                included.push(bpc::IncludedContent(rerun::EntityPath::from(child_path).to_string().into()));
             }
             let kind = match arrange {
                 Arrange::Horizontal => bpc::ContainerKind::Horizontal,
@@ -266,10 +268,10 @@ fn log_node(stream: &rerun::RecordingStream, node: &Node, place: &str) -> rerun:
                 Arrange::Vertical => arch.with_row_shares(share_values.map(bpc::RowShare)),
                 Arrange::Tabs => arch,
             };
-            stream.log(path, &arch)?;
+            stream.log(path.clone(), &arch)?;
         }
     }
-    Ok(())
+    Ok((path, id))
 }
 
 #[cfg(test)]

@@ -35,11 +35,13 @@ pub fn chosen() -> Color {
 pub fn candidate() -> Color {
     Color::from_unmultiplied_rgba(120, 130, 160, 90)
 }
-pub fn finger_locked() -> Color {
-    Color::from_rgb(40, 200, 80)
-}
-pub fn finger_moving() -> Color {
-    Color::from_rgb(230, 160, 30)
+/// A finger: green once locked, amber while it moves.
+pub fn finger(locked: bool) -> Color {
+    if locked {
+        Color::from_rgb(40, 200, 80)
+    } else {
+        Color::from_rgb(230, 160, 30)
+    }
 }
 pub fn finger_body() -> Color {
     Color::from_rgb(120, 120, 130)

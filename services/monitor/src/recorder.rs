@@ -659,7 +659,7 @@ impl Recorder {
                 .with_colors([colour]),
         );
         for (i, (c, locked)) in s.finger_centres_mm.iter().zip(&s.fingers_locked).enumerate() {
-            let state = if *locked { palette::finger_locked() } else { palette::finger_moving() };
+            let state = palette::finger(*locked);
             let path = format!("cell/{robot}/gripper/finger_{i}");
             let _ = rec.log(path.clone(), &rerun::Transform3D::from_translation([f(c.x), f(c.y), f(c.z)]));
             // The groove (at the sheet) and the finger body above it.
@@ -672,11 +672,7 @@ impl Recorder {
                     .with_colors([state, palette::finger_body()]),
             );
         }
-        let colors: Vec<rerun::Color> = s
-            .fingers_locked
-            .iter()
-            .map(|l| if *l { palette::finger_locked() } else { palette::finger_moving() })
-            .collect();
+        let colors: Vec<rerun::Color> = s.fingers_locked.iter().map(|l| palette::finger(*l)).collect();
         let _ = rec.log(
             format!("cell/{robot}/gripper/fingers"),
             &rerun::Points3D::new(s.finger_centres_mm.iter().map(|p| [f(p.x), f(p.y), f(p.z)]))
@@ -774,19 +770,15 @@ impl Recorder {
         );
         let _ = rec.log(format!("cycle/{robot}/simulated_motion_s"), &rerun::Scalars::new([r.simulated_time_s]));
         let _ = rec.log(format!("cycle/{robot}/compute_s"), &rerun::Scalars::new([r.compute_time_s]));
-        let pts: Vec<[f32; 3]> =
-            r.contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
-        let _ = rec.log(format!("trials/{}/final_contacts", r.robot), &rerun::Points3D::new(pts).with_radii([0.4f32]));
+        let _ = rec.log(
+            format!("trials/{}/final_contacts", r.robot),
+            &rerun::Points3D::new(contact_points(&r.contacts)).with_radii([0.4f32]),
+        );
         let _ = rec.log(format!("trials/{}/final_part_pose", r.robot), &transform(&r.part_in_gripper_final));
         // The end state in the close-ups too (a replayed journal has no live
         // states): the nominal is the final pose less the After error
-        // (`PoseError6::between`: actual = nominal * error).
-        let a = &r.after;
-        let error = nalgebra::Isometry3::new(
-            nalgebra::Vector3::new(a.x_mm, a.y_mm, a.z_mm),
-            nalgebra::Vector3::new(a.rx_rad, a.ry_rad, a.rz_rad),
-        );
-        let nominal = r.part_in_gripper_final * error.inverse();
+        // (`PoseError6::as_pose`: actual = nominal * error).
+        let nominal = r.part_in_gripper_final * r.after.as_pose().inverse();
         log_part_in_gripper(rec, robot, &r.part_in_gripper_final, Some(&nominal));
         log_contact_set(rec, robot, &r.contacts);
         if !r.held {
@@ -887,10 +879,14 @@ pub fn sheet_mesh(part: &PartModel) -> Option<rerun::Mesh3D> {
     )
 }
 
+fn contact_points(contacts: &[rfa_shared::msg::ContactReport]) -> Vec<[f32; 3]> {
+    contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect()
+}
+
 /// A robot's contacts in its gripper frame: points, and the normal forces
 /// as arrows, 1 mm per newton so they read off the grid.
 fn log_contact_set(rec: &rerun::RecordingStream, robot: &str, contacts: &[rfa_shared::msg::ContactReport]) {
-    let pts: Vec<[f32; 3]> = contacts.iter().map(|k| [f(k.point_mm.x), f(k.point_mm.y), f(k.point_mm.z)]).collect();
+    let pts = contact_points(contacts);
     let vecs: Vec<[f32; 3]> = contacts
         .iter()
         .map(|k| [f(k.normal.x * k.force_n), f(k.normal.y * k.force_n), f(k.normal.z * k.force_n)])
