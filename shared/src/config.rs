@@ -297,6 +297,30 @@ fn default_publish_every() -> u64 {
     50
 }
 
+/// How the monitor records (`[monitor]` of cell.toml, optional).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MonitorConfig {
+    /// A recording to a file (`--rerun save F.rrd`) goes on in `F-2.rrd`,
+    /// `F-3.rrd`, ... after this many trials, each file complete on its own
+    /// (the cell, the layout, the parts and plans drawn again): the Rerun SDK
+    /// keeps an index entry per chunk in memory until a file is closed
+    /// (about 80 KiB a trial), so this bounds a long run's memory. 0: one
+    /// file, however long the run.
+    #[serde(default = "default_trials_per_file")]
+    pub trials_per_file: usize,
+}
+
+fn default_trials_per_file() -> usize {
+    200
+}
+
+impl Default for MonitorConfig {
+    fn default() -> Self {
+        MonitorConfig { trials_per_file: default_trials_per_file() }
+    }
+}
+
 /// What one grasp-solver instance accepts from the network
 /// (`[solver_service]` of cell.toml, optional): requests come from anyone on
 /// the bus, so their cost is bounded before any work.
@@ -356,6 +380,8 @@ pub struct CellConfig {
     pub sim: SimConfig,
     #[serde(default)]
     pub solver_service: SolverServiceConfig,
+    #[serde(default)]
+    pub monitor: MonitorConfig,
 }
 
 impl CellConfig {

@@ -53,17 +53,30 @@ for want in \
     fail=1
   fi
 done
-# Ctrl-C closes the recording properly: `rfa up` recording a job, then SIGINT.
+# Ctrl-C closes the recording properly: `rfa up` recording a job, then
+# SIGINT; with a next file every trial (`[monitor] trials_per_file = 1`),
+# each of the job's two files verifies and shows the cell.
 RRD2=$TARGET/recording-ctrl-c.rrd
-rm -f "$RRD2"
+rm -f "$TARGET"/recording-ctrl-c*.rrd
+CONFIG=$TARGET/recording-config
+rm -rf "$CONFIG"
+cp -r cell-config "$CONFIG"
+sed -i 's/^trials_per_file = .*/trials_per_file = 1/' "$CONFIG/cell.toml"
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
-"$RFA" up --listen "tcp/127.0.0.1:$PORT" --rerun save "$RRD2" --config cell-config 2>"$TARGET/recording-up.log" &
+"$RFA" up --listen "tcp/127.0.0.1:$PORT" --rerun save "$RRD2" --config "$CONFIG" 2>"$TARGET/recording-up.log" &
 UP=$!
-timeout 600 "$RFA" job --connect "tcp/127.0.0.1:$PORT" --trials 2 --json --config cell-config >/dev/null 2>>"$TARGET/recording-up.log"
+timeout 600 "$RFA" job --connect "tcp/127.0.0.1:$PORT" --trials 2 --json --config "$CONFIG" >/dev/null 2>>"$TARGET/recording-up.log"
 kill -INT $UP
 timeout 120 tail --pid=$UP -f /dev/null
 wait $UP
 UP=
-"$VENV/bin/rerun" rrd verify "$RRD2" || { echo "recording closed by Ctrl-C fails verification" >&2; fail=1; }
+for f in "$RRD2" "$TARGET/recording-ctrl-c-2.rrd"; do
+  "$VENV/bin/rerun" rrd verify "$f" || { echo "$f (closed by Ctrl-C, or by the next file) fails verification" >&2; fail=1; }
+  printed=$("$VENV/bin/rerun" rrd print "$f" 2>&1 || true)
+  for want in "/cell/scene/robot-a/base - .*Boxes3D:half_sizes" "/viewport - .*ViewportBlueprint" \
+    "/cell/robot-a/gripper/part/edges - .*LineStrips3D:strips" "/trials/robot-a/final_part_pose - .*Transform3D:translation"; do
+    grep -Eq -- "$want" <<<"$printed" || { echo "$f lacks: $want" >&2; fail=1; }
+  done
+done
 [ $fail -eq 0 ] && echo "recording check: ok"
 exit $fail

@@ -51,7 +51,7 @@ pub fn spawn_service(
             ServiceName::Sequencer => rfa_sequencer::service::run(bus, config, instance, shutdown).await,
             ServiceName::Monitor => {
                 let scene = rfa_monitor::CellScene::from_config(&config);
-                rfa_monitor::service::run(bus, rerun, scene, instance, shutdown).await
+                rfa_monitor::service::run(bus, rerun, scene, config.cell.monitor.clone(), instance, shutdown).await
             }
         }
     })

@@ -287,6 +287,18 @@ mod tests {
         assert_eq!(&a[14..15], "4", "{a}");
         assert!("89ab".contains(&a[19..20]), "{a}");
     }
+
+    #[test]
+    fn a_robot_is_framed_again_only_when_its_part_or_the_parts_outline_is_new() {
+        let mut f = Framing::default();
+        assert!(!f.frame("robot-a", "plate", None), "no outline known yet: nothing to frame on");
+        assert!(f.frame("robot-a", "plate", Some([0.0, 0.0, 10.0, 5.0])));
+        assert!(!f.frame("robot-a", "plate", Some([0.0, 0.0, 10.0, 5.0])));
+        assert!(!f.frame("robot-a", "plate", None));
+        assert!(f.frame("robot-b", "plate", None), "robot-b takes a part whose outline is known");
+        assert!(f.frame("robot-a", "plate", Some([0.0, 0.0, 12.0, 5.0])), "the part was edited");
+        assert_eq!(f.robot_parts.get("robot-b").map(String::as_str), Some("plate"));
+    }
 }
 
 /// A box in a part's frame (mm): `[min_x, min_y, max_x, max_y]` of its outline.
@@ -323,6 +335,24 @@ pub struct Framing {
     pub part_boxes: std::collections::BTreeMap<String, PartBox>,
     /// The part each robot holds (or last held).
     pub robot_parts: std::collections::BTreeMap<String, String>,
+}
+
+impl Framing {
+    /// Frames `robot`'s close-up on `part`: with `outline` (the part's box,
+    /// when its model is drawn) it is recorded; without, the robot is framed
+    /// on the part only once its box is known. Returns whether the framing
+    /// changed, that is, whether the layout must be sent again.
+    pub fn frame(&mut self, robot: &str, part: &str, outline: Option<PartBox>) -> bool {
+        let mut changed = false;
+        if let Some(b) = outline {
+            changed |= self.part_boxes.insert(part.to_string(), b) != Some(b);
+        }
+        if self.part_boxes.contains_key(part) && self.robot_parts.get(robot).map(String::as_str) != Some(part) {
+            self.robot_parts.insert(robot.to_string(), part.to_string());
+            changed = true;
+        }
+        changed
+    }
 }
 
 /// The layout of a job's recording (`docs/monitoring.md`): on the left the

@@ -31,5 +31,5 @@ pub mod scene;
 #[cfg(feature = "service")]
 pub mod service;
 
-pub use recorder::{Recorder, RecorderError, RerunMode, RerunModeError};
+pub use recorder::{recording_files, Recorder, RecorderError, RerunMode, RerunModeError};
 pub use scene::CellScene;

@@ -29,7 +29,7 @@ fn error6(v: f64) -> Value {
     json!({ "x_mm": v, "y_mm": v, "z_mm": 0.0, "rx_rad": 0.0, "ry_rad": 0.0, "rz_rad": v })
 }
 
-fn trial_result(trial: u64, v: f64, contacts: usize) -> Value {
+pub(crate) fn trial_result(trial: u64, v: f64, contacts: usize) -> Value {
     json!({
         "job": "prop-job", "trial": trial, "robot": "robot-a", "part": "plate", "mode": "inside-out",
         "held": true, "reason": null, "before": error6(v), "after": error6(v * 1e-3),
@@ -38,7 +38,7 @@ fn trial_result(trial: u64, v: f64, contacts: usize) -> Value {
     })
 }
 
-fn robot_state(trial: u64, v: f64, fingers: usize) -> Value {
+pub(crate) fn robot_state(trial: u64, v: f64, fingers: usize) -> Value {
     json!({
         "robot": "robot-a", "trial": trial, "simulated_time_s": v, "base_pose_world": pose(0.0),
         "tool_pose_world": pose(v), "finger_centres_mm": vec![[v, v, 0.0]; fingers],

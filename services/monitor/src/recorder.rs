@@ -21,7 +21,9 @@ use crate::scene::CellScene;
 use rfa_shared::keys;
 use rfa_shared::msg::{AssemblyTrialResult, ContactsMsg, RobotState, SolveReply, StatusMsg, TrialResult};
 use rfa_shared::part::PartModel;
-use std::collections::{HashMap, HashSet};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
 
 /// Where the recording goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,6 +133,54 @@ pub struct Recorder {
     spreads: HashMap<(String, String), Spreads>,
     /// Messages that could not be decoded.
     pub rejected: u64,
+    /// The file being written (`--rerun save`) and when the next one starts.
+    files: Option<FileSet>,
+    /// Everything logged static so far, per entity and component (the
+    /// latest of each): a file that follows another gets it again, so that
+    /// each file shows the cell on its own.
+    statics: RefCell<BTreeMap<String, BTreeMap<String, rerun::SerializedComponentBatch>>>,
+}
+
+/// A recording to files `F.rrd`, `F-2.rrd`, ...: the next file starts when
+/// a trial begins after `trials_per_file` trials in this one.
+#[derive(Debug)]
+struct FileSet {
+    first: PathBuf,
+    /// Files started so far (1: only `first`).
+    started: u32,
+    /// 0: never a next file.
+    trials_per_file: usize,
+    /// Trials this file holds, and the one the last message named.
+    trials_in_file: usize,
+    current_trial: Option<u64>,
+}
+
+/// The files a recording to `first` was written to, in order: `first`
+/// (`F.rrd`), then `F-2.rrd`, `F-3.rrd`, ... as long as they exist
+/// (`[monitor] trials_per_file` of cell.toml).
+pub fn recording_files(first: &Path) -> Vec<PathBuf> {
+    let mut files = vec![first.to_path_buf()];
+    for n in 2.. {
+        let next = nth_file(first, n);
+        if !next.exists() {
+            break;
+        }
+        files.push(next);
+    }
+    files
+}
+
+/// The `n`th file (from 1) of a recording to `first`: `F.rrd`, `F-2.rrd`, ...
+fn nth_file(first: &Path, n: u32) -> PathBuf {
+    if n <= 1 {
+        return first.to_path_buf();
+    }
+    let stem = first.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = match first.extension() {
+        Some(ext) => format!("{stem}-{n}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{n}"),
+    };
+    first.with_file_name(name)
 }
 
 /// A pose error's six components by their entity names (mm, mrad).
@@ -260,15 +310,99 @@ impl Recorder {
             web_server,
             spreads: HashMap::new(),
             rejected: 0,
+            files: match mode {
+                RerunMode::Save(path) => Some(FileSet {
+                    first: path.clone(),
+                    started: 1,
+                    trials_per_file: 0,
+                    trials_in_file: 0,
+                    current_trial: None,
+                }),
+                _ => None,
+            },
+            statics: RefCell::new(BTreeMap::new()),
         };
         if let Some(rec) = &r.rec {
             if let Some(layout) = layout {
                 let _ = layout.send(rec);
             }
-            let _ = rec.log_static("cell", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
-            let _ = rec.log_static("plans", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
+            let _ = r.log_static(rec, "cell", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
+            let _ = r.log_static(rec, "plans", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
         }
         Ok(r)
+    }
+
+    /// A recording to a file goes on in the next file (`F-2.rrd`, ...)
+    /// after every `trials` trials (0: one file). Each file is closed with
+    /// its footer and holds the cell, the layout and every part and plan
+    /// drawn so far; the trials' data and series go to the file of their
+    /// trial. Files share one recording id: a viewer given several merges
+    /// them into one recording.
+    pub fn rotate_files_every(&mut self, trials: usize) {
+        if let Some(files) = &mut self.files {
+            files.trials_per_file = trials;
+        }
+    }
+
+    /// Logs `arch` static at `path`; a recording to files keeps it for the
+    /// next file.
+    fn log_static(
+        &self,
+        rec: &rerun::RecordingStream,
+        path: impl Into<String>,
+        arch: &impl rerun::AsComponents,
+    ) -> rerun::RecordingStreamResult<()> {
+        let path = path.into();
+        if self.files.is_none() {
+            return rec.log_static(path, arch);
+        }
+        let batches = arch.as_serialized_batches();
+        let mut statics = self.statics.borrow_mut();
+        let kept = statics.entry(path.clone()).or_default();
+        for b in &batches {
+            kept.insert(b.descriptor.component.to_string(), b.clone());
+        }
+        rec.log_static(path, &batches)
+    }
+
+    /// Sets the `trial` timeline; a message of a trial that would be one
+    /// too many for the current file starts the next file first.
+    fn at_trial(&mut self, rec: &rerun::RecordingStream, trial: u64) {
+        if let Some(files) = &mut self.files {
+            if files.current_trial != Some(trial) {
+                files.current_trial = Some(trial);
+                files.trials_in_file += 1;
+                if files.trials_per_file > 0 && files.trials_in_file > files.trials_per_file {
+                    files.trials_in_file = 1;
+                    files.started += 1;
+                    let next = nth_file(&files.first, files.started);
+                    self.next_file(rec, &next);
+                }
+            }
+        }
+        rec.set_time_sequence("trial", trial as i64);
+    }
+
+    /// Closes the current file (its footer written) and goes on in `next`,
+    /// with everything static logged so far and the layout. A file that
+    /// cannot be created leaves the recording in the current one.
+    fn next_file(&self, rec: &rerun::RecordingStream, next: &Path) {
+        let sink = match rerun::sink::FileSink::new(next) {
+            Ok(sink) => sink,
+            Err(e) => {
+                tracing::warn!(
+                    "monitor: cannot start {}: {e}; the recording goes on in the current file",
+                    next.display()
+                );
+                return;
+            }
+        };
+        rec.set_sink(Box::new(sink));
+        tracing::info!("monitor: the recording goes on in {}", next.display());
+        for (path, batches) in self.statics.borrow().iter() {
+            let _ = rec.log_static(path.clone(), &batches.values().cloned().collect::<Vec<_>>());
+        }
+        self.send_layout();
     }
 
     /// Sends this recording's layout as it stands: the cell's, framed on
@@ -298,8 +432,9 @@ impl Recorder {
         let Some(rec) = &self.rec else { return };
         for (i, (robot, base)) in self.scene.robots.iter().enumerate() {
             let path = format!("cell/scene/{robot}");
-            let _ = rec.log_static(path.clone(), &transform(base));
-            let _ = rec.log_static(
+            let _ = self.log_static(rec, path.clone(), &transform(base));
+            let _ = self.log_static(
+                rec,
                 format!("{path}/base"),
                 &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, 30.0]], [[110.0, 110.0, 30.0]])
                     .with_colors([palette::robot(i)])
@@ -310,9 +445,10 @@ impl Recorder {
             let colour =
                 s.robot.as_ref().map(|r| palette::robot(self.robot_index(r.as_str()))).unwrap_or(palette::nominal());
             let path = format!("cell/scene/station_{k}");
-            let _ = rec.log_static(path.clone(), &transform(&s.pose_world));
+            let _ = self.log_static(rec, path.clone(), &transform(&s.pose_world));
             let h = crate::scene::STATION_HALF_MM as f32;
-            let _ = rec.log_static(
+            let _ = self.log_static(
+                rec,
                 format!("{path}/table"),
                 &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -4.0]], [[h, h, 2.0]])
                     .with_colors([colour])
@@ -322,8 +458,9 @@ impl Recorder {
         }
         for (k, j) in self.scene.joining.iter().enumerate() {
             let path = format!("cell/scene/joining_{k}");
-            let _ = rec.log_static(path.clone(), &transform(&j.pose_world));
-            let _ = rec.log_static(
+            let _ = self.log_static(rec, path.clone(), &transform(&j.pose_world));
+            let _ = self.log_static(
+                rec,
                 format!("{path}/zone"),
                 &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, 0.0]], [[130.0, 130.0, 40.0]])
                     .with_colors([palette::joining()])
@@ -392,31 +529,31 @@ impl Recorder {
             .collect();
         let colour = palette::robot(self.robot_index(robot));
         let gripper = format!("cell/{robot}/gripper");
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            &rec,
             format!("{gripper}/part/edges"),
             &rerun::LineStrips3D::new(strips.clone()).with_radii([0.3f32]).with_colors([colour]),
         );
         if let Some(mesh) = sheet_mesh(part) {
-            let _ = rec.log_static(format!("{gripper}/part/sheet"), &mesh);
+            let _ = self.log_static(&rec, format!("{gripper}/part/sheet"), &mesh);
         }
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            &rec,
             format!("{gripper}/nominal/edges"),
             &rerun::LineStrips3D::new(strips.clone()).with_radii([0.2f32]).with_colors([palette::nominal()]),
         );
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            &rec,
             format!("{gripper}/magnified/edges"),
             &rerun::LineStrips3D::new(strips.clone()).with_radii([0.25f32]).with_colors([palette::magnified_error()]),
         );
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            &rec,
             format!("plans/{}/part", part.id),
             &rerun::LineStrips3D::new(strips).with_colors([palette::nominal()]).with_radii([0.3f32]),
         );
         let Some(b) = outline_box(part) else { return };
-        let known = self.framing.part_boxes.get(part.id.as_str()) == Some(&b)
-            && self.framing.robot_parts.get(robot).map(String::as_str) == Some(part.id.as_str());
-        if !known {
-            self.framing.part_boxes.insert(part.id.to_string(), b);
-            self.framing.robot_parts.insert(robot.to_string(), part.id.to_string());
+        if self.framing.frame(robot, part.id.as_str(), Some(b)) {
             self.send_layout();
         }
     }
@@ -450,7 +587,7 @@ impl Recorder {
                     Ok(r) => vec![r],
                     Err(e) => match serde_json::from_slice::<AssemblyTrialResult>(payload) {
                         Ok(a) => {
-                            rec.set_time_sequence("trial", a.trial as i64);
+                            self.at_trial(&rec, a.trial as u64);
                             if a.accepted {
                                 self.point(
                                     &rec,
@@ -521,7 +658,7 @@ impl Recorder {
                         rerun::TextLogLevel::INFO
                     };
                     if let Some(t) = s.trial {
-                        rec.set_time_sequence("trial", t as i64);
+                        self.at_trial(&rec, t as u64);
                     }
                     let _ = rec.log(
                         "log/sequencer",
@@ -567,12 +704,14 @@ impl Recorder {
         let Some(rec) = self.rec.clone() else { return };
         let base = format!("plans/{}", part.id);
         let loops: Vec<Vec<[f32; 3]>> = part.loops.iter().map(|l| closed_strip(&l.vertices_mm)).collect();
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            &rec,
             format!("{base}/part"),
             &rerun::LineStrips3D::new(loops).with_colors([rerun::Color::from_rgb(150, 150, 150)]).with_radii([0.3f32]),
         );
         let curves: Vec<Vec<[f32; 3]>> = centre_curves_mm.iter().map(|c| closed_strip(c)).collect();
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            &rec,
             format!("{base}/centre_curves"),
             &rerun::LineStrips3D::new(curves).with_colors([rerun::Color::from_rgb(90, 170, 90)]).with_radii([0.12f32]),
         );
@@ -596,7 +735,8 @@ impl Recorder {
             .map(|g| closed_strip(&g.fingers.iter().map(|fp| fp.centre_mm).collect::<Vec<_>>()))
             .collect();
         let base = format!("plans/{}", p.part);
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            rec,
             format!("{base}/candidates"),
             &rerun::LineStrips3D::new(strips).with_colors([palette::candidate()]).with_radii([0.15f32]),
         );
@@ -606,7 +746,8 @@ impl Recorder {
             .filter(|g| Some(g.rank) == chosen)
             .flat_map(|g| g.fingers.iter().flat_map(|fp| fp.contacts_mm.iter().map(|c| [f(c.x), f(c.y), 0.0])))
             .collect();
-        let _ = rec.log_static(
+        let _ = self.log_static(
+            rec,
             format!("{base}/contacts"),
             &rerun::Points3D::new(contacts).with_radii([0.6f32]).with_colors([palette::chosen()]),
         );
@@ -617,7 +758,8 @@ impl Recorder {
                 .as_ref()
                 .map(|pr| format!(", predicted 99 % error {:.3} mm", pr.error_p99_mm))
                 .unwrap_or_default();
-            let _ = rec.log_static(
+            let _ = self.log_static(
+                rec,
                 format!("{base}/chosen"),
                 &rerun::LineStrips3D::new([s])
                     .with_colors([palette::chosen()])
@@ -629,7 +771,8 @@ impl Recorder {
             let strips: Vec<Vec<[f32; 3]>> = p.rejected.iter().map(|r| closed_strip(&r.centres_mm)).collect();
             let labels: Vec<String> =
                 p.rejected.iter().map(|r| format!("rejected: {} ({:.1} mm)", r.reason, r.perimeter_mm)).collect();
-            let _ = rec.log_static(
+            let _ = self.log_static(
+                rec,
                 format!("{base}/rejected"),
                 &rerun::LineStrips3D::new(strips)
                     .with_colors([palette::rejected()])
@@ -640,7 +783,7 @@ impl Recorder {
     }
 
     fn log_state(&mut self, rec: &rerun::RecordingStream, s: &RobotState) {
-        rec.set_time_sequence("trial", s.trial as i64);
+        self.at_trial(rec, s.trial as u64);
         rec.set_duration_secs("sim_time", s.simulated_time_s);
         let robot = s.robot.as_str();
         let colour = palette::robot(self.robot_index(robot));
@@ -687,7 +830,8 @@ impl Recorder {
                     self.log_plans(rec, &plan, Some(rank));
                     if let Some(g) = plan.grasps.iter().find(|g| g.rank == rank) {
                         // The planned finger centres, in the planned part frame.
-                        let _ = rec.log_static(
+                        let _ = self.log_static(
+                            rec,
                             format!("cell/{robot}/gripper/nominal/planned_fingers"),
                             &rerun::Points3D::new(
                                 g.fingers.iter().map(|fp| [f(fp.centre_mm.x), f(fp.centre_mm.y), 0.0]),
@@ -701,17 +845,14 @@ impl Recorder {
             }
         }
         if let Some(part) = &s.part {
-            if self.framing.robot_parts.get(robot).map(String::as_str) != Some(part.as_str())
-                && self.framing.part_boxes.contains_key(part.as_str())
-            {
-                self.framing.robot_parts.insert(robot.to_string(), part.to_string());
+            if self.framing.frame(robot, part.as_str(), None) {
                 self.send_layout();
             }
         }
     }
 
-    fn log_contacts(&self, rec: &rerun::RecordingStream, c: &ContactsMsg) {
-        rec.set_time_sequence("trial", c.trial as i64);
+    fn log_contacts(&mut self, rec: &rerun::RecordingStream, c: &ContactsMsg) {
+        self.at_trial(rec, c.trial as u64);
         rec.set_duration_secs("sim_time", c.simulated_time_s);
         log_contact_set(rec, c.robot.as_str(), &c.contacts);
     }
@@ -739,7 +880,8 @@ impl Recorder {
                 "" => palette::nominal(),
                 r => palette::robot(self.robot_index(r)),
             };
-            let _ = rec.log_static(
+            let _ = self.log_static(
+                rec,
                 path,
                 &rerun::SeriesPoints::new()
                     .with_colors([colour])
@@ -752,7 +894,7 @@ impl Recorder {
     }
 
     fn log_result(&mut self, rec: &rerun::RecordingStream, r: &TrialResult) {
-        rec.set_time_sequence("trial", r.trial as i64);
+        self.at_trial(rec, r.trial as u64);
         let robot = r.robot.as_str();
         for (i, (name, v)) in axes(&r.after).into_iter().enumerate() {
             self.point(rec, &format!("errors/{robot}/after/{name}"), robot, &format!("{robot} {name}"), i % 3, v);
@@ -964,6 +1106,47 @@ mod tests {
         assert_eq!(r.rejected, 2);
         r.close();
         assert!(std::fs::metadata(dir.join("t.rrd")).unwrap().len() > 0);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_recording_to_files_goes_on_in_the_next_file_every_n_trials_and_each_file_shows_the_cell() {
+        use crate::property_tests::{robot_state, trial_result};
+        let dir = std::env::temp_dir().join(format!("rfa-rec-files-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let first = dir.join("run.rrd");
+        let robot = rfa_shared::ids::RobotId::new("robot-a").unwrap();
+        let scene = CellScene { robots: vec![(robot, nalgebra::Isometry3::identity())], ..CellScene::default() };
+        let mut r = Recorder::new(&RerunMode::Save(first.clone()), "t", &scene).unwrap();
+        r.rotate_files_every(2);
+        for trial in 0..5u64 {
+            r.handle("rfa/v1/t/robot/robot-a/state", robot_state(trial, 1.0, 3).to_string().as_bytes());
+            r.handle(&format!("rfa/v1/t/results/j/{trial}"), trial_result(trial, 1.0, 3).to_string().as_bytes());
+        }
+        r.close();
+        let files = recording_files(&first);
+        let names: Vec<String> = files.iter().map(|f| f.file_name().unwrap().to_string_lossy().into_owned()).collect();
+        assert_eq!(names, ["run.rrd", "run-2.rrd", "run-3.rrd"]);
+        for (file, want) in files.iter().zip([vec![0, 1], vec![2, 3], vec![4]]) {
+            let trials: std::collections::BTreeSet<i64> = crate::readback::trials_with(file, "Transform3D:translation")
+                .unwrap()
+                .into_values()
+                .flatten()
+                .collect();
+            assert_eq!(trials.into_iter().collect::<Vec<_>>(), want, "{}", file.display());
+            let entities = crate::readback::entities_with_data(file).unwrap();
+            assert!(
+                entities.contains("/cell/scene/robot-a"),
+                "{}: the cell's scene missing: {entities:?}",
+                file.display()
+            );
+            let views = crate::readback::views(file).unwrap();
+            assert!(
+                views.iter().any(|v| v.name.starts_with("Cell (world")),
+                "{}: no layout: {views:?}",
+                file.display()
+            );
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -3,6 +3,7 @@
 use crate::recorder::{Recorder, RerunMode};
 use crate::scene::CellScene;
 use rfa_shared::bus::{Bus, BusError, Shutdown};
+use rfa_shared::config::MonitorConfig;
 use rfa_shared::ids::{PartId, ServiceName};
 use rfa_shared::keys;
 use rfa_shared::part::PartModel;
@@ -13,15 +14,18 @@ use std::time::Duration;
 pub const DRAIN_QUIET: Duration = Duration::from_millis(300);
 
 /// Records the cell's traffic where `mode` says, around `scene` (the cell's
-/// bases, stations and joining poses), until `shutdown`, then drains.
+/// bases, stations and joining poses), as `settings` say (`[monitor]` of
+/// cell.toml), until `shutdown`, then drains.
 pub async fn run(
     bus: Bus,
     mode: RerunMode,
     scene: CellScene,
+    settings: MonitorConfig,
     instance: String,
     mut shutdown: Shutdown,
 ) -> Result<(), BusError> {
     let mut recorder = Recorder::new(&mode, bus.cell().as_str(), &scene).map_err(|e| BusError::Zenoh(e.to_string()))?;
+    recorder.rotate_files_every(settings.trials_per_file);
     let sub = bus.subscribe_raw(&keys::cell_all(bus.cell())).await?;
     let _alive = bus.declare_alive(ServiceName::Monitor, &instance).await?;
     tracing::info!(?mode, "monitor up");

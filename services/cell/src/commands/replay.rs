@@ -31,6 +31,7 @@ pub fn replay(journal: PathBuf, common: CommonArgs) -> anyhow::Result<ExitCode> 
     let config = load_config(&common.config)?;
     let cell = config.cell.cell.id.clone();
     let mut recorder = rfa_monitor::Recorder::new(&mode, cell.as_str(), &rfa_monitor::CellScene::from_config(&config))?;
+    recorder.rotate_files_every(config.cell.monitor.trials_per_file);
     let (mut trials, mut drawn) = (0u64, std::collections::HashSet::new());
     for line in &contents.records {
         let (grasps, payload) = match line {
