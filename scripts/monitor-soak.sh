@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The monitor's memory stays bounded on long runs (#17): one `rfa run` of
 # TRIALS trials (default 1000) of the default job recorded to files
-# (`[monitor] trials_per_file` of cell.toml: a next file every 200 trials),
+# (`[monitor] trials_per_file` of cell.toml: a next file every 100 trials),
 # the process's resident memory sampled every second. Passes when the peak
 # over the run's second half is within 10 % (plus 4 MiB) of the peak over
 # its first half: memory that grew with the trials would keep climbing.

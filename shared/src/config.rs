@@ -312,7 +312,7 @@ pub struct MonitorConfig {
 }
 
 fn default_trials_per_file() -> usize {
-    200
+    100
 }
 
 impl Default for MonitorConfig {

@@ -10,6 +10,7 @@ use rfa_shared::bus::{BusConfig, Mode};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    keep_large_allocations_returnable();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_env_filter(
@@ -65,5 +66,21 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
+    }
+}
+
+/// A cell runs for weeks. glibc raises its mmap threshold each time a large
+/// block is freed, after which large blocks (a recording's index, the
+/// simulator's step matrices) come from the per-thread arenas, and the
+/// holes they leave stay resident: a recorded run grew by about 45 KiB a
+/// trial with 10 MiB live. A fixed threshold (glibc's default, 128 KiB)
+/// keeps large blocks in their own mappings, given back when freed
+/// (`scripts/monitor-soak.sh` checks it).
+fn keep_large_allocations_returnable() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes the allocator's policy; called before
+    // any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
     }
 }

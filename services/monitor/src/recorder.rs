@@ -399,6 +399,14 @@ impl Recorder {
         };
         rec.set_sink(Box::new(sink));
         tracing::info!("monitor: the recording goes on in {}", next.display());
+        // The closed file's index is freed now; its small blocks leave free
+        // pages inside glibc's arenas, given back here (the large ones are
+        // mappings of their own: `rfa`'s main fixes the mmap threshold).
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        // SAFETY: malloc_trim only releases free memory of the allocator.
+        unsafe {
+            libc::malloc_trim(0);
+        }
         for (path, batches) in self.statics.borrow().iter() {
             let _ = rec.log_static(path.clone(), &batches.values().cloned().collect::<Vec<_>>());
         }
