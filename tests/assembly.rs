@@ -487,6 +487,58 @@ fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
 }
 
 #[test]
+fn a_stopped_monitor_does_not_hold_up_the_job_and_keeps_what_it_recorded() {
+    // Results and states are published with congestion control Block: a
+    // subscriber that stops reading must not stall the cell's publishers.
+    let cfg = config_copy("monstop", &[]);
+    let journal = cfg.parent().unwrap().join("out/journal/m.jsonl");
+    let rrd = cfg.parent().unwrap().join("m.rrd");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
+        procs.0.push(serve_quietly(&ep, &cfg, s));
+    }
+    let monitor_log = cfg.parent().unwrap().join("monitor.err");
+    let mut monitor = Procs(vec![rfa()
+        .args(["serve", "monitor", "--connect", &ep, "--rerun", "save"])
+        .arg(&rrd)
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&monitor_log).unwrap())
+        .spawn()
+        .unwrap()]);
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "m.jsonl", &client_log)]);
+    wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
+    signal(&monitor.0[0], "-STOP");
+    let at_stop = journal_trials(&journal).len();
+    let (stdout, _) = job_output(&mut job.0[0], &client_log, &format!("the monitor's stop at {at_stop} trials"));
+    assert_twenty_trials_once(&stdout, &journal, &format!("the monitor's stop at {at_stop} trials"));
+    // Continued, the monitor is still there and closes its recording on Ctrl-C.
+    signal(&monitor.0[0], "-CONT");
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(
+        monitor.0[0].try_wait().unwrap().is_none(),
+        "{}",
+        std::fs::read_to_string(&monitor_log).unwrap_or_default()
+    );
+    signal(&monitor.0[0], "-INT");
+    let end = Instant::now() + Duration::from_secs(60);
+    while monitor.0[0].try_wait().unwrap().is_none() {
+        assert!(Instant::now() < end, "the continued monitor did not stop on SIGINT within 60 s");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let recorded = rfa_monitor::readback::trials_with(&rrd, "Transform3D:translation")
+        .unwrap_or_else(|e| panic!("{e}: {}", std::fs::read_to_string(&monitor_log).unwrap_or_default()));
+    let trials: std::collections::BTreeSet<i64> = recorded.values().flatten().copied().collect();
+    for t in 0..at_stop.min(3) as i64 {
+        assert!(trials.contains(&t), "trial {t}, recorded before the stop, is not in the recording: {trials:?}");
+    }
+}
+
+#[test]
 fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
     // A request lost in the stalled links is asked again only at its
     // timeout: 10 s here instead of the shipped 120 s.
