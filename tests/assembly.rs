@@ -310,6 +310,82 @@ fn a_stopped_robot_service_pauses_the_job_naming_it_and_the_job_completes_when_i
     robot_service_fault(RobotFault::Stopped);
 }
 
+/// A job sent while `service` (asked only when a job starts or re-grasps:
+/// geometry, grasp-solver) is SIGSTOPped: the job pauses with a status
+/// naming it and completes, every trial once, when it continues.
+fn stopped_before_the_job(service: rfa_shared::ids::ServiceName) {
+    let cfg = config_copy(&format!("stop-{service}"), &[("request_timeout_s = 120", "request_timeout_s = 5")]);
+    let journal = cfg.parent().unwrap().join("out/journal/b.jsonl");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut stopped = Procs(Vec::new());
+    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
+        let child = serve_quietly(&ep, &cfg, s);
+        if s == service.as_str() {
+            stopped.0.push(child)
+        } else {
+            procs.0.push(child)
+        }
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let bus = rt.block_on(Bus::open(
+        CellId::new("rfa-lab").unwrap(),
+        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
+    ));
+    let bus = bus.unwrap();
+    // Stopped once it is known alive: a hung process, not a missing one.
+    wait_until(&format!("{service} alive"), Duration::from_secs(60), || {
+        rt.block_on(bus.alive_services()).map(|a| a.contains(&service)).unwrap_or(false)
+    });
+    signal(&stopped.0[0], "-STOP");
+    let statuses = std::sync::Arc::new(std::sync::Mutex::new(Vec::<StatusMsg>::new()));
+    let sub = rt.block_on(bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status")).unwrap();
+    let s2 = statuses.clone();
+    rt.spawn(async move {
+        while let Some(m) = sub.recv().await {
+            if let Ok(m) = m.value {
+                s2.lock().unwrap().push(m);
+            }
+        }
+    });
+    let client_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![rfa()
+        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "5", "--json", "--config"])
+        .arg(&cfg)
+        .arg("--journal")
+        .arg("b.jsonl")
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&client_log).unwrap())
+        .spawn()
+        .unwrap()]);
+    wait_until(&format!("a paused status naming {service}"), Duration::from_secs(60), || {
+        statuses
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains(service.as_str()))
+    });
+    assert!(journal_trials(&journal).is_empty(), "a trial ran while {service} was stopped");
+    signal(&stopped.0[0], "-CONT");
+    let (stdout, _) = job_output(&mut job.0[0], &client_log, &format!("{service}'s continuing"));
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["trials"], 5, "{v}");
+    let mut trials = journal_trials(&journal);
+    trials.sort();
+    assert_eq!(trials, (0..5).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_job_sent_while_geometry_is_stopped_pauses_naming_it_and_completes_when_it_continues() {
+    stopped_before_the_job(rfa_shared::ids::ServiceName::Geometry);
+}
+
+#[test]
+fn a_job_sent_while_the_solver_is_stopped_pauses_naming_it_and_completes_when_it_continues() {
+    stopped_before_the_job(rfa_shared::ids::ServiceName::GraspSolver);
+}
+
 #[test]
 fn jobs_naming_an_unknown_part_or_robot_are_refused_naming_it() {
     let cfg = config_copy("unknown", &[]);
