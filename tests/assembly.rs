@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 #[path = "support/mod.rs"]
 mod support;
 use support::{
-    config_copy, config_dir, free_port, json_stdout, rfa, rfa_run, signal, temp_dir, wait_until, OutputWithin, Procs,
-    COMMAND_LIMIT,
+    config_copy, config_dir, free_port, json_stdout, rfa, rfa_run, router_on_port_0, signal, temp_dir, wait_until,
+    OutputWithin, Procs, COMMAND_LIMIT,
 };
 
 fn journal_trials(path: &Path) -> Vec<u64> {
@@ -217,10 +217,9 @@ fn robot_service_fault(fault: RobotFault) {
     // The sequencer's journal directory (cell.journal_dir, relative to the
     // config's parent): a remote client names only the file.
     let journal = cfg.parent().unwrap().join("out/journal/j.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (router, ep) = router_on_port_0();
     let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut procs = Procs(vec![router]);
     for s in ["geometry", "grasp-solver", "sequencer"] {
         procs.0.push(serve(s));
     }
@@ -316,9 +315,8 @@ fn a_stopped_robot_service_pauses_the_job_naming_it_and_the_job_completes_when_i
 fn stopped_before_the_job(service: rfa_shared::ids::ServiceName) {
     let cfg = config_copy(&format!("stop-{service}"), &[("request_timeout_s = 120", "request_timeout_s = 5")]);
     let journal = cfg.parent().unwrap().join("out/journal/b.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let (router, ep) = router_on_port_0();
+    let mut procs = Procs(vec![router]);
     let mut stopped = Procs(Vec::new());
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
         let child = serve_quietly(&ep, &cfg, s);
@@ -512,10 +510,9 @@ fn every_grasp_of_a_trial_is_journaled_once_a_grasp_released_for_the_assembly_in
 fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
     let cfg = config_copy("seqkill", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/k.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (router, ep) = router_on_port_0();
     let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut procs = Procs(vec![router]);
     for s in ["geometry", "grasp-solver", "cell-sim"] {
         procs.0.push(serve(s));
     }
@@ -539,10 +536,9 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
 fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
     let cfg = config_copy("seqstop", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/s.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (router, ep) = router_on_port_0();
     let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut procs = Procs(vec![router]);
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
         procs.0.push(serve(s));
     }
@@ -569,9 +565,8 @@ fn a_stopped_monitor_does_not_hold_up_the_job_and_keeps_what_it_recorded() {
     let cfg = config_copy("monstop", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/m.jsonl");
     let rrd = cfg.parent().unwrap().join("m.rrd");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let (router, ep) = router_on_port_0();
+    let mut procs = Procs(vec![router]);
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
         procs.0.push(serve_quietly(&ep, &cfg, s));
     }
@@ -684,10 +679,9 @@ fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
 fn killed_geometry_solver_and_monitor_leave_the_results_of_an_uninterrupted_run() {
     let cfg = config_copy("servicekill", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/s.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (router, ep) = router_on_port_0();
     let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut procs = Procs(vec![router]);
     for s in ["cell-sim", "sequencer"] {
         procs.0.push(serve(s));
     }

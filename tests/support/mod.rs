@@ -93,6 +93,40 @@ impl Drop for Procs {
     }
 }
 
+/// `rfa router` on a port the system chooses (`--listen tcp/127.0.0.1:0`,
+/// the port it chose read back from its stderr): never a port picked,
+/// released and bound again. Returns the process and its endpoint.
+pub fn router_on_port_0() -> (Child, String) {
+    use std::io::BufRead as _;
+    let mut child = rfa()
+        .args(["router", "--listen", "tcp/127.0.0.1:0"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    // Drained to the end: a router whose stderr pipe fills would hang.
+    std::thread::spawn(move || {
+        let mut tx = Some(tx);
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(ep) = line.split("listening on ").nth(1) {
+                if let Some(tx) = tx.take() {
+                    let _ = tx.send(ep.trim().to_string());
+                }
+            }
+        }
+    });
+    match rx.recv_timeout(Duration::from_secs(30)) {
+        Ok(ep) if !ep.ends_with(":0") => (child, ep),
+        other => {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("rfa router did not report the port it listens on within 30 s: {other:?}");
+        }
+    }
+}
+
 /// The one JSON object a `--json` run prints on stdout; panics with stderr
 /// when there is none.
 pub fn json_stdout(out: &Output) -> serde_json::Value {

@@ -184,10 +184,73 @@ pub async fn router(listen: Vec<String>, files: Vec<PathBuf>) -> anyhow::Result<
     let endpoints = zenoh_config.get_json("listen/endpoints").unwrap_or_default();
     // The router is cell-agnostic; the cell id only scopes our key helpers.
     let bus = Bus::open(rfa_shared::CellId::new("router")?, &bus_config).await?;
-    eprintln!("zenoh router listening on {endpoints}");
+    if listen.is_empty() {
+        eprintln!("zenoh router listening on {endpoints}");
+    } else {
+        // Port 0 lets the system choose a free port; say which it chose, so
+        // that whoever started the router (a script, a test) can connect.
+        let bound: Vec<String> = listen.iter().map(|e| bound_endpoint(e)).collect();
+        eprintln!("zenoh router listening on {}", bound.join(" "));
+    }
     tokio::signal::ctrl_c().await.ok();
     bus.close().await;
     Ok(ExitCode::SUCCESS)
+}
+
+/// `endpoint` as this process listens on it: `tcp/HOST:0` with the port
+/// the system chose (read from /proc: zenoh 1.10's stable API does not
+/// report it), any other endpoint as given.
+fn bound_endpoint(endpoint: &str) -> String {
+    let chosen = endpoint
+        .strip_prefix("tcp/")
+        .and_then(|a| a.parse::<std::net::SocketAddr>().ok())
+        .filter(|a| a.port() == 0)
+        .and_then(|a| listening_ports(a.ip()).into_iter().next().map(|port| std::net::SocketAddr::new(a.ip(), port)));
+    match chosen {
+        Some(a) => format!("tcp/{a}"),
+        None => endpoint.to_string(),
+    }
+}
+
+/// The TCP ports this process listens on at `ip` (Linux: its sockets'
+/// inodes in /proc/self/fd matched against /proc/self/net/tcp; empty
+/// elsewhere).
+fn listening_ports(ip: std::net::IpAddr) -> Vec<u16> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir("/proc/self/fd")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| std::fs::read_link(e.path()).ok())
+        .filter_map(|l| {
+            l.to_str().and_then(|l| l.strip_prefix("socket:[")).map(|l| l.trim_end_matches(']').to_string())
+        })
+        .collect();
+    let table = if ip.is_ipv4() { "/proc/self/net/tcp" } else { "/proc/self/net/tcp6" };
+    let text = std::fs::read_to_string(table).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            // sl local_address rem_address st ... inode (field 9); 0A: LISTEN.
+            if f.len() < 10 || f[3] != "0A" || !inodes.contains(f[9]) {
+                return None;
+            }
+            let (addr, port) = f[1].split_once(':')?;
+            let port = u16::from_str_radix(port, 16).ok()?;
+            let local = match ip {
+                // The kernel prints the address's bytes as native-endian words.
+                std::net::IpAddr::V4(_) => std::net::IpAddr::from(u32::from_str_radix(addr, 16).ok()?.to_ne_bytes()),
+                std::net::IpAddr::V6(_) => {
+                    let mut b = [0u8; 16];
+                    for (i, w) in (0..4).map(|i| addr.get(i * 8..i * 8 + 8)).enumerate() {
+                        b[i * 4..i * 4 + 4].copy_from_slice(&u32::from_str_radix(w?, 16).ok()?.to_ne_bytes());
+                    }
+                    std::net::IpAddr::from(b)
+                }
+            };
+            (local == ip || ip.is_unspecified()).then_some(port)
+        })
+        .collect()
 }
 
 /// `rfa job`: a job sent to a running cell's sequencer.
