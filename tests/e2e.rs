@@ -49,12 +49,9 @@ fn check_summary(v: &Value, trials: u64) {
 
 #[test]
 fn compose_topology_as_separate_processes_holds_every_grasp() {
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (router, ep) = support::router_on_port_0();
     let cfg = config_dir();
-    let mut procs = Procs(Vec::new());
-    let router = rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap();
-    procs.0.push(router);
+    let mut procs = Procs(vec![router]);
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer", "monitor"] {
         let c = rfa().args(["serve", s, "--connect", &ep, "--config"]).arg(&cfg).stdout(Stdio::null()).spawn().unwrap();
         procs.0.push(c);
@@ -78,8 +75,7 @@ fn compose_topology_as_separate_processes_holds_every_grasp() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn one_of_two_instances_of_a_service_leaving_leaves_the_other_alive_and_serving() {
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (router, ep) = support::router_on_port_0();
     let cfg = config_dir();
     let serve = |s: &str| {
         rfa()
@@ -90,7 +86,7 @@ async fn one_of_two_instances_of_a_service_leaving_leaves_the_other_alive_and_se
             .spawn()
             .unwrap()
     };
-    let mut procs = Procs(vec![rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).spawn().unwrap()]);
+    let mut procs = Procs(vec![router]);
     let mut first = Procs(vec![serve("geometry")]);
     procs.0.push(serve("geometry"));
     let config = ConfigDir::load(&cfg).unwrap();
