@@ -580,6 +580,18 @@ fn a_stopped_monitor_does_not_hold_up_the_job_and_keeps_what_it_recorded() {
         .stderr(std::fs::File::create(&monitor_log).unwrap())
         .spawn()
         .unwrap()]);
+    // The job waits for no monitor: start it once the monitor subscribes
+    // (its liveliness token follows its subscription).
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let bus = rt
+        .block_on(Bus::open(
+            CellId::new("rfa-lab").unwrap(),
+            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
+        ))
+        .unwrap();
+    wait_until("the monitor alive", Duration::from_secs(60), || {
+        rt.block_on(bus.alive_services()).map(|a| a.contains(&rfa_shared::ids::ServiceName::Monitor)).unwrap_or(false)
+    });
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "m.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
