@@ -50,8 +50,15 @@ fn serve_quietly(ep: &str, cfg: &Path, service: &str) -> std::process::Child {
 /// `rfa job` of 20 bracket-on-plate trials on the cell at `ep`, journaled
 /// as `journal` in its journal directory, stderr to `log`.
 fn twenty_trials_journaled(ep: &str, cfg: &Path, journal: &str, log: &Path) -> std::process::Child {
+    trials_journaled(ep, cfg, 20, journal, log)
+}
+
+/// `rfa job` of `trials` bracket-on-plate trials on the cell at `ep`,
+/// journaled as `journal` in its journal directory, stderr to `log`.
+fn trials_journaled(ep: &str, cfg: &Path, trials: u32, journal: &str, log: &Path) -> std::process::Child {
+    let trials = trials.to_string();
     rfa()
-        .args(["job", "--connect", ep, "--job", "bracket-on-plate", "--trials", "20", "--json", "--config"])
+        .args(["job", "--connect", ep, "--job", "bracket-on-plate", "--trials", &trials, "--json", "--config"])
         .arg(cfg)
         .arg("--journal")
         .arg(journal)
@@ -78,6 +85,51 @@ fn job_output(job: &mut std::process::Child, log: &Path, since: &str) -> (String
     let said = std::fs::read_to_string(log).unwrap_or_default();
     assert!(job.try_wait().unwrap().unwrap().success(), "{said}\n{stdout}");
     (stdout, said)
+}
+
+/// A client of the test's own on the cell at `ep`: its runtime and bus.
+fn test_client(ep: &str) -> (tokio::runtime::Runtime, Bus) {
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let bus = rt
+        .block_on(Bus::open(
+            CellId::new("rfa-lab").unwrap(),
+            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.to_string()], ..Default::default() },
+        ))
+        .unwrap();
+    (rt, bus)
+}
+
+/// Waits until `service` holds a liveliness token on the cell.
+fn wait_alive(rt: &tokio::runtime::Runtime, bus: &Bus, service: rfa_shared::ids::ServiceName) {
+    wait_until(&format!("{service} alive"), Duration::from_secs(60), || {
+        rt.block_on(bus.alive_services()).map(|a| a.contains(&service)).unwrap_or(false)
+    });
+}
+
+/// Every status the sequencer publishes from now on, as it arrives.
+fn watch_statuses(rt: &tokio::runtime::Runtime, bus: &Bus) -> std::sync::Arc<std::sync::Mutex<Vec<StatusMsg>>> {
+    let statuses = std::sync::Arc::new(std::sync::Mutex::new(Vec::<StatusMsg>::new()));
+    let sub = rt.block_on(bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status")).unwrap();
+    let s2 = statuses.clone();
+    rt.spawn(async move {
+        while let Some(m) = sub.recv().await {
+            if let Ok(m) = m.value {
+                s2.lock().unwrap().push(m);
+            }
+        }
+    });
+    statuses
+}
+
+/// Waits (`timeout` at most) for a `paused` status whose detail names `service`.
+fn wait_paused_naming(statuses: &std::sync::Mutex<Vec<StatusMsg>>, service: &str, timeout: Duration) {
+    wait_until(&format!("a paused status naming {service}"), timeout, || {
+        statuses
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains(service))
+    });
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -226,35 +278,11 @@ fn robot_service_fault(fault: RobotFault) {
     // In Procs from the start: a failing test leaves no process behind, a
     // stopped one included (SIGKILL ends it).
     let mut sim = Procs(vec![serve("cell-sim")]);
-    let status_log = cfg.parent().unwrap().join("job.err");
-    let mut job = Procs(vec![rfa()
-        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "60", "--json", "--config"])
-        .arg(&cfg)
-        .arg("--journal")
-        .arg("j.jsonl")
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&status_log).unwrap())
-        .spawn()
-        .unwrap()]);
     // Watch the status channel from a client of our own.
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
-    let statuses = std::sync::Arc::new(std::sync::Mutex::new(Vec::<StatusMsg>::new()));
-    let s2 = statuses.clone();
-    let ep2 = ep.clone();
-    rt.spawn(async move {
-        let bus = Bus::open(
-            CellId::new("rfa-lab").unwrap(),
-            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep2], ..Default::default() },
-        )
-        .await
-        .unwrap();
-        let sub = bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status").await.unwrap();
-        while let Some(m) = sub.recv().await {
-            if let Ok(m) = m.value {
-                s2.lock().unwrap().push(m);
-            }
-        }
-    });
+    let (rt, bus) = test_client(&ep);
+    let statuses = watch_statuses(&rt, &bus);
+    let status_log = cfg.parent().unwrap().join("job.err");
+    let mut job = Procs(vec![trials_journaled(&ep, &cfg, 60, "j.jsonl", &status_log)]);
     wait_until("3 journaled trials", Duration::from_secs(60), || journal_trials(&journal).len() >= 3);
     match fault {
         RobotFault::Killed => {
@@ -263,13 +291,7 @@ fn robot_service_fault(fault: RobotFault) {
         }
         RobotFault::Stopped => signal(&sim.0[0], "-STOP"),
     }
-    wait_until("a paused status naming cell-sim", Duration::from_secs(30), || {
-        statuses
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains("cell-sim"))
-    });
+    wait_paused_naming(&statuses, "cell-sim", Duration::from_secs(30));
     let paused_at = journal_trials(&journal).len();
     assert!(paused_at < 60, "the job ended before cell-sim was killed");
     std::thread::sleep(Duration::from_millis(500));
@@ -326,44 +348,14 @@ fn stopped_before_the_job(service: rfa_shared::ids::ServiceName) {
             procs.0.push(child)
         }
     }
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
-    let bus = rt.block_on(Bus::open(
-        CellId::new("rfa-lab").unwrap(),
-        &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
-    ));
-    let bus = bus.unwrap();
+    let (rt, bus) = test_client(&ep);
     // Stopped once it is known alive: a hung process, not a missing one.
-    wait_until(&format!("{service} alive"), Duration::from_secs(60), || {
-        rt.block_on(bus.alive_services()).map(|a| a.contains(&service)).unwrap_or(false)
-    });
+    wait_alive(&rt, &bus, service);
     signal(&stopped.0[0], "-STOP");
-    let statuses = std::sync::Arc::new(std::sync::Mutex::new(Vec::<StatusMsg>::new()));
-    let sub = rt.block_on(bus.subscribe::<StatusMsg>("rfa/v1/rfa-lab/sequencer/status")).unwrap();
-    let s2 = statuses.clone();
-    rt.spawn(async move {
-        while let Some(m) = sub.recv().await {
-            if let Ok(m) = m.value {
-                s2.lock().unwrap().push(m);
-            }
-        }
-    });
+    let statuses = watch_statuses(&rt, &bus);
     let client_log = cfg.parent().unwrap().join("job.err");
-    let mut job = Procs(vec![rfa()
-        .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "5", "--json", "--config"])
-        .arg(&cfg)
-        .arg("--journal")
-        .arg("b.jsonl")
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&client_log).unwrap())
-        .spawn()
-        .unwrap()]);
-    wait_until(&format!("a paused status naming {service}"), Duration::from_secs(60), || {
-        statuses
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains(service.as_str()))
-    });
+    let mut job = Procs(vec![trials_journaled(&ep, &cfg, 5, "b.jsonl", &client_log)]);
+    wait_paused_naming(&statuses, service.as_str(), Duration::from_secs(60));
     assert!(journal_trials(&journal).is_empty(), "a trial ran while {service} was stopped");
     signal(&stopped.0[0], "-CONT");
     let (stdout, _) = job_output(&mut job.0[0], &client_log, &format!("{service}'s continuing"));
@@ -582,16 +574,8 @@ fn a_stopped_monitor_does_not_hold_up_the_job_and_keeps_what_it_recorded() {
         .unwrap()]);
     // The job waits for no monitor: start it once the monitor subscribes
     // (its liveliness token follows its subscription).
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
-    let bus = rt
-        .block_on(Bus::open(
-            CellId::new("rfa-lab").unwrap(),
-            &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
-        ))
-        .unwrap();
-    wait_until("the monitor alive", Duration::from_secs(60), || {
-        rt.block_on(bus.alive_services()).map(|a| a.contains(&rfa_shared::ids::ServiceName::Monitor)).unwrap_or(false)
-    });
+    let (rt, bus) = test_client(&ep);
+    wait_alive(&rt, &bus, rfa_shared::ids::ServiceName::Monitor);
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "m.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
