@@ -1,6 +1,6 @@
 //! Two-robot assembly jobs end to end: concurrency, compensation, pausing
 //! on a lost service, resuming a killed run, refusals, re-grasps.
-//! Loopback only, free ports, seeded.
+//! Loopback only, on ports the system chooses, seeded.
 
 use rfa_shared::bus::{Bus, BusConfig, Mode};
 use rfa_shared::msg::StatusMsg;
@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 #[path = "support/mod.rs"]
 mod support;
 use support::{
-    config_copy, config_dir, free_port, json_stdout, rfa, rfa_run, router_on_port_0, signal, temp_dir, wait_until,
-    OutputWithin, Procs, COMMAND_LIMIT,
+    config_copy, config_dir, json_stdout, rfa, rfa_run, router_on_port_0, signal, spawn_reporting_endpoint, temp_dir,
+    wait_until, OutputWithin, Procs, COMMAND_LIMIT,
 };
 
 fn journal_trials(path: &Path) -> Vec<u64> {
@@ -134,8 +134,6 @@ fn wait_paused_naming(statuses: &std::sync::Mutex<Vec<StatusMsg>>, service: &str
 
 #[tokio::test(flavor = "multi_thread")]
 async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
     // Compensation estimates each part from its fingers' lock positions,
     // which see the in-plane error only; what the grooves leave out of the
     // plane (finger heights, axis lean, cut faces) is not compensated, so it
@@ -148,8 +146,9 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
             ("edge_squareness_std_mm = 0.013", "edge_squareness_std_mm = 0.0"),
         ],
     );
-    let _procs =
-        Procs(vec![rfa().args(["up", "--listen", &ep, "--config"]).arg(&cfg).stderr(Stdio::null()).spawn().unwrap()]);
+    let (cell, ep) =
+        spawn_reporting_endpoint(rfa().args(["up", "--listen", "tcp/127.0.0.1:0", "--config"]).arg(&cfg), None);
+    let _procs = Procs(vec![cell]);
     let bus = Bus::open(
         CellId::new("rfa-lab").unwrap(),
         &BusConfig { mode: Mode::Client, listen: vec![], connect: vec![ep.clone()], ..Default::default() },
@@ -611,14 +610,8 @@ fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
     // timeout: 10 s here instead of the shipped 120 s.
     let cfg = config_copy("routerstop", &[("request_timeout_s = 120", "request_timeout_s = 10")]);
     let journal = cfg.parent().unwrap().join("out/journal/q.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let mut procs = Procs(vec![rfa()
-        .args(["router", "--listen", &ep])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap()]);
+    let (router, ep) = router_on_port_0();
+    let mut procs = Procs(vec![router]);
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
         procs.0.push(serve_quietly(&ep, &cfg, s));
     }
@@ -641,11 +634,8 @@ fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
 fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
     let cfg = config_copy("routerkill", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/r.jsonl");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let router =
-        || rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-    let mut routers = Procs(vec![router()]);
+    let (first, ep) = router_on_port_0();
+    let mut routers = Procs(vec![first]);
     let mut procs = Procs(Vec::new());
     for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
         procs.0.push(serve_quietly(&ep, &cfg, s));
@@ -658,7 +648,11 @@ fn a_killed_router_is_survived_and_the_job_completes_with_every_trial_once() {
     let at_kill = journal_trials(&journal).len();
     assert!(at_kill < 20, "the job ended before the router was killed");
     std::thread::sleep(Duration::from_secs(2));
-    routers.0.push(router());
+    // Back on the port it had: the services and the client were told that
+    // endpoint (the one place a port is bound twice, as a restarted router is).
+    routers
+        .0
+        .push(rfa().args(["router", "--listen", &ep]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap());
     let (stdout, said) = job_output(&mut job.0[0], &client_log, "the router's return");
     for c in &mut procs.0 {
         assert!(c.try_wait().unwrap().is_none(), "a service (pid {}) exited when the router went away", c.id());

@@ -1,6 +1,6 @@
 //! End-to-end tests of the cell: the compose topology as separate OS
 //! processes, the one-process `rfa run`, and the bus contract's error paths.
-//! Everything runs on 127.0.0.1 with free ports; randomness is seeded.
+//! Everything runs on 127.0.0.1, on ports the system chooses; randomness is seeded.
 
 use rfa_shared::bus::{Bus, BusConfig, BusError, Mode, ShutdownTrigger};
 use rfa_shared::config::ConfigDir;
@@ -14,7 +14,7 @@ use std::time::Duration;
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_dir, free_port, json_stdout, rfa, rfa_run, OutputWithin, Procs, COMMAND_LIMIT};
+use support::{config_dir, json_stdout, rfa, rfa_run, OutputWithin, Procs, COMMAND_LIMIT};
 
 fn check_summary(v: &Value, trials: u64) {
     assert_eq!(v["trials"].as_u64(), Some(trials), "{v}");
@@ -271,7 +271,8 @@ async fn in_process_cell(
         config.cell.cell.id.clone(),
         &BusConfig {
             mode: Mode::Peer,
-            listen: vec![format!("tcp/127.0.0.1:{}", free_port())],
+            // Port 0: the system chooses; the services share this session.
+            listen: vec!["tcp/127.0.0.1:0".to_string()],
             connect: vec![],
             ..Default::default()
         },
@@ -733,15 +734,12 @@ fn a_journal_write_that_fails_stops_the_job_with_a_clear_error_and_loses_no_reco
     let (mnt, out) = (dir.join("full"), dir.join("out"));
     std::fs::create_dir_all(&mnt).unwrap();
     std::fs::create_dir_all(&out).unwrap();
-    let script = format!(
-        r#"mount -t tmpfs -o size=24k tmpfs "$1" || exit 90
-"$2" run --listen tcp/127.0.0.1:{} --config "$3" --job plate-inside-out --trials 200 --journal "$1/j.jsonl" --json >"$4/stdout" 2>"$4/stderr"
+    let script = r#"mount -t tmpfs -o size=24k tmpfs "$1" || exit 90
+"$2" run --listen tcp/127.0.0.1:0 --config "$3" --job plate-inside-out --trials 200 --journal "$1/j.jsonl" --json >"$4/stdout" 2>"$4/stderr"
 echo $? >"$4/rc"
-cp "$1/j.jsonl" "$4/j.jsonl""#,
-        free_port()
-    );
+cp "$1/j.jsonl" "$4/j.jsonl""#;
     let ran = std::process::Command::new("unshare")
-        .args(["-m", "sh", "-c", &script, "sh"])
+        .args(["-m", "sh", "-c", script, "sh"])
         .arg(&mnt)
         .arg(env!("CARGO_BIN_EXE_rfa"))
         .arg(config_dir())

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 #[path = "support/mod.rs"]
 mod support;
-use support::{config_copy, free_port, json_stdout, rfa, OutputWithin, Procs, COMMAND_LIMIT};
+use support::{config_copy, json_stdout, rfa, spawn_reporting_endpoint, OutputWithin, Procs, COMMAND_LIMIT};
 
 const SERVICES: [&str; 5] = ["geometry", "grasp-solver", "cell-sim", "sequencer", "monitor"];
 
@@ -66,29 +66,28 @@ fn command(prefix: &[&str]) -> Command {
 
 /// The router (on `listen`, else as its file says) and the five services,
 /// each with its own credentials, on the hosts that the prefixes name; their
-/// logs beside `cfg`.
+/// logs beside `cfg`. The services connect to `connect`, else to the
+/// endpoint the router says it listens on (`listen` on port 0: the system
+/// chooses). Returns the processes and that endpoint.
 fn start_cell(
     cfg: &Path,
     router_host: &[&str],
     listen: Option<&str>,
     services_host: &[&str],
-    connect: &str,
+    connect: Option<&str>,
     tls: bool,
-) -> Procs {
+) -> (Procs, String) {
     let log = cfg.parent().unwrap();
     let mut router = command(router_host);
     router.arg("router").args(listen.map(|l| vec!["--listen", l]).unwrap_or_default());
-    let router = router
-        .args(zenoh_args(cfg, "router", tls))
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log.join("router.err")).unwrap())
-        .spawn()
-        .unwrap();
+    router.args(zenoh_args(cfg, "router", tls)).stdout(Stdio::null());
+    let (router, reported) = spawn_reporting_endpoint(&mut router, Some(log.join("router.err")));
+    let endpoint = connect.map(str::to_string).unwrap_or(reported);
     let mut procs = Procs(vec![router]);
     for s in SERVICES {
-        procs.0.push(serve(services_host, cfg, s, connect, tls));
+        procs.0.push(serve(services_host, cfg, s, &endpoint, tls));
     }
-    procs
+    (procs, endpoint)
 }
 
 /// `rfa job` of `trials` bracket-on-plate trials as the operator.
@@ -132,8 +131,7 @@ async fn ask_robot(bus: &Bus) -> Result<serde_json::Value, BusError> {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_job_runs_through_the_routers_access_control_and_outsiders_cannot_move_a_robot() {
     let cfg = config_copy("acl", &[]);
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let _procs = start_cell(&cfg, &[], Some(&ep), &[], &ep, false);
+    let (_procs, ep) = start_cell(&cfg, &[], Some("tcp/127.0.0.1:0"), &[], None, false);
     let out = job(&[], &cfg, &ep, 2, false).output_within(COMMAND_LIMIT);
     assert!(out.status.success(), "the job failed through the router:\n{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(json_stdout(&out)["trials"], 2);
@@ -257,8 +255,7 @@ async fn two_cells_share_one_router_and_neither_reaches_the_others_robots() {
     let cfg_a = config_copy("cell-a", &[]);
     let cfg_b = config_copy("cell-b", &[("id = \"rfa-lab\"", "id = \"lab-b\"")]);
     add_second_cell(&cfg_a, &cfg_b, "lab-b");
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let _cell_a = start_cell(&cfg_a, &[], Some(&ep), &[], &ep, false);
+    let (_cell_a, ep) = start_cell(&cfg_a, &[], Some("tcp/127.0.0.1:0"), &[], None, false);
     let mut _cell_b = Procs(Vec::new());
     for s in SERVICES {
         _cell_b.0.push(serve(&[], &cfg_b, s, &ep, false));
@@ -305,8 +302,7 @@ async fn over_mutual_tls_a_job_runs_and_hosts_without_the_cells_certificate_are_
             return;
         }
     }
-    let ep = format!("tls/127.0.0.1:{}", free_port());
-    let _procs = start_cell(&cfg, &[], Some(&ep), &[], &ep, true);
+    let (_procs, ep) = start_cell(&cfg, &[], Some("tls/127.0.0.1:0"), &[], None, true);
     let out = job(&[], &cfg, &ep, 1, true).output_within(COMMAND_LIMIT);
     assert!(
         out.status.success(),
@@ -398,7 +394,7 @@ fn a_job_completes_across_network_namespaces_through_the_router() {
     let log = cfg.parent().unwrap().to_path_buf();
     let (pr, ps, po) = (on_host(router), on_host(services), on_host(operator));
     // The router listens as its file says (all of its host's interfaces).
-    let procs = start_cell(&cfg, &pr, None, &ps, "tcp/10.77.1.1:7447", false);
+    let (procs, _) = start_cell(&cfg, &pr, None, &ps, Some("tcp/10.77.1.1:7447"), false);
     let out = job(&po, &cfg, "tcp/10.77.2.1:7447", 2, false).output_within(COMMAND_LIMIT);
     assert!(
         out.status.success(),

@@ -62,10 +62,11 @@ CONFIG=$TARGET/recording-config
 rm -rf "$CONFIG"
 cp -r cell-config "$CONFIG"
 sed -i 's/^trials_per_file = .*/trials_per_file = 1/' "$CONFIG/cell.toml"
-PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
-"$RFA" up --listen "tcp/127.0.0.1:$PORT" --rerun save "$RRD2" --config "$CONFIG" 2>"$TARGET/recording-up.log" &
+. tests/python/endpoint.sh
+"$RFA" up --listen "tcp/127.0.0.1:0" --rerun save "$RRD2" --config "$CONFIG" 2>"$TARGET/recording-up.log" &
 UP=$!
-timeout 600 "$RFA" job --connect "tcp/127.0.0.1:$PORT" --trials 2 --json --config "$CONFIG" >/dev/null 2>>"$TARGET/recording-up.log"
+ENDPOINT=$(reported_endpoint "$TARGET/recording-up.log" $UP)
+timeout 600 "$RFA" job --connect "$ENDPOINT" --trials 2 --json --config "$CONFIG" >/dev/null 2>>"$TARGET/recording-up.log"
 kill -INT $UP
 timeout 120 tail --pid=$UP -f /dev/null
 wait $UP

@@ -1,6 +1,7 @@
 //! Helpers shared by the end-to-end test files: the `rfa` binary, the
-//! shipped configuration, free loopback ports, and child processes that are
-//! killed when a test ends, pass or fail.
+//! shipped configuration, routers and cells on loopback ports the system
+//! chooses (never a port picked, released and bound again), and child
+//! processes that are killed when a test ends, pass or fail.
 
 #![allow(dead_code)]
 
@@ -53,32 +54,17 @@ pub fn rfa() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rfa"))
 }
 
-/// `rfa run` with the configuration in `config`, listening on a fresh
-/// loopback port, then `args` (job, trials, --json, ...).
+/// `rfa run` with the configuration in `config`, listening on a loopback
+/// port the system chooses (nothing connects to it), then `args` (job,
+/// trials, --json, ...).
 pub fn rfa_run(config: &std::path::Path, args: &[&str]) -> Command {
     let mut run = rfa();
-    run.args(["run", "--listen", &format!("tcp/127.0.0.1:{}", free_port()), "--config"]).arg(config).args(args);
+    run.args(["run", "--listen", "tcp/127.0.0.1:0", "--config"]).arg(config).args(args);
     run
 }
 
 pub fn config_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cell-config")
-}
-
-/// A free port on 127.0.0.1 (bound, then released).
-pub fn free_port() -> u16 {
-    // The kernel may hand the same free port to two tests of one binary
-    // (each releases it before its router binds it); two routers on one
-    // port mix two cells. Never hand out a port twice in one process.
-    static GIVEN: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
-    let mut given = GIVEN.lock().unwrap();
-    loop {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-        if !given.contains(&port) {
-            given.push(port);
-            return port;
-        }
-    }
 }
 
 /// Child processes, killed on drop.
@@ -97,23 +83,31 @@ impl Drop for Procs {
 /// the port it chose read back from its stderr): never a port picked,
 /// released and bound again. Returns the process and its endpoint.
 pub fn router_on_port_0() -> (Child, String) {
-    use std::io::BufRead as _;
-    let mut child = rfa()
-        .args(["router", "--listen", "tcp/127.0.0.1:0"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut router = rfa();
+    router.args(["router", "--listen", "tcp/127.0.0.1:0"]).stdout(Stdio::null());
+    spawn_reporting_endpoint(&mut router, None)
+}
+
+/// Starts `command` (an `rfa router` or `rfa up` told to listen on port 0)
+/// and waits up to 30 s for the endpoint it says it listens on ("...
+/// listening on tcp/127.0.0.1:41773 ..." on stderr). Its stderr is drained
+/// to the end (a full pipe would hang it), into `log` when given. Returns
+/// the process and the endpoint; panics, killing it, when none is said.
+pub fn spawn_reporting_endpoint(command: &mut Command, log: Option<PathBuf>) -> (Child, String) {
+    use std::io::{BufRead as _, Write as _};
+    let mut child = command.stderr(Stdio::piped()).spawn().unwrap();
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
-    // Drained to the end: a router whose stderr pipe fills would hang.
     std::thread::spawn(move || {
+        let mut log = log.map(|p| std::fs::File::create(p).unwrap());
         let mut tx = Some(tx);
         for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(ep) = line.split("listening on ").nth(1) {
-                if let Some(tx) = tx.take() {
-                    let _ = tx.send(ep.trim().to_string());
-                }
+            if let Some(log) = log.as_mut() {
+                let _ = writeln!(log, "{line}");
+            }
+            let endpoint = line.split("listening on ").nth(1).and_then(|e| e.split([' ', ';', ',']).next());
+            if let (Some(ep), Some(_)) = (endpoint, tx.as_ref()) {
+                let _ = tx.take().unwrap().send(ep.to_string());
             }
         }
     });
@@ -122,7 +116,7 @@ pub fn router_on_port_0() -> (Child, String) {
         other => {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("rfa router did not report the port it listens on within 30 s: {other:?}");
+            panic!("{command:?} did not report the port it listens on within 30 s: {other:?}");
         }
     }
 }

@@ -34,10 +34,19 @@ pub async fn up(common: CommonArgs, listen: Option<String>, zenoh_config: Vec<Pa
     let config = load_config(&common.config)?;
     let rerun = rerun_mode(&common.rerun)?;
     let (bus, listen) = open_listening(&config, listen, zenoh_config).await?;
+    // Read before the services start: the monitor's viewer server listens
+    // too, and port 0's choice must not be confused with its port.
+    let shown = if listen.is_empty() {
+        "the endpoints of the zenoh configuration".to_string()
+    } else {
+        listen.iter().map(|e| bound_endpoint(e)).collect::<Vec<_>>().join(" ")
+    };
     let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
     let seq_trigger = ctrl_c(seq_trigger);
     let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
-    eprintln!("cell {} up on {listen}; Ctrl-C to stop", config.cell.cell.id);
+    // "listening on ENDPOINT": the words `rfa router` uses, so that a
+    // script or test that started the cell on port 0 reads the port alike.
+    eprintln!("cell {} listening on {shown}; Ctrl-C to stop", config.cell.cell.id);
     let mut wait = cell.sequencer_stopping.clone();
     wait.wait().await;
     let r = cell.stop(&seq_trigger).await;
@@ -126,12 +135,13 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
 
 /// Opens the one-process cell's session, explaining a busy port. Listens
 /// on `listen`, else on the zenoh file's endpoints, else on
-/// [`DEFAULT_LISTEN`]; returns the bus and what it listens on, in words.
+/// [`DEFAULT_LISTEN`]; returns the bus and the endpoints given to it (none:
+/// the zenoh file's).
 async fn open_listening(
     config: &ConfigDir,
     listen: Option<String>,
     files: Vec<PathBuf>,
-) -> anyhow::Result<(Bus, String)> {
+) -> anyhow::Result<(Bus, Vec<String>)> {
     let listen = match listen {
         Some(l) => vec![l],
         None if !files.is_empty() => vec![],
@@ -141,15 +151,15 @@ async fn open_listening(
         if listen.is_empty() { "the endpoints of the zenoh configuration".to_string() } else { listen.join(", ") };
     let bus = Bus::open(
         config.cell.cell.id.clone(),
-        &BusConfig { mode: Mode::Peer, listen, connect: vec![], files, ..Default::default() },
+        &BusConfig { mode: Mode::Peer, listen: listen.clone(), connect: vec![], files, ..Default::default() },
     )
     .await
     .with_context(|| {
         format!(
-            "cannot listen on {shown} (is another cell running there? choose another with --listen tcp/127.0.0.1:PORT)"
+            "cannot listen on {shown} (is another cell running there? choose another with --listen tcp/127.0.0.1:PORT, or port 0 to let the system choose)"
         )
     })?;
-    Ok((bus, shown))
+    Ok((bus, listen))
 }
 
 /// `rfa serve SERVICE`: one service on a session of its own.
@@ -197,17 +207,20 @@ pub async fn router(listen: Vec<String>, files: Vec<PathBuf>) -> anyhow::Result<
     Ok(ExitCode::SUCCESS)
 }
 
-/// `endpoint` as this process listens on it: `tcp/HOST:0` with the port
-/// the system chose (read from /proc: zenoh 1.10's stable API does not
-/// report it), any other endpoint as given.
+/// `endpoint` as this process listens on it: `tcp/HOST:0` or
+/// `tls/HOST:0` (TLS runs over TCP) with the port the system chose (read
+/// from /proc: zenoh 1.10's stable API does not report it), any other
+/// endpoint as given. Call it while the session's listener is this
+/// process's only one at HOST.
 fn bound_endpoint(endpoint: &str) -> String {
-    let chosen = endpoint
-        .strip_prefix("tcp/")
+    let Some((protocol, address)) = endpoint.split_once('/') else { return endpoint.to_string() };
+    let chosen = Some(address)
+        .filter(|_| protocol == "tcp" || protocol == "tls")
         .and_then(|a| a.parse::<std::net::SocketAddr>().ok())
         .filter(|a| a.port() == 0)
         .and_then(|a| listening_ports(a.ip()).into_iter().next().map(|port| std::net::SocketAddr::new(a.ip(), port)));
     match chosen {
-        Some(a) => format!("tcp/{a}"),
+        Some(a) => format!("{protocol}/{a}"),
         None => endpoint.to_string(),
     }
 }
