@@ -359,6 +359,7 @@ impl SimRobot {
             steps: run.steps,
             simulated_time_s: run.time_s,
             compute_time_s: started.elapsed().as_secs_f64(),
+            grasp_compliance: run.compliance,
         }
     }
 }

@@ -122,6 +122,7 @@ mod tests {
             steps: 1,
             simulated_time_s: 0.0,
             compute_time_s: 0.0,
+            grasp_compliance: None,
         }
     }
 

@@ -73,6 +73,26 @@ pub struct ExecuteOutcome {
     /// Simulated duration of the finger motion (s).
     pub simulated_time_s: f64,
     pub compute_time_s: f64,
+    /// How far the held part yields to a push with the fingers locked;
+    /// `None` (or absent) when the grasp was not held.
+    #[serde(default)]
+    pub grasp_compliance: Option<GraspCompliance>,
+}
+
+/// A held grasp's compliance: how far the part moves, gripper frame, per
+/// unit of a push along each axis with the fingers locked (the locks'
+/// stiffness, the contacts' geometry and the support): what a joining
+/// tool or a mating part pushing on it moves it by. `None` on an axis the
+/// grasp holds only at second order (a first-order push moves it freely
+/// until the edges' curvature stops it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GraspCompliance {
+    pub x_mm_per_n: Option<f64>,
+    pub y_mm_per_n: Option<f64>,
+    pub z_mm_per_n: Option<f64>,
+    pub rx_rad_per_n_mm: Option<f64>,
+    pub ry_rad_per_n_mm: Option<f64>,
+    pub rz_rad_per_n_mm: Option<f64>,
 }
 
 /// Published on `robot/<robot>/state`.

@@ -194,6 +194,9 @@ pub struct GraspRun {
     pub contacts: Vec<Contact>,
     pub steps: u64,
     pub time_s: f64,
+    /// How far the held part moves per unit push with the fingers locked
+    /// (see [`locked_compliance`]); `None` when the grasp was not held.
+    pub compliance: Option<rfa_shared::msg::GraspCompliance>,
     pub result: Result<(), Failure>,
 }
 
@@ -289,6 +292,7 @@ pub fn run_grasp(
         contacts,
         steps,
         time_s: time_s.get(),
+        compliance: None,
         result,
     };
     let groove = match Groove::new(p, edges.thickness_mm()) {
@@ -345,16 +349,7 @@ pub fn run_grasp(
             }
         }
         detect_all(&pose, &s, p.contact_margin_mm, &mut contacts);
-        let terms: Vec<FingerTerm> = (0..na)
-            .map(|i| {
-                if locked[i] {
-                    let kl = k * LOCK_STIFFNESS_FACTOR;
-                    FingerTerm { actuator: i, stiffness: kl, pull_mm: lock_target[i] - s[i] + lock_preload[i] / kl }
-                } else {
-                    FingerTerm { actuator: i, stiffness: k, pull_mm: cmd[i] - s[i] }
-                }
-            })
-            .collect();
+        let terms = finger_terms(&locked, &lock_target, &lock_preload, &cmd, &s, k);
         let (force, stiff) = support(&pose, &part_in_gripper_before, &scaled);
         let mut moved = 0.0;
         if contacts.is_empty() && force.iter().all(|f| *f == 0.0) {
@@ -472,7 +467,120 @@ pub fn run_grasp(
         found.iter().map(|c| -c.gap_mm).fold(0.0, f64::max)
     };
     let held = probe_held(&pose, fingers, &final_contacts, p, &penetration);
-    finish(pose, &s, final_contacts, step, held)
+    let compliance = match held {
+        Ok(()) => {
+            let terms = finger_terms(&locked, &lock_target, &lock_preload, &cmd, &s, k);
+            locked_compliance(&pose, fingers, &terms, &final_contacts, &part_in_gripper_before, p).ok()
+        }
+        Err(_) => None,
+    };
+    GraspRun { compliance, ..finish(pose, &s, final_contacts, step, held) }
+}
+
+/// Each actuator's spring in the step program: a free servo pulls toward
+/// its command with the servo's stiffness; a locked one holds its lock
+/// position [`LOCK_STIFFNESS_FACTOR`] times stiffer, keeping the force it
+/// had when it locked.
+fn finger_terms(
+    locked: &[bool],
+    lock_target: &[f64],
+    lock_preload: &[f64],
+    cmd: &[f64],
+    s: &[f64],
+    k: f64,
+) -> Vec<FingerTerm> {
+    (0..locked.len())
+        .map(|i| {
+            if locked[i] {
+                let kl = k * LOCK_STIFFNESS_FACTOR;
+                FingerTerm { actuator: i, stiffness: kl, pull_mm: lock_target[i] - s[i] + lock_preload[i] / kl }
+            } else {
+                FingerTerm { actuator: i, stiffness: k, pull_mm: cmd[i] - s[i] }
+            }
+        })
+        .collect()
+}
+
+/// The push (N; torques: N at the rotation scale) that measures a held
+/// grasp's compliance: small enough to stay far inside the trust region
+/// against a locked finger, large against the solver's tolerance.
+pub const COMPLIANCE_PUSH_N: f64 = 1.0;
+
+/// How far a held part moves under a push along each of the six axes with
+/// the fingers locked: what a joining tool or a mating part pushing on the
+/// grasp moves it by, per newton.
+///
+/// Behavior: for each axis, two steps of the contact program with the
+/// locked fingers as springs (`terms`) and the support, one pushed with
+/// [`COMPLIANCE_PUSH_N`] along the axis at the contacts' centre (torques:
+/// that force at the rotation scale) and one against it; half their
+/// difference per unit push (a central difference: what is left of the
+/// grasp's settling cancels), measured at the point pushed.
+/// Unlike the held check's rigid fingers, the locks yield here as their
+/// stiffness says. An axis whose push reaches the step's trust region is
+/// held only at second order (the edges' curvature): its first-order
+/// compliance is unbounded, reported as `None`.
+///
+/// Returns: translations in mm/N, rotations in rad/(N·mm); an error when a
+/// program does not converge.
+///
+/// Performance: twelve step programs.
+fn locked_compliance(
+    pose: &Isometry3<f64>,
+    fingers: &[FingerSetup],
+    terms: &[FingerTerm],
+    contacts: &[Contact],
+    rest: &Isometry3<f64>,
+    p: &MechanicsParams,
+) -> Result<rfa_shared::msg::GraspCompliance, String> {
+    let (support_force, stiff) = support(pose, rest, p);
+    let l = p.rotation_scale_mm;
+    // Forces act at the contacts' centre: pushed at the part frame's
+    // origin, which may lie far from the fingers, a force would also twist.
+    let n = contacts.len().max(1) as f64;
+    let lever = contacts.iter().map(|c| c.point_mm.coords).sum::<Vector3<f64>>() / n - pose.translation.vector;
+    let lever = if contacts.is_empty() { Vector3::zeros() } else { lever };
+    let mut per_axis = [None; 6];
+    for (axis, out) in per_axis.iter_mut().enumerate() {
+        let mut moved = [0.0; 2];
+        let mut bounded = true;
+        for (side, sign) in [1.0, -1.0].into_iter().enumerate() {
+            let mut force = support_force;
+            if axis < 3 {
+                let f = Vector3::ith(axis, sign * COMPLIANCE_PUSH_N);
+                // The program's torques are N·mm / l (its rotations l·rad).
+                let torque = lever.cross(&f) / l;
+                for j in 0..3 {
+                    force[j] += f[j];
+                    force[3 + j] += torque[j];
+                }
+            } else {
+                force[axis] += sign * COMPLIANCE_PUSH_N;
+            }
+            let sol = solve_step(pose, fingers, terms, contacts, force, stiff, p, 2.0 * p.trust_region_mm)?;
+            let scaled: [f64; 6] = std::array::from_fn(|j| if j < 3 { sol.dq[j] } else { sol.dq[j] * l });
+            bounded &= scaled.iter().all(|m| m.abs() < PROBE_FREE_FRACTION * p.trust_region_mm);
+            let rotation = Vector3::new(sol.dq[3], sol.dq[4], sol.dq[5]);
+            moved[side] = if axis < 3 {
+                // The displacement of the point pushed (mm).
+                (Vector3::new(sol.dq[0], sol.dq[1], sol.dq[2]) + rotation.cross(&lever))[axis]
+            } else {
+                // The rotation (rad) per torque of COMPLIANCE_PUSH_N · l N·mm.
+                sol.dq[axis] / l
+            };
+        }
+        // Rounding can leave a rigid (wedged) axis a hair below zero.
+        *out = bounded.then(|| ((moved[0] - moved[1]) / (2.0 * COMPLIANCE_PUSH_N)).max(0.0));
+    }
+    let [x, y, z, rx, ry, rz] = per_axis;
+    Ok(rfa_shared::msg::GraspCompliance {
+        x_mm_per_n: x,
+        y_mm_per_n: y,
+        z_mm_per_n: z,
+        rx_rad_per_n_mm: rx,
+        ry_rad_per_n_mm: ry,
+        rz_rad_per_n_mm: rz,
+    })
 }
 
 /// A probe step that moves some coordinate this close to the trust region

@@ -169,6 +169,72 @@ fn deterministic_positioning_with_every_source_off() {
     }
 }
 
+/// The locks, not the servos, hold a finished grasp: a push on the held
+/// part (a joining tool, a mating part) moves it by the locks' yield, far
+/// less than one servo's. Four fingers each on one edge of a slot (a
+/// finger wedged in a corner yields nothing in this model: the fingers do
+/// not bend), placed so that their equal forces balance in force and
+/// torque.
+#[test]
+fn a_locked_grasp_yields_to_a_push_far_less_than_its_servos_would() {
+    let part = PartModel::from_loops(
+        "slot",
+        1.5,
+        vec![
+            PartLoop::new(
+                LoopKind::Outer,
+                false,
+                vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 60.0), Point2::new(0.0, 60.0)],
+            ),
+            PartLoop::new(
+                LoopKind::Hole,
+                true,
+                vec![
+                    Point2::new(20.0, 20.0),
+                    Point2::new(20.0, 40.0),
+                    Point2::new(80.0, 40.0),
+                    Point2::new(80.0, 20.0),
+                ],
+            ),
+        ],
+    )
+    .unwrap();
+    // Left and right 10 mm apart across x, bottom and top 10 mm apart
+    // across y: their couples cancel (25 F - 35 F + 55 F - 45 F = 0).
+    let plan = vec![
+        (Point2::new(23.0, 25.0), Vector2::new(-1.0, 0.0)),
+        (Point2::new(77.0, 35.0), Vector2::new(1.0, 0.0)),
+        (Point2::new(45.0, 23.0), Vector2::new(0.0, -1.0)),
+        (Point2::new(55.0, 37.0), Vector2::new(0.0, 1.0)),
+    ];
+    let fingers = fingers_from(&plan, 2.0);
+    // One servo alone yields 1/k (mm/N); the locks, each 50 times stiffer,
+    // must hold the part at least ten times stiffer than that.
+    let servo_mm_per_n = 1.0 / params().finger_stiffness_n_per_mm;
+    for (e, mu) in [
+        ([0.0; 6], 0.0),
+        ([0.3, -0.2, 0.1, 0.0, 0.0, 0.0], 0.0),
+        ([-0.4, 0.3, 0.2, 0.002, -0.002, 0.0], 0.1),
+        ([0.2, 0.4, -0.3, -0.002, 0.001, 0.0], 0.3),
+    ] {
+        let p = MechanicsParams { friction_coefficient: mu, ..params() };
+        let run = run_grasp(&PartEdges::new(&part), &fingers, pose6(e), &p, &[], &mut |_| {}, 0);
+        assert_eq!(run.result, Ok(()), "start {e:?}, mu {mu}");
+        let c = run.compliance.unwrap_or_else(|| panic!("a held grasp has a compliance: start {e:?}"));
+        for (axis, v) in [("x", c.x_mm_per_n), ("y", c.y_mm_per_n)] {
+            let v = v.unwrap_or_else(|| panic!("{axis}: held at second order only? {c:?}"));
+            assert!(
+                v > 0.0 && v < servo_mm_per_n / 10.0,
+                "start {e:?}, mu {mu}: a push along {axis} moves the locked part {v:.3e} mm/N (one servo: {servo_mm_per_n:.1e})"
+            );
+        }
+        assert!(c.rz_rad_per_n_mm.is_some_and(|v| v > 0.0), "start {e:?}: rz {c:?}");
+    }
+    // A grasp that is not held has none.
+    let run = run_grasp(&PartEdges::new(&part), &fingers[..1], Isometry3::identity(), &params(), &[], &mut |_| {}, 0);
+    assert!(run.result.is_err() && run.compliance.is_none(), "{:?} {:?}", run.result, run.compliance);
+}
+
 #[test]
 fn friction_leaves_a_dead_zone_that_grows_with_the_coefficient() {
     // Fingers approaching 15° off their corners' bisectors, as a jaw
