@@ -175,18 +175,29 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
         }
         seen
     });
-    let job_cfg = cfg.clone();
-    let out = tokio::task::spawn_blocking(move || {
-        rfa()
-            .args(["job", "--connect", &ep, "--job", "bracket-on-plate", "--trials", "50", "--json", "--config"])
-            .arg(&job_cfg)
-            // A remote sequencer writes only inside its journal directory.
-            .arg("--journal")
-            .arg(format!("fifty-{}.jsonl", std::process::id()))
-            .output_within(COMMAND_LIMIT)
-    })
-    .await
-    .unwrap();
+    // The same job with compensation off, as a real run: each robot assumes
+    // its part at the nominal grasp pose. Its tolerance is opened so that no
+    // trial is re-grasped (a re-grasp would pick the luckier grasps).
+    let job = std::fs::read_to_string(cfg.join("jobs/bracket-on-plate.toml")).unwrap();
+    let open_loop = job
+        .replace("id = \"bracket-on-plate\"", "id = \"bracket-open-loop\"")
+        .replace("compensate = true", "compensate = false")
+        .replace("tolerance_mm = 0.1", "tolerance_mm = 10.0");
+    assert!(open_loop.contains("compensate = false") && open_loop.contains("tolerance_mm = 10.0"), "{open_loop}");
+    std::fs::write(cfg.join("jobs/bracket-open-loop.toml"), open_loop).unwrap();
+    let run_job = |job: &'static str| {
+        let (ep, cfg) = (ep.clone(), cfg.clone());
+        tokio::task::spawn_blocking(move || {
+            rfa()
+                .args(["job", "--connect", &ep, "--job", job, "--trials", "50", "--json", "--config"])
+                .arg(&cfg)
+                // A remote sequencer writes only inside its journal directory.
+                .arg("--journal")
+                .arg(format!("{job}-{}.jsonl", std::process::id()))
+                .output_within(COMMAND_LIMIT)
+        })
+    };
+    let out = run_job("bracket-on-plate").await.unwrap();
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert!(out.status.success(), "{}\n{stdout}", String::from_utf8_lossy(&out.stderr));
     let v: Value = serde_json::from_str(stdout.trim()).unwrap();
@@ -194,9 +205,22 @@ async fn fifty_assemblies_with_concurrent_grasps_and_compensation() {
     assert_eq!(v["successes"], 50, "{v}");
     let comp = v["assembly_error_mm"]["max"].as_f64().unwrap();
     let comp_mean = v["assembly_error_mm"]["mean"].as_f64().unwrap();
-    let uncomp_mean = v["uncompensated_error_mm"]["mean"].as_f64().unwrap();
+    let counterfactual_mean = v["uncompensated_error_mm"]["mean"].as_f64().unwrap();
     assert!(comp < 0.1, "assembly error {comp} mm");
-    assert!(comp_mean < 0.6 * uncomp_mean, "compensation must clearly help: {comp_mean} vs {uncomp_mean} mm");
+    let open = json_stdout(&run_job("bracket-open-loop").await.unwrap());
+    assert_eq!(open["trials"], 50, "{open}");
+    assert_eq!(open["compensate"], false, "{open}");
+    let open_mean = open["assembly_error_mm"]["mean"].as_f64().unwrap();
+    assert!(
+        comp_mean < 0.6 * open_mean,
+        "compensation must clearly help: {comp_mean} mm against {open_mean} mm open loop"
+    );
+    // The compensated run's "uncompensated" figure (its measurements as if
+    // both robots had assumed the nominal) is what a run without it gets.
+    assert!(
+        (counterfactual_mean - open_mean).abs() < 0.05 * open_mean,
+        "reported uncompensated error {counterfactual_mean} mm, an open-loop run {open_mean} mm"
+    );
     for k in ["retries", "rejected", "cycle_time_s"] {
         assert!(!v[k].is_null(), "{k} missing: {v}");
     }
