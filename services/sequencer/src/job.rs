@@ -14,7 +14,7 @@
 //!
 //! Every trial's result is journaled (flushed to disk) before it is published.
 
-use crate::journal::{Header, Journal, JournalError, Line};
+use crate::journal::{Header, Journal, JournalError, Line, PartStamp};
 pub use crate::port::{CellPort, PortError};
 use crate::report::{max_vertex_error_mm, predicted_beside, summarize, RunContext};
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Vector2};
@@ -294,11 +294,16 @@ pub async fn run_job<P: CellPort>(
 
 /// Opens the journal if one is configured; returns it and the records of
 /// trials already done.
-fn open_journal(job: &JobConfig, opts: &RunOptions) -> Result<(Option<Journal>, u64, u64, Vec<Line>), JournalError> {
+fn open_journal(
+    job: &JobConfig,
+    opts: &RunOptions,
+    parts: &[&PartModel],
+) -> Result<(Option<Journal>, u64, u64, Vec<Line>), JournalError> {
     let seed = opts.seed.unwrap_or(job.seed);
     let trials = opts.trials.unwrap_or(job.trials);
     let Some(path) = &opts.journal else { return Ok((None, seed, trials, Vec::new())) };
-    let opened = Journal::open(path, Header { job: job.id.clone(), seed, trials }, opts.resume)?;
+    let parts = parts.iter().map(|m| PartStamp::of(m)).collect();
+    let opened = Journal::open(path, Header { job: job.id.clone(), seed, trials, parts }, opts.resume)?;
     // A resumed run keeps the journal's seed (so trials stay reproducible)
     // and trial count unless overridden.
     let seed = if opts.resume { opts.seed.unwrap_or(opened.header.seed) } else { seed };
@@ -390,7 +395,7 @@ async fn run_grasp_trials<P: CellPort>(
         station: job.station.pose(),
         placement_error: job.placement_error,
     };
-    let (mut journal, seed, trials, done) = open_journal(job, opts)?;
+    let (mut journal, seed, trials, done) = open_journal(job, opts, &[&side.part])?;
     let mut results: Vec<TrialResult> =
         done.into_iter().filter_map(|l| if let Line::Grasp(r) = l { Some(r) } else { None }).collect();
     let mut simulated: f64 = results.iter().map(|r| r.simulated_time_s).sum();
@@ -491,7 +496,7 @@ async fn run_assembly<P: CellPort>(
     };
     let joining = asm.joining_pose.pose();
     let b_in_a = asm.b_in_a.pose();
-    let (mut journal, seed, trials, done) = open_journal(job, opts)?;
+    let (mut journal, seed, trials, done) = open_journal(job, opts, &[&a.part, &b.part])?;
     let mut records: Vec<AssemblyTrialResult> =
         done.into_iter().filter_map(|l| if let Line::Assembly(r) = l { Some(r) } else { None }).collect();
     for trial in 0..trials {

@@ -2,13 +2,14 @@
 //! before the trial's result is published, so a killed run loses nothing
 //! and `--resume` continues it with no trial lost or repeated.
 //!
-//! Layout: a header line `{"header": {...}}` naming the job, seed and
-//! trial count, then one `{"grasp": TrialResult}` or
+//! Layout: a header line `{"header": {...}}` naming the job, seed, trial
+//! count and the geometry of each part grasped ([`PartStamp`]), then one `{"grasp": TrialResult}` or
 //! `{"assembly": AssemblyTrialResult}` line per trial. A torn last line (the
 //! process died mid-write) is dropped on resume.
 
-use rfa_shared::ids::JobId;
+use rfa_shared::ids::{JobId, PartId};
 use rfa_shared::msg::{AssemblyTrialResult, TrialResult};
+use rfa_shared::part::PartModel;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -18,6 +19,33 @@ pub struct Header {
     pub job: JobId,
     pub seed: u64,
     pub trials: u64,
+    /// The parts the trials grasp, as they were when the journal began (a
+    /// journal written before parts were stamped has none, and is resumed
+    /// unchecked).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub parts: Vec<PartStamp>,
+}
+
+/// A part's geometry as one value: a resumed journal must go on with the
+/// part its trials were run on. The geometry service's `version` cannot say
+/// that (it counts re-imports since that service started), so the stamp is
+/// a hash of what the trials depend on: thickness, loops and projection.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PartStamp {
+    pub part: PartId,
+    /// FNV-1a (64 bits, hex) of the geometry's JSON encoding.
+    pub geometry: String,
+}
+
+impl PartStamp {
+    pub fn of(model: &PartModel) -> PartStamp {
+        // serde_json writes fields in declaration order and floats in their
+        // shortest exact form: the same geometry gives the same bytes.
+        let bytes = serde_json::to_vec(&(&model.thickness_mm, &model.loops, &model.projection)).unwrap_or_default();
+        let hash =
+            bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3));
+        PartStamp { part: model.id.clone(), geometry: format!("{hash:016x}") }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -67,6 +95,10 @@ pub enum JournalError {
     /// `--resume` of another job's journal.
     #[error("{}: journal of job {found}, not {wanted}", .path.display())]
     OtherJob { path: PathBuf, found: JobId, wanted: JobId },
+    /// `--resume` of a journal whose trials grasped a part whose geometry
+    /// has changed since (its files edited or replaced).
+    #[error("{}: its trials were run on part {part} as it was then (geometry {then}), and the part has changed since (geometry {now}): resuming would mix two parts in one run's results. Restore the part's files to resume, or run without --resume to start a new journal (this one is kept as .jsonl.prev)", .path.display())]
+    PartChanged { path: PathBuf, part: PartId, then: String, now: String },
 }
 
 fn io<'p>(action: &'static str, path: &'p Path) -> impl FnOnce(std::io::Error) -> JournalError + 'p {
@@ -95,6 +127,16 @@ impl Journal {
             };
             if found.job != header.job {
                 return Err(JournalError::OtherJob { path: path.to_path_buf(), found: found.job, wanted: header.job });
+            }
+            for then in &found.parts {
+                if let Some(now) = header.parts.iter().find(|p| p.part == then.part && p.geometry != then.geometry) {
+                    return Err(JournalError::PartChanged {
+                        path: path.to_path_buf(),
+                        part: then.part.clone(),
+                        then: then.geometry.clone(),
+                        now: now.geometry.clone(),
+                    });
+                }
             }
             let file = std::fs::OpenOptions::new().write(true).open(path).map_err(io("open", path))?;
             file.set_len(good_len as u64).map_err(io("repair", path))?;
@@ -177,4 +219,56 @@ pub fn read(path: &Path) -> Result<Contents, JournalError> {
     };
     let records = if header.is_some() { lines.split_off(1) } else { Vec::new() };
     Ok(Contents { header, records, good_len, stopped })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rfa_shared::part::{LoopKind, PartLoop};
+
+    fn square(side_mm: f64) -> PartModel {
+        let v = [(0.0, 0.0), (side_mm, 0.0), (side_mm, side_mm), (0.0, side_mm)];
+        let outer =
+            PartLoop::new(LoopKind::Outer, false, v.iter().map(|&(x, y)| nalgebra::Point2::new(x, y)).collect());
+        PartModel::from_loops("plate", 1.5, vec![outer]).unwrap()
+    }
+
+    fn header(parts: Vec<PartStamp>) -> Header {
+        Header { job: JobId::new("j").unwrap(), seed: 1, trials: 3, parts }
+    }
+
+    #[test]
+    fn a_stamp_follows_the_geometry_not_the_import_count_or_the_source() {
+        let a = square(100.0);
+        let mut reimported = a.clone();
+        reimported.version += 4;
+        reimported.source = "elsewhere/plate.toml".into();
+        assert_eq!(PartStamp::of(&a), PartStamp::of(&reimported));
+        assert_ne!(PartStamp::of(&a), PartStamp::of(&square(100.001)));
+    }
+
+    #[test]
+    fn a_journal_of_a_part_since_changed_is_not_resumed_and_the_error_says_what_to_do() {
+        let dir = std::env::temp_dir().join(format!("rfa-journal-stamp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("j.jsonl");
+        let then = PartStamp::of(&square(100.0));
+        Journal::open(&path, header(vec![then.clone()]), false).unwrap();
+        // The same part: resumed.
+        let again = Journal::open(&path, header(vec![then.clone()]), true).unwrap();
+        assert_eq!(again.header.parts, vec![then.clone()]);
+        drop(again);
+        // The part edited since: refused, naming it and both ways on.
+        let now = PartStamp::of(&square(100.5));
+        let err = Journal::open(&path, header(vec![now.clone()]), true).err().expect("a changed part must be refused");
+        let said = err.to_string();
+        for want in ["part plate", &then.geometry, &now.geometry, "Restore the part's files", "without --resume"] {
+            assert!(said.contains(want), "{said} lacks {want:?}");
+        }
+        // A journal from before stamps is resumed (nothing to check it by).
+        let old = dir.join("old.jsonl");
+        Journal::open(&old, header(vec![]), false).unwrap();
+        assert!(Journal::open(&old, header(vec![now]), true).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
