@@ -120,7 +120,14 @@ pub async fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let interrupted = seq_shutdown.clone();
     let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
     let timeout = Duration::from_secs(24 * 3600);
-    bus.wait_for(&[ServiceName::Sequencer], Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
+    // A recording run starts once the monitor listens (its liveliness token
+    // follows its subscription): otherwise the first trial's states could go
+    // out before it subscribed and be missing from the recording.
+    let mut needed = vec![ServiceName::Sequencer];
+    if rerun != RerunMode::Off {
+        needed.push(ServiceName::Monitor);
+    }
+    bus.wait_for(&needed, Duration::from_secs_f64(config.cell.cell.service_timeout_s)).await?;
     let outcome = bus.request::<_, RunSummary>(&keys::sequencer_run(bus.cell()), &request, timeout).await;
     let was_interrupted = interrupted.is_triggered();
     let joined = cell.stop(&seq_trigger).await;
