@@ -359,40 +359,6 @@ fn into_interior(cones: &[Cone], v: &mut [f64]) {
     }
 }
 
-/// The nonzero columns of each row of A, flat: row r's are
-/// `cols[start[r]..start[r + 1]]`, ascending.
-struct Pattern {
-    start: Vec<usize>,
-    cols: Vec<usize>,
-}
-
-impl Pattern {
-    fn new(a: &[f64], m: usize, n: usize, cones: &[Cone]) -> Pattern {
-        let mut start = Vec::with_capacity(m + 1);
-        let mut cols = Vec::new();
-        start.push(0);
-        let mut at = 0;
-        for cone in cones {
-            let k = cone.dim();
-            let rows = match cone {
-                Cone::NonNegative(_) => (at..at + k).map(|r| (r, r + 1)).collect::<Vec<_>>(),
-                Cone::SecondOrder(_) => (at..at + k).map(|_| (at, at + k)).collect(),
-            };
-            for (from, to) in rows {
-                cols.extend((0..n).filter(|&j| (from..to).any(|r| a[r * n + j] != 0.0)));
-                start.push(cols.len());
-            }
-            at += k;
-        }
-        debug_assert_eq!(start.len(), m + 1);
-        Pattern { start, cols }
-    }
-
-    fn cols(&self, r: usize) -> &[usize] {
-        &self.cols[self.start[r]..self.start[r + 1]]
-    }
-}
-
 /// Dense Cholesky factorisation in place (lower triangle of `h`, n × n,
 /// row-major). False if `h` is not positive definite.
 fn cholesky(h: &mut [f64], n: usize) -> bool {
@@ -470,31 +436,33 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             Cone::SecondOrder(_) => 1.0,
         })
         .sum();
-    // The nonzero columns of each row (a second-order cone's rows share
-    // the union of theirs: W⁻¹ mixes them). A step's bound rows have one,
-    // its contact rows seven of n: every product below runs over them only.
-    let pattern = Pattern::new(a, m, n, cones);
+    // Dense rows: n is small (a step's 6 + fingers) and a contact row has
+    // all but one or two of its entries nonzero, so whole rows in slices
+    // (no index lists, no bounds checks in the inner loops) are the fast
+    // way. A zero entry adds an exact 0.0: the same sums, bit for bit, as
+    // over the nonzeros only.
     let mul_a = |x: &[f64], out: &mut [f64]| {
-        for r in 0..m {
-            out[r] = pattern.cols(r).iter().map(|&j| a[r * n + j] * x[j]).sum();
+        for (o, row) in out.iter_mut().zip(a.chunks_exact(n)) {
+            *o = row.iter().zip(x).map(|(a, x)| a * x).sum();
         }
     };
     let mul_at = |y: &[f64], out: &mut [f64]| {
         out.iter_mut().for_each(|v| *v = 0.0);
-        for r in 0..m {
-            for &j in pattern.cols(r) {
-                out[j] += a[r * n + j] * y[r];
+        for (y, row) in y.iter().zip(a.chunks_exact(n)) {
+            for (o, a) in out.iter_mut().zip(row) {
+                *o += a * y;
             }
         }
     };
-    // h's lower triangle += MᵀM over the rows' patterns.
+    // h's lower triangle += MᵀM, row by row.
     let add_gram = |mat: &[f64], h: &mut [f64]| {
-        for r in 0..m {
-            let cols = pattern.cols(r);
-            for (ii, &i) in cols.iter().enumerate() {
-                let v = mat[r * n + i];
-                for &j in &cols[..=ii] {
-                    h[i * n + j] += v * mat[r * n + j];
+        for row in mat.chunks_exact(n) {
+            for (i, &v) in row.iter().enumerate() {
+                if v == 0.0 {
+                    continue;
+                }
+                for (hij, mj) in h[i * n..i * n + i + 1].iter_mut().zip(&row[..=i]) {
+                    *hij += v * mj;
                 }
             }
         }
@@ -642,15 +610,15 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             for j in 0..n {
                 dx[j] = -rx[j];
             }
-            for r in 0..m {
-                for &j in pattern.cols(r) {
-                    dx[j] -= wa[r * n + j] * tmp[r];
+            for (t, row) in tmp.iter().zip(wa.chunks_exact(n)) {
+                for (d, w) in dx.iter_mut().zip(row) {
+                    *d -= w * t;
                 }
             }
             cholesky_solve(&h, n, dx);
             // W Δz = W⁻¹A Δx + W⁻¹ r_z + y; Δs = W (y − W Δz).
-            for r in 0..m {
-                tmp[r] += pattern.cols(r).iter().map(|&j| wa[r * n + j] * dx[j]).sum::<f64>();
+            for (t, row) in tmp.iter_mut().zip(wa.chunks_exact(n)) {
+                *t += row.iter().zip(dx.iter()).map(|(w, d)| w * d).sum::<f64>();
             }
             let mut at = 0;
             for (c, &cone) in cones.iter().enumerate() {
