@@ -87,23 +87,48 @@ pub(super) fn solve_step_with(
             a[at + 6 + col] = scale * dir.dot(&Vector3::new(ap.x, ap.y, 0.0));
         }
     };
-    for c in contacts {
+    let fast = p.step_solver == StepSolver::Dense;
+    let bound = |j: usize| if j < 6 { p.trust_region_mm } else { finger_step };
+    // The most a row's value can change within the trust region's box.
+    let reach = |row: &[f64]| row.iter().enumerate().map(|(j, v)| v.abs() * bound(j)).sum::<f64>();
+    // The contacts in the program, by index into `contacts`.
+    let mut kept = Vec::with_capacity(contacts.len());
+    for (index, c) in contacts.iter().enumerate() {
+        let (rows_before, at) = (b.len(), a.len());
         push_row(&mut a, c, &c.normal, 1.0);
         b.push(c.gap_mm);
-        if mu > 0.0 {
+        let closest = c.gap_mm - reach(&a[at..at + n]);
+        let cone = if mu > 0.0 {
             let t1 = c.normal.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
             let t2 = c.normal.cross(&t1);
             push_row(&mut a, c, &t1, mu);
             b.push(0.0);
             push_row(&mut a, c, &t2, mu);
             b.push(0.0);
-            cones.push(Cone::SecondOrder(3));
+            Cone::SecondOrder(3)
         } else {
-            cones.push(Cone::NonNegative(1));
+            Cone::NonNegative(1)
+        };
+        // A contact the box keeps strictly inside its cone whatever the
+        // step (its gap larger than the most the step can close, friction
+        // rows included) cannot bind: its multiplier is zero and leaving it
+        // out changes neither the step nor any force. The contact margin
+        // lets many such in; each costs the solver three rows. (Not for
+        // the clarabel reference, which stays the simulation as it was.)
+        let slack_left = match cone {
+            Cone::SecondOrder(_) => closest - reach(&a[at + n..at + 3 * n]),
+            Cone::NonNegative(_) => closest,
+        };
+        if fast && slack_left > 0.0 {
+            a.truncate(at);
+            b.truncate(rows_before);
+            continue;
         }
+        cones.push(cone);
+        kept.push(index);
     }
     for j in 0..n {
-        let bound = if j < 6 { p.trust_region_mm } else { finger_step };
+        let bound = bound(j);
         for sign in [1.0, -1.0] {
             let at = a.len();
             a.resize(at + n, 0.0);
@@ -112,6 +137,18 @@ pub(super) fn solve_step_with(
         }
     }
     cones.push(Cone::NonNegative(2 * n));
+    if fast && kept.is_empty() {
+        // No contact can bind: the program separates by variable (its
+        // quadratic is diagonal), each minimised within its bounds.
+        let x: Vec<f64> = (0..n).map(|j| (-q[j] / pdiag[j]).clamp(-bound(j), bound(j))).collect();
+        let zeros = vec![0.0; contacts.len()];
+        return Ok(StepSolution {
+            dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
+            ds: x[6..].to_vec(),
+            normal: zeros.clone(),
+            friction: zeros,
+        });
+    }
     let program = Program { p_diag: &pdiag, q: &q, a: &a, b: &b, cones: &cones };
     let dense = (p.step_solver == StepSolver::Dense && max_iter <= STEP_ITERATIONS)
         .then(|| crate::conic::solve(&program).ok())
@@ -121,14 +158,14 @@ pub(super) fn solve_step_with(
         None => solve_with_clarabel(&program, max_iter)?,
     };
     let per = if mu > 0.0 { 3 } else { 1 };
-    Ok(StepSolution {
-        dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
-        ds: x[6..].to_vec(),
-        normal: (0..contacts.len()).map(|i| z[i * per]).collect(),
-        friction: (0..contacts.len())
-            .map(|i| if per == 3 { (z[i * 3 + 1].powi(2) + z[i * 3 + 2].powi(2)).sqrt() } else { 0.0 })
-            .collect(),
-    })
+    let (mut normal, mut friction) = (vec![0.0; contacts.len()], vec![0.0; contacts.len()]);
+    for (k, &index) in kept.iter().enumerate() {
+        normal[index] = z[k * per];
+        if per == 3 {
+            friction[index] = (z[k * 3 + 1].powi(2) + z[k * 3 + 2].powi(2)).sqrt();
+        }
+    }
+    Ok(StepSolution { dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l], ds: x[6..].to_vec(), normal, friction })
 }
 
 /// One step program through clarabel: (x, z).
