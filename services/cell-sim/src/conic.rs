@@ -212,6 +212,7 @@ impl Scalings {
     }
 
     /// out = W x (or W⁻¹ x) over cone `c`, whose rows start at `at`.
+    #[inline(always)]
     fn apply(&self, c: usize, cone: Cone, at: usize, x: &[f64], inverse: bool, out: &mut [f64]) {
         let k = x.len();
         let w = &self.w[at..at + k];
@@ -235,6 +236,7 @@ impl Scalings {
     }
 }
 
+#[inline(always)]
 fn j_sign(i: usize) -> f64 {
     if i == 0 {
         1.0
@@ -243,23 +245,27 @@ fn j_sign(i: usize) -> f64 {
     }
 }
 
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a * b).sum()
 }
 
 /// xᵀ J y.
+#[inline(always)]
 fn j_dot(a: &[f64], b: &[f64]) -> f64 {
     a[0] * b[0] - dot(&a[1..], &b[1..])
 }
 
 /// xᵀ J x, factored so that a point near the cone's boundary keeps its
 /// digits: (x₀ − ‖x₁‖)(x₀ + ‖x₁‖).
+#[inline(always)]
 fn j_square(x: &[f64]) -> f64 {
     let r = dot(&x[1..], &x[1..]).sqrt();
     (x[0] - r) * (x[0] + r)
 }
 
 /// u ∘ v (Jordan product) over one cone.
+#[inline(always)]
 fn jordan(cone: Cone, u: &[f64], v: &[f64], out: &mut [f64]) {
     match cone {
         Cone::NonNegative(_) => {
@@ -277,6 +283,7 @@ fn jordan(cone: Cone, u: &[f64], v: &[f64], out: &mut [f64]) {
 }
 
 /// y with λ ∘ y = d over one cone (λ in the cone's interior).
+#[inline(always)]
 fn jordan_divide(cone: Cone, lambda: &[f64], d: &[f64], out: &mut [f64]) {
     match cone {
         Cone::NonNegative(_) => {
@@ -297,6 +304,7 @@ fn jordan_divide(cone: Cone, lambda: &[f64], d: &[f64], out: &mut [f64]) {
 }
 
 /// The largest α ≥ 0 (∞ if none) with x + α dx in the cone (x inside).
+#[inline(always)]
 fn max_step(cone: Cone, x: &[f64], dx: &[f64]) -> f64 {
     match cone {
         Cone::NonNegative(_) => {
