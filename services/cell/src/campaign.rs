@@ -557,11 +557,11 @@ pub fn print_table(r: &CaseResult, out: &mut dyn std::io::Write) -> std::io::Res
     }
     writeln!(
         out,
-        "  predicted: {:.1}/{} located and held, planned end state {:.0} %, 99 % error {:.4} mm",
+        "  predicted: {:.1}/{} located and held, planned end state {:.0} %, 99 % error {}",
         r.predicted_successes,
         r.trials,
         r.predicted_planned_probability * 100.0,
-        r.predicted_error_p99_mm
+        predicted_error_words(r.predicted_error_p99_mm)
     )?;
     for (why, n) in &r.failures {
         writeln!(out, "  failed {n}x: {why}")?;
@@ -663,5 +663,17 @@ mod property_tests {
                 }
             }
         }
+    }
+}
+
+/// A predicted 99 % error for a table: "0.0859 mm", or, where the model
+/// found no balance for the planned contacts (or there was no grasp) and
+/// the value is [`GraspPrediction::UNKNOWN_ERROR_MM`], words saying so
+/// instead of that number.
+pub fn predicted_error_words(mm: f64) -> String {
+    if mm >= GraspPrediction::UNKNOWN_ERROR_MM || !mm.is_finite() {
+        "unknown (no grasp, or the model finds no balance for its planned contacts)".to_string()
+    } else {
+        format!("{mm:.4} mm")
     }
 }

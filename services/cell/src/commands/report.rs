@@ -61,13 +61,13 @@ pub fn print_human(s: &RunSummary) {
     for p in &s.predicted {
         println!();
         println!(
-            "{} by {}: predicted {:.1} of {} grasps within tolerance, simulated {}; 99 % error predicted {:.4} mm, largest simulated {:.4} mm",
+            "{} by {}: predicted {:.1} of {} grasps within tolerance, simulated {}; 99 % error predicted {}, largest simulated {:.4} mm",
             p.part,
             p.robot,
             p.expected_successes,
             p.simulated_trials,
             p.simulated_successes,
-            p.predicted_error_p99_mm,
+            crate::campaign::predicted_error_words(p.predicted_error_p99_mm),
             p.simulated_max_error_mm
         );
         let (pm, pr, sm, sr) = (
