@@ -408,24 +408,7 @@ pub fn run_case(
         progress,
     );
     let located: Vec<&TrialRow> = rows.iter().filter(|r| r.located).collect();
-    let mut failures: Vec<(String, u64)> = Vec::new();
-    for r in rows.iter().filter(|r| !r.located) {
-        // Group by the reason's kind: its text with the numbers blanked.
-        let mut kind = String::new();
-        for c in r.reason.clone().unwrap_or_default().chars() {
-            if c.is_ascii_digit() || (c == '.' && kind.ends_with('#')) || (c == '-' && kind.ends_with(' ')) {
-                if !kind.ends_with('#') {
-                    kind.push('#');
-                }
-            } else {
-                kind.push(c);
-            }
-        }
-        match failures.iter_mut().find(|(k, _)| *k == kind) {
-            Some(f) => f.1 += 1,
-            None => failures.push((kind, 1)),
-        }
-    }
+    let failures = failure_kinds(rows.iter().filter(|r| !r.located).map(|r| r.reason.clone().unwrap_or_default()));
     let (prediction, samples) = rfa_grasp_solver::predict::predict_with_samples(&part, &grasp, &req);
     // The prediction as the gauges would read it: at the centroid, with
     // their noise and resolution.
@@ -675,5 +658,103 @@ pub fn predicted_error_words(mm: f64) -> String {
         "unknown (no grasp, or the model finds no balance for its planned contacts)".to_string()
     } else {
         format!("{mm:.4} mm")
+    }
+}
+
+/// Trials' failure reasons grouped by kind (the text with its numbers
+/// taken out), each kind once with its count and every number shown as
+/// the range the group spans ("the part ended 0.31 to 0.52 mm from the
+/// solution"), in order of first appearance.
+fn failure_kinds(reasons: impl Iterator<Item = String>) -> Vec<(String, u64)> {
+    // (kind with '#' for each number, count, each number's least and largest)
+    let mut kinds: Vec<(String, u64, Vec<(f64, f64, String, String)>)> = Vec::new();
+    for reason in reasons {
+        let (mut kind, mut numbers, mut number) = (String::new(), Vec::new(), String::new());
+        let close = |number: &mut String, numbers: &mut Vec<String>| {
+            if !number.is_empty() {
+                numbers.push(std::mem::take(number));
+            }
+        };
+        let chars: Vec<char> = reason.chars().collect();
+        for (i, &c) in chars.iter().enumerate() {
+            let next_is_digit = chars.get(i + 1).is_some_and(|d| d.is_ascii_digit());
+            let starts_negative = c == '-' && number.is_empty() && next_is_digit && (i == 0 || chars[i - 1] == ' ');
+            if c.is_ascii_digit() || starts_negative || (c == '.' && !number.is_empty() && next_is_digit) {
+                if number.is_empty() {
+                    kind.push('#');
+                }
+                number.push(c);
+            } else {
+                close(&mut number, &mut numbers);
+                kind.push(c);
+            }
+        }
+        close(&mut number, &mut numbers);
+        let values: Vec<(f64, String)> = numbers.into_iter().map(|t| (t.parse().unwrap_or(f64::NAN), t)).collect();
+        match kinds.iter_mut().find(|(k, _, slots)| *k == kind && slots.len() == values.len()) {
+            Some((_, count, slots)) => {
+                *count += 1;
+                for (slot, (v, t)) in slots.iter_mut().zip(values) {
+                    if v < slot.0 {
+                        (slot.0, slot.2) = (v, t.clone());
+                    }
+                    if v > slot.1 {
+                        (slot.1, slot.3) = (v, t);
+                    }
+                }
+            }
+            None => {
+                let slots = values.into_iter().map(|(v, t)| (v, v, t.clone(), t)).collect();
+                kinds.push((kind, 1, slots));
+            }
+        }
+    }
+    kinds
+        .into_iter()
+        .map(|(kind, count, slots)| {
+            let mut slots = slots.into_iter();
+            let mut text = String::new();
+            for c in kind.chars() {
+                match (c, if c == '#' { slots.next() } else { None }) {
+                    ('#', Some((lo, hi, lo_text, hi_text))) if lo < hi => {
+                        text.push_str(&format!("{lo_text} to {hi_text}"))
+                    }
+                    ('#', Some((_, _, lo_text, _))) => text.push_str(&lo_text),
+                    (c, _) => text.push(c),
+                }
+            }
+            (text, count)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod failure_tests {
+    use super::failure_kinds;
+
+    #[test]
+    fn failures_of_one_kind_are_counted_once_with_the_range_of_their_numbers() {
+        let reasons = [
+            "held, but not located: the part ended 0.52 mm from the solution (located_within_mm = 0.25)",
+            "finger 2 reached its travel limit (16.000 mm) without being stopped by the part",
+            "held, but not located: the part ended 0.31 mm from the solution (located_within_mm = 0.25)",
+            "held, but not located: the part ended 0.40 mm from the solution (located_within_mm = 0.25)",
+        ];
+        let kinds = failure_kinds(reasons.iter().map(|r| r.to_string()));
+        assert_eq!(
+            kinds,
+            vec![
+                (
+                    "held, but not located: the part ended 0.31 to 0.52 mm from the solution (located_within_mm = 0.25)"
+                        .to_string(),
+                    3
+                ),
+                ("finger 2 reached its travel limit (16.000 mm) without being stopped by the part".to_string(), 1),
+            ]
+        );
+        // A negative number, and "+x" with no number, keep their signs.
+        let kinds =
+            failure_kinds(["not held: a small force along +x moves the part -0.0045 mm".to_string()].into_iter());
+        assert_eq!(kinds[0].0, "not held: a small force along +x moves the part -0.0045 mm");
     }
 }
