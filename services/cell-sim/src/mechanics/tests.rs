@@ -169,15 +169,10 @@ fn deterministic_positioning_with_every_source_off() {
     }
 }
 
-/// The locks, not the servos, hold a finished grasp: a push on the held
-/// part (a joining tool, a mating part) moves it by the locks' yield, far
-/// less than one servo's. Four fingers each on one edge of a slot (a
-/// finger wedged in a corner yields nothing in this model: the fingers do
-/// not bend), placed so that their equal forces balance in force and
-/// torque.
-#[test]
-fn a_locked_grasp_yields_to_a_push_far_less_than_its_servos_would() {
-    let part = PartModel::from_loops(
+/// A 100 x 60 mm plate with a 60 x 20 mm rectangular hole (a slot) from
+/// (20, 20) to (80, 40).
+fn slot_plate() -> PartModel {
+    PartModel::from_loops(
         "slot",
         1.5,
         vec![
@@ -198,7 +193,18 @@ fn a_locked_grasp_yields_to_a_push_far_less_than_its_servos_would() {
             ),
         ],
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// The locks, not the servos, hold a finished grasp: a push on the held
+/// part (a joining tool, a mating part) moves it by the locks' yield, far
+/// less than one servo's. Four fingers each on one edge of a slot (a
+/// finger wedged in a corner yields nothing in this model: the fingers do
+/// not bend), placed so that their equal forces balance in force and
+/// torque.
+#[test]
+fn a_locked_grasp_yields_to_a_push_far_less_than_its_servos_would() {
+    let part = slot_plate();
     // Left and right 10 mm apart across x, bottom and top 10 mm apart
     // across y: their couples cancel (25 F - 35 F + 55 F - 45 F = 0).
     let plan = vec![
@@ -335,28 +341,7 @@ fn a_part_free_along_a_slot_fails_the_probe() {
     // Two fingers on the long sides of a rectangular hole, pushing
     // apart along one line: balanced, but nothing resists a slide
     // along the sides, at any order.
-    let part = PartModel::from_loops(
-        "slot",
-        1.5,
-        vec![
-            PartLoop::new(
-                LoopKind::Outer,
-                false,
-                vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 60.0), Point2::new(0.0, 60.0)],
-            ),
-            PartLoop::new(
-                LoopKind::Hole,
-                true,
-                vec![
-                    Point2::new(20.0, 20.0),
-                    Point2::new(20.0, 40.0),
-                    Point2::new(80.0, 40.0),
-                    Point2::new(80.0, 20.0),
-                ],
-            ),
-        ],
-    )
-    .unwrap();
+    let part = slot_plate();
     let plan =
         vec![(Point2::new(50.0, 23.0), Vector2::new(0.0, -1.0)), (Point2::new(50.0, 37.0), Vector2::new(0.0, 1.0))];
     let run = run_grasp(
