@@ -367,6 +367,29 @@ fn into_interior(cones: &[Cone], v: &mut [f64]) {
     }
 }
 
+/// Where the program's last cone is the trust region's box: 2n rows that
+/// are, in order, +e₀, −e₀, +e₁, −e₁, ... (a step program's bounds).
+#[derive(Debug, Clone, Copy)]
+struct BoundRows {
+    first_row: usize,
+}
+
+/// The program's bound rows ([`BoundRows`]), if its last cone is made of
+/// them exactly.
+fn bound_rows(a: &[f64], m: usize, n: usize, cones: &[Cone]) -> Option<BoundRows> {
+    let Some(&Cone::NonNegative(k)) = cones.last() else { return None };
+    if k != 2 * n || m < k {
+        return None;
+    }
+    let first_row = m - k;
+    let exact = (0..k).all(|i| {
+        let row = &a[(first_row + i) * n..(first_row + i + 1) * n];
+        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        row.iter().enumerate().all(|(j, v)| if j == i / 2 { *v == sign } else { *v == 0.0 })
+    });
+    exact.then_some(BoundRows { first_row })
+}
+
 /// Dense Cholesky factorisation in place (lower triangle of `h`, n × n,
 /// row-major). False if `h` is not positive definite.
 fn cholesky(h: &mut [f64], n: usize) -> bool {
@@ -448,23 +471,35 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
     // all but one or two of its entries nonzero, so whole rows in slices
     // (no index lists, no bounds checks in the inner loops) are the fast
     // way. A zero entry adds an exact 0.0: the same sums, bit for bit, as
-    // over the nonzeros only.
+    // over the nonzeros only. The trust region's bounds (a step program's
+    // last 2n rows, ±x_j ≤ b) have one nonzero each: a third of the rows,
+    // taken apart (`bounds`), each at its one column.
+    let bounds = bound_rows(a, m, n, cones);
+    let dense = bounds.map_or(m, |b| b.first_row);
+    let bound_col = |i: usize| i / 2;
     let mul_a = |x: &[f64], out: &mut [f64]| {
-        for (o, row) in out.iter_mut().zip(a.chunks_exact(n)) {
+        for (o, row) in out[..dense].iter_mut().zip(a[..dense * n].chunks_exact(n)) {
             *o = row.iter().zip(x).map(|(a, x)| a * x).sum();
+        }
+        for (i, o) in out[dense..].iter_mut().enumerate() {
+            *o = a[(dense + i) * n + bound_col(i)] * x[bound_col(i)];
         }
     };
     let mul_at = |y: &[f64], out: &mut [f64]| {
         out.iter_mut().for_each(|v| *v = 0.0);
-        for (y, row) in y.iter().zip(a.chunks_exact(n)) {
+        for (y, row) in y[..dense].iter().zip(a[..dense * n].chunks_exact(n)) {
             for (o, a) in out.iter_mut().zip(row) {
                 *o += a * y;
             }
         }
+        for (i, y) in y[dense..].iter().enumerate() {
+            out[bound_col(i)] += a[(dense + i) * n + bound_col(i)] * y;
+        }
     };
-    // h's lower triangle += MᵀM, row by row.
-    let add_gram = |mat: &[f64], h: &mut [f64]| {
-        for row in mat.chunks_exact(n) {
+    // h's lower triangle += MᵀM, row by row: the dense rows of `mat`, then
+    // the bound rows, whose entries (at their one column) are `at_bounds`.
+    let add_gram = |mat: &[f64], at_bounds: &[f64], h: &mut [f64]| {
+        for row in mat[..dense * n].chunks_exact(n) {
             for (i, &v) in row.iter().enumerate() {
                 if v == 0.0 {
                     continue;
@@ -474,12 +509,18 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
                 }
             }
         }
+        for (i, v) in at_bounds.iter().enumerate() {
+            h[bound_col(i) * n + bound_col(i)] += v * v;
+        }
     };
+    // The bound rows' entries of A, then of W⁻¹A.
+    let a_bounds: Vec<f64> = (0..m - dense).map(|i| a[(dense + i) * n + bound_col(i)]).collect();
+    let mut wa_bounds = vec![0.0; m - dense];
 
     // Start: x minimises ½xᵀPx + qᵀx + ½‖Ax − b‖²; s = b − Ax, z = −s,
     // both pushed into the interior.
     let mut h = vec![0.0; n * n];
-    add_gram(a, &mut h);
+    add_gram(a, &a_bounds, &mut h);
     for i in 0..n {
         h[i * n + i] += p[i];
     }
@@ -582,13 +623,27 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             let k = cone.dim();
             scalings.apply(c, cone, at, &z[at..at + k], false, &mut lambda[at..at + k]);
             jordan(cone, &lambda[at..at + k], &lambda[at..at + k], &mut lambda_sq[at..at + k]);
-            scalings.inverse_rows(c, cone, at, &a[at * n..(at + k) * n], &mut wa[at * n..(at + k) * n], &mut col_in);
+            if at == dense {
+                // The bounds' cone: W⁻¹ is diagonal there.
+                for (i, o) in wa_bounds.iter_mut().enumerate() {
+                    *o = a_bounds[i] * (1.0 / scalings.w[at + i]);
+                }
+            } else {
+                scalings.inverse_rows(
+                    c,
+                    cone,
+                    at,
+                    &a[at * n..(at + k) * n],
+                    &mut wa[at * n..(at + k) * n],
+                    &mut col_in,
+                );
+            }
             scalings.apply(c, cone, at, &rz[at..at + k], true, &mut wi_rz[at..at + k]);
             at += k;
         }
         // H = P + (W⁻¹A)ᵀ(W⁻¹A).
         h.iter_mut().for_each(|v| *v = 0.0);
-        add_gram(&wa, &mut h);
+        add_gram(&wa, &wa_bounds, &mut h);
         for i in 0..n {
             h[i * n + i] += p[i];
         }
@@ -618,15 +673,21 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             for j in 0..n {
                 dx[j] = -rx[j];
             }
-            for (t, row) in tmp.iter().zip(wa.chunks_exact(n)) {
+            for (t, row) in tmp[..dense].iter().zip(wa[..dense * n].chunks_exact(n)) {
                 for (d, w) in dx.iter_mut().zip(row) {
                     *d -= w * t;
                 }
             }
+            for (i, t) in tmp[dense..].iter().enumerate() {
+                dx[bound_col(i)] -= wa_bounds[i] * t;
+            }
             cholesky_solve(&h, n, dx);
             // W Δz = W⁻¹A Δx + W⁻¹ r_z + y; Δs = W (y − W Δz).
-            for (t, row) in tmp.iter_mut().zip(wa.chunks_exact(n)) {
+            for (t, row) in tmp[..dense].iter_mut().zip(wa[..dense * n].chunks_exact(n)) {
                 *t += row.iter().zip(dx.iter()).map(|(w, d)| w * d).sum::<f64>();
+            }
+            for (i, t) in tmp[dense..].iter_mut().enumerate() {
+                *t += wa_bounds[i] * dx[bound_col(i)];
             }
             let mut at = 0;
             for (c, &cone) in cones.iter().enumerate() {
