@@ -573,8 +573,8 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             rx[j] = p[j] * x[j] + q[j] + atz[j];
             px_norm = px_norm.max((p[j] * x[j]).abs());
         }
-        for r in 0..m {
-            rz[r] = ax[r] + s[r] - b[r];
+        for (((r, ax), s), b) in rz.iter_mut().zip(&ax).zip(&s).zip(b) {
+            *r = ax + s - b;
         }
         let gap = dot(&s, &z);
         let pobj = 0.5 * (0..n).map(|j| p[j] * x[j] * x[j]).sum::<f64>() + dot(q, &x);
@@ -667,8 +667,8 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
                 at += k;
             }
             // (P + AᵀW⁻²A) Δx = −r_x − (W⁻¹A)ᵀ (W⁻¹ r_z + y).
-            for r in 0..m {
-                tmp[r] = wi_rz[r] + y[r];
+            for ((t, w), y) in tmp.iter_mut().zip(wi_rz.iter()).zip(y.iter()) {
+                *t = w + y;
             }
             for j in 0..n {
                 dx[j] = -rx[j];
@@ -689,13 +689,13 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             for (i, t) in tmp[dense..].iter_mut().enumerate() {
                 *t += wa_bounds[i] * dx[bound_col(i)];
             }
+            for ((t2, y), t) in tmp2.iter_mut().zip(y.iter()).zip(tmp.iter()) {
+                *t2 = y - t;
+            }
             let mut at = 0;
             for (c, &cone) in cones.iter().enumerate() {
                 let k = cone.dim();
                 scalings.apply(c, cone, at, &tmp[at..at + k], true, &mut dz[at..at + k]);
-                for i in 0..k {
-                    tmp2[at + i] = y[at + i] - tmp[at + i];
-                }
                 scalings.apply(c, cone, at, &tmp2[at..at + k], false, &mut ds[at..at + k]);
                 at += k;
             }
@@ -727,24 +727,25 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
             let k = cone.dim();
             scalings.apply(c, cone, at, &ds_aff[at..at + k], true, &mut tmp[at..at + k]);
             scalings.apply(c, cone, at, &dz_aff[at..at + k], false, &mut tmp2[at..at + k]);
-            jordan(cone, &tmp[at..at + k], &tmp2[at..at + k], &mut target[at..at + k]);
-            for i in 0..k {
-                target[at + i] = -lambda_sq[at + i] - target[at + i];
+            let block = &mut target[at..at + k];
+            jordan(cone, &tmp[at..at + k], &tmp2[at..at + k], block);
+            for (t, l) in block.iter_mut().zip(&lambda_sq[at..at + k]) {
+                *t = -l - *t;
             }
             match cone {
-                Cone::NonNegative(_) => (0..k).for_each(|i| target[at + i] += sigma * mu),
-                Cone::SecondOrder(_) => target[at] += sigma * mu,
+                Cone::NonNegative(_) => block.iter_mut().for_each(|t| *t += sigma * mu),
+                Cone::SecondOrder(_) => block[0] += sigma * mu,
             }
             at += k;
         }
         newton(&target, &mut y, &mut dx, &mut ds, &mut dz, &mut tmp, &mut tmp2);
         let alpha = (STEP_FRACTION * step_length(&ds, &dz)).min(1.0);
-        for j in 0..n {
-            x[j] += alpha * dx[j];
+        for (x, d) in x.iter_mut().zip(&dx) {
+            *x += alpha * d;
         }
-        for r in 0..m {
-            s[r] += alpha * ds[r];
-            z[r] += alpha * dz[r];
+        for (((s, z), ds), dz) in s.iter_mut().zip(z.iter_mut()).zip(&ds).zip(&dz) {
+            *s += alpha * ds;
+            *z += alpha * dz;
         }
         if !(x.iter().chain(&s).chain(&z).all(|v| v.is_finite())) {
             return give_up(DenseFailure::NonFinite { iteration }, reduced);
