@@ -122,14 +122,20 @@ fn watch_statuses(rt: &tokio::runtime::Runtime, bus: &Bus) -> std::sync::Arc<std
 }
 
 /// Waits (`timeout` at most) for a `paused` status whose detail names `service`.
+/// Panics, listing the statuses seen, when none comes.
 fn wait_paused_naming(statuses: &std::sync::Mutex<Vec<StatusMsg>>, service: &str, timeout: Duration) {
-    wait_until(&format!("a paused status naming {service}"), timeout, || {
-        statuses
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains(service))
-    });
+    let end = std::time::Instant::now() + timeout;
+    loop {
+        let seen = statuses.lock().unwrap().clone();
+        if seen.iter().any(|s| s.state == rfa_shared::msg::JobState::Paused && s.detail.contains(service)) {
+            return;
+        }
+        if std::time::Instant::now() > end {
+            let said: Vec<String> = seen.iter().map(|s| format!("{} {}", s.state.as_str(), s.detail)).collect();
+            panic!("no paused status naming {service} within {timeout:?}; the statuses seen: {said:#?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -372,8 +378,14 @@ fn stopped_before_the_job(service: rfa_shared::ids::ServiceName) {
         }
     }
     let (rt, bus) = test_client(&ep);
-    // Stopped once it is known alive: a hung process, not a missing one.
-    wait_alive(&rt, &bus, service);
+    // Stopped once the whole cell is known alive: a hung process, not a
+    // missing one, and a sequencer that was up before it stopped (started
+    // later, it sometimes never saw the stopped service's token: the job
+    // then failed "services not alive: grasp-solver" instead of pausing).
+    use rfa_shared::ids::ServiceName;
+    for s in [ServiceName::Geometry, ServiceName::GraspSolver, ServiceName::CellSim, ServiceName::Sequencer] {
+        wait_alive(&rt, &bus, s);
+    }
     signal(&stopped.0[0], "-STOP");
     let statuses = watch_statuses(&rt, &bus);
     let client_log = cfg.parent().unwrap().join("job.err");
