@@ -367,16 +367,10 @@ fn into_interior(cones: &[Cone], v: &mut [f64]) {
     }
 }
 
-/// Where the program's last cone is the trust region's box: 2n rows that
-/// are, in order, +e₀, −e₀, +e₁, −e₁, ... (a step program's bounds).
-#[derive(Debug, Clone, Copy)]
-struct BoundRows {
-    first_row: usize,
-}
-
-/// The program's bound rows ([`BoundRows`]), if its last cone is made of
-/// them exactly.
-fn bound_rows(a: &[f64], m: usize, n: usize, cones: &[Cone]) -> Option<BoundRows> {
+/// The first of the program's bound rows, if its last cone is the trust
+/// region's box: 2n rows that are, in order, +e₀, −e₀, +e₁, −e₁, ... (a
+/// step program's bounds).
+fn bound_rows_start(a: &[f64], m: usize, n: usize, cones: &[Cone]) -> Option<usize> {
     let Some(&Cone::NonNegative(k)) = cones.last() else { return None };
     if k != 2 * n || m < k {
         return None;
@@ -387,7 +381,7 @@ fn bound_rows(a: &[f64], m: usize, n: usize, cones: &[Cone]) -> Option<BoundRows
         let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
         row.iter().enumerate().all(|(j, v)| if j == i / 2 { *v == sign } else { *v == 0.0 })
     });
-    exact.then_some(BoundRows { first_row })
+    exact.then_some(first_row)
 }
 
 /// Dense Cholesky factorisation in place (lower triangle of `h`, n × n,
@@ -473,9 +467,9 @@ pub fn solve(program: &Program) -> Result<Solution, DenseFailure> {
     // way. A zero entry adds an exact 0.0: the same sums, bit for bit, as
     // over the nonzeros only. The trust region's bounds (a step program's
     // last 2n rows, ±x_j ≤ b) have one nonzero each: a third of the rows,
-    // taken apart (`bounds`), each at its one column.
-    let bounds = bound_rows(a, m, n, cones);
-    let dense = bounds.map_or(m, |b| b.first_row);
+    // taken apart, each at its one column.
+    // Rows before `dense` are dense; from it on, bound rows.
+    let dense = bound_rows_start(a, m, n, cones).unwrap_or(m);
     let bound_col = |i: usize| i / 2;
     let mul_a = |x: &[f64], out: &mut [f64]| {
         for (o, row) in out[..dense].iter_mut().zip(a[..dense * n].chunks_exact(n)) {

@@ -537,9 +537,12 @@ fn locked_compliance(
     let l = p.rotation_scale_mm;
     // Forces act at the contacts' centre: pushed at the part frame's
     // origin, which may lie far from the fingers, a force would also twist.
-    let n = contacts.len().max(1) as f64;
-    let lever = contacts.iter().map(|c| c.point_mm.coords).sum::<Vector3<f64>>() / n - pose.translation.vector;
-    let lever = if contacts.is_empty() { Vector3::zeros() } else { lever };
+    let lever = if contacts.is_empty() {
+        Vector3::zeros()
+    } else {
+        contacts.iter().map(|c| c.point_mm.coords).sum::<Vector3<f64>>() / contacts.len() as f64
+            - pose.translation.vector
+    };
     let mut per_axis = [None; 6];
     for (axis, out) in per_axis.iter_mut().enumerate() {
         let mut moved = [0.0; 2];

@@ -137,22 +137,22 @@ pub(super) fn solve_step_with(
         }
     }
     cones.push(Cone::NonNegative(2 * n));
+    // The program's x (twist with rotations scaled by l, then the
+    // actuators) and each contact's forces, as a step's answer.
+    let answer = |x: &[f64], normal, friction| StepSolution {
+        dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
+        ds: x[6..].to_vec(),
+        normal,
+        friction,
+    };
     if fast && kept.is_empty() {
         // No contact can bind: the program separates by variable (its
         // quadratic is diagonal), each minimised within its bounds.
         let x: Vec<f64> = (0..n).map(|j| (-q[j] / pdiag[j]).clamp(-bound(j), bound(j))).collect();
-        let zeros = vec![0.0; contacts.len()];
-        return Ok(StepSolution {
-            dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l],
-            ds: x[6..].to_vec(),
-            normal: zeros.clone(),
-            friction: zeros,
-        });
+        return Ok(answer(&x, vec![0.0; contacts.len()], vec![0.0; contacts.len()]));
     }
     let program = Program { p_diag: &pdiag, q: &q, a: &a, b: &b, cones: &cones };
-    let dense = (p.step_solver == StepSolver::Dense && max_iter <= STEP_ITERATIONS)
-        .then(|| crate::conic::solve(&program).ok())
-        .flatten();
+    let dense = (fast && max_iter <= STEP_ITERATIONS).then(|| crate::conic::solve(&program).ok()).flatten();
     let (x, z) = match dense {
         Some(sol) => (sol.x, sol.z),
         None => solve_with_clarabel(&program, max_iter)?,
@@ -165,7 +165,7 @@ pub(super) fn solve_step_with(
             friction[index] = (z[k * 3 + 1].powi(2) + z[k * 3 + 2].powi(2)).sqrt();
         }
     }
-    Ok(StepSolution { dq: [x[0], x[1], x[2], x[3] / l, x[4] / l, x[5] / l], ds: x[6..].to_vec(), normal, friction })
+    Ok(answer(&x, normal, friction))
 }
 
 /// One step program through clarabel: (x, z).
