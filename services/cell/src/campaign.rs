@@ -654,11 +654,17 @@ mod property_tests {
 /// the value is [`GraspPrediction::UNKNOWN_ERROR_MM`], words saying so
 /// instead of that number.
 pub fn predicted_error_words(mm: f64) -> String {
-    if mm >= GraspPrediction::UNKNOWN_ERROR_MM || !mm.is_finite() {
-        "unknown (no grasp, or the model finds no balance for its planned contacts)".to_string()
-    } else {
-        format!("{mm:.4} mm")
+    match known_error_mm(mm) {
+        Some(mm) => format!("{mm:.4} mm"),
+        None => "unknown (no grasp, or the model finds no balance for its planned contacts)".to_string(),
     }
+}
+
+/// A predicted error (mm), unless it is the placeholder of one the model
+/// could not give ([`GraspPrediction::UNKNOWN_ERROR_MM`], as
+/// [`GraspPrediction::is_unbalanced`] reads it) or not finite.
+pub fn known_error_mm(mm: f64) -> Option<f64> {
+    (mm < GraspPrediction::UNKNOWN_ERROR_MM).then_some(mm).filter(|mm| mm.is_finite())
 }
 
 /// Trials' failure reasons grouped by kind (the text with its numbers

@@ -60,8 +60,7 @@ pub fn campaign(args: CampaignArgs) -> anyhow::Result<ExitCode> {
                 })
                 .collect();
             // A prediction that found no balance has no error to draw.
-            let predicted =
-                Some(r.predicted_error_p99_mm).filter(|e| *e < rfa_shared::msg::GraspPrediction::UNKNOWN_ERROR_MM);
+            let predicted = crate::campaign::known_error_mm(r.predicted_error_p99_mm);
             recording.log_case(r.case, &trials, predicted, file.located_within_mm, &String::from_utf8_lossy(&table));
         }
         results.push(r);
