@@ -47,6 +47,18 @@ fn serve_quietly(ep: &str, cfg: &Path, service: &str) -> std::process::Child {
         .unwrap()
 }
 
+/// A router on a port the system chooses and `services` on it, each its
+/// own quiet `rfa serve` process: the processes (the router first, then the
+/// services in order) and the router's endpoint.
+fn router_with(cfg: &Path, services: &[&str]) -> (Procs, String) {
+    let (router, ep) = router_on_port_0();
+    let mut procs = Procs(vec![router]);
+    for s in services {
+        procs.0.push(serve_quietly(&ep, cfg, s));
+    }
+    (procs, ep)
+}
+
 /// `rfa job` of 20 bracket-on-plate trials on the cell at `ep`, journaled
 /// as `journal` in its journal directory, stderr to `log`.
 fn twenty_trials_journaled(ep: &str, cfg: &Path, journal: &str, log: &Path) -> std::process::Child {
@@ -298,12 +310,8 @@ fn robot_service_fault(fault: RobotFault) {
     // The sequencer's journal directory (cell.journal_dir, relative to the
     // config's parent): a remote client names only the file.
     let journal = cfg.parent().unwrap().join("out/journal/j.jsonl");
-    let (router, ep) = router_on_port_0();
+    let (_procs, ep) = router_with(&cfg, &["geometry", "grasp-solver", "sequencer"]);
     let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![router]);
-    for s in ["geometry", "grasp-solver", "sequencer"] {
-        procs.0.push(serve(s));
-    }
     // In Procs from the start: a failing test leaves no process behind, a
     // stopped one included (SIGKILL ends it).
     let mut sim = Procs(vec![serve("cell-sim")]);
@@ -537,12 +545,8 @@ fn every_grasp_of_a_trial_is_journaled_once_a_grasp_released_for_the_assembly_in
 fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
     let cfg = config_copy("seqkill", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/k.jsonl");
-    let (router, ep) = router_on_port_0();
+    let (mut procs, ep) = router_with(&cfg, &["geometry", "grasp-solver", "cell-sim"]);
     let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![router]);
-    for s in ["geometry", "grasp-solver", "cell-sim"] {
-        procs.0.push(serve(s));
-    }
     let mut sequencer = Procs(vec![serve("sequencer")]);
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "k.jsonl", &client_log)]);
@@ -563,12 +567,7 @@ fn a_killed_sequencer_is_waited_for_and_the_client_resumes_its_journal() {
 fn a_stopped_sequencer_is_waited_for_and_the_job_completes_when_it_continues() {
     let cfg = config_copy("seqstop", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/s.jsonl");
-    let (router, ep) = router_on_port_0();
-    let serve = |s: &str| serve_quietly(&ep, &cfg, s);
-    let mut procs = Procs(vec![router]);
-    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
-        procs.0.push(serve(s));
-    }
+    let (procs, ep) = router_with(&cfg, &["geometry", "grasp-solver", "cell-sim", "sequencer"]);
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "s.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
@@ -592,11 +591,7 @@ fn a_stopped_monitor_does_not_hold_up_the_job_and_keeps_what_it_recorded() {
     let cfg = config_copy("monstop", &[]);
     let journal = cfg.parent().unwrap().join("out/journal/m.jsonl");
     let rrd = cfg.parent().unwrap().join("m.rrd");
-    let (router, ep) = router_on_port_0();
-    let mut procs = Procs(vec![router]);
-    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
-        procs.0.push(serve_quietly(&ep, &cfg, s));
-    }
+    let (_procs, ep) = router_with(&cfg, &["geometry", "grasp-solver", "cell-sim", "sequencer"]);
     let monitor_log = cfg.parent().unwrap().join("monitor.err");
     let mut monitor = Procs(vec![rfa()
         .args(["serve", "monitor", "--connect", &ep, "--rerun", "save"])
@@ -646,11 +641,7 @@ fn a_stopped_router_is_survived_and_the_job_completes_with_every_trial_once() {
     // timeout: 10 s here instead of the shipped 120 s.
     let cfg = config_copy("routerstop", &[("request_timeout_s = 120", "request_timeout_s = 10")]);
     let journal = cfg.parent().unwrap().join("out/journal/q.jsonl");
-    let (router, ep) = router_on_port_0();
-    let mut procs = Procs(vec![router]);
-    for s in ["geometry", "grasp-solver", "cell-sim", "sequencer"] {
-        procs.0.push(serve_quietly(&ep, &cfg, s));
-    }
+    let (mut procs, ep) = router_with(&cfg, &["geometry", "grasp-solver", "cell-sim", "sequencer"]);
     let client_log = cfg.parent().unwrap().join("job.err");
     let mut job = Procs(vec![twenty_trials_journaled(&ep, &cfg, "q.jsonl", &client_log)]);
     wait_until("3 journaled trials", Duration::from_secs(120), || journal_trials(&journal).len() >= 3);
