@@ -36,11 +36,7 @@ pub async fn up(common: CommonArgs, listen: Option<String>, zenoh_config: Vec<Pa
     let (bus, listen) = open_listening(&config, listen, zenoh_config).await?;
     // Read before the services start: the monitor's viewer server listens
     // too, and port 0's choice must not be confused with its port.
-    let shown = if listen.is_empty() {
-        "the endpoints of the zenoh configuration".to_string()
-    } else {
-        listen.iter().map(|e| bound_endpoint(e)).collect::<Vec<_>>().join(" ")
-    };
+    let shown = if listen.is_empty() { FILE_ENDPOINTS.to_string() } else { bound_endpoints(&listen) };
     let (seq_trigger, seq_shutdown) = ShutdownTrigger::new();
     let seq_trigger = ctrl_c(seq_trigger);
     let cell = CellServices::start(&bus, &config, &rerun, seq_shutdown);
@@ -154,8 +150,7 @@ async fn open_listening(
         None if !files.is_empty() => vec![],
         None => vec![DEFAULT_LISTEN.to_string()],
     };
-    let shown =
-        if listen.is_empty() { "the endpoints of the zenoh configuration".to_string() } else { listen.join(", ") };
+    let shown = if listen.is_empty() { FILE_ENDPOINTS.to_string() } else { listen.join(", ") };
     let bus = Bus::open(
         config.cell.cell.id.clone(),
         &BusConfig { mode: Mode::Peer, listen: listen.clone(), connect: vec![], files, ..Default::default() },
@@ -206,12 +201,20 @@ pub async fn router(listen: Vec<String>, files: Vec<PathBuf>) -> anyhow::Result<
     } else {
         // Port 0 lets the system choose a free port; say which it chose, so
         // that whoever started the router (a script, a test) can connect.
-        let bound: Vec<String> = listen.iter().map(|e| bound_endpoint(e)).collect();
-        eprintln!("zenoh router listening on {}", bound.join(" "));
+        eprintln!("zenoh router listening on {}", bound_endpoints(&listen));
     }
     tokio::signal::ctrl_c().await.ok();
     bus.close().await;
     Ok(ExitCode::SUCCESS)
+}
+
+/// What a cell listens on when no endpoint is given but a zenoh file is.
+const FILE_ENDPOINTS: &str = "the endpoints of the zenoh configuration";
+
+/// `listen` as this process listens on it ([`bound_endpoint`] of each),
+/// space-separated.
+fn bound_endpoints(listen: &[String]) -> String {
+    listen.iter().map(|e| bound_endpoint(e)).collect::<Vec<_>>().join(" ")
 }
 
 /// `endpoint` as this process listens on it: `tcp/HOST:0` or
