@@ -1,6 +1,7 @@
 //! The grasp prediction against the simulator (`docs/prediction.md`): a
 //! slice of the calibration study that `rfa calibrate` runs in full. Every
-//! shipped job's parts, as their jobs grasp them, at two seeds: the
+//! shipped job's parts, as their jobs grasp them, and every other shipped
+//! part, as the default job's robot would grasp it, at two seeds: the
 //! simulated count of planned end states inside the binomial band of the
 //! predicted probability, and the predicted spreads within a factor of 2
 //! of the simulated ones (within 0.005 mm where both are smaller), and no

@@ -309,7 +309,8 @@ pub fn plate_with_cutout(id: &str, size: (f64, f64), hole: (f64, f64), fillet_mm
 }
 
 /// The study's cases: every shipped job's parts as its job grasps them,
-/// and plates the solver was not tuned on: a sharp-cornered cut-out and
+/// every other shipped part as the default job's robot would grasp it
+/// (inside-out, the solver's first grasp), and plates the solver was not tuned on: a sharp-cornered cut-out and
 /// laser-cut ones with 5 and 10 mm fillets, turned off the axes.
 pub fn study_cases(config: &ConfigDir) -> anyhow::Result<Vec<CalibrationCase>> {
     let mut cases = Vec::new();
@@ -338,6 +339,30 @@ pub fn study_cases(config: &ConfigDir) -> anyhow::Result<Vec<CalibrationCase>> {
                 rank: job.solver.rank,
             });
         }
+    }
+    // The shipped parts no job grasps, as the default job's robot and
+    // station would, inside-out with the solver's first grasp: a user's
+    // next job may well be one of them.
+    let default_job = config.job(&config.cell.cell.default_job)?;
+    let mut parts: Vec<_> = std::fs::read_dir(config.root.join("parts"))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    parts.sort();
+    for path in parts {
+        let model = rfa_geometry::load_descriptor(&path).with_context(|| format!("loading {}", path.display()))?;
+        if cases.iter().any(|c| c.part.id == model.id) {
+            continue;
+        }
+        cases.push(CalibrationCase {
+            name: format!("{} (no job)", model.id),
+            part: model,
+            mode: GraspMode::InsideOut,
+            robot: default_job.robot.clone(),
+            placement_error: default_job.placement_error,
+            rank: 1,
+        });
     }
     let robot = config.cell.robots.first().map(|r| r.id.clone()).context("cell.toml has no robot")?;
     for (name, fillet, turn) in [("sharp-cutout", 0.0, 0.3), ("fillet-5", 5.0, -0.2), ("fillet-10", 10.0, 0.1)] {
