@@ -40,8 +40,10 @@ pub enum SolveError {
     NoSolution { part: String, mode: String },
     #[error("{0}")]
     Unsupported(String),
-    #[error("part {part}: none of the {candidates} best candidates (the best of perimeter {best_perimeter_mm:.3} mm) holds the part (form closure fails); mark other loops graspable, use another criterion, or, with algorithm = \"brute\" on smooth edges, use the exact solver (samples never sit exactly where the contact normals meet)")]
-    NoneClosed { part: String, candidates: usize, best_perimeter_mm: f64 },
+    /// Every certified candidate was rejected; `why` gives the best
+    /// candidate's reason and how many others failed each way.
+    #[error("part {part}: none of the {candidates} best candidates (the best of perimeter {best_perimeter_mm:.3} mm) is a grasp: {why}; mark other loops graspable, use another criterion, or, with algorithm = \"brute\" on smooth edges, use the exact solver (samples never sit exactly where the contact normals meet)")]
+    NoneClosed { part: String, candidates: usize, best_perimeter_mm: f64, why: String },
     #[error("part {part}: every held grasp has a convergent region below min_convergent_region_mm = {required_mm} mm (the largest is {largest_mm:.3} mm); lower it, reduce the positioning error, or mark other loops graspable")]
     NoneConvergent { part: String, largest_mm: f64, required_mm: f64 },
     #[error("part {part}: the sheet ({thickness_mm} mm) is not thinner than the fingers' grooves (groove_height_mm = {groove_height_mm}); use fingers with higher grooves (gripper.groove_height_mm)")]
@@ -432,10 +434,37 @@ pub(crate) fn finish(
             part: part.id.to_string(),
             candidates: found.len().min(MAX_CERTIFIED),
             best_perimeter_mm: found[0].0,
+            why: rejection_summary(&rejected),
         });
     }
     let stats = SolveStats { searched, solutions_found, compute_time_s: started.elapsed().as_secs_f64(), rejected };
     Ok((grasps, stats))
+}
+
+/// The best rejected candidate's reason, then how many candidates were
+/// rejected for each kind of reason (the words before the first colon:
+/// "not-closed", "unreachable", ...), for an error that says why none is a
+/// grasp.
+fn rejection_summary(rejected: &[RejectedGrasp]) -> String {
+    let Some(best) = rejected.first() else {
+        return "form closure fails".into();
+    };
+    let kind = |r: &RejectedGrasp| r.reason.split(':').next().unwrap_or_default().trim().to_string();
+    let mut kinds: Vec<(String, usize)> = Vec::new();
+    for r in rejected {
+        match kinds.iter_mut().find(|(k, _)| *k == kind(r)) {
+            Some((_, n)) => *n += 1,
+            None => kinds.push((kind(r), 1)),
+        }
+    }
+    let counts: Vec<String> = kinds.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    format!(
+        "the best ({:.3} mm) {}; of the {} listed: {}",
+        best.perimeter_mm,
+        best.reason,
+        rejected.len(),
+        counts.join(", ")
+    )
 }
 
 /// The resolution of the predicted 99 % error, as a ratio: it is about the
