@@ -313,7 +313,7 @@ fn a_slot_grasped_outside_in() {
         // pivots about it. (Perimeter: no strict local minimum at all.)
         if !held && e > 0.0 {
             let err = solve_exact(&part, &req).unwrap_err().to_string();
-            assert!(err.contains("holds the part"), "{err}");
+            assert!(err.contains("not-closed: not closed"), "{err}");
         }
     }
     // With V notches in its outline (the shipped plate's), outside-in grasps hold,
