@@ -178,3 +178,21 @@ fn the_fixture_request_is_accepted_and_held() {
     let out = robot.execute(&req, &mut |_, _| {});
     assert_eq!(out.status, rfa_shared::msg::GraspStatus::Held, "{:?}", out.status);
 }
+
+#[test]
+fn the_parallel_jaw_refuses_a_grasp_its_jaw_cannot_reach_before_simulating_it() {
+    // The fixture's grasp was planned for independent fingers; moving one
+    // finger's planned contact behind it leaves no layout of the jaw that
+    // presses it, and the request is refused with the jaw's reason.
+    let mut robot = robot();
+    robot.kinematics = rfa_shared::config::GripperKinematics::ParallelJaw;
+    let mut req = fixture();
+    let f = &mut req.grasp.fingers[0];
+    let behind = f.centre_mm - (f.contacts_mm[0] - f.centre_mm);
+    f.contacts_mm[0] = behind;
+    let e = robot.check_request(&req).unwrap_err().to_string();
+    assert!(e.contains("the parallel jaw cannot execute this grasp") && e.contains("unreachable"), "{e}");
+    // With independent fingers the same request is the planner's business.
+    robot.kinematics = rfa_shared::config::GripperKinematics::Independent;
+    assert!(robot.check_request(&req).is_ok());
+}

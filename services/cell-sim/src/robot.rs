@@ -37,6 +37,10 @@ pub enum RequestError {
     /// A placement error's standard deviation outside [0, [`MAX_PLACEMENT_STD`]].
     #[error("placement_error.{axis} = {std}: each standard deviation lies in [0, {MAX_PLACEMENT_STD}] (mm or mrad)")]
     PlacementError { axis: &'static str, std: f64 },
+    /// This gripper is the parallel jaw and no layout of it reaches the
+    /// grasp (plan it with `gripper.kinematics = "parallel-jaw"`).
+    #[error("the parallel jaw cannot execute this grasp ({0}); plan it for this gripper (solver requests with gripper = parallel-jaw)")]
+    JawUnreachable(rfa_shared::gripper::Unreachable),
 }
 
 /// Everything the simulator needs to know about one robot and its gripper.
@@ -224,6 +228,9 @@ impl SimRobot {
         if let Some((axis, std)) = req.placement_error.and_then(|e| e.first_outside(MAX_PLACEMENT_STD)) {
             return Err(RequestError::PlacementError { axis, std });
         }
+        if self.kinematics == GripperKinematics::ParallelJaw {
+            rfa_shared::gripper::jaw_layout(&g.fingers, g.mode).map_err(RequestError::JawUnreachable)?;
+        }
         Ok(())
     }
 
@@ -281,15 +288,13 @@ impl SimRobot {
         // Approach directions: the plan's (independent fingers), or the
         // jaws' (two fingers on one jaw, one on the other, the jaws moving
         // symmetrically along one axis).
-        let jaw = match (self.kinematics, grasp.fingers.len()) {
-            (GripperKinematics::ParallelJaw, 3) => {
-                let c: Vec<Point2<f64>> = grasp.fingers.iter().map(|f| f.centre_mm).collect();
-                rfa_shared::gripper::jaw_layout(&c, grasp.mode)
-            }
-            _ => None,
+        // (`check_request` refuses a grasp no layout of the jaw reaches.)
+        let jaw = match self.kinematics {
+            GripperKinematics::ParallelJaw => rfa_shared::gripper::jaw_layout(&grasp.fingers, grasp.mode).ok(),
+            GripperKinematics::Independent => None,
         };
         let approach_part = |i: usize| match &jaw {
-            Some((dirs, _)) => dirs[i],
+            Some(layout) => layout.approaches[i],
             None => grasp.fingers[i].approach,
         };
         let backs: Vec<f64> = (0..grasp.fingers.len())

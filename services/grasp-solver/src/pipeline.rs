@@ -282,28 +282,22 @@ pub(crate) fn finish(
             continue;
         }
         if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
-            // The jaws fix the approach directions: each finger must still
-            // press into its contacts.
-            let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
-            let reach = match rfa_shared::gripper::jaw_layout(&centres, req.mode) {
-                None => Err(format!("unreachable: a parallel jaw carries 3 fingers, not {}", centres.len())),
-                Some((dirs, _)) => g
-                    .fingers
-                    .iter()
-                    .zip(&dirs)
-                    .try_for_each(|(f, a)| rfa_shared::gripper::pushes_into_contacts(f, a))
-                    .map(|()| dirs)
-                    .map_err(|e| e.to_string()),
-            };
-            match reach {
-                Ok(dirs) => {
-                    for (f, a) in g.fingers.iter_mut().zip(dirs) {
+            // The jaws set the approach directions: which pair shares a jaw
+            // and the axis are searched, every finger pressing its contacts.
+            match rfa_shared::gripper::jaw_layout(&g.fingers, req.mode) {
+                Ok(layout) => {
+                    for (f, a) in g.fingers.iter_mut().zip(layout.approaches) {
                         f.approach = a;
                     }
                 }
                 Err(reason) => {
                     if not_closed.len() < REJECTED_KEPT {
-                        not_closed.push(RejectedGrasp { centres_mm: centres, perimeter_mm: *perimeter, reason });
+                        let centres = g.fingers.iter().map(|f| f.centre_mm).collect();
+                        not_closed.push(RejectedGrasp {
+                            centres_mm: centres,
+                            perimeter_mm: *perimeter,
+                            reason: reason.to_string(),
+                        });
                     }
                     continue;
                 }
