@@ -41,6 +41,33 @@ fn predicted_end_states_and_spreads_agree_with_the_simulator_on_the_shipped_part
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// The seed's parallel jaw (one rigid motion, `predict::jaw`) on the shipped
+/// parts it grasps with every finger in a corner, the plate and the bent
+/// bracket: the same criteria as above, against the simulator's jaw with
+/// its friction.
+#[test]
+fn the_parallel_jaws_prediction_agrees_with_the_simulated_jaw_on_the_plate_and_the_bent_bracket() {
+    let mut config = ConfigDir::load(support::config_dir()).unwrap();
+    config.cell.gripper.kinematics = rfa_shared::config::GripperKinematics::ParallelJaw;
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let trials: u64 = std::env::var("RFA_CALIBRATION_TRIALS").ok().and_then(|t| t.parse().ok()).unwrap_or(12);
+    let mut failures = Vec::new();
+    let cases: Vec<_> = study_cases(&config)
+        .unwrap()
+        .into_iter()
+        .filter(|c| c.name == "plate-inside-out/plate" || c.name.starts_with("bent-bracket"))
+        .collect();
+    assert_eq!(cases.len(), 2);
+    for case in &cases {
+        for seed in [11, 12] {
+            let r = run_case(&config, case, trials, seed, threads).unwrap();
+            assert!(r.limits.iter().any(|l| l.starts_with("parallel jaw")), "{:?}", r.limits);
+            failures.extend(r.check().into_iter().map(|f| format!("seed {seed}: {f}")));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 /// Out of the plane the grooves set the sheet, so its After spread there
 /// comes from what moves the grooves and the sheet's edges: finger heights,
 /// axis lean, cut faces off square (and the gauges that read it). Switched

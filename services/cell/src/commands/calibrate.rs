@@ -13,12 +13,25 @@ pub fn calibrate(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let mut results = Vec::new();
     let mut failures = Vec::new();
+    let mut not_run = Vec::new();
     for case in study_cases(&config)? {
         if only.as_ref().is_some_and(|o| !case.name.contains(o.as_str())) {
             continue;
         }
         for &seed in &seeds {
-            let r = run_case(&config, &case, trials, seed, threads)?;
+            let r = match run_case(&config, &case, trials, seed, threads) {
+                Ok(r) => r,
+                // A part this gripper cannot grasp has nothing to compare:
+                // a row of its own, and the study goes on.
+                Err(e) if e.to_string().contains("the solver found no grasp") => {
+                    if !json {
+                        println!("{:<34} no grasp to compare: {e:#}", case.name);
+                    }
+                    not_run.push(format!("{e:#}"));
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
             if !json {
                 println!(
                     "{:<34} seed {seed}: planned {:>3}/{} (predicted {:>5.1}), within 0.1 mm {:>3} (predicted {:>5.1}), held {:>3}; after x/y/rz predicted {:.4} {:.4} {:.3}, simulated {:.4} {:.4} {:.3}; p99 predicted {:.3}, simulated {:.3}",
@@ -44,7 +57,7 @@ pub fn calibrate(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if json {
-        println!("{}", serde_json::json!({ "cases": results, "failures": failures }));
+        println!("{}", serde_json::json!({ "cases": results, "failures": failures, "no_grasp": not_run }));
     } else {
         for f in &failures {
             println!("outside the criteria: {f}");

@@ -44,7 +44,8 @@
 //! sheet's seat across its plane; `approach`: where each finger lands;
 //! `stuck`: a wedged finger held short of its corner; `dead_zone`: where
 //! friction holds the part about the balance, and where a part outside it
-//! slides to.
+//! slides to; `jaw`: the parallel jaw's end state (one rigid motion, a
+//! linear programme per sample) in place of the independent fingers'.
 //!
 //! ## Entry point
 //! [`predict`]`(part, grasp, request) -> GraspPrediction`. Cost: a few
@@ -63,6 +64,7 @@ use rfa_shared::pose::PoseError6;
 
 mod approach;
 mod dead_zone;
+mod jaw;
 mod limits;
 mod out_of_plane;
 mod statics;
@@ -122,6 +124,9 @@ pub fn predict(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> GraspPred
 /// contact set (about the part frame's origin, part frame), for spreads
 /// about another point.
 pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> (GraspPrediction, Vec<PoseError6>) {
+    if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
+        return jaw::predict_jaw(part, grasp, req);
+    }
     let e: &ErrorSources = &req.errors;
     let statics = Statics::of_grasp(part, grasp, e.lock_force_n.max(1e-3));
     let (m, k) = (statics.fingers.len(), statics.contacts.len());
@@ -129,17 +134,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let wedged_fingers = wedged.iter().filter(|w| **w).count();
     let zero = Inputs::zero(m, k);
     let outline = Outline(part.outer().map(|l| l.vertices_mm.clone()).unwrap_or_default());
-    let failed = |why: String| {
-        let p = GraspPrediction {
-            planned_probability: 0.0,
-            wedged_fingers,
-            error_p99_mm: UNKNOWN_ERROR_MM,
-            planned_error_p99_mm: UNKNOWN_ERROR_MM,
-            limits: vec![why],
-            ..Default::default()
-        };
-        (p, Vec::new())
-    };
+    let failed = |why: String| unplaced(wedged_fingers, why);
     let Some((x0, j0)) = statics.solve(&zero, None) else {
         return failed(
             "the fingers' forces find no balance near the planned contacts: the part would slide away from the plan"
@@ -188,31 +183,8 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let mut out_of_plane: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     let s = &e.start_std;
     let centroid = grasp.gripper_in_part.translation.vector;
-    let waves: Vec<usize> = {
-        let mut loops: Vec<usize> = statics.contacts.iter().map(|c| c.loop_index).collect();
-        loops.sort();
-        loops.dedup();
-        loops
-    };
-    // Each contact's edge error for one part: its offset and its loop's wave.
-    let edge_errors = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
-        let offset = normal(rng, e.edge_offset_std_mm);
-        let phases: Vec<f64> = waves.iter().map(|_| rng.gen_range(0.0..std::f64::consts::TAU)).collect();
-        statics
-            .contacts
-            .iter()
-            .map(|c| {
-                let phase = phases[waves.iter().position(|l| *l == c.loop_index).unwrap_or(0)];
-                let wave = if e.edge_waviness_mm > 0.0 && e.edge_waviness_wavelength_mm > 0.0 {
-                    e.edge_waviness_mm
-                        * (std::f64::consts::TAU * c.along_mm / e.edge_waviness_wavelength_mm + phase).sin()
-                } else {
-                    0.0
-                };
-                offset + wave
-            })
-            .collect()
-    };
+    let waves = contact_loops(&statics);
+    let edge_errors = |rng: &mut rand_chacha::ChaCha8Rng| contact_edge_errors(&statics, &waves, e, rng);
     // One physical part for every grasp: its edges drawn once.
     let one_part_edges = e
         .same_part_every_grasp
@@ -322,16 +294,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         force_n: statics.force,
     }
     .limits();
-    let samples: Vec<PoseError6> = (0..axes[0].len())
-        .map(|i| PoseError6 {
-            x_mm: axes[0][i],
-            y_mm: axes[1][i],
-            z_mm: out_of_plane[0][i],
-            rx_rad: out_of_plane[1][i],
-            ry_rad: out_of_plane[2][i],
-            rz_rad: axes[2][i],
-        })
-        .collect();
+    let samples = pose_samples(&axes, &out_of_plane);
     let error_percentiles_mm =
         [0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 1.0].iter().map(|&q| [q, quantile(&mut errors_all, q)]).collect();
     let prediction = GraspPrediction {
@@ -352,6 +315,69 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         limits,
     };
     (prediction, samples)
+}
+
+/// The prediction of a grasp the model cannot place, and why: planned in
+/// no sample, its 99 % error unknown.
+fn unplaced(wedged_fingers: usize, why: String) -> (GraspPrediction, Vec<PoseError6>) {
+    let p = GraspPrediction {
+        planned_probability: 0.0,
+        wedged_fingers,
+        error_p99_mm: UNKNOWN_ERROR_MM,
+        planned_error_p99_mm: UNKNOWN_ERROR_MM,
+        limits: vec![why],
+        ..Default::default()
+    };
+    (p, Vec::new())
+}
+
+/// The pose samples (the part's error: x, y, θ in the plane, `axes`; z and
+/// the tilts across it, `out_of_plane`) as [`PoseError6`]s.
+fn pose_samples(axes: &[Vec<f64>; 3], out_of_plane: &[Vec<f64>; 3]) -> Vec<PoseError6> {
+    (0..axes[0].len())
+        .map(|i| PoseError6 {
+            x_mm: axes[0][i],
+            y_mm: axes[1][i],
+            z_mm: out_of_plane[0][i],
+            rx_rad: out_of_plane[1][i],
+            ry_rad: out_of_plane[2][i],
+            rz_rad: axes[2][i],
+        })
+        .collect()
+}
+
+/// The loops the planned contacts lie on, each once (each loop's waviness
+/// has a phase of its own).
+fn contact_loops(statics: &Statics) -> Vec<usize> {
+    let mut loops: Vec<usize> = statics.contacts.iter().map(|c| c.loop_index).collect();
+    loops.sort();
+    loops.dedup();
+    loops
+}
+
+/// Each planned contact's edge error for one part (mm): the part's edge
+/// offset and its loop's wave (`waves`: [`contact_loops`]).
+fn contact_edge_errors(
+    statics: &Statics,
+    waves: &[usize],
+    e: &ErrorSources,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Vec<f64> {
+    let offset = normal(rng, e.edge_offset_std_mm);
+    let phases: Vec<f64> = waves.iter().map(|_| rng.gen_range(0.0..std::f64::consts::TAU)).collect();
+    statics
+        .contacts
+        .iter()
+        .map(|c| {
+            let phase = phases[waves.iter().position(|l| *l == c.loop_index).unwrap_or(0)];
+            let wave = if e.edge_waviness_mm > 0.0 && e.edge_waviness_wavelength_mm > 0.0 {
+                e.edge_waviness_mm * (std::f64::consts::TAU * c.along_mm / e.edge_waviness_wavelength_mm + phase).sin()
+            } else {
+                0.0
+            };
+            offset + wave
+        })
+        .collect()
 }
 
 /// The part's stiffness about the balance: its compliance to a force x, y
