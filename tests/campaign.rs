@@ -68,21 +68,58 @@ fn the_outside_in_case_reports_a_measured_success_count_and_the_run_is_reproduci
 
 #[test]
 fn a_case_without_a_grasp_is_a_row_with_its_reason_and_the_campaign_goes_on() {
-    // With the paper's parallel jaw the solver finds no outside-in grasp on
-    // the plate (case 4); the campaign still reports all four cases.
-    let v = campaign(&["--kinematics", "parallel-jaw", "--trials", "2", "--seed", "3"]);
+    // With the paper's parallel jaw the gusset's rectangular cut-out has no
+    // grasp (a finger wedged in a square corner needs an approach near its
+    // diagonal, which no square layout of the jaw gives three corners):
+    // case 2 grasps it in a copy of the campaign, and every case is a row.
+    let dir = support::config_copy("campaign-no-grasp", &[]);
+    let file = std::fs::read_to_string(config_dir().join("campaign.toml")).unwrap();
+    let at = file.find("case = 2").unwrap();
+    let edited = format!("{}{}", &file[..at], file[at..].replacen("part = \"bent-bracket\"", "part = \"gusset\"", 1));
+    std::fs::write(dir.join("campaign.toml"), edited).unwrap();
+    let out = rfa()
+        .args(["campaign", "--all", "--kinematics", "parallel-jaw", "--trials", "2", "--seed", "3", "--json"])
+        .arg("--config")
+        .arg(&dir)
+        .output_within(COMMAND_LIMIT);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json_stdout(&out);
     let cases = v["cases"].as_array().unwrap();
     assert_eq!(cases.iter().map(|c| c["case"].as_u64().unwrap()).collect::<Vec<_>>(), vec![1, 2, 3, 4], "{v}");
     for c in cases {
-        match c["no_grasp"].as_str() {
-            Some(why) => {
-                assert!(why.contains("no grasp") || why.contains("rank"), "{c}");
-                assert_eq!(c["trials"], 0, "{c}");
-            }
-            None => assert_eq!(c["trials"], 2, "{c}"),
+        if c["case"].as_u64() == Some(2) {
+            let why = c["no_grasp"].as_str().unwrap_or_else(|| panic!("case 2 found a grasp: {c}"));
+            assert!(why.contains("gusset") && why.contains("unreachable"), "{c}");
+            assert_eq!(c["trials"], 0, "{c}");
+        } else {
+            assert!(c["no_grasp"].is_null(), "{c}");
+            assert_eq!(c["trials"], 2, "{c}");
         }
     }
-    assert!(cases.iter().filter(|c| c["case"].as_u64() != Some(4)).all(|c| c["no_grasp"].is_null()), "{v}");
+    std::fs::remove_dir_all(dir.parent().unwrap()).ok();
+}
+
+#[test]
+fn the_papers_gripper_grasps_case_4_in_the_three_notches_and_its_prediction_meets_the_simulation() {
+    // The seed's outside-in case with its parallel jaw: the solver's jaw
+    // candidates include every triple of corners, and the plate's three V
+    // notches are the grasp (two on one jaw, one on the other). Its
+    // failures come from the mechanics, each with its reason; the held
+    // trials' After spreads meet the jaw's prediction within a factor 2.
+    for seed in [1, 2] {
+        let v =
+            campaign(&["--case", "4", "--kinematics", "parallel-jaw", "--trials", "16", "--seed", &seed.to_string()]);
+        let c = &v["cases"][0];
+        assert!(c["no_grasp"].is_null(), "{c}");
+        let (successes, held) = (c["successes"].as_u64().unwrap(), c["held"].as_u64().unwrap());
+        assert!(successes >= 4 && held >= successes, "seed {seed}: {c}");
+        let reasons = c["failures"].as_array().map(|r| r.len()).unwrap_or(0);
+        assert!(successes == 16 || reasons > 0, "seed {seed}: failures without a reason: {c}");
+        let (sim, predicted) = (std6(&c["after_std"]), std6(&c["predicted_after_std"]));
+        for (axis, (s, p)) in ["x", "y", "z", "rx", "ry", "rz"].iter().zip(sim.iter().zip(&predicted)) {
+            assert!(p / s < 2.0 && s / p < 2.0, "seed {seed}, {axis}: predicted {p}, simulated {s}: {c}");
+        }
+    }
 }
 
 #[test]

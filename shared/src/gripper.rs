@@ -77,7 +77,9 @@ pub fn jaw_layout(fingers: &[FingerPlan], mode: GraspMode) -> Result<JawLayout, 
     });
     // The layout of (a1, a2 | b) along m, or why not, with how close it came.
     let try_layout = |(a1, a2, b, m): (usize, usize, usize, Vector2<f64>)| -> Result<JawLayout, (f64, Unreachable)> {
-        if !(sign * m.dot(&(c[b] - c[a1])) > 1e-9 || sign * m.dot(&(c[b] - c[a2])) > 1e-9) {
+        // The third finger moves along sign·m: away from the pair (inside-out)
+        // or towards it (outside-in) when m points from the pair towards it.
+        if !(m.dot(&(c[b] - c[a1])) > 1e-9 || m.dot(&(c[b] - c[a2])) > 1e-9) {
             let reason = Unreachable::NoSideChanges { centre_mm: c[b], approach: m * sign, mode };
             return Err((f64::NEG_INFINITY, reason));
         }
@@ -363,6 +365,29 @@ mod tests {
         level[2] = finger([50.0, 57.0], &[[50.0, 60.0]]);
         assert!(jaw_balances(&level, &up));
         assert!(jaw_layout(&level, GraspMode::InsideOut).is_ok());
+    }
+
+    #[test]
+    fn outside_in_the_jaws_close_on_the_part_from_both_sides() {
+        // Two fingers over a part's top edge (y = 60), one under its bottom
+        // edge (y = 0): the pair's jaw moves down, the other up.
+        let fingers = vec![
+            finger([30.0, 63.0], &[[30.0, 60.0]]),
+            finger([70.0, 63.0], &[[70.0, 60.0]]),
+            finger([50.0, -3.0], &[[50.0, 0.0]]),
+        ];
+        let layout = jaw_layout(&fingers, GraspMode::OutsideIn).unwrap();
+        assert_eq!(layout.pair, [0, 1]);
+        assert!((layout.approaches[0] + Vector2::y()).norm() < 1e-12, "{layout:?}");
+        assert!((layout.approaches[2] - Vector2::y()).norm() < 1e-12, "{layout:?}");
+        assert!(approaches_converge(
+            &[Point2::new(30.0, 63.0), Point2::new(70.0, 63.0), Point2::new(50.0, -3.0)],
+            &layout.approaches,
+            GraspMode::OutsideIn
+        )
+        .is_ok());
+        // Inside-out the same fingers would move away from the part's edges.
+        assert!(jaw_layout(&fingers, GraspMode::InsideOut).is_err());
     }
 
     #[test]

@@ -142,6 +142,14 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             }
         }
     };
+    // The parallel jaw's rigid pair cannot follow the independent fingers'
+    // maximal lengths; a grasp with every finger in a corner is located by
+    // the corners whatever the fingers' kinematics, and its own test (the
+    // jaw's balance at the plan) is made by the jaw's layout in `finish`.
+    // Every triple of corners is a candidate for it.
+    if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
+        cands.extend(corner_triples(&set));
+    }
     let mut floor = f64::INFINITY;
     loop {
         scan(floor, &mut cands, &mut next);
@@ -202,6 +210,34 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         }
         return result;
     }
+}
+
+/// Every triple of the centre curves' corners (a finger wedged in each),
+/// for the parallel jaw (see [`solve_exact`]).
+fn corner_triples(set: &FeatureSet) -> Vec<Candidate> {
+    let corners: Vec<(Point2<f64>, usize)> = set
+        .feats
+        .iter()
+        .filter_map(|f| match *f {
+            Feature::Corner { p, loop_index, .. } => Some((p, loop_index)),
+            Feature::Element { .. } => None,
+        })
+        .collect();
+    let mut out = Vec::new();
+    for a in 0..corners.len() {
+        for b in a + 1..corners.len() {
+            for c in b + 1..corners.len() {
+                let pts = [corners[a].0, corners[b].0, corners[c].0];
+                out.push(Candidate {
+                    perimeter: perimeter_of(&pts),
+                    pts,
+                    loops: [corners[a].1, corners[b].1, corners[c].1],
+                    walk: None,
+                });
+            }
+        }
+    }
+    out
 }
 
 /// A triple that passed step 3, before certification.
