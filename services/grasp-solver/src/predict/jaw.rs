@@ -94,7 +94,7 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
     let (mut errors_all, mut errors_planned) = (Vec::with_capacity(SAMPLES), Vec::new());
     // Per finger: how often one of its planned edges opened, and the errors then.
     let mut left: Vec<(usize, Vec<f64>)> = vec![(0, Vec::new()); m];
-    let mut unsolved = 0usize;
+    let (mut unsolved, mut not_held) = (0usize, 0usize);
     for _ in 0..SAMPLES {
         let placement: Vec<f64> = (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect();
         let edge = match &one_part_edges {
@@ -110,17 +110,27 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
         };
         let g = [x[0], x[1], x[2]];
         let error = outline.error_3d(g, o);
-        errors_all.push(error);
-        for a in 0..3 {
-            axes[a].push(-g[a]);
-            out_of_plane[a].push(o[a]);
-        }
         let mut opened = vec![false; m];
+        let mut closed: Vec<[f64; 3]> = Vec::with_capacity(k);
         for (c, row) in rows.iter().enumerate() {
             let gap = row.iter().zip(&x).map(|(r, v)| r * v).sum::<f64>() + h[c];
             if gap > planned_gap {
                 opened[statics.contacts[c].finger] = true;
+            } else {
+                closed.push([row[0], row[1], row[2] * ROTATION_SCALE_MM.recip()]);
             }
+        }
+        if !immobilised(&closed) {
+            // Where a part that is not held ends is not known: as far as
+            // the unknown error for the 99 % error, out of the spreads.
+            not_held += 1;
+            errors_all.push(UNKNOWN_ERROR_MM);
+            continue;
+        }
+        errors_all.push(error);
+        for a in 0..3 {
+            axes[a].push(-g[a]);
+            out_of_plane[a].push(o[a]);
         }
         if opened.iter().any(|o| *o) {
             for (i, o) in opened.iter().enumerate() {
@@ -157,6 +167,16 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
             error_mm: quantile(errors, 0.5),
         })
         .collect();
+    if not_held > 0 {
+        other_end_states.push(EndState {
+            finger: usize::MAX,
+            description: format!(
+                "not held: the contacts the rigid jaw closes (within {PLANNED_GAP_MM} mm) do not immobilise the part at first order; a small push moves it with the jaw locked"
+            ),
+            probability: not_held as f64 / solved,
+            error_mm: UNKNOWN_ERROR_MM,
+        });
+    }
     other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
     let planned_probability = errors_planned.len() as f64 / solved;
     let error_percentiles_mm =
@@ -189,6 +209,48 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
         ..Default::default()
     };
     (prediction, samples)
+}
+
+/// Whether contacts with these gap gradients in the part's motion (x, y,
+/// θ at the rotation scale) hold the part at first order with the fingers
+/// rigid: no planar motion keeps every gap from closing, i.e. the gradients
+/// span the plane's motions positively (rank 3, and a balance of strictly
+/// positive forces on every one of them: every contact in the support of
+/// some extreme balance).
+fn immobilised(closed: &[[f64; 3]]) -> bool {
+    let k = closed.len();
+    if !(4..=16).contains(&k) {
+        return false;
+    }
+    let w = DMatrix::from_fn(3, k, |r, c| closed[c][r]);
+    if w.clone().svd(false, false).singular_values.iter().filter(|s| **s > 1e-9).count() < 3 {
+        return false;
+    }
+    let mut covered = vec![false; k];
+    for mask in 1u32..(1 << k) {
+        let n = mask.count_ones() as usize;
+        if !(2..=4).contains(&n) {
+            continue;
+        }
+        let support: Vec<usize> = (0..k).filter(|i| mask & (1 << i) != 0).collect();
+        if support.iter().all(|&c| covered[c]) {
+            continue;
+        }
+        let ws = DMatrix::from_fn(3, n, |r, j| closed[support[j]][r]);
+        let eigen = nalgebra::SymmetricEigen::new(ws.transpose() * &ws);
+        let largest = eigen.eigenvalues.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+        let zero: Vec<usize> = (0..n).filter(|&e| eigen.eigenvalues[e].abs() <= 1e-12 * largest.max(1e-300)).collect();
+        let [null] = zero[..] else { continue };
+        let ray: Vec<f64> = (0..n).map(|j| eigen.eigenvectors[(j, null)]).collect();
+        let (min, max) = ray.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        let scale = min.abs().max(max.abs());
+        if min > 1e-9 * scale || max < -1e-9 * scale {
+            for &c in &support {
+                covered[c] = true;
+            }
+        }
+    }
+    covered.iter().all(|c| *c)
 }
 
 /// The jaw's linear programme: max s subject to `rows · (x, y, θ, s) + h ≥ 0`.
@@ -239,5 +301,46 @@ impl JawProgramme<'_> {
             }
         }
         best.map(|(x, _, _)| x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn four_contacts_immobilise_the_part_only_when_they_span_every_planar_motion_positively() {
+        // A tetrahedron's corners span every motion positively ...
+        let spanning = [[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]];
+        assert!(immobilised(&spanning));
+        // ... any three of them leave a motion free ...
+        assert!(!immobilised(&spanning[..3]));
+        // ... and four in one plane (no rotation resisted) leave one too.
+        let flat = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]];
+        assert!(!immobilised(&flat));
+        // Four that all push one way hold nothing back the other way.
+        let one_way = [[1.0, 0.1, 0.0], [1.0, -0.1, 0.2], [1.0, 0.0, -0.2], [1.0, 0.2, 0.1]];
+        assert!(!immobilised(&one_way));
+    }
+
+    #[test]
+    fn the_jaws_programme_stops_at_the_furthest_opening_the_edges_allow() {
+        // One travel s, two gaps: s ≤ 1 and s ≤ 2 - x, with x held by
+        // x ≥ 0 and -x ≥ -0.5, y and θ pinned both ways: s = 1 at x ≤ 1.
+        let rows = [
+            [0.0, 0.0, 0.0, -1.0],
+            [-1.0, 0.0, 0.0, -1.0],
+            [1.0, 0.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, -1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, -1.0, 0.0],
+        ];
+        let h = [1.0, 2.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0];
+        let x = JawProgramme { rows: &rows }.solve(&h).unwrap();
+        assert!((x[3] - 1.0).abs() < 1e-12, "{x:?}");
+        // Of the face of optima (x in [0, 0.5]) the one nearest the plan.
+        assert!(x[0].abs() < 1e-12 && x[1].abs() < 1e-12 && x[2].abs() < 1e-12, "{x:?}");
     }
 }
