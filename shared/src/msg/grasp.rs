@@ -152,13 +152,19 @@ impl GraspPrediction {
 /// A stable end state other than the planned one.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EndState {
-    /// The finger that ends elsewhere than planned.
+    /// The finger that ends elsewhere than planned; [`EndState::WHOLE_GRASP`]
+    /// for a state of the whole grasp (the parallel jaw's "not held").
     pub finger: usize,
     /// In words: where the finger ends and why.
     pub description: String,
     pub probability: f64,
     /// Median largest outline displacement (mm) in this state.
     pub error_mm: f64,
+}
+
+impl EndState {
+    /// `finger` of a state of the whole grasp, not of one finger.
+    pub const WHOLE_GRASP: usize = usize::MAX;
 }
 
 impl SolveRequest {

@@ -169,7 +169,7 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
         .collect();
     if not_held > 0 {
         other_end_states.push(EndState {
-            finger: usize::MAX,
+            finger: EndState::WHOLE_GRASP,
             description: format!(
                 "not held: the contacts the rigid jaw closes (within {PLANNED_GAP_MM} mm) do not immobilise the part at first order; a small push moves it with the jaw locked"
             ),
