@@ -4,6 +4,9 @@
 //! ## Entry points
 //! - [`jaw_layout`]: the seed's parallel jaw for three planned fingers:
 //!   which pair shares a jaw, and the jaws' axis.
+//! - [`jaw_balances`]: whether the jaw's push balances at the planned
+//!   contacts (the seed's step 3 for the jaw's one motion), from the part's
+//!   [`balance_rays`] ([`positive_null_rays`] of its contact wrenches).
 //! - [`pushes_into_contacts`]: whether a finger moving along a direction
 //!   presses into every one of its planned contacts.
 
@@ -169,18 +172,38 @@ pub fn balance_rays(fingers: &[FingerPlan]) -> Vec<Vec<f64>> {
     let contacts: Vec<(Point2<f64>, Vector2<f64>)> =
         located_contacts(fingers).into_iter().map(|(_, q, t)| (q, t)).collect();
     let k = contacts.len();
-    if k < 2 || k > 16 {
+    if k == 0 {
         return Vec::new();
     }
     let o = contacts.iter().fold(Vector2::zeros(), |s, (p, _)| s + p.coords) / k as f64;
     let size = contacts.iter().map(|(p, _)| (p.coords - o).norm()).fold(1.0, f64::max);
     // A contact's force on the part is along its t (finger to contact);
     // torques about the contacts' centroid, over their size.
-    let column = |c: usize| {
-        let (q, t) = contacts[c];
-        let r = q.coords - o;
-        nalgebra::Vector3::new(t.x, t.y, (r.x * t.y - r.y * t.x) / size)
-    };
+    let columns: Vec<[f64; 3]> = contacts
+        .iter()
+        .map(|(q, t)| {
+            let r = q.coords - o;
+            [t.x, t.y, (r.x * t.y - r.y * t.x) / size]
+        })
+        .collect();
+    positive_null_rays(&columns)
+}
+
+/// The extreme rays of {λ ≥ 0 : Σ λ_c w_c = 0} for columns w_c in R³ (a
+/// planar wrench or motion each): every non-negative combination of the
+/// columns that sums to zero is a non-negative sum of these.
+///
+/// Behavior: an extreme ray is supported on at most four columns (three
+/// rows); every support of two to four columns whose null space is one
+/// ray, positive on all of them, gives one (unit largest entry).
+///
+/// Performance: up to 2¹⁶ supports (more than 16 columns: none), a small
+/// symmetric eigenproblem each; 56 for six columns.
+pub fn positive_null_rays(columns: &[[f64; 3]]) -> Vec<Vec<f64>> {
+    let k = columns.len();
+    if !(2..=16).contains(&k) {
+        return Vec::new();
+    }
     let mut rays: Vec<Vec<f64>> = Vec::new();
     for mask in 1u32..(1 << k) {
         let n = mask.count_ones() as usize;
@@ -188,15 +211,14 @@ pub fn balance_rays(fingers: &[FingerPlan]) -> Vec<Vec<f64>> {
             continue;
         }
         let support: Vec<usize> = (0..k).filter(|i| mask & (1 << i) != 0).collect();
-        // The null space of the 3 × n balance W: one ray if it has
+        // The null space of the 3 × n block W: one ray if it has
         // dimension 1, spanned by WᵀW's eigenvector of eigenvalue 0.
-        let w = nalgebra::DMatrix::from_fn(3, n, |r, j| column(support[j])[r]);
+        let w = nalgebra::DMatrix::from_fn(3, n, |r, j| columns[support[j]][r]);
         let eigen = nalgebra::SymmetricEigen::new(w.transpose() * &w);
         let largest = eigen.eigenvalues.iter().fold(0.0f64, |m, e| m.max(e.abs()));
         let zero: Vec<usize> = (0..n).filter(|&e| eigen.eigenvalues[e].abs() <= 1e-12 * largest.max(1e-300)).collect();
-        let [smallest] = zero[..] else { continue };
-        let vt = eigen.eigenvectors.transpose();
-        let mut ray: Vec<f64> = (0..n).map(|j| vt[(smallest, j)]).collect();
+        let [null] = zero[..] else { continue };
+        let mut ray: Vec<f64> = (0..n).map(|j| eigen.eigenvectors[(j, null)]).collect();
         if ray.iter().sum::<f64>() < 0.0 {
             ray.iter_mut().for_each(|x| *x = -*x);
         }

@@ -218,39 +218,15 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
 /// positive forces on every one of them: every contact in the support of
 /// some extreme balance).
 fn immobilised(closed: &[[f64; 3]]) -> bool {
-    let k = closed.len();
-    if !(4..=16).contains(&k) {
+    if closed.len() < 4 {
         return false;
     }
-    let w = DMatrix::from_fn(3, k, |r, c| closed[c][r]);
-    if w.clone().svd(false, false).singular_values.iter().filter(|s| **s > 1e-9).count() < 3 {
+    let w = DMatrix::from_fn(3, closed.len(), |r, c| closed[c][r]);
+    if w.svd(false, false).singular_values.iter().filter(|s| **s > 1e-9).count() < 3 {
         return false;
     }
-    let mut covered = vec![false; k];
-    for mask in 1u32..(1 << k) {
-        let n = mask.count_ones() as usize;
-        if !(2..=4).contains(&n) {
-            continue;
-        }
-        let support: Vec<usize> = (0..k).filter(|i| mask & (1 << i) != 0).collect();
-        if support.iter().all(|&c| covered[c]) {
-            continue;
-        }
-        let ws = DMatrix::from_fn(3, n, |r, j| closed[support[j]][r]);
-        let eigen = nalgebra::SymmetricEigen::new(ws.transpose() * &ws);
-        let largest = eigen.eigenvalues.iter().fold(0.0f64, |a, e| a.max(e.abs()));
-        let zero: Vec<usize> = (0..n).filter(|&e| eigen.eigenvalues[e].abs() <= 1e-12 * largest.max(1e-300)).collect();
-        let [null] = zero[..] else { continue };
-        let ray: Vec<f64> = (0..n).map(|j| eigen.eigenvectors[(j, null)]).collect();
-        let (min, max) = ray.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
-        let scale = min.abs().max(max.abs());
-        if min > 1e-9 * scale || max < -1e-9 * scale {
-            for &c in &support {
-                covered[c] = true;
-            }
-        }
-    }
-    covered.iter().all(|c| *c)
+    let rays = rfa_shared::gripper::positive_null_rays(closed);
+    (0..closed.len()).all(|c| rays.iter().any(|r| r[c] > 0.0))
 }
 
 /// The jaw's linear programme: max s subject to `rows · (x, y, θ, s) + h ≥ 0`.
