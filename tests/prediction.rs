@@ -122,3 +122,28 @@ fn out_of_plane_after_spreads_come_from_the_out_of_plane_sources() {
         }
     }
 }
+
+/// With the parallel jaw, grasps ordered by prediction go by the 99 %
+/// error: on the plate the grasp with every finger in a corner (a rigid jaw
+/// keeps four of its six contacts closed, the others open by micrometres)
+/// comes before those with fingers on edges, which the jaw's planned-state
+/// probability would put first.
+#[test]
+fn the_parallel_jaw_orders_the_plates_grasps_by_their_predicted_error() {
+    let mut config = ConfigDir::load(support::config_dir()).unwrap();
+    config.cell.gripper.kinematics = rfa_shared::config::GripperKinematics::ParallelJaw;
+    let part = rfa_geometry::load_descriptor(&config.root.join("parts/plate.toml")).unwrap();
+    let mut req = config.cell.gripper.solve_request(part.id.clone());
+    req.order = rfa_shared::grasp_settings::GraspOrder::Prediction;
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap();
+    assert!(grasps.len() >= 2);
+    let p99: Vec<f64> = grasps.iter().map(|g| g.prediction.as_ref().unwrap().error_p99_mm).collect();
+    assert!(p99.windows(2).all(|w| w[0] <= w[1] * 1.05), "{p99:?}");
+    let first = grasps[0].prediction.as_ref().unwrap();
+    assert_eq!(first.wedged_fingers, 3, "{:?}", grasps[0].fingers);
+    // Its planned-state probability is below a later grasp's.
+    assert!(grasps
+        .iter()
+        .skip(1)
+        .any(|g| g.prediction.as_ref().unwrap().planned_probability > first.planned_probability));
+}

@@ -403,8 +403,8 @@ pub(crate) fn finish(
             // Stable: grasps the prediction cannot tell apart, converging
             // from equally far, keep the score's order.
             grasps.sort_by(|a, b| {
-                prediction_order(a)
-                    .total_cmp(&prediction_order(b))
+                prediction_order(a, req.gripper)
+                    .total_cmp(&prediction_order(b, req.gripper))
                     .then(b.quality.convergent_region_mm.total_cmp(&a.quality.convergent_region_mm))
             });
         }
@@ -472,11 +472,21 @@ const P99_RESOLUTION: f64 = 1.05;
 /// step are ranked by their convergent region (larger first): when the
 /// prediction cannot tell them apart, the one that converges from further
 /// away has the margin against what the model leaves out.
-fn prediction_order(g: &Grasp) -> f64 {
+///
+/// With the parallel jaw the 99 % error alone: a rigid jaw on six planned
+/// contacts closes four, so its "planned" state (every contact within
+/// 0.01 mm) is not what decides success (the others open by micrometres),
+/// while the 99 % error counts every end state, "not held" included.
+fn prediction_order(g: &Grasp, gripper: rfa_shared::config::GripperKinematics) -> f64 {
     match &g.prediction {
         Some(p) => {
             let step = (p.error_p99_mm.max(1e-6).ln() / P99_RESOLUTION.ln()).floor().clamp(-1e6, 1e6);
-            -(p.planned_probability * 100.0).round() * 1e9 + step
+            match gripper {
+                rfa_shared::config::GripperKinematics::ParallelJaw => step,
+                rfa_shared::config::GripperKinematics::Independent => {
+                    -(p.planned_probability * 100.0).round() * 1e9 + step
+                }
+            }
         }
         None => f64::MAX,
     }
