@@ -115,6 +115,18 @@ fn the_papers_gripper_grasps_case_4_in_the_three_notches_and_its_prediction_meet
         assert!(successes >= 4 && held >= successes, "seed {seed}: {c}");
         let reasons = c["failures"].as_array().map(|r| r.len()).unwrap_or(0);
         assert!(successes == 16 || reasons > 0, "seed {seed}: failures without a reason: {c}");
+        // The jaw's prediction sees the failures of the starts whose sheet
+        // misses a groove (case 4's large errors out of the plane): the
+        // simulated count of located trials inside the binomial band of the
+        // predicted one.
+        let p = c["predicted_successes"].as_f64().unwrap() / 16.0;
+        let band = 3.0 * (16.0 * p * (1.0 - p)).sqrt() + 1.0;
+        assert!(
+            (successes as f64 - 16.0 * p).abs() <= band,
+            "seed {seed}: {successes} located, predicted {:.1}: {c}",
+            16.0 * p
+        );
+        assert!(p < 0.9, "seed {seed}: predicted {p}: {c}");
         let (sim, predicted) = (std6(&c["after_std"]), std6(&c["predicted_after_std"]));
         for (axis, (s, p)) in ["x", "y", "z", "rx", "ry", "rz"].iter().zip(sim.iter().zip(&predicted)) {
             assert!(p / s < 2.0 && s / p < 2.0, "seed {seed}, {axis}: predicted {p}, simulated {s}: {c}");

@@ -196,6 +196,9 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let mut state_counts = vec![0usize; stuck.len()];
     let mut state_short_mm: Vec<Vec<f64>> = vec![Vec::new(); stuck.len()];
     let mut elsewhere = 0usize;
+    let capture = GrooveCapture::new(part, grasp, req);
+    let mut rng_capture = rand_chacha::ChaCha8Rng::seed_from_u64(GrooveCapture::SEED);
+    let mut missed = 0usize;
     for _ in 0..SAMPLES {
         let sample = Sampled {
             across: (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect(),
@@ -206,6 +209,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             lock: (0..m).map(|_| normal(&mut rng, e.lock_repeatability_mm)).collect(),
             start: [normal(&mut rng, s.x_mm), normal(&mut rng, s.y_mm), normal(&mut rng, s.rz_mrad * 1e-3)],
         };
+        if capture.as_ref().is_some_and(|c| c.misses(&mut rng_capture)) {
+            missed += 1;
+            errors_all.push(UNKNOWN_ERROR_MM);
+            continue;
+        }
         // The balance this part and these fingers have (the fingers' and
         // edges' errors move it, and friction's dead zone with it).
         let mut balance = bias;
@@ -275,8 +283,12 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         let mean = v.iter().sum::<f64>() / n;
         (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
     };
-    let other_end_states = end_states(&stuck, &state_counts, &mut state_errors, &mut state_short_mm);
-    let p_other = elsewhere as f64 / SAMPLES as f64;
+    let mut other_end_states = end_states(&stuck, &state_counts, &mut state_errors, &mut state_short_mm);
+    if let Some(c) = capture.as_ref().filter(|_| missed > 0) {
+        other_end_states.push(c.end_state(missed));
+        other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+    }
+    let p_other = (elsewhere + missed) as f64 / SAMPLES as f64;
     let limits = Contributions {
         outline: &outline,
         errors: e,
@@ -315,6 +327,61 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         limits,
     };
     (prediction, samples)
+}
+
+/// Whether the sheet's edge starts within every finger's groove: the V
+/// between the flanks captures it only where the edge starts less than
+/// half the groove's height less the sheet's thickness off the groove's
+/// centre; beyond, the finger's body meets the edge and the sheet is held
+/// tilted out of the groove, or not at all.
+pub(super) struct GrooveCapture {
+    /// Each finger's planned centre from the gripper's centre (mm).
+    levers: Vec<Vector2<f64>>,
+    /// (groove height − thickness) / 2 (mm).
+    half_band_mm: f64,
+    /// The start error out of the plane: z (mm), tilts about x, y (rad).
+    std: [f64; 3],
+}
+
+impl GrooveCapture {
+    /// Its own random stream: switching it leaves every other sample as it was.
+    pub(super) const SEED: u64 = 0x6361_7074_7572_6521;
+
+    /// `None` without a groove or without a start error out of the plane.
+    pub(super) fn new(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> Option<Self> {
+        let s = &req.errors.start_std;
+        let std = [s.z_mm, s.rx_mrad * 1e-3, s.ry_mrad * 1e-3];
+        let half_band_mm = (req.groove_height_mm - part.thickness_mm) / 2.0;
+        if !(half_band_mm > 0.0) || std.iter().all(|v| *v <= 0.0) {
+            return None;
+        }
+        let centre = grasp.gripper_in_part.translation.vector;
+        let levers =
+            grasp.fingers.iter().map(|f| Vector2::new(f.centre_mm.x - centre.x, f.centre_mm.y - centre.y)).collect();
+        Some(GrooveCapture { levers, half_band_mm, std })
+    }
+
+    /// One start drawn: whether some finger's groove misses the sheet's edge.
+    pub(super) fn misses(&self, rng: &mut rand_chacha::ChaCha8Rng) -> bool {
+        let (z, rx, ry) = (normal(rng, self.std[0]), normal(rng, self.std[1]), normal(rng, self.std[2]));
+        self.levers.iter().any(|l| (z + rx * l.y - ry * l.x).abs() > self.half_band_mm)
+    }
+
+    /// The end state of `missed` of the samples.
+    pub(super) fn end_state(&self, missed: usize) -> EndState {
+        EndState {
+            finger: EndState::WHOLE_GRASP,
+            description: format!(
+                "the sheet misses a groove: its edge starts more than {:.2} mm (half the groove's height less the sheet) off some finger's groove, from the start error out of the plane (z {:.2} mm, tilts {:.1} and {:.1} mrad); the part is held tilted out of the groove, or not at all",
+                self.half_band_mm,
+                self.std[0],
+                self.std[1] * 1e3,
+                self.std[2] * 1e3
+            ),
+            probability: missed as f64 / SAMPLES as f64,
+            error_mm: UNKNOWN_ERROR_MM,
+        }
+    }
 }
 
 /// The prediction of a grasp the model cannot place, and why: planned in
