@@ -170,7 +170,7 @@ pub fn run_case(
     req.mode = case.mode;
     req.errors = cell.error_sources(&case.robot, case.placement_error.as_ref());
     let (grasps, _) = rfa_grasp_solver::solve_with(&case.part, &req)
-        .map_err(|e| anyhow::anyhow!("{}: the solver found no grasp: {e}", case.name))?;
+        .map_err(|e| NoGrasp { case: case.name.clone(), reason: e.to_string() })?;
     let grasp = grasps
         .get(case.rank.saturating_sub(1))
         .with_context(|| format!("{}: no grasp of rank {}", case.name, case.rank))?
@@ -308,19 +308,34 @@ pub fn plate_with_cutout(id: &str, size: (f64, f64), hole: (f64, f64), fillet_mm
         .expect("a valid test part")
 }
 
-/// The study's cases: every shipped job's parts as its job grasps them,
-/// every other shipped part as the default job's robot would grasp it
-/// (inside-out, the solver's first grasp), and plates the solver was not tuned on: a sharp-cornered cut-out and
-/// laser-cut ones with 5 and 10 mm fillets, turned off the axes.
-pub fn study_cases(config: &ConfigDir) -> anyhow::Result<Vec<CalibrationCase>> {
-    let mut cases = Vec::new();
-    let mut jobs: Vec<_> = std::fs::read_dir(config.root.join("jobs"))?
+/// Why [`run_case`] ran no trial: the solver found no grasp for the case's
+/// part with this gripper (a row of the study, not a failure of it).
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{case}: the solver found no grasp: {reason}")]
+pub struct NoGrasp {
+    pub case: String,
+    pub reason: String,
+}
+
+/// The `.toml` files of `dir`, sorted.
+fn toml_files(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)?
         .filter_map(|e| e.ok())
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
-    jobs.sort();
-    for path in jobs {
+    files.sort();
+    Ok(files)
+}
+
+/// The study's cases: every shipped job's parts as its job grasps them,
+/// every other shipped part as the default job's robot would grasp it
+/// (inside-out, the solver's first grasp), and plates the solver was not
+/// tuned on: a sharp-cornered cut-out and laser-cut ones with 5 and 10 mm
+/// fillets, turned off the axes.
+pub fn study_cases(config: &ConfigDir) -> anyhow::Result<Vec<CalibrationCase>> {
+    let mut cases = Vec::new();
+    for path in toml_files(&config.jobs_dir())? {
         let id = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
         let job = config.job(&JobId::new(&id)?)?;
         let mut sides = vec![(job.part.clone(), job.robot.clone(), job.placement_error)];
@@ -328,7 +343,7 @@ pub fn study_cases(config: &ConfigDir) -> anyhow::Result<Vec<CalibrationCase>> {
             sides.push((a.part.clone(), a.robot.clone(), a.placement_error));
         }
         for (part, robot, placement_error) in sides {
-            let path = config.root.join("parts").join(format!("{part}.toml"));
+            let path = config.parts_dir().join(format!("{part}.toml"));
             let model = rfa_geometry::load_descriptor(&path).with_context(|| format!("loading {}", path.display()))?;
             cases.push(CalibrationCase {
                 name: format!("{id}/{part}"),
@@ -344,13 +359,7 @@ pub fn study_cases(config: &ConfigDir) -> anyhow::Result<Vec<CalibrationCase>> {
     // station would, inside-out with the solver's first grasp: a user's
     // next job may well be one of them.
     let default_job = config.job(&config.cell.cell.default_job)?;
-    let mut parts: Vec<_> = std::fs::read_dir(config.root.join("parts"))?
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .collect();
-    parts.sort();
-    for path in parts {
+    for path in toml_files(&config.parts_dir())? {
         let model = rfa_geometry::load_descriptor(&path).with_context(|| format!("loading {}", path.display()))?;
         if cases.iter().any(|c| c.part.id == model.id) {
             continue;

@@ -2,7 +2,7 @@
 //! ([`crate::calibrate`]), case by case and seed by seed.
 
 use super::load_config;
-use crate::calibrate::{run_case, study_cases};
+use crate::calibrate::{run_case, study_cases, NoGrasp};
 use crate::cli::CalibrateArgs;
 use std::process::ExitCode;
 
@@ -23,7 +23,7 @@ pub fn calibrate(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
                 Ok(r) => r,
                 // A part this gripper cannot grasp has nothing to compare:
                 // a row of its own, and the study goes on.
-                Err(e) if e.to_string().contains("the solver found no grasp") => {
+                Err(e) if e.is::<NoGrasp>() => {
                     if !json {
                         println!("{:<34} no grasp to compare: {e:#}", case.name);
                     }
