@@ -7,8 +7,8 @@
 //! - [`jaw_balances`]: whether the jaw's push balances at the planned
 //!   contacts (the seed's step 3 for the jaw's one motion), from the part's
 //!   [`balance_rays`] ([`positive_null_rays`] of its contact wrenches).
-//! - [`pushes_into_contacts`]: whether a finger moving along a direction
-//!   presses into every one of its planned contacts.
+//! - [`approaches_converge`]: Section 2.4's test of the approach
+//!   directions (each finger lengthens, or shortens, a side).
 
 use crate::msg::{FingerPlan, GraspMode};
 use nalgebra::{Point2, Vector2};
@@ -101,8 +101,7 @@ pub fn jaw_layout(fingers: &[FingerPlan], mode: GraspMode) -> Result<JawLayout, 
                 Unreachable::SlidesPastContact { centre_mm: c[f], contact_mm: contact, approach: dirs[f], cos: least };
             return Err((least, reason));
         }
-        let loads = |ray: &Vec<f64>| ray.iter().zip(&contacts).map(|(l, (f, t))| l * dirs[*f].dot(t)).sum::<f64>();
-        if !rays.iter().any(|r| loads(r) > 1e-9) {
+        if !some_ray_loads_the_jaw(&rays, &contacts, &dirs) {
             return Err((f64::INFINITY, Unreachable::JawUnbalanced { pair: [a1, a2], axis: m }));
         }
         Ok(JawLayout { approaches: dirs, pair: [a1, a2], axis: m, least_push_cos: least })
@@ -134,9 +133,14 @@ pub fn jaw_layout(fingers: &[FingerPlan], mode: GraspMode) -> Result<JawLayout, 
 /// extreme rays ([`balance_rays`]); the jaw is balanced when one of them
 /// loads it.
 pub fn jaw_balances(fingers: &[FingerPlan], approaches: &[Vector2<f64>]) -> bool {
-    let rays = balance_rays(fingers);
-    let contacts = contact_directions(fingers);
-    rays.iter().any(|r| r.iter().zip(&contacts).map(|(l, (f, t))| l * approaches[*f].dot(t)).sum::<f64>() > 1e-9)
+    some_ray_loads_the_jaw(&balance_rays(fingers), &contact_directions(fingers), approaches)
+}
+
+/// Whether one of the part's balance `rays` (forces per contact of
+/// `contacts`: finger, direction to the contact) loads fingers moving along
+/// `approaches`: Σ λ (a·t) > 0.
+fn some_ray_loads_the_jaw(rays: &[Vec<f64>], contacts: &[(usize, Vector2<f64>)], approaches: &[Vector2<f64>]) -> bool {
+    rays.iter().any(|r| r.iter().zip(contacts).map(|(l, (f, t))| l * approaches[*f].dot(t)).sum::<f64>() > 1e-9)
 }
 
 /// Each planned contact's finger and unit direction from the finger's
@@ -288,27 +292,6 @@ pub fn approaches_converge(
         let grows = centres.iter().enumerate().any(|(j, q)| j != i && sign * a.dot(&(c - q)) > 1e-9);
         if !grows {
             return Err(Unreachable::NoSideChanges { centre_mm: *c, approach: *a, mode });
-        }
-    }
-    Ok(())
-}
-
-/// Whether a finger moving along `approach` presses into each of its
-/// planned contacts (by at least [`MIN_PUSH_COS`]).
-///
-/// # Errors
-/// [`Unreachable::SlidesPastContact`] for the first contact it slides past.
-pub fn pushes_into_contacts(f: &FingerPlan, approach: &Vector2<f64>) -> Result<(), Unreachable> {
-    for q in &f.contacts_mm {
-        let to_contact = (q - f.centre_mm).try_normalize(1e-12).unwrap_or(Vector2::zeros());
-        let push = to_contact.dot(approach);
-        if push < MIN_PUSH_COS {
-            return Err(Unreachable::SlidesPastContact {
-                centre_mm: f.centre_mm,
-                contact_mm: *q,
-                approach: *approach,
-                cos: push,
-            });
         }
     }
     Ok(())
