@@ -95,17 +95,14 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
     // Per finger: how often one of its planned edges opened, and the errors then.
     let mut left: Vec<(usize, Vec<f64>)> = vec![(0, Vec::new()); m];
     let (mut unsolved, mut not_held) = (0usize, 0usize);
-    let capture = GrooveCapture::new(part, grasp, req);
-    let mut rng_capture = rand_chacha::ChaCha8Rng::seed_from_u64(GrooveCapture::SEED);
-    let mut missed = 0usize;
+    let mut capture = GrooveCapture::new(part, grasp, req);
     for _ in 0..SAMPLES {
         let placement: Vec<f64> = (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect();
         let edge = match &one_part_edges {
             Some(edges) => edges.clone(),
             None => edge_errors(&mut rng),
         };
-        if capture.as_ref().is_some_and(|c| c.misses(&mut rng_capture)) {
-            missed += 1;
+        if capture.as_mut().is_some_and(GrooveCapture::misses) {
             errors_all.push(UNKNOWN_ERROR_MM);
             continue;
         }
@@ -175,9 +172,7 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
             error_mm: quantile(errors, 0.5),
         })
         .collect();
-    if let Some(c) = capture.as_ref().filter(|_| missed > 0) {
-        other_end_states.push(c.end_state(missed));
-    }
+    other_end_states.extend(capture.as_ref().and_then(GrooveCapture::end_state));
     if not_held > 0 {
         other_end_states.push(EndState {
             finger: EndState::WHOLE_GRASP,

@@ -196,9 +196,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
     let mut state_counts = vec![0usize; stuck.len()];
     let mut state_short_mm: Vec<Vec<f64>> = vec![Vec::new(); stuck.len()];
     let mut elsewhere = 0usize;
-    let capture = GrooveCapture::new(part, grasp, req);
-    let mut rng_capture = rand_chacha::ChaCha8Rng::seed_from_u64(GrooveCapture::SEED);
-    let mut missed = 0usize;
+    let mut capture = GrooveCapture::new(part, grasp, req);
     for _ in 0..SAMPLES {
         let sample = Sampled {
             across: (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect(),
@@ -209,8 +207,7 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
             lock: (0..m).map(|_| normal(&mut rng, e.lock_repeatability_mm)).collect(),
             start: [normal(&mut rng, s.x_mm), normal(&mut rng, s.y_mm), normal(&mut rng, s.rz_mrad * 1e-3)],
         };
-        if capture.as_ref().is_some_and(|c| c.misses(&mut rng_capture)) {
-            missed += 1;
+        if capture.as_mut().is_some_and(GrooveCapture::misses) {
             errors_all.push(UNKNOWN_ERROR_MM);
             continue;
         }
@@ -284,10 +281,11 @@ pub fn predict_with_samples(part: &PartModel, grasp: &Grasp, req: &SolveRequest)
         (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
     };
     let mut other_end_states = end_states(&stuck, &state_counts, &mut state_errors, &mut state_short_mm);
-    if let Some(c) = capture.as_ref().filter(|_| missed > 0) {
-        other_end_states.push(c.end_state(missed));
+    if let Some(state) = capture.as_ref().and_then(GrooveCapture::end_state) {
+        other_end_states.push(state);
         other_end_states.sort_by(|a, b| b.probability.total_cmp(&a.probability));
     }
+    let missed = capture.as_ref().map_or(0, |c| c.missed);
     let p_other = (elsewhere + missed) as f64 / SAMPLES as f64;
     let limits = Contributions {
         outline: &outline,
@@ -341,11 +339,14 @@ pub(super) struct GrooveCapture {
     half_band_mm: f64,
     /// The start error out of the plane: z (mm), tilts about x, y (rad).
     std: [f64; 3],
+    /// Its own random stream: switching it leaves every other sample as it was.
+    rng: rand_chacha::ChaCha8Rng,
+    /// The starts drawn so far that missed a groove.
+    pub(super) missed: usize,
 }
 
 impl GrooveCapture {
-    /// Its own random stream: switching it leaves every other sample as it was.
-    pub(super) const SEED: u64 = 0x6361_7074_7572_6521;
+    const SEED: u64 = 0x6361_7074_7572_6521;
 
     /// `None` without a groove or without a start error out of the plane.
     pub(super) fn new(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -> Option<Self> {
@@ -358,18 +359,27 @@ impl GrooveCapture {
         let centre = grasp.gripper_in_part.translation.vector;
         let levers =
             grasp.fingers.iter().map(|f| Vector2::new(f.centre_mm.x - centre.x, f.centre_mm.y - centre.y)).collect();
-        Some(GrooveCapture { levers, half_band_mm, std })
+        let rng = rand_chacha::ChaCha8Rng::seed_from_u64(Self::SEED);
+        Some(GrooveCapture { levers, half_band_mm, std, rng, missed: 0 })
     }
 
-    /// One start drawn: whether some finger's groove misses the sheet's edge.
-    pub(super) fn misses(&self, rng: &mut rand_chacha::ChaCha8Rng) -> bool {
-        let (z, rx, ry) = (normal(rng, self.std[0]), normal(rng, self.std[1]), normal(rng, self.std[2]));
-        self.levers.iter().any(|l| (z + rx * l.y - ry * l.x).abs() > self.half_band_mm)
+    /// One start drawn: whether some finger's groove misses the sheet's
+    /// edge (counted in `missed`).
+    pub(super) fn misses(&mut self) -> bool {
+        let (z, rx, ry) = (
+            normal(&mut self.rng, self.std[0]),
+            normal(&mut self.rng, self.std[1]),
+            normal(&mut self.rng, self.std[2]),
+        );
+        let missed = self.levers.iter().any(|l| (z + rx * l.y - ry * l.x).abs() > self.half_band_mm);
+        self.missed += usize::from(missed);
+        missed
     }
 
-    /// The end state of `missed` of the samples.
-    pub(super) fn end_state(&self, missed: usize) -> EndState {
-        EndState {
+    /// The end state of the starts that missed, if any did.
+    pub(super) fn end_state(&self) -> Option<EndState> {
+        let missed = self.missed;
+        (missed > 0).then(|| EndState {
             finger: EndState::WHOLE_GRASP,
             description: format!(
                 "the sheet misses a groove: its edge starts more than {:.2} mm (half the groove's height less the sheet) off some finger's groove, from the start error out of the plane (z {:.2} mm, tilts {:.1} and {:.1} mrad); the part is held tilted out of the groove, or not at all",
@@ -380,7 +390,7 @@ impl GrooveCapture {
             ),
             probability: missed as f64 / SAMPLES as f64,
             error_mm: UNKNOWN_ERROR_MM,
-        }
+        })
     }
 }
 
