@@ -331,9 +331,17 @@ impl SimRobot {
         let mut mech = self.mechanics.clone();
         mech.finger_radius_mm = grasp.finger_radius_mm;
         mech.weight_n = part_weight_n(&real_part, self.density_kg_mm3, self.gravity_mm_s2);
+        // Independent fingers each engage a lock, off by its repeatability.
+        // The seed's jaw has none: it stalls at its force and stays there
+        // with that force behind it (Section 2.4: the fingers "cannot be
+        // forced back"), so nothing moves it off its stall to loosen the
+        // grip (a 2 µm lock offset against the lock's stiffness would take
+        // its whole 20 N preload away).
         let mut lock_rng = rng(req.seed, LOCK_STREAM);
-        let lock_offsets: Vec<f64> =
-            fingers.iter().map(|_| normal(&mut lock_rng, self.lock_repeatability_mm)).collect();
+        let lock_offsets: Vec<f64> = match jaw {
+            Some(_) => vec![0.0; fingers.len()],
+            None => fingers.iter().map(|_| normal(&mut lock_rng, self.lock_repeatability_mm)).collect(),
+        };
         let run = run_grasp(
             &PartEdges::with_cut_faces(&real_part, cut_faces),
             &fingers,
