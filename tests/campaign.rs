@@ -177,33 +177,41 @@ fn four_trials_with(
 }
 
 /// The dense step solver (`sim.step_solver = "dense"`) against clarabel for
-/// every step, on every case of the shipped campaign: each grasp ends the
-/// same. Tolerances: 0.1 µm for the inside-out cases (a hundredth of the
-/// gauges' resolution); 5 µm for outside-in, where two fingers in opposite
-/// notches leave the part's place along their line to the solvers'
-/// accuracy in a direction only the small damping resists.
+/// every step, on every case of the shipped campaign, with either gripper:
+/// each grasp ends the same. Tolerances: 0.1 µm for the inside-out cases
+/// with independent fingers (a hundredth of the gauges' resolution); 5 µm
+/// (half of it) where the grasp leaves the part a soft direction whose
+/// place the solvers' accuracy sets: outside-in, two fingers in opposite
+/// notches and only the small damping along their line; and the parallel
+/// jaw, whose rigid pair closes four of its six planned contacts (measured
+/// at seed 3: up to 0.7 µm inside-out, 0.14 µm outside-in).
 #[test]
 fn the_dense_step_solver_ends_every_shipped_case_where_clarabel_does() {
-    use rfa_shared::config::{ConfigDir, StepSolver};
+    use rfa_shared::config::{ConfigDir, GripperKinematics, StepSolver};
     let root = config_dir();
     let config = ConfigDir::load(&root).unwrap();
-    let file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
+    let mut file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
     assert!(file.cases.len() >= 4);
-    for case in &file.cases {
-        let [reference, dense] = [StepSolver::Clarabel, StepSolver::Dense]
-            .map(|solver| four_trials_with(&config, &file, case, |cfg| cfg.cell.sim.step_solver = solver));
-        let tolerance_mm = if case.mode == rfa_shared::msg::GraspMode::OutsideIn { 5e-3 } else { 1e-4 };
-        assert_eq!(reference.len(), 4, "case {}", case.case);
-        for (r, d) in reference.iter().zip(&dense) {
-            let at = format!("case {} trial {}", case.case, r.trial);
-            assert_eq!((r.held, r.located), (d.held, d.located), "{at}: {:?} vs {:?}", r.reason, d.reason);
-            assert!(
-                (r.final_error_mm - d.final_error_mm).abs() < tolerance_mm,
-                "{at}: ended {} mm from the solution with clarabel, {} mm with the dense solver",
-                r.final_error_mm,
-                d.final_error_mm
-            );
-            assert!(r.steps.abs_diff(d.steps) * 50 <= r.steps, "{at}: {} steps vs {}", r.steps, d.steps);
+    for kinematics in [GripperKinematics::Independent, GripperKinematics::ParallelJaw] {
+        file.kinematics = Some(kinematics);
+        for case in &file.cases {
+            let [reference, dense] = [StepSolver::Clarabel, StepSolver::Dense]
+                .map(|solver| four_trials_with(&config, &file, case, |cfg| cfg.cell.sim.step_solver = solver));
+            let soft =
+                case.mode == rfa_shared::msg::GraspMode::OutsideIn || kinematics == GripperKinematics::ParallelJaw;
+            let tolerance_mm = if soft { 5e-3 } else { 1e-4 };
+            assert_eq!(reference.len(), 4, "case {}", case.case);
+            for (r, d) in reference.iter().zip(&dense) {
+                let at = format!("{kinematics:?}, case {} trial {}", case.case, r.trial);
+                assert_eq!((r.held, r.located), (d.held, d.located), "{at}: {:?} vs {:?}", r.reason, d.reason);
+                assert!(
+                    (r.final_error_mm - d.final_error_mm).abs() < tolerance_mm,
+                    "{at}: ended {} mm from the solution with clarabel, {} mm with the dense solver",
+                    r.final_error_mm,
+                    d.final_error_mm
+                );
+                assert!(r.steps.abs_diff(d.steps) * 50 <= r.steps, "{at}: {} steps vs {}", r.steps, d.steps);
+            }
         }
     }
 }

@@ -91,6 +91,12 @@ pub struct CampaignFile {
     /// default: the paper's own order, by perimeter) or `prediction`.
     #[serde(default = "paper_order")]
     pub order: rfa_shared::msg::GraspOrder,
+    /// The gripper the bench uses: `parallel-jaw` (shipped: the seed's own,
+    /// two fingers on one jaw and one on the other) or `independent`;
+    /// absent, cell.toml's `gripper.kinematics`. `rfa campaign
+    /// --kinematics` overrides both.
+    #[serde(default)]
+    pub kinematics: Option<rfa_shared::config::GripperKinematics>,
     pub cases: Vec<CaseConfig>,
 }
 
@@ -308,7 +314,15 @@ pub fn run_case(
     let part_path = config.root.join("parts").join(format!("{}.toml", case.part));
     let part = rfa_geometry::load_descriptor(&part_path)
         .with_context(|| format!("case {}: loading part {} ({})", case.case, case.part, part_path.display()))?;
-    let cell = &config.cell;
+    // The bench's gripper: the campaign's kinematics and the case's start
+    // clearance over cell.toml's.
+    let mut cell = config.cell.clone();
+    if let Some(k) = file.kinematics {
+        cell.gripper.kinematics = k;
+    }
+    if let Some(c) = case.start_clearance_mm {
+        cell.gripper.start_clearance_mm = c;
+    }
     let mut req = cell.gripper.solve_request(part.id.clone());
     req.mode = case.mode;
     req.criterion = case.criterion;
@@ -318,9 +332,6 @@ pub fn run_case(
     // exactly), the gripper's and the part's as configured.
     let mut errors = cell.error_sources(&file.robot, None);
     errors.start_std = case.before_std;
-    if let Some(c) = case.start_clearance_mm {
-        errors.start_clearance_mm = c;
-    }
     // One physical part per case (as the simulator's part_instance_seed below).
     errors.same_part_every_grasp = true;
     req.errors = errors;
@@ -339,11 +350,7 @@ pub fn run_case(
         let why = format!("rank = {} but the solver returned {} grasps", case.rank, grasps.len());
         return Ok((CaseResult::without_grasp(file, case, &part, why), Vec::new()));
     };
-    let mut cell_for_case = cell.clone();
-    if let Some(c) = case.start_clearance_mm {
-        cell_for_case.gripper.start_clearance_mm = c;
-    }
-    let mut robot = rfa_cell_sim::robot::SimRobot::from_config(&cell_for_case, &file.robot)
+    let mut robot = rfa_cell_sim::robot::SimRobot::from_config(&cell, &file.robot)
         .with_context(|| format!("campaign robot {:?} is not in cell.toml", file.robot.as_str()))?;
     // The paper displaced the part, not the robot: the spread is drawn in
     // the part's frame about its centroid, the robot places exactly.

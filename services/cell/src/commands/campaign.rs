@@ -12,11 +12,11 @@ use std::process::ExitCode;
 /// `rfa campaign`: see [`crate::cli::Command::Campaign`].
 pub fn campaign(args: CampaignArgs) -> anyhow::Result<ExitCode> {
     let CampaignArgs { common, cases, all: _, trials, seed, json, out, kinematics } = args;
-    let mut config = load_config(&common.config)?;
+    let config = load_config(&common.config)?;
+    let mut file = CampaignFile::load(&common.config)?;
     if let Some(k) = kinematics {
-        config.cell.gripper.kinematics = k.into();
+        file.kinematics = Some(k.into());
     }
-    let file = CampaignFile::load(&common.config)?;
     // Opened before the first case, so a bad --rerun fails before any work.
     let recording = rfa_monitor::campaign::CampaignRecording::new(&rerun_mode(&common.rerun)?)?;
     let mut table = Vec::new();
