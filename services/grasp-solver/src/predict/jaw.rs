@@ -188,7 +188,7 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
     let error_percentiles_mm =
         [0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 1.0].iter().map(|&q| [q, quantile(&mut errors_all, q)]).collect();
     let mut limits = vec![
-        "parallel jaw: frictionless and linear about the plan; the jaw's approach (where each finger lands first), friction's dead zone and the lock's repeatability are not in the jaw's model".to_string(),
+        "parallel jaw: frictionless and linear about the plan; the jaw's approach (where each finger lands first) and friction's dead zone (a finger of the rigid pair stopped short of its corner) are not in the jaw's model".to_string(),
     ];
     if seats.is_none() {
         limits.push("the fingers' seats lie on one line: the tilt about it is free, not predicted".into());
