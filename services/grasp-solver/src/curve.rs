@@ -536,6 +536,138 @@ pub fn convergent_region_mm(curves: &[&CentreCurve], centres: &[Point2<f64>], si
     }
 }
 
+/// Every `t` at which the line `p + d t` (d a unit vector) meets the
+/// element, pushed onto `out`.
+fn line_hits(e: &Element, p: &Point2<f64>, d: &Vector2<f64>, out: &mut Vec<f64>) {
+    match *e {
+        Element::Line { a, b } => {
+            let ab = b - a;
+            let det = d.y * ab.x - d.x * ab.y;
+            if det.abs() < 1e-12 * ab.norm().max(1e-300) {
+                return;
+            }
+            let w = a - p;
+            let t = (w.y * ab.x - w.x * ab.y) / det;
+            let u = (w.y * d.x - w.x * d.y) / det;
+            if (-1e-12..=1.0 + 1e-12).contains(&u) {
+                out.push(t);
+            }
+        }
+        Element::Arc { centre, radius, start_rad, sweep_rad } => {
+            let w = p - centre;
+            let half_b = d.dot(&w);
+            let disc = half_b * half_b - (w.norm_squared() - radius * radius);
+            if disc < 0.0 {
+                return;
+            }
+            for t in [-half_b - disc.sqrt(), -half_b + disc.sqrt()] {
+                let q = p + d * t - centre;
+                let along = ((q.y.atan2(q.x) - start_rad) * sweep_rad.signum()).rem_euclid(std::f64::consts::TAU);
+                if along <= sweep_rad.abs() + 1e-12 {
+                    out.push(t);
+                }
+            }
+        }
+    }
+}
+
+/// The convergent region of a parallel-jaw grasp (mm, as
+/// [`rfa_shared::msg::GraspQuality::convergent_region_mm`]): how far the
+/// part may start off its planned place, along x, along y, or turned about
+/// the fingers' centroid (as the farthest finger moves), each way, and the
+/// jaw's one closing motion still drives it back.
+///
+/// Behavior: the jaw's fingers share one travel, each along its own
+/// approach (`approaches`, part frame, from
+/// [`rfa_shared::gripper::jaw_layout`]), so at a displaced part the jaw
+/// can travel as far as the first finger to meet its centre curve allows:
+/// T(g) = min over fingers of the travel from the planned centre to the
+/// curve along its approach (the meeting nearest the plan). The plan is
+/// where T is largest (0); frictionless, the part slides while the jaw
+/// pushes so that T grows. Along each of the six directions the region is
+/// the distance over which T keeps falling, so that a part started there
+/// is pushed back; the smallest over the directions. Walks in steps of 10
+/// `step_mm`, then resolves the last to `step_mm`; at most `limit_mm`.
+///
+/// Returns 0 where some direction leaves T flat (a round hole turned
+/// about its centre) or where a finger's line misses its curve.
+///
+/// Performance: a few hundred line-curve intersections per direction.
+pub fn jaw_convergent_region_mm(
+    curves: &[&CentreCurve],
+    centres: &[Point2<f64>],
+    approaches: &[Vector2<f64>],
+    step_mm: f64,
+    limit_mm: f64,
+) -> f64 {
+    if centres.is_empty() || curves.len() != centres.len() || approaches.len() != centres.len() {
+        return 0.0;
+    }
+    let centroid = Point2::from(centres.iter().map(|c| c.coords).sum::<Vector2<f64>>() / centres.len() as f64);
+    let lever = centres.iter().map(|c| (c - centroid).norm()).fold(0.0, f64::max).max(1e-9);
+    let jaw = JawLines { curves, centres, approaches, centroid, lever };
+    let mut hits = Vec::new();
+    let mut region = limit_mm;
+    for direction in 0..3 {
+        for sign in [1.0, -1.0] {
+            let mut walk = |mut walked: f64, step: f64, limit: f64| {
+                let Some(mut last) = jaw.travel(direction, sign * walked, &mut hits) else { return walked };
+                while walked < limit {
+                    match jaw.travel(direction, sign * (walked + step), &mut hits) {
+                        Some(next) if next < last => {
+                            last = next;
+                            walked += step;
+                        }
+                        _ => break,
+                    }
+                }
+                walked
+            };
+            let coarse = walk(0.0, 10.0 * step_mm, region);
+            region = region.min(walk(coarse, step_mm, region));
+        }
+    }
+    region
+}
+
+/// The jaw's finger lines against their centre curves, for
+/// [`jaw_convergent_region_mm`].
+struct JawLines<'a> {
+    curves: &'a [&'a CentreCurve],
+    centres: &'a [Point2<f64>],
+    approaches: &'a [Vector2<f64>],
+    centroid: Point2<f64>,
+    lever: f64,
+}
+
+impl JawLines<'_> {
+    /// The jaw's travel (mm, from the plan) with the part moved by `u` mm
+    /// along `direction` (0: x, 1: y, 2: turned by u / lever about the
+    /// centroid); `None` where a finger's line misses its curve.
+    fn travel(&self, direction: usize, u: f64, hits: &mut Vec<f64>) -> Option<f64> {
+        let (shift, angle) = match direction {
+            0 => (Vector2::new(u, 0.0), 0.0),
+            1 => (Vector2::new(0.0, u), 0.0),
+            _ => (Vector2::zeros(), u / self.lever),
+        };
+        // The fingers stay where they are; in the moved part's frame their
+        // lines are moved back by the inverse motion.
+        let back = nalgebra::Rotation2::new(-angle);
+        let mut least = f64::INFINITY;
+        for ((curve, c), a) in self.curves.iter().zip(self.centres).zip(self.approaches) {
+            let p = self.centroid + back * (c - self.centroid - shift);
+            let d = back * a;
+            hits.clear();
+            for e in &curve.elements {
+                line_hits(e, &p, &d, hits);
+            }
+            let t = hits.iter().copied().min_by(|x, y| x.abs().total_cmp(&y.abs()))?;
+            least = least.min(t);
+        }
+        Some(least)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -602,6 +734,39 @@ mod tests {
             let region = convergent_region_mm(&[&c, &c, &c], &centres, 1.0, step);
             assert!((region - plain).abs() <= step + 1e-9, "{region} vs {plain}");
         }
+    }
+
+    /// A pentagonal hole with sharp corners, two on its left side that
+    /// open towards +x (the jaw's pair, pressed along −x) and an apex on
+    /// its right (the third finger, along +x).
+    fn pentagon_hole() -> PartLoop {
+        let v = [(0.0, 0.0), (0.0, 40.0), (60.0, 50.0), (80.0, 20.0), (60.0, -10.0)];
+        PartLoop::new(LoopKind::Hole, true, v.iter().map(|&(x, y)| Point2::new(x, y)).collect())
+    }
+
+    #[test]
+    fn a_jaw_in_three_corners_is_driven_back_and_one_on_a_slots_sides_is_not() {
+        let c = CentreCurve::build(&pentagon_hole(), 1, 3.0).unwrap();
+        assert_eq!(c.corners.len(), 5, "{:?}", c.elements);
+        let mut k: Vec<Point2<f64>> = c.corners.iter().map(|k| k.point).collect();
+        k.sort_by(|a, b| a.x.total_cmp(&b.x));
+        let centres = [k[0], k[1], k[4]];
+        let approaches = [Vector2::new(-1.0, 0.0), Vector2::new(-1.0, 0.0), Vector2::new(1.0, 0.0)];
+        // Each finger wedged in its corner: the jaw's travel falls whichever
+        // way the part starts off, until a finger's line leaves its corner.
+        let region = jaw_convergent_region_mm(&[&c, &c, &c], &centres, &approaches, 0.05, 100.0);
+        assert!(region > 1.0, "{region} from {centres:?}");
+        // The same jaw on the straight sides of a slot: slid along them the
+        // part leaves the jaw's travel as it was, so nothing brings it back.
+        let slot = PartLoop::new(
+            LoopKind::Hole,
+            true,
+            [(0.0, 0.0), (0.0, 40.0), (80.0, 40.0), (80.0, 0.0)].iter().map(|&(x, y)| Point2::new(x, y)).collect(),
+        );
+        let slot = CentreCurve::build(&slot, 1, 3.0).unwrap();
+        let centres = [Point2::new(3.0, 10.0), Point2::new(3.0, 30.0), Point2::new(77.0, 20.0)];
+        let region = jaw_convergent_region_mm(&[&slot; 3], &centres, &approaches, 0.05, 100.0);
+        assert_eq!(region, 0.0, "a slot leaves the part free along its sides");
     }
 
     #[test]

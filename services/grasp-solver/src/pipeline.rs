@@ -16,6 +16,7 @@
 
 use crate::curve::{CentreCurve, OffsetError};
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
+use rfa_shared::config::GripperKinematics;
 use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, GraspOrder, RejectedGrasp, Searched, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
@@ -281,7 +282,7 @@ pub(crate) fn finish(
             }
             continue;
         }
-        if req.gripper == rfa_shared::config::GripperKinematics::ParallelJaw {
+        if req.gripper == GripperKinematics::ParallelJaw {
             // The jaws set the approach directions: which pair shares a jaw
             // and the axis are searched, every finger pressing its contacts.
             match rfa_shared::gripper::jaw_layout(&g.fingers, req.mode) {
@@ -349,8 +350,29 @@ pub(crate) fn finish(
             g.fingers.iter().map(|f| curves.iter().find(|c| c.loop_index == f.loop_index)).collect();
         if let Some(own) = own {
             let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
-            g.quality.convergent_region_mm =
-                crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM);
+            g.quality.convergent_region_mm = match req.gripper {
+                // The jaw's fingers cannot walk their curves one by one:
+                // the part moves under the jaw's one motion.
+                GripperKinematics::ParallelJaw => match rfa_shared::gripper::jaw_layout(&g.fingers, req.mode) {
+                    Ok(layout) => {
+                        let half_curve = own
+                            .iter()
+                            .map(|c| c.elements.iter().map(crate::curve::Element::len).sum::<f64>() / 2.0)
+                            .fold(f64::INFINITY, f64::min);
+                        crate::curve::jaw_convergent_region_mm(
+                            &own,
+                            &centres,
+                            &layout.approaches,
+                            CONVERGENCE_STEP_MM,
+                            half_curve,
+                        )
+                    }
+                    Err(_) => 0.0,
+                },
+                GripperKinematics::Independent => {
+                    crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM)
+                }
+            };
         }
     }
     // Out of the plane the grooves' height less the sheet is the region.
@@ -477,15 +499,13 @@ const P99_RESOLUTION: f64 = 1.05;
 /// contacts closes four, so its "planned" state (every contact within
 /// 0.01 mm) is not what decides success (the others open by micrometres),
 /// while the 99 % error counts every end state, "not held" included.
-fn prediction_order(g: &Grasp, gripper: rfa_shared::config::GripperKinematics) -> f64 {
+fn prediction_order(g: &Grasp, gripper: GripperKinematics) -> f64 {
     match &g.prediction {
         Some(p) => {
             let step = (p.error_p99_mm.max(1e-6).ln() / P99_RESOLUTION.ln()).floor().clamp(-1e6, 1e6);
             match gripper {
-                rfa_shared::config::GripperKinematics::ParallelJaw => step,
-                rfa_shared::config::GripperKinematics::Independent => {
-                    -(p.planned_probability * 100.0).round() * 1e9 + step
-                }
+                GripperKinematics::ParallelJaw => step,
+                GripperKinematics::Independent => -(p.planned_probability * 100.0).round() * 1e9 + step,
             }
         }
         None => f64::MAX,
