@@ -14,8 +14,8 @@ fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cell-config");
     let config = rfa_shared::config::ConfigDir::load(&root).unwrap();
     let mut file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
-    // Independent fingers, as docs/performance.md's figures were taken (the
-    // campaign's default is the seed's parallel jaw).
+    // Independent fingers, as docs/performance.md's figures were taken,
+    // whatever campaign.toml's kinematics says.
     file.kinematics = Some(rfa_shared::config::GripperKinematics::Independent);
     let case = file.cases.iter().find(|c| c.case == 1).unwrap().clone();
     let trials = 24;
