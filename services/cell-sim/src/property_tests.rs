@@ -192,6 +192,15 @@ fn the_parallel_jaw_refuses_a_grasp_its_jaw_cannot_reach_before_simulating_it() 
     f.contacts_mm[0] = behind;
     let e = robot.check_request(&req).unwrap_err().to_string();
     assert!(e.contains("the parallel jaw cannot execute this grasp") && e.contains("unreachable"), "{e}");
+    // Executed without the check (as the campaign does), the grasp fails
+    // with the same reason before any motion: the independent fingers do
+    // not stand in for the jaw.
+    let out = robot.execute(&req, &mut |_, _| {});
+    match &out.status {
+        rfa_shared::msg::GraspStatus::Failed { reason } => assert_eq!(reason, &e),
+        held => panic!("executed as {held:?}"),
+    }
+    assert_eq!((out.steps, out.finger_travel_mm.len()), (0, 0));
     // With independent fingers the same request is the planner's business.
     robot.kinematics = rfa_shared::config::GripperKinematics::Independent;
     assert!(robot.check_request(&req).is_ok());

@@ -288,9 +288,32 @@ impl SimRobot {
         // Approach directions: the plan's (independent fingers), or the
         // jaws' (two fingers on one jaw, one on the other, the jaws moving
         // symmetrically along one axis).
-        // (`check_request` refuses a grasp no layout of the jaw reaches.)
+        // (`check_request` refuses a grasp no layout of the jaw reaches
+        // before it is queued; a caller that skips it gets the same answer
+        // as a failed grasp.)
         let jaw = match self.kinematics {
-            GripperKinematics::ParallelJaw => rfa_shared::gripper::jaw_layout(&grasp.fingers, grasp.mode).ok(),
+            GripperKinematics::ParallelJaw => match rfa_shared::gripper::jaw_layout(&grasp.fingers, grasp.mode) {
+                Ok(layout) => Some(layout),
+                // Not the independent fingers in its place: a grasp the jaw
+                // cannot reach fails as that, before any motion.
+                Err(why) => {
+                    return ExecuteOutcome {
+                        robot: self.robot.id.clone(),
+                        trial: req.trial,
+                        status: GraspStatus::Failed { reason: RequestError::JawUnreachable(why).to_string() },
+                        gripper_pose_world: gripper_world,
+                        part_in_gripper_before: before,
+                        part_in_gripper_final: before,
+                        contacts: Vec::new(),
+                        finger_centres_mm: Vec::new(),
+                        finger_travel_mm: Vec::new(),
+                        steps: 0,
+                        simulated_time_s: 0.0,
+                        compute_time_s: started.elapsed().as_secs_f64(),
+                        grasp_compliance: None,
+                    }
+                }
+            },
             GripperKinematics::Independent => None,
         };
         let approach_part = |i: usize| match &jaw {
