@@ -259,3 +259,37 @@ fn longer_steps_end_every_shipped_case_within_what_halving_the_fixed_step_moves(
         );
     }
 }
+
+/// The solver's convergent region of a parallel-jaw grasp against the
+/// simulated jaw: the plate's jaw grasp, every finger wedged in a corner
+/// (its region some 18 mm), is driven back from starts several millimetres
+/// and tens of milliradians off, once the fingers start clear of the part
+/// and the stroke reaches (start clearance 8 mm, stroke 40 mm).
+#[test]
+fn the_jaw_is_driven_back_from_as_far_off_as_its_convergent_region_says() {
+    use rfa_shared::config::{ConfigDir, GripperKinematics, PoseErrorStd};
+    let root = config_dir();
+    let mut config = ConfigDir::load(&root).unwrap();
+    config.cell.gripper.kinematics = GripperKinematics::ParallelJaw;
+    config.cell.gripper.travel_limit_mm = 40.0;
+    let mut file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
+    file.kinematics = Some(GripperKinematics::ParallelJaw);
+    let mut case = file.cases.iter().find(|c| c.case == 1).unwrap().clone();
+    case.before_std = PoseErrorStd { x_mm: 3.0, y_mm: 3.0, rz_mrad: 20.0, z_mm: 0.0, rx_mrad: 0.0, ry_mrad: 0.0 };
+    case.start_clearance_mm = Some(8.0);
+    let part = rfa_geometry::load_descriptor(&root.join("parts").join(format!("{}.toml", case.part))).unwrap();
+    let mut req = config.cell.gripper.solve_request(part.id.clone());
+    req.mode = case.mode;
+    req.order = file.order;
+    let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap();
+    let grasp = &grasps[case.rank - 1];
+    let region = grasp.quality.convergent_region_mm;
+    let trials = 12;
+    let (r, rows) = rfa_cell::campaign::run_case(&config, &file, &case, trials, 1, 2, &|_| {}).unwrap();
+    assert_eq!(r.successes, trials, "{:?}", rows.iter().map(|r| &r.reason).collect::<Vec<_>>());
+    // The farthest start (at the centroid, and the turn at the plate's
+    // 100 mm half-length), all of them inside the region.
+    let farthest =
+        rows.iter().map(|r| r.before.x_mm.hypot(r.before.y_mm).max(r.before.rz_rad.abs() * 100.0)).fold(0.0, f64::max);
+    assert!(farthest > 4.0 && farthest < region, "farthest start {farthest:.2} mm, region {region:.2} mm");
+}

@@ -573,9 +573,10 @@ fn line_hits(e: &Element, p: &Point2<f64>, d: &Vector2<f64>, out: &mut Vec<f64>)
 
 /// The convergent region of a parallel-jaw grasp (mm, as
 /// [`rfa_shared::msg::GraspQuality::convergent_region_mm`]): how far the
-/// part may start off its planned place, along x, along y, or turned about
-/// the fingers' centroid (as the farthest finger moves), each way, and the
-/// jaw's one closing motion still drives it back.
+/// part may start off its planned place, in any direction of its planar
+/// motions (x, y and a turn about the fingers' centroid, the turn measured
+/// as the farthest finger moves), and the jaw's one closing motion still
+/// drives it back.
 ///
 /// Behavior: the jaw's fingers share one travel, each along its own
 /// approach (`approaches`, part frame, from
@@ -584,13 +585,17 @@ fn line_hits(e: &Element, p: &Point2<f64>, d: &Vector2<f64>, out: &mut Vec<f64>)
 /// T(g) = min over fingers of the travel from the planned centre to the
 /// curve along its approach (the meeting nearest the plan). The plan is
 /// where T is largest (0); frictionless, the part slides while the jaw
-/// pushes so that T grows. Along each of the six directions the region is
-/// the distance over which T keeps falling, so that a part started there
-/// is pushed back; the smallest over the directions. Walks in steps of 10
-/// `step_mm`, then resolves the last to `step_mm`; at most `limit_mm`.
+/// pushes so that T grows. Along each of [`JAW_DIRECTIONS`] directions
+/// (the six axes and a Fibonacci lattice of the sphere of (x, y, turn))
+/// the region is the distance over which T keeps falling, so that a part
+/// started there is pushed back; the smallest over the directions. A plan
+/// that is a saddle of T (it falls along the axes, rises along some mix of
+/// them) gets 0. Walks in steps of 10 `step_mm`, then resolves the last to
+/// `step_mm`; at most `limit_mm`.
 ///
-/// Returns 0 where some direction leaves T flat (a round hole turned
-/// about its centre) or where a finger's line misses its curve.
+/// Returns 0 where some direction leaves T flat (the fingers on a slot's
+/// straight sides, slid along them) or rising, or where a finger's line
+/// misses its curve.
 ///
 /// Performance: a few hundred line-curve intersections per direction.
 pub fn jaw_convergent_region_mm(
@@ -608,12 +613,12 @@ pub fn jaw_convergent_region_mm(
     let jaw = JawLines { curves, centres, approaches, centroid, lever };
     let mut hits = Vec::new();
     let mut region = limit_mm;
-    for direction in 0..3 {
-        for sign in [1.0, -1.0] {
+    for direction in jaw_directions() {
+        {
             let mut walk = |mut walked: f64, step: f64, limit: f64| {
-                let Some(mut last) = jaw.travel(direction, sign * walked, &mut hits) else { return walked };
+                let Some(mut last) = jaw.travel(&direction, walked, &mut hits) else { return walked };
                 while walked < limit {
-                    match jaw.travel(direction, sign * (walked + step), &mut hits) {
+                    match jaw.travel(&direction, walked + step, &mut hits) {
                         Some(next) if next < last => {
                             last = next;
                             walked += step;
@@ -630,6 +635,29 @@ pub fn jaw_convergent_region_mm(
     region
 }
 
+/// How many directions of the part's planar motions
+/// [`jaw_convergent_region_mm`] walks.
+pub const JAW_DIRECTIONS: usize = 6 + 64;
+
+/// The six axes of (x, y, turn) each way, and 64 directions spread evenly
+/// over the sphere (a Fibonacci lattice).
+fn jaw_directions() -> impl Iterator<Item = [f64; 3]> {
+    let axes = (0..6).map(|k| {
+        let mut d = [0.0; 3];
+        d[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
+        d
+    });
+    let n = JAW_DIRECTIONS - 6;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let lattice = (0..n).map(move |k| {
+        let z = 1.0 - (2.0 * k as f64 + 1.0) / n as f64;
+        let r = (1.0 - z * z).sqrt();
+        let a = golden * k as f64;
+        [r * a.cos(), r * a.sin(), z]
+    });
+    axes.chain(lattice)
+}
+
 /// The jaw's finger lines against their centre curves, for
 /// [`jaw_convergent_region_mm`].
 struct JawLines<'a> {
@@ -642,14 +670,12 @@ struct JawLines<'a> {
 
 impl JawLines<'_> {
     /// The jaw's travel (mm, from the plan) with the part moved by `u` mm
-    /// along `direction` (0: x, 1: y, 2: turned by u / lever about the
-    /// centroid); `None` where a finger's line misses its curve.
-    fn travel(&self, direction: usize, u: f64, hits: &mut Vec<f64>) -> Option<f64> {
-        let (shift, angle) = match direction {
-            0 => (Vector2::new(u, 0.0), 0.0),
-            1 => (Vector2::new(0.0, u), 0.0),
-            _ => (Vector2::zeros(), u / self.lever),
-        };
+    /// along the unit `direction` (x, y, and the turn about the centroid
+    /// as the lever's end moves); `None` where a finger's line misses its
+    /// curve.
+    fn travel(&self, direction: &[f64; 3], u: f64, hits: &mut Vec<f64>) -> Option<f64> {
+        let shift = Vector2::new(direction[0], direction[1]) * u;
+        let angle = direction[2] * u / self.lever;
         // The fingers stay where they are; in the moved part's frame their
         // lines are moved back by the inverse motion.
         let back = nalgebra::Rotation2::new(-angle);
