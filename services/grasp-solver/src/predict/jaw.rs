@@ -67,7 +67,7 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
         gap0.push(d - statics.radius);
         across.push(n.dot(&perp(f.approach)));
     }
-    let lp = JawProgramme { rows: &rows };
+    let lp = JawProgramme::new(&rows);
     let Some(nominal) = lp.solve(&gap0) else {
         return failed("the jaw's travel has no furthest point near the plan: the part is free along it".into());
     };
@@ -96,6 +96,7 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
     let mut left: Vec<(usize, Vec<f64>)> = vec![(0, Vec::new()); m];
     let (mut unsolved, mut not_held) = (0usize, 0usize);
     let mut capture = GrooveCapture::new(part, grasp, req);
+    let mut held_by: std::collections::HashMap<Vec<bool>, bool> = std::collections::HashMap::new();
     for _ in 0..SAMPLES {
         let placement: Vec<f64> = (0..m).map(|_| normal(&mut rng, e.finger_position_std_mm)).collect();
         let edge = match &one_part_edges {
@@ -116,16 +117,25 @@ pub(super) fn predict_jaw(part: &PartModel, grasp: &Grasp, req: &SolveRequest) -
         let g = [x[0], x[1], x[2]];
         let error = outline.error_3d(g, o);
         let mut opened = vec![false; m];
-        let mut closed: Vec<[f64; 3]> = Vec::with_capacity(k);
+        let mut closed_set = vec![false; k];
         for (c, row) in rows.iter().enumerate() {
             let gap = row.iter().zip(&x).map(|(r, v)| r * v).sum::<f64>() + h[c];
             if gap > planned_gap {
                 opened[statics.contacts[c].finger] = true;
             } else {
-                closed.push([row[0], row[1], row[2] * ROTATION_SCALE_MM.recip()]);
+                closed_set[c] = true;
             }
         }
-        if !immobilised(&closed) {
+        // Whether the closed contacts immobilise the part depends on which
+        // they are alone: most samples close the same few sets.
+        let held = *held_by.entry(closed_set.clone()).or_insert_with(|| {
+            let closed: Vec<[f64; 3]> = (0..k)
+                .filter(|c| closed_set[*c])
+                .map(|c| [rows[c][0], rows[c][1], rows[c][2] * ROTATION_SCALE_MM.recip()])
+                .collect();
+            immobilised(&closed)
+        });
+        if !held {
             // Where a part that is not held ends is not known: as far as
             // the unknown error for the 99 % error, out of the spreads.
             not_held += 1;
@@ -238,9 +248,32 @@ fn immobilised(closed: &[[f64; 3]]) -> bool {
 /// The jaw's linear programme: max s subject to `rows · (x, y, θ, s) + h ≥ 0`.
 struct JawProgramme<'a> {
     rows: &'a [[f64; 4]],
+    /// Every four rows that meet at one point, with the inverse of their
+    /// matrix: the gaps move only the right-hand side, so each sample's
+    /// vertices are one product each.
+    vertices: Vec<([usize; 4], nalgebra::Matrix4<f64>)>,
 }
 
-impl JawProgramme<'_> {
+impl<'a> JawProgramme<'a> {
+    fn new(rows: &'a [[f64; 4]]) -> JawProgramme<'a> {
+        let k = rows.len();
+        let mut vertices = Vec::new();
+        for a in 0..k {
+            for b in a + 1..k {
+                for c in b + 1..k {
+                    for d in c + 1..k {
+                        let pick = [a, b, c, d];
+                        let g = nalgebra::Matrix4::from_fn(|r, col| rows[pick[r]][col]);
+                        if let Some(inverse) = g.try_inverse() {
+                            vertices.push((pick, inverse));
+                        }
+                    }
+                }
+            }
+        }
+        JawProgramme { rows, vertices }
+    }
+
     /// The optimum (x, y, θ, s) for the gaps `h`, by its vertices: every
     /// four rows whose gaps close at one point, kept where no other gap is
     /// negative; the largest s, and of equal ones (a face of optima: the
@@ -251,35 +284,25 @@ impl JawProgramme<'_> {
     fn solve(&self, h: &[f64]) -> Option<[f64; 4]> {
         let k = self.rows.len();
         let mut best: Option<([f64; 4], f64, f64)> = None;
-        for a in 0..k {
-            for b in a + 1..k {
-                for c in b + 1..k {
-                    for d in c + 1..k {
-                        let pick = [a, b, c, d];
-                        let g = nalgebra::Matrix4::from_fn(|r, col| self.rows[pick[r]][col]);
-                        let Some(inverse) = g.try_inverse() else { continue };
-                        let rhs = nalgebra::Vector4::from_fn(|r, _| -h[pick[r]]);
-                        let x = inverse * rhs;
-                        if !x.iter().all(|v| v.is_finite()) {
-                            continue;
-                        }
-                        let feasible = (0..k).all(|r| {
-                            self.rows[r].iter().zip(x.iter()).map(|(p, v)| p * v).sum::<f64>() + h[r] >= -1e-9
-                        });
-                        if !feasible {
-                            continue;
-                        }
-                        let s = x[3];
-                        let size = x[0].hypot(x[1]).hypot(x[2] * ROTATION_SCALE_MM);
-                        let better = match best {
-                            None => true,
-                            Some((_, bs, bsize)) => s > bs + 1e-9 || ((s - bs).abs() <= 1e-9 && size < bsize),
-                        };
-                        if better {
-                            best = Some(([x[0], x[1], x[2], x[3]], s, size));
-                        }
-                    }
-                }
+        for (pick, inverse) in &self.vertices {
+            let rhs = nalgebra::Vector4::from_fn(|r, _| -h[pick[r]]);
+            let x = inverse * rhs;
+            if !x.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let feasible =
+                (0..k).all(|r| self.rows[r].iter().zip(x.iter()).map(|(p, v)| p * v).sum::<f64>() + h[r] >= -1e-9);
+            if !feasible {
+                continue;
+            }
+            let s = x[3];
+            let size = x[0].hypot(x[1]).hypot(x[2] * ROTATION_SCALE_MM);
+            let better = match best {
+                None => true,
+                Some((_, bs, bsize)) => s > bs + 1e-9 || ((s - bs).abs() <= 1e-9 && size < bsize),
+            };
+            if better {
+                best = Some(([x[0], x[1], x[2], x[3]], s, size));
             }
         }
         best.map(|(x, _, _)| x)
@@ -320,7 +343,7 @@ mod tests {
             [0.0, 0.0, -1.0, 0.0],
         ];
         let h = [1.0, 2.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0];
-        let x = JawProgramme { rows: &rows }.solve(&h).unwrap();
+        let x = JawProgramme::new(&rows).solve(&h).unwrap();
         assert!((x[3] - 1.0).abs() < 1e-12, "{x:?}");
         // Of the face of optima (x in [0, 0.5]) the one nearest the plan.
         assert!(x[0].abs() < 1e-12 && x[1].abs() < 1e-12 && x[2].abs() < 1e-12, "{x:?}");
