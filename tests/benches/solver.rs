@@ -179,57 +179,35 @@ fn run(case: &Case) {
             pb - pe
         );
     }
-    // The prediction's share: every grasp the exact solver keeps gets one.
+    // The prediction's share: every grasp the exact solver keeps gets one;
+    // then the same with the seed's parallel jaw (its own prediction, a
+    // linear programme per sample; its solve with the corner triples).
     let req = SolveRequest { algorithm: Algorithm::Exact, ..case.request.clone() };
-    let Ok((grasps, _)) = rfa_grasp_solver::solve_with(part, &req) else {
-        println!("prediction: no grasp at the default settings");
-        return;
-    };
-    let solve = median_ms(
-        || {
-            let _ = rfa_grasp_solver::solve_with(part, &req);
-        },
-        11,
-    );
-    let each = median_ms(
-        || {
-            for g in &grasps {
-                let _ = rfa_grasp_solver::predict::predict(part, g, &req);
-            }
-        },
-        11,
-    ) / grasps.len().max(1) as f64;
-    println!(
-        "prediction: {each:.3} ms per grasp, {} grasps = {:.1} ms of the exact solve's {solve:.3} ms ({:.0} %)",
-        grasps.len(),
-        each * grasps.len() as f64,
-        100.0 * each * grasps.len() as f64 / solve
-    );
-    // The same with the seed's parallel jaw: its own prediction (a linear
-    // programme per sample) and its solve (the corner triples added).
     let jaw = SolveRequest { gripper: rfa_shared::config::GripperKinematics::ParallelJaw, ..req.clone() };
-    let Ok((jaw_grasps, _)) = rfa_grasp_solver::solve_with(part, &jaw) else {
-        println!("jaw prediction: no jaw grasp at the default settings");
-        return;
-    };
-    let jaw_solve = median_ms(
-        || {
-            let _ = rfa_grasp_solver::solve_with(part, &jaw);
-        },
-        11,
-    );
-    let jaw_each = median_ms(
-        || {
-            for g in &jaw_grasps {
-                let _ = rfa_grasp_solver::predict::predict(part, g, &jaw);
-            }
-        },
-        11,
-    ) / jaw_grasps.len().max(1) as f64;
-    println!(
-        "jaw prediction: {jaw_each:.3} ms per grasp, {} grasps = {:.1} ms of the jaw's exact solve's {jaw_solve:.3} ms ({:.0} %)",
-        jaw_grasps.len(),
-        jaw_each * jaw_grasps.len() as f64,
-        100.0 * jaw_each * jaw_grasps.len() as f64 / jaw_solve
-    );
+    for (label, req) in [("prediction", &req), ("jaw prediction", &jaw)] {
+        let Ok((grasps, _)) = rfa_grasp_solver::solve_with(part, req) else {
+            println!("{label}: no grasp at the default settings");
+            continue;
+        };
+        let solve = median_ms(
+            || {
+                let _ = rfa_grasp_solver::solve_with(part, req);
+            },
+            11,
+        );
+        let each = median_ms(
+            || {
+                for g in &grasps {
+                    let _ = rfa_grasp_solver::predict::predict(part, g, req);
+                }
+            },
+            11,
+        ) / grasps.len().max(1) as f64;
+        println!(
+            "{label}: {each:.3} ms per grasp, {} grasps = {:.1} ms of the exact solve's {solve:.3} ms ({:.0} %)",
+            grasps.len(),
+            each * grasps.len() as f64,
+            100.0 * each * grasps.len() as f64 / solve
+        );
+    }
 }
