@@ -247,7 +247,8 @@ pub struct CampaignArgs {
     /// Write trials.csv and summary.json here.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override gripper.kinematics of cell.toml.
+    /// The bench's gripper, over campaign.toml's `kinematics` (and, where
+    /// that is absent, cell.toml's gripper.kinematics).
     #[arg(long, value_enum)]
     pub kinematics: Option<KinematicsArg>,
 }
