@@ -280,12 +280,15 @@ fn the_jaw_is_driven_back_from_as_far_off_as_its_convergent_region_says() {
     let part = rfa_geometry::load_descriptor(&root.join("parts").join(format!("{}.toml", case.part))).unwrap();
     let mut req = config.cell.gripper.solve_request(part.id.clone());
     req.mode = case.mode;
+    req.criterion = case.criterion;
+    req.spacing_mm = case.spacing_mm;
     req.order = file.order;
     let (grasps, _) = rfa_grasp_solver::solve_with(&part, &req).unwrap();
     let grasp = &grasps[case.rank - 1];
     let region = grasp.quality.convergent_region_mm;
     let trials = 12;
     let (r, rows) = rfa_cell::campaign::run_case(&config, &file, &case, trials, 1, 2, &|_| {}).unwrap();
+    assert_eq!(r.grasp_perimeter_mm, grasp.perimeter_mm, "the campaign ran another grasp than the one measured");
     assert_eq!(r.successes, trials, "{:?}", rows.iter().map(|r| &r.reason).collect::<Vec<_>>());
     // The farthest start (at the centroid, and the turn at the plate's
     // 100 mm half-length), all of them inside the region.

@@ -614,23 +614,21 @@ pub fn jaw_convergent_region_mm(
     let mut hits = Vec::new();
     let mut region = limit_mm;
     for direction in jaw_directions() {
-        {
-            let mut walk = |mut walked: f64, step: f64, limit: f64| {
-                let Some(mut last) = jaw.travel(&direction, walked, &mut hits) else { return walked };
-                while walked < limit {
-                    match jaw.travel(&direction, walked + step, &mut hits) {
-                        Some(next) if next < last => {
-                            last = next;
-                            walked += step;
-                        }
-                        _ => break,
+        let mut walk = |mut walked: f64, step: f64, limit: f64| {
+            let Some(mut last) = jaw.travel(&direction, walked, &mut hits) else { return walked };
+            while walked < limit {
+                match jaw.travel(&direction, walked + step, &mut hits) {
+                    Some(next) if next < last => {
+                        last = next;
+                        walked += step;
                     }
+                    _ => break,
                 }
-                walked
-            };
-            let coarse = walk(0.0, 10.0 * step_mm, region);
-            region = region.min(walk(coarse, step_mm, region));
-        }
+            }
+            walked
+        };
+        let coarse = walk(0.0, 10.0 * step_mm, region);
+        region = region.min(walk(coarse, step_mm, region));
     }
     region
 }

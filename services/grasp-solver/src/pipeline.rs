@@ -352,23 +352,16 @@ pub(crate) fn finish(
             let centres: Vec<Point2<f64>> = g.fingers.iter().map(|f| f.centre_mm).collect();
             g.quality.convergent_region_mm = match req.gripper {
                 // The jaw's fingers cannot walk their curves one by one:
-                // the part moves under the jaw's one motion.
-                GripperKinematics::ParallelJaw => match rfa_shared::gripper::jaw_layout(&g.fingers, req.mode) {
-                    Ok(layout) => {
-                        let half_curve = own
-                            .iter()
-                            .map(|c| c.elements.iter().map(crate::curve::Element::len).sum::<f64>() / 2.0)
-                            .fold(f64::INFINITY, f64::min);
-                        crate::curve::jaw_convergent_region_mm(
-                            &own,
-                            &centres,
-                            &layout.approaches,
-                            CONVERGENCE_STEP_MM,
-                            half_curve,
-                        )
-                    }
-                    Err(_) => 0.0,
-                },
+                // the part moves under the jaw's one motion, each finger
+                // along the approach its layout gave it above.
+                GripperKinematics::ParallelJaw => {
+                    let approaches: Vec<Vector2<f64>> = g.fingers.iter().map(|f| f.approach).collect();
+                    let half_curve = own
+                        .iter()
+                        .map(|c| c.elements.iter().map(crate::curve::Element::len).sum::<f64>() / 2.0)
+                        .fold(f64::INFINITY, f64::min);
+                    crate::curve::jaw_convergent_region_mm(&own, &centres, &approaches, CONVERGENCE_STEP_MM, half_curve)
+                }
                 GripperKinematics::Independent => {
                     crate::curve::convergent_region_mm(&own, &centres, sign, CONVERGENCE_STEP_MM)
                 }
