@@ -257,10 +257,12 @@ fn same_grasps_with_either_solver(
 /// The cell's default stepping (steps of the trust region, up to eight of
 /// them while the fingers' contacts stay as they are) against a fixed step
 /// finer than it, half the trust region, as issue 19 sets the reference,
-/// on every shipped campaign case: the same grasps held and located, each
-/// ending as close to the reference's end as three times what halving the
-/// reference's step moves it (per case, the largest over its trials; at
-/// least 1 nm). The benchmark's "finer reference" is this reference.
+/// on every shipped campaign case, with friction and without: the same
+/// grasps held and located, each ending where the reference ends (part
+/// pose, final error, fingers' travel, contact set and forces) within
+/// three times what halving the reference's step moves it (per case, the
+/// largest over its trials; see `within_three_halvings`). The benchmark's
+/// "finer reference" is this reference.
 #[test]
 fn the_default_steps_end_every_shipped_case_within_what_halving_a_finer_fixed_step_moves() {
     let config = rfa_shared::config::ConfigDir::load(&config_dir()).unwrap();
@@ -271,10 +273,11 @@ fn the_default_steps_end_every_shipped_case_within_what_halving_a_finer_fixed_st
 
 /// Steps of up to eight trust regions while the fingers' contacts stay as
 /// they are (`sim.max_step_scale = 8`) against every step the trust
-/// region, on every shipped campaign case: the same grasps held and
-/// located, each ending as close to the fixed step's end as three times
-/// what halving the fixed step moves it (per case, the largest over its
-/// trials; at least 1 nm), in fewer steps.
+/// region, on every shipped campaign case, with friction and without: the
+/// same grasps held and located, each ending where the fixed step ends
+/// (part pose, final error, fingers' travel, contact set and forces)
+/// within three times what halving the fixed step moves it (per case, the
+/// largest over its trials), in fewer steps.
 #[test]
 fn longer_steps_end_every_shipped_case_within_what_halving_the_fixed_step_moves() {
     let config = rfa_shared::config::ConfigDir::load(&config_dir()).unwrap();
@@ -287,42 +290,129 @@ fn longer_steps_end_every_shipped_case_within_what_halving_the_fixed_step_moves(
 
 /// Every shipped campaign case run (four trials) with three steppings,
 /// each (trust region mm, longest step in trust regions): a reference, the
-/// reference halved, and a candidate. The candidate holds and locates as
-/// the reference does, each trial's final error within three times what
-/// halving moves the case (its largest over the trials; at least 1 nm).
-/// Returns the reference's and the candidate's steps per case.
+/// reference halved, and a candidate; with the shipped finger friction and
+/// without it (where the forces at rest are determinate, below). The
+/// candidate holds and locates as the reference does, and ends as it does:
+/// in each measure of [`Apart`] within three times what halving the
+/// reference's step moves the case (its largest over the trials; at least
+/// [`Apart::FLOOR`]). Returns the reference's and the candidate's steps
+/// per case, with the shipped friction.
 fn within_three_halvings(steppings: [(f64, u32); 3]) -> [Vec<u64>; 2] {
     let root = config_dir();
     let config = rfa_shared::config::ConfigDir::load(&root).unwrap();
     let file = rfa_cell::campaign::CampaignFile::load(&root).unwrap();
     assert!(file.cases.len() >= 4);
+    let shipped_friction = config.cell.sim.friction_coefficient;
+    assert!(shipped_friction > 0.0, "the shipped cell has finger friction");
     let mut steps = [Vec::new(), Vec::new()];
-    for case in &file.cases {
-        let [reference, halved, candidate] = steppings.map(|(trust_region_mm, scale)| {
-            four_trials_with(&config, &file, case, |cfg| {
-                cfg.cell.sim.trust_region_mm = trust_region_mm;
-                cfg.cell.sim.max_step_scale = scale;
-            })
-        });
-        let moved_by_halving =
-            reference.iter().zip(&halved).map(|(r, h)| (r.final_error_mm - h.final_error_mm).abs()).fold(0.0, f64::max);
-        let tolerance_mm = (3.0 * moved_by_halving).max(1e-6);
-        for (r, c) in reference.iter().zip(&candidate) {
-            let at = format!("case {} trial {}", case.case, r.trial);
-            assert_eq!((r.held, r.located), (c.held, c.located), "{at}: {:?} vs {:?}", r.reason, c.reason);
-            assert!(
-                (r.final_error_mm - c.final_error_mm).abs() <= tolerance_mm,
-                "{at}: ended {} mm from the solution with steps {:?} (mm, longest in trust regions), {} mm with {:?} (halving the reference's step moves it {moved_by_halving} mm)",
-                r.final_error_mm,
-                steppings[0],
-                c.final_error_mm,
-                steppings[2]
-            );
+    for friction in [shipped_friction, 0.0] {
+        for case in &file.cases {
+            let part = rfa_geometry::load_descriptor(&root.join("parts").join(format!("{}.toml", case.part))).unwrap();
+            let [reference, halved, candidate] = steppings.map(|(trust_region_mm, scale)| {
+                four_trials_with(&config, &file, case, |cfg| {
+                    cfg.cell.sim.trust_region_mm = trust_region_mm;
+                    cfg.cell.sim.max_step_scale = scale;
+                    cfg.cell.sim.friction_coefficient = friction;
+                })
+            });
+            let moved_by_halving =
+                reference.iter().zip(&halved).map(|(r, h)| Apart::of(&part, r, h)).fold(Apart::default(), Apart::max);
+            let tolerance = moved_by_halving.scaled(3.0).max(Apart::FLOOR);
+            for (r, c) in reference.iter().zip(&candidate) {
+                let at = format!("friction {friction}, case {} trial {}", case.case, r.trial);
+                assert_eq!((r.held, r.located), (c.held, c.located), "{at}: {:?} vs {:?}", r.reason, c.reason);
+                let apart = Apart::of(&part, r, c);
+                assert!(
+                    apart.within(&tolerance),
+                    "{at}: steps {:?} (mm, longest in trust regions) and {:?} end {apart:?} apart, more than {tolerance:?} (three times what halving the reference's step moves the case, {moved_by_halving:?})",
+                    steppings[0],
+                    steppings[2]
+                );
+            }
+            if friction == shipped_friction {
+                steps[0].push(reference.iter().map(|r| r.steps).sum());
+                steps[1].push(candidate.iter().map(|r| r.steps).sum());
+            }
         }
-        steps[0].push(reference.iter().map(|r| r.steps).sum());
-        steps[1].push(candidate.iter().map(|r| r.steps).sum());
     }
     steps
+}
+
+/// How far apart two runs of one trial end: the final outline error (mm,
+/// its difference), the part's pose (mm: the largest displacement of an
+/// outline vertex from one end pose to the other), the fingers' travel
+/// (mm, the largest difference) and the contacts, paired by finger, flank
+/// and corner, by their normal forces (N); a contact only one run has
+/// counts with its whole force, so the contact sets agree wherever a
+/// contact carries more than the force tolerance. (The contact points
+/// follow from the pose and the travel.)
+///
+/// With friction the forces at rest are statically indeterminate for
+/// rigid contacts (friction can carry the part's balance in many ways),
+/// and a finer step moves them by newtons; without it they are the one
+/// balance of the contacts' normals, and halving barely moves them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Apart {
+    final_error_mm: f64,
+    pose_mm: f64,
+    travel_mm: f64,
+    force_n: f64,
+}
+
+impl Apart {
+    /// Below this the runs are alike to the step program's own accuracy:
+    /// a nanometre, and 10 µN (a millionth of the cell's grip forces).
+    const FLOOR: Apart = Apart { final_error_mm: 1e-6, pose_mm: 1e-6, travel_mm: 1e-6, force_n: 1e-5 };
+
+    fn of(
+        part: &rfa_shared::part::PartModel,
+        a: &rfa_cell::campaign::TrialRow,
+        b: &rfa_cell::campaign::TrialRow,
+    ) -> Apart {
+        let (ea, eb) = (&a.end, &b.end);
+        assert_eq!(ea.finger_travel_mm.len(), eb.finger_travel_mm.len());
+        let travel_mm =
+            ea.finger_travel_mm.iter().zip(&eb.finger_travel_mm).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let mut force_n = 0.0f64;
+        // Each contact of one run against its pair in the other, both ways.
+        for (from, to) in [(&ea.contacts, &eb.contacts), (&eb.contacts, &ea.contacts)] {
+            for c in from {
+                let distance = |o: &&rfa_shared::msg::ContactReport| (o.point_mm - c.point_mm).norm();
+                let pair = to
+                    .iter()
+                    .filter(|o| o.finger == c.finger && o.normal.dot(&c.normal) > 0.999 && distance(o) < 0.05)
+                    .min_by(|x, y| distance(x).total_cmp(&distance(y)));
+                force_n = force_n.max((c.force_n - pair.map_or(0.0, |o| o.force_n)).abs());
+            }
+        }
+        Apart {
+            final_error_mm: (a.final_error_mm - b.final_error_mm).abs(),
+            pose_mm: rfa_sequencer::report::max_vertex_error_mm(part, &ea.part_in_gripper, &eb.part_in_gripper),
+            travel_mm,
+            force_n,
+        }
+    }
+
+    fn fields(&self) -> [f64; 4] {
+        [self.final_error_mm, self.pose_mm, self.travel_mm, self.force_n]
+    }
+
+    fn from_fields([final_error_mm, pose_mm, travel_mm, force_n]: [f64; 4]) -> Apart {
+        Apart { final_error_mm, pose_mm, travel_mm, force_n }
+    }
+
+    fn max(self, other: Apart) -> Apart {
+        let (a, b) = (self.fields(), other.fields());
+        Apart::from_fields(std::array::from_fn(|i| a[i].max(b[i])))
+    }
+
+    fn scaled(self, by: f64) -> Apart {
+        Apart::from_fields(self.fields().map(|f| f * by))
+    }
+
+    fn within(&self, tolerance: &Apart) -> bool {
+        self.fields().iter().zip(tolerance.fields()).all(|(a, t)| *a <= t)
+    }
 }
 
 /// The solver's convergent region of a parallel-jaw grasp against the

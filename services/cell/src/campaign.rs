@@ -217,6 +217,22 @@ pub struct TrialRow {
     pub final_error_mm: f64,
     pub steps: u64,
     pub compute_s: f64,
+    /// How the grasp ended, as the mechanics left it (not in trials.csv,
+    /// whose poses are the gauges' readings): for comparing simulations.
+    #[serde(skip)]
+    pub end: GraspEnd,
+}
+
+/// The end of one trial's grasp in the simulator's own terms.
+#[derive(Debug, Clone)]
+pub struct GraspEnd {
+    /// The part's true pose in the gripper frame (mm, rad).
+    pub part_in_gripper: Isometry3<f64>,
+    /// The contacts at the end (gripper frame, mm) with the last step's
+    /// normal forces (N).
+    pub contacts: Vec<rfa_shared::msg::ContactReport>,
+    /// Each finger's travel along its approach at the end (mm).
+    pub finger_travel_mm: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -422,6 +438,11 @@ pub fn run_case(
                 final_error_mm,
                 steps: out.steps,
                 compute_s: out.compute_time_s,
+                end: GraspEnd {
+                    part_in_gripper: out.part_in_gripper_final,
+                    contacts: out.contacts,
+                    finger_travel_mm: out.finger_travel_mm,
+                },
             };
             row
         },
