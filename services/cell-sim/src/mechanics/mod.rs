@@ -64,9 +64,19 @@ use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2,
 pub const STALL_FORCE_FRACTION: f64 = 0.98;
 /// ... and advances less than this fraction of a step ...
 pub const STALL_SPEED_FRACTION: f64 = 0.01;
-/// ... for this many consecutive steps. The part is at rest when it moves
-/// less than that fraction of a step for as many steps.
-pub const STALL_STEPS: u32 = 10;
+/// ... for this long (s): the servos' stall dwell, ten steps of the
+/// shipped trust region (5 µm at 10 mm/s). The part is at rest when it
+/// moves less than that fraction of a step for as long. A duration, not a
+/// count of steps: counted in steps, a finer step would lock the fingers
+/// sooner and end the grasp elsewhere (by micrometres, as issue 19's
+/// agreement test found).
+pub const STALL_DWELL_S: f64 = 0.005;
+
+/// Whether `dwelt_s` (a sum of steps of `step_s` each) has reached the
+/// stall dwell, within half a step's rounding.
+fn dwelt(dwelt_s: f64, step_s: f64) -> bool {
+    dwelt_s + 0.5 * step_s >= STALL_DWELL_S
+}
 /// A locked finger holds its position this many times stiffer than its servo.
 pub const LOCK_STIFFNESS_FACTOR: f64 = 50.0;
 /// Steps with the same fingers in contact, no servo stalling and no
@@ -332,7 +342,10 @@ fn support(pose: &Isometry3<f64>, rest: &Isometry3<f64>, inertia: &PartInertia, 
 ///
 /// Longer steps (`max_step_scale` > 1): after [`CALM_STEPS`] steps with
 /// the same fingers in contact, no servo stalling and no contact sliding
-/// (with friction), the step doubles, up to `max_step_scale` trust regions
+/// (with friction: its friction on the cone's edge; without: its corner
+/// moving over the flank by more than [`STALL_SPEED_FRACTION`] of a step,
+/// as a long step's linearised contacts would drift along a slide), the
+/// step doubles, up to `max_step_scale` trust regions
 /// (the fingers' command, the part's trust region and the simulated time
 /// alike; the damping, viscous, scaled down by as much); it falls back to
 /// one trust region at any change of the fingers in contact, at a stall,
@@ -396,11 +409,13 @@ pub fn run_grasp(
         let (finger, penetration_mm) = (worst.finger, -worst.gap_mm);
         return finish(pose, &s, contacts.clone(), 0, Err(Failure::StartsInCollision { finger, penetration_mm }));
     }
-    let mut stalled = vec![0u32; na];
+    // How long (s) each servo has been stalled.
+    let mut stalled = vec![0.0f64; na];
     let mut lock_target = vec![0.0f64; na];
     // The servo force at the moment of locking: the lock keeps it.
     let mut lock_preload = vec![0.0f64; na];
-    let mut at_rest = 0u32;
+    // How long (s) the part has been at rest with every finger locked.
+    let mut at_rest = 0.0f64;
     let k = p.finger_stiffness_n_per_mm;
     let max_lag = p.lock_force_n / k;
     let mut step = 0u64;
@@ -414,7 +429,7 @@ pub fn run_grasp(
     let mut scaled = p.clone();
     // How the last step's program ended: the next one's guess.
     let mut memory = StepMemory::default();
-    while locked.iter().any(|l| !l) || at_rest < STALL_STEPS {
+    while locked.iter().any(|l| !l) || !dwelt(at_rest, dt) {
         if step >= p.max_steps {
             return finish(pose, &s, contacts, step, Err(Failure::StepBudget { steps: step }));
         }
@@ -435,6 +450,7 @@ pub fn run_grasp(
         let terms = finger_terms(&locked, &lock_target, &lock_preload, &cmd, &s, k);
         let body = support(&pose, &part_in_gripper_before, edges.inertia(), &scaled);
         let mut moved = 0.0;
+        let mut slid_mm = 0.0f64;
         if contacts.is_empty() && body.force.iter().all(|f| *f == 0.0) {
             for t in &terms {
                 s[t.actuator] += t.pull_mm.clamp(-2.0 * delta, 2.0 * delta);
@@ -462,6 +478,19 @@ pub fn run_grasp(
             for (col, t) in terms.iter().enumerate() {
                 s[t.actuator] += sol.ds[col];
             }
+            // How far the pressed contacts slid over their flanks: the
+            // part's corner point against the finger, along the flank.
+            slid_mm = contacts
+                .iter()
+                .filter(|c| c.force_n >= SLIDING_MIN_FORCE_N)
+                .map(|c| {
+                    let part_moved = pose * (pose_before.inverse() * c.point_mm) - c.point_mm;
+                    let f = &fingers[c.finger];
+                    let finger_moved = f.approach * (s[f.actuator] - s_before[f.actuator]);
+                    let relative = part_moved - Vector3::new(finger_moved.x, finger_moved.y, 0.0);
+                    (relative - c.normal * c.normal.dot(&relative)).norm()
+                })
+                .fold(0.0, f64::max);
         }
         if scale > 1 {
             // A long step is kept only if it ran into nothing the program
@@ -487,7 +516,7 @@ pub fn run_grasp(
             }
             let at_force = k * (cmd[i] - s[i]) >= STALL_FORCE_FRACTION * p.lock_force_n;
             let still = (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta;
-            stalled[i] = if at_force && still { stalled[i] + 1 } else { 0 };
+            stalled[i] = if at_force && still { stalled[i] + dt * scale as f64 } else { 0.0 };
         }
         // The next step's scale: doubled after a few steps with the same
         // fingers in contact, no servo stalling (at its force and still) and
@@ -496,12 +525,15 @@ pub fn run_grasp(
         // per step, so a long step would change the path); back to one at
         // any change, at a stall, while sliding and once locked.
         let now_touching: Vec<bool> = (0..nf).map(|i| contacts.iter().any(|c| c.finger == i)).collect();
-        let none_stalling = (0..na).all(|i| !locked[i] && stalled[i] == 0);
+        let none_stalling = (0..na).all(|i| !locked[i] && stalled[i] == 0.0);
         let mu = p.friction_coefficient;
         let none_sliding = contacts
             .iter()
             .all(|c| c.force_n < SLIDING_MIN_FORCE_N || c.friction_n < SLIDING_CONE_FRACTION * mu * c.force_n);
-        if now_touching == touching && none_stalling && (mu == 0.0 || none_sliding) {
+        // Without friction nothing marks a slide on the cone: a contact
+        // slides when its corner moves over the flank.
+        let none_sliding = if mu == 0.0 { slid_mm < STALL_SPEED_FRACTION * delta } else { none_sliding };
+        if now_touching == touching && none_stalling && none_sliding {
             calm += 1;
             if calm >= CALM_STEPS && scale < max_scale {
                 scale = (scale * 2).min(max_scale);
@@ -517,7 +549,7 @@ pub fn run_grasp(
         // that stalls while the others still move keeps pushing with its
         // force and follows the part (locking it early would freeze the
         // part wherever the first two fingers happened to squeeze it).
-        if locked.iter().any(|l| !l) && (0..na).all(|i| locked[i] || stalled[i] >= STALL_STEPS) {
+        if locked.iter().any(|l| !l) && (0..na).all(|i| locked[i] || dwelt(stalled[i], dt)) {
             for i in 0..na {
                 if !locked[i] {
                     locked[i] = true;
@@ -528,11 +560,11 @@ pub fn run_grasp(
         }
         let fingers_still = (0..na).all(|i| (s[i] - s_before[i]).abs() < STALL_SPEED_FRACTION * delta);
         at_rest = if locked.iter().all(|l| *l) && moved < STALL_SPEED_FRACTION * delta && fingers_still {
-            at_rest + 1
+            at_rest + dt * scale as f64
         } else {
-            0
+            0.0
         };
-        if observe_every > 0 && (step % observe_every == 0 || at_rest >= STALL_STEPS) {
+        if observe_every > 0 && (step % observe_every == 0 || dwelt(at_rest, dt)) {
             observer(&Snapshot {
                 step,
                 time_s: time_s.get(),
