@@ -67,11 +67,29 @@ pub struct SimRobot {
     /// each request's: the same physical part grasped again and again.
     pub part_instance_seed: Option<u64>,
     pub kinematics: GripperKinematics,
+    /// The real part last made from a drawing for `part_instance_seed`.
+    part_made: PartMade,
+}
+
+/// A real part made from its drawing, kept with what it was made from: with
+/// `part_instance_seed` every grasp is of one physical part, which needs
+/// making (subdividing, waving and validating its edges: a twentieth of a
+/// grasp's time) once, not per grasp. Shared by the robot's clones, which
+/// a campaign's threads hold.
+#[derive(Debug, Clone, Default)]
+struct PartMade(std::sync::Arc<std::sync::Mutex<Option<MadeFrom>>>);
+
+#[derive(Debug)]
+struct MadeFrom {
+    drawing: PartModel,
+    errors: PartErrors,
+    seed: u64,
+    part: std::sync::Arc<PartModel>,
 }
 
 /// How real parts differ from their drawing (standard deviation of the edge
 /// offset, waviness amplitude and wavelength, mm); zeros: as drawn.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PartErrors {
     pub edge_offset_std_mm: f64,
     pub waviness_mm: f64,
@@ -158,7 +176,30 @@ impl SimRobot {
             density_kg_mm3: cell.sim.density_kg_mm3,
             part_instance_seed: None,
             kinematics: g.kinematics,
+            part_made: PartMade::default(),
         })
+    }
+
+    /// The real part of `drawing` drawn from `seed` (see [`perturb_part`]):
+    /// made again unless it is the one physical part of
+    /// `part_instance_seed` made last time from the same drawing and errors.
+    fn real_part(&self, drawing: &PartModel, seed: u64) -> std::sync::Arc<PartModel> {
+        let make = || std::sync::Arc::new(perturb_part(drawing, &self.part_errors, &mut rng(seed, PART_STREAM)));
+        if self.part_instance_seed != Some(seed) {
+            return make();
+        }
+        // A poisoned lock only lost a cache entry: make the part again.
+        let Ok(mut made) = self.part_made.0.lock() else {
+            return make();
+        };
+        if let Some(m) = made.as_ref() {
+            if m.seed == seed && m.errors == self.part_errors && m.drawing == *drawing {
+                return m.part.clone();
+            }
+        }
+        let part = make();
+        *made = Some(MadeFrom { drawing: drawing.clone(), errors: self.part_errors, seed, part: part.clone() });
+        part
     }
 
     /// The robot's base pose in the world (mm, rad).
@@ -277,7 +318,7 @@ impl SimRobot {
         let part_to_planned_gripper = to_planar(&grasp.gripper_in_part.inverse());
         // The real part: its drawing with this part's tolerance and waviness.
         let part_seed = self.part_instance_seed.unwrap_or(req.seed);
-        let real_part = perturb_part(&req.part, &self.part_errors, &mut rng(part_seed, PART_STREAM));
+        let real_part = self.real_part(&req.part, part_seed);
         let cut_faces = {
             let mut r = rng(part_seed, CUT_STREAM);
             let std = self.part_errors.squareness_std_mm;
