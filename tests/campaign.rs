@@ -385,7 +385,6 @@ fn within_halvings(steppings: [(f64, u32); 3], factor: f64, base: Option<f64>) -
             }
         }
     }
-    assert!(apart_cases.is_empty(), "{} trials end apart:\n{}", apart_cases.len(), apart_cases.join("\n"));
     if !base_decided.is_empty() {
         eprintln!(
             "{} trials as far from the reference as the base step alone:\n{}",
@@ -393,6 +392,7 @@ fn within_halvings(steppings: [(f64, u32); 3], factor: f64, base: Option<f64>) -
             base_decided.join("\n")
         );
     }
+    assert!(apart_cases.is_empty(), "{} trials end apart:\n{}", apart_cases.len(), apart_cases.join("\n"));
     steps
 }
 
