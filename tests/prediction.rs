@@ -152,6 +152,40 @@ fn the_parallel_jaw_orders_the_plates_grasps_by_their_predicted_error() {
         .any(|g| g.prediction.as_ref().unwrap().planned_probability > first.planned_probability));
 }
 
+/// A solve that asks for no predictions (`predict = false`) returns the
+/// same grasps in the same order, without predictions, on the shipped
+/// parts with either gripper; ordered by prediction it still predicts
+/// every grasp (the order needs them).
+#[test]
+fn a_solve_without_predictions_returns_the_same_grasps() {
+    use rfa_shared::config::GripperKinematics;
+    let config = ConfigDir::load(support::config_dir()).unwrap();
+    for part in ["plate", "bent-bracket"] {
+        let part = rfa_geometry::load_descriptor(&config.root.join(format!("parts/{part}.toml"))).unwrap();
+        for gripper in [GripperKinematics::Independent, GripperKinematics::ParallelJaw] {
+            let mut cfg = config.cell.gripper.clone();
+            cfg.kinematics = gripper;
+            let req = cfg.solve_request(part.id.clone());
+            let Ok((with, _)) = rfa_grasp_solver::solve_with(&part, &req) else { continue };
+            let (without, _) =
+                rfa_grasp_solver::solve_with(&part, &rfa_shared::msg::SolveRequest { predict: false, ..req.clone() })
+                    .unwrap();
+            let at = format!("{} with {gripper:?}", part.id);
+            assert!(with.iter().all(|g| g.prediction.is_some()), "{at}");
+            assert!(without.iter().all(|g| g.prediction.is_none()), "{at}");
+            let plan = |g: &rfa_shared::msg::Grasp| (g.rank, g.perimeter_mm, g.fingers.clone());
+            assert_eq!(with.iter().map(plan).collect::<Vec<_>>(), without.iter().map(plan).collect::<Vec<_>>(), "{at}");
+            let by_prediction = rfa_shared::msg::SolveRequest {
+                predict: false,
+                order: rfa_shared::grasp_settings::GraspOrder::Prediction,
+                ..req.clone()
+            };
+            let (ordered, _) = rfa_grasp_solver::solve_with(&part, &by_prediction).unwrap();
+            assert!(ordered.iter().all(|g| g.prediction.is_some()), "{at}, ordered by prediction");
+        }
+    }
+}
+
 /// The parallel jaw's play (each jaw off its line across its axis, the
 /// fingers on it together) moves the held plate in the simulation and in
 /// the jaw's prediction alike: with every other source that spreads the

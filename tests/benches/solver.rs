@@ -13,9 +13,11 @@
 //! Algorithm 1's samples never sit exactly where three smooth contacts'
 //! normals meet, so on the filleted cut-out none of its candidates
 //! certifies; its time and best candidate perimeter are compared
-//! (certification and each kept grasp's prediction included in both). The
-//! prediction's own cost (`rfa_grasp_solver::predict`) is measured per
-//! grasp, against the exact solve it is part of.
+//! (certification included in both), first with each kept grasp's
+//! prediction (as the cell solves), then without (`predict = false`: the
+//! search and certification, issue 19's measure). The prediction's own
+//! cost (`rfa_grasp_solver::predict`) is measured per grasp, against the
+//! exact solve it is part of.
 
 use nalgebra::Point2;
 use rfa_grasp_solver::reference::{filleted_rectangle_hole, round_hole};
@@ -140,44 +142,51 @@ fn run(case: &Case) {
         "{:<16} {:<22} {:>8} {:>12} {:>20} {:>10}",
         "criterion", "solver", "points", "median (ms)", "best perimeter (mm)", ""
     );
-    for criterion in [SolutionCriterion::Perimeter, SolutionCriterion::MaximalLengths] {
-        let mut req = case.request.clone();
-        req.criterion = criterion;
-        req.spacing_mm = 0.5;
-        let brute_req = SolveRequest { algorithm: Algorithm::Brute, ..req.clone() };
-        let exact_req = SolveRequest { algorithm: Algorithm::Exact, ..req.clone() };
-        let samples = rfa_grasp_solver::algorithm1::sample_count(part, &brute_req).unwrap_or(0);
-        let (pb, kb) = best_perimeter(rfa_grasp_solver::solve_with(part, &brute_req));
-        let (pe, ke) = best_perimeter(rfa_grasp_solver::solve_with(part, &exact_req));
-        // Interleaved: brute, exact, brute, exact, ... so drift hits both alike.
-        let (mut tb, mut te) = (Vec::new(), Vec::new());
-        for _ in 0..5 {
-            tb.push(median_ms(
-                || {
-                    let _ = rfa_grasp_solver::solve_with(part, &brute_req);
-                },
-                1,
-            ));
-            te.push(median_ms(
-                || {
-                    let _ = rfa_grasp_solver::solve_with(part, &exact_req);
-                },
-                11,
-            ));
+    // With every kept grasp's prediction (as the cell solves), then the
+    // search and certification alone (`predict = false`, issue 19's
+    // measure: the prediction is a consumer of the solver, timed per grasp
+    // below).
+    for (predict, scope) in [(true, "with predictions"), (false, "search and certification")] {
+        for criterion in [SolutionCriterion::Perimeter, SolutionCriterion::MaximalLengths] {
+            let mut req = case.request.clone();
+            req.criterion = criterion;
+            req.spacing_mm = 0.5;
+            req.predict = predict;
+            let brute_req = SolveRequest { algorithm: Algorithm::Brute, ..req.clone() };
+            let exact_req = SolveRequest { algorithm: Algorithm::Exact, ..req.clone() };
+            let samples = rfa_grasp_solver::algorithm1::sample_count(part, &brute_req).unwrap_or(0);
+            let (pb, kb) = best_perimeter(rfa_grasp_solver::solve_with(part, &brute_req));
+            let (pe, ke) = best_perimeter(rfa_grasp_solver::solve_with(part, &exact_req));
+            // Interleaved: brute, exact, brute, exact, ... so drift hits both alike.
+            let (mut tb, mut te) = (Vec::new(), Vec::new());
+            for _ in 0..5 {
+                tb.push(median_ms(
+                    || {
+                        let _ = rfa_grasp_solver::solve_with(part, &brute_req);
+                    },
+                    1,
+                ));
+                te.push(median_ms(
+                    || {
+                        let _ = rfa_grasp_solver::solve_with(part, &exact_req);
+                    },
+                    11,
+                ));
+            }
+            tb.sort_by(f64::total_cmp);
+            te.sort_by(f64::total_cmp);
+            let (tb, te) = (tb[2], te[2]);
+            let name = format!("{criterion:?}");
+            println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "Algorithm 1 (0.5 mm)", samples, tb, pb, kb);
+            println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "exact", "-", te, pe, ke);
+            let against_analytic =
+                case.analytic_mm.map(|a| format!("; exact - analytic {:+.5} mm", pe - a)).unwrap_or_default();
+            println!(
+                "{name}, {scope}: speed-up exact / Algorithm 1 {:.0}x{against_analytic}; brute - exact {:+.4} mm",
+                tb / te,
+                pb - pe
+            );
         }
-        tb.sort_by(f64::total_cmp);
-        te.sort_by(f64::total_cmp);
-        let (tb, te) = (tb[2], te[2]);
-        let name = format!("{criterion:?}");
-        println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "Algorithm 1 (0.5 mm)", samples, tb, pb, kb);
-        println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "exact", "-", te, pe, ke);
-        let against_analytic =
-            case.analytic_mm.map(|a| format!("; exact - analytic {:+.5} mm", pe - a)).unwrap_or_default();
-        println!(
-            "{name}: speed-up exact / Algorithm 1 {:.0}x{against_analytic}; brute - exact {:+.4} mm",
-            tb / te,
-            pb - pe
-        );
     }
     // The prediction's share: every grasp the exact solver keeps gets one;
     // then the same with the seed's parallel jaw (its own prediction, a

@@ -411,8 +411,10 @@ pub(crate) fn finish(
                 + w.convergent_region * q.convergent_region_mm;
         }
         grasps.sort_by(|a, b| b.quality.score.total_cmp(&a.quality.score));
-        for g in &mut grasps {
-            g.prediction = Some(crate::predict::predict(part, g, req));
+        if req.predict || req.order == GraspOrder::Prediction {
+            for g in &mut grasps {
+                g.prediction = Some(crate::predict::predict(part, g, req));
+            }
         }
         if req.order == GraspOrder::Prediction {
             // Stable: grasps the prediction cannot tell apart, converging

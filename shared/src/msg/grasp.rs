@@ -74,6 +74,17 @@ pub struct SolveRequest {
     /// for by default).
     #[serde(default)]
     pub order: GraspOrder,
+    /// Whether every kept grasp gets its prediction (`Grasp::prediction`;
+    /// some 0.4 to 0.9 ms a grasp, most of a solve's time). `false` leaves
+    /// them `None` unless `order` is `prediction`, which ranks by them:
+    /// for a caller that needs only the grasps (and the solver benchmark's
+    /// search-and-certification line). Default `true`.
+    #[serde(default = "default_predict")]
+    pub predict: bool,
+}
+
+fn default_predict() -> bool {
+    true
 }
 
 /// What a grasp is predicted to do, before any robot moves: the solver's
@@ -186,6 +197,7 @@ impl SolveRequest {
             groove_height_mm: 0.0,
             errors: ErrorSources::default(),
             order: GraspOrder::default(),
+            predict: true,
         }
     }
 }
