@@ -187,8 +187,153 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize) -> (f64
         let margin = c.iter().copied().fold(f64::INFINITY, f64::min);
         return if margin > 0.0 { (margin.min(1.0), c, rank) } else { (0.0, Vec::new(), rank) };
     }
-    let (margin, weights) = closure_margin_lp(w, m, dim);
+    let null_basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+    let (margin, weights) = unique_vertex_margin(&null_basis).unwrap_or_else(|| closure_margin_lp(w, m, dim));
     (margin, weights, rank)
+}
+
+/// Subsets of vertices [`unique_vertex_margin`] tries at most; beyond
+/// them the LP is left to clarabel.
+const MAX_VERTEX_SUBSETS: usize = 400;
+
+/// The LP of [`closure_margin_n`] over W's null space (`null_basis`, m × k
+/// orthonormal columns, k ≥ 2), solved on its vertices, where its optimum
+/// is one point.
+///
+/// Behavior: with c = N y, 1ᵀc = 1 leaves y = y₀ + B t (B spanning the
+/// directions that keep the sum), so the LP is max s over (t, s) in k
+/// dimensions subject to c_i(t) ≥ s and s ≤ 1. Every choice of k of those
+/// m + 1 constraints made tight is a candidate vertex; the best feasible
+/// one is the optimum. It is returned only when it is the unique optimum:
+/// exactly k constraints tight there and every one of their multipliers
+/// positive. Otherwise (a degenerate vertex, an optimal edge or face,
+/// whose interior point clarabel would return) `None`.
+///
+/// Returns: the margin (s*, at least 0) and c, as [`closure_margin_lp`];
+/// `(0, [])` when no c balances with sum 1.
+///
+/// Performance: C(m + 1, k) solves of k × k systems, at most
+/// [`MAX_VERTEX_SUBSETS`]; microseconds for the few contacts of a grasp,
+/// against a clarabel setup and solve.
+fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec<f64>)> {
+    use nalgebra::{DMatrix, DVector};
+    let (m, k) = null_basis.shape();
+    if k < 2 || binomial(m + 1, k) > MAX_VERTEX_SUBSETS {
+        return None;
+    }
+    // u = Nᵀ1: the sum of c per unit of y.
+    let u = null_basis.row_sum().transpose();
+    let u_norm = u.norm();
+    if u_norm < 1e-12 {
+        // Every balance sums to zero: none with sum 1, as the LP finds.
+        return Some((0.0, Vec::new()));
+    }
+    let y0 = &u / (u_norm * u_norm);
+    // B: an orthonormal basis of u's complement, by Gram-Schmidt from u
+    // against the unit vectors.
+    let full_q = {
+        let mut cols: Vec<DVector<f64>> = vec![&u / u_norm];
+        for e in 0..k {
+            let mut v = DVector::from_fn(k, |i, _| if i == e { 1.0 } else { 0.0 });
+            for c in &cols {
+                let d = c.dot(&v);
+                v -= c * d;
+            }
+            let n = v.norm();
+            if n > 1e-8 && cols.len() < k {
+                cols.push(v / n);
+            }
+        }
+        cols
+    };
+    if full_q.len() < k {
+        return None;
+    }
+    let b = DMatrix::from_columns(&full_q[1..]);
+    let c0 = null_basis * &y0;
+    let d = null_basis * &b; // m × (k − 1)
+                             // Constraint i < m: s − D_i t ≤ c0_i; constraint m: s ≤ 1. Variables
+                             // (t, s), k of them.
+    let row = |i: usize| -> (DVector<f64>, f64) {
+        if i < m {
+            let mut a = DVector::zeros(k);
+            for j in 0..k - 1 {
+                a[j] = -d[(i, j)];
+            }
+            a[k - 1] = 1.0;
+            (a, c0[i])
+        } else {
+            let mut a = DVector::zeros(k);
+            a[k - 1] = 1.0;
+            (a, 1.0)
+        }
+    };
+    let rows: Vec<(DVector<f64>, f64)> = (0..=m).map(row).collect();
+    let scale = c0.amax().max(1.0);
+    let tol = 1e-10 * scale;
+    let mut best: Option<(f64, DVector<f64>, Vec<usize>)> = None;
+    let mut subset: Vec<usize> = (0..k).collect();
+    loop {
+        let a = DMatrix::from_fn(k, k, |r, c| rows[subset[r]].0[c]);
+        let rhs = DVector::from_fn(k, |r, _| rows[subset[r]].1);
+        if let Some(x) = a.clone().lu().solve(&rhs) {
+            let feasible = rows.iter().all(|(ai, bi)| ai.dot(&x) <= bi + tol);
+            let s = x[k - 1];
+            if feasible && x.iter().all(|v| v.is_finite()) && best.as_ref().is_none_or(|(bs, _, _)| s > *bs + tol) {
+                best = Some((s, x, subset.clone()));
+            } else if feasible
+                && best.as_ref().is_some_and(|(bs, bx, _)| (s - bs).abs() <= tol && (&x - bx).amax() > 1e-8 * scale)
+            {
+                // Another optimal vertex: an optimal edge, not one point.
+                return None;
+            }
+        }
+        if !next_subset(&mut subset, m + 1) {
+            break;
+        }
+    }
+    let (s, x, basis) = best?;
+    // Exactly k constraints tight, ...
+    let tight = rows.iter().filter(|(ai, bi)| (ai.dot(&x) - bi).abs() <= tol).count();
+    if tight != k {
+        return None;
+    }
+    // ... each with a positive multiplier: (0, …, 0, 1) = Σ λ_i a_i.
+    let at = DMatrix::from_fn(k, k, |r, c| rows[basis[c]].0[r]);
+    let mut objective = DVector::zeros(k);
+    objective[k - 1] = 1.0;
+    let lambda = at.lu().solve(&objective)?;
+    if lambda.iter().any(|l| *l <= 1e-9) {
+        return None;
+    }
+    let t = x.rows(0, k - 1).into_owned();
+    let c = c0 + d * t;
+    Some((s.max(0.0), c.iter().copied().collect()))
+}
+
+/// n choose r.
+fn binomial(n: usize, r: usize) -> usize {
+    if r > n {
+        return 0;
+    }
+    (0..r).fold(1usize, |acc, i| acc.saturating_mul(n - i) / (i + 1))
+}
+
+/// The next r-subset of 0..n in lexicographic order; false after the last.
+fn next_subset(subset: &mut [usize], n: usize) -> bool {
+    let r = subset.len();
+    let mut i = r;
+    while i > 0 {
+        i -= 1;
+        if subset[i] < n - r + i {
+            subset[i] += 1;
+            for j in i + 1..r {
+                subset[j] = subset[j - 1] + 1;
+            }
+            return true;
+        }
+    }
+    false
 }
 
 /// The LP of [`closure_margin_n`] by clarabel.
@@ -602,6 +747,53 @@ fn sensitivity(
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    /// Random wrench sets with null spaces of two to four dimensions (some
+    /// balancing with positive weights): where the vertex LP answers, its
+    /// margin equals clarabel's and its weights balance; it answers most.
+    #[test]
+    fn the_vertex_lp_answers_as_clarabel_where_its_optimum_is_one_point() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut answered, mut positive, mut total) = (0, 0, 0);
+        for trial in 0..400 {
+            let dim = if trial % 2 == 0 { 3 } else { 6 };
+            let extra = 2 + trial % 3;
+            let m = dim + extra;
+            let mut w: Vec<Vec<f64>> = (0..m).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
+            if trial % 4 < 2 {
+                let c: Vec<f64> = (0..m).map(|_| rng.gen_range(0.1..1.0)).collect();
+                for row in 0..dim {
+                    let sum: f64 = (0..m - 1).map(|k| c[k] * w[k][row]).sum();
+                    w[m - 1][row] = -sum / c[m - 1];
+                }
+            }
+            let padded = nalgebra::DMatrix::from_fn(m, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
+            let svd = padded.svd(false, true);
+            let v_t = svd.v_t.unwrap();
+            let top = svd.singular_values.max();
+            let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= 1e-9 * top).collect();
+            assert_eq!(null.len(), extra, "trial {trial}");
+            let basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+            total += 1;
+            let Some((margin, weights)) = unique_vertex_margin(&basis) else { continue };
+            answered += 1;
+            let (lp, lp_weights) = closure_margin_lp(&w, m, dim);
+            assert!((margin - lp).abs() < 1e-6, "trial {trial}: vertices {margin} vs clarabel {lp}");
+            if margin > 0.0 {
+                positive += 1;
+                // The optimum is one point: clarabel's too.
+                let apart = weights.iter().zip(&lp_weights).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                assert!(apart < 1e-5, "trial {trial}: weights {weights:?} vs clarabel's {lp_weights:?}");
+                let sum: f64 = weights.iter().sum();
+                assert!((sum - 1.0).abs() < 1e-9, "trial {trial}: weights sum to {sum}");
+                for row in 0..dim {
+                    let r: f64 = w.iter().zip(&weights).map(|(wi, c)| wi[row] * c).sum();
+                    assert!(r.abs() < 1e-9, "trial {trial}: the weights leave {r} in row {row}");
+                }
+            }
+        }
+        assert!(answered * 10 > total * 8 && positive > 100, "{answered} of {total} answered, {positive} positive");
+    }
 
     /// Random wrench sets with a one-dimensional null space: the direct
     /// margin and weights equal the LP's (clarabel to its tolerance).
