@@ -144,13 +144,15 @@ fn closure_margin(w: &[Vector3<f64>]) -> (f64, Vec<f64>) {
 /// `rank_tol`: singular values of W below it times the largest count as
 /// zero (the caller's rank threshold).
 fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64) -> (f64, Vec<f64>) {
-    let (margin, weights, _) = closure_margin_ranked(w, rank_tol, 0);
+    let (margin, weights, _) = closure_margin_ranked(w, rank_tol, 0, true);
     (margin, weights)
 }
 
 /// [`closure_margin_n`] and the rank of W (from the same SVD); the margin
 /// is only sought (and 0 otherwise) when the rank is at least `min_rank`.
-fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize) -> (f64, Vec<f64>, usize) {
+/// Without `with_weights` the weights may come back empty (the margin by
+/// [`active_set_margin`], the LP's optimal value).
+fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_weights: bool) -> (f64, Vec<f64>, usize) {
     let m = w.len();
     if m == 0 {
         return (0.0, Vec::new(), 0);
@@ -188,6 +190,11 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize) -> (f64
         return if margin > 0.0 { (margin.min(1.0), c, rank) } else { (0.0, Vec::new(), rank) };
     }
     let null_basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+    if !with_weights {
+        if let Some(margin) = active_set_margin(&null_basis) {
+            return (margin, Vec::new(), rank);
+        }
+    }
     let (margin, weights) = unique_vertex_margin(&null_basis).unwrap_or_else(|| closure_margin_lp(w, m, dim));
     (margin, weights, rank)
 }
@@ -195,6 +202,132 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize) -> (f64
 /// Subsets of vertices [`unique_vertex_margin`] tries at most; beyond
 /// them the LP is left to clarabel.
 const MAX_VERTEX_SUBSETS: usize = 400;
+
+/// The closure margin's LP restricted to W's null space: c = c0 + D t
+/// (every c with W c = 0 and sum 1, t free), maximise s subject to
+/// `rows` (a, b): aᵀ(t, s) ≤ b, the first m saying s ≤ c_i, the last
+/// s ≤ 1.
+struct NullSpaceLp {
+    c0: nalgebra::DVector<f64>,
+    d: nalgebra::DMatrix<f64>,
+    rows: Vec<(nalgebra::DVector<f64>, f64)>,
+}
+
+impl NullSpaceLp {
+    /// From W's null space (m × k orthonormal columns, k ≥ 1); `None` when
+    /// every balance sums to zero (no c with sum 1).
+    fn new(null_basis: &nalgebra::DMatrix<f64>) -> Option<NullSpaceLp> {
+        use nalgebra::{DMatrix, DVector};
+        let (m, k) = null_basis.shape();
+        // u = Nᵀ1: the sum of c per unit of y (c = N y).
+        let u = null_basis.row_sum().transpose();
+        let u_norm = u.norm();
+        if u_norm < 1e-12 {
+            return None;
+        }
+        let y0 = &u / (u_norm * u_norm);
+        // B: an orthonormal basis of u's complement, by Gram-Schmidt from u
+        // against the unit vectors.
+        let mut cols: Vec<DVector<f64>> = vec![&u / u_norm];
+        for e in 0..k {
+            let mut v = DVector::from_fn(k, |i, _| if i == e { 1.0 } else { 0.0 });
+            for c in &cols {
+                let dot = c.dot(&v);
+                v -= c * dot;
+            }
+            let n = v.norm();
+            if n > 1e-8 && cols.len() < k {
+                cols.push(v / n);
+            }
+        }
+        let b = if k > 1 { DMatrix::from_columns(&cols[1..]) } else { DMatrix::zeros(k, 0) };
+        let c0 = null_basis * &y0;
+        let d = null_basis * &b;
+        let rows = (0..=m)
+            .map(|i| {
+                let mut a = DVector::zeros(k);
+                a[k - 1] = 1.0;
+                if i < m {
+                    for j in 0..k - 1 {
+                        a[j] = -d[(i, j)];
+                    }
+                    (a, c0[i])
+                } else {
+                    (a, 1.0)
+                }
+            })
+            .collect();
+        Some(NullSpaceLp { c0, d, rows })
+    }
+}
+
+/// The margin alone (the LP's optimal value, unique even where its
+/// optimum is not one point) by an active-set method over (t, s), from
+/// t = 0: move along the objective projected off the tight constraints
+/// until another becomes tight; where it projects to nothing, stop if
+/// every tight constraint's multiplier is non-negative, else free the most
+/// negative. For [`vgroove_closed`], which needs only whether the margin
+/// clears [`MIN_MARGIN`].
+///
+/// Returns: the margin (at least 0); `None` after [`ACTIVE_SET_ITERATIONS`]
+/// (degenerate cycling), for clarabel to answer.
+///
+/// Performance: a few k × k solves per iteration, a handful of iterations.
+fn active_set_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<f64> {
+    use nalgebra::{DMatrix, DVector};
+    let (m, k) = null_basis.shape();
+    let Some(lp) = NullSpaceLp::new(null_basis) else { return Some(0.0) };
+    let rows = &lp.rows;
+    let scale = lp.c0.amax().max(1.0);
+    let tol = 1e-12 * scale;
+    let mut z = DVector::zeros(k);
+    z[k - 1] = lp.c0.min().min(1.0);
+    let mut active: Vec<usize> = (0..=m).filter(|&i| (rows[i].0.dot(&z) - rows[i].1).abs() <= tol).take(1).collect();
+    let mut g = DVector::zeros(k);
+    g[k - 1] = 1.0;
+    for _ in 0..ACTIVE_SET_ITERATIONS {
+        let a = DMatrix::from_fn(active.len(), k, |r, c| rows[active[r]].0[c]);
+        // g = Aᵀλ + d, d off the active rows: λ by least squares.
+        let gram = &a * a.transpose();
+        let lambda = if active.is_empty() {
+            DVector::zeros(0)
+        } else {
+            gram.clone().cholesky().map(|ch| ch.solve(&(&a * &g)))?
+        };
+        let dir = &g - a.transpose() * &lambda;
+        if dir.norm() > 1e-12 {
+            // The first constraint the move meets.
+            let mut step = f64::INFINITY;
+            let mut blocking = None;
+            for (i, (ai, bi)) in rows.iter().enumerate() {
+                if active.contains(&i) {
+                    continue;
+                }
+                let rate = ai.dot(&dir);
+                if rate > 1e-14 {
+                    let room = (bi - ai.dot(&z)).max(0.0) / rate;
+                    if room < step {
+                        step = room;
+                        blocking = Some(i);
+                    }
+                }
+            }
+            z += &dir * step;
+            active.push(blocking?);
+            continue;
+        }
+        match lambda.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)) {
+            Some((at, l)) if *l < -1e-12 => {
+                active.remove(at);
+            }
+            _ => return Some(z[k - 1].max(0.0)),
+        }
+    }
+    None
+}
+
+/// Iterations [`active_set_margin`] takes at most.
+const ACTIVE_SET_ITERATIONS: usize = 60;
 
 /// The LP of [`closure_margin_n`] over W's null space (`null_basis`, m × k
 /// orthonormal columns, k ≥ 2), solved on its vertices, where its optimum
@@ -221,54 +354,11 @@ fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec
     if k < 2 || binomial(m + 1, k) > MAX_VERTEX_SUBSETS {
         return None;
     }
-    // u = Nᵀ1: the sum of c per unit of y.
-    let u = null_basis.row_sum().transpose();
-    let u_norm = u.norm();
-    if u_norm < 1e-12 {
+    let Some(lp) = NullSpaceLp::new(null_basis) else {
         // Every balance sums to zero: none with sum 1, as the LP finds.
         return Some((0.0, Vec::new()));
-    }
-    let y0 = &u / (u_norm * u_norm);
-    // B: an orthonormal basis of u's complement, by Gram-Schmidt from u
-    // against the unit vectors.
-    let full_q = {
-        let mut cols: Vec<DVector<f64>> = vec![&u / u_norm];
-        for e in 0..k {
-            let mut v = DVector::from_fn(k, |i, _| if i == e { 1.0 } else { 0.0 });
-            for c in &cols {
-                let d = c.dot(&v);
-                v -= c * d;
-            }
-            let n = v.norm();
-            if n > 1e-8 && cols.len() < k {
-                cols.push(v / n);
-            }
-        }
-        cols
     };
-    if full_q.len() < k {
-        return None;
-    }
-    let b = DMatrix::from_columns(&full_q[1..]);
-    let c0 = null_basis * &y0;
-    let d = null_basis * &b; // m × (k − 1)
-                             // Constraint i < m: s − D_i t ≤ c0_i; constraint m: s ≤ 1. Variables
-                             // (t, s), k of them.
-    let row = |i: usize| -> (DVector<f64>, f64) {
-        if i < m {
-            let mut a = DVector::zeros(k);
-            for j in 0..k - 1 {
-                a[j] = -d[(i, j)];
-            }
-            a[k - 1] = 1.0;
-            (a, c0[i])
-        } else {
-            let mut a = DVector::zeros(k);
-            a[k - 1] = 1.0;
-            (a, 1.0)
-        }
-    };
-    let rows: Vec<(DVector<f64>, f64)> = (0..=m).map(row).collect();
+    let (c0, d, rows) = (&lp.c0, &lp.d, &lp.rows);
     let scale = c0.amax().max(1.0);
     let tol = 1e-10 * scale;
     let mut best: Option<(f64, DVector<f64>, Vec<usize>)> = None;
@@ -668,7 +758,7 @@ fn vgroove_closed(
     }
     // Rank 6, or 5 when the plane holds at second order.
     let min_rank = if planar_second_order { 5 } else { 6 };
-    let (margin, _, rank) = closure_margin_ranked(&w, VGROOVE_RANK_TOL, min_rank);
+    let (margin, _, rank) = closure_margin_ranked(&w, VGROOVE_RANK_TOL, min_rank, false);
     (rank >= min_rank && margin > MIN_MARGIN, rank)
 }
 
@@ -793,6 +883,43 @@ mod tests {
             }
         }
         assert!(answered * 10 > total * 8 && positive > 100, "{answered} of {total} answered, {positive} positive");
+    }
+
+    /// Random wrench sets with null spaces of two to six dimensions: the
+    /// active-set margin equals clarabel's wherever it answers, and it
+    /// answers nearly all.
+    #[test]
+    fn the_active_set_margin_is_clarabels() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let (mut answered, mut positive) = (0, 0);
+        let trials = 400;
+        for trial in 0..trials {
+            let dim = if trial % 2 == 0 { 3 } else { 6 };
+            let m = dim + 2 + trial % 5;
+            let mut w: Vec<Vec<f64>> = (0..m).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
+            if trial % 4 < 2 {
+                let c: Vec<f64> = (0..m).map(|_| rng.gen_range(0.1..1.0)).collect();
+                for row in 0..dim {
+                    let sum: f64 = (0..m - 1).map(|k| c[k] * w[k][row]).sum();
+                    w[m - 1][row] = -sum / c[m - 1];
+                }
+            }
+            let padded = nalgebra::DMatrix::from_fn(m, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
+            let svd = padded.svd(false, true);
+            let v_t = svd.v_t.unwrap();
+            let top = svd.singular_values.max();
+            let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= 1e-9 * top).collect();
+            let basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+            let Some(margin) = active_set_margin(&basis) else { continue };
+            answered += 1;
+            let (lp, _) = closure_margin_lp(&w, m, dim);
+            assert!((margin - lp).abs() < 1e-6, "trial {trial}: active set {margin} vs clarabel {lp}");
+            positive += (margin > MIN_MARGIN) as usize;
+        }
+        assert!(
+            answered * 100 >= trials * 98 && positive > 100,
+            "{answered} of {trials} answered, {positive} positive"
+        );
     }
 
     /// Random wrench sets with a one-dimensional null space: the direct
