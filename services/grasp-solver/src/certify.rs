@@ -838,6 +838,32 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// `m` random wrenches of `dim` entries (the last one closing a
+    /// positive sum of the others when `balanced`) and W's null space (m ×
+    /// its dimension, orthonormal columns), as `closure_margin_ranked` finds it.
+    fn random_wrenches(
+        rng: &mut rand_chacha::ChaCha8Rng,
+        dim: usize,
+        m: usize,
+        balanced: bool,
+    ) -> (Vec<Vec<f64>>, nalgebra::DMatrix<f64>) {
+        let mut w: Vec<Vec<f64>> = (0..m).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
+        if balanced {
+            let c: Vec<f64> = (0..m).map(|_| rng.gen_range(0.1..1.0)).collect();
+            for row in 0..dim {
+                let sum: f64 = (0..m - 1).map(|k| c[k] * w[k][row]).sum();
+                w[m - 1][row] = -sum / c[m - 1];
+            }
+        }
+        let padded = nalgebra::DMatrix::from_fn(m, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
+        let svd = padded.svd(false, true);
+        let v_t = svd.v_t.unwrap();
+        let top = svd.singular_values.max();
+        let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= 1e-9 * top).collect();
+        let basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+        (w, basis)
+    }
+
     /// Random wrench sets with null spaces of two to four dimensions (some
     /// balancing with positive weights): where the vertex LP answers, its
     /// margin equals clarabel's and its weights balance; it answers most.
@@ -849,21 +875,8 @@ mod tests {
             let dim = if trial % 2 == 0 { 3 } else { 6 };
             let extra = 2 + trial % 3;
             let m = dim + extra;
-            let mut w: Vec<Vec<f64>> = (0..m).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
-            if trial % 4 < 2 {
-                let c: Vec<f64> = (0..m).map(|_| rng.gen_range(0.1..1.0)).collect();
-                for row in 0..dim {
-                    let sum: f64 = (0..m - 1).map(|k| c[k] * w[k][row]).sum();
-                    w[m - 1][row] = -sum / c[m - 1];
-                }
-            }
-            let padded = nalgebra::DMatrix::from_fn(m, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
-            let svd = padded.svd(false, true);
-            let v_t = svd.v_t.unwrap();
-            let top = svd.singular_values.max();
-            let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= 1e-9 * top).collect();
-            assert_eq!(null.len(), extra, "trial {trial}");
-            let basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+            let (w, basis) = random_wrenches(&mut rng, dim, m, trial % 4 < 2);
+            assert_eq!(basis.ncols(), extra, "trial {trial}");
             total += 1;
             let Some((margin, weights)) = unique_vertex_margin(&basis) else { continue };
             answered += 1;
@@ -896,20 +909,7 @@ mod tests {
         for trial in 0..trials {
             let dim = if trial % 2 == 0 { 3 } else { 6 };
             let m = dim + 2 + trial % 5;
-            let mut w: Vec<Vec<f64>> = (0..m).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
-            if trial % 4 < 2 {
-                let c: Vec<f64> = (0..m).map(|_| rng.gen_range(0.1..1.0)).collect();
-                for row in 0..dim {
-                    let sum: f64 = (0..m - 1).map(|k| c[k] * w[k][row]).sum();
-                    w[m - 1][row] = -sum / c[m - 1];
-                }
-            }
-            let padded = nalgebra::DMatrix::from_fn(m, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
-            let svd = padded.svd(false, true);
-            let v_t = svd.v_t.unwrap();
-            let top = svd.singular_values.max();
-            let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= 1e-9 * top).collect();
-            let basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+            let (w, basis) = random_wrenches(&mut rng, dim, m, trial % 4 < 2);
             let Some(margin) = active_set_margin(&basis) else { continue };
             answered += 1;
             let (lp, _) = closure_margin_lp(&w, m, dim);
