@@ -152,13 +152,15 @@ fn the_parallel_jaw_orders_the_plates_grasps_by_their_predicted_error() {
         .any(|g| g.prediction.as_ref().unwrap().planned_probability > first.planned_probability));
 }
 
-/// A solve that asks for no predictions (`predict = false`) returns the
-/// same grasps in the same order, without predictions, on the shipped
-/// parts with either gripper; ordered by prediction it still predicts
-/// every grasp (the order needs them).
+/// A solve that asks only for the measures its ranking needs (`metrics =
+/// ranking`) returns the same grasps in the same order, certified alike,
+/// without predictions or convergent regions, on the shipped parts with
+/// either gripper; ordered by prediction it still predicts every grasp
+/// (the order needs them).
 #[test]
-fn a_solve_without_predictions_returns_the_same_grasps() {
+fn a_solve_with_only_the_rankings_measures_returns_the_same_grasps() {
     use rfa_shared::config::GripperKinematics;
+    use rfa_shared::msg::{Metrics, SolveRequest};
     let config = ConfigDir::load(support::config_dir()).unwrap();
     for part in ["plate", "bent-bracket"] {
         let part = rfa_geometry::load_descriptor(&config.root.join(format!("parts/{part}.toml"))).unwrap();
@@ -168,15 +170,21 @@ fn a_solve_without_predictions_returns_the_same_grasps() {
             let req = cfg.solve_request(part.id.clone());
             let Ok((with, _)) = rfa_grasp_solver::solve_with(&part, &req) else { continue };
             let (without, _) =
-                rfa_grasp_solver::solve_with(&part, &rfa_shared::msg::SolveRequest { predict: false, ..req.clone() })
+                rfa_grasp_solver::solve_with(&part, &SolveRequest { metrics: Metrics::Ranking, ..req.clone() })
                     .unwrap();
             let at = format!("{} with {gripper:?}", part.id);
             assert!(with.iter().all(|g| g.prediction.is_some()), "{at}");
-            assert!(without.iter().all(|g| g.prediction.is_none()), "{at}");
-            let plan = |g: &rfa_shared::msg::Grasp| (g.rank, g.perimeter_mm, g.fingers.clone());
+            assert!(without.iter().all(|g| g.prediction.is_none() && g.quality.convergent_region_mm == 0.0), "{at}");
+            // What is left out is 0, not NaN, so the reply crosses the bus.
+            let reply = serde_json::to_string(&without).unwrap();
+            let back: Vec<rfa_shared::msg::Grasp> = serde_json::from_str(&reply).unwrap();
+            assert_eq!(back.len(), without.len(), "{at}");
+            let plan = |g: &rfa_shared::msg::Grasp| {
+                (g.rank, g.perimeter_mm, g.fingers.clone(), g.closure.clone(), g.quality.lp_margin, g.quality.score)
+            };
             assert_eq!(with.iter().map(plan).collect::<Vec<_>>(), without.iter().map(plan).collect::<Vec<_>>(), "{at}");
-            let by_prediction = rfa_shared::msg::SolveRequest {
-                predict: false,
+            let by_prediction = SolveRequest {
+                metrics: Metrics::Ranking,
                 order: rfa_shared::grasp_settings::GraspOrder::Prediction,
                 ..req.clone()
             };

@@ -14,14 +14,15 @@
 //! normals meet, so on the filleted cut-out none of its candidates
 //! certifies; its time and best candidate perimeter are compared
 //! (certification included in both), first with each kept grasp's
-//! prediction (as the cell solves), then without (`predict = false`: the
-//! search and certification, issue 19's measure). The prediction's own
+//! measures and prediction (as the cell solves), then with only those the
+//! ranking needs (`metrics = ranking`: the search and certification,
+//! issue 19's measure). The prediction's own
 //! cost (`rfa_grasp_solver::predict`) is measured per grasp, against the
 //! exact solve it is part of.
 
 use nalgebra::Point2;
 use rfa_grasp_solver::reference::{filleted_rectangle_hole, round_hole};
-use rfa_shared::msg::{Algorithm, SolutionCriterion, SolveRequest};
+use rfa_shared::msg::{Algorithm, Metrics, SolutionCriterion, SolveRequest};
 use rfa_shared::part::{LoopKind, PartLoop, PartModel};
 #[path = "timing.rs"]
 mod timing;
@@ -142,16 +143,16 @@ fn run(case: &Case) {
         "{:<16} {:<22} {:>8} {:>12} {:>20} {:>10}",
         "criterion", "solver", "points", "median (ms)", "best perimeter (mm)", ""
     );
-    // With every kept grasp's prediction (as the cell solves), then the
-    // search and certification alone (`predict = false`, issue 19's
-    // measure: the prediction is a consumer of the solver, timed per grasp
-    // below).
-    for (predict, scope) in [(true, "with predictions"), (false, "search and certification")] {
+    // With every kept grasp's measures and prediction (as the cell
+    // solves), then the search and certification alone (`metrics =
+    // ranking`, issue 19's measure: the prediction is a consumer of the
+    // solver, timed per grasp below).
+    for (metrics, scope) in [(Metrics::All, "with predictions"), (Metrics::Ranking, "search and certification")] {
         for criterion in [SolutionCriterion::Perimeter, SolutionCriterion::MaximalLengths] {
             let mut req = case.request.clone();
             req.criterion = criterion;
             req.spacing_mm = 0.5;
-            req.predict = predict;
+            req.metrics = metrics;
             let brute_req = SolveRequest { algorithm: Algorithm::Brute, ..req.clone() };
             let exact_req = SolveRequest { algorithm: Algorithm::Exact, ..req.clone() };
             let samples = rfa_grasp_solver::algorithm1::sample_count(part, &brute_req).unwrap_or(0);

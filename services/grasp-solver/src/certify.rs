@@ -782,7 +782,9 @@ pub fn holds(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64, included_
     closure.holds() && closure.first_order_3d
 }
 
-fn certify_grasp_with(
+/// [`certify_grasp`], the quality numbers (sensitivity, Ferrari-Canny ε)
+/// only `with_quality` (else NaN and 0).
+pub fn certify_grasp_with(
     part: &PartModel,
     fingers: &[FingerPlan],
     radius_mm: f64,

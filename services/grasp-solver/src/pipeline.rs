@@ -17,7 +17,7 @@
 use crate::curve::{CentreCurve, OffsetError};
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
 use rfa_shared::config::GripperKinematics;
-use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, GraspOrder, RejectedGrasp, Searched, SolveRequest};
+use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, GraspOrder, Metrics, RejectedGrasp, Searched, SolveRequest};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
 
@@ -221,6 +221,27 @@ pub(crate) struct Search<'a> {
     pub rejected: Vec<(f64, Vec<usize>, &'static str)>,
 }
 
+/// Which of a kept grasp's measures a solve computes ([`Metrics`]).
+struct Needs {
+    /// The sensitivity and Ferrari-Canny ε of the certification.
+    quality: bool,
+    convergent_region: bool,
+    prediction: bool,
+}
+
+impl Needs {
+    fn of(req: &SolveRequest) -> Needs {
+        let all = req.metrics == Metrics::All;
+        let by_prediction = req.order == GraspOrder::Prediction;
+        let w = &req.ranking;
+        Needs {
+            quality: all || w.sensitivity != 0.0 || w.epsilon != 0.0,
+            convergent_region: all || by_prediction || w.convergent_region != 0.0 || req.min_convergent_region_mm > 0.0,
+            prediction: all || by_prediction,
+        }
+    }
+}
+
 /// Steps 5-6 shared by the solvers: rank the candidates of `search` by
 /// perimeter, certify them best first, keep the closed ones within the
 /// perimeter fraction, and measure their convergent regions on `curves`.
@@ -231,6 +252,7 @@ pub(crate) fn finish(
     search: Search,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     let Search { started, searched, points, mut found, mut rejected } = search;
+    let needs = Needs::of(req);
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
     let rejected: Vec<RejectedGrasp> = rejected
@@ -315,8 +337,13 @@ pub(crate) fn finish(
             }
             continue;
         }
-        let (closure, quality) =
-            crate::certify::certify_grasp(part, &g.fingers, req.finger_radius_mm, req.groove_included_angle_rad);
+        let (closure, quality) = crate::certify::certify_grasp_with(
+            part,
+            &g.fingers,
+            req.finger_radius_mm,
+            req.groove_included_angle_rad,
+            needs.quality,
+        );
         if !closure.holds() {
             if not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {
@@ -341,11 +368,15 @@ pub(crate) fn finish(
         best_closed.get_or_insert(*perimeter);
         g.closure = closure;
         g.quality = quality;
+        if !needs.quality {
+            // Not computed (NaN from the certification): 0 on the wire.
+            g.quality.sensitivity_mm_per_mm = 0.0;
+        }
         grasps.push(g);
     }
     // How far each finger may start off and still be driven home.
     let sign = req.mode.sign();
-    for g in &mut grasps {
+    for g in grasps.iter_mut().filter(|_| needs.convergent_region) {
         let own: Option<Vec<&CentreCurve>> =
             g.fingers.iter().map(|f| curves.iter().find(|c| c.loop_index == f.loop_index)).collect();
         if let Some(own) = own {
@@ -411,7 +442,7 @@ pub(crate) fn finish(
                 + w.convergent_region * q.convergent_region_mm;
         }
         grasps.sort_by(|a, b| b.quality.score.total_cmp(&a.quality.score));
-        if req.predict || req.order == GraspOrder::Prediction {
+        if needs.prediction {
             for g in &mut grasps {
                 g.prediction = Some(crate::predict::predict(part, g, req));
             }

@@ -74,17 +74,31 @@ pub struct SolveRequest {
     /// for by default).
     #[serde(default)]
     pub order: GraspOrder,
-    /// Whether every kept grasp gets its prediction (`Grasp::prediction`;
-    /// some 0.4 to 0.9 ms a grasp, most of a solve's time). `false` leaves
-    /// them `None` unless `order` is `prediction`, which ranks by them:
-    /// for a caller that needs only the grasps (and the solver benchmark's
-    /// search-and-certification line). Default `true`.
-    #[serde(default = "default_predict")]
-    pub predict: bool,
+    /// Which of each kept grasp's measures the solve computes: `all` (the
+    /// default) or only those the `ranking`, the `order` and
+    /// `min_convergent_region_mm` need (`ranking`: for a caller that needs
+    /// only the grasps, and the solver benchmark's search and
+    /// certification). See [`Metrics`].
+    #[serde(default)]
+    pub metrics: Metrics,
 }
 
-fn default_predict() -> bool {
-    true
+/// Which of a grasp's measures a solve computes ([`SolveRequest::metrics`]).
+/// The grasps, their order and certification are the same either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Metrics {
+    /// Every kept grasp's quality numbers and prediction.
+    #[default]
+    All,
+    /// Only what ranks and filters the grasps; the rest left at 0 (quality)
+    /// or `None` (prediction): the prediction only when `order` is
+    /// `prediction` (some 0.4 to 0.9 ms a grasp, most of a full solve's
+    /// time), the convergent region only when the ranking weighs it, the
+    /// order breaks ties with it or `min_convergent_region_mm` filters by
+    /// it, the sensitivity and Ferrari-Canny ε only when the ranking weighs
+    /// them.
+    Ranking,
 }
 
 /// What a grasp is predicted to do, before any robot moves: the solver's
@@ -197,7 +211,7 @@ impl SolveRequest {
             groove_height_mm: 0.0,
             errors: ErrorSources::default(),
             order: GraspOrder::default(),
-            predict: true,
+            metrics: Metrics::default(),
         }
     }
 }
