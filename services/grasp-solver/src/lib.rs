@@ -49,11 +49,13 @@ pub use algorithm1::solve;
 pub use exact::solve_exact;
 pub use pipeline::{SolveError, SolveStats};
 
-/// Solves with the algorithm the request names.
+/// Solves with the algorithm the request names, after checking its error
+/// sources ([`pipeline::check_error_sources`]: the prediction's inputs).
 pub fn solve_with(
     part: &rfa_shared::part::PartModel,
     req: &rfa_shared::msg::SolveRequest,
 ) -> Result<(Vec<rfa_shared::msg::Grasp>, SolveStats), SolveError> {
+    pipeline::check_error_sources(&req.errors)?;
     match req.algorithm {
         rfa_shared::msg::Algorithm::Brute => solve(part, req),
         rfa_shared::msg::Algorithm::Exact => solve_exact(part, req),

@@ -49,6 +49,64 @@ pub enum SolveError {
     NoneConvergent { part: String, largest_mm: f64, required_mm: f64 },
     #[error("part {part}: the sheet ({thickness_mm} mm) is not thinner than the fingers' grooves (groove_height_mm = {groove_height_mm}); use fingers with higher grooves (gripper.groove_height_mm)")]
     SheetTooThick { part: String, thickness_mm: f64, groove_height_mm: f64 },
+    /// An error source the prediction cannot use: not finite, negative, or
+    /// beyond any grasp's scale.
+    #[error("errors.{field} = {value}: {why} (the request's error sources come from cell.toml's [gripper] and [sim], or the job's)")]
+    ErrorSource { field: &'static str, value: f64, why: &'static str },
+}
+
+/// The largest spread (mm, or mrad for angles) an error source may have: a
+/// metre is beyond any sheet part and its gripper; far above it the
+/// prediction's squares overflow.
+pub const MAX_ERROR_SPREAD: f64 = 1000.0;
+
+/// Checks that `e`'s spreads, friction, force and stiffness are numbers the
+/// prediction can use.
+///
+/// # Errors
+/// [`SolveError::ErrorSource`] naming the first field that is not finite,
+/// is negative (a force or stiffness: not positive), or exceeds
+/// [`MAX_ERROR_SPREAD`].
+pub fn check_error_sources(e: &rfa_shared::grasp_settings::ErrorSources) -> Result<(), SolveError> {
+    let s = &e.start_std;
+    let spreads = [
+        ("start_std.x_mm", s.x_mm),
+        ("start_std.y_mm", s.y_mm),
+        ("start_std.z_mm", s.z_mm),
+        ("start_std.rx_mrad", s.rx_mrad),
+        ("start_std.ry_mrad", s.ry_mrad),
+        ("start_std.rz_mrad", s.rz_mrad),
+        ("start_clearance_mm", e.start_clearance_mm),
+        ("finger_position_std_mm", e.finger_position_std_mm),
+        ("lock_repeatability_mm", e.lock_repeatability_mm),
+        ("finger_height_std_mm", e.finger_height_std_mm),
+        ("finger_tilt_std_mrad", e.finger_tilt_std_mrad),
+        ("jaw_play_std_mm", e.jaw_play_std_mm),
+        ("edge_squareness_std_mm", e.edge_squareness_std_mm),
+        ("edge_offset_std_mm", e.edge_offset_std_mm),
+        ("edge_waviness_mm", e.edge_waviness_mm),
+        ("edge_waviness_wavelength_mm", e.edge_waviness_wavelength_mm),
+        ("friction_coefficient", e.friction_coefficient),
+    ];
+    for (field, value) in spreads {
+        if !value.is_finite() || value < 0.0 {
+            return Err(SolveError::ErrorSource { field, value, why: "must be a finite number, 0 or more" });
+        }
+        if value > MAX_ERROR_SPREAD {
+            return Err(SolveError::ErrorSource {
+                field,
+                value,
+                why: "is beyond any grasp's scale (at most 1000 mm or mrad)",
+            });
+        }
+    }
+    for (field, value) in [("lock_force_n", e.lock_force_n), ("finger_stiffness_n_per_mm", e.finger_stiffness_n_per_mm)]
+    {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(SolveError::ErrorSource { field, value, why: "must be a finite number above 0" });
+        }
+    }
+    Ok(())
 }
 
 #[derive(Debug, Clone)]

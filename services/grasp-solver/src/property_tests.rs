@@ -13,7 +13,7 @@
 //! number of cases (`PROPTEST_CASES` raises it).
 
 use proptest::prelude::*;
-use rfa_shared::msg::{Algorithm, ExecuteRequest, SolutionCriterion, SolveRequest};
+use rfa_shared::msg::{Algorithm, ExecuteRequest, Metrics, SolutionCriterion, SolveRequest};
 use rfa_shared::part::PartModel;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -51,6 +51,7 @@ enum Hostile {
     StartSpread(f64),
     FingerSpread(f64),
     Clearance(f64),
+    RankingOnly,
 }
 
 fn value() -> impl Strategy<Value = f64> {
@@ -73,6 +74,7 @@ fn hostile() -> impl Strategy<Value = Hostile> {
         value().prop_map(Hostile::StartSpread),
         value().prop_map(Hostile::FingerSpread),
         value().prop_map(Hostile::Clearance),
+        Just(Hostile::RankingOnly),
     ]
 }
 
@@ -92,6 +94,7 @@ fn apply(req: &mut SolveRequest, h: &Hostile) {
         Hostile::StartSpread(s) => req.errors.start_std.x_mm = s,
         Hostile::FingerSpread(s) => req.errors.finger_position_std_mm = s,
         Hostile::Clearance(c) => req.errors.start_clearance_mm = c,
+        Hostile::RankingOnly => req.metrics = Metrics::Ranking,
     }
 }
 
@@ -124,6 +127,10 @@ proptest! {
             Err(e) => prop_assert!(!e.to_string().trim().is_empty()),
             Ok((grasps, _)) => {
                 prop_assert!(grasps.len() <= req.max_results);
+                // The reply crosses the bus: nothing JSON cannot carry.
+                let wire = serde_json::to_string(&grasps).map_err(|e| TestCaseError::fail(e.to_string()))?;
+                let back: Result<Vec<rfa_shared::msg::Grasp>, _> = serde_json::from_str(&wire);
+                prop_assert!(back.is_ok(), "the grasps do not survive JSON: {:?}", back.err());
                 for g in &grasps {
                     prop_assert_eq!(g.fingers.len(), req.fingers);
                     for f in &g.fingers {
