@@ -10,8 +10,9 @@
 //! ```text
 //! max s   s.t.  W c = 0,  1ᵀ c = 1,  c_i ≥ s
 //! ```
-//! has `s* > 0` (solved with clarabel). Then no small rigid motion of the
-//! part leaves every finger in free space.
+//! has `s* > 0` (over W's null space: directly, on its vertices, by an
+//! active set, or by clarabel; see `closure_margin_n`). Then no small
+//! rigid motion of the part leaves every finger in free space.
 //!
 //! Quality:
 //! - `lp_margin`: `s*` (0 when not closed; larger is more robust);
@@ -126,11 +127,14 @@ pub fn wrenches(
         .collect()
 }
 
-/// The LP margin `s*` of the module doc (clarabel) and the balancing
-/// weights `c`; `(0, [])` when infeasible.
-fn closure_margin(w: &[Vector3<f64>]) -> (f64, Vec<f64>) {
+/// The LP margin `s*` of the module doc and the balancing weights `c`;
+/// `(0, [])` when infeasible.
+///
+/// Without `with_weights` the weights may come back empty (see
+/// [`closure_margin_ranked`]).
+fn closure_margin(w: &[Vector3<f64>], with_weights: bool) -> (f64, Vec<f64>) {
     let rows: Vec<Vec<f64>> = w.iter().map(|v| v.iter().copied().collect()).collect();
-    closure_margin_n(&rows, PLANAR_RANK_TOL)
+    closure_margin_n(&rows, PLANAR_RANK_TOL, with_weights)
 }
 
 /// [`closure_margin`] for wrenches of any dimension.
@@ -139,12 +143,15 @@ fn closure_margin(w: &[Vector3<f64>]) -> (f64, Vec<f64>) {
 /// when the wrenches have one balancing combination up to scale
 /// (W's null space is a line: three smooth contacts in the plane, their six
 /// V-groove contacts in 3-D), the LP's feasible set is that one point and
-/// is computed directly; otherwise clarabel solves the LP.
+/// is computed directly; otherwise the LP over W's null space: its value
+/// alone by [`active_set_margin`] without `with_weights`, else on its
+/// vertices where its optimum is one point ([`unique_vertex_margin`]),
+/// else by clarabel.
 ///
 /// `rank_tol`: singular values of W below it times the largest count as
 /// zero (the caller's rank threshold).
-fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64) -> (f64, Vec<f64>) {
-    let (margin, weights, _) = closure_margin_ranked(w, rank_tol, 0, true);
+fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64, with_weights: bool) -> (f64, Vec<f64>) {
+    let (margin, weights, _) = closure_margin_ranked(w, rank_tol, 0, with_weights);
     (margin, weights)
 }
 
@@ -526,7 +533,8 @@ fn certify_with(
     let (mn, mx) = (eig.eigenvalues.min().max(0.0).sqrt(), eig.eigenvalues.max().max(0.0).sqrt());
     let ratio = if mx > 0.0 { mn / mx } else { 0.0 };
     let rank = eig.eigenvalues.iter().filter(|e| e.max(0.0).sqrt() > PLANAR_RANK_TOL * mx.max(1e-300)).count();
-    let (margin, weights) = if rank >= 2 { closure_margin(&w) } else { (0.0, Vec::new()) };
+    // The weights serve only the second-order test (rank 2).
+    let (margin, weights) = if rank >= 2 { closure_margin(&w, rank == 2) } else { (0.0, Vec::new()) };
     let first_order = rank == 3 && margin > MIN_MARGIN && ratio > MIN_SINGULAR_RATIO;
     let mut curvature_form = 0.0;
     let mut free_twist = None;
@@ -944,7 +952,7 @@ mod tests {
                     w[dim][row] = -sum / c[dim];
                 }
             }
-            let (direct, weights) = closure_margin_n(&w, 1e-9);
+            let (direct, weights) = closure_margin_n(&w, 1e-9, true);
             let (lp, _) = closure_margin_lp(&w, w.len(), dim);
             assert!((direct - lp).abs() < 1e-6, "trial {trial}: direct {direct} vs LP {lp}");
             if direct > 0.0 {
