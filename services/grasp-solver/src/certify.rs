@@ -165,29 +165,19 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_we
         return (0.0, Vec::new(), 0);
     }
     let dim = w[0].len();
-    // The null space of W (dim × m): its right singular vectors of zero
-    // singular value, W padded with zero rows to m × m so that the SVD
-    // returns all m of them (the Gram matrix WᵀW would square away the
-    // precision the threshold needs).
-    let rows = dim.max(m);
-    let padded = nalgebra::DMatrix::from_fn(rows, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
-    let svd = padded.svd(false, true);
-    let top = svd.singular_values.max();
-    let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= rank_tol * top.max(1e-300)).collect();
-    let rank = m - null.len();
+    let Some((rank, null_basis)) = rank_and_null_space(w, dim, rank_tol) else {
+        let (margin, weights) = closure_margin_lp(w, m, dim);
+        return (margin, weights, 0);
+    };
     if rank < min_rank {
         return (0.0, Vec::new(), rank);
     }
-    let Some(v_t) = svd.v_t else {
-        let (margin, weights) = closure_margin_lp(w, m, dim);
-        return (margin, weights, rank);
-    };
-    if null.is_empty() {
+    if null_basis.ncols() == 0 {
         // Independent wrenches: only c = 0 balances them.
         return (0.0, Vec::new(), rank);
     }
-    if null.len() == 1 {
-        let v = v_t.row(null[0]);
+    if null_basis.ncols() == 1 {
+        let v = null_basis.column(0);
         let total: f64 = v.iter().sum();
         if total.abs() < 1e-12 {
             return (0.0, Vec::new(), rank);
@@ -196,7 +186,6 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_we
         let margin = c.iter().copied().fold(f64::INFINITY, f64::min);
         return if margin > 0.0 { (margin.min(1.0), c, rank) } else { (0.0, Vec::new(), rank) };
     }
-    let null_basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
     if !with_weights {
         if let Some(margin) = active_set_margin(&null_basis) {
             return (margin, Vec::new(), rank);
@@ -204,6 +193,44 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_we
     }
     let (margin, weights) = unique_vertex_margin(&null_basis).unwrap_or_else(|| closure_margin_lp(w, m, dim));
     (margin, weights, rank)
+}
+
+/// W's rank and null space (m × (m − rank), orthonormal columns; W is
+/// dim × m, its columns the wrenches), a singular value counting as zero
+/// below `rank_tol` times the largest.
+///
+/// Behavior: with more wrenches than dimensions and W of full row rank
+/// (every grasp that holds), the rank from W's singular values alone and
+/// the null space from the Householder QR of Wᵀ (the last m − dim columns
+/// of its full Q); otherwise the right singular vectors of W padded with
+/// zero rows to m × m (the Gram matrix WᵀW would square away the
+/// precision the threshold needs). `None` when the SVD gives no vectors.
+///
+/// Performance: a dim × m SVD without vectors and an m × dim QR, against
+/// the padded m × m SVD with vectors (12 × 12 for three fingers wedged in
+/// V grooves).
+fn rank_and_null_space(w: &[Vec<f64>], dim: usize, rank_tol: f64) -> Option<(usize, nalgebra::DMatrix<f64>)> {
+    use nalgebra::DMatrix;
+    let m = w.len();
+    if m > dim {
+        let wm = DMatrix::from_fn(dim, m, |r, c| w[c][r]);
+        let values = wm.singular_values();
+        let top = values.max();
+        let rank = values.iter().filter(|v| **v > rank_tol * top.max(1e-300)).count();
+        if rank == dim {
+            let qr = wm.transpose().qr();
+            let mut q_t = DMatrix::identity(m, m);
+            qr.q_tr_mul(&mut q_t);
+            return Some((rank, DMatrix::from_fn(m, m - dim, |r, c| q_t[(dim + c, r)])));
+        }
+    }
+    let rows = dim.max(m);
+    let padded = DMatrix::from_fn(rows, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
+    let svd = padded.svd(false, true);
+    let top = svd.singular_values.max();
+    let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= rank_tol * top.max(1e-300)).collect();
+    let v_t = svd.v_t?;
+    Some((m - null.len(), DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)])))
 }
 
 /// Subsets of vertices [`unique_vertex_margin`] tries at most; beyond
