@@ -261,7 +261,9 @@ impl NullSpaceLp {
         }
         let y0 = &u / (u_norm * u_norm);
         // B: an orthonormal basis of u's complement, by Gram-Schmidt from u
-        // against the unit vectors.
+        // against the unit vectors. It always reaches k columns: fewer
+        // orthonormal vectors could not pass within 10⁻⁸ of every unit
+        // vector (their distances squared sum to k minus their count).
         let mut cols: Vec<DVector<f64>> = vec![&u / u_norm];
         for e in 0..k {
             let mut v = DVector::from_fn(k, |i, _| if i == e { 1.0 } else { 0.0 });
