@@ -14,7 +14,7 @@ use rfa_shared::part::PartModel;
 pub use rfa_shared::config::SolverServiceConfig as Limits;
 
 /// C(n, k) as a float (no overflow for the sizes met).
-fn binomial(n: usize, k: usize) -> f64 {
+pub(crate) fn binomial(n: usize, k: usize) -> f64 {
     if k > n {
         return 0.0;
     }

@@ -155,7 +155,8 @@ fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64, with_weights: bool) -> (f64, 
     (margin, weights)
 }
 
-/// [`closure_margin_n`] and the rank of W (from the same SVD); the margin
+/// [`closure_margin_n`] and the rank of W (from [`rank_and_null_space`],
+/// which also gives the null space the margin is sought in); the margin
 /// is only sought (and 0 otherwise) when the rank is at least `min_rank`.
 /// Without `with_weights` the weights may come back empty (the margin by
 /// [`active_set_margin`], the LP's optimal value).
@@ -387,7 +388,7 @@ const ACTIVE_SET_ITERATIONS: usize = 60;
 fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec<f64>)> {
     use nalgebra::{DMatrix, DVector};
     let (m, k) = null_basis.shape();
-    if k < 2 || binomial(m + 1, k) > MAX_VERTEX_SUBSETS {
+    if k < 2 || crate::admission::binomial(m + 1, k) > MAX_VERTEX_SUBSETS as f64 {
         return None;
     }
     let Some(lp) = NullSpaceLp::new(null_basis) else {
@@ -435,14 +436,6 @@ fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec
     let t = x.rows(0, k - 1).into_owned();
     let c = c0 + d * t;
     Some((s.max(0.0), c.iter().copied().collect()))
-}
-
-/// n choose r.
-fn binomial(n: usize, r: usize) -> usize {
-    if r > n {
-        return 0;
-    }
-    (0..r).fold(1usize, |acc, i| acc.saturating_mul(n - i) / (i + 1))
 }
 
 /// The next r-subset of 0..n in lexicographic order; false after the last.
@@ -575,7 +568,9 @@ fn certify_with(
     }
     let second_order = !first_order && free_twist.is_some() && curvature_form < -MIN_CURVATURE_FORM_PER_MM;
     let sensitivity = if !with_quality {
-        f64::NAN
+        // Not computed: 0, as the other quality numbers left out (a
+        // number JSON carries, should the grasp be sent).
+        0.0
     } else if first_order {
         sensitivity(part, fingers, &contacts, &gram, o, length)
     } else if second_order {
@@ -820,7 +815,7 @@ pub fn holds(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64, included_
 }
 
 /// [`certify_grasp`], the quality numbers (sensitivity, Ferrari-Canny ε)
-/// only `with_quality` (else NaN and 0).
+/// only `with_quality` (else 0).
 pub fn certify_grasp_with(
     part: &PartModel,
     fingers: &[FingerPlan],
@@ -879,7 +874,8 @@ mod tests {
 
     /// `m` random wrenches of `dim` entries (the last one closing a
     /// positive sum of the others when `balanced`) and W's null space (m ×
-    /// its dimension, orthonormal columns), as `closure_margin_ranked` finds it.
+    /// its dimension, orthonormal columns), as `closure_margin_ranked` finds
+    /// it ([`rank_and_null_space`]).
     fn random_wrenches(
         rng: &mut rand_chacha::ChaCha8Rng,
         dim: usize,
@@ -894,12 +890,7 @@ mod tests {
                 w[m - 1][row] = -sum / c[m - 1];
             }
         }
-        let padded = nalgebra::DMatrix::from_fn(m, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
-        let svd = padded.svd(false, true);
-        let v_t = svd.v_t.unwrap();
-        let top = svd.singular_values.max();
-        let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= 1e-9 * top).collect();
-        let basis = nalgebra::DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)]);
+        let (_, basis) = rank_and_null_space(&w, dim, 1e-9).unwrap();
         (w, basis)
     }
 

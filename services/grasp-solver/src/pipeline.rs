@@ -52,7 +52,7 @@ pub enum SolveError {
     /// An error source the prediction cannot use: not finite, negative, or
     /// beyond any grasp's scale.
     #[error("errors.{field} = {value}: {why} (the request's error sources come from cell.toml's [gripper] and [sim], or the job's)")]
-    ErrorSource { field: &'static str, value: f64, why: &'static str },
+    ErrorSource { field: String, value: f64, why: &'static str },
 }
 
 /// The largest spread (mm, or mrad for angles) an error source may have: a
@@ -64,18 +64,15 @@ pub const MAX_ERROR_SPREAD: f64 = 1000.0;
 /// prediction can use.
 ///
 /// # Errors
-/// [`SolveError::ErrorSource`] naming the first field that is not finite,
-/// is negative (a force or stiffness: not positive), or exceeds
-/// [`MAX_ERROR_SPREAD`].
+/// [`SolveError::ErrorSource`] naming the first spread not in [0,
+/// [`MAX_ERROR_SPREAD`]] (NaN included), or a force or stiffness not a
+/// finite number above 0.
 pub fn check_error_sources(e: &rfa_shared::grasp_settings::ErrorSources) -> Result<(), SolveError> {
-    let s = &e.start_std;
+    let spread = "must be a number from 0 to 1000 (mm or mrad): a metre is beyond any grasp's scale";
+    if let Some((axis, value)) = e.start_std.first_outside(MAX_ERROR_SPREAD) {
+        return Err(SolveError::ErrorSource { field: format!("start_std.{axis}"), value, why: spread });
+    }
     let spreads = [
-        ("start_std.x_mm", s.x_mm),
-        ("start_std.y_mm", s.y_mm),
-        ("start_std.z_mm", s.z_mm),
-        ("start_std.rx_mrad", s.rx_mrad),
-        ("start_std.ry_mrad", s.ry_mrad),
-        ("start_std.rz_mrad", s.rz_mrad),
         ("start_clearance_mm", e.start_clearance_mm),
         ("finger_position_std_mm", e.finger_position_std_mm),
         ("lock_repeatability_mm", e.lock_repeatability_mm),
@@ -88,22 +85,18 @@ pub fn check_error_sources(e: &rfa_shared::grasp_settings::ErrorSources) -> Resu
         ("edge_waviness_wavelength_mm", e.edge_waviness_wavelength_mm),
         ("friction_coefficient", e.friction_coefficient),
     ];
-    for (field, value) in spreads {
-        if !value.is_finite() || value < 0.0 {
-            return Err(SolveError::ErrorSource { field, value, why: "must be a finite number, 0 or more" });
-        }
-        if value > MAX_ERROR_SPREAD {
-            return Err(SolveError::ErrorSource {
-                field,
-                value,
-                why: "is beyond any grasp's scale (at most 1000 mm or mrad)",
-            });
-        }
+    // As `PoseErrorStd::first_outside`: NaN fails both comparisons.
+    if let Some((field, value)) = spreads.into_iter().find(|(_, v)| !(*v >= 0.0 && *v <= MAX_ERROR_SPREAD)) {
+        return Err(SolveError::ErrorSource { field: field.to_string(), value, why: spread });
     }
     for (field, value) in [("lock_force_n", e.lock_force_n), ("finger_stiffness_n_per_mm", e.finger_stiffness_n_per_mm)]
     {
         if !(value.is_finite() && value > 0.0) {
-            return Err(SolveError::ErrorSource { field, value, why: "must be a finite number above 0" });
+            return Err(SolveError::ErrorSource {
+                field: field.to_string(),
+                value,
+                why: "must be a finite number above 0",
+            });
         }
     }
     Ok(())
@@ -426,10 +419,6 @@ pub(crate) fn finish(
         best_closed.get_or_insert(*perimeter);
         g.closure = closure;
         g.quality = quality;
-        if !needs.quality {
-            // Not computed (NaN from the certification): 0 on the wire.
-            g.quality.sensitivity_mm_per_mm = 0.0;
-        }
         grasps.push(g);
     }
     // How far each finger may start off and still be driven home.
