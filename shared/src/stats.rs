@@ -1,4 +1,5 @@
-//! Small statistics helpers used by the sequencer and the campaign reports.
+//! Small statistics helpers used by the sequencer and the campaign reports,
+//! and the solver's counts of finger tuples and vertex subsets.
 
 /// Sample standard deviation (n − 1 in the denominator); 0 for fewer than 2 values.
 pub fn sample_std(values: &[f64]) -> f64 {
@@ -56,4 +57,13 @@ pub fn property_test_budget(default_cases: u32) -> (u32, u64) {
     let var = |name: &str| std::env::var(name).ok().and_then(|v| v.parse::<u64>().ok());
     let cases = var("PROPTEST_CASES").map_or(default_cases, |n| n.min(u32::MAX as u64) as u32);
     (cases, var("PROPTEST_RNG_SEED").unwrap_or(0x5eed_2026))
+}
+
+/// C(n, k) as a float (no overflow for the sizes met: finger tuples of
+/// Algorithm 1's samples, vertex subsets of a closure LP).
+pub fn binomial(n: usize, k: usize) -> f64 {
+    if k > n {
+        return 0.0;
+    }
+    (0..k).map(|i| (n - i) as f64 / (i + 1) as f64).product()
 }

@@ -13,14 +13,6 @@ use rfa_shared::part::PartModel;
 /// `[solver_service]` (`concurrent_solves = 0` is one per core).
 pub use rfa_shared::config::SolverServiceConfig as Limits;
 
-/// C(n, k) as a float (no overflow for the sizes met).
-pub(crate) fn binomial(n: usize, k: usize) -> f64 {
-    if k > n {
-        return 0.0;
-    }
-    (0..k).map(|i| (n - i) as f64 / (i + 1) as f64).product()
-}
-
 /// Why [`admit`] refuses a request: the bound, the setting that sets it,
 /// and the request's field to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -50,7 +42,7 @@ pub fn admit(part: &PartModel, req: &SolveRequest, limits: &Limits) -> Result<()
     if req.algorithm == rfa_shared::msg::Algorithm::Brute {
         // A bad request (spacing, fingers) is left for the solve to explain.
         if let Ok(n) = crate::algorithm1::sample_count(part, req) {
-            let tuples = binomial(n, req.fingers);
+            let tuples = rfa_shared::stats::binomial(n, req.fingers);
             if tuples > limits.max_brute_tuples {
                 // Tuples grow as (length / spacing)^fingers.
                 let fits = req.spacing_mm * (tuples / limits.max_brute_tuples).powf(1.0 / req.fingers as f64);

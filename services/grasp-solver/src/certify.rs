@@ -388,7 +388,7 @@ const ACTIVE_SET_ITERATIONS: usize = 60;
 fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec<f64>)> {
     use nalgebra::{DMatrix, DVector};
     let (m, k) = null_basis.shape();
-    if k < 2 || crate::admission::binomial(m + 1, k) > MAX_VERTEX_SUBSETS as f64 {
+    if k < 2 || rfa_shared::stats::binomial(m + 1, k) > MAX_VERTEX_SUBSETS as f64 {
         return None;
     }
     let Some(lp) = NullSpaceLp::new(null_basis) else {
