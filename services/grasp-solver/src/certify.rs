@@ -201,25 +201,41 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_we
 /// below `rank_tol` times the largest.
 ///
 /// Behavior: with more wrenches than dimensions and W of full row rank
-/// (every grasp that holds), the rank from W's singular values alone and
-/// the null space from the Householder QR of Wᵀ (the last m − dim columns
-/// of its full Q); otherwise the right singular vectors of W padded with
-/// zero rows to m × m (the Gram matrix WᵀW would square away the
-/// precision the threshold needs). `None` when the SVD gives no vectors.
+/// (every grasp that holds), the null space from the Householder QR of Wᵀ
+/// (the last m − dim columns of its full Q), the rank from R's condition
+/// where it is clearly full, else from W's singular values; otherwise the
+/// right singular vectors of W padded with zero rows to m × m (the Gram
+/// matrix WᵀW would square away the precision the threshold needs).
+/// `None` when the SVD gives no vectors.
 ///
-/// Performance: a dim × m SVD without vectors and an m × dim QR, against
-/// the padded m × m SVD with vectors (12 × 12 for three fingers wedged in
-/// V grooves).
+/// Performance: an m × dim QR and a dim × dim triangular inverse for a
+/// well-conditioned W (a dim × m SVD without vectors added when not),
+/// against the padded m × m SVD with vectors (12 × 12 for three fingers
+/// wedged in V grooves).
 fn rank_and_null_space(w: &[Vec<f64>], dim: usize, rank_tol: f64) -> Option<(usize, nalgebra::DMatrix<f64>)> {
     use nalgebra::DMatrix;
     let m = w.len();
     if m > dim {
         let wm = DMatrix::from_fn(dim, m, |r, c| w[c][r]);
-        let values = wm.singular_values();
-        let top = values.max();
-        let rank = values.iter().filter(|v| **v > rank_tol * top.max(1e-300)).count();
+        let qr = wm.transpose().qr();
+        // Wᵀ = Q R: W's singular values are R's. σ_max(R) ≤ ‖R‖_F and
+        // σ_min(R) ≥ 1 / ‖R⁻¹‖_F, so a Frobenius condition number below
+        // 10⁵ puts σ_min / σ_max above 10⁻⁵ (the bound overstates the true
+        // ratio by at most `dim`), far above any rank threshold used here:
+        // full rank without the SVD, as nearly every grasp that holds is.
+        let r = qr.r();
+        let clearly_full = rank_tol <= 1e-6
+            && r.clone()
+                .solve_upper_triangular(&DMatrix::identity(dim, dim))
+                .is_some_and(|inv| inv.iter().all(|v| v.is_finite()) && r.norm() * inv.norm() <= 1e5);
+        let rank = if clearly_full {
+            dim
+        } else {
+            let values = wm.singular_values();
+            let top = values.max();
+            values.iter().filter(|v| **v > rank_tol * top.max(1e-300)).count()
+        };
         if rank == dim {
-            let qr = wm.transpose().qr();
             let mut q_t = DMatrix::identity(m, m);
             qr.q_tr_mul(&mut q_t);
             return Some((rank, DMatrix::from_fn(m, m - dim, |r, c| q_t[(dim + c, r)])));
@@ -240,12 +256,15 @@ const MAX_VERTEX_SUBSETS: usize = 400;
 
 /// The closure margin's LP restricted to W's null space: c = c0 + D t
 /// (every c with W c = 0 and sum 1, t free), maximise s subject to
-/// `rows` (a, b): aᵀ(t, s) ≤ b, the first m saying s ≤ c_i, the last
+/// `a (t, s) ≤ b` row by row, the first m rows saying s ≤ c_i, the last
 /// s ≤ 1.
 struct NullSpaceLp {
     c0: nalgebra::DVector<f64>,
     d: nalgebra::DMatrix<f64>,
-    rows: Vec<(nalgebra::DVector<f64>, f64)>,
+    /// (m + 1) × k: row i < m is (−D_i, 1), row m is (0, …, 0, 1).
+    a: nalgebra::DMatrix<f64>,
+    /// m + 1: c0 then 1.
+    b: nalgebra::DVector<f64>,
 }
 
 impl NullSpaceLp {
@@ -261,40 +280,22 @@ impl NullSpaceLp {
             return None;
         }
         let y0 = &u / (u_norm * u_norm);
-        // B: an orthonormal basis of u's complement, by Gram-Schmidt from u
-        // against the unit vectors. It always reaches k columns: fewer
-        // orthonormal vectors could not pass within 10⁻⁸ of every unit
-        // vector (their distances squared sum to k minus their count).
-        let mut cols: Vec<DVector<f64>> = vec![&u / u_norm];
-        for e in 0..k {
-            let mut v = DVector::from_fn(k, |i, _| if i == e { 1.0 } else { 0.0 });
-            for c in &cols {
-                let dot = c.dot(&v);
-                v -= c * dot;
-            }
-            let n = v.norm();
-            if n > 1e-8 && cols.len() < k {
-                cols.push(v / n);
-            }
-        }
-        let b = if k > 1 { DMatrix::from_columns(&cols[1..]) } else { DMatrix::zeros(k, 0) };
+        // B: an orthonormal basis of u's complement, the last k − 1 columns
+        // of the Householder reflection that maps e₁ to ∓u/|u| (v = û ±
+        // e₁, the sign of û₁ so that |v|² = 2 (1 + |û₁|) ≥ 2).
+        let mut v = &u / u_norm;
+        v[0] += if v[0] >= 0.0 { 1.0 } else { -1.0 };
+        let scale = 2.0 / v.norm_squared();
+        let b_basis = DMatrix::from_fn(k, k - 1, |r, c| f64::from(r == c + 1) - scale * v[r] * v[c + 1]);
         let c0 = null_basis * &y0;
-        let d = null_basis * &b;
-        let rows = (0..=m)
-            .map(|i| {
-                let mut a = DVector::zeros(k);
-                a[k - 1] = 1.0;
-                if i < m {
-                    for j in 0..k - 1 {
-                        a[j] = -d[(i, j)];
-                    }
-                    (a, c0[i])
-                } else {
-                    (a, 1.0)
-                }
-            })
-            .collect();
-        Some(NullSpaceLp { c0, d, rows })
+        let d = null_basis * &b_basis;
+        let a = DMatrix::from_fn(m + 1, k, |r, c| match (r < m, c + 1 == k) {
+            (_, true) => 1.0,
+            (true, false) => -d[(r, c)],
+            (false, false) => 0.0,
+        });
+        let b = DVector::from_fn(m + 1, |r, _| if r < m { c0[r] } else { 1.0 });
+        Some(NullSpaceLp { c0, d, a, b })
     }
 }
 
@@ -311,38 +312,37 @@ impl NullSpaceLp {
 ///
 /// Performance: a few k × k solves per iteration, a handful of iterations.
 fn active_set_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<f64> {
-    use nalgebra::{DMatrix, DVector};
+    use nalgebra::DVector;
     let (m, k) = null_basis.shape();
     let Some(lp) = NullSpaceLp::new(null_basis) else { return Some(0.0) };
-    let rows = &lp.rows;
+    let (rows, bounds) = (&lp.a, &lp.b);
     let scale = lp.c0.amax().max(1.0);
     let tol = 1e-12 * scale;
     let mut z = DVector::zeros(k);
     z[k - 1] = lp.c0.min().min(1.0);
-    let mut active: Vec<usize> = (0..=m).filter(|&i| (rows[i].0.dot(&z) - rows[i].1).abs() <= tol).take(1).collect();
+    let mut active: Vec<usize> =
+        (0..=m).filter(|&i| (rows.row(i).dot(&z.transpose()) - bounds[i]).abs() <= tol).take(1).collect();
     let mut g = DVector::zeros(k);
     g[k - 1] = 1.0;
     for _ in 0..ACTIVE_SET_ITERATIONS {
-        let a = DMatrix::from_fn(active.len(), k, |r, c| rows[active[r]].0[c]);
+        let a = rows.select_rows(active.iter());
         // g = Aᵀλ + d, d off the active rows: λ by least squares.
         let gram = &a * a.transpose();
-        let lambda = if active.is_empty() {
-            DVector::zeros(0)
-        } else {
-            gram.clone().cholesky().map(|ch| ch.solve(&(&a * &g)))?
-        };
+        let lambda =
+            if active.is_empty() { DVector::zeros(0) } else { gram.cholesky().map(|ch| ch.solve(&(&a * &g)))? };
         let dir = &g - a.transpose() * &lambda;
         if dir.norm() > 1e-12 {
             // The first constraint the move meets.
+            let (rates, at) = (rows * &dir, rows * &z);
             let mut step = f64::INFINITY;
             let mut blocking = None;
-            for (i, (ai, bi)) in rows.iter().enumerate() {
+            for i in 0..=m {
                 if active.contains(&i) {
                     continue;
                 }
-                let rate = ai.dot(&dir);
+                let rate = rates[i];
                 if rate > 1e-14 {
-                    let room = (bi - ai.dot(&z)).max(0.0) / rate;
+                    let room = (bounds[i] - at[i]).max(0.0) / rate;
                     if room < step {
                         step = room;
                         blocking = Some(i);
@@ -386,7 +386,7 @@ const ACTIVE_SET_ITERATIONS: usize = 60;
 /// [`MAX_VERTEX_SUBSETS`]; microseconds for the few contacts of a grasp,
 /// against a clarabel setup and solve.
 fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec<f64>)> {
-    use nalgebra::{DMatrix, DVector};
+    use nalgebra::DVector;
     let (m, k) = null_basis.shape();
     if k < 2 || rfa_shared::stats::binomial(m + 1, k) > MAX_VERTEX_SUBSETS as f64 {
         return None;
@@ -395,16 +395,17 @@ fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec
         // Every balance sums to zero: none with sum 1, as the LP finds.
         return Some((0.0, Vec::new()));
     };
-    let (c0, d, rows) = (&lp.c0, &lp.d, &lp.rows);
+    let (c0, d, rows, bounds) = (&lp.c0, &lp.d, &lp.a, &lp.b);
     let scale = c0.amax().max(1.0);
     let tol = 1e-10 * scale;
+    let feasible = |x: &DVector<f64>| (rows * x - bounds).iter().all(|excess| *excess <= tol);
     let mut best: Option<(f64, DVector<f64>, Vec<usize>)> = None;
     let mut subset: Vec<usize> = (0..k).collect();
     loop {
-        let a = DMatrix::from_fn(k, k, |r, c| rows[subset[r]].0[c]);
-        let rhs = DVector::from_fn(k, |r, _| rows[subset[r]].1);
-        if let Some(x) = a.clone().lu().solve(&rhs) {
-            let feasible = rows.iter().all(|(ai, bi)| ai.dot(&x) <= bi + tol);
+        let a = rows.select_rows(subset.iter());
+        let rhs = bounds.select_rows(subset.iter());
+        if let Some(x) = a.lu().solve(&rhs) {
+            let feasible = feasible(&x);
             let s = x[k - 1];
             if feasible && x.iter().all(|v| v.is_finite()) && best.as_ref().is_none_or(|(bs, _, _)| s > *bs + tol) {
                 best = Some((s, x, subset.clone()));
@@ -421,12 +422,12 @@ fn unique_vertex_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<(f64, Vec
     }
     let (s, x, basis) = best?;
     // Exactly k constraints tight, ...
-    let tight = rows.iter().filter(|(ai, bi)| (ai.dot(&x) - bi).abs() <= tol).count();
+    let tight = (rows * &x - bounds).iter().filter(|excess| excess.abs() <= tol).count();
     if tight != k {
         return None;
     }
     // ... each with a positive multiplier: (0, …, 0, 1) = Σ λ_i a_i.
-    let at = DMatrix::from_fn(k, k, |r, c| rows[basis[c]].0[r]);
+    let at = rows.select_rows(basis.iter()).transpose();
     let mut objective = DVector::zeros(k);
     objective[k - 1] = 1.0;
     let lambda = at.lu().solve(&objective)?;
