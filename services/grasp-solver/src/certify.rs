@@ -241,13 +241,25 @@ fn rank_and_null_space(w: &[Vec<f64>], dim: usize, rank_tol: f64) -> Option<(usi
             return Some((rank, DMatrix::from_fn(m, m - dim, |r, c| q_t[(dim + c, r)])));
         }
     }
-    let rows = dim.max(m);
-    let padded = DMatrix::from_fn(rows, m, |r, c| if r < dim { w[c][r] } else { 0.0 });
-    let svd = padded.svd(false, true);
-    let top = svd.singular_values.max();
-    let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= rank_tol * top.max(1e-300)).collect();
-    let v_t = svd.v_t?;
-    Some((m - null.len(), DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)])))
+    // Square W (three contacts in the plane, their six V-groove contacts)
+    // on the stack: the same SVD without the heap.
+    macro_rules! null_space_of {
+        ($svd:expr) => {{
+            let svd = $svd;
+            let top = svd.singular_values.max();
+            let null: Vec<usize> = (0..m).filter(|&k| svd.singular_values[k] <= rank_tol * top.max(1e-300)).collect();
+            let v_t = svd.v_t?;
+            Some((m - null.len(), DMatrix::from_fn(m, null.len(), |r, c| v_t[(null[c], r)])))
+        }};
+    }
+    match (dim, m) {
+        (3, 3) => null_space_of!(nalgebra::Matrix3::from_fn(|r, c| w[c][r]).svd(false, true)),
+        (6, 6) => null_space_of!(nalgebra::Matrix6::from_fn(|r, c| w[c][r]).svd(false, true)),
+        _ => {
+            let rows = dim.max(m);
+            null_space_of!(DMatrix::from_fn(rows, m, |r, c| if r < dim { w[c][r] } else { 0.0 }).svd(false, true))
+        }
+    }
 }
 
 /// Subsets of vertices [`unique_vertex_margin`] tries at most; beyond
@@ -795,6 +807,72 @@ fn vgroove_closed(
     (rank >= min_rank && margin > MIN_MARGIN, rank)
 }
 
+/// [`vgroove_closed`] from the planar result, without the 6-D LP.
+///
+/// Behavior: each planar contact (p, f) gives two V-groove contacts, top
+/// and bottom, whose wrenches share their in-plane rows (f sin β, the
+/// moment about z: sin β times the planar wrench) and have opposite
+/// out-of-plane rows o (the force along z and the moments about x and
+/// y). Pairing each top weight with its bottom one by the orthogonal
+/// (c_top ± c_bot) / √2, W is √2 times blockdiag(P, O) (P = sin β times
+/// the planar W, O the o's as columns), so
+/// - W's singular values are √2 times P's and O's together: the rank is
+///   theirs, counted against the largest of all;
+/// - with σ = c_top + c_bot and δ = c_top − c_bot, the LP asks P σ = 0,
+///   O δ = 0, Σσ = 1 and σ_i − |δ_i| ≥ 2s; δ = 0 is always allowed and
+///   never worse, so the 6-D margin is half the planar margin
+///   (`planar_margin`), which [`certify_with`] has found.
+///
+/// Returns `None` (the caller solves the 6-D LP) when P's rank at the
+/// V-groove threshold is not the planar one (`planar_rank`, at
+/// [`PLANAR_RANK_TOL`]): the planar margin was then sought in another
+/// null space.
+///
+/// Performance: two 3 × m SVDs without vectors, against a 6 × 2m QR, its
+/// 2m × 2m Q and an LP in 2m − 5 variables.
+#[allow(clippy::too_many_arguments)]
+fn vgroove_from_plane(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    included_angle_rad: f64,
+    planar_second_order: bool,
+    planar_rank: usize,
+    planar_margin: f64,
+) -> Option<(bool, usize)> {
+    if contacts.is_empty() {
+        return Some((false, 0));
+    }
+    let (w_mm, h_mm) = part.size_mm();
+    let length = (w_mm.max(h_mm) / 2.0).max(1.0);
+    let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
+    let (sin, cos) = (included_angle_rad / 2.0).sin_cos();
+    let half_t = part.thickness_mm / 2.0;
+    let in_plane: Vec<Vector3<f64>> =
+        contacts.iter().map(|(p, f)| Vector3::new(f.x, f.y, cross2(p.coords - o, *f) / length) * sin).collect();
+    // The top contact's out-of-plane rows (the bottom's are their negatives).
+    let out_of_plane: Vec<Vector3<f64>> = contacts
+        .iter()
+        .map(|(p, f)| {
+            let n = Vector3::new(f.x * sin, f.y * sin, -cos);
+            let r = Vector3::new(p.x - o.x, p.y - o.y, half_t);
+            let m = r.cross(&n) / length;
+            Vector3::new(n.z, m.x, m.y)
+        })
+        .collect();
+    let values = |cols: &[Vector3<f64>]| nalgebra::Matrix3xX::from_columns(cols).singular_values();
+    let (in_values, out_values) = (values(&in_plane), values(&out_of_plane));
+    let top = in_values.max().max(out_values.max()).max(1e-300);
+    let rank_of = |v: &nalgebra::DVector<f64>| v.iter().filter(|x| **x > VGROOVE_RANK_TOL * top).count();
+    let in_rank = rank_of(&in_values);
+    if in_rank != planar_rank {
+        return None;
+    }
+    let rank = in_rank + rank_of(&out_values);
+    let min_rank = if planar_second_order { 5 } else { 6 };
+    Some((rank >= min_rank && planar_margin / 2.0 > MIN_MARGIN, rank))
+}
+
 /// The whole certification of a planned grasp: [`certify`] in the plane,
 /// then, if the plane holds, [`certify_vgroove`] for the V-groove contacts
 /// (`closure.first_order_3d`, `closure.rank_3d`; false and 0 when the plane
@@ -826,7 +904,16 @@ pub fn certify_grasp_with(
 ) -> (Closure, GraspQuality) {
     let (mut closure, quality, contacts) = certify_with(part, fingers, radius_mm, with_quality);
     if closure.holds() {
-        let (closed, rank) = vgroove_closed(part, fingers, &contacts, included_angle_rad, closure.second_order);
+        let (closed, rank) = vgroove_from_plane(
+            part,
+            fingers,
+            &contacts,
+            included_angle_rad,
+            closure.second_order,
+            closure.rank,
+            quality.lp_margin,
+        )
+        .unwrap_or_else(|| vgroove_closed(part, fingers, &contacts, included_angle_rad, closure.second_order));
         closure.first_order_3d = closed;
         closure.rank_3d = rank;
     }
@@ -893,6 +980,87 @@ mod tests {
         }
         let (_, basis) = rank_and_null_space(&w, dim, 1e-9).unwrap();
         (w, basis)
+    }
+
+    /// Random planar contact sets that hold in the plane (balanced with
+    /// positive weights; some of three contacts whose normals meet in one
+    /// point, rank 2), at random groove angles and at the flat limit
+    /// (included angle π, where the flanks cannot hold the part out of the
+    /// plane): the V-groove verdict and rank from the plane equal the 6-D
+    /// LP's, both verdicts occur, and the shortcut answers nearly always.
+    #[test]
+    fn the_vgroove_verdict_from_the_plane_is_the_6d_lps() {
+        let part = PartModel::from_loops(
+            "square",
+            1.5,
+            vec![rfa_shared::part::PartLoop::new(
+                rfa_shared::part::LoopKind::Outer,
+                false,
+                vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 80.0), Point2::new(0.0, 80.0)],
+            )],
+        )
+        .unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let (mut compared, mut closed, mut open, mut second_order, mut tried, mut unanswered) = (0, 0, 0, 0, 0, 0);
+        while compared < 300 && tried < 20_000 {
+            tried += 1;
+            let concurrent = tried % 3 == 0;
+            let m = if concurrent { 3 } else { rng.gen_range(3..=6) };
+            let centre = Point2::new(rng.gen_range(30.0..70.0), rng.gen_range(25.0..55.0));
+            let contacts: Vec<(Point2<f64>, Vector2<f64>)> = (0..m)
+                .map(|_| {
+                    let p = Point2::new(rng.gen_range(0.0..100.0), rng.gen_range(0.0..80.0));
+                    // Concurrent: every force along the line to one point.
+                    let f = if concurrent {
+                        (centre - p).normalize() * if rng.gen_bool(0.5) { 1.0 } else { -1.0 }
+                    } else {
+                        let a: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+                        Vector2::new(a.cos(), a.sin())
+                    };
+                    (p, f)
+                })
+                .collect();
+            let fingers: Vec<FingerPlan> = contacts
+                .iter()
+                .map(|(p, _)| FingerPlan {
+                    centre_mm: *p,
+                    contacts_mm: Vec::new(),
+                    approach: Vector2::zeros(),
+                    loop_index: 0,
+                    height_mm: 0.0,
+                })
+                .collect();
+            let (w_mm, h_mm) = part.size_mm();
+            let length = (w_mm.max(h_mm) / 2.0).max(1.0);
+            let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / m as f64;
+            let rows: Vec<Vec<f64>> =
+                wrenches(&contacts, o, length).iter().map(|v| v.iter().copied().collect()).collect();
+            let (margin, _, rank) = closure_margin_ranked(&rows, PLANAR_RANK_TOL, 0, false);
+            if rank < 2 || margin <= MIN_MARGIN {
+                continue;
+            }
+            let angle = if compared % 4 == 0 { std::f64::consts::PI } else { rng.gen_range(0.3..2.5) };
+            let planar_second_order = rank == 2;
+            let Some(from_plane) =
+                vgroove_from_plane(&part, &fingers, &contacts, angle, planar_second_order, rank, margin)
+            else {
+                unanswered += 1;
+                continue;
+            };
+            let by_lp = vgroove_closed(&part, &fingers, &contacts, angle, planar_second_order);
+            assert_eq!(from_plane, by_lp, "contacts {contacts:?}, angle {angle}, planar rank {rank}, margin {margin}");
+            compared += 1;
+            second_order += planar_second_order as usize;
+            if by_lp.0 {
+                closed += 1;
+            } else {
+                open += 1;
+            }
+        }
+        assert!(
+            compared == 300 && closed > 50 && open > 20 && second_order > 20 && unanswered * 20 < compared,
+            "{compared} compared of {tried}: {closed} closed, {open} not, {second_order} at second order, {unanswered} unanswered"
+        );
     }
 
     /// Random wrench sets with null spaces of two to four dimensions (some
