@@ -262,6 +262,11 @@ fn rank_and_null_space(w: &[Vec<f64>], dim: usize, rank_tol: f64) -> Option<(usi
     }
 }
 
+/// λ_min / λ_max of a Gram matrix W Wᵀ at or above which W's rank is
+/// full at any threshold used here (σ_min / σ_max ≥ 10⁻⁵, where the
+/// eigen-solver's error ε λ_max cannot reach).
+const GRAM_CLEAR_RATIO: f64 = 1e-10;
+
 /// Subsets of vertices [`unique_vertex_margin`] tries at most; beyond
 /// them the LP is left to clarabel.
 const MAX_VERTEX_SUBSETS: usize = 400;
@@ -828,8 +833,9 @@ fn vgroove_closed(
 /// [`PLANAR_RANK_TOL`]): the planar margin was then sought in another
 /// null space.
 ///
-/// Performance: two 3 × m SVDs without vectors, against a 6 × 2m QR, its
-/// 2m × 2m Q and an LP in 2m − 5 variables.
+/// Performance: two 3 × 3 symmetric eigen-solves (a 3 × m SVD for a
+/// block they leave undecided), against a 6 × 2m QR, its 2m × 2m Q and
+/// an LP in 2m − 5 variables.
 #[allow(clippy::too_many_arguments)]
 fn vgroove_from_plane(
     part: &PartModel,
@@ -860,15 +866,29 @@ fn vgroove_from_plane(
             Vector3::new(n.z, m.x, m.y)
         })
         .collect();
-    let values = |cols: &[Vector3<f64>]| nalgebra::Matrix3xX::from_columns(cols).singular_values();
-    let (in_values, out_values) = (values(&in_plane), values(&out_of_plane));
-    let top = in_values.max().max(out_values.max()).max(1e-300);
-    let rank_of = |v: &nalgebra::DVector<f64>| v.iter().filter(|x| **x > VGROOVE_RANK_TOL * top).count();
-    let in_rank = rank_of(&in_values);
+    // Each block's squared singular values are its 3 × 3 Gram matrix's
+    // eigenvalues, exact to ε λ_max: enough to see that all three clear the
+    // threshold by far (σ / σ_max ≥ 10⁻⁵, against 10⁻⁹); the block's SVD
+    // counts them where not.
+    let gram_values = |cols: &[Vector3<f64>]| {
+        cols.iter().fold(Matrix3::zeros(), |g, c| g + c * c.transpose()).symmetric_eigenvalues()
+    };
+    let (in_gram, out_gram) = (gram_values(&in_plane), gram_values(&out_of_plane));
+    let top_squared = in_gram.max().max(out_gram.max()).max(1e-300);
+    let top = top_squared.sqrt();
+    let rank_of = |cols: &[Vector3<f64>], gram: &Vector3<f64>| {
+        if gram.min() >= GRAM_CLEAR_RATIO * top_squared {
+            3
+        } else {
+            let values = nalgebra::Matrix3xX::from_columns(cols).singular_values();
+            values.iter().filter(|x| **x > VGROOVE_RANK_TOL * top).count()
+        }
+    };
+    let in_rank = rank_of(&in_plane, &in_gram);
     if in_rank != planar_rank {
         return None;
     }
-    let rank = in_rank + rank_of(&out_values);
+    let rank = in_rank + rank_of(&out_of_plane, &out_gram);
     let min_rank = if planar_second_order { 5 } else { 6 };
     Some((rank >= min_rank && planar_margin / 2.0 > MIN_MARGIN, rank))
 }

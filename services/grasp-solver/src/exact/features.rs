@@ -90,6 +90,10 @@ impl<'a> FeatureSet<'a> {
     pub(super) fn triples(&self) -> Vec<(f64, [usize; 3])> {
         let (feats, boxes) = (&self.feats, &self.boxes);
         let f = feats.len();
+        // The pairs' box distances, once each (the loops below ask each
+        // pair about F times).
+        let pair: Vec<f64> = (0..f * f).map(|ab| max_box_distance(&boxes[ab / f], &boxes[ab % f])).collect();
+        let dist = |a: usize, b: usize| pair[a * f + b];
         let mut triples: Vec<(f64, [usize; 3])> = Vec::new();
         for i in 0..f {
             for j in i..f {
@@ -107,15 +111,10 @@ impl<'a> FeatureSet<'a> {
                     // smaller than a finger, say): every triple there collides
                     // (step 4), so none is solved for.
                     let pairs = [(i, j), (j, k), (i, k)];
-                    if pairs
-                        .iter()
-                        .any(|&(a, b)| max_box_distance(&boxes[a], &boxes[b]) < 2.0 * self.req.finger_radius_mm)
-                    {
+                    if pairs.iter().any(|&(a, b)| dist(a, b) < 2.0 * self.req.finger_radius_mm) {
                         continue;
                     }
-                    let bound = max_box_distance(&boxes[i], &boxes[j])
-                        + max_box_distance(&boxes[j], &boxes[k])
-                        + max_box_distance(&boxes[i], &boxes[k]);
+                    let bound = dist(i, j) + dist(j, k) + dist(i, k);
                     triples.push((bound, idx));
                 }
             }
@@ -126,12 +125,18 @@ impl<'a> FeatureSet<'a> {
 
     /// The equations that may place point `i` of triple `idx` (`None`: a
     /// corner, placed already), each passing the box tests of [`may_hold`].
-    pub(super) fn rule_choices(&self, idx: [usize; 3], i: usize) -> Vec<Option<Rule>> {
+    /// `fs` and `tbox`: the triple's features and boxes.
+    pub(super) fn rule_choices(
+        &self,
+        idx: [usize; 3],
+        fs: &[Feature; 3],
+        tbox: &[Aabb; 3],
+        i: usize,
+    ) -> Vec<Option<Rule>> {
         let (req, sign) = (self.req, self.sign);
-        let fs: [Feature; 3] = idx.map(|k| self.feats[k]);
         let Feature::Element { e, .. } = fs[i] else { return vec![None] };
         let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-        let mut rules = Vec::new();
+        let mut rules = Vec::with_capacity(8);
         // Inside-out, a point inside a straight element is never a maximum of
         // the perimeter (it is convex there): no stationary rule on lines.
         if sign < 0.0 || e.is_arc() {
@@ -158,8 +163,7 @@ impl<'a> FeatureSet<'a> {
                 rules.push(Some(Rule::Apart(other, apart_mm(req.finger_radius_mm))));
             }
         }
-        let tbox: [Aabb; 3] = idx.map(|m| self.boxes[m]);
-        rules.retain(|r| r.is_none_or(|r| may_hold(&fs, &tbox, i, r, sign)));
+        rules.retain(|r| r.is_none_or(|r| may_hold(fs, tbox, i, r, sign)));
         rules
     }
 
@@ -201,7 +205,7 @@ impl<'a> FeatureSet<'a> {
         if smooth && !smooth_held && !with_unheld {
             return None;
         }
-        let per_point: [Vec<Option<Rule>>; 3] = std::array::from_fn(|i| self.rule_choices(idx, i));
+        let per_point: [Vec<Option<Rule>>; 3] = std::array::from_fn(|i| self.rule_choices(idx, &fs, &tbox, i));
         let mut roots: Vec<([Option<Rule>; 3], [f64; 3])> = Vec::new();
         for r0 in &per_point[0] {
             for r1 in &per_point[1] {
