@@ -67,12 +67,18 @@ fn cross2(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
 /// contact, or, for point fingers (radius 0), along the edge's normal into
 /// the material.
 pub fn contact_forces(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> Vec<(Point2<f64>, Vector2<f64>)> {
+    merged_contacts(fingers.iter().map(|f| contacts_at(part, f.loop_index, f.centre_mm, radius_mm)))
+}
+
+/// [`contact_forces`] from each finger's [`contacts_at`], found already:
+/// one contact where two fingers' coincide.
+pub(crate) fn merged_contacts(
+    per_finger: impl IntoIterator<Item = Vec<(Point2<f64>, Vector2<f64>)>>,
+) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let mut out: Vec<(Point2<f64>, Vector2<f64>)> = Vec::new();
-    for f in fingers {
-        for (q, force) in contacts_at(part, f.loop_index, f.centre_mm, radius_mm) {
-            if !out.iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
-                out.push((q, force));
-            }
+    for (q, force) in per_finger.into_iter().flatten() {
+        if !out.iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
+            out.push((q, force));
         }
     }
     out
@@ -547,24 +553,27 @@ pub const SECOND_ORDER_QUOTE_MM: f64 = 0.1;
 /// Performance: one LP with (contacts + 1) variables, a 3×3 eigen-solve,
 /// and for the second order 3 gap evaluations per finger.
 pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Closure, GraspQuality) {
-    let (closure, quality, _) = certify_with(part, fingers, radius_mm, true);
+    let contacts = contact_forces(part, fingers, radius_mm);
+    let (closure, quality, _) = certify_contacts(part, fingers, &contacts, radius_mm, true);
     (closure, quality)
 }
 
-/// [`certify`], the quality's sensitivity and ε only `with_quality` (a
-/// search that only asks whether the part is held skips them).
+/// [`certify`] for the fingers' [`contact_forces`], found already, the
+/// quality's sensitivity and ε only `with_quality` (a search that only
+/// asks whether the part is held skips them); also the eigenvalues of the planar wrenches' Gram matrix Σ w wᵀ (the
+/// squared singular values of W).
 #[allow(clippy::type_complexity)]
-fn certify_with(
+fn certify_contacts(
     part: &PartModel,
     fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
     radius_mm: f64,
     with_quality: bool,
-) -> (Closure, GraspQuality, Vec<(Point2<f64>, Vector2<f64>)>) {
+) -> (Closure, GraspQuality, Vector3<f64>) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
-    let contacts = contact_forces(part, fingers, radius_mm);
-    let w = wrenches(&contacts, o, length);
+    let w = wrenches(contacts, o, length);
     let mut gram = Matrix3::zeros();
     for wi in &w {
         gram += wi * wi.transpose();
@@ -581,7 +590,7 @@ fn certify_with(
     if !first_order && rank == 2 && margin > MIN_MARGIN {
         let imin = eig.eigenvalues.imin();
         let xi: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
-        curvature_form = curvature_form_along(part, fingers, &contacts, &weights, xi, o, length, radius_mm);
+        curvature_form = curvature_form_along(part, fingers, contacts, &weights, xi, o, length, radius_mm);
         free_twist = Some(xi);
     }
     let second_order = !first_order && free_twist.is_some() && curvature_form < -MIN_CURVATURE_FORM_PER_MM;
@@ -590,7 +599,7 @@ fn certify_with(
         // number JSON carries, should the grasp be sent).
         0.0
     } else if first_order {
-        sensitivity(part, fingers, &contacts, &gram, o, length)
+        sensitivity(part, fingers, contacts, &gram, o, length)
     } else if second_order {
         second_order_sensitivity(part, fingers, free_twist.unwrap_or_default(), o, length, curvature_form)
     } else {
@@ -633,7 +642,7 @@ fn certify_with(
             convergent_region_mm: 0.0,
             convergent_region_z_mm: 0.0,
         },
-        contacts,
+        eig.eigenvalues,
     )
 }
 
@@ -845,6 +854,7 @@ fn vgroove_from_plane(
     planar_second_order: bool,
     planar_rank: usize,
     planar_margin: f64,
+    planar_gram: &Vector3<f64>,
 ) -> Option<(bool, usize)> {
     if contacts.is_empty() {
         return Some((false, 0));
@@ -873,7 +883,8 @@ fn vgroove_from_plane(
     let gram_values = |cols: &[Vector3<f64>]| {
         cols.iter().fold(Matrix3::zeros(), |g, c| g + c * c.transpose()).symmetric_eigenvalues()
     };
-    let (in_gram, out_gram) = (gram_values(&in_plane), gram_values(&out_of_plane));
+    // P is sin β times the planar W: its Gram matrix sin² β times W's.
+    let (in_gram, out_gram) = (planar_gram * (sin * sin), gram_values(&out_of_plane));
     let top_squared = in_gram.max().max(out_gram.max()).max(1e-300);
     let top = top_squared.sqrt();
     let rank_of = |cols: &[Vector3<f64>], gram: &Vector3<f64>| {
@@ -922,18 +933,33 @@ pub fn certify_grasp_with(
     included_angle_rad: f64,
     with_quality: bool,
 ) -> (Closure, GraspQuality) {
-    let (mut closure, quality, contacts) = certify_with(part, fingers, radius_mm, with_quality);
+    let contacts = contact_forces(part, fingers, radius_mm);
+    certify_grasp_given(part, fingers, &contacts, radius_mm, included_angle_rad, with_quality)
+}
+
+/// [`certify_grasp_with`] for the fingers' [`contact_forces`], found
+/// already (see [`merged_contacts`]).
+pub(crate) fn certify_grasp_given(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    radius_mm: f64,
+    included_angle_rad: f64,
+    with_quality: bool,
+) -> (Closure, GraspQuality) {
+    let (mut closure, quality, planar_gram) = certify_contacts(part, fingers, contacts, radius_mm, with_quality);
     if closure.holds() {
         let (closed, rank) = vgroove_from_plane(
             part,
             fingers,
-            &contacts,
+            contacts,
             included_angle_rad,
             closure.second_order,
             closure.rank,
             quality.lp_margin,
+            &planar_gram,
         )
-        .unwrap_or_else(|| vgroove_closed(part, fingers, &contacts, included_angle_rad, closure.second_order));
+        .unwrap_or_else(|| vgroove_closed(part, fingers, contacts, included_angle_rad, closure.second_order));
         closure.first_order_3d = closed;
         closure.rank_3d = rank;
     }
@@ -1056,13 +1082,17 @@ mod tests {
             let rows: Vec<Vec<f64>> =
                 wrenches(&contacts, o, length).iter().map(|v| v.iter().copied().collect()).collect();
             let (margin, _, rank) = closure_margin_ranked(&rows, PLANAR_RANK_TOL, 0, false);
+            let gram = wrenches(&contacts, o, length)
+                .iter()
+                .fold(Matrix3::zeros(), |g, w| g + w * w.transpose())
+                .symmetric_eigenvalues();
             if rank < 2 || margin <= MIN_MARGIN {
                 continue;
             }
             let angle = if compared % 4 == 0 { std::f64::consts::PI } else { rng.gen_range(0.3..2.5) };
             let planar_second_order = rank == 2;
             let Some(from_plane) =
-                vgroove_from_plane(&part, &fingers, &contacts, angle, planar_second_order, rank, margin)
+                vgroove_from_plane(&part, &fingers, &contacts, angle, planar_second_order, rank, margin, &gram)
             else {
                 unanswered += 1;
                 continue;

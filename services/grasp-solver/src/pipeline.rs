@@ -334,7 +334,7 @@ pub(crate) fn finish(
             }
         }
         let pts: Vec<(Point2<f64>, usize)> = idx.iter().map(|&i| points[i]).collect();
-        let mut g = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts);
+        let (mut g, contacts) = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts);
         // The seed's V grooves hold an edge whose sheet meets the fingers at
         // less than half the included angle (bent parts).
         let limit = req.groove_included_angle_rad / 2.0;
@@ -388,9 +388,10 @@ pub(crate) fn finish(
             }
             continue;
         }
-        let (closure, quality) = crate::certify::certify_grasp_with(
+        let (closure, quality) = crate::certify::certify_grasp_given(
             part,
             &g.fingers,
+            &contacts,
             req.finger_radius_mm,
             req.groove_included_angle_rad,
             needs.quality,
@@ -585,26 +586,31 @@ fn prediction_order(g: &Grasp, gripper: GripperKinematics) -> f64 {
     }
 }
 
-/// Contact points of a finger of radius r centred at `c`: the closest points
-/// of the loop's edges that lie at distance r (two in a wedge corner).
-fn contacts_of(part: &PartModel, loop_index: usize, c: Point2<f64>, r: f64) -> Vec<Point2<f64>> {
+/// Contact points of a finger of radius r: the closest points of the loop's
+/// edges that lie at distance r (two in a wedge corner), from its
+/// [`crate::certify::contacts_at`].
+fn contact_points(found: &[(Point2<f64>, Vector2<f64>)]) -> Vec<Point2<f64>> {
     let mut out: Vec<Point2<f64>> = Vec::new();
-    for (q, _) in crate::certify::contacts_at(part, loop_index, c, r) {
+    for (q, _) in found {
         if out.iter().all(|o| (o - q).norm() > 1e-6) {
-            out.push(q);
+            out.push(*q);
         }
     }
     out
 }
 
+/// The grasp of finger centres `pts` (a candidate of rank `rank`), and its
+/// contacts with their forces for the certification
+/// ([`crate::certify::contact_forces`], found once for both).
 fn make_grasp(
     part: &PartModel,
     req: &SolveRequest,
     rank: usize,
     perimeter: f64,
     pts: &[(Point2<f64>, usize)],
-) -> Grasp {
+) -> (Grasp, Vec<(Point2<f64>, Vector2<f64>)>) {
     let n = pts.len();
+    let mut forces = Vec::with_capacity(n);
     let centroid = Point2::from(pts.iter().map(|p| p.0.coords).sum::<Vector2<f64>>() / n as f64);
     let sign = req.mode.sign();
     let fingers = (0..n)
@@ -618,7 +624,9 @@ fn make_grasp(
                 a += (c - pts[j].0).normalize();
             }
             let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
-            let contacts_mm = contacts_of(part, li, c, req.finger_radius_mm);
+            let found = crate::certify::contacts_at(part, li, c, req.finger_radius_mm);
+            let contacts_mm = contact_points(&found);
+            forces.push(found);
             let height_mm = match (part.loops.get(li), contacts_mm.first()) {
                 (Some(l), Some(q)) => l.sheet_height_near(q),
                 _ => 0.0,
@@ -631,7 +639,7 @@ fn make_grasp(
         Translation3::new(centroid.x, centroid.y, 0.0),
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), x.y.atan2(x.x)),
     );
-    Grasp {
+    let grasp = Grasp {
         rank,
         mode: req.mode,
         fingers,
@@ -641,5 +649,6 @@ fn make_grasp(
         quality: Default::default(),
         gripper_in_part,
         prediction: None,
-    }
+    };
+    (grasp, crate::certify::merged_contacts(forces))
 }
