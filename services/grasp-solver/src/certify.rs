@@ -94,10 +94,20 @@ pub fn contacts_at(
     radius_mm: f64,
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let Some(lp) = part.loops.get(loop_index) else { return Vec::new() };
+    let elements: Vec<crate::curve::Element> = lp.pieces().into_iter().map(crate::curve::Element::from).collect();
+    contacts_on(&elements, c, radius_mm)
+}
+
+/// [`contacts_at`] on the loop's pieces as curve elements, found already
+/// (a search that certifies many grasps on one part finds them once).
+pub(crate) fn contacts_on(
+    elements: &[crate::curve::Element],
+    c: Point2<f64>,
+    radius_mm: f64,
+) -> Vec<(Point2<f64>, Vector2<f64>)> {
     // (point, force, gap): the gap decides between near-duplicates below.
-    let mut out: Vec<(Point2<f64>, Vector2<f64>, f64)> = Vec::new();
-    for piece in lp.pieces() {
-        let e = crate::curve::Element::from(piece);
+    let mut out: Vec<(Point2<f64>, Vector2<f64>, f64)> = Vec::with_capacity(2);
+    for e in elements {
         let (s, q) = e.closest(&c);
         let d = (q - c).norm();
         let gap = (d - radius_mm).abs();
@@ -921,6 +931,18 @@ pub fn certify_grasp(
 /// without the quality numbers.
 pub fn holds(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64, included_angle_rad: f64) -> bool {
     let closure = certify_grasp_with(part, fingers, radius_mm, included_angle_rad, false).0;
+    closure.holds() && closure.first_order_3d
+}
+
+/// [`holds`] for the fingers' [`contact_forces`], found already.
+pub(crate) fn holds_given(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    radius_mm: f64,
+    included_angle_rad: f64,
+) -> bool {
+    let closure = certify_grasp_given(part, fingers, contacts, radius_mm, included_angle_rad, false).0;
     closure.holds() && closure.first_order_3d
 }
 

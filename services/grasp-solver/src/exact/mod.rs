@@ -260,6 +260,9 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
     queue.sort_by(|a, b| a.perimeter.total_cmp(&b.perimeter));
     let mut out = Vec::new();
     let (mut held_count, mut best_held) = (0usize, None::<f64>);
+    // Every loop's pieces as curve elements, once for all the tests below.
+    let elements: Vec<Vec<Element>> =
+        part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
     while let Some(c) = queue.pop() {
         if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
             out.push(c);
@@ -272,7 +275,7 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
             out.push(c);
             continue;
         };
-        let is_held = |p: &[Point2<f64>; 3]| held(part, p, c.loops, req);
+        let is_held = |p: &[Point2<f64>; 3]| held(part, &elements, p, c.loops, req);
         if is_held(&c.pts) {
             held_count += 1;
             best_held.get_or_insert(c.perimeter);
@@ -295,7 +298,13 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
 
 /// The certification of [`crate::pipeline::finish`] (planar, then the
 /// V-groove contacts in 3-D) for finger centres `p`.
-fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRequest) -> bool {
+fn held(
+    part: &PartModel,
+    elements: &[Vec<Element>],
+    p: &[Point2<f64>; 3],
+    loops: [usize; 3],
+    req: &SolveRequest,
+) -> bool {
     let fingers: Vec<rfa_shared::msg::FingerPlan> = (0..3)
         .map(|i| rfa_shared::msg::FingerPlan {
             centre_mm: p[i],
@@ -305,5 +314,10 @@ fn held(part: &PartModel, p: &[Point2<f64>; 3], loops: [usize; 3], req: &SolveRe
             height_mm: 0.0,
         })
         .collect();
-    crate::certify::holds(part, &fingers, req.finger_radius_mm, req.groove_included_angle_rad)
+    let contacts = crate::certify::merged_contacts(fingers.iter().map(|f| {
+        elements
+            .get(f.loop_index)
+            .map_or_else(Vec::new, |e| crate::certify::contacts_on(e, f.centre_mm, req.finger_radius_mm))
+    }));
+    crate::certify::holds_given(part, &fingers, &contacts, req.finger_radius_mm, req.groove_included_angle_rad)
 }
