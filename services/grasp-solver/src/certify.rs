@@ -27,8 +27,8 @@
 //! sheet's edge corners (z = ±t/2) on the groove's flanks, their normals
 //! tilted out of the plane by 90° − β (β half the included angle); the
 //! 6-D unit wrenches must have rank 6 and a strictly positive balance (the
-//! same LP in six rows). A grasp's certification takes both from the
-//! plane ([`vgroove_from_plane`]): paired top and bottom, the V-groove W
+//! same LP in six rows). [`certify_grasp`] takes both from the
+//! plane (`vgroove_from_plane`): paired top and bottom, the V-groove W
 //! is block diagonal, its margin half the planar one.
 //!
 //! Second order ([`certify`]): three fingers on smooth edges (fillets, round
