@@ -252,6 +252,7 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
         let towards = directions(&features[j].bbox(), &(centre, centre), 1e-6);
         overlaps(angles, if far { negate(towards) } else { towards })
     };
+    let starts = starts(features, &lens, base, unknowns);
     for branches in 0..(1usize << branchy.len()) {
         let far: [bool; 3] =
             std::array::from_fn(|i| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0));
@@ -259,7 +260,7 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
             continue;
         }
         let system = RuleSystem { features, rules, unknowns, followers, placed, far };
-        for start in starts(features, &lens, base, unknowns) {
+        for start in starts.iter() {
             let Some(mut x) = newton(&system, &lens, start) else { continue };
             let tol = 1e-9;
             if (0..3).any(|i| rules[i].is_some() && (x[i] < -tol || x[i] > lens[i] + tol)) {
@@ -393,34 +394,49 @@ impl RuleSystem<'_> {
 /// Newton's starts: `base` with each unknown at one, two or three points of
 /// its element (arcs beyond a quarter turn can hold two roots of a foot or
 /// an extremum, beyond a half turn three).
-fn starts(features: &[Feature; 3], lens: &[f64; 3], base: [f64; 3], unknowns: &[usize]) -> Vec<[f64; 3]> {
-    let starts_of = |i: usize| -> Vec<f64> {
+fn starts(features: &[Feature; 3], lens: &[f64; 3], base: [f64; 3], unknowns: &[usize]) -> Starts {
+    let starts_of = |i: usize| -> ([f64; 3], usize) {
         match features[i] {
             Feature::Element { e: Element::Arc { sweep_rad, .. }, .. } if sweep_rad.abs() > std::f64::consts::PI => {
-                vec![lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0]
+                ([lens[i] / 6.0, lens[i] / 2.0, lens[i] * 5.0 / 6.0], 3)
             }
             Feature::Element { e: Element::Arc { sweep_rad, .. }, .. }
                 if sweep_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-9 =>
             {
-                vec![lens[i] * 0.25, lens[i] * 0.75]
+                ([lens[i] * 0.25, lens[i] * 0.75, 0.0], 2)
             }
-            _ => vec![lens[i] * 0.5],
+            _ => ([lens[i] * 0.5, 0.0, 0.0], 1),
         }
     };
-    let mut starts: Vec<[f64; 3]> = vec![base];
+    // Each unknown's starts in turn, the earlier unknowns' varying slowest.
+    let mut out = Starts { points: [base; 27], count: 1 };
     for &i in unknowns {
-        starts = starts
-            .into_iter()
-            .flat_map(|s| {
-                starts_of(i).into_iter().map(move |v| {
-                    let mut x = s;
-                    x[i] = v;
-                    x
-                })
-            })
-            .collect();
+        let (values, n) = starts_of(i);
+        let mut next = Starts { points: [base; 27], count: 0 };
+        for s in &out.points[..out.count] {
+            for &v in &values[..n] {
+                let mut x = *s;
+                x[i] = v;
+                next.points[next.count] = x;
+                next.count += 1;
+            }
+        }
+        out = next;
     }
-    starts
+    out
+}
+
+/// Newton's starts ([`starts`]): at most three per unknown, three unknowns,
+/// on the stack (this runs for every rule choice of every triple).
+struct Starts {
+    points: [[f64; 3]; 27],
+    count: usize,
+}
+
+impl Starts {
+    fn iter(&self) -> impl Iterator<Item = [f64; 3]> + '_ {
+        self.points[..self.count].iter().copied()
+    }
 }
 
 /// Newton's method on `system` from `start`: the three arc lengths at the
