@@ -153,26 +153,35 @@ fn the_parallel_jaw_orders_the_plates_grasps_by_their_predicted_error() {
 }
 
 /// A solve that asks only for the measures its ranking needs (`metrics =
-/// ranking`) returns the same grasps in the same order, certified alike,
-/// without predictions or convergent regions, on the shipped parts with
-/// either gripper; ordered by prediction it still predicts every grasp
-/// (the order needs them).
+/// ranking`) returns the same grasps in the same order, certified alike
+/// (the exact solver then takes the closure tests of its search instead of
+/// certifying again), without predictions or convergent regions, on every
+/// shipped part, both modes and criteria, with either gripper; ordered by
+/// prediction it still predicts every grasp (the order needs them).
 #[test]
 fn a_solve_with_only_the_rankings_measures_returns_the_same_grasps() {
     use rfa_shared::config::GripperKinematics;
-    use rfa_shared::msg::{Metrics, SolveRequest};
+    use rfa_shared::msg::{GraspMode, Metrics, SolutionCriterion, SolveRequest};
     let config = ConfigDir::load(support::config_dir()).unwrap();
-    for part in ["plate", "bent-bracket"] {
+    let mut compared = 0;
+    for part in ["plate", "bent-bracket", "bracket", "cover", "gusset", "panel"] {
         let part = rfa_geometry::load_descriptor(&config.root.join(format!("parts/{part}.toml"))).unwrap();
-        for gripper in [GripperKinematics::Independent, GripperKinematics::ParallelJaw] {
+        for (gripper, mode, criterion) in [GripperKinematics::Independent, GripperKinematics::ParallelJaw]
+            .into_iter()
+            .flat_map(|g| [GraspMode::InsideOut, GraspMode::OutsideIn].map(move |m| (g, m)))
+            .flat_map(|(g, m)| {
+                [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter].map(move |c| (g, m, c))
+            })
+        {
             let mut cfg = config.cell.gripper.clone();
             cfg.kinematics = gripper;
-            let req = cfg.solve_request(part.id.clone());
+            let req = SolveRequest { mode, criterion, ..cfg.solve_request(part.id.clone()) };
             let Ok((with, _)) = rfa_grasp_solver::solve_with(&part, &req) else { continue };
+            compared += 1;
             let (without, _) =
                 rfa_grasp_solver::solve_with(&part, &SolveRequest { metrics: Metrics::Ranking, ..req.clone() })
                     .unwrap();
-            let at = format!("{} with {gripper:?}", part.id);
+            let at = format!("{} with {gripper:?}, {mode:?}, {criterion:?}", part.id);
             assert!(with.iter().all(|g| g.prediction.is_some()), "{at}");
             assert!(without.iter().all(|g| g.prediction.is_none() && g.quality.convergent_region_mm == 0.0), "{at}");
             // What is left out is 0, not NaN, so the reply crosses the bus.
@@ -192,6 +201,7 @@ fn a_solve_with_only_the_rankings_measures_returns_the_same_grasps() {
             assert!(ordered.iter().all(|g| g.prediction.is_some()), "{at}, ordered by prediction");
         }
     }
+    assert!(compared >= 24, "only {compared} solves found grasps");
 }
 
 /// The parallel jaw's play (each jaw off its line across its axis, the

@@ -174,7 +174,14 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
         part,
         req,
         &curves,
-        Search { started, searched: rfa_shared::msg::Searched::Samples(n), points: &points, found, rejected },
+        Search {
+            started,
+            searched: rfa_shared::msg::Searched::Samples(n),
+            points: &points,
+            found,
+            rejected,
+            certified: Default::default(),
+        },
     )
 }
 

@@ -936,18 +936,6 @@ pub fn holds(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64, included_
     closure.holds() && closure.first_order_3d
 }
 
-/// [`holds`] for the fingers' [`contact_forces`], found already.
-pub(crate) fn holds_given(
-    part: &PartModel,
-    fingers: &[FingerPlan],
-    contacts: &[(Point2<f64>, Vector2<f64>)],
-    radius_mm: f64,
-    included_angle_rad: f64,
-) -> bool {
-    let closure = certify_grasp_given(part, fingers, contacts, radius_mm, included_angle_rad, false).0;
-    closure.holds() && closure.first_order_3d
-}
-
 /// [`certify_grasp`], the quality numbers (sensitivity, Ferrari-Canny ε)
 /// only `with_quality` (else 0).
 pub fn certify_grasp_with(

@@ -17,7 +17,9 @@
 use crate::curve::{CentreCurve, OffsetError};
 use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector2, Vector3};
 use rfa_shared::config::GripperKinematics;
-use rfa_shared::msg::{FingerPlan, Grasp, GraspMode, GraspOrder, Metrics, RejectedGrasp, Searched, SolveRequest};
+use rfa_shared::msg::{
+    Closure, FingerPlan, Grasp, GraspMode, GraspOrder, GraspQuality, Metrics, RejectedGrasp, Searched, SolveRequest,
+};
 use rfa_shared::part::{LoopKind, PartModel};
 use std::time::Instant;
 
@@ -270,6 +272,11 @@ pub(crate) struct Search<'a> {
     pub found: Vec<(f64, Vec<usize>)>,
     /// Tuples step 4 rejected, with the reason.
     pub rejected: Vec<(f64, Vec<usize>, &'static str)>,
+    /// Found tuples the search certified already, without the quality
+    /// numbers (its closure tests are [`crate::certify::certify_grasp`]'s on
+    /// the same fingers and contacts): taken as they are where a solve
+    /// needs no quality numbers ([`Metrics::Ranking`]), not certified twice.
+    pub certified: std::collections::HashMap<Vec<usize>, (Closure, GraspQuality)>,
 }
 
 /// Which of a kept grasp's measures a solve computes ([`Metrics`]).
@@ -302,7 +309,7 @@ pub(crate) fn finish(
     curves: &[CentreCurve],
     search: Search,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
-    let Search { started, searched, points, mut found, mut rejected } = search;
+    let Search { started, searched, points, mut found, mut rejected, certified } = search;
     let needs = Needs::of(req);
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
@@ -388,14 +395,17 @@ pub(crate) fn finish(
             }
             continue;
         }
-        let (closure, quality) = crate::certify::certify_grasp_given(
-            part,
-            &g.fingers,
-            &contacts,
-            req.finger_radius_mm,
-            req.groove_included_angle_rad,
-            needs.quality,
-        );
+        let (closure, quality) = match certified.get(idx).filter(|_| !needs.quality) {
+            Some(known) => known.clone(),
+            None => crate::certify::certify_grasp_given(
+                part,
+                &g.fingers,
+                &contacts,
+                req.finger_radius_mm,
+                req.groove_included_angle_rad,
+                needs.quality,
+            ),
+        };
         if !closure.holds() {
             if not_closed.len() < REJECTED_KEPT {
                 not_closed.push(RejectedGrasp {

@@ -70,7 +70,7 @@
 use crate::curve::{CentreCurve, Element};
 use crate::pipeline::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
-use rfa_shared::msg::{Grasp, SolutionCriterion, SolveRequest};
+use rfa_shared::msg::{Closure, Grasp, GraspQuality, SolutionCriterion, SolveRequest};
 use rfa_shared::part::PartModel;
 use std::time::Instant;
 
@@ -138,7 +138,13 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                     continue;
                 }
                 best = best.max(perimeter);
-                cands.push(Candidate { perimeter, pts, loops: idx.map(|i| set.feats[i].loop_index()), walk });
+                cands.push(Candidate {
+                    perimeter,
+                    pts,
+                    loops: idx.map(|i| set.feats[i].loop_index()),
+                    walk,
+                    certified: None,
+                });
             }
         }
     };
@@ -166,12 +172,17 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         let (kept, rejected) = filter.into_parts();
         let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
         let mut found = Vec::new();
+        let mut certified = std::collections::HashMap::new();
         for c in lazily_held(part, req, &kept, sign) {
             let base = points.len();
             for m in 0..3 {
                 points.push((c.pts[m], c.loops[m]));
             }
-            found.push((c.perimeter, vec![base, base + 1, base + 2]));
+            let idx = vec![base, base + 1, base + 2];
+            if let Some(known) = c.certified {
+                certified.insert(idx.clone(), known);
+            }
+            found.push((c.perimeter, idx));
         }
         let search = Search {
             started,
@@ -179,6 +190,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
             points: &points,
             found,
             rejected,
+            certified,
         };
         let result = finish(part, req, &curves, search);
         // The bound pruned below the fraction of the best *candidate*; when
@@ -233,6 +245,7 @@ fn corner_triples(set: &FeatureSet) -> Vec<Candidate> {
                     pts,
                     loops: [corners[a].1, corners[b].1, corners[c].1],
                     walk: None,
+                    certified: None,
                 });
             }
         }
@@ -247,6 +260,8 @@ struct Candidate {
     pts: [Point2<f64>; 3],
     loops: [usize; 3],
     walk: Option<Walk>,
+    /// The closure test's certification, where [`lazily_held`] found it held.
+    certified: Option<(Closure, GraspQuality)>,
 }
 
 /// The candidates worth certifying, best perimeter first. A triple on a
@@ -275,17 +290,29 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
             out.push(c);
             continue;
         };
-        let is_held = |p: &[Point2<f64>; 3]| held(part, &elements, p, c.loops, req);
+        // The last held triple's certification, for `finish` to take.
+        let last_held = std::cell::RefCell::new(None);
+        let is_held = |p: &[Point2<f64>; 3]| {
+            let found = certified(part, &elements, p, c.loops, req);
+            let holds = found.0.holds() && found.0.first_order_3d;
+            if holds {
+                *last_held.borrow_mut() = Some((*p, found));
+            }
+            holds
+        };
+        let known = |p: &[Point2<f64>; 3]| last_held.borrow().as_ref().filter(|(q, _)| q == p).map(|(_, k)| k.clone());
         if is_held(&c.pts) {
             held_count += 1;
             best_held.get_or_insert(c.perimeter);
-            out.push(c);
+            let certified = known(&c.pts);
+            out.push(Candidate { certified, ..c });
             continue;
         }
         let walked = walk_until_held(&walk, req.criterion, sign, &is_held);
         match walked {
             Some(p) => {
-                let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None };
+                let certified = known(&p);
+                let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None, certified };
                 let at = queue.partition_point(|x| x.perimeter < moved.perimeter);
                 queue.insert(at, moved);
             }
@@ -297,14 +324,15 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
 }
 
 /// The certification of [`crate::pipeline::finish`] (planar, then the
-/// V-groove contacts in 3-D) for finger centres `p`.
-fn held(
+/// V-groove contacts in 3-D), without the quality numbers, for finger
+/// centres `p`.
+fn certified(
     part: &PartModel,
     elements: &[Vec<Element>],
     p: &[Point2<f64>; 3],
     loops: [usize; 3],
     req: &SolveRequest,
-) -> bool {
+) -> (Closure, GraspQuality) {
     let fingers: Vec<rfa_shared::msg::FingerPlan> = (0..3)
         .map(|i| rfa_shared::msg::FingerPlan {
             centre_mm: p[i],
@@ -319,5 +347,12 @@ fn held(
             .get(f.loop_index)
             .map_or_else(Vec::new, |e| crate::certify::contacts_on(e, f.centre_mm, req.finger_radius_mm))
     }));
-    crate::certify::holds_given(part, &fingers, &contacts, req.finger_radius_mm, req.groove_included_angle_rad)
+    crate::certify::certify_grasp_given(
+        part,
+        &fingers,
+        &contacts,
+        req.finger_radius_mm,
+        req.groove_included_angle_rad,
+        false,
+    )
 }
