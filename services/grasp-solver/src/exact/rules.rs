@@ -408,34 +408,36 @@ fn starts(features: &[Feature; 3], lens: &[f64; 3], base: [f64; 3], unknowns: &[
             _ => ([lens[i] * 0.5, 0.0, 0.0], 1),
         }
     };
-    // Each unknown's starts in turn, the earlier unknowns' varying slowest.
-    let mut out = Starts { points: [base; 27], count: 1 };
-    for &i in unknowns {
-        let (values, n) = starts_of(i);
-        let mut next = Starts { points: [base; 27], count: 0 };
-        for s in &out.points[..out.count] {
-            for &v in &values[..n] {
-                let mut x = *s;
-                x[i] = v;
-                next.points[next.count] = x;
-                next.count += 1;
-            }
-        }
-        out = next;
+    let mut out = Starts { base, unknowns: [0; 3], values: [[0.0; 3]; 3], counts: [1; 3], n: unknowns.len() };
+    for (slot, &i) in unknowns.iter().enumerate() {
+        out.unknowns[slot] = i;
+        (out.values[slot], out.counts[slot]) = starts_of(i);
     }
     out
 }
 
-/// Newton's starts ([`starts`]): at most three per unknown, three unknowns,
-/// on the stack (this runs for every rule choice of every triple).
+/// Newton's starts ([`starts`]): every combination of each unknown's one
+/// to three values, the earlier unknowns varying slowest; made as they are
+/// asked for (this runs for every rule choice of every triple).
 struct Starts {
-    points: [[f64; 3]; 27],
-    count: usize,
+    base: [f64; 3],
+    unknowns: [usize; 3],
+    values: [[f64; 3]; 3],
+    counts: [usize; 3],
+    n: usize,
 }
 
 impl Starts {
     fn iter(&self) -> impl Iterator<Item = [f64; 3]> + '_ {
-        self.points[..self.count].iter().copied()
+        let total: usize = self.counts[..self.n].iter().product();
+        (0..total).map(move |k| {
+            let (mut x, mut rest) = (self.base, k);
+            for slot in (0..self.n).rev() {
+                x[self.unknowns[slot]] = self.values[slot][rest % self.counts[slot]];
+                rest /= self.counts[slot];
+            }
+            x
+        })
     }
 }
 
