@@ -271,6 +271,11 @@ enum Joint {
 }
 
 impl CentreCurve {
+    /// The curve's length (mm): its elements' lengths summed.
+    pub fn length_mm(&self) -> f64 {
+        self.elements.iter().map(Element::len).sum()
+    }
+
     /// Builds the centre curve of `lp` for fingers of radius `r` (mm).
     ///
     /// Errors: [`OffsetError::TooTight`] when the loop has no room for the
@@ -707,7 +712,7 @@ mod tests {
         let c = CentreCurve::build(&rounded_square_hole(40.0, 5.0, 8), 1, 3.0).unwrap();
         assert!(c.corners.is_empty(), "{:?}", c.corners);
         assert_eq!(c.elements.iter().filter(|e| e.is_arc()).count(), 4);
-        let perimeter: f64 = c.elements.iter().map(Element::len).sum();
+        let perimeter = c.length_mm();
         // Four lines of 40 − 2·5 and four quarter circles of radius 2.
         assert!((perimeter - (4.0 * 30.0 + std::f64::consts::TAU * 2.0)).abs() < 1e-9, "{perimeter}");
         for e in &c.elements {
@@ -726,7 +731,7 @@ mod tests {
         // single steps does (within one step).
         use rand::{Rng, SeedableRng};
         let c = CentreCurve::build(&rounded_square_hole(40.0, 5.0, 8), 1, 3.0).unwrap();
-        let total: f64 = c.elements.iter().map(Element::len).sum();
+        let total = c.length_mm();
         let point_at = |mut s: f64| {
             s = s.rem_euclid(total);
             for e in &c.elements {
@@ -810,7 +815,7 @@ mod tests {
         );
         let c = CentreCurve::build(&outer, 0, 1.0).unwrap();
         assert!(c.corners.is_empty());
-        let perimeter: f64 = c.elements.iter().map(Element::len).sum();
+        let perimeter = c.length_mm();
         assert!((perimeter - (40.0 + std::f64::consts::TAU)).abs() < 1e-9, "{perimeter}");
         let mut hole = PartLoop::new(
             LoopKind::Hole,

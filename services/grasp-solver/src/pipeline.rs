@@ -445,10 +445,7 @@ pub(crate) fn finish(
                 // along the approach its layout gave it above.
                 GripperKinematics::ParallelJaw => {
                     let approaches: Vec<Vector2<f64>> = g.fingers.iter().map(|f| f.approach).collect();
-                    let half_curve = own
-                        .iter()
-                        .map(|c| c.elements.iter().map(crate::curve::Element::len).sum::<f64>() / 2.0)
-                        .fold(f64::INFINITY, f64::min);
+                    let half_curve = own.iter().map(|c| c.length_mm() / 2.0).fold(f64::INFINITY, f64::min);
                     crate::curve::jaw_convergent_region_mm(&own, &centres, &approaches, CONVERGENCE_STEP_MM, half_curve)
                 }
                 GripperKinematics::Independent => {
