@@ -566,14 +566,20 @@ pub const SECOND_ORDER_QUOTE_MM: f64 = 0.1;
 /// and for the second order 3 gap evaluations per finger.
 pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Closure, GraspQuality) {
     let contacts = contact_forces(part, fingers, radius_mm);
-    let (closure, quality, _) = certify_contacts(part, fingers, &contacts, radius_mm, true);
+    let (closure, quality, _) = certify_contacts(part, fingers, &contacts, radius_mm, true, true);
     (closure, quality)
 }
 
 /// [`certify`] for the fingers' [`contact_forces`], found already, the
 /// quality's sensitivity and ε only `with_quality` (a search that only
-/// asks whether the part is held skips them); also the eigenvalues of the planar wrenches' Gram matrix Σ w wᵀ (the
-/// squared singular values of W).
+/// asks whether the part is held skips them); also the eigenvalues of the
+/// planar wrenches' Gram matrix Σ w wᵀ (the squared singular values of W).
+///
+/// Without `explain` (a search's closure test, which keeps only grasps
+/// that hold) a grasp that does not hold gets no reason, and two that
+/// cannot hold skip the margin's LP: rank 3 with three contacts (W square
+/// and, above the conditioning limit, invertible: only c = 0 balances)
+/// and rank 3 below the conditioning limit. The verdict is the same.
 #[allow(clippy::type_complexity)]
 fn certify_contacts(
     part: &PartModel,
@@ -581,6 +587,7 @@ fn certify_contacts(
     contacts: &[(Point2<f64>, Vector2<f64>)],
     radius_mm: f64,
     with_quality: bool,
+    explain: bool,
 ) -> (Closure, GraspQuality, Vector3<f64>) {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
@@ -594,8 +601,13 @@ fn certify_contacts(
     let (mn, mx) = (eig.eigenvalues.min().max(0.0).sqrt(), eig.eigenvalues.max().max(0.0).sqrt());
     let ratio = if mx > 0.0 { mn / mx } else { 0.0 };
     let rank = eig.eigenvalues.iter().filter(|e| e.max(0.0).sqrt() > PLANAR_RANK_TOL * mx.max(1e-300)).count();
+    // Never held (see the doc): rank 3 rules out the second order, and the
+    // first needs the conditioning and, with three contacts, a null space
+    // that a W conditioned that well does not have.
+    let never = rank == 3 && (ratio <= MIN_SINGULAR_RATIO || w.len() == 3);
     // The weights serve only the second-order test (rank 2).
-    let (margin, weights) = if rank >= 2 { closure_margin(&w, rank == 2) } else { (0.0, Vec::new()) };
+    let (margin, weights) =
+        if rank >= 2 && (explain || !never) { closure_margin(&w, rank == 2) } else { (0.0, Vec::new()) };
     let first_order = rank == 3 && margin > MIN_MARGIN && ratio > MIN_SINGULAR_RATIO;
     let mut curvature_form = 0.0;
     let mut free_twist = None;
@@ -617,7 +629,7 @@ fn certify_contacts(
     } else {
         f64::INFINITY
     };
-    let reason = if first_order || second_order {
+    let reason = if first_order || second_order || !explain {
         None
     } else if rank == 3 && margin > MIN_MARGIN {
         Some(format!(
@@ -946,11 +958,12 @@ pub fn certify_grasp_with(
     with_quality: bool,
 ) -> (Closure, GraspQuality) {
     let contacts = contact_forces(part, fingers, radius_mm);
-    certify_grasp_given(part, fingers, &contacts, radius_mm, included_angle_rad, with_quality)
+    certify_grasp_given(part, fingers, &contacts, radius_mm, included_angle_rad, with_quality, true)
 }
 
 /// [`certify_grasp_with`] for the fingers' [`contact_forces`], found
-/// already (see [`merged_contacts`]).
+/// already (see [`merged_contacts`]); without `explain` a grasp that does
+/// not hold gets no reason (see `certify_contacts`).
 pub(crate) fn certify_grasp_given(
     part: &PartModel,
     fingers: &[FingerPlan],
@@ -958,8 +971,10 @@ pub(crate) fn certify_grasp_given(
     radius_mm: f64,
     included_angle_rad: f64,
     with_quality: bool,
+    explain: bool,
 ) -> (Closure, GraspQuality) {
-    let (mut closure, quality, planar_gram) = certify_contacts(part, fingers, contacts, radius_mm, with_quality);
+    let (mut closure, quality, planar_gram) =
+        certify_contacts(part, fingers, contacts, radius_mm, with_quality, explain);
     if closure.holds() {
         let (closed, rank) = vgroove_from_plane(
             part,

@@ -404,6 +404,7 @@ pub(crate) fn finish(
                 req.finger_radius_mm,
                 req.groove_included_angle_rad,
                 needs.quality,
+                true,
             ),
         };
         if !closure.holds() {

@@ -325,7 +325,8 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
 
 /// The certification of [`crate::pipeline::finish`] (planar, then the
 /// V-groove contacts in 3-D), without the quality numbers, for finger
-/// centres `p`.
+/// centres `p`; a triple that does not hold gets no reason (only the held
+/// ones are kept).
 fn certified(
     part: &PartModel,
     elements: &[Vec<Element>],
@@ -353,6 +354,7 @@ fn certified(
         &contacts,
         req.finger_radius_mm,
         req.groove_included_angle_rad,
+        false,
         false,
     )
 }
