@@ -597,10 +597,12 @@ fn certify_contacts(
     for wi in &w {
         gram += wi * wi.transpose();
     }
-    let eig = gram.symmetric_eigen();
-    let (mn, mx) = (eig.eigenvalues.min().max(0.0).sqrt(), eig.eigenvalues.max().max(0.0).sqrt());
+    // The eigenvectors serve only the second-order test (the free twist):
+    // found there, by the same iteration, whose eigenvalues are these.
+    let values = gram.symmetric_eigenvalues();
+    let (mn, mx) = (values.min().max(0.0).sqrt(), values.max().max(0.0).sqrt());
     let ratio = if mx > 0.0 { mn / mx } else { 0.0 };
-    let rank = eig.eigenvalues.iter().filter(|e| e.max(0.0).sqrt() > PLANAR_RANK_TOL * mx.max(1e-300)).count();
+    let rank = values.iter().filter(|e| e.max(0.0).sqrt() > PLANAR_RANK_TOL * mx.max(1e-300)).count();
     // Never held (see the doc): rank 3 rules out the second order, and the
     // first needs the conditioning and, with three contacts, a null space
     // that a W conditioned that well does not have.
@@ -612,6 +614,7 @@ fn certify_contacts(
     let mut curvature_form = 0.0;
     let mut free_twist = None;
     if !first_order && rank == 2 && margin > MIN_MARGIN {
+        let eig = gram.symmetric_eigen();
         let imin = eig.eigenvalues.imin();
         let xi: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
         curvature_form = curvature_form_along(part, fingers, contacts, &weights, xi, o, length, radius_mm);
@@ -666,7 +669,7 @@ fn certify_contacts(
             convergent_region_mm: 0.0,
             convergent_region_z_mm: 0.0,
         },
-        eig.eigenvalues,
+        values,
     )
 }
 
