@@ -233,6 +233,30 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_we
 fn rank_and_null_space(w: &[Vec<f64>], dim: usize, rank_tol: f64) -> Option<(usize, nalgebra::DMatrix<f64>)> {
     use nalgebra::DMatrix;
     let m = w.len();
+    // The planar cases met most (four to six contacts: fingers in corners)
+    // on the stack; the same QR and test as below, which decides where
+    // the rank is not clearly full.
+    macro_rules! clearly_full_null_space {
+        ($d:literal, $m:literal) => {{
+            let wt = nalgebra::SMatrix::<f64, $m, $d>::from_fn(|r, c| w[r][c]);
+            let qr = wt.qr();
+            let r = qr.r();
+            let clearly_full = rank_tol <= 1e-6
+                && r.solve_upper_triangular(&nalgebra::SMatrix::<f64, $d, $d>::identity())
+                    .is_some_and(|inv| inv.iter().all(|v| v.is_finite()) && r.norm() * inv.norm() <= 1e5);
+            if clearly_full {
+                let mut q_t = nalgebra::SMatrix::<f64, $m, $m>::identity();
+                qr.q_tr_mul(&mut q_t);
+                return Some(($d, DMatrix::from_fn($m, $m - $d, |r, c| q_t[($d + c, r)])));
+            }
+        }};
+    }
+    match (dim, m) {
+        (3, 4) => clearly_full_null_space!(3, 4),
+        (3, 5) => clearly_full_null_space!(3, 5),
+        (3, 6) => clearly_full_null_space!(3, 6),
+        _ => {}
+    }
     if m > dim {
         let wm = DMatrix::from_fn(dim, m, |r, c| w[c][r]);
         let qr = wm.transpose().qr();
