@@ -151,8 +151,25 @@ pub fn wrenches(
 /// Without `with_weights` the weights may come back empty (see
 /// [`closure_margin_ranked`]).
 fn closure_margin(w: &[Vector3<f64>], with_weights: bool) -> (f64, Vec<f64>) {
-    let rows: Vec<Vec<f64>> = w.iter().map(|v| v.iter().copied().collect()).collect();
-    closure_margin_n(&rows, PLANAR_RANK_TOL, with_weights)
+    closure_margin_n(w, PLANAR_RANK_TOL, with_weights)
+}
+
+/// A wrench's entries: planar wrenches as they are made (`Vector3`), any
+/// dimension as a `Vec`.
+trait Wrench: std::ops::Index<usize, Output = f64> {
+    fn dim(&self) -> usize;
+}
+
+impl Wrench for Vector3<f64> {
+    fn dim(&self) -> usize {
+        3
+    }
+}
+
+impl Wrench for Vec<f64> {
+    fn dim(&self) -> usize {
+        self.len()
+    }
 }
 
 /// [`closure_margin`] for wrenches of any dimension.
@@ -168,7 +185,7 @@ fn closure_margin(w: &[Vector3<f64>], with_weights: bool) -> (f64, Vec<f64>) {
 ///
 /// `rank_tol`: singular values of W below it times the largest count as
 /// zero (the caller's rank threshold).
-fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64, with_weights: bool) -> (f64, Vec<f64>) {
+fn closure_margin_n<W: Wrench>(w: &[W], rank_tol: f64, with_weights: bool) -> (f64, Vec<f64>) {
     let (margin, weights, _) = closure_margin_ranked(w, rank_tol, 0, with_weights);
     (margin, weights)
 }
@@ -178,12 +195,17 @@ fn closure_margin_n(w: &[Vec<f64>], rank_tol: f64, with_weights: bool) -> (f64, 
 /// is only sought (and 0 otherwise) when the rank is at least `min_rank`.
 /// Without `with_weights` the weights may come back empty (the margin by
 /// [`active_set_margin`], the LP's optimal value).
-fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_weights: bool) -> (f64, Vec<f64>, usize) {
+fn closure_margin_ranked<W: Wrench>(
+    w: &[W],
+    rank_tol: f64,
+    min_rank: usize,
+    with_weights: bool,
+) -> (f64, Vec<f64>, usize) {
     let m = w.len();
     if m == 0 {
         return (0.0, Vec::new(), 0);
     }
-    let dim = w[0].len();
+    let dim = w[0].dim();
     let Some((rank, null_basis)) = rank_and_null_space(w, dim, rank_tol) else {
         let (margin, weights) = closure_margin_lp(w, m, dim);
         return (margin, weights, 0);
@@ -230,7 +252,7 @@ fn closure_margin_ranked(w: &[Vec<f64>], rank_tol: f64, min_rank: usize, with_we
 /// well-conditioned W (a dim × m SVD without vectors added when not),
 /// against the padded m × m SVD with vectors (12 × 12 for three fingers
 /// wedged in V grooves).
-fn rank_and_null_space(w: &[Vec<f64>], dim: usize, rank_tol: f64) -> Option<(usize, nalgebra::DMatrix<f64>)> {
+fn rank_and_null_space<W: Wrench>(w: &[W], dim: usize, rank_tol: f64) -> Option<(usize, nalgebra::DMatrix<f64>)> {
     use nalgebra::DMatrix;
     let m = w.len();
     // The planar cases met most (four to six contacts: fingers in corners)
@@ -516,7 +538,7 @@ fn next_subset(subset: &mut [usize], n: usize) -> bool {
 }
 
 /// The LP of [`closure_margin_n`] by clarabel.
-fn closure_margin_lp(w: &[Vec<f64>], m: usize, dim: usize) -> (f64, Vec<f64>) {
+fn closure_margin_lp<W: Wrench>(w: &[W], m: usize, dim: usize) -> (f64, Vec<f64>) {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
     // Variables x = [c_1..c_m, s]; minimise -s.
