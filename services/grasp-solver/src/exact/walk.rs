@@ -78,7 +78,8 @@ pub(super) fn moved_triple(
 ) -> Option<[Point2<f64>; 3]> {
     let mut x = s;
     let mut bit = 0;
-    let mut staying = Vec::new();
+    // The points that stay (no foot, axis or end rule), at most three.
+    let (mut staying, mut stays) = ([0usize; 3], 0);
     for i in 0..3 {
         let Feature::Element { e, .. } = fs[i] else { continue };
         let dir = match rules[i] {
@@ -98,7 +99,8 @@ pub(super) fn moved_triple(
                 }
             }
             _ => {
-                staying.push(i);
+                staying[stays] = i;
+                stays += 1;
                 continue;
             }
         };
@@ -108,7 +110,7 @@ pub(super) fn moved_triple(
         }
     }
     let smooth = fs.iter().all(|f| matches!(f, Feature::Element { .. }));
-    if smooth && staying.len() == 1 && t > 0.0 {
+    if smooth && stays == 1 && t > 0.0 {
         let c = staying[0];
         x[c] = concurrent_on(fs, &x, c)?;
     }
