@@ -937,34 +937,31 @@ fn vgroove_from_plane(
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
     let (sin, cos) = (included_angle_rad / 2.0).sin_cos();
     let half_t = part.thickness_mm / 2.0;
-    let in_plane: Vec<Vector3<f64>> =
-        contacts.iter().map(|(p, f)| Vector3::new(f.x, f.y, cross2(p.coords - o, *f) / length) * sin).collect();
+    let in_plane =
+        |(p, f): &(Point2<f64>, Vector2<f64>)| Vector3::new(f.x, f.y, cross2(p.coords - o, *f) / length) * sin;
     // The top contact's out-of-plane rows (the bottom's are their negatives).
-    let out_of_plane: Vec<Vector3<f64>> = contacts
-        .iter()
-        .map(|(p, f)| {
-            let n = Vector3::new(f.x * sin, f.y * sin, -cos);
-            let r = Vector3::new(p.x - o.x, p.y - o.y, half_t);
-            let m = r.cross(&n) / length;
-            Vector3::new(n.z, m.x, m.y)
-        })
-        .collect();
+    let out_of_plane = |(p, f): &(Point2<f64>, Vector2<f64>)| {
+        let n = Vector3::new(f.x * sin, f.y * sin, -cos);
+        let r = Vector3::new(p.x - o.x, p.y - o.y, half_t);
+        let m = r.cross(&n) / length;
+        Vector3::new(n.z, m.x, m.y)
+    };
     // Each block's squared singular values are its 3 × 3 Gram matrix's
     // eigenvalues, exact to ε λ_max: enough to see that all three clear the
     // threshold by far (σ / σ_max ≥ 10⁻⁵, against 10⁻⁹); the block's SVD
-    // counts them where not.
-    let gram_values = |cols: &[Vector3<f64>]| {
-        cols.iter().fold(Matrix3::zeros(), |g, c| g + c * c.transpose()).symmetric_eigenvalues()
-    };
+    // counts them where not (its columns made only then).
+    let out_gram =
+        contacts.iter().map(out_of_plane).fold(Matrix3::zeros(), |g, c| g + c * c.transpose()).symmetric_eigenvalues();
     // P is sin β times the planar W: its Gram matrix sin² β times W's.
-    let (in_gram, out_gram) = (planar_gram * (sin * sin), gram_values(&out_of_plane));
+    let in_gram = planar_gram * (sin * sin);
     let top_squared = in_gram.max().max(out_gram.max()).max(1e-300);
     let top = top_squared.sqrt();
-    let rank_of = |cols: &[Vector3<f64>], gram: &Vector3<f64>| {
+    let rank_of = |column: &dyn Fn(&(Point2<f64>, Vector2<f64>)) -> Vector3<f64>, gram: &Vector3<f64>| {
         if gram.min() >= GRAM_CLEAR_RATIO * top_squared {
             3
         } else {
-            let values = nalgebra::Matrix3xX::from_columns(cols).singular_values();
+            let cols: Vec<Vector3<f64>> = contacts.iter().map(column).collect();
+            let values = nalgebra::Matrix3xX::from_columns(&cols).singular_values();
             values.iter().filter(|x| **x > VGROOVE_RANK_TOL * top).count()
         }
     };
