@@ -454,18 +454,17 @@ fn newton(system: &RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[f64;
     let unknowns = system.unknowns;
     let d = unknowns.len();
     let mut s = start;
-    let mut converged = d == 0;
+    if d == 0 {
+        return Some(system.evaluate(&s).2);
+    }
     // Unknowns held at their clamp by the last step (a root beyond the element).
     let mut pinned = [false; 3];
     for iteration in 0..30 {
-        if d == 0 {
-            break;
-        }
-        let (r, jac, _) = system.evaluate(&s);
+        let (r, jac, x) = system.evaluate(&s);
         let norm = r.iter().take(d).fold(0.0f64, |m, v| m.max(v.abs()));
         if norm < 1e-11 {
-            converged = true;
-            break;
+            // The arc lengths at the root, as evaluated.
+            return Some(x);
         }
         // Newton converges fast or not at all: give up on a start that is
         // still far from a root.
@@ -501,5 +500,5 @@ fn newton(system: &RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[f64;
             break;
         }
     }
-    converged.then(|| system.evaluate(&s).2)
+    None
 }
