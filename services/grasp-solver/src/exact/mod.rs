@@ -334,15 +334,13 @@ fn certified(
     loops: [usize; 3],
     req: &SolveRequest,
 ) -> (Closure, GraspQuality) {
-    let fingers: Vec<rfa_shared::msg::FingerPlan> = (0..3)
-        .map(|i| rfa_shared::msg::FingerPlan {
-            centre_mm: p[i],
-            contacts_mm: Vec::new(),
-            approach: Vector2::zeros(),
-            loop_index: loops[i],
-            height_mm: 0.0,
-        })
-        .collect();
+    let fingers: [rfa_shared::msg::FingerPlan; 3] = std::array::from_fn(|i| rfa_shared::msg::FingerPlan {
+        centre_mm: p[i],
+        contacts_mm: Vec::new(),
+        approach: Vector2::zeros(),
+        loop_index: loops[i],
+        height_mm: 0.0,
+    });
     let contacts = crate::certify::merged_contacts(fingers.iter().map(|f| {
         elements
             .get(f.loop_index)
