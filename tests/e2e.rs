@@ -472,6 +472,7 @@ async fn a_part_edited_while_a_job_runs_leaves_that_job_on_its_version_and_the_n
         resume: false,
         journal: Some(journal.into()),
         force: false,
+        request_id: None,
     };
     let t = Duration::from_secs(900);
     let first = {
@@ -532,7 +533,15 @@ async fn the_sequencer_names_the_services_it_is_missing() {
     let e = bus
         .request::<_, Value>(
             &keys::sequencer_run(bus.cell()),
-            &RunRequest { job: None, trials: Some(1), seed: None, resume: false, journal: None, force: false },
+            &RunRequest {
+                job: None,
+                trials: Some(1),
+                seed: None,
+                resume: false,
+                journal: None,
+                force: false,
+                request_id: None,
+            },
             Duration::from_secs(30),
         )
         .await
@@ -563,6 +572,7 @@ async fn a_second_job_sent_while_one_runs_is_refused_at_once_naming_the_running_
         resume: false,
         journal: Some(journal.into()),
         force: false,
+        request_id: None,
     };
     let first = {
         let (bus, key, req) = (bus.clone(), key.clone(), run("plate-inside-out", 30, "first.jsonl"));

@@ -92,8 +92,17 @@ impl JobArgs {
             resume: self.resume,
             journal: self.journal.clone(),
             force: self.force,
+            request_id: Some(unique_request_id()),
         })
     }
+}
+
+/// A name for one `rfa job` request, unique across the cell's clients: the
+/// host, the process and the time it was made (ns).
+fn unique_request_id() -> String {
+    let host = std::env::var("HOSTNAME").unwrap_or_default();
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    format!("{host}/{}/{nanos}", std::process::id())
 }
 
 #[derive(Subcommand)]

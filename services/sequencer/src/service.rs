@@ -287,7 +287,7 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                             "trials = {n}: a job runs at most {MAX_TRIALS} trials per request; split it into several runs (--resume continues a journal)"
                         )));
                     }
-                    let _one_job = slot.enter(&job.id, &journal, req.resume).await.map_err(|busy| {
+                    let (_one_job, again) = slot.enter(&job.id, &journal, req.resume, req.request_id.as_deref()).await.map_err(|busy| {
                         ErrorReply::unavailable(format!(
                             "{busy}: send job {} again when that one has ended (sequencer/status shows its progress)",
                             job.id
@@ -306,7 +306,9 @@ pub async fn run(bus: Bus, config: ConfigDir, instance: String, mut shutdown: Sh
                     let opts = RunOptions {
                         trials: req.trials,
                         seed: req.seed,
-                        resume: req.resume,
+                        // Delivered again: the run it asked for has written
+                        // the journal; answer as that journal's resume.
+                        resume: req.resume || again,
                         journal: Some(journal),
                         force: req.force,
                     };

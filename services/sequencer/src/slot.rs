@@ -3,12 +3,13 @@
 //!
 //! A request for another job is refused at once ([`Busy`], naming the job
 //! that runs and its journal); a request to resume the running job's own
-//! journal (a client that lost the sequencer's answer asks again) waits for
+//! journal (a client that lost the sequencer's answer asks again), or the
+//! running request itself delivered again (the same request id), waits for
 //! it to end, then runs.
 //!
 //! ## Entry points
-//! - [`JobSlot::enter`]`(job, journal, resume)`: the slot while the returned
-//!   [`Entered`] lives, or [`Busy`].
+//! - [`JobSlot::enter`]`(job, journal, resume, request_id)`: the slot while
+//!   the returned [`Entered`] lives, or [`Busy`].
 //! - [`JobSlot::drain`]: waits for the running job to end (shutdown).
 
 use rfa_shared::ids::JobId;
@@ -27,6 +28,7 @@ pub struct JobSlot {
 struct Running {
     job: JobId,
     journal: PathBuf,
+    request_id: Option<String>,
 }
 
 /// Why [`JobSlot::enter`] refuses: another job runs (or the same job on
@@ -53,29 +55,46 @@ impl Drop for Entered<'_> {
 }
 
 impl JobSlot {
-    /// Takes the slot for `job` writing `journal`.
+    /// Takes the slot for `job` writing `journal`, asked by the request
+    /// named `request_id` (the client's, if it names its requests).
     ///
     /// Behavior: free: taken at once. Held by a job writing the same
-    /// `journal` and `resume` asked: waits until that job ends (or for a
+    /// `journal` and `resume` asked, or by the same request (the same
+    /// `request_id`, delivered again): waits until that job ends (or for a
     /// job just ending). Otherwise refused at once.
     ///
+    /// Returns: the slot, and whether this is the running request delivered
+    /// again (its caller then resumes the journal that run wrote rather
+    /// than starting it over).
+    ///
     /// Errors: [`Busy`] with the running job and its journal.
-    pub async fn enter(&self, job: &JobId, journal: &Path, resume: bool) -> Result<Entered<'_>, Busy> {
-        let turn = match self.turn.try_lock() {
-            Ok(free) => free,
+    pub async fn enter(
+        &self,
+        job: &JobId,
+        journal: &Path,
+        resume: bool,
+        request_id: Option<&str>,
+    ) -> Result<(Entered<'_>, bool), Busy> {
+        let (turn, again) = match self.turn.try_lock() {
+            Ok(free) => (free, false),
             Err(_) => {
                 let running = self.running.lock().unwrap_or_else(|p| p.into_inner()).clone();
+                let again =
+                    running.as_ref().is_some_and(|r| request_id.is_some() && r.request_id.as_deref() == request_id);
                 match running {
-                    Some(r) if !(resume && r.journal == journal) => {
+                    Some(r) if !again && !(resume && r.journal == journal) => {
                         return Err(Busy { job: r.job, journal: r.journal });
                     }
-                    _ => self.turn.lock().await,
+                    _ => (self.turn.lock().await, again),
                 }
             }
         };
-        *self.running.lock().unwrap_or_else(|p| p.into_inner()) =
-            Some(Running { job: job.clone(), journal: journal.to_path_buf() });
-        Ok(Entered { slot: self, _turn: turn })
+        *self.running.lock().unwrap_or_else(|p| p.into_inner()) = Some(Running {
+            job: job.clone(),
+            journal: journal.to_path_buf(),
+            request_id: request_id.map(str::to_string),
+        });
+        Ok((Entered { slot: self, _turn: turn }, again))
     }
 
     /// Waits until no job runs and keeps the slot until the returned guard
@@ -98,23 +117,25 @@ mod tests {
     #[tokio::test]
     async fn another_job_is_refused_while_one_runs_and_admitted_after() {
         let slot = JobSlot::default();
-        let a = slot.enter(&id("a"), Path::new("out/a.jsonl"), false).await.unwrap();
-        let refused = slot.enter(&id("b"), Path::new("out/b.jsonl"), false).await.err();
+        let a = slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-1")).await.unwrap();
+        let refused = slot.enter(&id("b"), Path::new("out/b.jsonl"), false, Some("client-2")).await.err();
         assert_eq!(refused, Some(Busy { job: id("a"), journal: "out/a.jsonl".into() }));
-        // The same journal without --resume is a new run: refused too.
-        assert!(slot.enter(&id("a"), Path::new("out/a.jsonl"), false).await.is_err());
+        // The same journal without --resume is a new run: refused too, from
+        // another request or from one that names none.
+        assert!(slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-3")).await.is_err());
+        assert!(slot.enter(&id("a"), Path::new("out/a.jsonl"), false, None).await.is_err());
         drop(a);
-        assert!(slot.enter(&id("b"), Path::new("out/b.jsonl"), false).await.is_ok());
+        assert!(slot.enter(&id("b"), Path::new("out/b.jsonl"), false, None).await.is_ok());
     }
 
     #[tokio::test(flavor = "multi_thread")]
     async fn resuming_the_running_journal_waits_for_the_job_to_end() {
         let slot = Arc::new(JobSlot::default());
-        let first = slot.enter(&id("a"), Path::new("out/a.jsonl"), false).await.unwrap();
+        let first = slot.enter(&id("a"), Path::new("out/a.jsonl"), false, None).await.unwrap();
         let again = {
             let slot = slot.clone();
             tokio::spawn(async move {
-                let entered = slot.enter(&id("a"), Path::new("out/a.jsonl"), true).await.is_ok();
+                let entered = slot.enter(&id("a"), Path::new("out/a.jsonl"), true, None).await.is_ok();
                 entered
             })
         };
@@ -123,6 +144,27 @@ mod tests {
         drop(first);
         assert!(again.await.unwrap(), "refused once the first run had ended");
         // The resumed run has ended too: the slot is free.
-        assert!(slot.enter(&id("b"), Path::new("out/b.jsonl"), false).await.is_ok());
+        assert!(slot.enter(&id("b"), Path::new("out/b.jsonl"), false, None).await.is_ok());
+    }
+
+    /// The running request delivered again (its id) waits for the run, and
+    /// is told it is the same request; the resume of another request is
+    /// not.
+    #[tokio::test(flavor = "multi_thread")]
+    async fn the_running_request_delivered_again_waits_for_its_run() {
+        let slot = Arc::new(JobSlot::default());
+        let first = slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-1")).await.unwrap();
+        let again = {
+            let slot = slot.clone();
+            tokio::spawn(async move {
+                slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-1")).await.map(|(_, again)| again)
+            })
+        };
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert!(!again.is_finished(), "entered while the first run held the slot");
+        drop(first);
+        assert_eq!(again.await.unwrap(), Ok(true));
+        let (_held, again) = slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-1")).await.unwrap();
+        assert!(!again, "a free slot is no second delivery");
     }
 }
