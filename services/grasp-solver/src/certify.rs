@@ -305,8 +305,9 @@ fn rank_and_null_space<W: Wrench>(w: &[W], dim: usize, rank_tol: f64) -> Option<
             return Some((rank, DMatrix::from_fn(m, m - dim, |r, c| q_t[(dim + c, r)])));
         }
     }
-    // Square W (three contacts in the plane, their six V-groove contacts)
-    // on the stack: the same SVD without the heap.
+    // Six V-groove contacts' square W on the stack: the same SVD without
+    // the heap. (Not three planar ones: nalgebra's 3 x 3 SVD is another
+    // algorithm, from AᵀA's eigenvectors, the squaring this avoids.)
     macro_rules! null_space_of {
         ($svd:expr) => {{
             let svd = $svd;
@@ -317,7 +318,6 @@ fn rank_and_null_space<W: Wrench>(w: &[W], dim: usize, rank_tol: f64) -> Option<
         }};
     }
     match (dim, m) {
-        (3, 3) => null_space_of!(nalgebra::Matrix3::from_fn(|r, c| w[c][r]).svd(false, true)),
         (6, 6) => null_space_of!(nalgebra::Matrix6::from_fn(|r, c| w[c][r]).svd(false, true)),
         _ => {
             let rows = dim.max(m);
