@@ -262,10 +262,10 @@ pub struct RunRequest {
     /// The client's own name for this request, the same on every delivery
     /// of it (any string, unique per request: `rfa job` takes its host,
     /// process and start time). A request the sequencer runs already,
-    /// delivered again (a router that went away and came back may hand a
-    /// client's pending query over once more), waits for that run and then
-    /// answers as its resume would, instead of being refused as another
-    /// job. `null`: no such check.
+    /// delivered again (a query can arrive twice: a client's quick retry of
+    /// one that seemed unanswered, a router that went away and came back),
+    /// waits for that run and then answers as its resume would, instead of
+    /// being refused as another job. `null`: no such check.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub request_id: Option<String>,
 }
