@@ -100,6 +100,66 @@ pub fn contacts_at(
     contacts_on(&elements, c, radius_mm)
 }
 
+/// [`contact_forces`] of fingers given as (their loop's curve elements,
+/// centre): [`merged_contacts`] of their [`contacts_on`], into one vector
+/// (the search's closure tests run this hundreds of times a solve).
+pub(crate) fn contact_forces_on<'a>(
+    fingers: impl IntoIterator<Item = (&'a [crate::curve::Element], Point2<f64>)>,
+    radius_mm: f64,
+) -> Vec<(Point2<f64>, Vector2<f64>)> {
+    let mut out: Vec<(Point2<f64>, Vector2<f64>)> = Vec::with_capacity(6);
+    // The gaps of the current finger's contacts, out[from..].
+    let mut gaps: Vec<f64> = Vec::with_capacity(4);
+    for (elements, c) in fingers {
+        let from = out.len();
+        gaps.clear();
+        for e in elements {
+            let Some((q, force, gap)) = contact_with(e, c, radius_mm) else { continue };
+            match out[from..]
+                .iter()
+                .position(|(p, f)| (p - q).norm() < SAME_CONTACT_MM && (f - force).norm() < SAME_CONTACT_MM)
+            {
+                Some(k) if gap < gaps[k] => {
+                    out[from + k] = (q, force);
+                    gaps[k] = gap;
+                }
+                Some(_) => {}
+                None => {
+                    out.push((q, force));
+                    gaps.push(gap);
+                }
+            }
+        }
+        // One contact where another finger's coincides (as merged_contacts:
+        // a finger's own are never that close, being merged above).
+        let mut k = from;
+        while k < out.len() {
+            let (q, force) = out[k];
+            if out[..from].iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
+                out.remove(k);
+            } else {
+                k += 1;
+            }
+        }
+    }
+    out
+}
+
+/// The contact of a finger centred at `c` with element `e`, if `e` lies at
+/// `radius_mm` from it: (point, force, gap) as [`contacts_at`] finds it.
+fn contact_with(e: &crate::curve::Element, c: Point2<f64>, radius_mm: f64) -> Option<(Point2<f64>, Vector2<f64>, f64)> {
+    let (s, q) = e.closest(&c);
+    let d = (q - c).norm();
+    let gap = (d - radius_mm).abs();
+    if gap > 1e-6 {
+        return None;
+    }
+    // Material is on the left of a loop's direction.
+    let t = e.tangent(s);
+    let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-t.y, t.x) };
+    Some((q, force, gap))
+}
+
 /// [`contacts_at`] on the loop's pieces as curve elements, found already
 /// (a search that certifies many grasps on one part finds them once).
 pub(crate) fn contacts_on(
@@ -110,15 +170,7 @@ pub(crate) fn contacts_on(
     // (point, force, gap): the gap decides between near-duplicates below.
     let mut out: Vec<(Point2<f64>, Vector2<f64>, f64)> = Vec::with_capacity(2);
     for e in elements {
-        let (s, q) = e.closest(&c);
-        let d = (q - c).norm();
-        let gap = (d - radius_mm).abs();
-        if gap > 1e-6 {
-            continue;
-        }
-        // Material is on the left of a loop's direction.
-        let t = e.tangent(s);
-        let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-t.y, t.x) };
+        let Some((q, force, gap)) = contact_with(e, c, radius_mm) else { continue };
         // Next to a smooth junction of two pieces the finger is within the
         // tolerance of both: one contact, the nearer (a vertex, where both
         // pieces end at one point and push alike, is one contact too; a

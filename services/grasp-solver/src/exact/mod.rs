@@ -341,11 +341,10 @@ fn certified(
         loop_index: loops[i],
         height_mm: 0.0,
     });
-    let contacts = crate::certify::merged_contacts(fingers.iter().map(|f| {
-        elements
-            .get(f.loop_index)
-            .map_or_else(Vec::new, |e| crate::certify::contacts_on(e, f.centre_mm, req.finger_radius_mm))
-    }));
+    let contacts = crate::certify::contact_forces_on(
+        fingers.iter().map(|f| (elements.get(f.loop_index).map_or(&[][..], |e| &e[..]), f.centre_mm)),
+        req.finger_radius_mm,
+    );
     crate::certify::certify_grasp_given(
         part,
         &fingers,
