@@ -73,17 +73,33 @@ pub fn contact_forces(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) 
 }
 
 /// [`contact_forces`] from each finger's [`contacts_at`], found already:
-/// one contact where two fingers' coincide.
+/// one contact where two fingers' coincide (see [`drop_repeats`]).
 pub(crate) fn merged_contacts(
     per_finger: impl IntoIterator<Item = Vec<(Point2<f64>, Vector2<f64>)>>,
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let mut out: Vec<(Point2<f64>, Vector2<f64>)> = Vec::new();
-    for (q, force) in per_finger.into_iter().flatten() {
-        if !out.iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
-            out.push((q, force));
-        }
+    for own in per_finger {
+        let from = out.len();
+        out.extend(own);
+        drop_repeats(&mut out, from);
     }
     out
+}
+
+/// Removes the contacts `out[from..]` (one finger's) that another finger's,
+/// `out[..from]`, already has (point and force within 10⁻⁹). A finger's
+/// own contacts are never that close to each other: [`push_contacts_on`]
+/// made those within [`SAME_CONTACT_MM`] one.
+fn drop_repeats(out: &mut Vec<(Point2<f64>, Vector2<f64>)>, from: usize) {
+    let mut k = from;
+    while k < out.len() {
+        let (q, force) = out[k];
+        if out[..from].iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
+            out.remove(k);
+        } else {
+            k += 1;
+        }
+    }
 }
 
 /// The contacts of one finger centred at `c` with the edges of loop
@@ -108,39 +124,11 @@ pub(crate) fn contact_forces_on<'a>(
     radius_mm: f64,
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let mut out: Vec<(Point2<f64>, Vector2<f64>)> = Vec::with_capacity(6);
-    // The gaps of the current finger's contacts, out[from..].
     let mut gaps: Vec<f64> = Vec::with_capacity(4);
     for (elements, c) in fingers {
         let from = out.len();
-        gaps.clear();
-        for e in elements {
-            let Some((q, force, gap)) = contact_with(e, c, radius_mm) else { continue };
-            match out[from..]
-                .iter()
-                .position(|(p, f)| (p - q).norm() < SAME_CONTACT_MM && (f - force).norm() < SAME_CONTACT_MM)
-            {
-                Some(k) if gap < gaps[k] => {
-                    out[from + k] = (q, force);
-                    gaps[k] = gap;
-                }
-                Some(_) => {}
-                None => {
-                    out.push((q, force));
-                    gaps.push(gap);
-                }
-            }
-        }
-        // One contact where another finger's coincides (as merged_contacts:
-        // a finger's own are never that close, being merged above).
-        let mut k = from;
-        while k < out.len() {
-            let (q, force) = out[k];
-            if out[..from].iter().any(|(p, n)| (p - q).norm() < 1e-9 && (n - force).norm() < 1e-9) {
-                out.remove(k);
-            } else {
-                k += 1;
-            }
-        }
+        push_contacts_on(elements, c, radius_mm, &mut out, &mut gaps);
+        drop_repeats(&mut out, from);
     }
     out
 }
@@ -167,22 +155,43 @@ pub(crate) fn contacts_on(
     c: Point2<f64>,
     radius_mm: f64,
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
-    // (point, force, gap): the gap decides between near-duplicates below.
-    let mut out: Vec<(Point2<f64>, Vector2<f64>, f64)> = Vec::with_capacity(2);
+    let mut out = Vec::with_capacity(2);
+    push_contacts_on(elements, c, radius_mm, &mut out, &mut Vec::with_capacity(2));
+    out
+}
+
+/// Appends [`contacts_on`] to `out`; `gaps` (cleared here) holds the gaps
+/// of the contacts appended, which decide between near-duplicates.
+fn push_contacts_on(
+    elements: &[crate::curve::Element],
+    c: Point2<f64>,
+    radius_mm: f64,
+    out: &mut Vec<(Point2<f64>, Vector2<f64>)>,
+    gaps: &mut Vec<f64>,
+) {
+    let from = out.len();
+    gaps.clear();
     for e in elements {
         let Some((q, force, gap)) = contact_with(e, c, radius_mm) else { continue };
         // Next to a smooth junction of two pieces the finger is within the
         // tolerance of both: one contact, the nearer (a vertex, where both
         // pieces end at one point and push alike, is one contact too; a
         // point finger in a corner has two, pushing differently).
-        match out.iter_mut().find(|(p, f, _)| (p - q).norm() < SAME_CONTACT_MM && (f - force).norm() < SAME_CONTACT_MM)
+        match out[from..]
+            .iter()
+            .position(|(p, f)| (p - q).norm() < SAME_CONTACT_MM && (f - force).norm() < SAME_CONTACT_MM)
         {
-            Some(kept) if gap < kept.2 => *kept = (q, force, gap),
+            Some(k) if gap < gaps[k] => {
+                out[from + k] = (q, force);
+                gaps[k] = gap;
+            }
             Some(_) => {}
-            None => out.push((q, force, gap)),
+            None => {
+                out.push((q, force));
+                gaps.push(gap);
+            }
         }
     }
-    out.into_iter().map(|(q, force, _)| (q, force)).collect()
 }
 
 /// The unit wrenches of the contacts, about `o`.
@@ -317,7 +326,7 @@ fn rank_and_null_space<W: Wrench>(w: &[W], dim: usize, rank_tol: f64) -> Option<
             let r = qr.r();
             let clearly_full = rank_tol <= 1e-6
                 && r.solve_upper_triangular(&nalgebra::SMatrix::<f64, $d, $d>::identity())
-                    .is_some_and(|inv| inv.iter().all(|v| v.is_finite()) && r.norm() * inv.norm() <= 1e5);
+                    .is_some_and(|inv| inv.iter().all(|v| v.is_finite()) && r.norm() * inv.norm() <= CLEAR_CONDITION);
             if clearly_full {
                 let mut q_t = nalgebra::SMatrix::<f64, $m, $m>::identity();
                 qr.q_tr_mul(&mut q_t);
@@ -343,7 +352,7 @@ fn rank_and_null_space<W: Wrench>(w: &[W], dim: usize, rank_tol: f64) -> Option<
         let clearly_full = rank_tol <= 1e-6
             && r.clone()
                 .solve_upper_triangular(&DMatrix::identity(dim, dim))
-                .is_some_and(|inv| inv.iter().all(|v| v.is_finite()) && r.norm() * inv.norm() <= 1e5);
+                .is_some_and(|inv| inv.iter().all(|v| v.is_finite()) && r.norm() * inv.norm() <= CLEAR_CONDITION);
         let rank = if clearly_full {
             dim
         } else {
@@ -377,6 +386,11 @@ fn rank_and_null_space<W: Wrench>(w: &[W], dim: usize, rank_tol: f64) -> Option<
         }
     }
 }
+
+/// Frobenius condition number ‖R‖ ‖R⁻¹‖ of the R of Wᵀ = Q R at or below
+/// which W's rank is full at any threshold used here (σ_min / σ_max ≥
+/// 10⁻⁵; see [`rank_and_null_space`]).
+const CLEAR_CONDITION: f64 = 1e5;
 
 /// λ_min / λ_max of a Gram matrix W Wᵀ at or above which W's rank is
 /// full at any threshold used here (σ_min / σ_max ≥ 10⁻⁵, where the
@@ -922,6 +936,24 @@ fn vgroove_closed(
     included_angle_rad: f64,
     planar_second_order: bool,
 ) -> (bool, usize) {
+    let w = vgroove_wrenches(part, fingers, contacts, included_angle_rad);
+    if w.is_empty() {
+        return (false, 0);
+    }
+    // Rank 6, or 5 when the plane holds at second order.
+    let min_rank = if planar_second_order { 5 } else { 6 };
+    let (margin, _, rank) = closure_margin_ranked(&w, VGROOVE_RANK_TOL, min_rank, false);
+    (rank >= min_rank && margin > MIN_MARGIN, rank)
+}
+
+/// The 6-D unit wrenches of the V-groove contacts of the planar
+/// `contacts` (two each: top, then bottom), about the fingers' centroid.
+fn vgroove_wrenches(
+    part: &PartModel,
+    fingers: &[FingerPlan],
+    contacts: &[(Point2<f64>, Vector2<f64>)],
+    included_angle_rad: f64,
+) -> Vec<Vec<f64>> {
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
@@ -937,13 +969,7 @@ fn vgroove_closed(
             w.push(vec![n.x, n.y, n.z, m.x, m.y, m.z]);
         }
     }
-    if w.is_empty() {
-        return (false, 0);
-    }
-    // Rank 6, or 5 when the plane holds at second order.
-    let min_rank = if planar_second_order { 5 } else { 6 };
-    let (margin, _, rank) = closure_margin_ranked(&w, VGROOVE_RANK_TOL, min_rank, false);
-    (rank >= min_rank && margin > MIN_MARGIN, rank)
+    w
 }
 
 /// [`vgroove_closed`] from the planar result, without the 6-D LP.
@@ -960,7 +986,7 @@ fn vgroove_closed(
 /// - with σ = c_top + c_bot and δ = c_top − c_bot, the LP asks P σ = 0,
 ///   O δ = 0, Σσ = 1 and σ_i − |δ_i| ≥ 2s; δ = 0 is always allowed and
 ///   never worse, so the 6-D margin is half the planar margin
-///   (`planar_margin`), which [`certify_with`] has found.
+///   (`planar_margin`), which [`certify_contacts`] has found.
 ///
 /// Returns `None` (the caller solves the 6-D LP) when P's rank at the
 /// V-groove threshold is not the planar one (`planar_rank`, at
@@ -1204,13 +1230,9 @@ mod tests {
             let (w_mm, h_mm) = part.size_mm();
             let length = (w_mm.max(h_mm) / 2.0).max(1.0);
             let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / m as f64;
-            let rows: Vec<Vec<f64>> =
-                wrenches(&contacts, o, length).iter().map(|v| v.iter().copied().collect()).collect();
-            let (margin, _, rank) = closure_margin_ranked(&rows, PLANAR_RANK_TOL, 0, false);
-            let gram = wrenches(&contacts, o, length)
-                .iter()
-                .fold(Matrix3::zeros(), |g, w| g + w * w.transpose())
-                .symmetric_eigenvalues();
+            let planar = wrenches(&contacts, o, length);
+            let (margin, _, rank) = closure_margin_ranked(&planar, PLANAR_RANK_TOL, 0, false);
+            let gram = planar.iter().fold(Matrix3::zeros(), |g, w| g + w * w.transpose()).symmetric_eigenvalues();
             if rank < 2 || margin <= MIN_MARGIN {
                 continue;
             }
@@ -1224,6 +1246,13 @@ mod tests {
             };
             let by_lp = vgroove_closed(&part, &fingers, &contacts, angle, planar_second_order);
             assert_eq!(from_plane, by_lp, "contacts {contacts:?}, angle {angle}, planar rank {rank}, margin {margin}");
+            // The shortcut's margin: the 6-D LP's is half the planar one.
+            let (margin_3d, _, _) =
+                closure_margin_ranked(&vgroove_wrenches(&part, &fingers, &contacts, angle), VGROOVE_RANK_TOL, 0, false);
+            assert!(
+                (margin_3d - margin / 2.0).abs() < 1e-9,
+                "6-D margin {margin_3d} against half the planar {margin}: contacts {contacts:?}, angle {angle}"
+            );
             compared += 1;
             second_order += planar_second_order as usize;
             if by_lp.0 {
