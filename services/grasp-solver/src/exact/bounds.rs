@@ -212,15 +212,16 @@ pub(super) fn triple_possible(fs: &[Feature; 3], boxes: &[Aabb; 3], sign: f64) -
     let corners = |b: &Aabb| [Point2::new(b.0.x, b.0.y), Point2::new(b.0.x, b.1.y), Point2::new(b.1.x, b.0.y), b.1];
     (0..3).all(|i| {
         let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-        let (ends, dirs): ([Point2<f64>; 2], [Vector2<f64>; 2]) = match fs[i] {
-            Feature::Corner { p, e_prev, e_next, .. } => ([p, p], [e_prev, e_next]),
+        // The point's extreme positions (a corner's one, a line's two ends).
+        let (ends, n, dirs): ([Point2<f64>; 2], usize, [Vector2<f64>; 2]) = match fs[i] {
+            Feature::Corner { p, e_prev, e_next, .. } => ([p, p], 1, [e_prev, e_next]),
             Feature::Element { e: Element::Line { a, b }, .. } => {
                 let t = (b - a).normalize();
-                ([a, b], [t, -t])
+                ([a, b], 2, [t, -t])
             }
             Feature::Element { .. } => return true,
         };
-        let points = if matches!(fs[i], Feature::Corner { .. }) { &ends[..1] } else { &ends[..] };
+        let points = &ends[..n];
         // The smallest rate of a side, over the point's positions and the other's box.
         let can_shorten = |e: &Vector2<f64>, other: usize| {
             points.iter().any(|p| corners(&boxes[other]).iter().any(|q| sign * e.dot(&(p - q)) < 0.0))
