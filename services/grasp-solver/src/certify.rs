@@ -397,6 +397,64 @@ const CLEAR_CONDITION: f64 = 1e5;
 /// eigen-solver's error ε λ_max cannot reach).
 const GRAM_CLEAR_RATIO: f64 = 1e-10;
 
+/// What a symmetric positive semi-definite 3 × 3 matrix's invariants tell
+/// of its eigenvalues 0 ≤ a ≤ b ≤ c without solving for them, with
+/// tr = a + b + c, e₂ = ab + ac + bc and det = abc:
+/// - from below: bc ≤ e₂ and c ≤ tr, so a ≥ det / e₂ and a / c ≥ det / (e₂ tr);
+/// - from above: bc ≥ e₂ / 3 gives a ≤ a₀ = 3 det / e₂, then bc = e₂ −
+///   a (b + c) ≥ e₂ − a₀ tr gives a ≤ a₁ = det / (e₂ − a₀ tr), and
+///   c ≥ max(tr / 3, (tr − a₁) / 2): close to a / c itself when b ≈ c.
+///
+/// Trusted only where det clears its rounding error (about ε tr³) by far.
+struct GramBounds {
+    tr: f64,
+    e2: f64,
+    det: f64,
+    trusted: bool,
+}
+
+impl GramBounds {
+    fn of(g: &Matrix3<f64>) -> GramBounds {
+        let tr = g.trace();
+        let e2 = g[(0, 0)] * g[(1, 1)] + g[(0, 0)] * g[(2, 2)] + g[(1, 1)] * g[(2, 2)]
+            - g[(0, 1)] * g[(1, 0)]
+            - g[(0, 2)] * g[(2, 0)]
+            - g[(1, 2)] * g[(2, 1)];
+        let det = g.determinant();
+        GramBounds { tr, e2, det, trusted: tr > 0.0 && e2 > 0.0 && det > 1e-12 * tr * tr * tr }
+    }
+    /// a / c is surely at least `ratio`.
+    fn ratio_at_least(&self, ratio: f64) -> bool {
+        self.trusted && self.det >= ratio * self.e2 * self.tr
+    }
+    /// a / c is surely at most `ratio`.
+    fn ratio_at_most(&self, ratio: f64) -> bool {
+        if !self.trusted {
+            return false;
+        }
+        let a0 = 3.0 * self.det / self.e2;
+        let rest = self.e2 - a0 * self.tr;
+        let a1 = if rest > 0.0 { (self.det / rest).min(a0) } else { a0 };
+        let c = (self.tr / 3.0).max((self.tr - a1) / 2.0);
+        a1 <= ratio * c
+    }
+    /// a is surely at least `value`.
+    fn min_at_least(&self, value: f64) -> bool {
+        self.trusted && self.det >= value * self.e2
+    }
+}
+
+/// Whether the planar test can never hold for a Gram matrix with these
+/// bounds and `contacts` wrenches: rank 3 for certain (λ_min / λ_max ≥
+/// 10⁻¹², against the rank threshold's 10⁻¹⁴), which rules out the second
+/// order, and either three contacts (W square and invertible: only c = 0
+/// balances) or a conditioning surely below [`MIN_SINGULAR_RATIO`] (the
+/// squared ratio 2 % inside it). The eigen-solve decides every other case.
+fn surely_never(b: &GramBounds, contacts: usize) -> bool {
+    let limit = MIN_SINGULAR_RATIO * MIN_SINGULAR_RATIO;
+    b.ratio_at_least(1e-12) && (contacts == 3 || b.ratio_at_most(0.98 * limit))
+}
+
 /// Subsets of vertices [`unique_vertex_margin`] tries at most; beyond
 /// them the LP is left to clarabel.
 const MAX_VERTEX_SUBSETS: usize = 400;
@@ -708,6 +766,12 @@ fn certify_contacts(
     let mut gram = Matrix3::zeros();
     for wi in &w {
         gram += wi * wi.transpose();
+    }
+    // A search's test (no reason wanted) of a grasp the bounds show can
+    // never hold skips the eigen-solve: the verdict is the one it gives.
+    if !explain && surely_never(&GramBounds::of(&gram), w.len()) {
+        let closure = Closure { rank: 3, contacts: w.len(), ..Closure::default() };
+        return (closure, GraspQuality::default(), Vector3::zeros());
     }
     // The eigenvectors serve only the second-order test (the free twist):
     // found there, by the same iteration, whose eigenvalues are these.
@@ -1028,10 +1092,23 @@ fn vgroove_from_plane(
     // eigenvalues, exact to ε λ_max: enough to see that all three clear the
     // threshold by far (σ / σ_max ≥ 10⁻⁵, against 10⁻⁹); the block's SVD
     // counts them where not (its columns made only then).
-    let out_gram =
-        contacts.iter().map(out_of_plane).fold(Matrix3::zeros(), |g, c| g + c * c.transpose()).symmetric_eigenvalues();
+    let out_matrix = contacts.iter().map(out_of_plane).fold(Matrix3::zeros(), |g, c| g + c * c.transpose());
     // P is sin β times the planar W: its Gram matrix sin² β times W's.
     let in_gram = planar_gram * (sin * sin);
+    // Both blocks clear by the bounds alone (the largest squared singular
+    // value at most the larger of P's and the out-of-plane trace; twice
+    // the threshold): rank 6, as the eigenvalues below would find.
+    let top_bound = in_gram.max().max(out_matrix.trace()).max(1e-300);
+    if in_gram.min() >= GRAM_CLEAR_RATIO * top_bound
+        && GramBounds::of(&out_matrix).min_at_least(2.0 * GRAM_CLEAR_RATIO * top_bound)
+    {
+        if planar_rank != 3 {
+            return None;
+        }
+        let min_rank = if planar_second_order { 5 } else { 6 };
+        return Some((6 >= min_rank && planar_margin / 2.0 > MIN_MARGIN, 6));
+    }
+    let out_gram = out_matrix.symmetric_eigenvalues();
     let top_squared = in_gram.max().max(out_gram.max()).max(1e-300);
     let top = top_squared.sqrt();
     let rank_of = |column: &dyn Fn(&(Point2<f64>, Vector2<f64>)) -> Vector3<f64>, gram: &Vector3<f64>| {
@@ -1265,6 +1342,64 @@ mod tests {
             compared == 300 && closed > 50 && open > 20 && second_order > 20 && unanswered * 20 < compared,
             "{compared} compared of {tried}: {closed} closed, {open} not, {second_order} at second order, {unanswered} unanswered"
         );
+    }
+
+    /// Random planar wrench sets of 3 to 8 contacts, many nearly
+    /// degenerate (one or two directions scaled down by up to 10⁻⁹): the
+    /// Gram bounds hold against the eigenvalues, and where the bounds call
+    /// a set never held the eigenvalues say the same (rank 3, and three
+    /// contacts or a conditioning at most the limit); they decide three
+    /// quarters of the sets of rank 3 and more than three contacts whose
+    /// conditioning is below half the limit (the rest have two small
+    /// eigenvalues, where the determinant is not trusted).
+    #[test]
+    fn the_gram_bounds_hold_and_agree_with_the_eigenvalues() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+        let (mut decided, mut ill) = (0, 0);
+        for trial in 0..20_000 {
+            let m = rng.gen_range(3..=8);
+            let squash: [f64; 3] = std::array::from_fn(|k| {
+                if trial % 3 != 0 && k < 1 + trial % 2 {
+                    10f64.powf(-rng.gen_range(0.0..9.0))
+                } else {
+                    1.0
+                }
+            });
+            let turn = nalgebra::Rotation3::from_euler_angles(rng.gen(), rng.gen(), rng.gen());
+            let w: Vec<Vector3<f64>> = (0..m)
+                .map(|_| {
+                    let v = Vector3::from_fn(|k, _| rng.gen_range(-1.0..1.0) * squash[k]);
+                    turn * v * 10f64.powf(rng.gen_range(-3.0..3.0))
+                })
+                .collect();
+            let gram = w.iter().fold(Matrix3::zeros(), |g, wi| g + wi * wi.transpose());
+            let values = gram.symmetric_eigenvalues();
+            let (a, c) = (values.min().max(0.0), values.max());
+            let bounds = GramBounds::of(&gram);
+            for ratio in [1e-12, 1e-6, 1e-4, 4e-4, 1e-2, 0.5] {
+                if bounds.ratio_at_least(ratio) {
+                    assert!(a >= ratio * c * (1.0 - 1e-9), "{gram}: a / c = {} < {ratio}", a / c);
+                }
+                if bounds.ratio_at_most(ratio) {
+                    assert!(a <= ratio * c * (1.0 + 1e-9) + 1e-15 * c, "{gram}: a / c = {} > {ratio}", a / c);
+                }
+                if bounds.min_at_least(ratio * c) {
+                    assert!(a >= ratio * c * (1.0 - 1e-9), "{gram}: a = {a} < {}", ratio * c);
+                }
+            }
+            let sigma_ratio = (a / c).sqrt();
+            let rank = values.iter().filter(|e| e.max(0.0).sqrt() > PLANAR_RANK_TOL * c.sqrt()).count();
+            let never = rank == 3 && (sigma_ratio <= MIN_SINGULAR_RATIO || m == 3);
+            let called = surely_never(&bounds, m);
+            if called {
+                assert!(never, "{gram}: called never held, rank {rank}, ratio {sigma_ratio}, {m} contacts");
+            }
+            if rank == 3 && m > 3 && sigma_ratio < MIN_SINGULAR_RATIO / 2.0 && sigma_ratio > 1e-5 {
+                ill += 1;
+                decided += called as usize;
+            }
+        }
+        assert!(ill > 1000 && decided * 4 > ill * 3, "{decided} decided of {ill} clearly ill-conditioned of rank 3");
     }
 
     /// Random wrench sets with null spaces of two to four dimensions (some
