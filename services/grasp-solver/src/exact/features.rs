@@ -206,7 +206,7 @@ impl<'a> FeatureSet<'a> {
             return None;
         }
         let per_point: [Vec<Option<Rule>>; 3] = std::array::from_fn(|i| self.rule_choices(idx, &fs, &tbox, i));
-        let mut roots: Vec<([Option<Rule>; 3], [f64; 3])> = Vec::new();
+        let mut roots: Vec<([Option<Rule>; 3], [f64; 3])> = Vec::with_capacity(32);
         for r0 in &per_point[0] {
             for r1 in &per_point[1] {
                 for r2 in &per_point[2] {
@@ -221,9 +221,7 @@ impl<'a> FeatureSet<'a> {
                     if mutual {
                         continue;
                     }
-                    for s in solve_rules(&fs, &rules) {
-                        roots.push((rules, s));
-                    }
+                    solve_rules(&fs, &rules, &mut roots);
                 }
             }
         }

@@ -173,7 +173,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
         let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
         let mut found = Vec::new();
         let mut certified = std::collections::HashMap::new();
-        for c in lazily_held(part, req, &kept, sign) {
+        for c in lazily_held(part, req, kept, sign) {
             let base = points.len();
             for m in 0..3 {
                 points.push((c.pts[m], c.loops[m]));
@@ -270,18 +270,24 @@ struct Candidate {
 /// fraction of the best held); if it is not, it walks into its region
 /// ([`walk_until_held`]) and the walked triple takes its place by its own
 /// perimeter.
-fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: f64) -> Vec<Candidate> {
-    let mut queue: Vec<Candidate> = cands.to_vec();
-    queue.sort_by(|a, b| a.perimeter.total_cmp(&b.perimeter));
+fn lazily_held(part: &PartModel, req: &SolveRequest, cands: Vec<Candidate>, sign: f64) -> Vec<Candidate> {
+    // The queue holds indices into `all` (a candidate is a few hundred
+    // bytes: sorting and inserting them by value was a tenth of the solve),
+    // ascending by perimeter, so the best is popped first.
+    let mut all: Vec<Option<Candidate>> = cands.into_iter().map(Some).collect();
+    let mut queue: Vec<usize> = (0..all.len()).collect();
+    let perimeter = |all: &[Option<Candidate>], i: usize| all[i].as_ref().map_or(f64::NAN, |c| c.perimeter);
+    queue.sort_by(|&a, &b| perimeter(&all, a).total_cmp(&perimeter(&all, b)));
     let mut out = Vec::new();
     let (mut held_count, mut best_held) = (0usize, None::<f64>);
     // Every loop's pieces as curve elements, once for all the tests below.
     let elements: Vec<Vec<Element>> =
         part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
-    while let Some(c) = queue.pop() {
+    while let Some(next) = queue.pop() {
+        let Some(c) = all[next].take() else { continue };
         if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
             out.push(c);
-            out.extend(queue.drain(..).rev());
+            out.extend(queue.drain(..).rev().filter_map(|i| all[i].take()));
             break;
         }
         // Only a boundary triple needs the test now (to decide on walking);
@@ -313,8 +319,9 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: &[Candidate], sign: 
             Some(p) => {
                 let certified = known(&p);
                 let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None, certified };
-                let at = queue.partition_point(|x| x.perimeter < moved.perimeter);
-                queue.insert(at, moved);
+                let at = queue.partition_point(|&x| perimeter(&all, x) < moved.perimeter);
+                all.push(Some(moved));
+                queue.insert(at, all.len() - 1);
             }
             // Kept so that its reason (not closed) is reported.
             None => out.push(c),

@@ -217,8 +217,12 @@ impl Side {
 /// the followers' branches is solved from every start ([`starts`]).
 ///
 /// Returns every distinct root found from the starts, as arc lengths
-/// (0 for corners).
-pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Vec<[f64; 3]> {
+/// (0 for corners), each pushed with `rules` onto `out`.
+pub(super) fn solve_rules(
+    features: &[Feature; 3],
+    rules: &[Option<Rule>; 3],
+    out: &mut Vec<([Option<Rule>; 3], [f64; 3])>,
+) {
     let lens: [f64; 3] = std::array::from_fn(|i| features[i].element().map_or(0.0, |e| e.len()));
     let element = |i: usize| features[i].element();
     let foot_of = |i: usize| foot_of(rules, i);
@@ -236,13 +240,14 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
     let mut base = [0.0; 3];
     for i in 0..3 {
         if let (Some(Rule::Axis { corner, leave, far }), Some(e)) = (rules[i], element(i)) {
-            let Feature::Corner { p, e_prev, e_next, .. } = features[corner] else { return Vec::new() };
-            let Some(s) = axis_on(&e, p, if leave == 0 { e_prev } else { e_next }, far) else { return Vec::new() };
+            let Feature::Corner { p, e_prev, e_next, .. } = features[corner] else { return };
+            let Some(s) = axis_on(&e, p, if leave == 0 { e_prev } else { e_next }, far) else { return };
             base[i] = s;
         }
     }
     let placed: [Located; 3] = std::array::from_fn(|i| locate(&features[i], base[i]));
-    let mut roots: Vec<[f64; 3]> = Vec::new();
+    // This system's roots are the ones pushed from here on.
+    let first = out.len();
     // A foot on an arc lies where the line from its centre through the point
     // it follows meets the arc: the near branch only if the arc faces that
     // point's box, the far one only if it faces away.
@@ -271,12 +276,11 @@ pub(super) fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3]) ->
                     x[i] = x[i].clamp(0.0, lens[i]);
                 }
             }
-            if roots.iter().all(|q| (0..3).any(|i| (q[i] - x[i]).abs() > 1e-7)) {
-                roots.push(x);
+            if out[first..].iter().all(|(_, q)| (0..3).any(|i| (q[i] - x[i]).abs() > 1e-7)) {
+                out.push((*rules, x));
             }
         }
     }
-    roots
 }
 
 /// The point whose foot the `i`-th point is, if its rule is a foot.
