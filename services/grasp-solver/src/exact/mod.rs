@@ -272,8 +272,8 @@ struct Candidate {
 /// perimeter.
 fn lazily_held(part: &PartModel, req: &SolveRequest, cands: Vec<Candidate>, sign: f64) -> Vec<Candidate> {
     // The queue holds indices into `all` (a candidate is a few hundred
-    // bytes: sorting and inserting them by value was a tenth of the solve),
-    // ascending by perimeter, so the best is popped first.
+    // bytes, and sorting and inserting them by value cost a few per cent
+    // of a maximal-lengths solve), ascending by perimeter: the best pops first.
     let mut all: Vec<Option<Candidate>> = cands.into_iter().map(Some).collect();
     let mut queue: Vec<usize> = (0..all.len()).collect();
     let perimeter = |all: &[Option<Candidate>], i: usize| all[i].as_ref().map_or(f64::NAN, |c| c.perimeter);
