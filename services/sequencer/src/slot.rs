@@ -5,7 +5,10 @@
 //! that runs and its journal); a request to resume the running job's own
 //! journal (a client that lost the sequencer's answer asks again), or the
 //! running request itself delivered again (the same request id), waits for
-//! it to end, then runs.
+//! it to end, then runs. A request delivered again after its run ended
+//! (one of the last [`REMEMBERED_REQUESTS`] finished, same id and journal)
+//! is told so too: it resumes that run's journal instead of starting the
+//! job over.
 //!
 //! ## Entry points
 //! - [`JobSlot::enter`]`(job, journal, resume, request_id)`: the slot while
@@ -15,6 +18,12 @@
 use rfa_shared::ids::JobId;
 use std::path::{Path, PathBuf};
 
+/// How many finished requests (id and journal) a slot remembers, to know
+/// one delivered again after its run ended: a second delivery comes within
+/// seconds (a client's quick retry, a router's return), while other runs
+/// take minutes.
+pub const REMEMBERED_REQUESTS: usize = 16;
+
 /// The job a sequencer runs now, if any.
 #[derive(Debug, Default)]
 pub struct JobSlot {
@@ -22,6 +31,8 @@ pub struct JobSlot {
     turn: tokio::sync::Mutex<()>,
     /// Which job holds `turn`, readable without waiting for it.
     running: std::sync::Mutex<Option<Running>>,
+    /// The last finished requests that named themselves, oldest first.
+    finished: std::sync::Mutex<std::collections::VecDeque<(String, PathBuf)>>,
 }
 
 #[derive(Debug, Clone)]
@@ -50,7 +61,14 @@ pub struct Entered<'a> {
 impl Drop for Entered<'_> {
     fn drop(&mut self) {
         // Cleared before the turn is released (fields drop after this).
-        *self.slot.running.lock().unwrap_or_else(|poisoned| poisoned.into_inner()) = None;
+        let ended = self.slot.running.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).take();
+        if let Some(Running { request_id: Some(request), journal, .. }) = ended {
+            let mut finished = self.slot.finished.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            if finished.len() >= REMEMBERED_REQUESTS {
+                finished.pop_front();
+            }
+            finished.push_back((request, journal));
+        }
     }
 }
 
@@ -63,9 +81,10 @@ impl JobSlot {
     /// `request_id`, delivered again): waits until that job ends (or for a
     /// job just ending). Otherwise refused at once.
     ///
-    /// Returns: the slot, and whether this is the running request delivered
-    /// again (its caller then resumes the journal that run wrote rather
-    /// than starting it over).
+    /// Returns: the slot, and whether this request was delivered before:
+    /// it is the running one, or one of the last [`REMEMBERED_REQUESTS`]
+    /// finished with this `journal` (its caller then resumes the journal
+    /// that run wrote rather than starting it over).
     ///
     /// Errors: [`Busy`] with the running job and its journal.
     pub async fn enter(
@@ -89,6 +108,11 @@ impl JobSlot {
                 }
             }
         };
+        let finished_before = request_id.is_some_and(|id| {
+            let finished = self.finished.lock().unwrap_or_else(|p| p.into_inner());
+            finished.iter().any(|(f, j)| f == id && j == journal)
+        });
+        let again = again || finished_before;
         *self.running.lock().unwrap_or_else(|p| p.into_inner()) = Some(Running {
             job: job.clone(),
             journal: journal.to_path_buf(),
@@ -164,7 +188,30 @@ mod tests {
         assert!(!again.is_finished(), "entered while the first run held the slot");
         drop(first);
         assert_eq!(again.await.unwrap(), Ok(true));
-        let (_held, again) = slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-1")).await.unwrap();
-        assert!(!again, "a free slot is no second delivery");
+        let (held, again) = slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some("client-2")).await.unwrap();
+        assert!(!again, "another request on a free slot is no second delivery");
+        drop(held);
+    }
+
+    /// A request delivered again after its run ended is known by its id
+    /// and journal (it resumes instead of starting over) while it is among
+    /// the last finished; the same id with another journal, and requests
+    /// without an id, are new runs.
+    #[tokio::test]
+    async fn a_finished_request_delivered_again_is_known_for_a_while() {
+        async fn run(slot: &JobSlot, job: &str, journal: &str, request: Option<&str>) -> Result<bool, Busy> {
+            slot.enter(&id(job), Path::new(journal), false, request).await.map(|(_, again)| again)
+        }
+        let slot = JobSlot::default();
+        assert_eq!(run(&slot, "a", "out/a.jsonl", Some("client-1")).await, Ok(false));
+        assert_eq!(run(&slot, "a", "out/a.jsonl", Some("client-1")).await, Ok(true));
+        assert_eq!(run(&slot, "a", "out/other.jsonl", Some("client-1")).await, Ok(false));
+        assert_eq!(run(&slot, "a", "out/a.jsonl", None).await, Ok(false));
+        // Forgotten once as many other requests have finished since.
+        for k in 0..REMEMBERED_REQUESTS {
+            let request = format!("client-{}", k + 2);
+            assert_eq!(run(&slot, "b", "out/b.jsonl", Some(&request)).await, Ok(false));
+        }
+        assert_eq!(run(&slot, "a", "out/a.jsonl", Some("client-1")).await, Ok(false));
     }
 }
