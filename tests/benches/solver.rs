@@ -8,7 +8,10 @@
 //!   perimeter is known analytically;
 //! - a sharp-cornered cut-out the solvers were not tuned on: a hexagon
 //!   turned 0.2 rad and two rivet holes kept free.
-//! Run with `cargo bench --bench solver`.
+//! Run with `cargo bench --bench solver`. Each speed-up is the ratio of
+//! the two medians over 5 interleaved blocks (one Algorithm 1 run, then
+//! 11 exact runs), and beside it the median of the blocks' own ratios,
+//! which a machine whose speed changes between blocks moves less.
 //!
 //! Algorithm 1's samples never sit exactly where three smooth contacts'
 //! normals meet, so on the filleted cut-out none of its candidates
@@ -174,16 +177,21 @@ fn run(case: &Case) {
                     11,
                 ));
             }
+            // Each block's ratio too: Algorithm 1's run against the exact
+            // runs right after it, so a machine whose speed changes
+            // between blocks moves it less than the ratio of the medians.
+            let mut per_block: Vec<f64> = tb.iter().zip(&te).map(|(b, e)| b / e).collect();
+            per_block.sort_by(f64::total_cmp);
             tb.sort_by(f64::total_cmp);
             te.sort_by(f64::total_cmp);
-            let (tb, te) = (tb[2], te[2]);
+            let (tb, te, block_ratio) = (tb[2], te[2], per_block[2]);
             let name = format!("{criterion:?}");
             println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "Algorithm 1 (0.5 mm)", samples, tb, pb, kb);
             println!("{:<16} {:<22} {:>8} {:>12.3} {:>20.4} {:>10}", name, "exact", "-", te, pe, ke);
             let against_analytic =
                 case.analytic_mm.map(|a| format!("; exact - analytic {:+.5} mm", pe - a)).unwrap_or_default();
             println!(
-                "{name}, {scope}: speed-up exact / Algorithm 1 {:.0}x{against_analytic}; brute - exact {:+.4} mm",
+                "{name}, {scope}: speed-up exact / Algorithm 1 {:.0}x (median of the blocks' ratios {block_ratio:.0}x){against_analytic}; brute - exact {:+.4} mm",
                 tb / te,
                 pb - pe
             );
