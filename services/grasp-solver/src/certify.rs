@@ -749,7 +749,9 @@ pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Clo
 /// that hold) a grasp that does not hold gets no reason, and two that
 /// cannot hold skip the margin's LP: rank 3 with three contacts (W square
 /// and, above the conditioning limit, invertible: only c = 0 balances)
-/// and rank 3 below the conditioning limit. The verdict is the same.
+/// and rank 3 below the conditioning limit; where the Gram matrix's
+/// invariants show either ([`surely_never`]) the eigen-solve is skipped
+/// too. The verdict is the same.
 #[allow(clippy::type_complexity)]
 fn certify_contacts(
     part: &PartModel,
@@ -1097,34 +1099,34 @@ fn vgroove_from_plane(
     let in_gram = planar_gram * (sin * sin);
     // Both blocks clear by the bounds alone (the largest squared singular
     // value at most the larger of P's and the out-of-plane trace; twice
-    // the threshold): rank 6, as the eigenvalues below would find.
+    // the threshold): ranks 3 and 3, as the eigenvalues below would find.
     let top_bound = in_gram.max().max(out_matrix.trace()).max(1e-300);
-    if in_gram.min() >= GRAM_CLEAR_RATIO * top_bound
+    let rank = if in_gram.min() >= GRAM_CLEAR_RATIO * top_bound
         && GramBounds::of(&out_matrix).min_at_least(2.0 * GRAM_CLEAR_RATIO * top_bound)
     {
         if planar_rank != 3 {
             return None;
         }
-        let min_rank = if planar_second_order { 5 } else { 6 };
-        return Some((6 >= min_rank && planar_margin / 2.0 > MIN_MARGIN, 6));
-    }
-    let out_gram = out_matrix.symmetric_eigenvalues();
-    let top_squared = in_gram.max().max(out_gram.max()).max(1e-300);
-    let top = top_squared.sqrt();
-    let rank_of = |column: &dyn Fn(&(Point2<f64>, Vector2<f64>)) -> Vector3<f64>, gram: &Vector3<f64>| {
-        if gram.min() >= GRAM_CLEAR_RATIO * top_squared {
-            3
-        } else {
-            let cols: Vec<Vector3<f64>> = contacts.iter().map(column).collect();
-            let values = nalgebra::Matrix3xX::from_columns(&cols).singular_values();
-            values.iter().filter(|x| **x > VGROOVE_RANK_TOL * top).count()
+        6
+    } else {
+        let out_gram = out_matrix.symmetric_eigenvalues();
+        let top_squared = in_gram.max().max(out_gram.max()).max(1e-300);
+        let top = top_squared.sqrt();
+        let rank_of = |column: &dyn Fn(&(Point2<f64>, Vector2<f64>)) -> Vector3<f64>, gram: &Vector3<f64>| {
+            if gram.min() >= GRAM_CLEAR_RATIO * top_squared {
+                3
+            } else {
+                let cols: Vec<Vector3<f64>> = contacts.iter().map(column).collect();
+                let values = nalgebra::Matrix3xX::from_columns(&cols).singular_values();
+                values.iter().filter(|x| **x > VGROOVE_RANK_TOL * top).count()
+            }
+        };
+        let in_rank = rank_of(&in_plane, &in_gram);
+        if in_rank != planar_rank {
+            return None;
         }
+        in_rank + rank_of(&out_of_plane, &out_gram)
     };
-    let in_rank = rank_of(&in_plane, &in_gram);
-    if in_rank != planar_rank {
-        return None;
-    }
-    let rank = in_rank + rank_of(&out_of_plane, &out_gram);
     let min_rank = if planar_second_order { 5 } else { 6 };
     Some((rank >= min_rank && planar_margin / 2.0 > MIN_MARGIN, rank))
 }

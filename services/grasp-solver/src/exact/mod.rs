@@ -271,23 +271,23 @@ struct Candidate {
 /// ([`walk_until_held`]) and the walked triple takes its place by its own
 /// perimeter.
 fn lazily_held(part: &PartModel, req: &SolveRequest, cands: Vec<Candidate>, sign: f64) -> Vec<Candidate> {
-    // The queue holds indices into `all` (a candidate is a few hundred
-    // bytes, and sorting and inserting them by value cost a few per cent
-    // of a maximal-lengths solve), ascending by perimeter: the best pops first.
+    // The queue holds (perimeter, index into `all`) (a candidate is a few
+    // hundred bytes, and sorting and inserting them by value cost a few per
+    // cent of a maximal-lengths solve), ascending: the best pops first.
+    let mut queue: Vec<(f64, usize)> = cands.iter().enumerate().map(|(i, c)| (c.perimeter, i)).collect();
+    queue.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut all: Vec<Option<Candidate>> = cands.into_iter().map(Some).collect();
-    let mut queue: Vec<usize> = (0..all.len()).collect();
-    let perimeter = |all: &[Option<Candidate>], i: usize| all[i].as_ref().map_or(f64::NAN, |c| c.perimeter);
-    queue.sort_by(|&a, &b| perimeter(&all, a).total_cmp(&perimeter(&all, b)));
     let mut out = Vec::new();
     let (mut held_count, mut best_held) = (0usize, None::<f64>);
     // Every loop's pieces as curve elements, once for all the tests below.
     let elements: Vec<Vec<Element>> =
         part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
-    while let Some(next) = queue.pop() {
+    // Each index is queued once, so each `take` finds its candidate.
+    while let Some((_, next)) = queue.pop() {
         let Some(c) = all[next].take() else { continue };
         if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
             out.push(c);
-            out.extend(queue.drain(..).rev().filter_map(|i| all[i].take()));
+            out.extend(queue.drain(..).rev().filter_map(|(_, i)| all[i].take()));
             break;
         }
         // Only a boundary triple needs the test now (to decide on walking);
@@ -319,9 +319,9 @@ fn lazily_held(part: &PartModel, req: &SolveRequest, cands: Vec<Candidate>, sign
             Some(p) => {
                 let certified = known(&p);
                 let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None, certified };
-                let at = queue.partition_point(|&x| perimeter(&all, x) < moved.perimeter);
+                let at = queue.partition_point(|&(perimeter, _)| perimeter < moved.perimeter);
+                queue.insert(at, (moved.perimeter, all.len()));
                 all.push(Some(moved));
-                queue.insert(at, all.len() - 1);
             }
             // Kept so that its reason (not closed) is reported.
             None => out.push(c),
