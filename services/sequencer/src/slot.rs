@@ -64,6 +64,8 @@ impl Drop for Entered<'_> {
         let ended = self.slot.running.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).take();
         if let Some(Running { request_id: Some(request), journal, .. }) = ended {
             let mut finished = self.slot.finished.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            // A second delivery's run ends with the first's id: one entry.
+            finished.retain(|(f, j)| !(*f == request && *j == journal));
             if finished.len() >= REMEMBERED_REQUESTS {
                 finished.pop_front();
             }
