@@ -181,6 +181,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
             found,
             rejected,
             certified: Default::default(),
+            resolve: None,
         },
     )
 }

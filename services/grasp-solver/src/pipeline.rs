@@ -277,7 +277,17 @@ pub(crate) struct Search<'a> {
     /// the same fingers and contacts): taken as they are where a solve
     /// needs no quality numbers ([`Metrics::Ranking`]), not certified twice.
     pub certified: std::collections::HashMap<Vec<usize>, (Closure, GraspQuality)>,
+    /// Where a found tuple's perimeter is only an upper bound (the exact
+    /// solver's walks not yet bisected): the tuple itself, made when
+    /// [`finish`] reaches it; `None` for every other tuple.
+    pub resolve: Option<&'a mut dyn FnMut(&[usize]) -> Option<Resolved>>,
 }
+
+/// A found tuple made what it stood for ([`Search::resolve`]): its
+/// perimeter (mm, at most the one it was found with), its finger centres
+/// and loops (in the tuple's order), and its certification if the search
+/// made it.
+pub(crate) type Resolved = (f64, [(Point2<f64>, usize); 3], Option<(Closure, GraspQuality)>);
 
 /// Which of a kept grasp's measures a solve computes ([`Metrics`]).
 struct Needs {
@@ -309,7 +319,8 @@ pub(crate) fn finish(
     curves: &[CentreCurve],
     search: Search,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
-    let Search { started, searched, points, mut found, mut rejected, certified } = search;
+    let Search { started, searched, points, mut found, mut rejected, mut certified, mut resolve } = search;
+    let mut points = std::borrow::Cow::Borrowed(points);
     let needs = Needs::of(req);
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
     rejected.truncate(REJECTED_KEPT);
@@ -331,15 +342,34 @@ pub(crate) fn finish(
     let mut grasps: Vec<Grasp> = Vec::new();
     let mut not_closed: Vec<RejectedGrasp> = Vec::new();
     let mut best_closed: Option<f64> = None;
-    for (tried, (perimeter, idx)) in found.iter().enumerate() {
+    let mut next = 0;
+    while next < found.len() {
+        let tried = next;
         if grasps.len() >= req.max_results || tried >= MAX_CERTIFIED {
             break;
         }
         if let Some(best) = best_closed {
-            if *perimeter < req.min_perimeter_fraction * best - 1e-9 {
+            if found[tried].0 < req.min_perimeter_fraction * best - 1e-9 {
                 break;
             }
         }
+        // A tuple standing for another, not yet made: made now, and looked
+        // at again where its own perimeter places it (tuples of the same
+        // perimeter keep the order of their indices).
+        if let Some((own, centres, known)) = resolve.as_mut().and_then(|r| r(&found[tried].1)) {
+            let (_, idx) = found.remove(tried);
+            for (&k, c) in idx.iter().zip(centres) {
+                points.to_mut()[k] = c;
+            }
+            if let Some(known) = known {
+                certified.insert(idx.clone(), known);
+            }
+            let after = found[tried..].partition_point(|(p, q)| p.total_cmp(&own).then(idx.cmp(q)).is_gt());
+            found.insert(tried + after, (own, idx));
+            continue;
+        }
+        next += 1;
+        let (perimeter, idx) = (&found[tried].0, &found[tried].1);
         let pts: Vec<(Point2<f64>, usize)> = idx.iter().map(|&i| points[i]).collect();
         let (mut g, contacts) = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts);
         // The seed's V grooves hold an edge whose sheet meets the fingers at

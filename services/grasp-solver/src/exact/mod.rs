@@ -32,7 +32,7 @@
 //! grow on past it. For those triples the solver also seeds walks at
 //! element ends (two points at ends or one at the other's foot) along
 //! which the third point is kept where its normal passes through the
-//! others' ([`walk_until_held`]).
+//! others' ([`Bracket`]).
 //!
 //! A corner finger's own test bounds regions too: where, leaving along one
 //! of its edges, its side to another point is momentarily constant (that
@@ -68,7 +68,7 @@
 //! - `tests`: against Algorithm 1 and known answers.
 
 use crate::curve::{CentreCurve, Element};
-use crate::pipeline::{check_sheet, finish, grasped_curves, CandidateFilter, Search, SolveError, SolveStats};
+use crate::pipeline::{check_sheet, finish, grasped_curves, CandidateFilter, Resolved, Search, SolveError, SolveStats};
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use rfa_shared::msg::{Closure, Grasp, GraspQuality, SolutionCriterion, SolveRequest};
 use rfa_shared::part::PartModel;
@@ -98,6 +98,25 @@ pub const NUDGE_MM: f64 = 1e-4;
 ///
 /// Errors: the same as Algorithm 1's.
 pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
+    solve_exact_deferring(part, req, true, &mut Deferrals::default())
+}
+
+/// How many walks a solve left unbisected ([`Candidate::deferred`]) and
+/// how many of those `finish` reached and bisected.
+#[derive(Debug, Default, Clone, Copy)]
+struct Deferrals {
+    deferred: usize,
+    bisected: usize,
+}
+
+/// [`solve_exact`], its walks' bisections deferred or not (the same
+/// grasps either way), counting the deferrals into `count`.
+fn solve_exact_deferring(
+    part: &PartModel,
+    req: &SolveRequest,
+    defer_walks: bool,
+    count: &mut Deferrals,
+) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     let started = Instant::now();
     if req.fingers != 3 {
         return Err(SolveError::FingerCount(req.fingers));
@@ -108,7 +127,6 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     check_sheet(part, req)?;
     let curves = grasped_curves(part, req)?;
     let set = FeatureSet::new(part, req, &curves)?;
-    let sign = set.sign;
     let triples = set.triples();
     // Candidates from the triples, best bound first; `next` is where the
     // scan stopped, so a search down to a lower floor resumes there.
@@ -144,6 +162,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
                     loops: idx.map(|i| set.feats[i].loop_index()),
                     walk,
                     certified: None,
+                    deferred: None,
                 });
             }
         }
@@ -159,40 +178,7 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     let mut floor = f64::INFINITY;
     loop {
         scan(floor, &mut cands, &mut next);
-        // Step 4 first (collisions, collinear, steep), then the lazy closure tests.
-        let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
-        let mut filter = CandidateFilter::new(part, req);
-        for c in &cands {
-            let base = points.len();
-            for m in 0..3 {
-                points.push((c.pts[m], c.loops[m]));
-            }
-            filter.consider(c.perimeter, &[base, base + 1, base + 2], &points);
-        }
-        let (kept, rejected) = filter.into_parts();
-        let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
-        let mut found = Vec::new();
-        let mut certified = std::collections::HashMap::new();
-        for c in lazily_held(part, req, kept, sign) {
-            let base = points.len();
-            for m in 0..3 {
-                points.push((c.pts[m], c.loops[m]));
-            }
-            let idx = vec![base, base + 1, base + 2];
-            if let Some(known) = c.certified {
-                certified.insert(idx.clone(), known);
-            }
-            found.push((c.perimeter, idx));
-        }
-        let search = Search {
-            started,
-            searched: rfa_shared::msg::Searched::Features(set.feats.len()),
-            points: &points,
-            found,
-            rejected,
-            certified,
-        };
-        let result = finish(part, req, &curves, search);
+        let result = certify_candidates(part, req, &curves, &set, &cands, started, defer_walks, count);
         // The bound pruned below the fraction of the best *candidate*; when
         // the best certified grasp is worse, search on down to its fraction.
         let more = next < triples.len();
@@ -224,6 +210,75 @@ pub fn solve_exact(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, 
     }
 }
 
+/// Steps 4-6 for the candidates found so far: step 4's filter, the lazy
+/// closure tests ([`lazily_held`]), [`finish`], which bisects a deferred
+/// walk where it reaches one.
+fn certify_candidates(
+    part: &PartModel,
+    req: &SolveRequest,
+    curves: &[CentreCurve],
+    set: &FeatureSet,
+    cands: &[Candidate],
+    started: Instant,
+    defer_walks: bool,
+    count: &mut Deferrals,
+) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
+    // Step 4 first (collisions, collinear, steep), then the lazy closure tests.
+    let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
+    let mut filter = CandidateFilter::new(part, req);
+    for c in cands {
+        let base = points.len();
+        for m in 0..3 {
+            points.push((c.pts[m], c.loops[m]));
+        }
+        filter.consider(c.perimeter, &[base, base + 1, base + 2], &points);
+    }
+    let (kept, rejected) = filter.into_parts();
+    let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
+    // Every loop's pieces as curve elements, once for all the tests below.
+    let elements: Vec<Vec<Element>> =
+        part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
+    let mut found = Vec::new();
+    let mut certified = std::collections::HashMap::new();
+    let mut deferred = std::collections::HashMap::new();
+    for c in lazily_held(part, req, kept, set.sign, &elements, defer_walks) {
+        let base = points.len();
+        for m in 0..3 {
+            points.push((c.pts[m], c.loops[m]));
+        }
+        let idx = vec![base, base + 1, base + 2];
+        if let Some(known) = c.certified {
+            certified.insert(idx.clone(), known);
+        }
+        if let Some(walk) = c.deferred {
+            deferred.insert(base, (walk, c.loops));
+            count.deferred += 1;
+        }
+        found.push((c.perimeter, idx));
+    }
+    let mut bisected = 0;
+    let mut resolve = |idx: &[usize]| -> Option<Resolved> {
+        let (walk_bracket, loops) = deferred.remove(idx.first()?)?;
+        let (walk, bracket) = *walk_bracket;
+        bisected += 1;
+        let test = HeldTest::new(part, &elements, loops, req);
+        let p = bisect_held(&walk, &bracket, req.criterion, set.sign, &|p| test.held(p));
+        Some((perimeter_of(&p), std::array::from_fn(|m| (p[m], loops[m])), test.known(&p)))
+    };
+    let search = Search {
+        started,
+        searched: rfa_shared::msg::Searched::Features(set.feats.len()),
+        points: &points,
+        found,
+        rejected,
+        certified,
+        resolve: Some(&mut resolve),
+    };
+    let result = finish(part, req, curves, search);
+    count.bisected += bisected;
+    result
+}
+
 /// Every triple of the centre curves' corners (a finger wedged in each),
 /// for the parallel jaw (see [`solve_exact`]).
 fn corner_triples(set: &FeatureSet) -> Vec<Candidate> {
@@ -246,6 +301,7 @@ fn corner_triples(set: &FeatureSet) -> Vec<Candidate> {
                     loops: [corners[a].1, corners[b].1, corners[c].1],
                     walk: None,
                     certified: None,
+                    deferred: None,
                 });
             }
         }
@@ -262,72 +318,128 @@ struct Candidate {
     walk: Option<Walk>,
     /// The closure test's certification, where [`lazily_held`] found it held.
     certified: Option<(Closure, GraspQuality)>,
+    /// A walk whose first held triple is known to lie in this bracket, not
+    /// yet bisected: `perimeter` is then the most it can have
+    /// ([`walk_perimeter_bound`]) and `pts` the bracket's held end.
+    deferred: Option<Box<(Walk, Bracket)>>,
 }
 
 /// The candidates worth certifying, best perimeter first. A triple on a
 /// region's boundary is tested for being held when it could still be
 /// reported (at most `max_results` held ones, down to the perimeter
 /// fraction of the best held); if it is not, it walks into its region
-/// ([`walk_until_held`]) and the walked triple takes its place by its own
-/// perimeter.
-fn lazily_held(part: &PartModel, req: &SolveRequest, cands: Vec<Candidate>, sign: f64) -> Vec<Candidate> {
-    // The queue holds (perimeter, index into `all`) (a candidate is a few
-    // hundred bytes, and sorting and inserting them by value cost a few per
-    // cent of a maximal-lengths solve), ascending: the best pops first.
-    let mut queue: Vec<(f64, usize)> = cands.iter().enumerate().map(|(i, c)| (c.perimeter, i)).collect();
-    queue.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut all: Vec<Option<Candidate>> = cands.into_iter().map(Some).collect();
-    let mut out = Vec::new();
+/// ([`Bracket`]) and the walked triple takes its place by its own
+/// perimeter, or, where its bisection is still to be made and its result
+/// bounded ([`walk_perimeter_bound`]), at that bound, unbisected
+/// ([`Candidate::deferred`]): most lie below every grasp reported, where
+/// `finish`, which bisects the ones it reaches, never looks.
+///
+/// Returns the candidates in the order of their making (those handed in,
+/// from the last, then each walk's), which is the order in which
+/// equal perimeters leave the queue: `finish` takes equal perimeters in
+/// the order they come, and so takes a deferred walk's triple where it
+/// would have come had it been bisected at once.
+fn lazily_held(
+    part: &PartModel,
+    req: &SolveRequest,
+    cands: Vec<Candidate>,
+    sign: f64,
+    elements: &[Vec<Element>],
+    defer_walks: bool,
+) -> Vec<Candidate> {
+    // The queue holds (perimeter, order of making, index into `all`) (a
+    // candidate is a few hundred bytes, and sorting and inserting them by
+    // value cost a few per cent of a maximal-lengths solve), ascending:
+    // the best pops first, the earliest made of equal perimeters first.
+    let n = cands.len();
+    let mut queue: Vec<(f64, usize, usize)> =
+        cands.iter().enumerate().map(|(i, c)| (c.perimeter, n - 1 - i, i)).collect();
+    queue.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+    let mut all: Vec<Option<(usize, Candidate)>> =
+        cands.into_iter().enumerate().map(|(i, c)| Some((n - 1 - i, c))).collect();
+    let mut out: Vec<(usize, Candidate)> = Vec::new();
     let (mut held_count, mut best_held) = (0usize, None::<f64>);
-    // Every loop's pieces as curve elements, once for all the tests below.
-    let elements: Vec<Vec<Element>> =
-        part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
     // Each index is queued once, so each `take` finds its candidate.
-    while let Some((_, next)) = queue.pop() {
-        let Some(c) = all[next].take() else { continue };
+    while let Some((_, _, next)) = queue.pop() {
+        let Some((order, c)) = all[next].take() else { continue };
         if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
-            out.push(c);
-            out.extend(queue.drain(..).rev().filter_map(|(_, i)| all[i].take()));
+            out.push((order, c));
+            out.extend(queue.drain(..).rev().filter_map(|(_, _, i)| all[i].take()));
             break;
         }
         // Only a boundary triple needs the test now (to decide on walking);
         // the others are certified once, by `finish`.
         let Some(walk) = c.walk else {
-            out.push(c);
+            out.push((order, c));
             continue;
         };
-        // The last held triple's certification, for `finish` to take.
-        let last_held = std::cell::RefCell::new(None);
-        let is_held = |p: &[Point2<f64>; 3]| {
-            let found = certified(part, &elements, p, c.loops, req);
-            let holds = found.0.holds() && found.0.first_order_3d;
-            if holds {
-                *last_held.borrow_mut() = Some((*p, found));
-            }
-            holds
-        };
-        let known = |p: &[Point2<f64>; 3]| last_held.borrow().as_ref().filter(|(q, _)| q == p).map(|(_, k)| k.clone());
-        if is_held(&c.pts) {
+        let test = HeldTest::new(part, elements, c.loops, req);
+        if test.held(&c.pts) {
             held_count += 1;
             best_held.get_or_insert(c.perimeter);
-            let certified = known(&c.pts);
-            out.push(Candidate { certified, ..c });
+            let certified = test.known(&c.pts);
+            out.push((order, Candidate { certified, ..c }));
             continue;
         }
-        let walked = walk_until_held(&walk, req.criterion, sign, &is_held);
-        match walked {
-            Some(p) => {
-                let certified = known(&p);
-                let moved = Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None, certified };
-                let at = queue.partition_point(|&(perimeter, _)| perimeter < moved.perimeter);
-                queue.insert(at, (moved.perimeter, all.len()));
-                all.push(Some(moved));
-            }
+        let Some(bracket) = bracket_held(&walk, req.criterion, sign, &|p| test.held(p)) else {
             // Kept so that its reason (not closed) is reported.
-            None => out.push(c),
-        }
+            out.push((order, c));
+            continue;
+        };
+        let bound = if defer_walks && !bracket.is_closed() { walk_perimeter_bound(&walk, &bracket) } else { None };
+        let moved = match bound {
+            Some(bound) => Candidate {
+                perimeter: bound,
+                pts: bracket.at_hi,
+                loops: c.loops,
+                walk: None,
+                certified: None,
+                deferred: Some(Box::new((walk, bracket))),
+            },
+            None => {
+                let p = bisect_held(&walk, &bracket, req.criterion, sign, &|p| test.held(p));
+                let certified = test.known(&p);
+                Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None, certified, deferred: None }
+            }
+        };
+        let made = (moved.perimeter, all.len(), all.len());
+        let at = queue.partition_point(|&(perimeter, ..)| perimeter < moved.perimeter);
+        queue.insert(at, made);
+        all.push(Some((made.1, moved)));
     }
-    out
+    out.sort_unstable_by_key(|(order, _)| *order);
+    out.into_iter().map(|(_, c)| c).collect()
+}
+
+/// Closure tests of one candidate's triples (its loops): whether a triple
+/// is held ([`certified`], first order in 3-D), and the last held one's
+/// certification, for `finish` to take.
+struct HeldTest<'a> {
+    part: &'a PartModel,
+    elements: &'a [Vec<Element>],
+    loops: [usize; 3],
+    req: &'a SolveRequest,
+    last_held: std::cell::RefCell<Option<([Point2<f64>; 3], (Closure, GraspQuality))>>,
+}
+
+impl<'a> HeldTest<'a> {
+    fn new(part: &'a PartModel, elements: &'a [Vec<Element>], loops: [usize; 3], req: &'a SolveRequest) -> Self {
+        HeldTest { part, elements, loops, req, last_held: Default::default() }
+    }
+
+    fn held(&self, p: &[Point2<f64>; 3]) -> bool {
+        let found = certified(self.part, self.elements, p, self.loops, self.req);
+        let holds = found.0.holds() && found.0.first_order_3d;
+        if holds {
+            *self.last_held.borrow_mut() = Some((*p, found));
+        }
+        holds
+    }
+
+    /// The certification of `p` if it was the last triple found held.
+    fn known(&self, p: &[Point2<f64>; 3]) -> Option<(Closure, GraspQuality)> {
+        self.last_held.borrow().as_ref().filter(|(q, _)| q == p).map(|(_, k)| k.clone())
+    }
 }
 
 /// The certification of [`crate::pipeline::finish`] (planar, then the

@@ -400,3 +400,116 @@ fn grasps_below_the_required_convergent_region_are_rejected() {
     assert!(matches!(solve_exact(&part, &req), Err(SolveError::SheetTooThick { .. })));
     assert!(matches!(crate::algorithm1::solve(&part, &req), Err(SolveError::SheetTooThick { .. })));
 }
+
+/// A regular `n`-gon of circumradius `r` about (100, 75), turned `turn` rad.
+fn regular_hole(n: usize, r: f64, turn: f64) -> Vec<Point2<f64>> {
+    (0..n)
+        .map(|k| {
+            let a = turn + k as f64 * TAU / n as f64;
+            Point2::new(100.0 + r * a.cos(), 75.0 + r * a.sin())
+        })
+        .collect()
+}
+
+#[test]
+fn deferred_walks_give_the_same_grasps() {
+    // Sharp-cornered cut-outs (where walks run along lines and are
+    // deferred), symmetric and not, filleted ones (arcs: none deferred),
+    // both criteria and both grippers; every output with deferral is the
+    // one without, to the bit.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut parts: Vec<PartModel> = (0..24).map(|_| plate(random_convex_hole(&mut rng))).collect();
+    for (n, turn) in [(6, 0.2), (5, 0.0), (8, 0.1), (3, 0.7), (4, 0.3)] {
+        parts.push(plate(regular_hole(n, 40.0, turn)));
+    }
+    parts.push(with_hole(filleted_rect_hole(55.0, 40.0, 90.0, 65.0, 5.0)));
+    parts.push(with_hole(filleted_rect_hole(60.0, 45.0, 70.0, 50.0, 2.0)));
+    let mut total = Deferrals::default();
+    let mut compared = 0;
+    for part in &parts {
+        for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
+            for gripper in
+                [rfa_shared::config::GripperKinematics::Independent, rfa_shared::config::GripperKinematics::ParallelJaw]
+            {
+                let mut req = SolveRequest::new(part.id.clone());
+                req.criterion = criterion;
+                req.gripper = gripper;
+                req.finger_radius_mm = 3.0;
+                let mut count = Deferrals::default();
+                let deferring = solve_exact_deferring(part, &req, true, &mut count);
+                let at_once = solve_exact_deferring(part, &req, false, &mut Deferrals::default());
+                let show = |r: &Result<(Vec<Grasp>, SolveStats), SolveError>| match r {
+                    Ok((g, st)) => {
+                        format!(
+                            "{} {:?} {:?} {}",
+                            serde_json::to_string(g).unwrap(),
+                            st.rejected,
+                            st.searched,
+                            st.solutions_found
+                        )
+                    }
+                    Err(e) => format!("error: {e}"),
+                };
+                assert_eq!(
+                    show(&deferring),
+                    show(&at_once),
+                    "{criterion:?} {gripper:?} on {:?}",
+                    part.loops[1].vertices_mm
+                );
+                total.deferred += count.deferred;
+                total.bisected += count.bisected;
+                compared += 1;
+            }
+        }
+    }
+    // Both paths taken: walks left unbisected, and some of them reached.
+    assert!(total.deferred > total.bisected && total.bisected > 0, "{total:?} over {compared} solves");
+}
+
+#[test]
+fn a_straight_walks_bound_holds_and_curved_walks_have_none() {
+    // The walks of the solves above, bisected: the triple found never has
+    // more perimeter than the bound from the bracket's ends.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (mut bounded, mut unbounded) = (0, 0);
+    for part in (0..12)
+        .map(|_| plate(random_convex_hole(&mut rng)))
+        .chain([plate(regular_hole(6, 40.0, 0.2)), with_hole(filleted_rect_hole(55.0, 40.0, 90.0, 65.0, 5.0))])
+    {
+        let mut req = SolveRequest::new(part.id.clone());
+        req.finger_radius_mm = 3.0;
+        // (Random holes too tight for the finger have no curves.)
+        let Ok(curves) = crate::pipeline::grasped_curves(&part, &req) else { continue };
+        let set = FeatureSet::new(&part, &req, &curves).unwrap();
+        let elements: Vec<Vec<Element>> =
+            part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
+        for &(_, idx) in &set.triples() {
+            let Some(found) = set.triple_candidates(idx, false) else { continue };
+            for (pts, walk) in found {
+                let Some(walk) = walk else { continue };
+                let loops = idx.map(|i| set.feats[i].loop_index());
+                let test = HeldTest::new(&part, &elements, loops, &req);
+                if test.held(&pts) {
+                    continue;
+                }
+                let Some(bracket) = bracket_held(&walk, req.criterion, set.sign, &|p| test.held(p)) else { continue };
+                let p = bisect_held(&walk, &bracket, req.criterion, set.sign, &|p| test.held(p));
+                match walk_perimeter_bound(&walk, &bracket) {
+                    Some(bound) => {
+                        assert!(perimeter_of(&p) <= bound, "{} > {bound}", perimeter_of(&p));
+                        bounded += 1;
+                    }
+                    None => {
+                        // Only walks with a point on an arc, or three smooth contacts.
+                        assert!(
+                            walk.fs.iter().any(|f| matches!(f, Feature::Element { e: Element::Arc { .. }, .. }))
+                                || walk.fs.iter().all(|f| matches!(f, Feature::Element { .. }))
+                        );
+                        unbounded += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(bounded > 10 && unbounded > 0, "{bounded} bounded, {unbounded} not");
+}

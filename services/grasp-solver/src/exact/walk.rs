@@ -1,5 +1,5 @@
 //! Walks along the held triples of three smooth contacts, seeded at
-//! element ends ([`walk_seeds`], [`walk_until_held`]).
+//! element ends ([`walk_seeds`], [`Bracket`]).
 
 use super::*;
 
@@ -76,6 +76,18 @@ pub(super) fn moved_triple(
     criterion: SolutionCriterion,
     sign: f64,
 ) -> Option<[Point2<f64>; 3]> {
+    let x = moved_lengths(fs, rules, s, combo, t)?;
+    let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
+    if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
+        return None;
+    }
+    strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+}
+
+/// The arc lengths of [`moved_triple`]'s points (before its tests), if
+/// they stay inside their elements.
+#[inline]
+fn moved_lengths(fs: &[Feature; 3], rules: &[Option<Rule>; 3], s: [f64; 3], combo: usize, t: f64) -> Option<[f64; 3]> {
     let mut x = s;
     let mut bit = 0;
     // The points that stay (no foot, axis or end rule), at most three.
@@ -114,11 +126,7 @@ pub(super) fn moved_triple(
         let c = staying[0];
         x[c] = concurrent_on(fs, &x, c)?;
     }
-    let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
-    if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
-        return None;
-    }
-    strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+    Some(x)
 }
 
 /// Where on its element point `c` of a smooth triple has its normal through
@@ -157,7 +165,7 @@ pub(super) struct Walk {
 /// strictly (a foot point can, at second order: outside-in the side is at
 /// its shortest, so both moves lengthen it), or else with its foot points
 /// nudged [`NUDGE_MM`] into the region they bound. Returns the points and
-/// how they may walk on (see [`walk_until_held`]).
+/// how they may walk on (see [`Bracket`]).
 pub(super) fn accept(
     fs: &[Feature; 3],
     rules: &[Option<Rule>; 3],
@@ -196,33 +204,93 @@ pub(super) fn accept(
     nudged()
 }
 
+/// Where along a walk its first held triple lies: past `lo` (mm, walked
+/// and not held there) and at or before `hi` (held there, at `at_hi`).
+///
 /// A region's boundary can also bound where the part is held (the contact
 /// forces stop balancing before the lengths stop changing): the foot and
 /// end points walk on into the region (three smooth contacts keeping their
-/// normals concurrent, [`moved_triple`]), and the first held triple (found
-/// by doubling then bisecting, to 10⁻³ mm) is returned.
-pub(super) fn walk_until_held(
+/// normals concurrent, [`moved_triple`]), and the first held triple is
+/// found by doubling ([`bracket_held`]) then bisecting to 10⁻³ mm
+/// ([`bisect_held`]).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Bracket {
+    pub(super) lo: f64,
+    pub(super) hi: f64,
+    pub(super) at_hi: [Point2<f64>; 3],
+}
+
+impl Bracket {
+    /// Whether [`bisect_held`] has nothing left to do: `at_hi` is the answer.
+    pub(super) fn is_closed(&self) -> bool {
+        self.hi - self.lo <= 1e-3
+    }
+}
+
+/// The doubling half of a walk ([`Bracket`]): 4·10⁻⁴ mm, then four times
+/// as far each test until a triple holds; `None` when the walk leaves its
+/// elements or the criterion first.
+pub(super) fn bracket_held(
     w: &Walk,
     criterion: SolutionCriterion,
     sign: f64,
     held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
-) -> Option<[Point2<f64>; 3]> {
+) -> Option<Bracket> {
     let at = |t: f64| moved_triple(&w.fs, &w.rules, w.s, w.combo, t, criterion, sign);
     let (mut lo, mut t) = (NUDGE_MM, NUDGE_MM * 4.0);
     while let Some(p) = at(t) {
         if held(&p) {
-            let mut hi = t;
-            while hi - lo > 1e-3 {
-                let mid = 0.5 * (lo + hi);
-                match at(mid) {
-                    Some(q) if held(&q) => hi = mid,
-                    _ => lo = mid,
-                }
-            }
-            return Some(at(hi).unwrap_or(p));
+            return Some(Bracket { lo, hi: t, at_hi: p });
         }
         lo = t;
         t *= 4.0;
     }
     None
+}
+
+/// The bisecting half of a walk ([`Bracket`]): the first held triple of
+/// `b`'s interval, to 10⁻³ mm.
+pub(super) fn bisect_held(
+    w: &Walk,
+    b: &Bracket,
+    criterion: SolutionCriterion,
+    sign: f64,
+    held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
+) -> [Point2<f64>; 3] {
+    let at = |t: f64| moved_triple(&w.fs, &w.rules, w.s, w.combo, t, criterion, sign);
+    let (mut lo, mut hi) = (b.lo, b.hi);
+    while hi - lo > 1e-3 {
+        let mid = 0.5 * (lo + hi);
+        match at(mid) {
+            Some(q) if held(&q) => hi = mid,
+            _ => lo = mid,
+        }
+    }
+    at(hi).unwrap_or(b.at_hi)
+}
+
+/// The most perimeter (mm) the triple [`bisect_held`] would find in `b`
+/// can have, where it is known without bisecting; `None` otherwise.
+///
+/// Behavior: where every point of the walk moves along a straight line
+/// (on a line element, or staying: a corner, or an element point that no
+/// normal moves), each side is the length of an affine function of the
+/// walked length, so it and the perimeter are convex in it: their largest
+/// value over `[lo, hi]` is at an end. Arcs and the concurrent-normals
+/// walk of three smooth contacts move points along curves: `None`.
+pub(super) fn walk_perimeter_bound(w: &Walk, b: &Bracket) -> Option<f64> {
+    let moves = |i: usize| matches!(w.rules[i], Some(Rule::Foot(_) | Rule::Axis { .. } | Rule::End(_)));
+    let is_element = |i: usize| matches!(w.fs[i], Feature::Element { .. });
+    let smooth = (0..3).all(is_element);
+    let stays = (0..3).filter(|&i| is_element(i) && !moves(i)).count();
+    let straight = (0..3).all(|i| !moves(i) || matches!(w.fs[i], Feature::Element { e: Element::Line { .. }, .. }));
+    if !straight || (smooth && stays == 1) {
+        return None;
+    }
+    let perimeter_at = |t: f64| {
+        let x = moved_lengths(&w.fs, &w.rules, w.s, w.combo, t)?;
+        Some(perimeter_of(&std::array::from_fn(|i| locate(&w.fs[i], x[i]).p)))
+    };
+    // 10⁻⁹ mm over the ends: rounding in the bisected triple's perimeter.
+    Some(perimeter_at(b.lo)?.max(perimeter_at(b.hi)?) + 1e-9)
 }
