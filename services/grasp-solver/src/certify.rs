@@ -513,60 +513,141 @@ impl NullSpaceLp {
 /// clears [`MIN_MARGIN`].
 ///
 /// Returns: the margin (at least 0); `None` after [`ACTIVE_SET_ITERATIONS`]
-/// (degenerate cycling), for clarabel to answer.
+/// (degenerate cycling), or for an LP larger than [`ACTIVE_SET_MAX_ROWS`]
+/// by [`ACTIVE_SET_MAX_COLUMNS`], for clarabel to answer.
 ///
-/// Performance: a few k × k solves per iteration, a handful of iterations.
+/// Performance: a few k × k solves per iteration, a handful of iterations,
+/// on the stack (the closure tests of a search make thousands).
 fn active_set_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<f64> {
-    use nalgebra::DVector;
     let (m, k) = null_basis.shape();
+    // Small problems (every grasp of three fingers) on the stack; larger
+    // ones are left to clarabel, as cycling ones are.
+    if m + 1 > ACTIVE_SET_MAX_ROWS || k > ACTIVE_SET_MAX_COLUMNS {
+        return None;
+    }
     let Some(lp) = NullSpaceLp::new(null_basis) else { return Some(0.0) };
-    let (rows, bounds) = (&lp.a, &lp.b);
+    // The rows (m + 1 of them, k entries each) and bounds, row-major.
+    let row =
+        |i: usize| -> [f64; ACTIVE_SET_MAX_COLUMNS] { std::array::from_fn(|c| if c < k { lp.a[(i, c)] } else { 0.0 }) };
+    let rows: [[f64; ACTIVE_SET_MAX_COLUMNS]; ACTIVE_SET_MAX_ROWS] =
+        std::array::from_fn(|i| if i <= m { row(i) } else { [0.0; ACTIVE_SET_MAX_COLUMNS] });
+    let bounds = &lp.b;
+    // Sums in index order from the first term, as nalgebra's products of
+    // matrices this small make them (the margins are those of the
+    // heap-allocated method this replaced, to the bit).
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |acc, (x, y)| acc + x * y);
+    let product = |a: &[f64], b: &[f64]| {
+        let mut terms = a.iter().zip(b).map(|(x, y)| x * y);
+        let first = terms.next().unwrap_or(0.0);
+        terms.fold(first, |acc, t| t + acc)
+    };
     let scale = lp.c0.amax().max(1.0);
     let tol = 1e-12 * scale;
-    let mut z = DVector::zeros(k);
+    let mut z = [0.0; ACTIVE_SET_MAX_COLUMNS];
     z[k - 1] = lp.c0.min().min(1.0);
-    let mut active: Vec<usize> =
-        (0..=m).filter(|&i| (rows.row(i).dot(&z.transpose()) - bounds[i]).abs() <= tol).take(1).collect();
-    let mut g = DVector::zeros(k);
+    let mut active = [0usize; ACTIVE_SET_MAX_COLUMNS];
+    let mut na = 0;
+    if let Some(i) = (0..=m).find(|&i| (dot(&rows[i][..k], &z[..k]) - bounds[i]).abs() <= tol) {
+        active[0] = i;
+        na = 1;
+    }
+    let mut g = [0.0; ACTIVE_SET_MAX_COLUMNS];
     g[k - 1] = 1.0;
     for _ in 0..ACTIVE_SET_ITERATIONS {
-        let a = rows.select_rows(active.iter());
-        // g = Aᵀλ + d, d off the active rows: λ by least squares.
-        let gram = &a * a.transpose();
-        let lambda =
-            if active.is_empty() { DVector::zeros(0) } else { gram.cholesky().map(|ch| ch.solve(&(&a * &g)))? };
-        let dir = &g - a.transpose() * &lambda;
-        if dir.norm() > 1e-12 {
+        // g = Aᵀλ + d, d off the active rows: λ by least squares (the
+        // Cholesky factor of A Aᵀ, in place in its lower triangle).
+        let mut lambda = [0.0; ACTIVE_SET_MAX_COLUMNS];
+        if na > 0 {
+            let mut l = [[0.0; ACTIVE_SET_MAX_COLUMNS]; ACTIVE_SET_MAX_COLUMNS];
+            for r in 0..na {
+                for c in 0..na {
+                    l[r][c] = product(&rows[active[r]][..k], &rows[active[c]][..k]);
+                }
+                lambda[r] = product(&rows[active[r]][..k], &g[..k]);
+            }
+            for j in 0..na {
+                for c in 0..j {
+                    let factor = -l[j][c];
+                    for r in j..na {
+                        l[r][j] = factor * l[r][c] + l[r][j];
+                    }
+                }
+                let diag = l[j][j];
+                if diag == 0.0 || !(diag >= 0.0) {
+                    return None;
+                }
+                let denom = diag.sqrt();
+                l[j][j] = denom;
+                for r in j + 1..na {
+                    l[r][j] /= denom;
+                }
+            }
+            for i in 0..na {
+                let coeff = lambda[i] / l[i][i];
+                lambda[i] = coeff;
+                for r in i + 1..na {
+                    lambda[r] = -coeff * l[r][i] + lambda[r];
+                }
+            }
+            for i in (0..na).rev() {
+                let below = (i + 1..na).fold(0.0, |acc, r| acc + l[r][i] * lambda[r]);
+                lambda[i] = (lambda[i] - below) / l[i][i];
+            }
+        }
+        let dir: [f64; ACTIVE_SET_MAX_COLUMNS] = std::array::from_fn(|c| {
+            if c >= k {
+                return 0.0;
+            }
+            let pulled = if na == 0 {
+                0.0
+            } else {
+                (1..na).fold(rows[active[0]][c] * lambda[0], |acc, r| rows[active[r]][c] * lambda[r] + acc)
+            };
+            g[c] - pulled
+        });
+        if dot(&dir[..k], &dir[..k]).sqrt() > 1e-12 {
             // The first constraint the move meets.
-            let (rates, at) = (rows * &dir, rows * &z);
             let mut step = f64::INFINITY;
             let mut blocking = None;
             for i in 0..=m {
-                if active.contains(&i) {
+                if active[..na].contains(&i) {
                     continue;
                 }
-                let rate = rates[i];
+                let rate = product(&rows[i][..k], &dir[..k]);
                 if rate > 1e-14 {
-                    let room = (bounds[i] - at[i]).max(0.0) / rate;
+                    let room = (bounds[i] - product(&rows[i][..k], &z[..k])).max(0.0) / rate;
                     if room < step {
                         step = room;
                         blocking = Some(i);
                     }
                 }
             }
-            z += &dir * step;
-            active.push(blocking?);
+            for c in 0..k {
+                z[c] += dir[c] * step;
+            }
+            if na == ACTIVE_SET_MAX_COLUMNS {
+                return None;
+            }
+            active[na] = blocking?;
+            na += 1;
             continue;
         }
-        match lambda.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)) {
+        match lambda[..na].iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)) {
             Some((at, l)) if *l < -1e-12 => {
-                active.remove(at);
+                active.copy_within(at + 1..na, at);
+                na -= 1;
             }
             _ => return Some(z[k - 1].max(0.0)),
         }
     }
     None
 }
+
+/// The largest LP [`active_set_margin`] solves on the stack: constraints
+/// (contacts and the margin's cap) and unknowns (W's null space and the
+/// margin); 12 contacts (three fingers in V-grooved corners) need 13 and 7.
+const ACTIVE_SET_MAX_ROWS: usize = 25;
+const ACTIVE_SET_MAX_COLUMNS: usize = 12;
 
 /// Iterations [`active_set_margin`] takes at most.
 const ACTIVE_SET_ITERATIONS: usize = 60;
@@ -1460,6 +1541,80 @@ mod tests {
             answered * 100 >= trials * 98 && positive > 100,
             "{answered} of {trials} answered, {positive} positive"
         );
+    }
+
+    /// The active-set method as it was first written, on heap matrices
+    /// (nalgebra's products and Cholesky): the reference the stack version
+    /// must reproduce.
+    fn heap_active_set_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<f64> {
+        use nalgebra::DVector;
+        let (m, k) = null_basis.shape();
+        let Some(lp) = NullSpaceLp::new(null_basis) else { return Some(0.0) };
+        let (rows, bounds) = (&lp.a, &lp.b);
+        let scale = lp.c0.amax().max(1.0);
+        let tol = 1e-12 * scale;
+        let mut z = DVector::zeros(k);
+        z[k - 1] = lp.c0.min().min(1.0);
+        let mut active: Vec<usize> =
+            (0..=m).filter(|&i| (rows.row(i).dot(&z.transpose()) - bounds[i]).abs() <= tol).take(1).collect();
+        let mut g = DVector::zeros(k);
+        g[k - 1] = 1.0;
+        for _ in 0..ACTIVE_SET_ITERATIONS {
+            let a = rows.select_rows(active.iter());
+            // g = Aᵀλ + d, d off the active rows: λ by least squares.
+            let gram = &a * a.transpose();
+            let lambda =
+                if active.is_empty() { DVector::zeros(0) } else { gram.cholesky().map(|ch| ch.solve(&(&a * &g)))? };
+            let dir = &g - a.transpose() * &lambda;
+            if dir.norm() > 1e-12 {
+                // The first constraint the move meets.
+                let (rates, at) = (rows * &dir, rows * &z);
+                let mut step = f64::INFINITY;
+                let mut blocking = None;
+                for i in 0..=m {
+                    if active.contains(&i) {
+                        continue;
+                    }
+                    let rate = rates[i];
+                    if rate > 1e-14 {
+                        let room = (bounds[i] - at[i]).max(0.0) / rate;
+                        if room < step {
+                            step = room;
+                            blocking = Some(i);
+                        }
+                    }
+                }
+                z += &dir * step;
+                active.push(blocking?);
+                continue;
+            }
+            match lambda.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)) {
+                Some((at, l)) if *l < -1e-12 => {
+                    active.remove(at);
+                }
+                _ => return Some(z[k - 1].max(0.0)),
+            }
+        }
+        None
+    }
+
+    /// Random wrench sets with null spaces of two to five dimensions, many
+    /// nearly degenerate: the stack version's margin is the heap version's
+    /// to the bit (nalgebra's products of matrices this small sum in index
+    /// order, as it does).
+    #[test]
+    fn the_active_set_margin_on_the_stack_is_the_heaps_to_the_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let mut compared = 0;
+        for trial in 0..2000 {
+            let dim = if trial % 2 == 0 { 3 } else { 6 };
+            let m = dim + 2 + trial % 4;
+            let (_, basis) = random_wrenches(&mut rng, dim, m, trial % 4 < 2);
+            let (stack, heap) = (active_set_margin(&basis), heap_active_set_margin(&basis));
+            assert_eq!(stack.map(f64::to_bits), heap.map(f64::to_bits), "trial {trial}: {stack:?} vs {heap:?}");
+            compared += stack.is_some() as usize;
+        }
+        assert!(compared > 1900, "{compared} compared");
     }
 
     /// Random wrench sets with a one-dimensional null space: the direct
