@@ -342,6 +342,9 @@ pub(crate) fn finish(
     let mut grasps: Vec<Grasp> = Vec::new();
     let mut not_closed: Vec<RejectedGrasp> = Vec::new();
     let mut best_closed: Option<f64> = None;
+    // Every loop's pieces as curve elements, once for all the grasps made.
+    let elements: Vec<Vec<crate::curve::Element>> =
+        part.loops.iter().map(|l| l.pieces().into_iter().map(crate::curve::Element::from).collect()).collect();
     let mut next = 0;
     while next < found.len() {
         let tried = next;
@@ -371,7 +374,7 @@ pub(crate) fn finish(
         next += 1;
         let (perimeter, idx) = (&found[tried].0, &found[tried].1);
         let pts: Vec<(Point2<f64>, usize)> = idx.iter().map(|&i| points[i]).collect();
-        let (mut g, contacts) = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts);
+        let (mut g, contacts) = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts, &elements);
         // The seed's V grooves hold an edge whose sheet meets the fingers at
         // less than half the included angle (bent parts).
         let limit = req.groove_included_angle_rad / 2.0;
@@ -646,6 +649,7 @@ fn make_grasp(
     rank: usize,
     perimeter: f64,
     pts: &[(Point2<f64>, usize)],
+    elements: &[Vec<crate::curve::Element>],
 ) -> (Grasp, Vec<(Point2<f64>, Vector2<f64>)>) {
     let n = pts.len();
     let mut forces = Vec::with_capacity(n);
@@ -662,7 +666,8 @@ fn make_grasp(
                 a += (c - pts[j].0).normalize();
             }
             let approach = if a.norm() > 1e-12 { a.normalize() * sign } else { (c - centroid).normalize() * sign };
-            let found = crate::certify::contacts_at(part, li, c, req.finger_radius_mm);
+            let found =
+                elements.get(li).map_or_else(Vec::new, |e| crate::certify::contacts_on(e, c, req.finger_radius_mm));
             let contacts_mm = contact_points(&found);
             forces.push(found);
             let height_mm = match (part.loops.get(li), contacts_mm.first()) {

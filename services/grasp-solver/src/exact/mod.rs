@@ -130,7 +130,9 @@ fn solve_exact_deferring(
     let triples = set.triples();
     // Candidates from the triples, best bound first; `next` is where the
     // scan stopped, so a search down to a lower floor resumes there.
-    let mut cands: Vec<Candidate> = Vec::new();
+    // (Room for the candidates of most parts at once: a candidate is a few
+    // hundred bytes, and growing the vector copies them all.)
+    let mut cands: Vec<Candidate> = Vec::with_capacity(32);
     let mut best: f64 = 0.0;
     let mut next = 0;
     let (with_unheld, skipped_unheld) = (std::cell::Cell::new(false), std::cell::Cell::new(false));
@@ -355,9 +357,9 @@ fn lazily_held(
     let mut queue: Vec<(f64, usize, usize)> =
         cands.iter().enumerate().map(|(i, c)| (c.perimeter, n - 1 - i, i)).collect();
     queue.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
-    let mut all: Vec<Option<(usize, Candidate)>> =
-        cands.into_iter().enumerate().map(|(i, c)| Some((n - 1 - i, c))).collect();
-    let mut out: Vec<(usize, Candidate)> = Vec::new();
+    let mut all: Vec<Option<(usize, Candidate)>> = Vec::with_capacity(2 * n);
+    all.extend(cands.into_iter().enumerate().map(|(i, c)| Some((n - 1 - i, c))));
+    let mut out: Vec<(usize, Candidate)> = Vec::with_capacity(n);
     let (mut held_count, mut best_held) = (0usize, None::<f64>);
     // Each index is queued once, so each `take` finds its candidate.
     while let Some((_, _, next)) = queue.pop() {
