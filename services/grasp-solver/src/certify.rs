@@ -525,26 +525,49 @@ fn active_set_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<f64> {
     if m + 1 > ACTIVE_SET_MAX_ROWS || k > ACTIVE_SET_MAX_COLUMNS {
         return None;
     }
-    let Some(lp) = NullSpaceLp::new(null_basis) else { return Some(0.0) };
-    // The rows (m + 1 of them, k entries each) and bounds, row-major.
-    let row =
-        |i: usize| -> [f64; ACTIVE_SET_MAX_COLUMNS] { std::array::from_fn(|c| if c < k { lp.a[(i, c)] } else { 0.0 }) };
-    let rows: [[f64; ACTIVE_SET_MAX_COLUMNS]; ACTIVE_SET_MAX_ROWS] =
-        std::array::from_fn(|i| if i <= m { row(i) } else { [0.0; ACTIVE_SET_MAX_COLUMNS] });
-    let bounds = &lp.b;
-    // Sums in index order from the first term, as nalgebra's products of
-    // matrices this small make them (the margins are those of the
-    // heap-allocated method this replaced, to the bit).
+    // Sums in index order, from zero (`dot`, as nalgebra's dot products
+    // and norms) or from the first term (`product`, as its products of
+    // matrices this small): the margins are those of the heap-allocated
+    // method this replaced, to the bit.
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |acc, (x, y)| acc + x * y);
     let product = |a: &[f64], b: &[f64]| {
         let mut terms = a.iter().zip(b).map(|(x, y)| x * y);
         let first = terms.next().unwrap_or(0.0);
         terms.fold(first, |acc, t| t + acc)
     };
-    let scale = lp.c0.amax().max(1.0);
+    // NullSpaceLp's LP, made here on the stack: its rows (m + 1 of them,
+    // k entries each) and bounds.
+    // Column j of the basis (nalgebra stores the columns one after another).
+    let basis = |j: usize| &null_basis.as_slice()[j * m..(j + 1) * m];
+    let u: [f64; ACTIVE_SET_MAX_COLUMNS] =
+        std::array::from_fn(|j| if j < k { basis(j).iter().fold(0.0, |a, b| a + b) } else { 0.0 });
+    let u_norm = dot(&u[..k], &u[..k]).sqrt();
+    if u_norm < 1e-12 {
+        return Some(0.0);
+    }
+    let y0: [f64; ACTIVE_SET_MAX_COLUMNS] = std::array::from_fn(|j| u[j] / (u_norm * u_norm));
+    let mut v: [f64; ACTIVE_SET_MAX_COLUMNS] = std::array::from_fn(|j| u[j] / u_norm);
+    v[0] += if v[0] >= 0.0 { 1.0 } else { -1.0 };
+    let reflect = 2.0 / dot(&v[..k], &v[..k]);
+    let spanning = |r: usize, c: usize| f64::from(r == c + 1) - reflect * v[r] * v[c + 1];
+    let through = |i: usize, weight: &dyn Fn(usize) -> f64| {
+        (1..k).fold(basis(0)[i] * weight(0), |acc, j| basis(j)[i] * weight(j) + acc)
+    };
+    let mut rows = [[0.0; ACTIVE_SET_MAX_COLUMNS]; ACTIVE_SET_MAX_ROWS];
+    let mut bounds = [0.0; ACTIVE_SET_MAX_ROWS];
+    for i in 0..m {
+        for c in 0..k - 1 {
+            rows[i][c] = -through(i, &|j| spanning(j, c));
+        }
+        rows[i][k - 1] = 1.0;
+        bounds[i] = through(i, &|j| y0[j]);
+    }
+    (rows[m][k - 1], bounds[m]) = (1.0, 1.0);
+    let c0 = &bounds[..m];
+    let scale = c0.iter().skip(1).fold(c0[0].abs(), |a, b| a.max(b.abs())).max(1.0);
     let tol = 1e-12 * scale;
     let mut z = [0.0; ACTIVE_SET_MAX_COLUMNS];
-    z[k - 1] = lp.c0.min().min(1.0);
+    z[k - 1] = c0.iter().skip(1).fold(c0[0], |a, b| a.min(*b)).min(1.0);
     let mut active = [0usize; ACTIVE_SET_MAX_COLUMNS];
     let mut na = 0;
     if let Some(i) = (0..=m).find(|&i| (dot(&rows[i][..k], &z[..k]) - bounds[i]).abs() <= tol) {
@@ -645,9 +668,9 @@ fn active_set_margin(null_basis: &nalgebra::DMatrix<f64>) -> Option<f64> {
 
 /// The largest LP [`active_set_margin`] solves on the stack: constraints
 /// (contacts and the margin's cap) and unknowns (W's null space and the
-/// margin); 12 contacts (three fingers in V-grooved corners) need 13 and 7.
-const ACTIVE_SET_MAX_ROWS: usize = 25;
-const ACTIVE_SET_MAX_COLUMNS: usize = 12;
+/// margin): up to 16 contacts (three fingers in V-grooved corners make 12).
+const ACTIVE_SET_MAX_ROWS: usize = 17;
+const ACTIVE_SET_MAX_COLUMNS: usize = 8;
 
 /// Iterations [`active_set_margin`] takes at most.
 const ACTIVE_SET_ITERATIONS: usize = 60;
