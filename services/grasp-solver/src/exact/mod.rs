@@ -226,7 +226,9 @@ fn certify_candidates(
     count: &mut Deferrals,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
     // Step 4 first (collisions, collinear, steep), then the lazy closure tests.
-    let mut points: Vec<(Point2<f64>, usize)> = Vec::new();
+    // Room for every candidate twice: once for step 4, once as certified
+    // (or walked).
+    let mut points: Vec<(Point2<f64>, usize)> = Vec::with_capacity(6 * cands.len() + 6);
     let mut filter = CandidateFilter::new(part, req);
     for c in cands {
         let base = points.len();
@@ -240,7 +242,7 @@ fn certify_candidates(
     // Every loop's pieces as curve elements, once for all the tests below.
     let elements: Vec<Vec<Element>> =
         part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
-    let mut found = Vec::new();
+    let mut found = Vec::with_capacity(cands.len());
     let mut certified = std::collections::HashMap::new();
     let mut deferred = std::collections::HashMap::new();
     for c in lazily_held(part, req, kept, set.sign, &elements, defer_walks) {
