@@ -42,6 +42,7 @@ pub(super) struct Located {
     pub(super) leave: [(Vector2<f64>, Vector2<f64>); 2],
 }
 
+#[inline]
 pub(super) fn locate(f: &Feature, s: f64) -> Located {
     match *f {
         Feature::Corner { p, e_prev, e_next, .. } => {
