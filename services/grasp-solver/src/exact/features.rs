@@ -59,6 +59,17 @@ pub(super) fn features(curves: &[CentreCurve]) -> Result<Vec<Feature>, SolveErro
 /// The features of the grasped centre curves, with what the scan of their
 /// triples needs to know of each: its box, the directions of its contact
 /// force (elements), the corners' points.
+/// Buffers [`FeatureSet::triple_candidates`] reuses from one triple to the
+/// next (a solve scans hundreds of triples): each point's rule choices and
+/// the roots of their systems; and the candidates found, as points and
+/// how they may walk on.
+#[derive(Default)]
+pub(super) struct TripleScratch {
+    per_point: [Vec<Option<Rule>>; 3],
+    roots: Vec<([Option<Rule>; 3], [f64; 3])>,
+    pub(super) found: Vec<([Point2<f64>; 3], Option<Walk>)>,
+}
+
 pub(super) struct FeatureSet<'a> {
     pub(super) req: &'a SolveRequest,
     /// +1 inside-out, −1 outside-in.
@@ -132,11 +143,15 @@ impl<'a> FeatureSet<'a> {
         fs: &[Feature; 3],
         tbox: &[Aabb; 3],
         i: usize,
-    ) -> Vec<Option<Rule>> {
+        rules: &mut Vec<Option<Rule>>,
+    ) {
         let (req, sign) = (self.req, self.sign);
-        let Feature::Element { e, .. } = fs[i] else { return vec![None] };
+        rules.clear();
+        let Feature::Element { e, .. } = fs[i] else {
+            rules.push(None);
+            return;
+        };
         let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-        let mut rules = Vec::with_capacity(8);
         // Inside-out, a point inside a straight element is never a maximum of
         // the perimeter (it is convex there): no stationary rule on lines.
         if sign < 0.0 || e.is_arc() {
@@ -164,7 +179,6 @@ impl<'a> FeatureSet<'a> {
             }
         }
         rules.retain(|r| r.is_none_or(|r| may_hold(fs, tbox, i, r, sign)));
-        rules
     }
 
     /// Whether two features' boxes come within [`apart_mm`] of each other.
@@ -175,21 +189,24 @@ impl<'a> FeatureSet<'a> {
         dx.hypot(dy) <= apart_mm(self.req.finger_radius_mm)
     }
 
-    /// The candidates of feature triple `idx`: its roots of every choice of
-    /// rules (and, for three smooth contacts, its walk seeds) that satisfy
-    /// step 3, as points and how they may walk on. `None` when the triple
-    /// is three smooth contacts whose forces cannot balance (never held)
-    /// and `with_unheld` is off.
+    /// The candidates of feature triple `idx`, into `scratch.found`: its
+    /// roots of every choice of rules (and, for three smooth contacts, its
+    /// walk seeds) that satisfy step 3, as points and how they may walk on.
+    /// `None` (and `found` left as it was) when the triple is three smooth
+    /// contacts whose forces cannot balance (never held) and `with_unheld`
+    /// is off.
     pub(super) fn triple_candidates(
         &self,
         idx: [usize; 3],
         with_unheld: bool,
-    ) -> Option<Vec<([Point2<f64>; 3], Option<Walk>)>> {
+        scratch: &mut TripleScratch,
+    ) -> Option<()> {
         let (req, sign) = (self.req, self.sign);
         let fs: [Feature; 3] = idx.map(|i| self.feats[i]);
         let tbox: [Aabb; 3] = idx.map(|i| self.boxes[i]);
         if !triple_possible(&fs, &tbox, sign) {
-            return Some(Vec::new());
+            scratch.found.clear();
+            return Some(());
         }
         // Three smooth contacts (no corner): held at second order only, and
         // only where their forces can balance: not all pushing into one
@@ -205,8 +222,11 @@ impl<'a> FeatureSet<'a> {
         if smooth && !smooth_held && !with_unheld {
             return None;
         }
-        let per_point: [Vec<Option<Rule>>; 3] = std::array::from_fn(|i| self.rule_choices(idx, &fs, &tbox, i));
-        let mut roots: Vec<([Option<Rule>; 3], [f64; 3])> = Vec::with_capacity(32);
+        let TripleScratch { per_point, roots, found } = scratch;
+        for (i, rules) in per_point.iter_mut().enumerate() {
+            self.rule_choices(idx, &fs, &tbox, i, rules);
+        }
+        roots.clear();
         for r0 in &per_point[0] {
             for r1 in &per_point[1] {
                 for r2 in &per_point[2] {
@@ -221,19 +241,21 @@ impl<'a> FeatureSet<'a> {
                     if mutual {
                         continue;
                     }
-                    solve_rules(&fs, &rules, &mut roots);
+                    solve_rules(&fs, &rules, roots);
                 }
             }
         }
         if smooth_held && req.criterion == SolutionCriterion::MaximalLengths {
             roots.extend(walk_seeds(&fs, &tbox, &self.corners, sign));
         }
-        let accepted = roots
-            .into_iter()
-            .filter_map(|(rules, s)| accept(&fs, &rules, s, req.criterion, sign))
-            // An element's end at a corner is the corner's (its own leaving directions).
-            .filter(|(pts, _)| !(0..3).any(|m| fs[m].element().is_some() && at_corner(&self.corners, pts[m])))
-            .collect();
-        Some(accepted)
+        found.clear();
+        found.extend(
+            roots
+                .drain(..)
+                .filter_map(|(rules, s)| accept(&fs, &rules, s, req.criterion, sign))
+                // An element's end at a corner is the corner's (its own leaving directions).
+                .filter(|(pts, _)| !(0..3).any(|m| fs[m].element().is_some() && at_corner(&self.corners, pts[m]))),
+        );
+        Some(())
     }
 }

@@ -136,6 +136,7 @@ fn solve_exact_deferring(
     let mut best: f64 = 0.0;
     let mut next = 0;
     let (with_unheld, skipped_unheld) = (std::cell::Cell::new(false), std::cell::Cell::new(false));
+    let mut scratch = TripleScratch::default();
     let mut scan = |floor: f64, cands: &mut Vec<Candidate>, next: &mut usize| {
         while *next < triples.len() {
             let (bound, idx) = triples[*next];
@@ -144,11 +145,11 @@ fn solve_exact_deferring(
                 return;
             }
             *next += 1;
-            let Some(found) = set.triple_candidates(idx, with_unheld.get()) else {
+            let Some(()) = set.triple_candidates(idx, with_unheld.get(), &mut scratch) else {
                 skipped_unheld.set(true);
                 continue;
             };
-            for (pts, walk) in found {
+            for (pts, walk) in scratch.found.drain(..) {
                 let perimeter = perimeter_of(&pts);
                 // The same triple (points within 10⁻⁶ mm, so perimeters within 6·10⁻⁶).
                 if cands.iter().any(|c| {
