@@ -117,20 +117,21 @@ pub fn contacts_at(
 }
 
 /// [`contact_forces`] of fingers given as (their loop's curve elements,
-/// centre): [`merged_contacts`] of their [`contacts_on`], into one vector
-/// (the search's closure tests run this hundreds of times a solve).
+/// centre): [`merged_contacts`] of their [`contacts_on`], into `out`
+/// (cleared first; `gaps` is scratch), vectors a search reuses (its
+/// closure tests run this hundreds of times a solve).
 pub(crate) fn contact_forces_on<'a>(
     fingers: impl IntoIterator<Item = (&'a [crate::curve::Element], Point2<f64>)>,
     radius_mm: f64,
-) -> Vec<(Point2<f64>, Vector2<f64>)> {
-    let mut out: Vec<(Point2<f64>, Vector2<f64>)> = Vec::with_capacity(6);
-    let mut gaps: Vec<f64> = Vec::with_capacity(4);
+    out: &mut Vec<(Point2<f64>, Vector2<f64>)>,
+    gaps: &mut Vec<f64>,
+) {
+    out.clear();
     for (elements, c) in fingers {
         let from = out.len();
-        push_contacts_on(elements, c, radius_mm, &mut out, &mut gaps);
-        drop_repeats(&mut out, from);
+        push_contacts_on(elements, c, radius_mm, out, gaps);
+        drop_repeats(out, from);
     }
-    out
 }
 
 /// The contact of a finger centred at `c` with element `e`, if `e` lies at
@@ -200,10 +201,12 @@ pub fn wrenches(
     o: Vector2<f64>,
     characteristic_length_mm: f64,
 ) -> Vec<Vector3<f64>> {
-    contacts
-        .iter()
-        .map(|(c, force)| Vector3::new(force.x, force.y, cross2(c.coords - o, *force) / characteristic_length_mm))
-        .collect()
+    contacts.iter().map(|(c, force)| unit_wrench(*c, *force, o, characteristic_length_mm)).collect()
+}
+
+/// One contact's unit wrench about `o` ([`wrenches`]).
+fn unit_wrench(c: Point2<f64>, force: Vector2<f64>, o: Vector2<f64>, characteristic_length_mm: f64) -> Vector3<f64> {
+    Vector3::new(force.x, force.y, cross2(c.coords - o, force) / characteristic_length_mm)
 }
 
 /// The LP margin `s*` of the module doc and the balancing weights `c`;
@@ -868,9 +871,21 @@ fn certify_contacts(
     let (w_mm, h_mm) = part.size_mm();
     let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
-    let w = wrenches(contacts, o, length);
+    // On the stack for the few contacts of a grasp (a search makes
+    // hundreds of these tests).
+    let mut on_stack = [Vector3::zeros(); 16];
+    let on_heap;
+    let w: &[Vector3<f64>] = if contacts.len() <= on_stack.len() {
+        for (slot, (c, force)) in on_stack.iter_mut().zip(contacts) {
+            *slot = unit_wrench(*c, *force, o, length);
+        }
+        &on_stack[..contacts.len()]
+    } else {
+        on_heap = wrenches(contacts, o, length);
+        &on_heap
+    };
     let mut gram = Matrix3::zeros();
-    for wi in &w {
+    for wi in w {
         gram += wi * wi.transpose();
     }
     // A search's test (no reason wanted) of a grasp the bounds show can
@@ -891,7 +906,7 @@ fn certify_contacts(
     let never = rank == 3 && (ratio <= MIN_SINGULAR_RATIO || w.len() == 3);
     // The weights serve only the second-order test (rank 2).
     let (margin, weights) =
-        if rank >= 2 && (explain || !never) { closure_margin(&w, rank == 2) } else { (0.0, Vec::new()) };
+        if rank >= 2 && (explain || !never) { closure_margin(w, rank == 2) } else { (0.0, Vec::new()) };
     let first_order = rank == 3 && margin > MIN_MARGIN && ratio > MIN_SINGULAR_RATIO;
     let mut curvature_form = 0.0;
     let mut free_twist = None;
@@ -930,7 +945,7 @@ fn certify_contacts(
     } else {
         Some(format!("not closed: no strictly positive balance of the {} contact forces", w.len()))
     };
-    let epsilon = if first_order && with_quality { ferrari_canny(&w) } else { 0.0 };
+    let epsilon = if first_order && with_quality { ferrari_canny(w) } else { 0.0 };
     (
         Closure {
             first_order,

@@ -425,15 +425,16 @@ struct HeldTest<'a> {
     loops: [usize; 3],
     req: &'a SolveRequest,
     last_held: std::cell::RefCell<Option<([Point2<f64>; 3], (Closure, GraspQuality))>>,
+    scratch: std::cell::RefCell<ContactScratch>,
 }
 
 impl<'a> HeldTest<'a> {
     fn new(part: &'a PartModel, elements: &'a [Vec<Element>], loops: [usize; 3], req: &'a SolveRequest) -> Self {
-        HeldTest { part, elements, loops, req, last_held: Default::default() }
+        HeldTest { part, elements, loops, req, last_held: Default::default(), scratch: Default::default() }
     }
 
     fn held(&self, p: &[Point2<f64>; 3]) -> bool {
-        let found = certified(self.part, self.elements, p, self.loops, self.req);
+        let found = certified(self.part, self.elements, p, self.loops, self.req, &mut self.scratch.borrow_mut());
         let holds = found.0.holds() && found.0.first_order_3d;
         if holds {
             *self.last_held.borrow_mut() = Some((*p, found));
@@ -447,6 +448,9 @@ impl<'a> HeldTest<'a> {
     }
 }
 
+/// A closure test's contacts and their gaps, reused from test to test.
+type ContactScratch = (Vec<(Point2<f64>, Vector2<f64>)>, Vec<f64>);
+
 /// The certification of [`crate::pipeline::finish`] (planar, then the
 /// V-groove contacts in 3-D), without the quality numbers, for finger
 /// centres `p`; a triple that does not hold gets no reason (only the held
@@ -457,6 +461,7 @@ fn certified(
     p: &[Point2<f64>; 3],
     loops: [usize; 3],
     req: &SolveRequest,
+    (contacts, gaps): &mut ContactScratch,
 ) -> (Closure, GraspQuality) {
     let fingers: [rfa_shared::msg::FingerPlan; 3] = std::array::from_fn(|i| rfa_shared::msg::FingerPlan {
         centre_mm: p[i],
@@ -465,14 +470,16 @@ fn certified(
         loop_index: loops[i],
         height_mm: 0.0,
     });
-    let contacts = crate::certify::contact_forces_on(
+    crate::certify::contact_forces_on(
         fingers.iter().map(|f| (elements.get(f.loop_index).map_or(&[][..], |e| &e[..]), f.centre_mm)),
         req.finger_radius_mm,
+        contacts,
+        gaps,
     );
     crate::certify::certify_grasp_given(
         part,
         &fingers,
-        &contacts,
+        contacts,
         req.finger_radius_mm,
         req.groove_included_angle_rad,
         false,
