@@ -216,4 +216,24 @@ mod tests {
         }
         assert_eq!(run(&slot, "a", "out/a.jsonl", Some("client-1")).await, Ok(false));
     }
+
+    /// A request whose second delivery ran too is remembered once: it
+    /// takes no second place among the last finished, so the oldest other
+    /// one is not forgotten early.
+    #[tokio::test]
+    async fn a_request_finished_twice_is_remembered_once() {
+        async fn run(slot: &JobSlot, request: &str) -> bool {
+            slot.enter(&id("a"), Path::new("out/a.jsonl"), false, Some(request)).await.map(|(_, again)| again).unwrap()
+        }
+        let slot = JobSlot::default();
+        assert!(!run(&slot, "oldest").await);
+        assert!(!run(&slot, "twice").await);
+        // The slot full: the oldest, the twice-delivered and 14 others.
+        for k in 0..REMEMBERED_REQUESTS - 2 {
+            assert!(!run(&slot, &format!("other-{k}")).await);
+        }
+        assert!(run(&slot, "twice").await, "its second delivery is known");
+        // Two entries for "twice" would have pushed out the oldest.
+        assert!(run(&slot, "oldest").await, "the oldest is still remembered");
+    }
 }
