@@ -313,6 +313,8 @@ impl Needs {
 /// Steps 5-6 shared by the solvers: rank the candidates of `search` by
 /// perimeter, certify them best first, keep the closed ones within the
 /// perimeter fraction, and measure their convergent regions on `curves`.
+/// A candidate standing for another ([`Search::resolve`]) is made when
+/// reached and ranked again by its own perimeter.
 pub(crate) fn finish(
     part: &PartModel,
     req: &SolveRequest,
