@@ -56,9 +56,6 @@ pub(super) fn features(curves: &[CentreCurve]) -> Result<Vec<Feature>, SolveErro
     Ok(out)
 }
 
-/// The features of the grasped centre curves, with what the scan of their
-/// triples needs to know of each: its box, the directions of its contact
-/// force (elements), the corners' points.
 /// Buffers [`FeatureSet::triple_candidates`] reuses from one triple to the
 /// next (a solve scans hundreds of triples): each point's rule choices and
 /// the roots of their systems; and the candidates found, as points and
@@ -70,6 +67,9 @@ pub(super) struct TripleScratch {
     pub(super) found: Vec<([Point2<f64>; 3], Option<Walk>)>,
 }
 
+/// The features of the grasped centre curves, with what the scan of their
+/// triples needs to know of each: its box, the directions of its contact
+/// force (elements), the corners' points.
 pub(super) struct FeatureSet<'a> {
     pub(super) req: &'a SolveRequest,
     /// +1 inside-out, −1 outside-in.
