@@ -90,8 +90,6 @@ pub(super) fn moved_triple(
 fn moved_lengths(fs: &[Feature; 3], rules: &[Option<Rule>; 3], s: [f64; 3], combo: usize, t: f64) -> Option<[f64; 3]> {
     let mut x = s;
     let mut bit = 0;
-    // The points that stay (no foot, axis or end rule), at most three.
-    let (mut staying, mut stays) = ([0usize; 3], 0);
     for i in 0..3 {
         let Feature::Element { e, .. } = fs[i] else { continue };
         let dir = match rules[i] {
@@ -110,23 +108,33 @@ fn moved_lengths(fs: &[Feature; 3], rules: &[Option<Rule>; 3], s: [f64; 3], comb
                     1.0
                 }
             }
-            _ => {
-                staying[stays] = i;
-                stays += 1;
-                continue;
-            }
+            _ => continue,
         };
         x[i] += dir * t;
         if x[i] < 0.0 || x[i] > e.len() {
             return None;
         }
     }
-    let smooth = fs.iter().all(|f| matches!(f, Feature::Element { .. }));
-    if smooth && stays == 1 && t > 0.0 {
-        let c = staying[0];
-        x[c] = concurrent_on(fs, &x, c)?;
+    if t > 0.0 {
+        if let Some(c) = placed_by_normals(fs, rules) {
+            x[c] = concurrent_on(fs, &x, c)?;
+        }
     }
     Some(x)
+}
+
+/// The point of three smooth contacts that a walk places where its normal
+/// passes through the others' (the one element point with no foot, axis
+/// or end rule: the others move along their elements), if there is one.
+fn placed_by_normals(fs: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Option<usize> {
+    if !fs.iter().all(|f| matches!(f, Feature::Element { .. })) {
+        return None;
+    }
+    let mut staying = (0..3).filter(|&i| !matches!(rules[i], Some(Rule::Foot(_) | Rule::Axis { .. } | Rule::End(_))));
+    match (staying.next(), staying.next()) {
+        (Some(c), None) => Some(c),
+        _ => None,
+    }
 }
 
 /// Where on its element point `c` of a smooth triple has its normal through
@@ -280,11 +288,8 @@ pub(super) fn bisect_held(
 /// walk of three smooth contacts move points along curves: `None`.
 pub(super) fn walk_perimeter_bound(w: &Walk, b: &Bracket) -> Option<f64> {
     let moves = |i: usize| matches!(w.rules[i], Some(Rule::Foot(_) | Rule::Axis { .. } | Rule::End(_)));
-    let is_element = |i: usize| matches!(w.fs[i], Feature::Element { .. });
-    let smooth = (0..3).all(is_element);
-    let stays = (0..3).filter(|&i| is_element(i) && !moves(i)).count();
     let straight = (0..3).all(|i| !moves(i) || matches!(w.fs[i], Feature::Element { e: Element::Line { .. }, .. }));
-    if !straight || (smooth && stays == 1) {
+    if !straight || placed_by_normals(&w.fs, &w.rules).is_some() {
         return None;
     }
     let perimeter_at = |t: f64| {
