@@ -352,30 +352,32 @@ fn lazily_held(
     elements: &[Vec<Element>],
     defer_walks: bool,
 ) -> Vec<Candidate> {
-    // The queue holds (perimeter, order of making, index into `all`) (a
-    // candidate is a few hundred bytes, and sorting and inserting them by
-    // value cost a few per cent of a maximal-lengths solve), ascending:
-    // the best pops first, the earliest made of equal perimeters first.
+    // The queue holds (perimeter, index into `all`) (a candidate is a few
+    // hundred bytes, and sorting and inserting them by value cost a few per
+    // cent of a maximal-lengths solve), ascending: the best pops first, of
+    // equal perimeters the last handed in, then the walks' in the order
+    // they are made. That is the order of making below.
     let n = cands.len();
-    let mut queue: Vec<(f64, usize, usize)> =
-        cands.iter().enumerate().map(|(i, c)| (c.perimeter, n - 1 - i, i)).collect();
-    queue.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
-    let mut all: Vec<Option<(usize, Candidate)>> = Vec::with_capacity(2 * n);
-    all.extend(cands.into_iter().enumerate().map(|(i, c)| Some((n - 1 - i, c))));
+    let order_of_making = |index: usize| if index < n { n - 1 - index } else { index };
+    let mut queue: Vec<(f64, usize)> = cands.iter().enumerate().map(|(i, c)| (c.perimeter, i)).collect();
+    queue.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut all: Vec<Option<Candidate>> = Vec::with_capacity(2 * n);
+    all.extend(cands.into_iter().map(Some));
+    // (index into `all`, candidate)
     let mut out: Vec<(usize, Candidate)> = Vec::with_capacity(n);
     let (mut held_count, mut best_held) = (0usize, None::<f64>);
     // Each index is queued once, so each `take` finds its candidate.
-    while let Some((_, _, next)) = queue.pop() {
-        let Some((order, c)) = all[next].take() else { continue };
+    while let Some((_, next)) = queue.pop() {
+        let Some(c) = all[next].take() else { continue };
         if held_count >= req.max_results || best_held.is_some_and(|b| c.perimeter < req.min_perimeter_fraction * b) {
-            out.push((order, c));
-            out.extend(queue.drain(..).rev().filter_map(|(_, _, i)| all[i].take()));
+            out.push((next, c));
+            out.extend(queue.drain(..).rev().filter_map(|(_, i)| all[i].take().map(|c| (i, c))));
             break;
         }
         // Only a boundary triple needs the test now (to decide on walking);
         // the others are certified once, by `finish`.
         let Some(walk) = c.walk else {
-            out.push((order, c));
+            out.push((next, c));
             continue;
         };
         let test = HeldTest::new(part, elements, c.loops, req);
@@ -383,12 +385,12 @@ fn lazily_held(
             held_count += 1;
             best_held.get_or_insert(c.perimeter);
             let certified = test.known(&c.pts);
-            out.push((order, Candidate { certified, ..c }));
+            out.push((next, Candidate { certified, ..c }));
             continue;
         }
         let Some(bracket) = bracket_held(&walk, req.criterion, sign, &|p| test.held(p)) else {
             // Kept so that its reason (not closed) is reported.
-            out.push((order, c));
+            out.push((next, c));
             continue;
         };
         let bound = if defer_walks && !bracket.is_closed() { walk_perimeter_bound(&walk, &bracket) } else { None };
@@ -407,12 +409,11 @@ fn lazily_held(
                 Candidate { perimeter: perimeter_of(&p), pts: p, loops: c.loops, walk: None, certified, deferred: None }
             }
         };
-        let made = (moved.perimeter, all.len(), all.len());
-        let at = queue.partition_point(|&(perimeter, ..)| perimeter < moved.perimeter);
-        queue.insert(at, made);
-        all.push(Some((made.1, moved)));
+        let at = queue.partition_point(|&(perimeter, _)| perimeter < moved.perimeter);
+        queue.insert(at, (moved.perimeter, all.len()));
+        all.push(Some(moved));
     }
-    out.sort_unstable_by_key(|(order, _)| *order);
+    out.sort_unstable_by_key(|&(index, _)| order_of_making(index));
     out.into_iter().map(|(_, c)| c).collect()
 }
 
