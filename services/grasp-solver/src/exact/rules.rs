@@ -246,7 +246,14 @@ pub(super) fn solve_rules(
             base[i] = s;
         }
     }
-    let placed: [Located; 3] = std::array::from_fn(|i| locate(&features[i], base[i]));
+    // (The unknowns are located afresh at every evaluation.)
+    let placed: [Located; 3] = std::array::from_fn(|i| {
+        if unknowns.contains(&i) {
+            Located { p: Point2::origin(), leave: [(Vector2::zeros(), Vector2::zeros()); 2] }
+        } else {
+            locate(&features[i], base[i])
+        }
+    });
     // This system's roots are the ones pushed from here on.
     let first = out.len();
     // A foot on an arc lies where the line from its centre through the point
@@ -259,15 +266,16 @@ pub(super) fn solve_rules(
         overlaps(angles, if far { negate(towards) } else { towards })
     };
     let starts = starts(features, &lens, base, unknowns);
+    let mut system = RuleSystem { features, rules, unknowns, followers, pts: placed, far: [false; 3] };
     for branches in 0..(1usize << branchy.len()) {
         let far: [bool; 3] =
             std::array::from_fn(|i| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0));
         if branchy.iter().any(|&i| !branch_possible(i, far[i])) {
             continue;
         }
-        let system = RuleSystem { features, rules, unknowns, followers, placed, far };
+        system.far = far;
         for start in starts.iter() {
-            let Some(mut x) = newton(&system, &lens, start) else { continue };
+            let Some(mut x) = newton(&mut system, &lens, start) else { continue };
             let tol = 1e-9;
             if (0..3).any(|i| rules[i].is_some() && (x[i] < -tol || x[i] > lens[i] + tol)) {
                 continue;
@@ -311,55 +319,61 @@ struct RuleSystem<'a> {
     rules: &'a [Option<Rule>; 3],
     unknowns: &'a [usize],
     followers: &'a [usize],
-    placed: [Located; 3],
+    /// The points: those placed once (corners, axis points) as placed,
+    /// the unknowns and followers as the last evaluation located them
+    /// (kept here, not copied out, as Newton's method evaluates the
+    /// system a few thousand times a solve).
+    pts: [Located; 3],
     /// Each follower's branch on its arc (`true`: the far side).
     far: [bool; 3],
 }
 
 impl RuleSystem<'_> {
     /// All three arc lengths from the unknowns' values `s`, with their
-    /// derivatives by the unknowns (`dx[m][slot]`: a follower's is its
-    /// foot's rate along the point it follows, by the chain rule), and the
-    /// points they locate.
-    fn complete(&self, s: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3], [Located; 3]) {
+    /// derivatives by the unknowns if `rates` (`dx[m][slot]`: a follower's
+    /// is its foot's rate along the point it follows, by the chain rule),
+    /// locating the points they place into `self.pts`.
+    #[inline]
+    fn complete(&mut self, s: &[f64; 3], rates: bool) -> ([f64; 3], [[f64; 3]; 3]) {
         let features = self.features;
         let mut x = *s;
         let mut dx = [[0.0; 3]; 3];
         for (slot, &i) in self.unknowns.iter().enumerate() {
             dx[i][slot] = 1.0;
+            self.pts[i] = locate(&features[i], x[i]);
         }
         let mut known: [bool; 3] = std::array::from_fn(|i| !self.followers.contains(&i));
-        let mut pts: [Located; 3] =
-            std::array::from_fn(
-                |i| {
-                    if self.unknowns.contains(&i) {
-                        locate(&features[i], x[i])
-                    } else {
-                        self.placed[i]
-                    }
-                },
-            );
+        let pts = &mut self.pts;
         for _ in 0..3 {
             for &i in self.followers {
                 let j = foot_of(self.rules, i).unwrap_or(i);
                 if !known[i] && known[j] {
                     if let Some(e) = features[i].element() {
                         x[i] = foot_on(&e, pts[j].p, self.far[i]);
-                        let rate = foot_rate(&e, pts[j].p, pts[j].leave[0].0);
-                        dx[i] = dx[j].map(|v| v * rate);
+                        if rates {
+                            let rate = foot_rate(&e, pts[j].p, pts[j].leave[0].0);
+                            dx[i] = dx[j].map(|v| v * rate);
+                        }
                         pts[i] = locate(&features[i], x[i]);
                     }
                     known[i] = true;
                 }
             }
         }
-        (x, dx, pts)
+        (x, dx)
+    }
+
+    /// The three arc lengths of a system without unknowns (every point
+    /// placed or a foot: explicit).
+    fn explicit(&mut self, s: &[f64; 3]) -> [f64; 3] {
+        self.complete(s, false).0
     }
 
     /// The rules' residuals at `s` and their Jacobian by the unknowns, and
     /// the three arc lengths.
-    fn evaluate(&self, s: &[f64; 3]) -> ([f64; 3], Matrix3<f64>, [f64; 3]) {
-        let (x, dx, pts) = self.complete(s);
+    fn evaluate(&mut self, s: &[f64; 3]) -> ([f64; 3], Matrix3<f64>, [f64; 3]) {
+        let (x, dx) = self.complete(s, true);
+        let pts = &self.pts;
         let (mut r, mut jac) = ([0.0; 3], Matrix3::zeros());
         for (slot, &i) in self.unknowns.iter().enumerate() {
             // Partial derivatives by the three points' arc lengths.
@@ -455,12 +469,12 @@ impl Starts {
 /// identity), the regularised least-squares step where the Jacobian is
 /// singular; a step moves an unknown at most a quarter of its element and
 /// keeps it within 5 % beyond its ends.
-fn newton(system: &RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[f64; 3]> {
+fn newton(system: &mut RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[f64; 3]> {
     let unknowns = system.unknowns;
     let d = unknowns.len();
     let mut s = start;
     if d == 0 {
-        return Some(system.evaluate(&s).2);
+        return Some(system.explicit(&s));
     }
     // Unknowns held at their clamp by the last step (a root beyond the element).
     let mut pinned = [false; 3];
