@@ -7,7 +7,7 @@ use super::*;
 /// points at element ends where the next element continues smoothly (or
 /// one there and the other at its foot), the third (marked stationary, its
 /// arc length a guess) placed by the others' normals once they move
-/// ([`moved_triple`]). No equation is solved: the points are explicit.
+/// ([`Moves::lengths`]). No equation is solved: the points are explicit.
 pub(super) fn walk_seeds(
     fs: &[Feature; 3],
     boxes: &[Aabb; 3],
@@ -58,69 +58,91 @@ pub(super) fn walk_seeds(
     out
 }
 
-/// The triple `s` of a feature triple with its foot points moved by `t`
-/// (mm) in the senses of `combo` (bit k set: the k-th foot point moves
-/// backwards) and its end points moved `t` into their elements, if it stays
-/// inside the elements and satisfies the criterion strictly.
-///
-/// Three smooth contacts are held only where their normals meet in one
-/// point: when the others move and one point stays, that point is moved to
-/// where its normal passes through the others' normals' intersection
-/// ([`concurrent_on`]), so that the walk follows the triples that can hold.
-pub(super) fn moved_triple(
-    fs: &[Feature; 3],
-    rules: &[Option<Rule>; 3],
+/// A root's points and how they move ([`Moves::triple`]), found once for
+/// the many moves tried from it (its nudges, a walk's steps).
+pub(super) struct Moves<'a> {
+    fs: &'a [Feature; 3],
     s: [f64; 3],
-    combo: usize,
-    t: f64,
-    criterion: SolutionCriterion,
-    sign: f64,
-) -> Option<[Point2<f64>; 3]> {
-    let x = moved_lengths(fs, rules, s, combo, t)?;
-    let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], x[i]));
-    if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
-        return None;
-    }
-    strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
+    /// Each point's element length, and the sense it moves in: `Some(bit)`
+    /// a foot or axis point (backwards where bit `bit` of the combination
+    /// is set), `None` an end point (into its element); points that stay
+    /// (corners, stationary points) are not listed.
+    moving: [(usize, f64, Option<usize>, f64); 3],
+    n_moving: usize,
+    /// The point placed by the others' normals once they move ([`placed_by_normals`]).
+    normals: Option<usize>,
+    /// The points at `s`.
+    pub(super) at_root: [Located; 3],
 }
 
-/// The arc lengths of [`moved_triple`]'s points (before its tests), if
-/// they stay inside their elements.
-#[inline]
-fn moved_lengths(fs: &[Feature; 3], rules: &[Option<Rule>; 3], s: [f64; 3], combo: usize, t: f64) -> Option<[f64; 3]> {
-    let mut x = s;
-    let mut bit = 0;
-    for i in 0..3 {
-        let Feature::Element { e, .. } = fs[i] else { continue };
-        let dir = match rules[i] {
-            Some(Rule::Foot(_) | Rule::Axis { .. }) => {
-                bit += 1;
-                if combo & (1 << (bit - 1)) == 0 {
-                    1.0
-                } else {
-                    -1.0
+impl<'a> Moves<'a> {
+    pub(super) fn new(fs: &'a [Feature; 3], rules: &[Option<Rule>; 3], s: [f64; 3]) -> Self {
+        let mut moving = [(0, 0.0, None, 0.0); 3];
+        let (mut n_moving, mut bit) = (0, 0);
+        for i in 0..3 {
+            let Feature::Element { e, .. } = fs[i] else { continue };
+            let (sense, end_dir) = match rules[i] {
+                Some(Rule::Foot(_) | Rule::Axis { .. }) => {
+                    bit += 1;
+                    (Some(bit - 1), 0.0)
                 }
+                Some(Rule::End(far)) => (None, if far { -1.0 } else { 1.0 }),
+                _ => continue,
+            };
+            moving[n_moving] = (i, e.len(), sense, end_dir);
+            n_moving += 1;
+        }
+        let at_root = std::array::from_fn(|i| locate(&fs[i], s[i]));
+        Moves { fs, s, moving, n_moving, normals: placed_by_normals(fs, rules), at_root }
+    }
+
+    /// The arc lengths of the triple with its foot points moved by `t`
+    /// (mm) in the senses of `combo` (bit k set: the k-th foot point moves
+    /// backwards) and its end points moved `t` into their elements, if
+    /// they stay inside their elements.
+    ///
+    /// Three smooth contacts are held only where their normals meet in one
+    /// point: when the others move and one point stays, that point is moved
+    /// to where its normal passes through the others' normals' intersection
+    /// ([`concurrent_on`]), so that a walk follows the triples that can hold.
+    #[inline]
+    pub(super) fn lengths(&self, combo: usize, t: f64) -> Option<[f64; 3]> {
+        let mut x = self.s;
+        for &(i, len, sense, end_dir) in &self.moving[..self.n_moving] {
+            let dir = match sense {
+                Some(bit) if combo & (1 << bit) != 0 => -1.0,
+                Some(_) => 1.0,
+                None => end_dir,
+            };
+            x[i] += dir * t;
+            if x[i] < 0.0 || x[i] > len {
+                return None;
             }
-            Some(Rule::End(far)) => {
-                if far {
-                    -1.0
-                } else {
-                    1.0
-                }
+        }
+        if t > 0.0 {
+            if let Some(c) = self.normals {
+                x[c] = concurrent_on(self.fs, &x, c)?;
             }
-            _ => continue,
-        };
-        x[i] += dir * t;
-        if x[i] < 0.0 || x[i] > e.len() {
+        }
+        Some(x)
+    }
+
+    /// The triple moved by [`Moves::lengths`], if it satisfies the
+    /// criterion strictly (and no two of its points coincide).
+    pub(super) fn triple(&self, combo: usize, t: f64, criterion: SolutionCriterion, sign: f64) -> Option<[Point2<f64>; 3]> {
+        let x = self.lengths(combo, t)?;
+        let mut pts = self.at_root;
+        for &(i, ..) in &self.moving[..self.n_moving] {
+            pts[i] = locate(&self.fs[i], x[i]);
+        }
+        if let Some(c) = self.normals.filter(|_| t > 0.0) {
+            pts[c] = locate(&self.fs[c], x[c]);
+        }
+        if pts.iter().enumerate().any(|(i, a)| pts.iter().skip(i + 1).any(|b| (a.p - b.p).norm() < 1e-9)) {
             return None;
         }
+        strictly_accepted(&pts, criterion, sign).then(|| pts.map(|l| l.p))
     }
-    if t > 0.0 {
-        if let Some(c) = placed_by_normals(fs, rules) {
-            x[c] = concurrent_on(fs, &x, c)?;
-        }
-    }
-    Some(x)
 }
 
 /// The point of three smooth contacts that a walk places where its normal
@@ -184,10 +206,10 @@ pub(super) fn accept(
     // Feet and axis points bound regions: they are nudged into them.
     let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_) | Rule::Axis { .. }))).count();
     let ends = rules.iter().any(|r| matches!(r, Some(Rule::End(_))));
+    let moves = Moves::new(fs, rules, s);
     let nudged = || {
         (0..(1usize << feet)).find_map(|combo| {
-            moved_triple(fs, rules, s, combo, NUDGE_MM, criterion, sign)
-                .map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
+            moves.triple(combo, NUDGE_MM, criterion, sign).map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
         })
     };
     if ends {
@@ -195,7 +217,7 @@ pub(super) fn accept(
         // once they move): taken where the perimeter grows on past its
         // ends (the element's best triple would otherwise lie inside).
         let (p, walk) = nudged()?;
-        let pts: [Located; 3] = std::array::from_fn(|i| locate(&fs[i], s[i]));
+        let pts = &moves.at_root;
         let grows_past = |i: usize, far: bool| {
             let (out, k) = pts[i].leave[if far { 0 } else { 1 }];
             let rate = |j: usize| side_rates(&pts[i], p[j], out, k).0;
@@ -203,7 +225,7 @@ pub(super) fn accept(
         };
         return (0..3).all(|i| !matches!(rules[i], Some(Rule::End(far)) if !grows_past(i, far))).then_some((p, walk));
     }
-    if let Some(p) = moved_triple(fs, rules, s, 0, 0.0, criterion, sign) {
+    if let Some(p) = moves.triple(0, 0.0, criterion, sign) {
         return Some((p, None));
     }
     if feet == 0 {
@@ -218,7 +240,7 @@ pub(super) fn accept(
 /// A region's boundary can also bound where the part is held (the contact
 /// forces stop balancing before the lengths stop changing): the foot and
 /// end points walk on into the region (three smooth contacts keeping their
-/// normals concurrent, [`moved_triple`]), and the first held triple is
+/// normals concurrent, [`Moves::lengths`]), and the first held triple is
 /// found by doubling ([`bracket_held`]) then bisecting to 10⁻³ mm
 /// ([`bisect_held`]).
 #[derive(Debug, Clone, Copy)]
@@ -244,7 +266,8 @@ pub(super) fn bracket_held(
     sign: f64,
     held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
 ) -> Option<Bracket> {
-    let at = |t: f64| moved_triple(&w.fs, &w.rules, w.s, w.combo, t, criterion, sign);
+    let moves = Moves::new(&w.fs, &w.rules, w.s);
+    let at = |t: f64| moves.triple(w.combo, t, criterion, sign);
     let (mut lo, mut t) = (NUDGE_MM, NUDGE_MM * 4.0);
     while let Some(p) = at(t) {
         if held(&p) {
@@ -265,7 +288,8 @@ pub(super) fn bisect_held(
     sign: f64,
     held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
 ) -> [Point2<f64>; 3] {
-    let at = |t: f64| moved_triple(&w.fs, &w.rules, w.s, w.combo, t, criterion, sign);
+    let moves = Moves::new(&w.fs, &w.rules, w.s);
+    let at = |t: f64| moves.triple(w.combo, t, criterion, sign);
     let (mut lo, mut hi) = (b.lo, b.hi);
     while hi - lo > 1e-3 {
         let mid = 0.5 * (lo + hi);
@@ -292,8 +316,9 @@ pub(super) fn walk_perimeter_bound(w: &Walk, b: &Bracket) -> Option<f64> {
     if !straight || placed_by_normals(&w.fs, &w.rules).is_some() {
         return None;
     }
+    let moves = Moves::new(&w.fs, &w.rules, w.s);
     let perimeter_at = |t: f64| {
-        let x = moved_lengths(&w.fs, &w.rules, w.s, w.combo, t)?;
+        let x = moves.lengths(w.combo, t)?;
         Some(perimeter_of(&std::array::from_fn(|i| locate(&w.fs[i], x[i]).p)))
     };
     // 10⁻⁹ mm over the ends: rounding in the bisected triple's perimeter.
