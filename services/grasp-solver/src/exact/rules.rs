@@ -246,9 +246,12 @@ pub(super) fn solve_rules(
             base[i] = s;
         }
     }
-    // (The unknowns are located afresh at every evaluation.)
+    // (The unknowns and followers are located afresh at every evaluation,
+    // before they are read: a follower is read once the point it follows
+    // is, and every chain of feet starts at an unknown or a placed point,
+    // since two points each at the other's foot are never solved for.)
     let placed: [Located; 3] = std::array::from_fn(|i| {
-        if unknowns.contains(&i) {
+        if unknowns.contains(&i) || followers.contains(&i) {
             Located { p: Point2::origin(), leave: [(Vector2::zeros(), Vector2::zeros()); 2] }
         } else {
             locate(&features[i], base[i])
@@ -490,17 +493,22 @@ fn newton(system: &mut RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[
         if (iteration >= 8 && norm > 1e-4) || (iteration >= 16 && norm > 1e-8) {
             break;
         }
-        let mut square = jac;
-        for slot in d..3 {
-            square[(slot, slot)] = 1.0;
-        }
-        let r3 = Vector3::new(r[0], r[1], r[2]);
-        let step = match square.try_inverse() {
-            Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
-            _ => {
-                let lhs = square.transpose() * square + Matrix3::identity() * 1e-14;
-                let Some(step) = lhs.cholesky().map(|c| c.solve(&-(square.transpose() * r3))) else { break };
-                step
+        let step = match single_step(&jac, &r, d) {
+            Some(step) => step,
+            None => {
+                let mut square = jac;
+                for slot in d..3 {
+                    square[(slot, slot)] = 1.0;
+                }
+                let r3 = Vector3::new(r[0], r[1], r[2]);
+                match square.try_inverse() {
+                    Some(inv) if inv.iter().all(|v| v.is_finite() && v.abs() < 1e12) => -(inv * r3),
+                    _ => {
+                        let lhs = square.transpose() * square + Matrix3::identity() * 1e-14;
+                        let Some(step) = lhs.cholesky().map(|c| c.solve(&-(square.transpose() * r3))) else { break };
+                        step
+                    }
+                }
             }
         };
         let mut stuck = false;
@@ -520,4 +528,16 @@ fn newton(system: &mut RuleSystem, lens: &[f64; 3], start: [f64; 3]) -> Option<[
         }
     }
     None
+}
+
+/// Newton's step for a system of one unknown (most systems), where the
+/// padded Jacobian's inverse passes [`newton`]'s test: that inverse is
+/// 1/j beside the identity, and its product with the residuals has zeros
+/// for all other terms, so the step is −((1/j)·r₀), the same to the bit
+/// without the 3×3 inverse and product. `None` otherwise.
+pub(super) fn single_step(jac: &Matrix3<f64>, r: &[f64; 3], d: usize) -> Option<Vector3<f64>> {
+    let j = jac[(0, 0)];
+    let inv = 1.0 / j;
+    (d == 1 && j.is_finite() && j != 0.0 && inv.is_finite() && inv.abs() < 1e12)
+        .then(|| Vector3::new(-(inv * r[0]), 0.0, 0.0))
 }

@@ -514,3 +514,45 @@ fn a_straight_walks_bound_holds_and_curved_walks_have_none() {
     }
     assert!(bounded > 10 && unbounded > 0, "{bounded} bounded, {unbounded} not");
 }
+
+#[test]
+fn the_single_unknowns_newton_step_is_the_padded_inverses_to_the_bit() {
+    // Newton's step for one unknown skips the padded 3×3 inverse; it must be
+    // the step that inverse gives, bit for bit, wherever it is taken, and
+    // left to the inverse's path wherever that path would not take it.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+    let (mut taken, mut left) = (0, 0);
+    for n in 0..200_000 {
+        let j = match n % 5 {
+            0 => rng.gen_range(-1.0..1.0),
+            1 => rng.gen_range(-1.0..1.0) * 10f64.powi(rng.gen_range(-16..16)),
+            2 => rng.gen_range(-1.0..1.0) * 10f64.powi(rng.gen_range(-320..300)),
+            3 => [0.0, -0.0, f64::INFINITY, f64::NAN, 1e-12, -1e-12, 1.0000000001e-12][rng.gen_range(0..7)],
+            _ => rng.gen_range(-1e-11..1e-11),
+        };
+        let r0 = rng.gen_range(-1.0..1.0) * 10f64.powi(rng.gen_range(-12..3));
+        let mut jac = Matrix3::zeros();
+        jac[(0, 0)] = j;
+        let r = [r0, 0.0, 0.0];
+        let mut square = jac;
+        square[(1, 1)] = 1.0;
+        square[(2, 2)] = 1.0;
+        let padded = square
+            .try_inverse()
+            .filter(|inv| inv.iter().all(|v| v.is_finite() && v.abs() < 1e12))
+            .map(|inv| -(inv * Vector3::new(r[0], r[1], r[2])));
+        match single_step(&jac, &r, 1) {
+            Some(step) => {
+                taken += 1;
+                let want = padded.expect("the padded inverse's path takes this step too");
+                assert_eq!(step[0].to_bits(), want[0].to_bits(), "j = {j:e}, r = {r0:e}");
+            }
+            None => {
+                left += 1;
+                assert!(padded.is_none(), "j = {j:e}: the padded inverse's path takes a step the shortcut leaves");
+            }
+        }
+        assert!(single_step(&jac, &r, 2).is_none());
+    }
+    assert!(taken > 100_000 && left > 10_000, "both paths met: {taken} taken, {left} left");
+}
