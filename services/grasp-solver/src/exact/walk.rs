@@ -129,7 +129,13 @@ impl<'a> Moves<'a> {
 
     /// The triple moved by [`Moves::lengths`], if it satisfies the
     /// criterion strictly (and no two of its points coincide).
-    pub(super) fn triple(&self, combo: usize, t: f64, criterion: SolutionCriterion, sign: f64) -> Option<[Point2<f64>; 3]> {
+    pub(super) fn triple(
+        &self,
+        combo: usize,
+        t: f64,
+        criterion: SolutionCriterion,
+        sign: f64,
+    ) -> Option<[Point2<f64>; 3]> {
         let x = self.lengths(combo, t)?;
         let mut pts = self.at_root;
         for &(i, ..) in &self.moving[..self.n_moving] {
