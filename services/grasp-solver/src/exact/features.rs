@@ -58,12 +58,13 @@ pub(super) fn features(curves: &[CentreCurve]) -> Result<Vec<Feature>, SolveErro
 
 /// Buffers [`FeatureSet::triple_candidates`] reuses from one triple to the
 /// next (a solve scans hundreds of triples): each point's rule choices and
-/// the roots of their systems; and the candidates found, as points and
-/// how they may walk on.
+/// the roots of their systems, with the roots checked so far; and the
+/// candidates found, as points and how they may walk on.
 #[derive(Default)]
 pub(super) struct TripleScratch {
     per_point: [Vec<Option<Rule>>; 3],
     roots: Vec<([Option<Rule>; 3], [f64; 3])>,
+    checked: Vec<([Motion; 3], [u64; 3])>,
     pub(super) found: Vec<([Point2<f64>; 3], Option<Walk>)>,
 }
 
@@ -222,7 +223,7 @@ impl<'a> FeatureSet<'a> {
         if smooth && !smooth_held && !with_unheld {
             return None;
         }
-        let TripleScratch { per_point, roots, found } = scratch;
+        let TripleScratch { per_point, roots, checked, found } = scratch;
         for (i, rules) in per_point.iter_mut().enumerate() {
             self.rule_choices(idx, &fs, &tbox, i, rules);
         }
@@ -248,10 +249,25 @@ impl<'a> FeatureSet<'a> {
         if smooth_held && req.criterion == SolutionCriterion::MaximalLengths {
             roots.extend(walk_seeds(&fs, &tbox, &self.corners, sign));
         }
+        // Several rule systems can have the very same root (a corner's foot
+        // on a line parallel to one of its edges is also where that edge's
+        // axis meets it): `accept` sees only the points and how they move,
+        // so it would accept the second as it did the first, and the scan
+        // below would drop it as the same triple.
+        checked.clear();
+        let mut first_time = |rules: &[Option<Rule>; 3], s: &[f64; 3]| {
+            let key = (motions(rules), s.map(f64::to_bits));
+            let new = !checked.contains(&key);
+            if new {
+                checked.push(key);
+            }
+            new
+        };
         found.clear();
         found.extend(
             roots
                 .drain(..)
+                .filter(|(rules, s)| first_time(rules, s))
                 .filter_map(|(rules, s)| accept(&fs, &rules, s, req.criterion, sign))
                 // An element's end at a corner is the corner's (its own leaving directions).
                 .filter(|(pts, _)| !(0..3).any(|m| fs[m].element().is_some() && at_corner(&self.corners, pts[m]))),

@@ -58,6 +58,28 @@ pub(super) fn walk_seeds(
     out
 }
 
+/// How a point of a root moves when the root is nudged or walked from
+/// ([`Moves`]): all that [`accept`] and the walks ask of its rule, so
+/// roots with the same points and motions are accepted alike.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Motion {
+    /// Corners, stationary and "apart" points.
+    Stays,
+    /// Foot and axis points, which bound regions: nudged either way.
+    Nudged,
+    /// A walk seed's end point: into its element (`far`: from its far end).
+    FromEnd { far: bool },
+}
+
+/// Each point's [`Motion`] under `rules`.
+pub(super) fn motions(rules: &[Option<Rule>; 3]) -> [Motion; 3] {
+    rules.map(|r| match r {
+        Some(Rule::Foot(_) | Rule::Axis { .. }) => Motion::Nudged,
+        Some(Rule::End(far)) => Motion::FromEnd { far },
+        _ => Motion::Stays,
+    })
+}
+
 /// A root's points and how they move ([`Moves::triple`]), found once for
 /// the many moves tried from it (its nudges, a walk's steps).
 pub(super) struct Moves<'a> {
@@ -76,24 +98,24 @@ pub(super) struct Moves<'a> {
 }
 
 impl<'a> Moves<'a> {
-    pub(super) fn new(fs: &'a [Feature; 3], rules: &[Option<Rule>; 3], s: [f64; 3]) -> Self {
+    pub(super) fn new(fs: &'a [Feature; 3], motions: &[Motion; 3], s: [f64; 3]) -> Self {
         let mut moving = [(0, 0.0, None, 0.0); 3];
         let (mut n_moving, mut bit) = (0, 0);
         for i in 0..3 {
             let Feature::Element { e, .. } = fs[i] else { continue };
-            let (sense, end_dir) = match rules[i] {
-                Some(Rule::Foot(_) | Rule::Axis { .. }) => {
+            let (sense, end_dir) = match motions[i] {
+                Motion::Nudged => {
                     bit += 1;
                     (Some(bit - 1), 0.0)
                 }
-                Some(Rule::End(far)) => (None, if far { -1.0 } else { 1.0 }),
-                _ => continue,
+                Motion::FromEnd { far } => (None, if far { -1.0 } else { 1.0 }),
+                Motion::Stays => continue,
             };
             moving[n_moving] = (i, e.len(), sense, end_dir);
             n_moving += 1;
         }
         let at_root = std::array::from_fn(|i| locate(&fs[i], s[i]));
-        Moves { fs, s, moving, n_moving, normals: placed_by_normals(fs, rules), at_root }
+        Moves { fs, s, moving, n_moving, normals: placed_by_normals(fs, motions), at_root }
     }
 
     /// The arc lengths of the triple with its foot points moved by `t`
@@ -154,11 +176,11 @@ impl<'a> Moves<'a> {
 /// The point of three smooth contacts that a walk places where its normal
 /// passes through the others' (the one element point with no foot, axis
 /// or end rule: the others move along their elements), if there is one.
-fn placed_by_normals(fs: &[Feature; 3], rules: &[Option<Rule>; 3]) -> Option<usize> {
+fn placed_by_normals(fs: &[Feature; 3], motions: &[Motion; 3]) -> Option<usize> {
     if !fs.iter().all(|f| matches!(f, Feature::Element { .. })) {
         return None;
     }
-    let mut staying = (0..3).filter(|&i| !matches!(rules[i], Some(Rule::Foot(_) | Rule::Axis { .. } | Rule::End(_))));
+    let mut staying = (0..3).filter(|&i| motions[i] == Motion::Stays);
     match (staying.next(), staying.next()) {
         (Some(c), None) => Some(c),
         _ => None,
@@ -210,9 +232,10 @@ pub(super) fn accept(
     sign: f64,
 ) -> Option<([Point2<f64>; 3], Option<Walk>)> {
     // Feet and axis points bound regions: they are nudged into them.
-    let feet = rules.iter().filter(|r| matches!(r, Some(Rule::Foot(_) | Rule::Axis { .. }))).count();
-    let ends = rules.iter().any(|r| matches!(r, Some(Rule::End(_))));
-    let moves = Moves::new(fs, rules, s);
+    let motions = motions(rules);
+    let feet = motions.iter().filter(|&&m| m == Motion::Nudged).count();
+    let ends = motions.iter().any(|m| matches!(m, Motion::FromEnd { .. }));
+    let moves = Moves::new(fs, &motions, s);
     let nudged = || {
         (0..(1usize << feet)).find_map(|combo| {
             moves.triple(combo, NUDGE_MM, criterion, sign).map(|p| (p, Some(Walk { fs: *fs, rules: *rules, s, combo })))
@@ -229,7 +252,9 @@ pub(super) fn accept(
             let rate = |j: usize| side_rates(&pts[i], p[j], out, k).0;
             rate((i + 1) % 3) + rate((i + 2) % 3) > RATE_TOL
         };
-        return (0..3).all(|i| !matches!(rules[i], Some(Rule::End(far)) if !grows_past(i, far))).then_some((p, walk));
+        return (0..3)
+            .all(|i| !matches!(motions[i], Motion::FromEnd { far } if !grows_past(i, far)))
+            .then_some((p, walk));
     }
     if let Some(p) = moves.triple(0, 0.0, criterion, sign) {
         return Some((p, None));
@@ -272,7 +297,7 @@ pub(super) fn bracket_held(
     sign: f64,
     held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
 ) -> Option<Bracket> {
-    let moves = Moves::new(&w.fs, &w.rules, w.s);
+    let moves = Moves::new(&w.fs, &motions(&w.rules), w.s);
     let at = |t: f64| moves.triple(w.combo, t, criterion, sign);
     let (mut lo, mut t) = (NUDGE_MM, NUDGE_MM * 4.0);
     while let Some(p) = at(t) {
@@ -294,7 +319,7 @@ pub(super) fn bisect_held(
     sign: f64,
     held: &dyn Fn(&[Point2<f64>; 3]) -> bool,
 ) -> [Point2<f64>; 3] {
-    let moves = Moves::new(&w.fs, &w.rules, w.s);
+    let moves = Moves::new(&w.fs, &motions(&w.rules), w.s);
     let at = |t: f64| moves.triple(w.combo, t, criterion, sign);
     let (mut lo, mut hi) = (b.lo, b.hi);
     while hi - lo > 1e-3 {
@@ -317,12 +342,13 @@ pub(super) fn bisect_held(
 /// value over `[lo, hi]` is at an end. Arcs and the concurrent-normals
 /// walk of three smooth contacts move points along curves: `None`.
 pub(super) fn walk_perimeter_bound(w: &Walk, b: &Bracket) -> Option<f64> {
-    let moves = |i: usize| matches!(w.rules[i], Some(Rule::Foot(_) | Rule::Axis { .. } | Rule::End(_)));
-    let straight = (0..3).all(|i| !moves(i) || matches!(w.fs[i], Feature::Element { e: Element::Line { .. }, .. }));
-    if !straight || placed_by_normals(&w.fs, &w.rules).is_some() {
+    let motions = motions(&w.rules);
+    let straight = (0..3)
+        .all(|i| motions[i] == Motion::Stays || matches!(w.fs[i], Feature::Element { e: Element::Line { .. }, .. }));
+    if !straight || placed_by_normals(&w.fs, &motions).is_some() {
         return None;
     }
-    let moves = Moves::new(&w.fs, &w.rules, w.s);
+    let moves = Moves::new(&w.fs, &motions, w.s);
     let perimeter_at = |t: f64| {
         let x = moves.lengths(w.combo, t)?;
         Some(perimeter_of(&std::array::from_fn(|i| locate(&w.fs[i], x[i]).p)))
