@@ -137,6 +137,9 @@ pub(crate) fn contact_forces_on<'a>(
 /// The contact of a finger centred at `c` with element `e`, if `e` lies at
 /// `radius_mm` from it: (point, force, gap) as [`contacts_at`] finds it.
 fn contact_with(e: &crate::curve::Element, c: Point2<f64>, radius_mm: f64) -> Option<(Point2<f64>, Vector2<f64>, f64)> {
+    if surely_apart(e, c, radius_mm) {
+        return None;
+    }
     let (s, q) = e.closest(&c);
     let d = (q - c).norm();
     let gap = (d - radius_mm).abs();
@@ -147,6 +150,28 @@ fn contact_with(e: &crate::curve::Element, c: Point2<f64>, radius_mm: f64) -> Op
     let t = e.tangent(s);
     let force = if radius_mm > 1e-9 { (q - c) / d } else { Vector2::new(-t.y, t.x) };
     Some((q, force, gap))
+}
+
+/// Whether every point of `e` lies more than `radius_mm` + 2·10⁻⁶ mm from
+/// `c`, so that [`contact_with`] finds no contact there, told from the
+/// line or circle `e` lies on without finding its closest point (most of
+/// a loop's elements are far from a finger). The factors 1 ± 10⁻⁹ cover
+/// rounding, so an element it calls apart is one whose gap is surely over
+/// the contact tolerance.
+fn surely_apart(e: &crate::curve::Element, c: Point2<f64>, radius_mm: f64) -> bool {
+    let reach = radius_mm + 2e-6;
+    match *e {
+        crate::curve::Element::Line { a, b } => {
+            // |ab × ac| / |ab| is the distance to the line through a and b.
+            let (ab, ac) = (b - a, c - a);
+            let cross = ab.x * ac.y - ab.y * ac.x;
+            cross * cross > reach * reach * ab.norm_squared() * (1.0 + 1e-9)
+        }
+        crate::curve::Element::Arc { centre, radius, .. } => {
+            let (d2, beyond, within) = ((c - centre).norm_squared(), radius + reach, radius - reach);
+            d2 > beyond * beyond * (1.0 + 1e-9) || (within > 0.0 && d2 < within * within * (1.0 - 1e-9))
+        }
+    }
 }
 
 /// [`contacts_at`] on the loop's pieces as curve elements, found already
@@ -843,8 +868,18 @@ pub const SECOND_ORDER_QUOTE_MM: f64 = 0.1;
 /// and for the second order 3 gap evaluations per finger.
 pub fn certify(part: &PartModel, fingers: &[FingerPlan], radius_mm: f64) -> (Closure, GraspQuality) {
     let contacts = contact_forces(part, fingers, radius_mm);
-    let (closure, quality, _) = certify_contacts(part, fingers, &contacts, radius_mm, true, true);
+    let (closure, quality, _) =
+        certify_contacts(part, fingers, &contacts, radius_mm, moment_length_mm(part), true, true);
     (closure, quality)
+}
+
+/// The length (mm) that turns a wrench's moment into a force's units, so
+/// that the wrench's three entries are alike in size: half the part's
+/// larger extent, at least 1 mm. (A search finds it once for its many
+/// closure tests.)
+pub(crate) fn moment_length_mm(part: &PartModel) -> f64 {
+    let (w_mm, h_mm) = part.size_mm();
+    (w_mm.max(h_mm) / 2.0).max(1.0)
 }
 
 /// [`certify`] for the fingers' [`contact_forces`], found already, the
@@ -865,11 +900,10 @@ fn certify_contacts(
     fingers: &[FingerPlan],
     contacts: &[(Point2<f64>, Vector2<f64>)],
     radius_mm: f64,
+    length: f64,
     with_quality: bool,
     explain: bool,
 ) -> (Closure, GraspQuality, Vector3<f64>) {
-    let (w_mm, h_mm) = part.size_mm();
-    let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
     // On the stack for the few contacts of a grasp (a search makes
     // hundreds of these tests).
@@ -1139,8 +1173,7 @@ fn vgroove_wrenches(
     contacts: &[(Point2<f64>, Vector2<f64>)],
     included_angle_rad: f64,
 ) -> Vec<Vec<f64>> {
-    let (w_mm, h_mm) = part.size_mm();
-    let length = (w_mm.max(h_mm) / 2.0).max(1.0);
+    let length = moment_length_mm(part);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
     let beta = included_angle_rad / 2.0;
     let half_t = part.thickness_mm / 2.0;
@@ -1191,12 +1224,11 @@ fn vgroove_from_plane(
     planar_rank: usize,
     planar_margin: f64,
     planar_gram: &Vector3<f64>,
+    length: f64,
 ) -> Option<(bool, usize)> {
     if contacts.is_empty() {
         return Some((false, 0));
     }
-    let (w_mm, h_mm) = part.size_mm();
-    let length = (w_mm.max(h_mm) / 2.0).max(1.0);
     let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / fingers.len().max(1) as f64;
     let (sin, cos) = (included_angle_rad / 2.0).sin_cos();
     let half_t = part.thickness_mm / 2.0;
@@ -1280,23 +1312,27 @@ pub fn certify_grasp_with(
     with_quality: bool,
 ) -> (Closure, GraspQuality) {
     let contacts = contact_forces(part, fingers, radius_mm);
-    certify_grasp_given(part, fingers, &contacts, radius_mm, included_angle_rad, with_quality, true)
+    let length_mm = moment_length_mm(part);
+    certify_grasp_given(part, fingers, &contacts, radius_mm, included_angle_rad, length_mm, with_quality, true)
 }
 
 /// [`certify_grasp_with`] for the fingers' [`contact_forces`], found
-/// already (see [`merged_contacts`]); without `explain` a grasp that does
-/// not hold gets no reason (see `certify_contacts`).
+/// already (see [`merged_contacts`]), `length_mm` the part's
+/// [`moment_length_mm`]; without `explain` a grasp that does not hold gets
+/// no reason (see `certify_contacts`).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn certify_grasp_given(
     part: &PartModel,
     fingers: &[FingerPlan],
     contacts: &[(Point2<f64>, Vector2<f64>)],
     radius_mm: f64,
     included_angle_rad: f64,
+    length_mm: f64,
     with_quality: bool,
     explain: bool,
 ) -> (Closure, GraspQuality) {
     let (mut closure, quality, planar_gram) =
-        certify_contacts(part, fingers, contacts, radius_mm, with_quality, explain);
+        certify_contacts(part, fingers, contacts, radius_mm, length_mm, with_quality, explain);
     if closure.holds() {
         let (closed, rank) = vgroove_from_plane(
             part,
@@ -1307,6 +1343,7 @@ pub(crate) fn certify_grasp_given(
             closure.rank,
             quality.lp_margin,
             &planar_gram,
+            length_mm,
         )
         .unwrap_or_else(|| vgroove_closed(part, fingers, contacts, included_angle_rad, closure.second_order));
         closure.first_order_3d = closed;
@@ -1354,6 +1391,58 @@ fn sensitivity(
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn an_element_surely_apart_from_a_finger_has_no_contact_with_it() {
+        // The shortcut may only skip elements whose gap is over the contact
+        // tolerance; centres are drawn near the tolerance's edge (a finger
+        // radius away, give or take a few micrometres) as well as anywhere.
+        use crate::curve::Element;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        let (mut apart, mut near_edge_apart, mut kept) = (0, 0, 0);
+        for n in 0..200_000 {
+            let a = Point2::new(rng.gen_range(-100.0..100.0), rng.gen_range(-100.0..100.0));
+            let e = if n % 2 == 0 {
+                Element::Line { a, b: a + Vector2::new(rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0)) }
+            } else {
+                Element::Arc {
+                    centre: a,
+                    radius: rng.gen_range(0.5..40.0),
+                    start_rad: rng.gen_range(-3.2..3.2),
+                    sweep_rad: rng.gen_range(-6.2..6.2),
+                }
+            };
+            let r = [0.0, 1.0, 3.0, rng.gen_range(0.0..10.0)][n % 4];
+            let (s, q) = e.closest(&Point2::new(rng.gen_range(-150.0..150.0), rng.gen_range(-150.0..150.0)));
+            // A centre at about `r` from the element's closest point, along
+            // the element's normal there, or anywhere.
+            let normal = {
+                let t = e.tangent(s);
+                Vector2::new(-t.y, t.x) * if rng.gen_bool(0.5) { 1.0 } else { -1.0 }
+            };
+            let off = r + [0.0, 1e-6, -1e-6, 2e-6, 3e-6, 1e-5][rng.gen_range(0..6)] * rng.gen_range(0.5..1.5);
+            let c = if n % 3 == 0 {
+                Point2::new(rng.gen_range(-150.0..150.0), rng.gen_range(-150.0..150.0))
+            } else {
+                q + normal * off
+            };
+            let gap = {
+                let (_, q) = e.closest(&c);
+                ((q - c).norm() - r).abs()
+            };
+            if surely_apart(&e, c, r) {
+                apart += 1;
+                near_edge_apart += usize::from(gap < 1e-5);
+                assert!(gap > 1e-6, "{e:?}, centre {c:?}, radius {r}: called apart at a gap of {gap:e} mm");
+            } else {
+                kept += 1;
+            }
+        }
+        assert!(
+            apart > 50_000 && near_edge_apart > 1_000 && kept > 50_000,
+            "{apart} apart ({near_edge_apart} near the edge), {kept} kept"
+        );
+    }
 
     /// `m` random wrenches of `dim` entries (the last one closing a
     /// positive sum of the others when `balanced`) and W's null space (m ×
@@ -1425,8 +1514,7 @@ mod tests {
                     height_mm: 0.0,
                 })
                 .collect();
-            let (w_mm, h_mm) = part.size_mm();
-            let length = (w_mm.max(h_mm) / 2.0).max(1.0);
+            let length = moment_length_mm(&part);
             let o = fingers.iter().map(|f| f.centre_mm.coords).sum::<Vector2<f64>>() / m as f64;
             let planar = wrenches(&contacts, o, length);
             let (margin, _, rank) = closure_margin_ranked(&planar, PLANAR_RANK_TOL, 0, false);
@@ -1437,7 +1525,7 @@ mod tests {
             let angle = if compared % 4 == 0 { std::f64::consts::PI } else { rng.gen_range(0.3..2.5) };
             let planar_second_order = rank == 2;
             let Some(from_plane) =
-                vgroove_from_plane(&part, &fingers, &contacts, angle, planar_second_order, rank, margin, &gram)
+                vgroove_from_plane(&part, &fingers, &contacts, angle, planar_second_order, rank, margin, &gram, length)
             else {
                 unanswered += 1;
                 continue;

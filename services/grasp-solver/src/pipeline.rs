@@ -344,6 +344,7 @@ pub(crate) fn finish(
     let mut grasps: Vec<Grasp> = Vec::new();
     let mut not_closed: Vec<RejectedGrasp> = Vec::new();
     let mut best_closed: Option<f64> = None;
+    let length_mm = crate::certify::moment_length_mm(part);
     // Every loop's pieces as curve elements, once for all the grasps made.
     let elements: Vec<Vec<crate::curve::Element>> =
         part.loops.iter().map(|l| l.pieces().into_iter().map(crate::curve::Element::from).collect()).collect();
@@ -438,6 +439,7 @@ pub(crate) fn finish(
                 &contacts,
                 req.finger_radius_mm,
                 req.groove_included_angle_rad,
+                length_mm,
                 needs.quality,
                 true,
             ),

@@ -132,7 +132,7 @@ fn solve_exact_deferring(
     // scan stopped, so a search down to a lower floor resumes there.
     // (Room for the candidates of most parts at once: a candidate is a few
     // hundred bytes, and growing the vector copies them all.)
-    let mut cands: Vec<Candidate> = Vec::with_capacity(32);
+    let mut cands: Vec<Candidate> = Vec::with_capacity(128);
     let mut best: f64 = 0.0;
     let mut next = 0;
     let (with_unheld, skipped_unheld) = (std::cell::Cell::new(false), std::cell::Cell::new(false));
@@ -240,13 +240,11 @@ fn certify_candidates(
     }
     let (kept, rejected) = filter.into_parts();
     let kept: Vec<Candidate> = kept.iter().map(|(_, idx)| cands[idx[0] / 3].clone()).collect();
-    // Every loop's pieces as curve elements, once for all the tests below.
-    let elements: Vec<Vec<Element>> =
-        part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
+    let tests = ClosureTests::new(part, req);
     let mut found = Vec::with_capacity(cands.len());
     let mut certified = std::collections::HashMap::new();
     let mut deferred = std::collections::HashMap::new();
-    for c in lazily_held(part, req, kept, set.sign, &elements, defer_walks) {
+    for c in lazily_held(&tests, kept, set.sign, defer_walks) {
         let base = points.len();
         for m in 0..3 {
             points.push((c.pts[m], c.loops[m]));
@@ -266,7 +264,7 @@ fn certify_candidates(
         let (walk_bracket, loops) = deferred.remove(idx.first()?)?;
         let (walk, bracket) = *walk_bracket;
         bisected += 1;
-        let test = HeldTest::new(part, &elements, loops, req);
+        let test = HeldTest::new(&tests, loops);
         let p = bisect_held(&walk, &bracket, req.criterion, set.sign, &|p| test.held(p));
         Some((perimeter_of(&p), std::array::from_fn(|m| (p[m], loops[m])), test.known(&p)))
     };
@@ -344,14 +342,8 @@ struct Candidate {
 /// equal perimeters leave the queue: `finish` takes equal perimeters in
 /// the order they come, and so takes a deferred walk's triple where it
 /// would have come had it been bisected at once.
-fn lazily_held(
-    part: &PartModel,
-    req: &SolveRequest,
-    cands: Vec<Candidate>,
-    sign: f64,
-    elements: &[Vec<Element>],
-    defer_walks: bool,
-) -> Vec<Candidate> {
+fn lazily_held(tests: &ClosureTests, cands: Vec<Candidate>, sign: f64, defer_walks: bool) -> Vec<Candidate> {
+    let req = tests.req;
     // The queue holds (perimeter, index into `all`) (a candidate is a few
     // hundred bytes, and sorting and inserting them by value cost a few per
     // cent of a maximal-lengths solve), ascending: the best pops first, of
@@ -380,7 +372,7 @@ fn lazily_held(
             out.push((next, c));
             continue;
         };
-        let test = HeldTest::new(part, elements, c.loops, req);
+        let test = HeldTest::new(tests, c.loops);
         if test.held(&c.pts) {
             held_count += 1;
             best_held.get_or_insert(c.perimeter);
@@ -417,25 +409,42 @@ fn lazily_held(
     out.into_iter().map(|(_, c)| c).collect()
 }
 
-/// Closure tests of one candidate's triples (its loops): whether a triple
-/// is held ([`certified`], first order in 3-D), and the last held one's
-/// certification, for `finish` to take.
-struct HeldTest<'a> {
+/// What every closure test of a certification pass shares: the part, its
+/// loops as curve elements, the request, the part's
+/// [`crate::certify::moment_length_mm`], and the contacts' buffers, reused
+/// from test to test (a solve makes a few hundred).
+pub(super) struct ClosureTests<'a> {
     part: &'a PartModel,
-    elements: &'a [Vec<Element>],
-    loops: [usize; 3],
     req: &'a SolveRequest,
-    last_held: std::cell::RefCell<Option<([Point2<f64>; 3], (Closure, GraspQuality))>>,
+    elements: Vec<Vec<Element>>,
+    length_mm: f64,
     scratch: std::cell::RefCell<ContactScratch>,
 }
 
+impl<'a> ClosureTests<'a> {
+    pub(super) fn new(part: &'a PartModel, req: &'a SolveRequest) -> Self {
+        let elements = part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
+        let length_mm = crate::certify::moment_length_mm(part);
+        ClosureTests { part, req, elements, length_mm, scratch: Default::default() }
+    }
+}
+
+/// Closure tests of one candidate's triples (its loops): whether a triple
+/// is held ([`certified`], first order in 3-D), and the last held one's
+/// certification, for `finish` to take.
+pub(super) struct HeldTest<'a> {
+    tests: &'a ClosureTests<'a>,
+    loops: [usize; 3],
+    last_held: std::cell::RefCell<Option<([Point2<f64>; 3], (Closure, GraspQuality))>>,
+}
+
 impl<'a> HeldTest<'a> {
-    fn new(part: &'a PartModel, elements: &'a [Vec<Element>], loops: [usize; 3], req: &'a SolveRequest) -> Self {
-        HeldTest { part, elements, loops, req, last_held: Default::default(), scratch: Default::default() }
+    pub(super) fn new(tests: &'a ClosureTests<'a>, loops: [usize; 3]) -> Self {
+        HeldTest { tests, loops, last_held: Default::default() }
     }
 
-    fn held(&self, p: &[Point2<f64>; 3]) -> bool {
-        let found = certified(self.part, self.elements, p, self.loops, self.req, &mut self.scratch.borrow_mut());
+    pub(super) fn held(&self, p: &[Point2<f64>; 3]) -> bool {
+        let found = certified(self.tests, p, self.loops, &mut self.tests.scratch.borrow_mut());
         let holds = found.0.holds() && found.0.first_order_3d;
         if holds {
             *self.last_held.borrow_mut() = Some((*p, found));
@@ -457,13 +466,12 @@ type ContactScratch = (Vec<(Point2<f64>, Vector2<f64>)>, Vec<f64>);
 /// centres `p`; a triple that does not hold gets no reason (only the held
 /// ones are kept).
 fn certified(
-    part: &PartModel,
-    elements: &[Vec<Element>],
+    tests: &ClosureTests,
     p: &[Point2<f64>; 3],
     loops: [usize; 3],
-    req: &SolveRequest,
     (contacts, gaps): &mut ContactScratch,
 ) -> (Closure, GraspQuality) {
+    let ClosureTests { part, req, ref elements, length_mm, .. } = *tests;
     let fingers: [rfa_shared::msg::FingerPlan; 3] = std::array::from_fn(|i| rfa_shared::msg::FingerPlan {
         centre_mm: p[i],
         contacts_mm: Vec::new(),
@@ -483,6 +491,7 @@ fn certified(
         contacts,
         req.finger_radius_mm,
         req.groove_included_angle_rad,
+        length_mm,
         false,
         false,
     )

@@ -481,15 +481,14 @@ fn a_straight_walks_bound_holds_and_curved_walks_have_none() {
         // (Random holes too tight for the finger have no curves.)
         let Ok(curves) = crate::pipeline::grasped_curves(&part, &req) else { continue };
         let set = FeatureSet::new(&part, &req, &curves).unwrap();
-        let elements: Vec<Vec<Element>> =
-            part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
+        let tests = ClosureTests::new(&part, &req);
         let mut scratch = TripleScratch::default();
         for &(_, idx) in &set.triples() {
             let Some(()) = set.triple_candidates(idx, false, &mut scratch) else { continue };
             for (pts, walk) in std::mem::take(&mut scratch.found) {
                 let Some(walk) = walk else { continue };
                 let loops = idx.map(|i| set.feats[i].loop_index());
-                let test = HeldTest::new(&part, &elements, loops, &req);
+                let test = HeldTest::new(&tests, loops);
                 if test.held(&pts) {
                     continue;
                 }
