@@ -226,7 +226,8 @@ pub(super) fn solve_rules(
 ) {
     let lens: [f64; 3] = std::array::from_fn(|i| features[i].element().map_or(0.0, |e| e.len()));
     let element = |i: usize| features[i].element();
-    let foot_of = |i: usize| foot_of(rules, i);
+    let feet: [Option<usize>; 3] = std::array::from_fn(|i| foot_of(rules, i));
+    let foot_of = |i: usize| feet[i];
     // Three feet in a cycle: the first is solved for, the others follow.
     let cycle = (0..3).all(|i| foot_of(i).is_some());
     let is_axis = |i: usize| matches!(rules[i], Some(Rule::Axis { .. }));
@@ -250,13 +251,13 @@ pub(super) fn solve_rules(
     // before they are read: a follower is read once the point it follows
     // is, and every chain of feet starts at an unknown or a placed point,
     // since two points each at the other's foot are never solved for.)
-    let placed: [Located; 3] = std::array::from_fn(|i| {
-        if unknowns.contains(&i) || followers.contains(&i) {
-            Located { p: Point2::origin(), leave: [(Vector2::zeros(), Vector2::zeros()); 2] }
-        } else {
-            locate(&features[i], base[i])
+    let unplaced = Located { p: Point2::origin(), leave: [(Vector2::zeros(), Vector2::zeros()); 2] };
+    let mut system = RuleSystem { features, rules, feet, unknowns, followers, pts: [unplaced; 3], far: [false; 3] };
+    for i in 0..3 {
+        if !unknowns.contains(&i) && !followers.contains(&i) {
+            system.pts[i] = locate(&features[i], base[i]);
         }
-    });
+    }
     // This system's roots are the ones pushed from here on.
     let first = out.len();
     // A foot on an arc lies where the line from its centre through the point
@@ -269,7 +270,6 @@ pub(super) fn solve_rules(
         overlaps(angles, if far { negate(towards) } else { towards })
     };
     let starts = starts(features, &lens, base, unknowns);
-    let mut system = RuleSystem { features, rules, unknowns, followers, pts: placed, far: [false; 3] };
     for branches in 0..(1usize << branchy.len()) {
         let far: [bool; 3] =
             std::array::from_fn(|i| branchy.iter().position(|&k| k == i).is_some_and(|bit| branches & (1 << bit) != 0));
@@ -320,6 +320,8 @@ fn pick(keep: &dyn Fn(usize) -> bool) -> ([usize; 3], usize) {
 struct RuleSystem<'a> {
     features: &'a [Feature; 3],
     rules: &'a [Option<Rule>; 3],
+    /// The point each point is the foot of, if its rule is a foot.
+    feet: [Option<usize>; 3],
     unknowns: &'a [usize],
     followers: &'a [usize],
     /// The points: those placed once (corners, axis points) as placed,
@@ -349,7 +351,7 @@ impl RuleSystem<'_> {
         let pts = &mut self.pts;
         for _ in 0..3 {
             for &i in self.followers {
-                let j = foot_of(self.rules, i).unwrap_or(i);
+                let j = self.feet[i].unwrap_or(i);
                 if !known[i] && known[j] {
                     if let Some(e) = features[i].element() {
                         x[i] = foot_on(&e, pts[j].p, self.far[i]);
