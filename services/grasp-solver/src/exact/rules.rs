@@ -338,7 +338,7 @@ impl RuleSystem<'_> {
     /// derivatives by the unknowns if `rates` (`dx[m][slot]`: a follower's
     /// is its foot's rate along the point it follows, by the chain rule),
     /// locating the points they place into `self.pts`.
-    #[inline]
+    #[inline(always)]
     fn complete(&mut self, s: &[f64; 3], rates: bool) -> ([f64; 3], [[f64; 3]; 3]) {
         let features = self.features;
         let mut x = *s;

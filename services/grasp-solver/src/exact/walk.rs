@@ -127,7 +127,7 @@ impl<'a> Moves<'a> {
     /// point: when the others move and one point stays, that point is moved
     /// to where its normal passes through the others' normals' intersection
     /// ([`concurrent_on`]), so that a walk follows the triples that can hold.
-    #[inline]
+    #[inline(always)]
     pub(super) fn lengths(&self, combo: usize, t: f64) -> Option<[f64; 3]> {
         let mut x = self.s;
         for &(i, len, sense, end_dir) in &self.moving[..self.n_moving] {
