@@ -98,6 +98,7 @@ pub(super) struct Moves<'a> {
 }
 
 impl<'a> Moves<'a> {
+    #[inline(always)]
     pub(super) fn new(fs: &'a [Feature; 3], motions: &[Motion; 3], s: [f64; 3]) -> Self {
         let mut moving = [(0, 0.0, None, 0.0); 3];
         let (mut n_moving, mut bit) = (0, 0);
