@@ -182,6 +182,7 @@ pub fn solve(part: &PartModel, req: &SolveRequest) -> Result<(Vec<Grasp>, SolveS
             rejected,
             certified: Default::default(),
             resolve: None,
+            elements: None,
         },
     )
 }

@@ -112,8 +112,7 @@ pub fn contacts_at(
     radius_mm: f64,
 ) -> Vec<(Point2<f64>, Vector2<f64>)> {
     let Some(lp) = part.loops.get(loop_index) else { return Vec::new() };
-    let elements: Vec<crate::curve::Element> = lp.pieces().into_iter().map(crate::curve::Element::from).collect();
-    contacts_on(&elements, c, radius_mm)
+    contacts_on(&crate::curve::elements_of(lp), c, radius_mm)
 }
 
 /// [`contact_forces`] of fingers given as (their loop's curve elements,

@@ -39,6 +39,17 @@ pub enum Element {
     },
 }
 
+/// A loop's pieces as curve elements (lines and exact arcs).
+pub fn elements_of(lp: &PartLoop) -> Vec<Element> {
+    lp.pieces().into_iter().map(Element::from).collect()
+}
+
+/// Every loop's pieces as curve elements ([`elements_of`]), in the part's
+/// loop order (a search makes them once for its many contact tests).
+pub fn loop_elements(part: &rfa_shared::part::PartModel) -> Vec<Vec<Element>> {
+    part.loops.iter().map(elements_of).collect()
+}
+
 impl From<LoopPiece> for Element {
     fn from(p: LoopPiece) -> Element {
         match p {

@@ -281,6 +281,9 @@ pub(crate) struct Search<'a> {
     /// solver's walks not yet bisected): the tuple itself, made when
     /// [`finish`] reaches it; `None` for every other tuple.
     pub resolve: Option<&'a mut dyn FnMut(&[usize]) -> Option<Resolved>>,
+    /// Every loop's pieces as curve elements, where the search made them
+    /// already for its own closure tests; `finish` makes them otherwise.
+    pub elements: Option<&'a [Vec<crate::curve::Element>]>,
 }
 
 /// A found tuple made what it stood for ([`Search::resolve`]): its
@@ -321,7 +324,7 @@ pub(crate) fn finish(
     curves: &[CentreCurve],
     search: Search,
 ) -> Result<(Vec<Grasp>, SolveStats), SolveError> {
-    let Search { started, searched, points, mut found, mut rejected, mut certified, mut resolve } = search;
+    let Search { started, searched, points, mut found, mut rejected, mut certified, mut resolve, elements } = search;
     let mut points = std::borrow::Cow::Borrowed(points);
     let needs = Needs::of(req);
     rejected.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -346,8 +349,14 @@ pub(crate) fn finish(
     let mut best_closed: Option<f64> = None;
     let length_mm = crate::certify::moment_length_mm(part);
     // Every loop's pieces as curve elements, once for all the grasps made.
-    let elements: Vec<Vec<crate::curve::Element>> =
-        part.loops.iter().map(|l| l.pieces().into_iter().map(crate::curve::Element::from).collect()).collect();
+    let made;
+    let elements: &[Vec<crate::curve::Element>] = match elements {
+        Some(elements) => elements,
+        None => {
+            made = crate::curve::loop_elements(part);
+            &made
+        }
+    };
     let mut next = 0;
     while next < found.len() {
         let tried = next;
@@ -377,7 +386,7 @@ pub(crate) fn finish(
         next += 1;
         let (perimeter, idx) = (&found[tried].0, &found[tried].1);
         let pts: Vec<(Point2<f64>, usize)> = idx.iter().map(|&i| points[i]).collect();
-        let (mut g, contacts) = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts, &elements);
+        let (mut g, contacts) = make_grasp(part, req, grasps.len() + 1, *perimeter, &pts, elements);
         // The seed's V grooves hold an edge whose sheet meets the fingers at
         // less than half the included angle (bent parts).
         let limit = req.groove_included_angle_rad / 2.0;

@@ -276,6 +276,7 @@ fn certify_candidates(
         rejected,
         certified,
         resolve: Some(&mut resolve),
+        elements: Some(&tests.elements),
     };
     let result = finish(part, req, curves, search);
     count.bisected += bisected;
@@ -423,7 +424,7 @@ pub(super) struct ClosureTests<'a> {
 
 impl<'a> ClosureTests<'a> {
     pub(super) fn new(part: &'a PartModel, req: &'a SolveRequest) -> Self {
-        let elements = part.loops.iter().map(|l| l.pieces().into_iter().map(Element::from).collect()).collect();
+        let elements = crate::curve::loop_elements(part);
         let length_mm = crate::certify::moment_length_mm(part);
         ClosureTests { part, req, elements, length_mm, scratch: Default::default() }
     }
