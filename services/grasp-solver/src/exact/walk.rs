@@ -85,10 +85,12 @@ pub(super) fn motions(rules: &[Option<Rule>; 3]) -> [Motion; 3] {
 pub(super) struct Moves<'a> {
     fs: &'a [Feature; 3],
     s: [f64; 3],
-    /// Each point's element length, and the sense it moves in: `Some(bit)`
-    /// a foot or axis point (backwards where bit `bit` of the combination
-    /// is set), `None` an end point (into its element); points that stay
-    /// (corners, stationary points) are not listed.
+    /// The points that move, as (point, its element's length, sense,
+    /// end's direction): sense `Some(bit)` a foot or axis point (backwards
+    /// where bit `bit` of the combination is set), `None` an end point,
+    /// moving into its element in the end's direction (+1 from its start,
+    /// −1 from its far end); points that stay (corners, stationary and
+    /// "apart" points) are not listed.
     moving: [(usize, f64, Option<usize>, f64); 3],
     n_moving: usize,
     /// The point placed by the others' normals once they move ([`placed_by_normals`]).
