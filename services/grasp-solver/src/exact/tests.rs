@@ -555,3 +555,94 @@ fn the_single_unknowns_newton_step_is_the_padded_inverses_to_the_bit() {
     }
     assert!(taken > 100_000 && left > 10_000, "both paths met: {taken} taken, {left} left");
 }
+
+#[test]
+fn roots_with_the_same_points_and_motions_are_accepted_alike() {
+    // The scan checks a root that an earlier rule system found to the bit
+    // only once (`FeatureSet::triple_candidates`): right only while
+    // `accept` sees a root's rules through its points' motions alone. Every
+    // root of every rule system, on random and regular sharp holes and a
+    // filleted one, both criteria and modes, against the same root under
+    // every other choice of rules with the same motions.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+    let (mut compared, mut accepted) = (0usize, 0usize);
+    let parts = (0..6)
+        .map(|_| plate(random_convex_hole(&mut rng)))
+        .chain([plate(regular_hole(6, 40.0, 0.2)), with_hole(filleted_rect_hole(55.0, 40.0, 90.0, 65.0, 5.0))]);
+    for part in parts {
+        for criterion in [SolutionCriterion::MaximalLengths, SolutionCriterion::Perimeter] {
+            for mode in [GraspMode::InsideOut, GraspMode::OutsideIn] {
+                let mut req = SolveRequest::new(part.id.clone());
+                (req.finger_radius_mm, req.criterion, req.mode) = (3.0, criterion, mode);
+                let Ok(curves) = crate::pipeline::grasped_curves(&part, &req) else { continue };
+                let set = FeatureSet::new(&part, &req, &curves).unwrap();
+                for &(_, idx) in &set.triples() {
+                    let fs: [Feature; 3] = idx.map(|i| set.feats[i]);
+                    let tbox: [Aabb; 3] = idx.map(|i| set.boxes[i]);
+                    let choices: [Vec<Option<Rule>>; 3] = std::array::from_fn(|i| {
+                        let mut rules = Vec::new();
+                        set.rule_choices(idx, &fs, &tbox, i, &mut rules);
+                        rules
+                    });
+                    let mut roots = Vec::new();
+                    for r0 in &choices[0] {
+                        for r1 in &choices[1] {
+                            for r2 in &choices[2] {
+                                let rules = [*r0, *r1, *r2];
+                                let mutual = (0..3).any(|i| match rules[i] {
+                                    Some(Rule::Foot(j)) => rules[j] == Some(Rule::Foot(i)),
+                                    Some(Rule::Apart(j, _)) => matches!(rules[j], Some(Rule::Apart(k, _)) if k == i),
+                                    _ => false,
+                                });
+                                if !mutual {
+                                    solve_rules(&fs, &rules, &mut roots);
+                                }
+                            }
+                        }
+                    }
+                    for (rules, s) in roots {
+                        let want = accept(&fs, &rules, s, criterion, set.sign);
+                        accepted += usize::from(want.is_some());
+                        // Other rules with each point's motion: a foot or
+                        // axis point under the other foot or axis rules, a
+                        // stationary or "apart" point under the other.
+                        let others = |i: usize| -> Vec<Option<Rule>> {
+                            let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+                            match rules[i] {
+                                Some(Rule::Foot(_) | Rule::Axis { .. }) => vec![
+                                    Some(Rule::Foot(j)),
+                                    Some(Rule::Foot(k)),
+                                    Some(Rule::Axis { corner: j, leave: 1, far: true }),
+                                ],
+                                Some(Rule::Stationary | Rule::Apart(..)) => {
+                                    vec![Some(Rule::Stationary), Some(Rule::Apart(k, apart_mm(3.0)))]
+                                }
+                                r => vec![r],
+                            }
+                        };
+                        for a in others(0) {
+                            for b in others(1) {
+                                for c in others(2) {
+                                    let other = [a, b, c];
+                                    assert_eq!(motions(&other), motions(&rules));
+                                    let got = accept(&fs, &other, s, criterion, set.sign);
+                                    let seen = |r: &Option<([Point2<f64>; 3], Option<Walk>)>| {
+                                        r.as_ref()
+                                            .map(|(p, w)| (p.map(|q| q.coords.map(f64::to_bits)), w.map(|w| w.combo)))
+                                    };
+                                    assert_eq!(
+                                        seen(&got),
+                                        seen(&want),
+                                        "{idx:?}: {rules:?} against {other:?} at {s:?}"
+                                    );
+                                    compared += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(compared > 10_000 && accepted > 500, "{compared} compared, {accepted} accepted");
+}
