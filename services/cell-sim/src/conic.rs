@@ -522,29 +522,7 @@ fn shift_inside(cones: &[Cone], v: &mut [f64], floor: f64) {
 
 /// [`solve`] from `start` where given (a warm start: fewer iterations when
 /// the programs are alike; any start converges to the same answer).
-///
-/// Performance: its working vectors (about twenty of m or n entries) are
-/// slices of one buffer per thread, zeroed for each program, not
-/// allocated per program (a grasp solves a few hundred).
 pub fn solve_from(program: &Program, start: Option<Start>) -> Result<Solution, DenseFailure> {
-    thread_local! {
-        static WORK: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
-    }
-    WORK.with_borrow_mut(|work| solve_from_in(program, start, work))
-}
-
-/// `k` slices of `work`, of the given lengths, one after the other.
-fn carve<const K: usize>(work: &mut [f64], lengths: [usize; K]) -> [&mut [f64]; K] {
-    let mut rest = work;
-    lengths.map(|len| {
-        let (slice, after) = std::mem::take(&mut rest).split_at_mut(len);
-        rest = after;
-        slice
-    })
-}
-
-/// [`solve_from`] with `work` as its working vectors' buffer.
-fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -> Result<Solution, DenseFailure> {
     let n = program.p_diag.len();
     let m = program.b.len();
     let cones = program.cones;
@@ -609,24 +587,19 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
         }
     };
     // The bound rows' entries of A, then of W⁻¹A.
-    // Every working vector zeroed, as each program starts.
-    let lengths = [m - dense, m - dense, n * n, m, n, m, n, m, m, m * n, n, n, m, m, n, m, m, m, m, m, m, m];
-    work.clear();
-    work.resize(lengths.iter().sum(), 0.0);
-    let [a_bounds, wa_bounds, h, ax, rx, rz, atz, lambda, lambda_sq, wa, col_in, dx, ds, dz, dx_aff, ds_aff, dz_aff, target, tmp, tmp2, y, wi_rz] =
-        carve(work, lengths);
-    for (i, v) in a_bounds.iter_mut().enumerate() {
-        *v = a[(dense + i) * n + bound_col(i)];
-    }
-    let a_bounds = &*a_bounds;
+    let a_bounds: Vec<f64> = (0..m - dense).map(|i| a[(dense + i) * n + bound_col(i)]).collect();
+    let mut wa_bounds = vec![0.0; m - dense];
+
+    let mut h = vec![0.0; n * n];
     let mut x = vec![0.0; n];
+    let mut ax = vec![0.0; m];
     let (mut s, mut z);
     match start {
         Some(start) if start.x.len() == n && start.z.len() == m => {
             // A similar program's answer, shifted a little into the cones'
             // interior (the iterations need s and z strictly inside).
             x.copy_from_slice(start.x);
-            mul_a(&x, &mut *ax);
+            mul_a(&x, &mut ax);
             s = (0..m).map(|r| b[r] - ax[r]).collect::<Vec<f64>>();
             z = start.z.to_vec();
             let s_floor = WARM_SHIFT * inf_norm(b).max(1e-9);
@@ -637,11 +610,11 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
         _ => {
             // Cold: x minimises ½xᵀPx + qᵀx + ½‖Ax − b‖²; s = b − Ax,
             // z = −s, both pushed into the interior.
-            add_gram(a, &a_bounds, &mut *h);
+            add_gram(a, &a_bounds, &mut h);
             for i in 0..n {
                 h[i * n + i] += p[i];
             }
-            if !cholesky(&mut *h, n) {
+            if !cholesky(&mut h, n) {
                 return Err(DenseFailure::NotPositiveDefinite { iteration: 0 });
             }
             mul_at(b, &mut x);
@@ -649,7 +622,7 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
                 x[j] -= q[j];
             }
             cholesky_solve(&h, n, &mut x);
-            mul_a(&x, &mut *ax);
+            mul_a(&x, &mut ax);
             s = (0..m).map(|r| b[r] - ax[r]).collect();
             z = s.iter().map(|v| -v).collect();
             into_interior(cones, &mut s);
@@ -657,6 +630,20 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
         }
     }
 
+    let mut rx = vec![0.0; n];
+    let mut rz = vec![0.0; m];
+    let mut atz = vec![0.0; n];
+    let mut lambda = vec![0.0; m];
+    let mut lambda_sq = vec![0.0; m];
+    let mut wa = vec![0.0; m * n];
+    let mut col_in = vec![0.0; n];
+    let (mut dx, mut ds, mut dz) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+    let (mut dx_aff, mut ds_aff, mut dz_aff) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+    let mut target = vec![0.0; m];
+    let mut tmp = vec![0.0; m];
+    let mut tmp2 = vec![0.0; m];
+    let mut y = vec![0.0; m];
+    let mut wi_rz = vec![0.0; m];
     let mut scalings = Scalings::new(cones, m);
 
     // The last iterate within the reduced tolerances: the answer if the
@@ -669,14 +656,14 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
     let give_up = |failure: DenseFailure, reduced: Option<Reduced>| reduced.map(|r| r.solution).ok_or(failure);
     for iteration in 0..=MAX_ITERATIONS {
         // Residuals and the convergence test.
-        mul_a(&x, &mut *ax);
-        mul_at(&z, &mut *atz);
+        mul_a(&x, &mut ax);
+        mul_at(&z, &mut atz);
         let mut px_norm: f64 = 0.0;
         for j in 0..n {
             rx[j] = p[j] * x[j] + q[j] + atz[j];
             px_norm = px_norm.max((p[j] * x[j]).abs());
         }
-        for (((r, ax), s), b) in rz.iter_mut().zip(ax.iter()).zip(&s).zip(b) {
+        for (((r, ax), s), b) in rz.iter_mut().zip(&ax).zip(&s).zip(b) {
             *r = ax + s - b;
         }
         let gap = dot(&s, &z);
@@ -738,7 +725,7 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
                     at,
                     &a[at * n..(at + k) * n],
                     &mut wa[at * n..(at + k) * n],
-                    &mut *col_in,
+                    &mut col_in,
                 );
             }
             scalings.apply(c, cone, at, &rz[at..at + k], true, &mut wi_rz[at..at + k]);
@@ -746,11 +733,11 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
         }
         // H = P + (W⁻¹A)ᵀ(W⁻¹A).
         h.iter_mut().for_each(|v| *v = 0.0);
-        add_gram(&wa, &wa_bounds, &mut *h);
+        add_gram(&wa, &wa_bounds, &mut h);
         for i in 0..n {
             h[i * n + i] += p[i];
         }
-        if !cholesky(&mut *h, n) {
+        if !cholesky(&mut h, n) {
             return give_up(DenseFailure::NotPositiveDefinite { iteration }, reduced);
         }
 
@@ -819,7 +806,7 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
         for r in 0..m {
             target[r] = -lambda_sq[r];
         }
-        newton(&target, &mut *y, &mut *dx_aff, &mut *ds_aff, &mut *dz_aff, &mut *tmp, &mut *tmp2);
+        newton(&target, &mut y, &mut dx_aff, &mut ds_aff, &mut dz_aff, &mut tmp, &mut tmp2);
         let alpha_aff = step_length(&ds_aff, &dz_aff).min(1.0);
         let gap_aff: f64 = (0..m).map(|r| (s[r] + alpha_aff * ds_aff[r]) * (z[r] + alpha_aff * dz_aff[r])).sum();
         let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
@@ -841,12 +828,12 @@ fn solve_from_in(program: &Program, start: Option<Start>, work: &mut Vec<f64>) -
             }
             at += k;
         }
-        newton(&target, &mut *y, &mut *dx, &mut *ds, &mut *dz, &mut *tmp, &mut *tmp2);
+        newton(&target, &mut y, &mut dx, &mut ds, &mut dz, &mut tmp, &mut tmp2);
         let alpha = (STEP_FRACTION * step_length(&ds, &dz)).min(1.0);
-        for (x, d) in x.iter_mut().zip(dx.iter()) {
+        for (x, d) in x.iter_mut().zip(&dx) {
             *x += alpha * d;
         }
-        for (((s, z), ds), dz) in s.iter_mut().zip(z.iter_mut()).zip(ds.iter()).zip(dz.iter()) {
+        for (((s, z), ds), dz) in s.iter_mut().zip(z.iter_mut()).zip(&ds).zip(&dz) {
             *s += alpha * ds;
             *z += alpha * dz;
         }
