@@ -237,9 +237,12 @@ pub(super) fn solve_step_with(
     }
     let mu = p.friction_coefficient;
     // A, dense and row-major: one row per cone coordinate.
-    let mut a: Vec<f64> = Vec::with_capacity((3 * contacts.len() + 2 * n) * n);
-    let mut b: Vec<f64> = Vec::new();
-    let mut cones = Vec::new();
+    // (Room for every row: three per contact, the support friction's five,
+    // two bounds per variable; a grasp builds a few hundred programs.)
+    let rows = 3 * contacts.len() + 5 + 2 * n;
+    let mut a: Vec<f64> = Vec::with_capacity(rows * n);
+    let mut b: Vec<f64> = Vec::with_capacity(rows);
+    let mut cones = Vec::with_capacity(contacts.len() + 3);
     // A row: minus the change of a contact's separation along `dir` per unit z.
     let push_row = |a: &mut Vec<f64>, c: &Contact, dir: &Vector3<f64>, scale: f64| {
         let at = a.len();
