@@ -253,7 +253,8 @@ impl<'a> FeatureSet<'a> {
         // on a line parallel to one of its edges is also where that edge's
         // axis meets it): `accept` sees only the points and how they move,
         // so it would accept the second as it did the first, and the scan
-        // below would drop it as the same triple.
+        // of `solve_exact` would drop it as the same triple (test
+        // `roots_with_the_same_points_and_motions_are_accepted_alike`).
         checked.clear();
         let mut first_time = |rules: &[Option<Rule>; 3], s: &[f64; 3]| {
             let key = (motions(rules), s.map(f64::to_bits));
