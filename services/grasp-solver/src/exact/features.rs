@@ -228,24 +228,7 @@ impl<'a> FeatureSet<'a> {
             self.rule_choices(idx, &fs, &tbox, i, rules);
         }
         roots.clear();
-        for r0 in &per_point[0] {
-            for r1 in &per_point[1] {
-                for r2 in &per_point[2] {
-                    let rules = [*r0, *r1, *r2];
-                    // Two points each at the other's foot: parallel elements
-                    // at constant distance, never strict.
-                    let mutual = (0..3).any(|i| match rules[i] {
-                        Some(Rule::Foot(j)) => rules[j] == Some(Rule::Foot(i)),
-                        Some(Rule::Apart(j, _)) => matches!(rules[j], Some(Rule::Apart(k, _)) if k == i),
-                        _ => false,
-                    });
-                    if mutual {
-                        continue;
-                    }
-                    solve_rules(&fs, &rules, roots);
-                }
-            }
-        }
+        solve_rule_choices(&fs, per_point, roots);
         if smooth_held && req.criterion == SolutionCriterion::MaximalLengths {
             roots.extend(walk_seeds(&fs, &tbox, &self.corners, sign));
         }

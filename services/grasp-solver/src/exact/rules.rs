@@ -219,11 +219,7 @@ impl Side {
 ///
 /// Returns every distinct root found from the starts, as arc lengths
 /// (0 for corners), each pushed with `rules` onto `out`.
-pub(super) fn solve_rules(
-    features: &[Feature; 3],
-    rules: &[Option<Rule>; 3],
-    out: &mut Vec<([Option<Rule>; 3], [f64; 3])>,
-) {
+fn solve_rules(features: &[Feature; 3], rules: &[Option<Rule>; 3], out: &mut Vec<([Option<Rule>; 3], [f64; 3])>) {
     let lens: [f64; 3] = std::array::from_fn(|i| features[i].element().map_or(0.0, |e| e.len()));
     let element = |i: usize| features[i].element();
     let feet: [Option<usize>; 3] = std::array::from_fn(|i| foot_of(rules, i));
@@ -250,7 +246,8 @@ pub(super) fn solve_rules(
     // (The unknowns and followers are located afresh at every evaluation,
     // before they are read: a follower is read once the point it follows
     // is, and every chain of feet starts at an unknown or a placed point,
-    // since two points each at the other's foot are never solved for.)
+    // since two points each at the other's foot are never solved for:
+    // [`solve_rule_choices`].)
     let unplaced = Located { p: Point2::origin(), leave: [(Vector2::zeros(), Vector2::zeros()); 2] };
     let mut system = RuleSystem { features, rules, feet, unknowns, followers, pts: [unplaced; 3], far: [false; 3] };
     for i in 0..3 {
@@ -290,6 +287,32 @@ pub(super) fn solve_rules(
             }
             if out[first..].iter().all(|(_, q)| (0..3).any(|i| (q[i] - x[i]).abs() > 1e-7)) {
                 out.push((*rules, x));
+            }
+        }
+    }
+}
+
+/// [`solve_rules`] for every choice of one rule per point from `choices`,
+/// pushing every root onto `out`, except where two points are each at the
+/// other's foot (or each just apart from the other): parallel elements at
+/// constant distance, never strict.
+pub(super) fn solve_rule_choices(
+    features: &[Feature; 3],
+    choices: &[Vec<Option<Rule>>; 3],
+    out: &mut Vec<([Option<Rule>; 3], [f64; 3])>,
+) {
+    for r0 in &choices[0] {
+        for r1 in &choices[1] {
+            for r2 in &choices[2] {
+                let rules = [*r0, *r1, *r2];
+                let mutual = (0..3).any(|i| match rules[i] {
+                    Some(Rule::Foot(j)) => rules[j] == Some(Rule::Foot(i)),
+                    Some(Rule::Apart(j, _)) => matches!(rules[j], Some(Rule::Apart(k, _)) if k == i),
+                    _ => false,
+                });
+                if !mutual {
+                    solve_rules(features, &rules, out);
+                }
             }
         }
     }

@@ -585,21 +585,7 @@ fn roots_with_the_same_points_and_motions_are_accepted_alike() {
                         rules
                     });
                     let mut roots = Vec::new();
-                    for r0 in &choices[0] {
-                        for r1 in &choices[1] {
-                            for r2 in &choices[2] {
-                                let rules = [*r0, *r1, *r2];
-                                let mutual = (0..3).any(|i| match rules[i] {
-                                    Some(Rule::Foot(j)) => rules[j] == Some(Rule::Foot(i)),
-                                    Some(Rule::Apart(j, _)) => matches!(rules[j], Some(Rule::Apart(k, _)) if k == i),
-                                    _ => false,
-                                });
-                                if !mutual {
-                                    solve_rules(&fs, &rules, &mut roots);
-                                }
-                            }
-                        }
-                    }
+                    solve_rule_choices(&fs, &choices, &mut roots);
                     for (rules, s) in roots {
                         let want = accept(&fs, &rules, s, criterion, set.sign);
                         accepted += usize::from(want.is_some());
