@@ -428,11 +428,43 @@ impl<'a> ClosureTests<'a> {
         let length_mm = crate::certify::moment_length_mm(part);
         ClosureTests { part, req, elements, length_mm, scratch: Default::default() }
     }
+
+    /// The certification of [`crate::pipeline::finish`] (planar, then the
+    /// V-groove contacts in 3-D), without the quality numbers, for finger
+    /// centres `p`; a triple that does not hold gets no reason (only the held
+    /// ones are kept).
+    fn certified(&self, p: &[Point2<f64>; 3], loops: [usize; 3]) -> (Closure, GraspQuality) {
+        let ClosureTests { part, req, ref elements, length_mm, ref scratch } = *self;
+        let (contacts, gaps) = &mut *scratch.borrow_mut();
+        let fingers: [rfa_shared::msg::FingerPlan; 3] = std::array::from_fn(|i| rfa_shared::msg::FingerPlan {
+            centre_mm: p[i],
+            contacts_mm: Vec::new(),
+            approach: Vector2::zeros(),
+            loop_index: loops[i],
+            height_mm: 0.0,
+        });
+        crate::certify::contact_forces_on(
+            fingers.iter().map(|f| (elements.get(f.loop_index).map_or(&[][..], |e| &e[..]), f.centre_mm)),
+            req.finger_radius_mm,
+            contacts,
+            gaps,
+        );
+        crate::certify::certify_grasp_given(
+            part,
+            &fingers,
+            contacts,
+            req.finger_radius_mm,
+            req.groove_included_angle_rad,
+            length_mm,
+            false,
+            false,
+        )
+    }
 }
 
 /// Closure tests of one candidate's triples (its loops): whether a triple
-/// is held ([`certified`], first order in 3-D), and the last held one's
-/// certification, for `finish` to take.
+/// is held ([`ClosureTests::certified`], first order in 3-D), and the
+/// last held one's certification, for `finish` to take.
 pub(super) struct HeldTest<'a> {
     tests: &'a ClosureTests<'a>,
     loops: [usize; 3],
@@ -445,7 +477,7 @@ impl<'a> HeldTest<'a> {
     }
 
     pub(super) fn held(&self, p: &[Point2<f64>; 3]) -> bool {
-        let found = certified(self.tests, p, self.loops, &mut self.tests.scratch.borrow_mut());
+        let found = self.tests.certified(p, self.loops);
         let holds = found.0.holds() && found.0.first_order_3d;
         if holds {
             *self.last_held.borrow_mut() = Some((*p, found));
@@ -461,39 +493,3 @@ impl<'a> HeldTest<'a> {
 
 /// A closure test's contacts and their gaps, reused from test to test.
 type ContactScratch = (Vec<(Point2<f64>, Vector2<f64>)>, Vec<f64>);
-
-/// The certification of [`crate::pipeline::finish`] (planar, then the
-/// V-groove contacts in 3-D), without the quality numbers, for finger
-/// centres `p`; a triple that does not hold gets no reason (only the held
-/// ones are kept).
-fn certified(
-    tests: &ClosureTests,
-    p: &[Point2<f64>; 3],
-    loops: [usize; 3],
-    (contacts, gaps): &mut ContactScratch,
-) -> (Closure, GraspQuality) {
-    let ClosureTests { part, req, ref elements, length_mm, .. } = *tests;
-    let fingers: [rfa_shared::msg::FingerPlan; 3] = std::array::from_fn(|i| rfa_shared::msg::FingerPlan {
-        centre_mm: p[i],
-        contacts_mm: Vec::new(),
-        approach: Vector2::zeros(),
-        loop_index: loops[i],
-        height_mm: 0.0,
-    });
-    crate::certify::contact_forces_on(
-        fingers.iter().map(|f| (elements.get(f.loop_index).map_or(&[][..], |e| &e[..]), f.centre_mm)),
-        req.finger_radius_mm,
-        contacts,
-        gaps,
-    );
-    crate::certify::certify_grasp_given(
-        part,
-        &fingers,
-        contacts,
-        req.finger_radius_mm,
-        req.groove_included_angle_rad,
-        length_mm,
-        false,
-        false,
-    )
-}
